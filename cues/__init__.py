@@ -1,0 +1,13 @@
+"""Cue plugins: each turns the camera stream into per-cell hazard evidence."""
+
+from cues.base import (
+    HAZARD_CLASSES,
+    Cue,
+    CueConfig,
+    CueObservation,
+    CueSetup,
+    FrameContext,
+    HazardClass,
+)
+
+__all__ = ["HAZARD_CLASSES", "Cue", "CueConfig", "CueObservation", "CueSetup", "FrameContext", "HazardClass"]

@@ -1,0 +1,311 @@
+"""Pinhole camera, its mounting on the robot, and floor-plane geometry.
+
+Frames
+------
+- ``base``: robot base on the floor, REP 103: x forward, y left, z up; z = 0 is the floor.
+- ``cam``: OpenCV optical frame of the camera: x right, y down, z along the optical axis.
+
+``base_T_cam`` maps camera coordinates into the base frame (see :mod:`monohazard.transforms`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+from numpy.typing import ArrayLike, NDArray
+
+from monohazard.checks import check_points, check_transform
+from monohazard.errors import ConfigError, GeometryError
+from monohazard.transforms import invert, make_transform, rot_x, rot_y, rot_z
+
+FloatArray = NDArray[np.float64]
+
+# Rotation taking optical-frame axes into REP 103 base axes for a level, forward camera:
+# cam z (optical axis) -> base x, cam x (right) -> base -y, cam y (down) -> base -z.
+BASE_R_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+@dataclass(frozen=True)
+class PinholeCamera:
+    """Pinhole intrinsics in pixels; image size in pixels; optional OpenCV distortion.
+
+    ``dist`` follows OpenCV's (k1, k2, p1, p2[, k3...]) "plumb_bob" model. Geometry in this
+    package works on undistorted pixels: call :meth:`undistort_points` first when
+    ``dist`` is not all zero.
+    """
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+    dist: tuple[float, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        if not (self.fx > 0 and self.fy > 0):
+            raise GeometryError(f"camera: expected positive focal lengths, got fx={self.fx}, fy={self.fy}")
+        if not (self.width > 0 and self.height > 0):
+            raise GeometryError(f"camera: expected positive image size, got {self.width}x{self.height}")
+
+    @classmethod
+    def from_fov(cls, width: int, height: int, hfov_deg: float) -> PinholeCamera:
+        """Square-pixel camera with the principal point at the image centre."""
+        f = 0.5 * width / np.tan(np.radians(hfov_deg) / 2.0)
+        return cls(fx=f, fy=f, cx=(width - 1) / 2.0, cy=(height - 1) / 2.0, width=width, height=height)
+
+    @property
+    def K(self) -> FloatArray:
+        """Calibration matrix (3, 3)."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def vfov(self) -> float:
+        """Vertical field of view in radians (for a centred principal point)."""
+        return float(2.0 * np.arctan(0.5 * self.height / self.fy))
+
+    @property
+    def has_distortion(self) -> bool:
+        return any(abs(d) > 0 for d in self.dist)
+
+    def scaled(self, factor: float) -> PinholeCamera:
+        """The same camera for an image resized by ``factor`` (pixel-centre convention)."""
+        return PinholeCamera(
+            fx=self.fx * factor,
+            fy=self.fy * factor,
+            cx=(self.cx + 0.5) * factor - 0.5,
+            cy=(self.cy + 0.5) * factor - 0.5,
+            width=round(self.width * factor),
+            height=round(self.height * factor),
+            dist=self.dist,
+        )
+
+    def undistort_points(self, uv: ArrayLike) -> FloatArray:
+        """Undistorted pixel coordinates (N, 2) of distorted ones (N, 2)."""
+        P = check_points(uv, 2, "uv")
+        if not self.has_distortion:
+            return P
+        out = cv2.undistortPoints(P.reshape(-1, 1, 2), self.K, np.asarray(self.dist), P=self.K)
+        return np.asarray(out, dtype=np.float64).reshape(-1, 2)
+
+    def rays(self, uv: ArrayLike) -> FloatArray:
+        """Viewing rays (N, 3) in the camera frame, with z = 1, for pixels (N, 2)."""
+        P = check_points(uv, 2, "uv")
+        return np.column_stack([(P[:, 0] - self.cx) / self.fx, (P[:, 1] - self.cy) / self.fy, np.ones(len(P))])
+
+    def project(self, points_cam: ArrayLike) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """Pixels (N, 2) of camera-frame points (N, 3) and a mask of points in front (z > 0)."""
+        P = check_points(points_cam)
+        z = P[:, 2]
+        front = z > 1e-9
+        zs = np.where(front, z, 1.0)
+        uv = np.column_stack([self.fx * P[:, 0] / zs + self.cx, self.fy * P[:, 1] / zs + self.cy])
+        return uv, front
+
+    def in_image(self, uv: ArrayLike, margin: float = 0.0) -> NDArray[np.bool_]:
+        """Mask of pixels (N, 2) inside the image, at least ``margin`` px from its border."""
+        P = np.asarray(uv, dtype=np.float64)
+        return (
+            (P[:, 0] >= -0.5 + margin)
+            & (P[:, 0] <= self.width - 0.5 - margin)
+            & (P[:, 1] >= -0.5 + margin)
+            & (P[:, 1] <= self.height - 0.5 - margin)
+        )
+
+
+@dataclass(frozen=True)
+class Mounting:
+    """Where the camera sits on the robot.
+
+    Attributes
+    ----------
+    height : float
+        Optical centre above the floor, metres.
+    pitch : float
+        Downward tilt of the optical axis, radians (positive looks at the floor).
+    roll : float
+        Rotation about the optical axis, radians (positive turns the image clockwise as seen
+        by the camera, i.e. about base +x).
+    yaw : float
+        Heading of the optical axis relative to base x, radians (positive to the left).
+    x : float
+        Forward offset of the optical centre from the base origin, metres.
+    y : float
+        Leftward offset, metres.
+    """
+
+    height: float
+    pitch: float = 0.0
+    roll: float = 0.0
+    yaw: float = 0.0
+    x: float = 0.0
+    y: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.height > 0:
+            raise GeometryError(f"mounting.height: expected > 0 m above the floor, got {self.height}")
+
+    @property
+    def base_T_cam(self) -> FloatArray:
+        """(4, 4) transform from the optical frame to the base frame."""
+        # base_R_cam = Rz(yaw) Ry(pitch) Rx(roll) base_R_optical; Ry(+pitch) turns base x toward -z.
+        R = rot_z(self.yaw) @ rot_y(self.pitch) @ rot_x(self.roll) @ BASE_R_OPTICAL
+        return make_transform(R, [self.x, self.y, self.height])
+
+    @property
+    def cam_T_base(self) -> FloatArray:
+        return invert(self.base_T_cam)
+
+
+def ground_points(camera: PinholeCamera, base_T_cam: ArrayLike, uv: ArrayLike) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Intersect pixel rays with the floor plane z = 0 of the base frame.
+
+    Parameters
+    ----------
+    camera : PinholeCamera
+    base_T_cam : array-like, shape (4, 4)
+    uv : array-like, shape (N, 2)
+        Undistorted pixel coordinates.
+
+    Returns
+    -------
+    points_base : ndarray, shape (N, 3)
+        Floor points in the base frame (z = 0); NaN where the ray does not hit the floor.
+    valid : ndarray of bool, shape (N,)
+        Rays that hit the floor in front of the camera (below the horizon).
+    """
+    T = check_transform(base_T_cam, "base_T_cam")
+    d = camera.rays(uv) @ T[:3, :3].T  # ray directions in base
+    o = T[:3, 3]
+    valid = d[:, 2] < -1e-12
+    # o_z + s d_z = 0  =>  s = -o_z / d_z
+    s = np.where(valid, -o[2] / np.where(valid, d[:, 2], -1.0), np.nan)
+    P = o + s[:, None] * d
+    P[:, 2] = np.where(valid, 0.0, np.nan)
+    P[~valid] = np.nan
+    return P, valid
+
+
+def project_base_points(
+    camera: PinholeCamera, base_T_cam: ArrayLike, points_base: ArrayLike
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Pixels (N, 2) of base-frame points (N, 3) and a mask of those in front of the camera."""
+    cam_T_base = invert(check_transform(base_T_cam, "base_T_cam"))
+    P = check_points(points_base)
+    return camera.project(P @ cam_T_base[:3, :3].T + cam_T_base[:3, 3])
+
+
+def floor_homography(camera: PinholeCamera, base_T_cam: ArrayLike) -> FloatArray:
+    """Homography (3, 3) mapping floor coordinates (x, y, 1) in base to pixels (u, v, 1).
+
+    For floor points p = (x, y, 0): ``s [u v 1]^T = K [r1 r2 t] [x y 1]^T`` with r1, r2, t
+    taken from ``cam_T_base``. Its inverse maps pixels to floor points.
+    """
+    cam_T_base = invert(check_transform(base_T_cam, "base_T_cam"))
+    H = camera.K @ np.column_stack([cam_T_base[:3, 0], cam_T_base[:3, 1], cam_T_base[:3, 3]])
+    return H / H[2, 2]
+
+
+def horizon_row(camera: PinholeCamera, base_T_cam: ArrayLike, u: float | None = None) -> float:
+    """Image row of the horizon (the vanishing line of the floor) at column ``u``.
+
+    Rows greater than this look at the floor.
+    """
+    cam_T_base = invert(check_transform(base_T_cam, "base_T_cam"))
+    # The horizon is the image of directions parallel to the floor: l = K^-T (cam_R_base e_z).
+    n_cam = cam_T_base[:3, :3] @ np.array([0.0, 0.0, 1.0])
+    line = np.linalg.inv(camera.K).T @ n_cam
+    uu = camera.cx if u is None else u
+    if abs(line[1]) < 1e-12:
+        raise GeometryError("horizon_row: horizon is vertical in the image (camera rolled 90 degrees)")
+    return float(-(line[0] * uu + line[2]) / line[1])
+
+
+def paper_level_depth(v: ArrayLike, image_height: int, vfov: float, camera_height: float) -> FloatArray:
+    """The first paper's floor-depth formula for a level camera, corrected.
+
+    The paper (000, section V-B) prints ``z = H / ((2v - V) tan(VFOV/2))`` with v the row from
+    the top and V the image height. As printed it is dimensionally wrong (pixels in the
+    denominator): it only holds when v and V are normalised so that V = 1. In pixels, with
+    the principal point at the image centre and ``fy = (V/2) / tan(VFOV/2)``, the floor depth
+    is ``z = H fy / (v - V/2) = H V / ((2v - V) tan(VFOV/2))``, which this function returns.
+
+    Parameters
+    ----------
+    v : array-like
+        Row coordinates measured from the top edge of the image (continuous, pixels).
+    image_height : int
+        V, pixels.
+    vfov : float
+        Vertical field of view, radians.
+    camera_height : float
+        H, metres.
+
+    Returns
+    -------
+    ndarray
+        Depth along the optical axis in metres; NaN at or above the horizon.
+    """
+    vv = np.asarray(v, dtype=np.float64)
+    denom = (2.0 * vv - image_height) * np.tan(vfov / 2.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = camera_height * image_height / denom
+    return np.where(denom > 0, z, np.nan)
+
+
+def load_camera_info(path: str | Path) -> PinholeCamera:
+    """Read a ROS ``camera_calibration`` YAML (``image_width``, ``camera_matrix``, ...).
+
+    Raises
+    ------
+    ConfigError
+        Naming the file and the missing or malformed field.
+    """
+    p = Path(path)
+    try:
+        doc = yaml.safe_load(p.read_text())
+    except OSError as exc:
+        raise ConfigError(p, f"cannot read camera_info: {exc.strerror}") from exc
+    except yaml.YAMLError as exc:
+        raise ConfigError(p, f"not valid YAML: {exc}") from exc
+    if not isinstance(doc, dict):
+        raise ConfigError(p, "expected a mapping with camera_calibration fields")
+    try:
+        width = int(doc["image_width"])
+        height = int(doc["image_height"])
+        data = [float(x) for x in doc["camera_matrix"]["data"]]
+    except KeyError as exc:
+        raise ConfigError(p, f"missing field {exc.args[0]!r} (camera_calibration format)") from exc
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(p, f"camera_matrix.data: expected 9 numbers ({exc})") from exc
+    if len(data) != 9:
+        raise ConfigError(p, f"camera_matrix.data: expected 9 numbers, got {len(data)}")
+    dist: tuple[float, ...] = ()
+    dc = doc.get("distortion_coefficients")
+    if isinstance(dc, dict) and dc.get("data") is not None:
+        dist = tuple(float(x) for x in dc["data"])
+    try:
+        return PinholeCamera(fx=data[0], fy=data[4], cx=data[2], cy=data[5], width=width, height=height, dist=dist)
+    except GeometryError as exc:
+        raise ConfigError(p, str(exc)) from exc
+
+
+def camera_info_dict(camera: PinholeCamera, name: str = "camera") -> dict[str, object]:
+    """The camera as a ROS ``camera_calibration`` YAML mapping (inverse of :func:`load_camera_info`)."""
+    K = camera.K
+    dist = list(camera.dist) if camera.dist else [0.0, 0.0, 0.0, 0.0, 0.0]
+    P = np.column_stack([K, np.zeros(3)])
+    return {
+        "image_width": camera.width,
+        "image_height": camera.height,
+        "camera_name": name,
+        "camera_matrix": {"rows": 3, "cols": 3, "data": [float(x) for x in K.ravel()]},
+        "distortion_model": "plumb_bob",
+        "distortion_coefficients": {"rows": 1, "cols": len(dist), "data": [float(x) for x in dist]},
+        "rectification_matrix": {"rows": 3, "cols": 3, "data": [float(x) for x in np.eye(3).ravel()]},
+        "projection_matrix": {"rows": 3, "cols": 4, "data": [float(x) for x in P.ravel()]},
+    }

@@ -1,0 +1,5 @@
+"""Motion sources: external (SLAM) poses, the paper's image transform, smoothed visual odometry."""
+
+from odometry.base import MotionEstimate, OdometrySource
+
+__all__ = ["MotionEstimate", "OdometrySource"]

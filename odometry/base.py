@@ -1,0 +1,84 @@
+"""The contract every motion source fulfils.
+
+A source sees each frame once, in order, and returns a :class:`MotionEstimate`: the robot
+base's pose in the ``odom`` frame (the base frame at the first processed frame), the motion
+since the previous frame, and its uncertainty. The grids move with ``odom_T_base``; the
+motion cues use ``prev_T_curr`` (base frame of the previous frame <- current base frame).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from monohazard.frame import Frame
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class MotionEstimate:
+    """Motion of the robot base at one frame.
+
+    Attributes
+    ----------
+    odom_T_base : ndarray, shape (4, 4)
+        Pose of the current base frame in the odom frame.
+    prev_T_curr : ndarray, shape (4, 4)
+        ``prevbase_T_base``: the current base frame expressed in the previous frame's base.
+        Identity at the first frame.
+    covariance : ndarray, shape (6, 6)
+        Covariance of ``prev_T_curr`` in the current base frame, ROS ordering
+        (x, y, z, rot_x, rot_y, rot_z), units m^2 and rad^2.
+    source : str
+        Name of the source that produced it (``"slam"``, ``"sift"``, ``"vo"``...).
+    metric : bool
+        False when the translation scale is unknown (then motion cues give no evidence).
+    image_T_previmage : ndarray, shape (3, 3), optional
+        Image similarity transform mapping previous-frame pixels to current-frame pixels,
+        when the source computes one (the paper's SIFT transform); it warps the paper's
+        image-space grid.
+    valid : bool
+        False when the source failed for this frame (the estimate is then a prediction).
+    """
+
+    odom_T_base: FloatArray
+    prev_T_curr: FloatArray
+    covariance: FloatArray
+    source: str
+    metric: bool = True
+    image_T_previmage: FloatArray | None = None
+    valid: bool = True
+    info: dict[str, float] = field(default_factory=dict)
+
+
+@runtime_checkable
+class OdometrySource(Protocol):
+    """A motion source. Implementations live in this package and are chosen by config."""
+
+    name: str
+
+    def update(self, frame: Frame) -> MotionEstimate:
+        """Consume the next frame and return the motion estimate at its time.
+
+        Raises
+        ------
+        odometry.errors.OdometryError
+            When the source cannot give any estimate (e.g. no pose for this stamp and no
+            fallback); the pipeline then tries the next source of the fallback chain.
+        """
+        ...
+
+    def reset(self) -> None:
+        """Forget all state (start a new sequence)."""
+        ...
+
+
+def identity_motion(source: str) -> MotionEstimate:
+    """The estimate at the first frame: base frame == odom frame, no motion."""
+    return MotionEstimate(
+        odom_T_base=np.eye(4), prev_T_curr=np.eye(4), covariance=np.zeros((6, 6)), source=source
+    )
