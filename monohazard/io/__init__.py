@@ -1,0 +1,1 @@
+"""Readers and writers: input sequences, trajectories, map files."""

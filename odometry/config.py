@@ -1,0 +1,20 @@
+"""Configuration of the motion sources and their fallback order."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from odometry.external import ExternalPosesConfig
+
+# Each source's config model carries a ``kind`` literal; this union grows with the sources.
+SourceConfig = Annotated[ExternalPosesConfig, Field(discriminator="kind")]
+
+
+class OdometryConfig(BaseModel):
+    """Motion sources in fallback order: the first that succeeds on a frame is used."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    sources: list[SourceConfig] = Field(default_factory=lambda: [ExternalPosesConfig()], min_length=1)
