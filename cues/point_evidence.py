@@ -1,0 +1,222 @@
+"""Sensor model shared by every cue that produces 3D points (depth oracle, CNN depth, epipolar depth).
+
+Given points seen along camera rays, with a depth uncertainty per point, it writes drop-off
+and overhang log-likelihood ratios into the grid window.
+
+Model (all heights in the base frame, floor at z = 0)
+-----------------------------------------------------
+For a point at height z seen at range d with depth std ``sigma_d``, the height std is
+``sigma_h = sigma_d * |dir_z|`` (dir = unit ray direction) plus ``height_noise``. With the
+floor tolerance tau and the standard normal CDF Phi:
+
+- ``p_floor = Phi((tau - z) / sigma_h) - Phi((-tau - z) / sigma_h)`` -- the point is floor.
+  Floor support at the point's cell is evidence *against* a drop-off:
+  ``llr_drop += floor_llr * p_floor`` (floor_llr < 0).
+- ``p_below = Phi((-tau - z) / sigma_h)`` -- the point is below the floor: the floor is missing
+  where its ray crosses z = 0 and everywhere along the ray from there to the point's
+  footprint: ``llr_drop += below_llr * p_below`` on those cells (below_llr > 0).
+- ``p_band = Phi((band_max - z) / sigma_h) - Phi((band_min - z) / sigma_h)`` -- the point lies
+  in the robot's height band: ``llr_over += band_llr * p_band`` at its footprint.
+- The ray's free stretch inside the height band, before the point, is evidence against an
+  overhang on the cells it passes: ``llr_over += band_free_llr`` (band_free_llr < 0).
+
+Per cell and frame the point contributions are averaged (points in one cell are not
+independent readings), except that hazard evidence is kept when at least
+``hazard_fraction`` of the cell's readings support it (a thin edge must not be averaged
+away by the floor around it). Evidence fades with range: every LLR is multiplied by
+``exp(-(d / range_scale)^2)`` and nothing beyond ``max_range`` (horizontal, m) counts.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field
+from scipy.special import ndtr
+
+from cues.base import CueObservation, HazardClass
+from grids.window import GridWindow
+
+FloatArray = NDArray[np.float64]
+
+
+class PointEvidenceConfig(BaseModel):
+    """Parameters of :class:`PointEvidenceModel` (LLRs in log-odds units, lengths in m)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    floor_tolerance: float = Field(default=0.05, gt=0, description="|z| below this is floor (m)")
+    height_noise: float = Field(default=0.01, ge=0, description="height std added to the depth-derived one (m)")
+    floor_llr: float = Field(default=-0.4, le=0, description="drop-off LLR of a floor point")
+    below_llr: float = Field(default=1.2, ge=0, description="drop-off LLR along a below-floor ray")
+    band_llr: float = Field(default=1.0, ge=0, description="overhang LLR of a point in the height band")
+    band_free_llr: float = Field(default=-0.25, le=0, description="overhang LLR of a free ray stretch in the band")
+    hazard_fraction: float = Field(default=0.2, gt=0, le=1, description="share of hazard readings that keeps a cell's hazard evidence")
+    max_range: float = Field(default=4.0, gt=0, description="horizontal range limit (m)")
+    range_scale: float = Field(default=6.0, gt=0, description="LLR fades as exp(-(d/range_scale)^2)")
+    max_drop_segment: float = Field(default=1.0, gt=0, description="longest ray stretch marked as missing floor (m)")
+
+
+class PointEvidenceModel:
+    """Turns points along camera rays into a :class:`~cues.base.CueObservation`."""
+
+    def __init__(self, config: PointEvidenceConfig, band_min: float, band_max: float, resolution: float) -> None:
+        self.config = config
+        self.band_min = band_min
+        self.band_max = band_max
+        self.step = 0.5 * resolution
+
+    def observe(
+        self,
+        points_base: FloatArray,
+        sigma_depth: FloatArray,
+        origin_base: FloatArray,
+        window: GridWindow,
+        odom_T_base: FloatArray,
+    ) -> CueObservation:
+        """Evidence from points.
+
+        Parameters
+        ----------
+        points_base : ndarray, shape (N, 3)
+            Points in the base frame (m). Rows with NaN are ignored.
+        sigma_depth : ndarray, shape (N,)
+            Std of each point's range along its ray (m).
+        origin_base : ndarray, shape (3,)
+            Camera centre in the base frame (m).
+        window : GridWindow
+        odom_T_base : ndarray, shape (4, 4)
+        """
+        c = self.config
+        P = np.asarray(points_base, dtype=np.float64)
+        o = np.asarray(origin_base, dtype=np.float64).reshape(3)
+        ok = np.all(np.isfinite(P), axis=1)
+        horiz = np.hypot(P[:, 0] - o[0], P[:, 1] - o[1])
+        ok &= horiz <= c.max_range
+        P = P[ok]
+        sd = np.asarray(sigma_depth, dtype=np.float64)[ok]
+        horiz = horiz[ok]
+        D = P - o
+        rng = np.linalg.norm(D, axis=1)
+        rng = np.where(rng > 1e-9, rng, 1e-9)
+        dir_z = D[:, 2] / rng
+        # sigma_h = sigma_d |dir_z| (+) height_noise
+        sigma_h = np.sqrt((sd * dir_z) ** 2 + c.height_noise**2)
+        z = P[:, 2]
+        tau = c.floor_tolerance
+        # Range fading: w = exp(-(d / range_scale)^2)
+        w = np.exp(-((horiz / c.range_scale) ** 2))
+        p_below = ndtr((-tau - z) / sigma_h)
+        p_floor = ndtr((tau - z) / sigma_h) - p_below
+        p_band = ndtr((self.band_max - z) / sigma_h) - ndtr((self.band_min - z) / sigma_h)
+
+        R = odom_T_base[:2, :2]
+        t = odom_T_base[:2, 3]
+
+        def to_odom(xy: FloatArray) -> FloatArray:
+            return xy @ R.T + t
+
+        # --- drop-off: floor points (negative) and below-floor ray stretches (positive)
+        drop_xy = [P[:, :2]]
+        drop_v = [c.floor_llr * p_floor * w]
+        drop_hazard = [np.zeros(len(P), bool)]
+        below = p_below > 0.5
+        if np.any(below):
+            Pb, Db = P[below], D[below]
+            # ray o + s D crosses z = 0 at s0 = -o_z / D_z (0 < s0 < 1 for points below the floor)
+            s0 = np.clip(-o[2] / np.where(Db[:, 2] < -1e-9, Db[:, 2], -1e-9), 0.0, 1.0)
+            horiz_len = np.hypot(Db[:, 0], Db[:, 1])
+            seg = (1.0 - s0) * horiz_len
+            seg = np.minimum(seg, c.max_drop_segment)
+            n = np.maximum(1, np.ceil(seg / self.step).astype(int) + 1)
+            idx = np.repeat(np.arange(len(Pb)), n)
+            k = np.arange(idx.size) - np.repeat(np.cumsum(n) - n, n)
+            frac = k / np.maximum(n[idx] - 1, 1)
+            s = s0[idx] + frac * np.minimum(1.0 - s0[idx], seg[idx] / np.maximum(horiz_len[idx], 1e-9))
+            xy = o[:2] + s[:, None] * Db[idx, :2]
+            drop_xy.append(xy)
+            drop_v.append(c.below_llr * p_below[below][idx] * w[below][idx])
+            drop_hazard.append(np.ones(len(idx), bool))
+            del Pb
+        drop = self._cells(window, to_odom(np.concatenate(drop_xy)), np.concatenate(drop_v), np.concatenate(drop_hazard))
+
+        # --- overhang: band points (positive) and free ray stretches inside the band (negative)
+        over_xy = [P[:, :2]]
+        over_v = [c.band_llr * p_band * w]
+        over_hazard = [p_band > 0.5]
+        # ray heights go from o_z at s=0 to z at s=1; the stretch with z(s) in the band, s < 1 - margin
+        dz = D[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_a = (self.band_min - o[2]) / dz
+            s_b = (self.band_max - o[2]) / dz
+        lo = np.clip(np.nan_to_num(np.minimum(s_a, s_b), nan=0.0, neginf=0.0, posinf=0.0), 0.0, 1.0)
+        hi = np.clip(np.nan_to_num(np.maximum(s_a, s_b), nan=1.0, neginf=1.0, posinf=1.0), 0.0, 1.0)
+        flat = np.abs(dz) < 1e-9
+        in_band_flat = flat & (o[2] > self.band_min) & (o[2] < self.band_max)
+        lo = np.where(flat, 0.0, lo)
+        hi = np.where(flat, np.where(in_band_flat, 1.0, 0.0), hi)
+        # stop short of the hit point by 2 cells so the hit's own cell is not cleared
+        margin = np.minimum(1.0, 4 * self.step / np.maximum(horiz, 1e-9))
+        hi = np.minimum(hi, 1.0 - margin)
+        length = np.maximum(hi - lo, 0.0) * horiz
+        n = np.where(length > 0, np.ceil(length / (2 * self.step)).astype(int) + 1, 0)
+        if n.sum() > 0:
+            idx = np.repeat(np.arange(len(P)), n)
+            k = np.arange(idx.size) - np.repeat(np.cumsum(n) - n, n)
+            frac = k / np.maximum(n[idx] - 1, 1)
+            s = lo[idx] + frac * (hi[idx] - lo[idx])
+            over_xy.append(o[:2] + s[:, None] * D[idx, :2])
+            over_v.append(np.full(idx.size, c.band_free_llr) * w[idx])
+            over_hazard.append(np.zeros(idx.size, bool))
+        over = self._cells(window, to_odom(np.concatenate(over_xy)), np.concatenate(over_v), np.concatenate(over_hazard))
+
+        return CueObservation(
+            llr={HazardClass.DROPOFF: drop[0], HazardClass.OVERHANG: over[0]},
+            observed={HazardClass.DROPOFF: drop[1], HazardClass.OVERHANG: over[1]},
+        )
+
+    def _cells(
+        self, window: GridWindow, xy_odom: FloatArray, values: FloatArray, hazard: NDArray[np.bool_]
+    ) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+        """Per-cell LLR: mean of all readings, or mean of hazard readings when they are frequent enough."""
+        rows, cols, inside = window.cell_of(xy_odom)
+        flat = rows[inside] * window.cols + cols[inside]
+        v = values[inside]
+        hz = hazard[inside]
+        n = window.rows * window.cols
+        cnt = np.bincount(flat, minlength=n)
+        tot = np.bincount(flat, weights=v, minlength=n)
+        hcnt = np.bincount(flat[hz], minlength=n)
+        htot = np.bincount(flat[hz], weights=v[hz], minlength=n)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mean_all = np.where(cnt > 0, tot / np.maximum(cnt, 1), 0.0)
+            mean_hz = np.where(hcnt > 0, htot / np.maximum(hcnt, 1), 0.0)
+        use_hz = (hcnt > 0) & (hcnt >= self.config.hazard_fraction * cnt)
+        llr = np.where(use_hz, mean_hz, mean_all).astype(np.float32).reshape(window.shape)
+        return llr, (cnt > 0).reshape(window.shape)
+
+
+def backproject_depth(
+    depth: NDArray[np.floating], fx: float, fy: float, cx: float, cy: float, stride: int
+) -> tuple[FloatArray, FloatArray]:
+    """Camera-frame points from a depth image sampled every ``stride`` pixels.
+
+    Parameters
+    ----------
+    depth : ndarray, shape (H, W)
+        Depth along the optical axis (m); 0, NaN or inf = no reading.
+
+    Returns
+    -------
+    points_cam : ndarray, shape (N, 3)
+    uv : ndarray, shape (N, 2)
+        The pixels they came from.
+    """
+    d = np.asarray(depth, dtype=np.float64)[stride // 2 :: stride, stride // 2 :: stride]
+    vs, us = np.mgrid[stride // 2 : depth.shape[0] : stride, stride // 2 : depth.shape[1] : stride]
+    ok = np.isfinite(d) & (d > 0)
+    z = d[ok]
+    u = us[ok].astype(np.float64)
+    v = vs[ok].astype(np.float64)
+    pts = np.column_stack([(u - cx) / fx * z, (v - cy) / fy * z, z])
+    return pts, np.column_stack([u, v])
