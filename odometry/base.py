@@ -79,6 +79,4 @@ class OdometrySource(Protocol):
 
 def identity_motion(source: str) -> MotionEstimate:
     """The estimate at the first frame: base frame == odom frame, no motion."""
-    return MotionEstimate(
-        odom_T_base=np.eye(4), prev_T_curr=np.eye(4), covariance=np.zeros((6, 6)), source=source
-    )
+    return MotionEstimate(odom_T_base=np.eye(4), prev_T_curr=np.eye(4), covariance=np.zeros((6, 6)), source=source)

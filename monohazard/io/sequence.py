@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,6 +16,8 @@ from monohazard.camera import Mounting, PinholeCamera, load_camera_info
 from monohazard.errors import ConfigError, GeometryError, InputError
 from monohazard.frame import Frame
 from monohazard.io.trajectory import Trajectory, load_tum_trajectory
+
+log = logging.getLogger(__name__)
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".ppm", ".pgm")
 
@@ -80,6 +83,7 @@ class Sequence:
             raise InputError(self.root, "input is not a folder")
         meta = self._read_meta()
         self.depth_scale = float(meta.get("depth_scale", 5000.0))
+        self.missing = 0
         fps = float(meta.get("fps", 30.0))
         rgb_list = self.root / "rgb.txt"
         if rgb_list.exists():
@@ -124,7 +128,16 @@ class Sequence:
         dstamps = np.array([s for s, _ in depth_rows])
         entries = []
         rgb.sort(key=lambda r: r[0])
-        for i, (stamp, name) in enumerate(rgb):
+        present = [(s, n) for s, n in rgb if (self.root / n).exists()]
+        self.missing = len(rgb) - len(present)
+        if self.missing:
+            log.warning(
+                "%s lists %d image(s) that are not in the folder; reading the %d present",
+                rgb_list,
+                self.missing,
+                len(present),
+            )
+        for i, (stamp, name) in enumerate(present):
             dpath = None
             if len(dstamps):
                 k = int(np.argmin(np.abs(dstamps - stamp)))
@@ -169,10 +182,11 @@ class Sequence:
         FrameReadError
             The image (or depth) file is missing or cannot be decoded.
         """
+        if not entry.rgb.exists():
+            raise FrameReadError(entry.rgb, entry.index, "file missing")
         img = cv2.imread(str(entry.rgb), cv2.IMREAD_COLOR)
         if img is None:
-            why = "file missing" if not entry.rgb.exists() else "cannot decode image"
-            raise FrameReadError(entry.rgb, entry.index, why)
+            raise FrameReadError(entry.rgb, entry.index, "cannot decode image")
         gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
         depth: NDArray[np.float32] | None = None
         if with_depth and entry.depth is not None:
@@ -185,8 +199,15 @@ class Sequence:
             P, ok = self.groundtruth.at([entry.stamp])
             if ok[0]:
                 pose = P[0]
-        return Frame(index=entry.index, stamp=entry.stamp, image=img, gray=gray, depth=depth,
-                     world_T_cam=pose, source=str(entry.rgb))
+        return Frame(
+            index=entry.index,
+            stamp=entry.stamp,
+            image=img,
+            gray=gray,
+            depth=depth,
+            world_T_cam=pose,
+            source=str(entry.rgb),
+        )
 
     def frames(self, with_depth: bool = False, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
         """Iterate frames in order (loading lazily)."""

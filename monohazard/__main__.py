@@ -1,0 +1,7 @@
+"""``python -m monohazard``."""
+
+import sys
+
+from monohazard.cli import main
+
+sys.exit(main())

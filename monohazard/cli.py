@@ -1,0 +1,91 @@
+"""The ``monohazard`` command line. Heavy modules are imported inside each command."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from fusion.runner import run_sequence
+    from monohazard.config import default_config_path, load_config
+
+    loaded = load_config(args.config or default_config_path())
+    summary = run_sequence(args.input, loaded, args.out, max_frames=args.max_frames, progress=not args.quiet)
+    print(f"monohazard run: {summary.line()}; maps in {args.out}")
+    return 0
+
+
+def _cmd_cues(args: argparse.Namespace) -> int:
+    from cues.registry import default_registry
+
+    reg = default_registry()
+    for name in reg.names():
+        cls = reg.get(name)
+        doc = (cls.__doc__ or "").strip().splitlines()
+        print(f"{name}  ({cls.__module__}.{cls.__qualname__}){'  [needs motion]' if cls.needs_motion else ''}")
+        if doc:
+            print(f"    {doc[0]}")
+        for fname, field in cls.Config.model_fields.items():
+            default = field.default if field.default_factory is None else "(nested)"
+            desc = f"  -- {field.description}" if field.description else ""
+            print(f"    {fname}: {default!r}{desc}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="monohazard", description="Monocular drop-off and overhang hazard maps.")
+    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="run the pipeline over an image folder or TUM RGB-D style folder")
+    r.add_argument("input", type=Path)
+    r.add_argument("--config", type=Path, default=None, help="YAML config (default: configs/default.yaml)")
+    r.add_argument("--out", type=Path, required=True, help="output folder")
+    r.add_argument("--max-frames", type=int, default=None)
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=_cmd_run)
+
+    c = sub.add_parser("cues", help="list the registered cues and their config fields")
+    c.set_defaults(func=_cmd_cues)
+
+    _add_optional(sub)
+    return p
+
+
+def _add_optional(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Sub-commands that live in optional modules (simulator, benchmark)."""
+    try:
+        from monohazard.sim.cli import add_render_parser
+    except ImportError:
+        pass
+    else:
+        add_render_parser(sub)
+    try:
+        from monohazard.bench.cli import add_bench_parsers
+    except ImportError:
+        pass
+    else:
+        add_bench_parsers(sub)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from monohazard.errors import MonohazardError
+
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")
+    try:
+        return int(args.func(args))
+    except MonohazardError as exc:
+        print(f"monohazard: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("monohazard: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

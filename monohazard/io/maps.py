@@ -1,0 +1,71 @@
+"""map_server maps (YAML + PGM) and per-frame grid archives."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from monohazard.errors import InputError
+
+
+def write_pgm(path: Path, image: NDArray[np.uint8]) -> None:
+    """Binary PGM (P5) of an 8-bit image, row 0 at the top."""
+    h, w = image.shape
+    with path.open("wb") as fh:
+        fh.write(f"P5\n{w} {h}\n255\n".encode("ascii"))
+        fh.write(np.ascontiguousarray(image, dtype=np.uint8).tobytes())
+
+
+def read_pgm(path: Path) -> NDArray[np.uint8]:
+    """Read a binary PGM (P5, maxval 255) written by :func:`write_pgm`."""
+    data = path.read_bytes()
+    parts = data.split(maxsplit=4)
+    if len(parts) < 5 or parts[0] != b"P5" or parts[3] != b"255":
+        raise InputError(path, "expected a binary PGM (P5) with maxval 255")
+    w, h = int(parts[1]), int(parts[2])
+    pix = np.frombuffer(parts[4][: w * h], np.uint8)
+    if pix.size != w * h:
+        raise InputError(path, f"truncated PGM: expected {w * h} pixels, got {pix.size}")
+    return pix.reshape(h, w)
+
+
+def write_occupancy_map(
+    stem: Path, occupancy: NDArray[np.int8], resolution: float, origin_xy: tuple[float, float]
+) -> Path:
+    """Write an OccupancyGrid as a map_server map in ``mode: raw``.
+
+    Raw mode stores the OccupancyGrid value itself in each pixel (0..100, 255 = -1 unknown),
+    so ``nav2_map_server`` reloads exactly the published grid. Grid row 0 (lowest y) becomes
+    the bottom PGM row; ``origin`` is the lower-left corner in the odom frame.
+    Returns the YAML path.
+    """
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    pix = np.where(occupancy < 0, 255, occupancy).astype(np.uint8)
+    pgm = stem.with_suffix(".pgm")
+    write_pgm(pgm, np.flipud(pix))
+    meta = {
+        "image": pgm.name,
+        "mode": "raw",
+        "resolution": float(resolution),
+        "origin": [float(origin_xy[0]), float(origin_xy[1]), 0.0],
+        "negate": 0,
+        "occupied_thresh": 0.65,
+        "free_thresh": 0.25,
+        "frame_id": "odom",
+    }
+    out = stem.with_suffix(".yaml")
+    out.write_text(yaml.safe_dump(meta, sort_keys=False))
+    return out
+
+
+def read_occupancy_map(yaml_path: Path) -> tuple[NDArray[np.int8], float, tuple[float, float]]:
+    """Inverse of :func:`write_occupancy_map`: (occupancy, resolution, origin_xy)."""
+    meta = yaml.safe_load(yaml_path.read_text())
+    if not isinstance(meta, dict) or meta.get("mode") != "raw":
+        raise InputError(yaml_path, "expected a map_server YAML with mode: raw")
+    pix = np.flipud(read_pgm(yaml_path.parent / str(meta["image"])))
+    occ = np.where(pix == 255, -1, pix).astype(np.int8)
+    return occ, float(meta["resolution"]), (float(meta["origin"][0]), float(meta["origin"][1]))
