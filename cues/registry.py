@@ -106,8 +106,8 @@ class CueRegistry:
 def _import_object(spec: str) -> type[Cue]:
     module, _, attr = spec.partition(":")
     obj = getattr(importlib.import_module(module), attr)
-    if not inspect.isclass(obj):
-        raise PluginError(obj, f"{spec} is not a class")
+    if not (inspect.isclass(obj) and issubclass(obj, Cue)):
+        raise PluginError(obj, f"{spec} is not a Cue subclass")
     return obj
 
 

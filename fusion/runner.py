@@ -8,6 +8,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -51,9 +52,9 @@ class RunSummary:
         )
 
 
-def grid_arrays(grid: HazardGrid, lethal_probability: float) -> dict[str, NDArray[np.generic] | float | str]:
+def grid_arrays(grid: HazardGrid, lethal_probability: float) -> dict[str, Any]:
     """The grid's layers as the arrays written to ``final.npz`` / ``frames/*.npz``."""
-    out: dict[str, NDArray[np.generic] | float | str] = {}
+    out: dict[str, Any] = {}
     for h in HAZARD_CLASSES:
         out[f"{h.value}_logodds"] = grid.logodds[h].copy()
         out[f"{h.value}_observed"] = grid.observed[h].copy()
@@ -134,7 +135,7 @@ def run_sequence(
                 arrs = grid_arrays(pipe.grid, lp)
                 np.savez_compressed(
                     frames_dir / f"{entry.index:06d}.npz", odom_T_base=res.odom_T_base, stamp=frame.stamp, **arrs
-                )  # type: ignore[arg-type]
+                )
             if on_frame is not None:
                 on_frame(pipe, res)
             if bar is not None:
@@ -162,7 +163,7 @@ def _finish(
 ) -> None:
     """Write the final maps and the summary (also after an error)."""
     with pipe.timer.stage("output"):
-        np.savez_compressed(out / "final.npz", **grid_arrays(pipe.grid, lp))  # type: ignore[arg-type]
+        np.savez_compressed(out / "final.npz", **grid_arrays(pipe.grid, lp))
         if loaded.config.output.maps:
             write_maps(pipe.grid, out, lp)
         if stamps:

@@ -54,13 +54,16 @@ class ImageHypothesisGrid:
         # grid_T_prevgrid = S image_T_previmage S^-1
         G = S @ image_T_previmage @ np.linalg.inv(S)
         for h in HAZARD_CLASSES:
-            self.logodds[h] = cv2.warpAffine(
-                self.logodds[h],
-                G[:2].astype(np.float64),
-                (self.shape[1], self.shape[0]),
-                flags=cv2.INTER_LINEAR,
-                borderMode=cv2.BORDER_CONSTANT,
-                borderValue=0.0,
+            self.logodds[h] = np.asarray(
+                cv2.warpAffine(
+                    self.logodds[h],
+                    G[:2].astype(np.float64),
+                    (self.shape[1], self.shape[0]),
+                    flags=cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_CONSTANT,
+                    borderValue=0.0,
+                ),
+                dtype=np.float32,
             )
 
     def integrate(self, hazard: HazardClass, image_llr: NDArray[np.float32]) -> None:

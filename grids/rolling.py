@@ -96,8 +96,10 @@ class HazardGrid:
         if di == 0 and dj == 0:
             return 0, 0
         for h in HAZARD_CLASSES:
-            self.logodds[h] = _shift(self.logodds[h], di, dj, np.float32(self.params.prior))
-            self.observed[h] = _shift(self.observed[h], di, dj, np.False_)
+            self.logodds[h] = _shift(self.logodds[h], di, dj, np.float32(self.params.prior)).astype(
+                np.float32, copy=False
+            )
+            self.observed[h] = _shift(self.observed[h], di, dj, np.False_).astype(bool, copy=False)
         self.window = new
         return di, dj
 

@@ -207,7 +207,7 @@ def floor_homography(camera: PinholeCamera, base_T_cam: ArrayLike) -> FloatArray
     """
     cam_T_base = invert(check_transform(base_T_cam, "base_T_cam"))
     H = camera.K @ np.column_stack([cam_T_base[:3, 0], cam_T_base[:3, 1], cam_T_base[:3, 3]])
-    return H / H[2, 2]
+    return np.asarray(H / H[2, 2], dtype=np.float64)
 
 
 def horizon_row(camera: PinholeCamera, base_T_cam: ArrayLike, u: float | None = None) -> float:
@@ -254,7 +254,7 @@ def paper_level_depth(v: ArrayLike, image_height: int, vfov: float, camera_heigh
     denom = (2.0 * vv - image_height) * np.tan(vfov / 2.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         z = camera_height * image_height / denom
-    return np.where(denom > 0, z, np.nan)
+    return np.asarray(np.where(denom > 0, z, np.nan), dtype=np.float64)
 
 
 def load_camera_info(path: str | Path) -> PinholeCamera:

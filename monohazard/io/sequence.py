@@ -202,8 +202,8 @@ class Sequence:
         return Frame(
             index=entry.index,
             stamp=entry.stamp,
-            image=img,
-            gray=gray,
+            image=np.asarray(img, dtype=np.uint8),
+            gray=np.asarray(gray, dtype=np.uint8),
             depth=depth,
             world_T_cam=pose,
             source=str(entry.rgb),
