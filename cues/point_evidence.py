@@ -94,7 +94,10 @@ class PointEvidenceModel:
         o = np.asarray(origin_base, dtype=np.float64).reshape(3)
         ok = np.all(np.isfinite(P), axis=1)
         horiz = np.hypot(P[:, 0] - o[0], P[:, 1] - o[1])
-        ok &= horiz <= c.max_range
+        # A point below the floor counts while its ray's floor crossing (where the evidence goes) is in range.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cross = np.where(P[:, 2] < 0, horiz * o[2] / (o[2] - P[:, 2]), horiz)
+        ok &= np.minimum(horiz, cross) <= c.max_range
         P = P[ok]
         sd = np.asarray(sigma_depth, dtype=np.float64)[ok]
         horiz = horiz[ok]
@@ -129,7 +132,8 @@ class PointEvidenceModel:
             s0 = np.clip(-o[2] / np.where(Db[:, 2] < -1e-9, Db[:, 2], -1e-9), 0.0, 1.0)
             horiz_len = np.hypot(Db[:, 0], Db[:, 1])
             seg = (1.0 - s0) * horiz_len
-            seg = np.minimum(seg, c.max_drop_segment)
+            # missing-floor stretch: from the crossing, at most max_drop_segment long, not beyond max_range
+            seg = np.minimum(np.minimum(seg, c.max_drop_segment), np.maximum(c.max_range - s0 * horiz_len, 0.0))
             n = np.maximum(1, np.ceil(seg / self.step).astype(int) + 1)
             idx = np.repeat(np.arange(len(Pb)), n)
             k = np.arange(idx.size) - np.repeat(np.cumsum(n) - n, n)
@@ -141,13 +145,15 @@ class PointEvidenceModel:
             drop_hazard.append(np.ones(len(idx), bool))
             del Pb
         drop = self._cells(
-            window, to_odom(np.concatenate(drop_xy)), np.concatenate(drop_v), np.concatenate(drop_hazard)
+            window, to_odom(np.concatenate(drop_xy)), np.concatenate(drop_v), np.concatenate(drop_hazard),
+            np.zeros(sum(len(v) for v in drop_v), bool),
         )
 
         # --- overhang: band points (positive) and free ray stretches inside the band (negative)
         over_xy = [P[:, :2]]
         over_v = [c.band_llr * p_band * w]
         over_hazard = [p_band > 0.5]
+        over_free = [np.zeros(len(P), bool)]
         # ray heights go from o_z at s=0 to z at s=1; the stretch with z(s) in the band, s < 1 - margin
         dz = D[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -172,8 +178,10 @@ class PointEvidenceModel:
             over_xy.append(o[:2] + s[:, None] * D[idx, :2])
             over_v.append(np.full(idx.size, c.band_free_llr) * w[idx])
             over_hazard.append(np.zeros(idx.size, bool))
+            over_free.append(np.ones(idx.size, bool))
         over = self._cells(
-            window, to_odom(np.concatenate(over_xy)), np.concatenate(over_v), np.concatenate(over_hazard)
+            window, to_odom(np.concatenate(over_xy)), np.concatenate(over_v), np.concatenate(over_hazard),
+            np.concatenate(over_free),
         )
 
         return CueObservation(
@@ -182,22 +190,34 @@ class PointEvidenceModel:
         )
 
     def _cells(
-        self, window: GridWindow, xy_odom: FloatArray, values: FloatArray, hazard: NDArray[np.bool_]
+        self,
+        window: GridWindow,
+        xy_odom: FloatArray,
+        values: FloatArray,
+        hazard: NDArray[np.bool_],
+        free: NDArray[np.bool_],
     ) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
-        """Per-cell LLR: mean of all readings, or mean of hazard readings when they are frequent enough."""
+        """Per-cell LLR: mean of all readings, or of the hazard readings when they are frequent enough.
+
+        Hazard readings win a cell when they are at least ``hazard_fraction`` of the cell's
+        surface readings (``free`` ray-pass samples are not counted there: a ray passing above
+        a table top at 0.9 m says nothing about the top at 0.75 m).
+        """
         rows, cols, inside = window.cell_of(xy_odom)
         flat = rows[inside] * window.cols + cols[inside]
         v = values[inside]
         hz = hazard[inside]
+        surf = ~free[inside]
         n = window.rows * window.cols
         cnt = np.bincount(flat, minlength=n)
+        scnt = np.bincount(flat[surf], minlength=n)
         tot = np.bincount(flat, weights=v, minlength=n)
         hcnt = np.bincount(flat[hz], minlength=n)
         htot = np.bincount(flat[hz], weights=v[hz], minlength=n)
         with np.errstate(divide="ignore", invalid="ignore"):
             mean_all = np.where(cnt > 0, tot / np.maximum(cnt, 1), 0.0)
             mean_hz = np.where(hcnt > 0, htot / np.maximum(hcnt, 1), 0.0)
-        use_hz = (hcnt > 0) & (hcnt >= self.config.hazard_fraction * cnt)
+        use_hz = (hcnt > 0) & (hcnt >= self.config.hazard_fraction * scnt)
         llr = np.where(use_hz, mean_hz, mean_all).astype(np.float32).reshape(window.shape)
         return llr, (cnt > 0).reshape(window.shape)
 

@@ -58,7 +58,8 @@ def cost_to_probability(
     """
     c = np.asarray(cost, dtype=np.float64)
     span = lethal_probability - 0.5
-    p = np.where(c == FREE_SPACE, 0.5, 0.5 + (c - 1) * span / 251.0)
+    # p = 0.5 + (c - 1) span / 251, nudged inside the band so that 1 and 252 map back exactly
+    p = np.where(c == FREE_SPACE, 0.5, 0.5 + np.clip(c - 1, 0.3, 250.7) * span / 251.0)
     p = np.where(c >= LETHAL, lethal_probability, p)
     observed = c != NO_INFORMATION
     return np.where(observed, p, np.nan), observed

@@ -1,0 +1,113 @@
+"""Log-odds math, the rolling window and the image-space grid."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cues.base import HazardClass
+from grids.logodds import logit, sigmoid, updates_to_flip
+from grids.rolling import GridParams, HazardGrid
+from grids.window import GridWindow, scatter_sum
+
+D = HazardClass.DROPOFF
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(1e-9, 1 - 1e-9))
+def test_logodds_probability_round_trip(p: float) -> None:
+    assert sigmoid(logit(p)) == pytest.approx(p, rel=1e-9, abs=1e-15)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(-700, 700))
+def test_sigmoid_stable(l: float) -> None:
+    p = float(sigmoid(l))
+    assert 0.0 <= p <= 1.0 and np.isfinite(p)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(0.1, 2.0))
+def test_clamping_keeps_saturated_cell_flippable(llr: float) -> None:
+    lo, hi = -2.0, 3.5
+    n = updates_to_flip(1e6, -llr, lo, hi)
+    # from the upper clamp 3.5, ceil(3.5 / llr) contrary readings bring it to 0 or below
+    assert n <= int(np.ceil(hi / llr)) + 1
+    g = HazardGrid(0.1, 1.0, GridParams(clamp_min=lo, clamp_max=hi, decay=0.0, smoothing_sigma=0.0))
+    obs = np.ones(g.window.shape, bool)
+    for _ in range(100):
+        g.integrate(D, np.full(g.window.shape, 2.0, np.float32), obs)
+    assert g.logodds[D].max() == pytest.approx(hi)
+    for _ in range(n + 1):  # +1 absorbs float32 rounding of the accumulated sum
+        g.integrate(D, np.full(g.window.shape, -llr, np.float32), obs)
+    assert g.logodds[D].max() <= 0.0
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(-25, 25), st.integers(-25, 25))
+def test_move_by_k_cells_and_back_preserves_cells_inside(di: int, dj: int) -> None:
+    g = HazardGrid(0.05, 2.0)
+    rng = np.random.default_rng(7)
+    vals = rng.normal(size=g.window.shape).astype(np.float32)
+    g.logodds[D][:] = vals
+    g.observed[D][:] = True
+    r = g.window.resolution
+    g.move_to(di * r + 1e-6, dj * r + 1e-6)
+    g.move_to(1e-6, 1e-6)
+    n = g.window.rows
+    keep_c = slice(max(di, 0), n + min(di, 0))
+    keep_r = slice(max(dj, 0), n + min(dj, 0))
+    np.testing.assert_array_equal(g.logodds[D][keep_r, keep_c], vals[keep_r, keep_c])  # bit for bit
+    # cells that left and came back are unknown again, never free
+    lost = np.ones(g.window.shape, bool)
+    lost[keep_r, keep_c] = False
+    assert not g.observed[D][lost].any()
+
+
+def test_window_cell_lookup_and_scatter() -> None:
+    w = GridWindow(0.5, 4, 6, -3, -2)
+    rows, cols, inside = w.cell_of(np.array([[-1.4, -0.9], [1.49, 0.99], [1.5, 0.0], [np.nan, 0.0]]))
+    assert inside.tolist() == [True, True, False, False]
+    assert (rows[0], cols[0]) == (0, 0) and (rows[1], cols[1]) == (3, 5)
+    s, c = scatter_sum(w, np.array([[0.1, 0.1], [0.2, 0.2], [5.0, 5.0]]), np.array([1.0, 2.0, 9.0]))
+    assert s.sum() == pytest.approx(3.0) and c.sum() == 2
+
+
+def test_decay_returns_unsupported_cells_toward_prior() -> None:
+    g = HazardGrid(0.1, 1.0, GridParams(decay=0.5, smoothing_sigma=0.0))
+    obs = np.ones(g.window.shape, bool)
+    g.integrate(D, np.full(g.window.shape, 2.0, np.float32), obs)
+    g.integrate(D, np.zeros(g.window.shape, np.float32), obs)
+    assert g.logodds[D].max() == pytest.approx(1.0)
+
+
+def test_motion_uncertainty_blurs_once_threshold_reached() -> None:
+    g = HazardGrid(0.1, 2.0, GridParams(motion_blur_threshold=1.0))
+    g.logodds[D][10, 10] = 3.0
+    g.observed[D][:] = True
+    assert not g.add_motion_uncertainty(0.001, 0.001)  # 0.3 cells
+    assert g.add_motion_uncertainty(0.02, 0.02)
+    assert g.logodds[D][10, 10] < 3.0 and g.logodds[D][10, 11] > 0.0
+
+
+def test_integrate_rejects_wrong_shape() -> None:
+    g = HazardGrid(0.1, 1.0)
+    with pytest.raises(ValueError, match="expected arrays of shape"):
+        g.integrate(D, np.zeros((3, 3), np.float32), np.zeros((3, 3), bool))
+
+
+def test_image_grid_warp_moves_hypotheses() -> None:
+    from grids.image_grid import ImageHypothesisGrid
+    from monohazard.camera import PinholeCamera
+
+    cam = PinholeCamera.from_fov(640, 480, 65)
+    ig = ImageHypothesisGrid(cam, (48, 64))
+    ev = np.zeros((48, 64), np.float32)
+    ev[30, 20] = 2.0
+    ig.integrate(D, ev)
+    shift = np.array([[1, 0, 10.0 * 640 / 64], [0, 1, 0], [0, 0, 1]])  # 10 grid cells right
+    ig.warp(shift)
+    assert ig.logodds[D][30, 30] == pytest.approx(2.0, rel=1e-5)
+    assert ig.logodds[D][30, 20] == pytest.approx(0.0, abs=1e-6)
