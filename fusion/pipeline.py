@@ -105,6 +105,11 @@ class HazardPipeline:
         self.odom_T_base: NDArray[np.float64] = np.eye(4)
         self.frames_without_motion = 0
 
+    @property
+    def last_frame(self) -> Frame | None:
+        """The most recently processed frame."""
+        return self._prev
+
     def reset(self) -> None:
         self.odometry.reset()
         for cue, _ in self.cues:

@@ -17,8 +17,10 @@ def synthetic_sequence(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def tum_dir() -> Path:
     """The real TUM RGB-D excerpt in ../shared/data (skips when absent)."""
     here = Path(__file__).resolve().parents[1]
-    for cand in (here.parent / "shared" / "data" / "tum_fr3_long_office_household",
-                 Path("/work/shared/data/tum_fr3_long_office_household")):
+    for cand in (
+        here.parent / "shared" / "data" / "tum_fr3_long_office_household",
+        Path("/work/shared/data/tum_fr3_long_office_household"),
+    ):
         if cand.exists():
             return cand
     pytest.skip("shared TUM data not available")

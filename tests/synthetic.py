@@ -57,8 +57,14 @@ def render_depth(camera: PinholeCamera, world_T_cam: NDArray[np.float64], boxes:
     return depth.astype(np.float32)
 
 
-def write_sequence(root: Path, n_frames: int = 12, speed: float = 0.5, fps: float = 10.0,
-                   camera: PinholeCamera | None = None, mounting: Mounting | None = None) -> Path:
+def write_sequence(
+    root: Path,
+    n_frames: int = 12,
+    speed: float = 0.5,
+    fps: float = 10.0,
+    camera: PinholeCamera | None = None,
+    mounting: Mounting | None = None,
+) -> Path:
     """Write a TUM-style folder driving along +x from x=0 toward the drop at DROP_X."""
     cam = camera or PinholeCamera.from_fov(160, 120, 65.0)
     mnt = mounting or Mounting(height=1.0)

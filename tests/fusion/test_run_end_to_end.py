@@ -48,7 +48,7 @@ def test_maps_have_grid_metadata(run_dir: Path) -> None:
 
 def test_dropoff_found_beyond_the_edge_only(run_dir: Path) -> None:
     f = np.load(run_dir / "final.npz")
-    x, y = _cells(f, "dropoff_logodds")
+    x, _y = _cells(f, "dropoff_logodds")
     assert len(x) > 100
     assert x.min() >= DROP_X - 0.05  # nothing on the floor before the edge (one cell tolerance)
     # the edge band right behind the edge, where it was in view (|y| < 1.5 m), is lethal
@@ -102,8 +102,9 @@ def test_corrupt_frame_is_skipped_and_named(synthetic_sequence: Path, tmp_path: 
     assert run["skipped_frames"] == [5] and run["frames"] == 11
 
 
-def test_error_mid_run_keeps_what_was_computed(synthetic_sequence: Path, tmp_path: Path,
-                                               capsys: pytest.CaptureFixture[str]) -> None:
+def test_error_mid_run_keeps_what_was_computed(
+    synthetic_sequence: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     import shutil
 
     import cv2

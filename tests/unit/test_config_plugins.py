@@ -28,13 +28,23 @@ def test_shipped_configs_load() -> None:
     [
         ({"cues": []}, r"version: field required"),
         ({"version": 2}, r"version: expected 1, got 2"),
-        ({"version": 1, "grid": {"resolution": -1}}, r"grid\.resolution: Input should be greater than 0.005 \(got -1\)"),
+        (
+            {"version": 1, "grid": {"resolution": -1}},
+            r"grid\.resolution: Input should be greater than 0.005 \(got -1\)",
+        ),
         ({"version": 1, "grid": {"resolutoin": 0.1}}, r"grid\.resolutoin: Extra inputs are not permitted"),
-        ({"version": 1, "cues": [{"name": "nope"}]}, r"cues\[0\]\.name: unknown cue 'nope'; known cues: .*depth_oracle"),
-        ({"version": 1, "cues": [{"name": "depth_oracle", "params": {"stride": 0}}]},
-         r"cues\[0\]\.params\.stride: Input should be greater than or equal to 1 \(got 0\)"),
-        ({"version": 1, "cues": [{"name": "depth_oracle", "params": {"evidence": {"floor_llr": 1}}}]},
-         r"cues\[0\]\.params\.evidence\.floor_llr: Input should be less than or equal to 0"),
+        (
+            {"version": 1, "cues": [{"name": "nope"}]},
+            r"cues\[0\]\.name: unknown cue 'nope'; known cues: .*depth_oracle",
+        ),
+        (
+            {"version": 1, "cues": [{"name": "depth_oracle", "params": {"stride": 0}}]},
+            r"cues\[0\]\.params\.stride: Input should be greater than or equal to 1 \(got 0\)",
+        ),
+        (
+            {"version": 1, "cues": [{"name": "depth_oracle", "params": {"evidence": {"floor_llr": 1}}}]},
+            r"cues\[0\]\.params\.evidence\.floor_llr: Input should be less than or equal to 0",
+        ),
         ({"version": 1, "hazard": {"band_min": 2.0, "band_max": 1.0}}, r"hazard: Value error, band_max \(1.0\)"),
         ({"version": 1, "odometry": {"sources": [{"kind": "teleport"}]}}, r"odometry\.sources\[0\]"),
     ],

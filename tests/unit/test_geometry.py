@@ -20,7 +20,17 @@ from monohazard.camera import (
     project_base_points,
 )
 from monohazard.errors import ConfigError, GeometryError
-from monohazard.transforms import apply, from_tum, interpolate, invert, se2, se2_from_se3, se2_params, se3_from_se2, to_tum
+from monohazard.transforms import (
+    apply,
+    from_tum,
+    interpolate,
+    invert,
+    se2,
+    se2_from_se3,
+    se2_params,
+    se3_from_se2,
+    to_tum,
+)
 
 CAM = PinholeCamera.from_fov(640, 480, 65.0)
 
@@ -42,11 +52,17 @@ def test_positive_pitch_looks_down() -> None:
 
 @settings(max_examples=60, deadline=None)
 @given(
-    u=st.floats(0, 639), v=st.floats(260, 479), h=st.floats(0.3, 2.0), pitch=st.floats(-0.05, 0.4),
-    roll=st.floats(-0.1, 0.1), yaw=st.floats(-0.3, 0.3), x=st.floats(-0.5, 0.5),
+    u=st.floats(0, 639),
+    v=st.floats(260, 479),
+    h=st.floats(0.3, 2.0),
+    pitch=st.floats(-0.05, 0.4),
+    roll=st.floats(-0.1, 0.1),
+    yaw=st.floats(-0.3, 0.3),
+    x=st.floats(-0.5, 0.5),
 )
-def test_ground_projection_round_trip(u: float, v: float, h: float, pitch: float, roll: float, yaw: float,
-                                      x: float) -> None:
+def test_ground_projection_round_trip(
+    u: float, v: float, h: float, pitch: float, roll: float, yaw: float, x: float
+) -> None:
     base_T_cam = Mounting(height=h, pitch=pitch, roll=roll, yaw=yaw, x=x).base_T_cam
     P, valid = ground_points(CAM, base_T_cam, np.array([[u, v]]))
     if not valid[0]:
@@ -91,7 +107,7 @@ def test_paper_formula_above_horizon_is_nan() -> None:
 def test_bad_intrinsics_and_mounting_are_rejected() -> None:
     with pytest.raises(GeometryError, match="expected positive focal lengths"):
         PinholeCamera(0, 1, 0, 0, 10, 10)
-    with pytest.raises(GeometryError, match="mounting.height: expected > 0"):
+    with pytest.raises(GeometryError, match=r"mounting\.height: expected > 0"):
         Mounting(height=-1.0)
     with pytest.raises(GeometryError, match=r"base_T_cam: expected shape \(4, 4\)"):
         ground_points(CAM, np.eye(3), np.zeros((1, 2)))

@@ -1,0 +1,1 @@
+"""Benchmark: scoring hazard maps against rendered ground truth, and the suite runner."""

@@ -1,0 +1,44 @@
+"""``monohazard bench`` and ``monohazard demo`` (imports are lazy)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+
+def add_bench_parsers(sub: Any) -> None:
+    b = sub.add_parser("bench", help="score configurations on a suite of rendered scenes")
+    b.add_argument("--suite", default="smoke", help="smoke (CI) or standard")
+    b.add_argument("--configs", nargs="*", default=None, help="names in configs/bench/ (default: all)")
+    b.add_argument("--out", type=Path, default=Path("bench_out"))
+    b.add_argument("--cache", type=Path, default=None, help="scene render cache (default ~/.cache/monohazard/scenes)")
+    b.add_argument("--threads", type=int, default=1, help="OpenCV threads (default 1: single core)")
+    b.add_argument("--max-scenes", type=int, default=None)
+    b.set_defaults(func=_cmd_bench)
+
+    d = sub.add_parser("demo", help="render the built-in demo scene, run the full pipeline, write maps and a video")
+    d.add_argument("--out", type=Path, default=Path("demo_out"))
+    d.add_argument("--config", type=Path, default=None, help="default: configs/default.yaml")
+    d.add_argument("--frames", type=int, default=None, help="limit the number of frames")
+    d.set_defaults(func=_cmd_demo)
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from monohazard.bench.run import format_table, run_bench, write_json
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    results = run_bench(args.suite, args.configs, args.out, args.cache, args.threads, args.max_scenes)
+    table = format_table(results)
+    print(table)
+    (args.out / "table.md").write_text(table + "\n")
+    write_json(results, args.out / "results.json")
+    print(f"\nmonohazard bench: {len(results)} configurations on suite {args.suite!r}; {args.out / 'results.json'}")
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from monohazard.bench.demo import run_demo
+
+    print(run_demo(args.out, args.config, args.frames))
+    return 0

@@ -1,0 +1,253 @@
+"""The benchmark runner: rendered suite x configurations -> one table and a JSON file."""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fusion.pipeline import FrameResult, HazardPipeline
+from fusion.runner import run_sequence
+from monohazard.bench.score import (
+    DetectionTracker,
+    GroundTruth,
+    SceneScore,
+    ViewAccumulator,
+    sample_run_grid,
+    score_maps,
+)
+from monohazard.config import LoadedConfig, load_config
+from monohazard.errors import ConfigError, MonohazardError
+from monohazard.io.sequence import Sequence
+
+log = logging.getLogger(__name__)
+
+REPO = Path(__file__).resolve().parents[2]
+BENCH_CONFIGS = REPO / "configs" / "bench"
+
+
+def default_cache() -> Path:
+    return Path(os.environ.get("MONOHAZARD_CACHE", Path.home() / ".cache" / "monohazard" / "scenes"))
+
+
+@dataclass
+class ConfigResult:
+    name: str
+    scenes: list[SceneScore] = field(default_factory=list)
+    ms_per_frame: dict[str, float] = field(default_factory=dict)
+    fps: float = 0.0
+    frames: int = 0
+    errors: list[str] = field(default_factory=list)
+
+    def mean(self, cls: str, key: str) -> float | None:
+        vals = [getattr(getattr(s, cls), key) for s in self.scenes]
+        vals = [v for v in vals if v is not None]
+        return float(np.mean(vals)) if vals else None
+
+    def micro(self, cls: str) -> tuple[float | None, float | None, float | None]:
+        """Recall, precision and F1 pooled over scenes (weighted by positives / lethal cells)."""
+        pos = sum(getattr(s, cls).positives for s in self.scenes)
+        tp = sum((getattr(s, cls).recall or 0.0) * getattr(s, cls).positives for s in self.scenes)
+        leth = sum(getattr(s, cls).lethal for s in self.scenes)
+        ok = sum((getattr(s, cls).precision or 0.0) * getattr(s, cls).lethal for s in self.scenes)
+        r = tp / pos if pos else None
+        p = ok / leth if leth else (None if r is None else (1.0 if r == 0 else None))
+        f1 = None if p is None or r is None else (0.0 if p + r == 0 else 2 * p * r / (p + r))
+        return r, p, f1
+
+    def false_alarm(self) -> float | None:
+        free = sum(s.free_observed for s in self.scenes if s.false_alarm_rate is not None)
+        fa = sum((s.false_alarm_rate or 0.0) * s.free_observed for s in self.scenes if s.false_alarm_rate is not None)
+        return fa / free if free else None
+
+    def detection(self) -> tuple[float | None, int, int]:
+        """Median detection distance (m) over edges, detected edges, all edges."""
+        d = [v for s in self.scenes for v in s.detection_distance.values()]
+        found = [v for v in d if v is not None]
+        return (float(np.median(found)) if found else None), len(found), len(d)
+
+
+def score_run(
+    scene_dir: Path,
+    loaded: LoadedConfig,
+    out_dir: Path,
+    track_every: int = 1,
+    on_frame: Callable[[HazardPipeline, FrameResult], None] | None = None,
+) -> tuple[SceneScore, dict[str, Any]]:
+    """Run one configuration on one rendered scene and score it (``on_frame`` is called after scoring hooks)."""
+    gt = GroundTruth.load(scene_dir)
+    seq = Sequence(scene_dir)
+    if seq.groundtruth is None:
+        raise ConfigError(scene_dir, "benchmark scenes need groundtruth.txt")
+    camera = loaded.config.camera.resolve(loaded.source, seq.root)
+    mounting = loaded.config.mounting.resolve(seq.mounting())
+    views = ViewAccumulator(gt, camera, mounting)
+    det = DetectionTracker(gt)
+    cam_T_base = mounting.cam_T_base
+    state: dict[str, Any] = {}
+    lp = loaded.config.grid.lethal_probability
+    thr = float(np.log(lp / (1 - lp)))
+
+    def track(pipe: HazardPipeline, res: FrameResult) -> None:
+        if on_frame is not None:
+            on_frame(pipe, res)
+        P, ok = seq.groundtruth.at([res.stamp])  # type: ignore[union-attr]
+        if not ok[0]:
+            return
+        world_T_base = P[0] @ cam_T_base
+        if "world_T_odom" not in state:
+            state["world_T_odom"] = world_T_base @ np.linalg.inv(res.odom_T_base)
+        vis = views.add(world_T_base)
+        if gt.drop_edges and res.index % track_every == 0:
+            from cues.base import HazardClass
+
+            g = pipe.grid
+            lethal = sample_run_grid(
+                gt,
+                g.logodds[HazardClass.DROPOFF] >= thr,
+                g.window.resolution,
+                g.window.origin_xy,
+                state["world_T_odom"],
+                False,
+            )
+            det.update(world_T_base, vis, lethal.astype(bool))
+
+    summary = run_sequence(scene_dir, loaded, out_dir, on_frame=track)
+    final = np.load(out_dir / "final.npz")
+    if "world_T_odom" not in state:
+        raise ConfigError(scene_dir, "no frame had a ground-truth pose")
+    lethal = {}
+    for name in ("dropoff", "overhang"):
+        lethal[name] = sample_run_grid(
+            gt,
+            final[f"{name}_logodds"] >= thr,
+            float(final["resolution"]),
+            tuple(final["origin_xy"]),
+            state["world_T_odom"],
+            False,
+        ).astype(bool)
+    s = score_maps(gt, lethal, views.seen, scene=scene_dir.name)
+    s.detection_distance = det.distance
+    return s, {"ms_per_frame": summary.ms_per_frame, "fps": summary.fps, "frames": summary.frames}
+
+
+def available_configs() -> list[str]:
+    return sorted(p.stem for p in BENCH_CONFIGS.glob("*.yaml"))
+
+
+def run_bench(
+    suite_name: str,
+    config_names: list[str] | None,
+    out: Path,
+    cache: Path | None = None,
+    threads: int | None = None,
+    max_scenes: int | None = None,
+) -> list[ConfigResult]:
+    """Render (or reuse) the suite, run every configuration on every scene, score them."""
+    import cv2
+
+    from monohazard.sim.suites import SUITE_RENDER, ensure_scene, suite
+
+    if threads is not None:
+        cv2.setNumThreads(threads)
+    names = config_names or available_configs()
+    loaded: dict[str, LoadedConfig] = {}
+    results: list[ConfigResult] = []
+    for n in names:
+        path = BENCH_CONFIGS / f"{n}.yaml" if not n.endswith(".yaml") else Path(n)
+        try:
+            loaded[n] = load_config(path)
+        except ConfigError as exc:
+            log.warning("skipping configuration %s: %s", n, exc)
+            results.append(ConfigResult(name=n, errors=[str(exc)]))
+    scenes = suite(suite_name)[:max_scenes]
+    cache_dir = cache or default_cache()
+    by_name = {r.name: r for r in results}
+    for kind, seed in scenes:
+        t0 = time.perf_counter()
+        scene_dir = ensure_scene(kind, seed, cache_dir, **SUITE_RENDER.get(suite_name, {}))
+        log.info("scene %s_%d ready in %.1f s", kind, seed, time.perf_counter() - t0)
+        for n, lc in loaded.items():
+            r = by_name.setdefault(n, ConfigResult(name=n))
+            if r not in results:
+                results.append(r)
+            try:
+                s, info = score_run(scene_dir, lc, out / n / f"{kind}_{seed}")
+            except MonohazardError as exc:
+                r.errors.append(f"{kind}_{seed}: {exc}")
+                continue
+            s.scene = f"{kind}_{seed}"
+            r.scenes.append(s)
+            r.frames += info["frames"]
+            for k, v in info["ms_per_frame"].items():
+                r.ms_per_frame[k] = r.ms_per_frame.get(k, 0.0) + v * info["frames"]
+    for r in results:
+        if r.frames:
+            r.ms_per_frame = {k: v / r.frames for k, v in r.ms_per_frame.items()}
+            total = sum(v for k, v in r.ms_per_frame.items() if k != "output")
+            r.fps = 1000.0 / total if total > 0 else 0.0
+    return results
+
+
+def _f(v: float | None, pct: bool = False, nd: int = 2) -> str:
+    if v is None:
+        return "-"
+    return f"{100 * v:.{max(nd - 1, 0)}f}%" if pct else f"{v:.{nd}f}"
+
+
+def format_table(results: list[ConfigResult], oracle: str = "oracle") -> str:
+    """The benchmark table (Markdown)."""
+    ref = next((r for r in results if r.name == oracle), None)
+    ref_f1 = None
+    if ref is not None:
+        fs = [f for f in (ref.micro("dropoff")[2], ref.micro("overhang")[2]) if f is not None]
+        ref_f1 = float(np.mean(fs)) if fs else None
+    head = (
+        "| configuration | drop R | drop P | drop F1 | over R | over P | over F1 | false alarms | "
+        "detect dist (m) | edges found | F1 / oracle | fps (1 core) | ms/frame by stage |"
+    )
+    lines = [head, "|" + "---|" * 13]
+    for r in results:
+        if not r.scenes:
+            lines.append(f"| {r.name} | not run: {'; '.join(r.errors)[:120]} |" + " |" * 11)
+            continue
+        dr, dp, df = r.micro("dropoff")
+        orr, op, of = r.micro("overhang")
+        fa = r.false_alarm()
+        dd, nf, ne = r.detection()
+        fs = [f for f in (df, of) if f is not None]
+        rel = (float(np.mean(fs)) / ref_f1) if fs and ref_f1 else None
+        stages = ", ".join(
+            f"{k} {v:.1f}" for k, v in sorted(r.ms_per_frame.items(), key=lambda kv: -kv[1]) if v >= 0.05
+        )
+        lines.append(
+            f"| {r.name} | {_f(dr)} | {_f(dp)} | {_f(df)} | {_f(orr)} | {_f(op)} | {_f(of)} | "
+            f"{_f(fa, pct=True, nd=3)} | {_f(dd, nd=1)} | {nf}/{ne} | {_f(rel)} | {r.fps:.1f} | {stages} |"
+        )
+    return "\n".join(lines)
+
+
+def write_json(results: list[ConfigResult], path: Path) -> None:
+    doc = []
+    for r in results:
+        doc.append(
+            {
+                "name": r.name,
+                "frames": r.frames,
+                "fps": r.fps,
+                "ms_per_frame": r.ms_per_frame,
+                "errors": r.errors,
+                "dropoff": dict(zip(("recall", "precision", "f1"), r.micro("dropoff"), strict=True)),
+                "overhang": dict(zip(("recall", "precision", "f1"), r.micro("overhang"), strict=True)),
+                "false_alarm_rate": r.false_alarm(),
+                "scenes": [s.as_dict() for s in r.scenes],
+            }
+        )
+    path.write_text(json.dumps(doc, indent=1))

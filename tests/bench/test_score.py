@@ -1,0 +1,84 @@
+"""The scorer on hand-made grids whose precision and recall are known."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from monohazard.bench.score import DROPOFF, FREE, OBSTACLE, OVERHANG, DetectionTracker, GroundTruth, sample_run_grid, score_maps
+from monohazard.transforms import make_transform, rot_z
+
+
+def _gt(codes: np.ndarray, edges: list | None = None) -> GroundTruth:
+    return GroundTruth(codes.astype(np.uint8), 0.05, (0.0, 0.0), edges or [], (0.05, 1.6))
+
+
+def test_dropoff_recall_and_precision_known() -> None:
+    codes = np.zeros((40, 40), np.uint8)
+    codes[:, 20:] = DROPOFF  # drop region x >= 1.0 m; edge along x = 1.0
+    gt = _gt(codes, [("e", np.array([1.0, 0.0]), np.array([1.0, 2.0]))])
+    band, _ = gt.edge_band()
+    assert band[:, 20:26].all() and not band[:, 26:].any()  # 0.3 m = 6 cells
+    seen = np.ones_like(band)
+    lethal = np.zeros_like(band)
+    lethal[:20, 20:26] = True  # half of the band
+    lethal[:10, 5] = True  # 10 false cells far from any drop-off
+    lethal[:10, 19] = True  # 10 cells one cell before the edge: within tolerance
+    s = score_maps(gt, {"dropoff": lethal, "overhang": np.zeros_like(lethal)}, seen)
+    assert s.dropoff.recall == pytest.approx(0.5)
+    assert s.dropoff.precision == pytest.approx((120 + 10) / 140)
+    assert s.overhang.recall is None
+
+
+def test_unobserved_cells_do_not_count_and_obstacles_are_dont_care() -> None:
+    codes = np.zeros((20, 20), np.uint8)
+    codes[5:10, 5:10] = OVERHANG
+    codes[15:, :] = OBSTACLE
+    gt = _gt(codes)
+    seen = np.zeros((20, 20), bool)
+    seen[5:10, 5:8] = True  # 15 of 25 overhang cells were seen
+    lethal = np.zeros((20, 20), bool)
+    lethal[5:10, 5:7] = True  # 10 correct
+    lethal[16:, :] = True  # obstacle cells: ignored
+    s = score_maps(gt, {"dropoff": np.zeros_like(lethal), "overhang": lethal}, seen)
+    assert s.overhang.recall == pytest.approx(10 / 15)
+    assert s.overhang.precision == pytest.approx(1.0)
+
+
+def test_false_alarm_rate_in_hazard_free_scene() -> None:
+    codes = np.full((10, 10), FREE, np.uint8)
+    gt = _gt(codes)
+    seen = np.zeros((10, 10), bool)
+    seen[:, :5] = True
+    lethal = np.zeros((10, 10), bool)
+    lethal[0, 0] = True
+    lethal[0, 9] = True  # not observed: does not count
+    s = score_maps(gt, {"dropoff": lethal, "overhang": np.zeros_like(lethal)}, seen)
+    assert s.false_alarm_rate == pytest.approx(1 / 50)
+
+
+def test_run_grid_sampling_respects_odom_pose() -> None:
+    gt = _gt(np.zeros((40, 40), np.uint8))
+    run = np.zeros((20, 20), bool)
+    run[0, 0] = True  # odom cell [0, 0] covers odom x, y in [0, 0.05)
+    world_T_odom = make_transform(rot_z(np.pi / 2), [1.0, 0.5, 0.0])  # odom x axis = world y
+    out = sample_run_grid(gt, run, 0.05, (0.0, 0.0), world_T_odom, False)
+    r, c = np.nonzero(out)
+    # odom (0.025, 0.025) -> world (1.0 - 0.025, 0.5 + 0.025)
+    assert (r.tolist(), c.tolist()) == ([10], [19])
+
+
+def test_detection_distance_at_half_of_visible_band() -> None:
+    codes = np.zeros((40, 60), np.uint8)
+    codes[:, 40:] = DROPOFF
+    gt = _gt(codes, [("edge", np.array([2.0, 0.0]), np.array([2.0, 2.0]))])
+    det = DetectionTracker(gt)
+    vis = np.zeros(codes.shape, bool)
+    vis[10:30, :] = True
+    lethal = np.zeros(codes.shape, bool)
+    lethal[10:19, 40:46] = True  # 9 of 20 rows: not yet
+    det.update(make_transform(np.eye(3), [0.0, 1.0, 0.0]), vis, lethal)
+    assert det.distance["edge"] is None
+    lethal[10:20, 40:46] = True  # half
+    det.update(make_transform(np.eye(3), [0.5, 1.0, 0.0]), vis, lethal)
+    assert det.distance["edge"] == pytest.approx(1.5)
