@@ -5,7 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from monohazard.bench.score import DROPOFF, FREE, OBSTACLE, OVERHANG, DetectionTracker, GroundTruth, sample_run_grid, score_maps
+from monohazard.bench.score import (
+    DROPOFF,
+    FREE,
+    OBSTACLE,
+    OVERHANG,
+    DetectionTracker,
+    GroundTruth,
+    sample_run_grid,
+    score_maps,
+)
 from monohazard.transforms import make_transform, rot_z
 
 
