@@ -23,6 +23,7 @@ NAME_RE = re.compile(r"^[a-z][a-z0-9_]{0,63}$")
 # name -> "module:Class" of the cues that ship with monohazard (imported when first needed).
 BUILTIN_CUES: dict[str, str] = {
     "depth_oracle": "cues.depth_oracle:DepthOracleCue",
+    "cnn_depth": "cues.cnn_depth:CnnDepthCue",
 }
 
 
