@@ -44,7 +44,10 @@ def constant_depth_model(path: Path, depth: NDArray[np.floating], w: int, h: int
         "constant_depth",
         [input_info(w, h, layout)],
         [helper.make_tensor_value_info("depth", TensorProto.FLOAT, list(c.shape))],
-        initializer=[numpy_helper.from_array(c, "C"), numpy_helper.from_array(np.zeros((1, 1, 1, 1), np.float32), "zero")],
+        initializer=[
+            numpy_helper.from_array(c, "C"),
+            numpy_helper.from_array(np.zeros((1, 1, 1, 1), np.float32), "zero"),
+        ],
     )
     return save(g, path)
 
@@ -69,7 +72,7 @@ def identity_model(path: Path, w: int, h: int, dims: list[int | str] | None = No
         [helper.make_node("Identity", ["image"], ["depth"])],
         "identity",
         [input_info(w, h, dims=dims)],
-        [helper.make_tensor_value_info("depth", TensorProto.FLOAT, None)],
+        [helper.make_tensor_value_info("depth", TensorProto.FLOAT, dims if dims is not None else [1, 3, h, w])],
     )
     return save(g, path)
 
