@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cnn_helpers import channel_probe_model, constant_depth_model, identity_model
+from cnn_helpers import channel_probe_model, constant_depth_model, conv_depth_net, identity_model
 from pydantic import ValidationError
 
 from cues.depth_models import DepthKind, DepthModel, DepthModelConfig, DepthModelError, OnnxDepthModel
@@ -135,3 +135,12 @@ def test_config_validation() -> None:
         DepthModelConfig(channel_order="rbg")
     with pytest.raises(ValidationError, match="kind"):
         DepthModelConfig(kind="disparity")
+
+
+def test_realistic_size_conv_net_runs(tmp_path: Path) -> None:
+    path = conv_depth_net(tmp_path / "conv.onnx", 256, 256)
+    m = OnnxDepthModel(DepthModelConfig(path=str(path), input_size=(256, 256)))
+    img = np.random.default_rng(0).integers(0, 255, (480, 640, 3), dtype=np.uint8)
+    pred = m.predict(img)
+    assert pred.depth.shape == (256, 256)
+    assert pred.finite and pred.depth.min() >= 0 and pred.depth.std() > 0
