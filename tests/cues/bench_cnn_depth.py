@@ -63,6 +63,9 @@ def main(n: int = 30) -> dict[str, float]:
         ctx = FrameContext(frame=frame, prev_frame=None, motion=None, window=GridWindow(0.05, 160, 160, -80, -80),
                            odom_T_base=np.eye(4))
         assert cue.observe(ctx) is not None
+        out["cue.metric_depth with trivial graph (preprocess + run + align)"] = timed(
+            lambda: cue.metric_depth(img), n
+        )
         out["cue.observe without network (trivial graph; align + backproject + evidence, stride 4)"] = timed(
             lambda: cue.observe(ctx), n
         )
