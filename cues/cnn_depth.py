@@ -109,10 +109,20 @@ class CnnDepthCue(Cue):
         return self._cams[key]
 
     def metric_depth(self, image: NDArray[np.uint8]) -> NDArray[np.float32] | None:
-        """Metric depth (H', W') of one image along the optical axis (m), or None.
+        """Metric depth of one image along the optical axis, or None.
 
-        None when the network output is not finite or the floor alignment is rejected
-        (see :attr:`last_alignment` for why). Depths beyond ``max_depth`` are NaN.
+        Parameters
+        ----------
+        image : ndarray, shape (H, W, 3), uint8
+            BGR frame.
+
+        Returns
+        -------
+        ndarray, shape (H', W'), float32, or None
+            Depth in metres at the network's output resolution; NaN = no reading (beyond
+            ``max_depth``, or non-positive aligned depth / disparity). None when the network
+            output is not finite or the floor alignment is rejected (see
+            :attr:`last_alignment` for why).
         """
         self.stats["inferred"] += 1
         pred = self.depth_model.predict(image)
@@ -139,6 +149,7 @@ class CnnDepthCue(Cue):
         return z
 
     def observe(self, ctx: FrameContext) -> CueObservation | None:
+        """Evidence on ``ctx.window``, or None (skipped frame, NaN output, rejected alignment)."""
         self.stats["frames"] += 1
         k = self._count
         self._count += 1

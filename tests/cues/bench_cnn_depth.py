@@ -1,6 +1,7 @@
 """Timing of the cnn_depth stages at a realistic network size (256 x 256), one CPU thread.
 
 Run: ``PYTHONPATH=. python tests/cues/bench_cnn_depth.py`` (numbers go to docs/CNN.md).
+``... bench_cnn_depth.py MODEL.onnx WIDTH HEIGHT`` also times your own exported network.
 The network is a test-built 4-layer 3x3 conv net (16 channels), far cheaper than MiDaS or
 Depth Anything; alignment and evidence costs are those of the real cue.
 """
@@ -72,6 +73,17 @@ def main(n: int = 30) -> dict[str, float]:
     return out
 
 
+def bench_file(path: str, w: int, h: int, threads: int = 1, n: int = 10) -> float:
+    """Median ms of ``predict`` (preprocess + inference) of an exported network."""
+    m = OnnxDepthModel(DepthModelConfig(path=path, input_size=(w, h), intra_op_num_threads=threads))
+    img = np.random.default_rng(0).integers(0, 255, (480, 640, 3), dtype=np.uint8)
+    m.predict(img)
+    return timed(lambda: m.predict(img), n)
+
+
 if __name__ == "__main__":
-    for k, v in main().items():
-        print(f"{v:8.2f} ms  {k}")
+    if len(sys.argv) == 4:
+        print(f"{bench_file(sys.argv[1], int(sys.argv[2]), int(sys.argv[3])):8.2f} ms  {sys.argv[1]}, 1 thread")
+    else:
+        for k, v in main().items():
+            print(f"{v:8.2f} ms  {k}")

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from cnn_helpers import render_depth
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from cues.depth_alignment import (
@@ -200,3 +202,18 @@ def test_config_rejects_inverted_ranges() -> None:
         FloorAlignmentConfig(min_range=3.0, near_range=2.0)
     with pytest.raises(ValidationError, match="extra"):
         FloorAlignmentConfig(foo=1)  # type: ignore[call-arg]
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(
+    s=st.floats(0.05, 20.0),
+    b=st.floats(-2.0, 2.0),
+    kind=st.sampled_from([DepthKind.RELATIVE, DepthKind.INVERSE_RELATIVE]),
+)
+def test_alignment_recovers_any_affine_map(s: float, b: float, kind: DepthKind) -> None:
+    z = render_depth(CAM_OUT, MOUNT, drop_x=DROP_X, wall_x=8.0)
+    t = 1.0 / z if kind is DepthKind.INVERSE_RELATIVE else z
+    res = FloorAligner(FloorAlignmentConfig(), CAM, MOUNT.base_T_cam).fit((t - b) / s, kind)
+    assert res.ok, res.reason
+    assert res.scale == pytest.approx(s, rel=0.01)
+    assert res.shift == pytest.approx(b, rel=0.01, abs=1e-6)

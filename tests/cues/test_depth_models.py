@@ -31,7 +31,7 @@ def test_import_does_not_load_onnxruntime() -> None:
 def test_constant_model_roundtrip(tmp_path: Path) -> None:
     depth = np.random.default_rng(0).uniform(0.5, 5.0, (H, W)).astype(np.float32)
     path = constant_depth_model(tmp_path / "c.onnx", depth, W, H)
-    m = OnnxDepthModel(DepthModelConfig(path=str(path), kind="metric", input_size=(W, H)))
+    m = OnnxDepthModel(DepthModelConfig(path=str(path), kind=DepthKind.METRIC, input_size=(W, H)))
     assert isinstance(m, DepthModel)
     pred = m.predict(bgr_image(1, 2, 3))
     assert pred.kind is DepthKind.METRIC
@@ -134,7 +134,7 @@ def test_config_validation() -> None:
     with pytest.raises(ValidationError, match="channel_order"):
         DepthModelConfig(channel_order="rbg")
     with pytest.raises(ValidationError, match="kind"):
-        DepthModelConfig(kind="disparity")
+        DepthModelConfig(kind="disparity")  # type: ignore[arg-type]
 
 
 def test_realistic_size_conv_net_runs(tmp_path: Path) -> None:
