@@ -35,6 +35,11 @@ cues:
     weight: {dropoff: 1.0, overhang: 1.0}
     params: {stride: 6}
 
+  - name: cnn_depth          # an exported ONNX depth network (docs/CNN.md); needs params.model.path
+    enabled: false
+    weight: {dropoff: 1.0, overhang: 1.0}
+    params: {every_n_frames: 6, stride: 4, model: {path: null, kind: inverse_relative, input_size: [256, 256]}}
+
 output:
   frame_every: 0
   maps: true

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from cues.base import CueConfig, Cue, CueObservation, FrameContext, HazardClass
+from cues.base import Cue, CueConfig, CueObservation, FrameContext, HazardClass
 from monohazard.camera import ground_points
 
 
@@ -23,7 +23,8 @@ class DarkFloorCue(Cue):
 
     def observe(self, ctx: FrameContext) -> CueObservation | None:
         cfg = self.config
-        assert isinstance(cfg, DarkFloorConfig)  # the registry built it from Config
+        if not isinstance(cfg, DarkFloorConfig):
+            raise TypeError(f"dark_floor: expected DarkFloorConfig, got {type(cfg).__name__}")
         g = ctx.frame.gray[:: cfg.stride, :: cfg.stride]
         vs, us = np.mgrid[0 : g.shape[0], 0 : g.shape[1]] * cfg.stride
         P, ok = ground_points(self.setup.camera, self.setup.base_T_cam, np.column_stack([us.ravel(), vs.ravel()]))
