@@ -1,0 +1,110 @@
+"""MuJoCo model (MJCF XML) of a scene: boxes as UV-mapped meshes with metric textures.
+
+MuJoCo's built-in box texturing does not keep a fixed texture scale on every face, so each
+box is a 24-vertex mesh whose UVs are world coordinates divided by the material's tile
+size: textures are continuous across neighbouring boxes and have the same real-world
+scale everywhere.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from monohazard.sim.scenes import Box, Scene
+from monohazard.sim.textures import texture_file
+
+#: Distances to the near and far clipping planes, metres.
+Z_NEAR = 0.05
+Z_FAR = 60.0
+
+
+def box_mesh(box: Box, tile_m: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
+    """Vertices (24, 3) relative to the box centre, UVs (24, 2) and outward triangles (12, 3)."""
+    c = np.asarray(box.center)
+    h = np.asarray(box.half)
+    verts: list[NDArray[np.float64]] = []
+    uvs: list[tuple[float, float]] = []
+    faces: list[tuple[int, int, int]] = []
+    for ax in range(3):
+        u_ax, v_ax = (a for a in range(3) if a != ax)
+        for sgn in (-1.0, 1.0):
+            corners = []
+            for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+                p = np.zeros(3)
+                p[ax], p[u_ax], p[v_ax] = sgn * h[ax], a * h[u_ax], b * h[v_ax]
+                corners.append(p)
+            base = len(verts)
+            for p in corners:
+                w = p + c
+                verts.append(p)
+                uvs.append((float(w[u_ax] / tile_m), float(w[v_ax] / tile_m)))
+            n = np.cross(corners[1] - corners[0], corners[2] - corners[0])
+            if n[ax] * sgn > 0:
+                faces += [(base, base + 1, base + 2), (base, base + 2, base + 3)]
+            else:
+                faces += [(base, base + 2, base + 1), (base, base + 3, base + 2)]
+    return np.array(verts), np.array(uvs), np.array(faces, dtype=np.int64)
+
+
+def _fmt(a: NDArray[np.float64] | NDArray[np.int64]) -> str:
+    return " ".join(f"{x:.7g}" for x in np.asarray(a).ravel())
+
+
+def scene_xml(scene: Scene, texture_dir: str | Path, width: int, height: int, fovy_deg: float) -> str:
+    """MJCF of ``scene`` with one fixed camera ``cam`` (posed per frame by the renderer).
+
+    Parameters
+    ----------
+    scene : Scene
+    texture_dir : str or Path
+        Where the texture PNGs are cached.
+    width, height : int
+        Offscreen buffer size, pixels.
+    fovy_deg : float
+        MuJoCo's vertical field of view, degrees.
+    """
+    extent = 10.0
+    assets: list[str] = []
+    for name, spec in scene.materials.items():
+        png = texture_file(spec, texture_dir)
+        assets.append(f'<texture name="tex_{name}" type="2d" file="{png.resolve()}"/>')
+        assets.append(
+            f'<material name="mat_{name}" texture="tex_{name}" rgba="1 1 1 1" specular="0" '
+            f'shininess="0" reflectance="0" emission="0"/>'
+        )
+    geoms: list[str] = []
+    for b in scene.boxes:
+        tile = scene.materials[b.material].tile_m
+        v, uv, f = box_mesh(b, tile)
+        assets.append(f'<mesh name="mesh_{b.name}" vertex="{_fmt(v)}" texcoord="{_fmt(uv)}" face="{_fmt(f)}"/>')
+        cx, cy, cz = b.center
+        geoms.append(
+            f'<geom name="{b.name}" type="mesh" mesh="mesh_{b.name}" material="mat_{b.material}" '
+            f'pos="{cx:.7g} {cy:.7g} {cz:.7g}" contype="0" conaffinity="0"/>'
+        )
+    (x0, y0), (x1, y1) = scene.room_lo, scene.room_hi
+    xm, ym, zt = 0.5 * (x0 + x1), 0.5 * (y0 + y1), scene.ceiling_z - 0.05
+    nl = "\n    "
+    return f"""<mujoco model="monohazard_{scene.kind}_{scene.seed}">
+  <compiler angle="radian"/>
+  <statistic extent="{extent}" center="{xm:.4g} {ym:.4g} 1"/>
+  <visual>
+    <global offwidth="{width}" offheight="{height}"/>
+    <quality shadowsize="0"/>
+    <map znear="{Z_NEAR / extent:.6g}" zfar="{Z_FAR / extent:.6g}"/>
+    <headlight active="1" ambient="0.55 0.55 0.55" diffuse="0 0 0" specular="0 0 0"/>
+  </visual>
+  <asset>
+    {nl.join(assets)}
+  </asset>
+  <worldbody>
+    <light name="sun" directional="true" pos="{xm:.4g} {ym:.4g} {zt:.4g}" dir="0.3 0.2 -1" diffuse="0.35 0.35 0.35" specular="0 0 0" castshadow="false"/>
+    <light name="fill" directional="true" pos="{xm:.4g} {ym:.4g} {zt:.4g}" dir="-0.4 -0.3 -0.6" diffuse="0.2 0.2 0.2" specular="0 0 0" castshadow="false"/>
+    {nl.join(geoms)}
+    <camera name="cam" mode="fixed" pos="0 0 1" quat="1 0 0 0" fovy="{fovy_deg:.9g}"/>
+  </worldbody>
+</mujoco>
+"""

@@ -1,0 +1,108 @@
+"""The wheelchair-like camera path through a scene.
+
+The base drives on the floor (z = 0) at constant speed with a gentle sinusoidal heading
+change; the camera rides on it through :class:`monohazard.camera.Mounting`. Poses are
+``world_T_base`` (REP 103 base) and ``world_T_cam`` (OpenCV optical frame).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from monohazard.camera import Mounting
+from monohazard.errors import ConfigError
+from monohazard.sim.scenes import Scene
+from monohazard.transforms import make_transform, rot_z
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CameraPath:
+    """Sampled poses of the drive.
+
+    Attributes
+    ----------
+    stamps : ndarray, shape (N,)
+        Seconds from the first frame.
+    world_T_base : ndarray, shape (N, 4, 4)
+    world_T_cam : ndarray, shape (N, 4, 4)
+        OpenCV optical frame of the camera in the world.
+    mounting : Mounting
+    """
+
+    stamps: FloatArray
+    world_T_base: FloatArray
+    world_T_cam: FloatArray
+    mounting: Mounting
+
+    def __len__(self) -> int:
+        return int(self.stamps.shape[0])
+
+
+def max_frames(scene: Scene, fps: float, speed: float) -> int:
+    """Number of frames until the base has driven ``scene.path.travel`` metres."""
+    return int(np.floor(scene.path.travel / speed * fps + 1e-9)) + 1
+
+
+def camera_path(
+    scene: Scene,
+    *,
+    mounting: Mounting,
+    fps: float = 15.0,
+    speed: float = 0.7,
+    n_frames: int | None = None,
+) -> CameraPath:
+    """Poses of the drive through ``scene``.
+
+    Parameters
+    ----------
+    scene : Scene
+    mounting : Mounting
+        The camera on the base (``base_T_cam``).
+    fps : float
+        Frames per second.
+    speed : float
+        Forward speed of the base, m/s.
+    n_frames : int, optional
+        Number of frames. Default and upper bound: as many as fit before the base reaches
+        the end of its travel (it never drives closer than the scene's stop gap to the
+        first hazard); larger values are clamped.
+
+    Returns
+    -------
+    CameraPath
+
+    Raises
+    ------
+    ConfigError
+        For a non-positive fps, speed or frame count.
+    """
+    if not fps > 0:
+        raise ConfigError("render", f"fps: expected > 0, got {fps}")
+    if not speed > 0:
+        raise ConfigError("render", f"speed: expected > 0 m/s, got {speed}")
+    n_max = max_frames(scene, fps, speed)
+    n = n_max if n_frames is None else min(int(n_frames), n_max)
+    if n < 1:
+        raise ConfigError("render", f"frames: expected >= 1, got {n_frames}")
+    p = scene.path
+    stamps = np.arange(n, dtype=np.float64) / fps
+    # Integrate the heading on a fine grid (sub-steps per frame), then sample at the stamps.
+    sub = 20
+    t_fine = np.arange((n - 1) * sub + 1, dtype=np.float64) / (fps * sub)
+    omega = 2.0 * np.pi / p.yaw_period
+    yaw_fine = p.heading + p.yaw_amp * (np.sin(omega * t_fine + p.yaw_phase) - np.sin(p.yaw_phase))
+    dt = 1.0 / (fps * sub)
+    vx = speed * np.cos(yaw_fine)
+    vy = speed * np.sin(yaw_fine)
+    x = p.start_xy[0] + np.concatenate([[0.0], np.cumsum(0.5 * (vx[1:] + vx[:-1]) * dt)])
+    y = p.start_xy[1] + np.concatenate([[0.0], np.cumsum(0.5 * (vy[1:] + vy[:-1]) * dt)])
+    idx = np.arange(n) * sub
+    base_T_cam = mounting.base_T_cam
+    world_T_base = np.stack([make_transform(rot_z(float(yaw_fine[i])), [x[i], y[i], 0.0]) for i in idx])
+    world_T_cam = world_T_base @ base_T_cam
+    return CameraPath(stamps=stamps, world_T_base=world_T_base, world_T_cam=world_T_cam, mounting=mounting)

@@ -1,0 +1,153 @@
+"""Seeded procedural textures (numpy only) written as PNG files for MuJoCo.
+
+Every surface of a rendered scene needs texture at a real-world scale so that optical flow
+and feature matching have something to track. A texture here is one square tile that the
+mesh UVs repeat every ``tile_m`` metres (see :mod:`monohazard.sim.mjcf`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+PATTERNS = ("noise", "tiles", "wood", "fabric", "speckle")
+
+TEXTURE_VERSION = 1
+
+
+@dataclass(frozen=True)
+class TextureSpec:
+    """A procedural texture.
+
+    Attributes
+    ----------
+    pattern : str
+        One of :data:`PATTERNS`.
+    rgb : tuple of float
+        Base colour, each channel in [0, 1].
+    seed : int
+        Noise seed.
+    tile_m : float
+        Side of one texture tile on the surface, metres.
+    size : int
+        Side of the PNG, pixels.
+    """
+
+    pattern: str
+    rgb: tuple[float, float, float]
+    seed: int
+    tile_m: float = 0.75
+    size: int = 256
+
+    @property
+    def key(self) -> str:
+        """File-name-safe identity of the texture (changes with every parameter)."""
+        r, g, b = (round(c * 255) for c in self.rgb)
+        return f"{self.pattern}_{r:02x}{g:02x}{b:02x}_{self.seed}_{self.size}_v{TEXTURE_VERSION}"
+
+
+def value_noise(size: int, rng: np.random.Generator, octaves: int = 5, base_cells: int = 4) -> NDArray[np.float64]:
+    """Tileable multi-octave value noise.
+
+    Parameters
+    ----------
+    size : int
+        Output side, pixels.
+    rng : numpy.random.Generator
+    octaves : int
+        Number of octaves; octave k has ``base_cells * 2**k`` lattice cells per side.
+    base_cells : int
+
+    Returns
+    -------
+    ndarray, shape (size, size)
+        Values in [0, 1]; the image wraps seamlessly at its borders.
+    """
+    out = np.zeros((size, size))
+    amp, total = 1.0, 0.0
+    for k in range(octaves):
+        cells = min(base_cells * 2**k, size)
+        lattice = rng.random((cells, cells))
+        # Periodic bicubic upsampling: pad by wrapping, resize, crop.
+        pad = np.pad(lattice, 2, mode="wrap")
+        scale = size / cells
+        big = cv2.resize(pad, (round(pad.shape[1] * scale), round(pad.shape[0] * scale)), interpolation=cv2.INTER_CUBIC)
+        off = round(2 * scale)
+        out += amp * big[off : off + size, off : off + size]
+        total += amp
+        amp *= 0.55
+    out /= total
+    lo, hi = np.percentile(out, [1, 99])
+    return np.clip((out - lo) / max(hi - lo, 1e-9), 0.0, 1.0)
+
+
+def make_texture(spec: TextureSpec) -> NDArray[np.uint8]:
+    """Render a texture tile.
+
+    Returns
+    -------
+    ndarray of uint8, shape (size, size, 3)
+        RGB image.
+    """
+    rng = np.random.default_rng(spec.seed)
+    n = spec.size
+    base = np.asarray(spec.rgb, dtype=np.float64)
+    noise = value_noise(n, rng)
+    fine = value_noise(n, rng, octaves=3, base_cells=32)
+    yy, xx = np.mgrid[0:n, 0:n] / n
+    if spec.pattern == "tiles":
+        k = int(rng.integers(2, 5))
+        gu = np.abs(((xx * k) % 1.0) - 0.5)
+        gv = np.abs(((yy * k) % 1.0) - 0.5)
+        grout = (np.maximum(gu, gv) > 0.47).astype(np.float64)
+        tile_id = np.floor(xx * k) + k * np.floor(yy * k)
+        tile_shade = 0.85 + 0.3 * (np.sin(tile_id * 12.9898 + spec.seed) * 0.5 + 0.5)
+        lum = tile_shade * (0.75 + 0.35 * noise) * (1 - 0.55 * grout) + 0.1 * fine
+    elif spec.pattern == "wood":
+        freq = float(rng.uniform(6, 12))
+        rings = np.sin(2 * np.pi * (yy * freq + 1.5 * noise)) * 0.5 + 0.5
+        lum = 0.65 + 0.3 * rings + 0.15 * fine
+    elif spec.pattern == "fabric":
+        k = int(rng.integers(24, 48))
+        weave = (np.sin(2 * np.pi * xx * k) * np.sin(2 * np.pi * yy * k)) * 0.5 + 0.5
+        lum = 0.6 + 0.25 * weave + 0.3 * noise
+    elif spec.pattern == "speckle":
+        lum = 0.55 + 0.35 * noise + 0.35 * (fine - 0.5)
+    else:  # "noise"
+        lum = 0.45 + 0.55 * noise + 0.2 * (fine - 0.5)
+    # Colour variation: a second noise field shifts the hue a little.
+    tint = value_noise(n, rng, octaves=3, base_cells=2)[..., None]
+    shift = np.array([0.12, -0.05, -0.1]) * (tint - 0.5) * 2
+    rgb = np.clip(lum[..., None] * (base + shift), 0.0, 1.0)
+    return np.asarray(np.round(rgb * 255), dtype=np.uint8)
+
+
+def texture_file(spec: TextureSpec, cache_dir: str | Path) -> Path:
+    """Write the texture PNG into ``cache_dir`` (once) and return its path."""
+    d = Path(cache_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    path = d / f"{spec.key}.png"
+    if not path.exists():
+        img = make_texture(spec)
+        tmp = path.with_suffix(".tmp.png")
+        cv2.imwrite(str(tmp), img[..., ::-1])
+        tmp.replace(path)
+    return path
+
+
+def default_cache_dir() -> Path:
+    """Cache root for textures and rendered scenes.
+
+    ``$MONOHAZARD_CACHE`` if set, else ``$XDG_CACHE_HOME/monohazard`` (``~/.cache/monohazard``).
+    """
+    import os
+
+    env = os.environ.get("MONOHAZARD_CACHE")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "monohazard"
