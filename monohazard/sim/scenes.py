@@ -266,7 +266,7 @@ def _room(
 ) -> None:
     """Walls, ceiling and the robot-level floor (top at z = 0) minus an optional hole."""
     floor = b.material("floor", str(b.rng.choice(["tiles", "noise", "wood", "speckle"])), b.pick(_FLOOR_COLOURS), b.uniform(0.6, 1.0))
-    wall = b.material("wall", str(b.rng.choice(["noise", "speckle", "fabric"])), b.pick(_WALL_COLOURS), b.uniform(0.6, 1.0))
+    wall = b.material("wall", str(b.rng.choice(["noise", "speckle"])), b.pick(_WALL_COLOURS), b.uniform(0.6, 1.0))
     ceil = b.material("ceiling", "speckle", b.pick(_WALL_COLOURS), 0.8)
     pieces: list[tuple[float, float, float, float]] = []
     if hole is None:
@@ -362,7 +362,7 @@ def _shelf(b: _Builder, lo_xy: XY, hi_xy: XY, height: float, wall_side: str) -> 
 def _chair(b: _Builder, cx: float, cy: float, stool: bool) -> None:
     g = b.new_id("stool" if stool else "chair")
     role = "stool" if stool else "chair"
-    mat = b.material(f"{g}_mat", str(b.rng.choice(["wood", "fabric", "noise"])), b.pick(_WOOD_COLOURS + _BRIGHT_COLOURS), b.uniform(0.3, 0.5))
+    mat = b.material(f"{g}_mat", str(b.rng.choice(["wood", "noise"])), b.pick(_WOOD_COLOURS + _BRIGHT_COLOURS), b.uniform(0.3, 0.5))
     s = b.uniform(0.30, 0.36) if stool else b.uniform(0.38, 0.46)
     h = b.uniform(0.6, 0.78) if stool and b.rng.random() < 0.6 else b.uniform(0.43, 0.48)
     th = 0.03
@@ -407,7 +407,7 @@ def _clutter(b: _Builder, n: int, area: tuple[float, float, float, float], avoid
         if any(not (rect[2] <= a0 or rect[0] >= a1 or rect[3] <= c0 or rect[1] >= c1) for a0, c0, a1, c1 in avoid):
             continue
         g = b.new_id("clutter")
-        mat = b.material(f"{g}_mat", str(b.rng.choice(["noise", "tiles", "fabric", "speckle"])), b.pick(_BRIGHT_COLOURS + _WOOD_COLOURS), b.uniform(0.3, 0.6))
+        mat = b.material(f"{g}_mat", str(b.rng.choice(["noise", "tiles", "speckle"])), b.pick(_BRIGHT_COLOURS + _WOOD_COLOURS), b.uniform(0.3, 0.6))
         b.add(g, (x0, y0, 0.0), (x0 + sx, y0 + sy, sz), "clutter", mat, g)
         b.taken.append(rect)
         placed += 1

@@ -14,9 +14,9 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-PATTERNS = ("noise", "tiles", "wood", "fabric", "speckle")
+PATTERNS = ("noise", "tiles", "wood", "speckle")
 
-TEXTURE_VERSION = 1
+TEXTURE_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -41,7 +41,7 @@ class TextureSpec:
     rgb: tuple[float, float, float]
     seed: int
     tile_m: float = 0.75
-    size: int = 256
+    size: int = 512
 
     @property
     def key(self) -> str:
@@ -88,6 +88,9 @@ def value_noise(size: int, rng: np.random.Generator, octaves: int = 5, base_cell
 def make_texture(spec: TextureSpec) -> NDArray[np.uint8]:
     """Render a texture tile.
 
+    Every pattern mixes coarse structure with fine random detail (features of 1-3 cm at the
+    default tile size) so that flow and features can be tracked from near and far.
+
     Returns
     -------
     ndarray of uint8, shape (size, size, 3)
@@ -96,33 +99,33 @@ def make_texture(spec: TextureSpec) -> NDArray[np.uint8]:
     rng = np.random.default_rng(spec.seed)
     n = spec.size
     base = np.asarray(spec.rgb, dtype=np.float64)
-    noise = value_noise(n, rng)
-    fine = value_noise(n, rng, octaves=3, base_cells=32)
+    coarse = value_noise(n, rng, octaves=4, base_cells=3)
+    fine = value_noise(n, rng, octaves=3, base_cells=24)
+    grain = value_noise(n, rng, octaves=2, base_cells=96)
+    detail = 0.6 * (fine - 0.5) + 0.4 * (grain - 0.5)
     yy, xx = np.mgrid[0:n, 0:n] / n
     if spec.pattern == "tiles":
         k = int(rng.integers(2, 5))
         gu = np.abs(((xx * k) % 1.0) - 0.5)
         gv = np.abs(((yy * k) % 1.0) - 0.5)
-        grout = (np.maximum(gu, gv) > 0.47).astype(np.float64)
+        grout = (np.maximum(gu, gv) > 0.475).astype(np.float64)
         tile_id = np.floor(xx * k) + k * np.floor(yy * k)
-        tile_shade = 0.85 + 0.3 * (np.sin(tile_id * 12.9898 + spec.seed) * 0.5 + 0.5)
-        lum = tile_shade * (0.75 + 0.35 * noise) * (1 - 0.55 * grout) + 0.1 * fine
+        tile_shade = 0.9 + 0.2 * (np.sin(tile_id * 12.9898 + spec.seed) * 0.5 + 0.5)
+        lum = (tile_shade + 0.25 * (coarse - 0.5) + 0.45 * detail) * (1 - 0.5 * grout)
     elif spec.pattern == "wood":
-        freq = float(rng.uniform(6, 12))
-        rings = np.sin(2 * np.pi * (yy * freq + 1.5 * noise)) * 0.5 + 0.5
-        lum = 0.65 + 0.3 * rings + 0.15 * fine
-    elif spec.pattern == "fabric":
-        k = int(rng.integers(24, 48))
-        weave = (np.sin(2 * np.pi * xx * k) * np.sin(2 * np.pi * yy * k)) * 0.5 + 0.5
-        lum = 0.6 + 0.25 * weave + 0.3 * noise
+        freq = float(rng.uniform(5, 10))
+        rings = np.sin(2 * np.pi * (yy * freq + 1.2 * coarse + 0.15 * fine)) * 0.5 + 0.5
+        lum = 0.75 + 0.25 * (rings - 0.5) + 0.45 * detail
     elif spec.pattern == "speckle":
-        lum = 0.55 + 0.35 * noise + 0.35 * (fine - 0.5)
+        dots = (rng.random((n, n)) < 0.02).astype(np.float64)
+        dots = cv2.GaussianBlur(dots, (0, 0), 1.2) * 6.0
+        lum = 0.75 + 0.2 * (coarse - 0.5) + 0.4 * detail - 0.35 * np.clip(dots, 0, 1)
     else:  # "noise"
-        lum = 0.45 + 0.55 * noise + 0.2 * (fine - 0.5)
-    # Colour variation: a second noise field shifts the hue a little.
-    tint = value_noise(n, rng, octaves=3, base_cells=2)[..., None]
-    shift = np.array([0.12, -0.05, -0.1]) * (tint - 0.5) * 2
-    rgb = np.clip(lum[..., None] * (base + shift), 0.0, 1.0)
+        lum = 0.75 + 0.35 * (coarse - 0.5) + 0.55 * detail
+    # Mild colour variation: a second coarse field shifts the hue.
+    tint = value_noise(n, rng, octaves=2, base_cells=2)[..., None]
+    shift = np.array([0.06, -0.02, -0.05]) * (tint - 0.5) * 2
+    rgb = np.clip(lum[..., None] * (base + shift) * 1.1, 0.0, 1.0)
     return np.asarray(np.round(rgb * 255), dtype=np.uint8)
 
 
