@@ -24,7 +24,12 @@ class SimCheckError(MonohazardError):
     """The rendered depth does not agree with the scene geometry."""
 
 
-def backproject(camera: PinholeCamera, depth_m: NDArray[np.floating[Any]], world_T_cam: NDArray[np.float64], uv: NDArray[np.int64]) -> NDArray[np.float64]:
+def backproject(
+    camera: PinholeCamera,
+    depth_m: NDArray[np.floating[Any]],
+    world_T_cam: NDArray[np.float64],
+    uv: NDArray[np.int64],
+) -> NDArray[np.float64]:
     """World points (N, 3) of pixels ``uv`` (N, 2; column, row) with depth along the optical axis.
 
     Parameters
@@ -37,14 +42,16 @@ def backproject(camera: PinholeCamera, depth_m: NDArray[np.floating[Any]], world
     """
     z = np.asarray(depth_m, dtype=np.float64)[uv[:, 1], uv[:, 0]]
     rays = camera.rays(uv.astype(np.float64))
-    return apply(world_T_cam, rays * z[:, None])
+    return np.asarray(apply(world_T_cam, rays * z[:, None]), dtype=np.float64)
 
 
-def box_surface_distance(points: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64]) -> NDArray[np.float64]:
+def box_surface_distance(
+    points: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """Unsigned distance (N,) from points (N, 3) to the surfaces of boxes lo..hi (N, 3 each)."""
     outside = np.linalg.norm(np.maximum(np.maximum(lo - points, points - hi), 0.0), axis=1)
     inside = np.min(np.minimum(points - lo, hi - points), axis=1)
-    return np.where(outside > 0, outside, np.abs(inside))
+    return np.asarray(np.where(outside > 0, outside, np.abs(inside)), dtype=np.float64)
 
 
 @dataclass
@@ -67,11 +74,19 @@ class ResidualAccumulator:
     floor_z: list[NDArray[np.float64]] = field(default_factory=list)
     n_frames: int = 0
 
-    def add(self, camera: PinholeCamera, depth_m: NDArray[np.floating[Any]], geom_id: NDArray[np.integer[Any]], world_T_cam: NDArray[np.float64]) -> None:
+    def add(
+        self,
+        camera: PinholeCamera,
+        depth_m: NDArray[np.floating[Any]],
+        geom_id: NDArray[np.integer[Any]],
+        world_T_cam: NDArray[np.float64],
+    ) -> None:
         """Add one frame: depth (H, W) in metres (0 = invalid), geom ids (H, W) (-1 = none)."""
         gid = np.asarray(geom_id)
         # Only pixels whose 3x3 neighbourhood shows the same geom (no silhouette edges).
-        same = (ndimage.maximum_filter(gid, size=3) == gid) & (ndimage.minimum_filter(gid, size=3) == gid)
+        same = (ndimage.maximum_filter(gid, size=3) == gid) & (
+            ndimage.minimum_filter(gid, size=3) == gid
+        )
         mask = same & (gid >= 0) & (np.asarray(depth_m) > 0)
         sub = np.zeros_like(mask)
         sub[:: self.stride, :: self.stride] = True
@@ -97,10 +112,14 @@ class ResidualAccumulator:
         def stats(a: NDArray[np.float64]) -> dict[str, float]:
             if a.size == 0:
                 return {"median": float("nan"), "p95": float("nan"), "max": float("nan")}
-            return {"median": float(np.median(a)), "p95": float(np.percentile(a, 95)), "max": float(a.max())}
+            return {
+                "median": float(np.median(a)),
+                "p95": float(np.percentile(a, 95)),
+                "max": float(a.max()),
+            }
 
         out: dict[str, Any] = {
-            "description": "distance from back-projected depth pixels to the surface of the box they show (m)",
+            "description": "distance (m) from back-projected depth pixels to their box surface",
             "frames": self.n_frames,
             "pixels": int(r.size),
             "residual": stats(r),

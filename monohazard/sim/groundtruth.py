@@ -16,7 +16,13 @@ from numpy.typing import NDArray
 from monohazard.sim.scenes import BAND, DROP_Z, FOOTPRINT_ROLES, SUPPORT_ROLES, WALL_T, Box, Scene
 
 FREE, DROPOFF, OVERHANG, OBSTACLE, OUTSIDE = 0, 1, 2, 3, 4
-CODE_NAMES = {FREE: "free", DROPOFF: "dropoff", OVERHANG: "overhang", OBSTACLE: "obstacle", OUTSIDE: "outside"}
+CODE_NAMES = {
+    FREE: "free",
+    DROPOFF: "dropoff",
+    OVERHANG: "overhang",
+    OBSTACLE: "obstacle",
+    OUTSIDE: "outside",
+}
 
 
 @dataclass(frozen=True)
@@ -51,8 +57,10 @@ class GTGrid:
         return OUTSIDE
 
 
-def floor_height(scene: Scene, x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Height of the walkable surface at world points (x, y) (any shape); NaN where there is none."""
+def floor_height(
+    scene: Scene, x: NDArray[np.float64], y: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Height of the walkable surface at world points (x, y) (any shape); NaN where none."""
     z = np.full(np.shape(x), -np.inf)
     for b in scene.boxes:
         if b.role in SUPPORT_ROLES:
@@ -114,7 +122,12 @@ def make_grid(scene: Scene, resolution: float = 0.05, margin: float = 0.5) -> GT
     yc = oy + (np.arange(rows) + 0.5) * resolution
     X, Y = np.meshgrid(xc, yc)  # (rows, cols)
     codes = np.full((rows, cols), OUTSIDE, dtype=np.uint8)
-    interior = (X > scene.room_lo[0]) & (X < scene.room_hi[0]) & (Y > scene.room_lo[1]) & (Y < scene.room_hi[1])
+    interior = (
+        (scene.room_lo[0] < X)
+        & (scene.room_hi[0] > X)
+        & (scene.room_lo[1] < Y)
+        & (scene.room_hi[1] > Y)
+    )
     z = floor_height(scene, X, Y)
     level = interior & np.isfinite(z) & (z >= DROP_Z)
     codes[interior] = FREE
@@ -124,7 +137,7 @@ def make_grid(scene: Scene, resolution: float = 0.05, margin: float = 0.5) -> GT
             continue
         if b.hi[2] <= BAND[0] or b.lo[2] >= BAND[1]:
             continue
-        over = (X >= b.lo[0]) & (X < b.hi[0]) & (Y >= b.lo[1]) & (Y < b.hi[1]) & level
+        over = (b.lo[0] <= X) & (b.hi[0] > X) & (b.lo[1] <= Y) & (b.hi[1] > Y) & level
         codes[over] = OVERHANG
     h = 0.5 * resolution
     for x0, y0, x1, y1 in obstacle_footprints(scene):
@@ -137,9 +150,19 @@ def hazards_dict(scene: Scene) -> dict[str, Any]:
     """The ``hazards.json`` content (see ``docs/DATASET.md``)."""
     return {
         "drop_edges": [
-            {"id": e.id, "p0": list(e.p0), "p1": list(e.p1), "depth": e.depth, "step": e.step, "kind": e.kind}
+            {
+                "id": e.id,
+                "p0": list(e.p0),
+                "p1": list(e.p1),
+                "depth": e.depth,
+                "step": e.step,
+                "kind": e.kind,
+            }
             for e in scene.drop_edges
         ],
-        "overhangs": [{"id": o.id, "min": list(o.lo), "max": list(o.hi), "kind": o.kind} for o in scene.overhangs],
+        "overhangs": [
+            {"id": o.id, "min": list(o.lo), "max": list(o.hi), "kind": o.kind}
+            for o in scene.overhangs
+        ],
         "band": list(BAND),
     }

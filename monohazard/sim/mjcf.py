@@ -21,7 +21,9 @@ Z_NEAR = 0.05
 Z_FAR = 60.0
 
 
-def box_mesh(box: Box, tile_m: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
+def box_mesh(
+    box: Box, tile_m: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
     """Vertices (24, 3) relative to the box centre, UVs (24, 2) and outward triangles (12, 3)."""
     c = np.asarray(box.center)
     h = np.asarray(box.half)
@@ -53,7 +55,9 @@ def _fmt(a: NDArray[np.float64] | NDArray[np.int64]) -> str:
     return " ".join(f"{x:.7g}" for x in np.asarray(a).ravel())
 
 
-def scene_xml(scene: Scene, texture_dir: str | Path, width: int, height: int, fovy_deg: float) -> str:
+def scene_xml(
+    scene: Scene, texture_dir: str | Path, width: int, height: int, fovy_deg: float
+) -> str:
     """MJCF of ``scene`` with one fixed camera ``cam`` (posed per frame by the renderer).
 
     Parameters
@@ -79,7 +83,10 @@ def scene_xml(scene: Scene, texture_dir: str | Path, width: int, height: int, fo
     for b in scene.boxes:
         tile = scene.materials[b.material].tile_m
         v, uv, f = box_mesh(b, tile)
-        assets.append(f'<mesh name="mesh_{b.name}" vertex="{_fmt(v)}" texcoord="{_fmt(uv)}" face="{_fmt(f)}"/>')
+        assets.append(
+            f'<mesh name="mesh_{b.name}" vertex="{_fmt(v)}" texcoord="{_fmt(uv)}" '
+            f'face="{_fmt(f)}"/>'
+        )
         cx, cy, cz = b.center
         geoms.append(
             f'<geom name="{b.name}" type="mesh" mesh="mesh_{b.name}" material="mat_{b.material}" '
@@ -101,8 +108,10 @@ def scene_xml(scene: Scene, texture_dir: str | Path, width: int, height: int, fo
     {nl.join(assets)}
   </asset>
   <worldbody>
-    <light name="sun" directional="true" pos="{xm:.4g} {ym:.4g} {zt:.4g}" dir="0.3 0.2 -1" diffuse="0.35 0.35 0.35" specular="0 0 0" castshadow="false"/>
-    <light name="fill" directional="true" pos="{xm:.4g} {ym:.4g} {zt:.4g}" dir="-0.4 -0.3 -0.6" diffuse="0.2 0.2 0.2" specular="0 0 0" castshadow="false"/>
+    <light name="sun" directional="true" pos="{xm:.4g} {ym:.4g} {zt:.4g}" dir="0.3 0.2 -1"
+           diffuse="0.35 0.35 0.35" specular="0 0 0" castshadow="false"/>
+    <light name="fill" directional="true" pos="{xm:.4g} {ym:.4g} {zt:.4g}" dir="-0.4 -0.3 -0.6"
+           diffuse="0.2 0.2 0.2" specular="0 0 0" castshadow="false"/>
     {nl.join(geoms)}
     <camera name="cam" mode="fixed" pos="0 0 1" quat="1 0 0 0" fovy="{fovy_deg:.9g}"/>
   </worldbody>

@@ -35,8 +35,8 @@ class CameraPath:
     """
 
     stamps: FloatArray
-    world_T_base: FloatArray
-    world_T_cam: FloatArray
+    world_T_base: FloatArray  # noqa: N815
+    world_T_cam: FloatArray  # noqa: N815
     mounting: Mounting
 
     def __len__(self) -> int:
@@ -95,7 +95,8 @@ def camera_path(
     sub = 20
     t_fine = np.arange((n - 1) * sub + 1, dtype=np.float64) / (fps * sub)
     omega = 2.0 * np.pi / p.yaw_period
-    yaw_fine = p.heading + p.yaw_amp * (np.sin(omega * t_fine + p.yaw_phase) - np.sin(p.yaw_phase))
+    # Zero-mean heading change: the lateral offset stays within 2 v A / omega of the start.
+    yaw_fine = p.heading + p.yaw_amp * np.sin(omega * t_fine + p.yaw_phase)
     dt = 1.0 / (fps * sub)
     vx = speed * np.cos(yaw_fine)
     vy = speed * np.sin(yaw_fine)
@@ -103,6 +104,10 @@ def camera_path(
     y = p.start_xy[1] + np.concatenate([[0.0], np.cumsum(0.5 * (vy[1:] + vy[:-1]) * dt)])
     idx = np.arange(n) * sub
     base_T_cam = mounting.base_T_cam
-    world_T_base = np.stack([make_transform(rot_z(float(yaw_fine[i])), [x[i], y[i], 0.0]) for i in idx])
+    world_T_base = np.stack(
+        [make_transform(rot_z(float(yaw_fine[i])), [x[i], y[i], 0.0]) for i in idx]
+    )
     world_T_cam = world_T_base @ base_T_cam
-    return CameraPath(stamps=stamps, world_T_base=world_T_base, world_T_cam=world_T_cam, mounting=mounting)
+    return CameraPath(
+        stamps=stamps, world_T_base=world_T_base, world_T_cam=world_T_cam, mounting=mounting
+    )

@@ -25,10 +25,18 @@ from scipy.spatial.transform import Rotation
 from monohazard.camera import Mounting, PinholeCamera, camera_info_dict
 from monohazard.errors import ConfigError
 from monohazard.sim.check import MAX_RESIDUAL_P95, ResidualAccumulator, SimCheckError
-from monohazard.sim.groundtruth import DROPOFF, FREE, OBSTACLE, OUTSIDE, OVERHANG, hazards_dict, make_grid
+from monohazard.sim.groundtruth import (
+    DROPOFF,
+    FREE,
+    OBSTACLE,
+    OUTSIDE,
+    OVERHANG,
+    hazards_dict,
+    make_grid,
+)
 from monohazard.sim.mjcf import scene_xml
 from monohazard.sim.path import CameraPath, camera_path
-from monohazard.sim.scenes import DROP_Z, Scene
+from monohazard.sim.scenes import BAND, DROP_Z, FOOTPRINT_ROLES, SUPPORT_ROLES, Box, Scene
 from monohazard.sim.textures import default_cache_dir
 from monohazard.transforms import to_tum
 
@@ -37,30 +45,55 @@ GENERATOR_VERSION = 1
 #: ``mujoco_R_optical``: MuJoCo cameras look along -z with y up; OpenCV along +z with y down.
 MJCAM_R_OPTICAL = np.diag([1.0, -1.0, -1.0])
 
-_PROBE = "import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco/>'); mujoco.Renderer(m, 8, 8).close()"
+_PROBE = (
+    "import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco/>'); "
+    "mujoco.Renderer(m, 8, 8).close()"
+)
 
-_ROLE_MASK = {
-    "floor": FREE,
-    "lower_floor": DROPOFF,
-    "tread": DROPOFF,
-    "table_top": OVERHANG,
-    "shelf": OVERHANG,
-    "bracket": OVERHANG,
-    "ceiling": OUTSIDE,
-}
+
+def mask_code(box: Box) -> int:
+    """Per-pixel mask code of a box's surface.
+
+    0 robot-level floor, 1 floor below it (stairs, lower floor), 2 overhanging structure
+    (in the band, not standing on the floor), 3 standing structure (walls, legs, clutter,
+    chairs), 4 anything else (ceiling, structure entirely above the band).
+    """
+    if box.role == "floor":
+        return FREE
+    if box.role in SUPPORT_ROLES:
+        return DROPOFF
+    if box.role == "ceiling":
+        return OUTSIDE
+    if box.role in FOOTPRINT_ROLES or box.lo[2] <= BAND[0]:
+        return OBSTACLE
+    if box.hi[2] > BAND[0] and box.lo[2] < BAND[1]:
+        return OVERHANG
+    return OUTSIDE
 
 
 def _gl_backend() -> str:
     """Pick the offscreen GL backend (sets ``$MUJOCO_GL`` before mujoco is imported)."""
-    if "mujoco" in sys.modules or os.environ.get("MUJOCO_GL"):
-        return os.environ.get("MUJOCO_GL", "")
+    if os.environ.get("MUJOCO_GL"):
+        return os.environ["MUJOCO_GL"]
+    if "mujoco" in sys.modules:
+        raise ConfigError(
+            "MUJOCO_GL",
+            "mujoco was imported before monohazard.sim could choose an offscreen GL backend; "
+            "set MUJOCO_GL=egl (or osmesa) in the environment, or import monohazard.sim first",
+        )
     errors = []
     for backend in ("egl", "osmesa"):
         env = dict(os.environ, MUJOCO_GL=backend)
         if backend == "osmesa":
             env["PYOPENGL_PLATFORM"] = "osmesa"
         try:
-            res = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, timeout=120, check=False)
+            res = subprocess.run(
+                [sys.executable, "-c", _PROBE],
+                env=env,
+                capture_output=True,
+                timeout=120,
+                check=False,
+            )
         except (OSError, subprocess.TimeoutExpired) as exc:
             errors.append(f"{backend}: {exc}")
             continue
@@ -70,7 +103,9 @@ def _gl_backend() -> str:
                 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
             return backend
         errors.append(f"{backend}: {res.stderr.decode(errors='replace').strip().splitlines()[-1:]}")
-    raise ConfigError("MUJOCO_GL", "no offscreen OpenGL backend works (tried egl, osmesa): " + "; ".join(errors))
+    raise ConfigError(
+        "MUJOCO_GL", "no offscreen OpenGL backend works (tried egl, osmesa): " + "; ".join(errors)
+    )
 
 
 def _mujoco() -> Any:
@@ -78,7 +113,9 @@ def _mujoco() -> Any:
     try:
         import mujoco
     except ImportError as exc:
-        raise ConfigError("monohazard.sim", "rendering needs MuJoCo: pip install 'monohazard[sim]'") from exc
+        raise ConfigError(
+            "monohazard.sim", "rendering needs MuJoCo: pip install 'monohazard[sim]'"
+        ) from exc
     return mujoco
 
 
@@ -87,7 +124,9 @@ def fovy_deg(camera: PinholeCamera) -> float:
     return float(np.degrees(2.0 * np.arctan(0.5 * camera.height / camera.fy)))
 
 
-def mujoco_cam_pose(world_T_cam: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def mujoco_cam_pose(
+    world_T_cam: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """MuJoCo camera ``pos`` (3,) and ``quat`` (w, x, y, z) for an optical-frame pose (4, 4)."""
     world_R_mjcam = world_T_cam[:3, :3] @ MJCAM_R_OPTICAL
     x, y, z, w = Rotation.from_matrix(world_R_mjcam).as_quat()
@@ -106,18 +145,31 @@ class SceneRenderer:
         Texture cache (default: ``default_cache_dir() / "textures"``).
     """
 
-    def __init__(self, scene: Scene, camera: PinholeCamera, texture_dir: Path | None = None) -> None:
-        if abs(camera.fx - camera.fy) > 1e-6 * camera.fx or abs(camera.cx - (camera.width - 1) / 2) > 1e-6 or abs(camera.cy - (camera.height - 1) / 2) > 1e-6:
-            raise ConfigError("render", "camera: MuJoCo renders square pixels with a centred principal point")
+    def __init__(
+        self, scene: Scene, camera: PinholeCamera, texture_dir: Path | None = None
+    ) -> None:
+        if (
+            abs(camera.fx - camera.fy) > 1e-6 * camera.fx
+            or abs(camera.cx - (camera.width - 1) / 2) > 1e-6
+            or abs(camera.cy - (camera.height - 1) / 2) > 1e-6
+        ):
+            raise ConfigError(
+                "render", "camera: MuJoCo renders square pixels with a centred principal point"
+            )
         self.mj = _mujoco()
         self.scene = scene
         self.camera = camera
         tex = texture_dir if texture_dir is not None else default_cache_dir() / "textures"
-        self.model = self.mj.MjModel.from_xml_string(scene_xml(scene, tex, camera.width, camera.height, fovy_deg(camera)))
+        self.model = self.mj.MjModel.from_xml_string(
+            scene_xml(scene, tex, camera.width, camera.height, fovy_deg(camera))
+        )
         self.data = self.mj.MjData(self.model)
         self.renderer = self.mj.Renderer(self.model, camera.height, camera.width)
         names = {b.name: i for i, b in enumerate(scene.boxes)}
-        self.geom_boxes = [names[self.mj.mj_id2name(self.model, self.mj.mjtObj.mjOBJ_GEOM, g)] for g in range(self.model.ngeom)]
+        self.geom_boxes = [
+            names[self.mj.mj_id2name(self.model, self.mj.mjtObj.mjOBJ_GEOM, g)]
+            for g in range(self.model.ngeom)
+        ]
 
     def close(self) -> None:
         self.renderer.close()
@@ -128,7 +180,9 @@ class SceneRenderer:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def render(self, world_T_cam: NDArray[np.float64]) -> tuple[NDArray[np.uint8], NDArray[np.float32], NDArray[np.int32]]:
+    def render(
+        self, world_T_cam: NDArray[np.float64]
+    ) -> tuple[NDArray[np.uint8], NDArray[np.float32], NDArray[np.int32]]:
         """Render one view.
 
         Parameters
@@ -159,15 +213,27 @@ class SceneRenderer:
         r.enable_segmentation_rendering()
         seg = r.render()
         r.disable_segmentation_rendering()
-        geom = np.where(seg[..., 1] == int(self.mj.mjtObj.mjOBJ_GEOM), seg[..., 0], -1).astype(np.int32)
+        geom = np.where(seg[..., 1] == int(self.mj.mjtObj.mjOBJ_GEOM), seg[..., 0], -1).astype(
+            np.int32
+        )
         return rgb, depth, geom
 
-    def mask(self, geom_id: NDArray[np.int32], depth_m: NDArray[np.float64], world_T_cam: NDArray[np.float64]) -> NDArray[np.uint8]:
+    def mask(
+        self,
+        geom_id: NDArray[np.int32],
+        depth_m: NDArray[np.float64],
+        world_T_cam: NDArray[np.float64],
+    ) -> NDArray[np.uint8]:
         """Per-pixel ground-truth codes (H, W) of what each pixel shows (grid codes)."""
-        lut = np.array([_ROLE_MASK.get(self.scene.boxes[i].role, OBSTACLE) for i in self.geom_boxes] + [OUTSIDE], dtype=np.uint8)
+        lut = np.array(
+            [mask_code(self.scene.boxes[i]) for i in self.geom_boxes] + [OUTSIDE], dtype=np.uint8
+        )
         out = lut[np.where(geom_id >= 0, geom_id, len(self.geom_boxes))]
         # The vertical faces of the robot-level floor at a hole are part of the drop.
-        floor = np.isin(geom_id, [g for g, i in enumerate(self.geom_boxes) if self.scene.boxes[i].role == "floor"])
+        floor = np.isin(
+            geom_id,
+            [g for g, i in enumerate(self.geom_boxes) if self.scene.boxes[i].role == "floor"],
+        )
         if floor.any():
             rows, cols = np.nonzero(floor)
             rays = self.camera.rays(np.column_stack([cols, rows]).astype(np.float64))
@@ -233,11 +299,15 @@ def render_sequence(
     if not 1.0 < hfov_deg < 170.0:
         raise ConfigError("render", f"hfov_deg: expected 1..170 degrees, got {hfov_deg}")
     if width < 8 or height < 8:
-        raise ConfigError("render", f"image size: expected at least 8x8 pixels, got {width}x{height}")
+        raise ConfigError(
+            "render", f"image size: expected at least 8x8 pixels, got {width}x{height}"
+        )
     out = Path(out_dir)
     camera = PinholeCamera.from_fov(width, height, hfov_deg)
     mounting = Mounting(height=camera_height, pitch=float(np.radians(pitch_deg)))
-    path: CameraPath = camera_path(scene, mounting=mounting, fps=fps, speed=speed, n_frames=n_frames)
+    path: CameraPath = camera_path(
+        scene, mounting=mounting, fps=fps, speed=speed, n_frames=n_frames
+    )
     for sub in ("rgb", "depth", "ground_truth") + (("masks",) if masks else ()):
         (out / sub).mkdir(parents=True, exist_ok=True)
     acc: ResidualAccumulator
@@ -260,50 +330,92 @@ def render_sequence(
             depth_q = depth_u16.astype(np.float64) / 1000.0
             acc.add(camera, depth_q, geom, world_T_cam)
             if masks:
-                cv2.imwrite(str(out / "masks" / f"{stamp}.png"), rend.mask(geom, depth_q, world_T_cam))
+                cv2.imwrite(
+                    str(out / "masks" / f"{stamp}.png"), rend.mask(geom, depth_q, world_T_cam)
+                )
                 mask_lines.append(f"{stamp} masks/{stamp}.png")
             rgb_lines.append(f"{stamp} rgb/{stamp}.png")
             depth_lines.append(f"{stamp} depth/{stamp}.png")
             gt_lines.append(stamp + " " + " ".join(f"{v:.9f}" for v in to_tum(world_T_cam)))
     elapsed = time.perf_counter() - t_start
     _write_lines(out / "rgb.txt", "# color images\n# timestamp filename\n", rgb_lines)
-    _write_lines(out / "depth.txt", "# depth maps (16-bit PNG, mm)\n# timestamp filename\n", depth_lines)
-    _write_lines(out / "groundtruth.txt", "# world_T_cam (OpenCV optical frame)\n# timestamp tx ty tz qx qy qz qw\n", gt_lines)
+    _write_lines(
+        out / "depth.txt", "# depth maps (16-bit PNG, mm)\n# timestamp filename\n", depth_lines
+    )
+    _write_lines(
+        out / "groundtruth.txt",
+        "# world_T_cam (OpenCV optical frame)\n# timestamp tx ty tz qx qy qz qw\n",
+        gt_lines,
+    )
     if masks:
-        _write_lines(out / "masks.txt", "# per-pixel ground-truth codes (grid codes)\n# timestamp filename\n", mask_lines)
-    (out / "camera_info.yaml").write_text(yaml.safe_dump(camera_info_dict(camera, "monohazard_sim"), sort_keys=False))
-    (out / "mounting.yaml").write_text(yaml.safe_dump(
-        {"height": mounting.height, "pitch": mounting.pitch, "roll": mounting.roll, "yaw": mounting.yaw, "x": mounting.x, "y": mounting.y},
-        sort_keys=False,
-    ))
-    (out / "sequence.yaml").write_text(yaml.safe_dump(
-        {
-            "depth_scale": 1000,
-            "fps": float(fps),
-            "frames": len(path),
-            "generator": "monohazard.sim",
-            "generator_version": GENERATOR_VERSION,
-            "scene": {"kind": scene.kind, "seed": scene.seed},
-            "speed": float(speed),
-            "render_seconds": round(elapsed, 3),
-        },
-        sort_keys=False,
-    ))
+        _write_lines(
+            out / "masks.txt",
+            "# per-pixel ground-truth codes (grid codes)\n# timestamp filename\n",
+            mask_lines,
+        )
+    (out / "camera_info.yaml").write_text(
+        yaml.safe_dump(camera_info_dict(camera, "monohazard_sim"), sort_keys=False)
+    )
+    (out / "mounting.yaml").write_text(
+        yaml.safe_dump(
+            {
+                "height": mounting.height,
+                "pitch": mounting.pitch,
+                "roll": mounting.roll,
+                "yaw": mounting.yaw,
+                "x": mounting.x,
+                "y": mounting.y,
+            },
+            sort_keys=False,
+        )
+    )
+    (out / "sequence.yaml").write_text(
+        yaml.safe_dump(
+            {
+                "depth_scale": 1000,
+                "fps": float(fps),
+                "frames": len(path),
+                "generator": "monohazard.sim",
+                "generator_version": GENERATOR_VERSION,
+                "scene": {"kind": scene.kind, "seed": scene.seed},
+                "speed": float(speed),
+                "render_seconds": round(elapsed, 3),
+            },
+            sort_keys=False,
+        )
+    )
     grid = make_grid(scene)
-    np.savez_compressed(out / "ground_truth" / "grid.npz", codes=grid.codes, resolution=np.float64(grid.resolution), origin_xy=np.asarray(grid.origin_xy))
+    np.savez_compressed(
+        out / "ground_truth" / "grid.npz",
+        codes=grid.codes,
+        resolution=np.float64(grid.resolution),
+        origin_xy=np.asarray(grid.origin_xy),
+    )
     (out / "ground_truth" / "hazards.json").write_text(json.dumps(hazards_dict(scene), indent=1))
     scene_doc = asdict(scene)
     scene_doc["render"] = {
-        "n_frames": len(path), "fps": fps, "speed": speed, "camera_height": camera_height, "pitch_deg": pitch_deg,
-        "hfov_deg": hfov_deg, "width": width, "height": height, "generator_version": GENERATOR_VERSION,
+        "n_frames": len(path),
+        "fps": fps,
+        "speed": speed,
+        "camera_height": camera_height,
+        "pitch_deg": pitch_deg,
+        "hfov_deg": hfov_deg,
+        "width": width,
+        "height": height,
+        "generator_version": GENERATOR_VERSION,
     }
-    (out / "ground_truth" / "scene.json").write_text(json.dumps(_finite(scene_doc), indent=1, allow_nan=False))
+    (out / "ground_truth" / "scene.json").write_text(
+        json.dumps(_finite(scene_doc), indent=1, allow_nan=False)
+    )
     summary = acc.summary()
-    (out / "ground_truth" / "depth_residual.json").write_text(json.dumps(_finite(summary), indent=1, allow_nan=False))
+    (out / "ground_truth" / "depth_residual.json").write_text(
+        json.dumps(_finite(summary), indent=1, allow_nan=False)
+    )
     if check and not summary["ok"]:
         raise SimCheckError(
             f"{out}: back-projected depth misses the scene surfaces: p95 residual "
-            f"{summary['residual']['p95']:.4f} m > {MAX_RESIDUAL_P95} m (see ground_truth/depth_residual.json)"
+            f"{summary['residual']['p95']:.4f} m > {MAX_RESIDUAL_P95} m "
+            "(see ground_truth/depth_residual.json)"
         )
     return out
 

@@ -9,8 +9,8 @@ or a lower floor) below it.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -202,10 +202,28 @@ class Scene:
 
 # --------------------------------------------------------------------------- builder
 
-_FLOOR_COLOURS = [(0.62, 0.52, 0.42), (0.55, 0.55, 0.58), (0.70, 0.62, 0.50), (0.45, 0.40, 0.35), (0.60, 0.66, 0.60)]
-_WALL_COLOURS = [(0.85, 0.82, 0.75), (0.75, 0.80, 0.85), (0.80, 0.75, 0.70), (0.70, 0.78, 0.70), (0.88, 0.86, 0.84)]
+_FLOOR_COLOURS = [
+    (0.62, 0.52, 0.42),
+    (0.55, 0.55, 0.58),
+    (0.70, 0.62, 0.50),
+    (0.45, 0.40, 0.35),
+    (0.60, 0.66, 0.60),
+]
+_WALL_COLOURS = [
+    (0.85, 0.82, 0.75),
+    (0.75, 0.80, 0.85),
+    (0.80, 0.75, 0.70),
+    (0.70, 0.78, 0.70),
+    (0.88, 0.86, 0.84),
+]
 _WOOD_COLOURS = [(0.60, 0.42, 0.25), (0.72, 0.55, 0.35), (0.45, 0.30, 0.20), (0.80, 0.68, 0.50)]
-_BRIGHT_COLOURS = [(0.75, 0.30, 0.25), (0.25, 0.45, 0.70), (0.30, 0.60, 0.35), (0.80, 0.70, 0.25), (0.55, 0.35, 0.60)]
+_BRIGHT_COLOURS = [
+    (0.75, 0.30, 0.25),
+    (0.25, 0.45, 0.70),
+    (0.30, 0.60, 0.35),
+    (0.80, 0.70, 0.25),
+    (0.55, 0.35, 0.60),
+]
 
 
 @dataclass
@@ -230,7 +248,9 @@ class _Builder:
         r, g, b = (float(np.clip(v + j, 0.05, 0.95)) for v, j in zip(c, jitter, strict=True))
         return (r, g, b)
 
-    def material(self, name: str, pattern: str, rgb: tuple[float, float, float], tile_m: float) -> str:
+    def material(
+        self, name: str, pattern: str, rgb: tuple[float, float, float], tile_m: float
+    ) -> str:
         self.materials[name] = TextureSpec(
             pattern=pattern, rgb=rgb, seed=int(self.rng.integers(1 << 30)), tile_m=tile_m
         )
@@ -250,7 +270,8 @@ class _Builder:
 
     def free(self, x0: float, y0: float, x1: float, y1: float, gap: float = 0.15) -> bool:
         return all(
-            x1 + gap <= a0 or x0 - gap >= a1 or y1 + gap <= b0 or y0 - gap >= b1 for a0, b0, a1, b1 in self.taken
+            x1 + gap <= a0 or x0 - gap >= a1 or y1 + gap <= b0 or y0 - gap >= b1
+            for a0, b0, a1, b1 in self.taken
         )
 
 
@@ -265,8 +286,15 @@ def _room(
     hole: tuple[float, float, float, float] | None,
 ) -> None:
     """Walls, ceiling and the robot-level floor (top at z = 0) minus an optional hole."""
-    floor = b.material("floor", str(b.rng.choice(["tiles", "noise", "wood", "speckle"])), b.pick(_FLOOR_COLOURS), b.uniform(0.6, 1.0))
-    wall = b.material("wall", str(b.rng.choice(["noise", "speckle"])), b.pick(_WALL_COLOURS), b.uniform(0.6, 1.0))
+    floor = b.material(
+        "floor",
+        str(b.rng.choice(["tiles", "noise", "wood", "speckle"])),
+        b.pick(_FLOOR_COLOURS),
+        b.uniform(0.6, 1.0),
+    )
+    wall = b.material(
+        "wall", str(b.rng.choice(["noise", "speckle"])), b.pick(_WALL_COLOURS), b.uniform(0.6, 1.0)
+    )
     ceil = b.material("ceiling", "speckle", b.pick(_WALL_COLOURS), 0.8)
     pieces: list[tuple[float, float, float, float]] = []
     if hole is None:
@@ -288,11 +316,23 @@ def _room(
     b.add("wall_xmax", (x1, y0 - t, z_bottom), (x1 + t, y1 + t, height), "wall", wall, "walls")
     b.add("wall_ymin", (x0, y0 - t, z_bottom), (x1, y0, height), "wall", wall, "walls")
     b.add("wall_ymax", (x0, y1, z_bottom), (x1, y1 + t, height), "wall", wall, "walls")
-    b.add("ceiling", (x0 - t, y0 - t, height), (x1 + t, y1 + t, height + 0.1), "ceiling", ceil, "ceiling")
+    b.add(
+        "ceiling",
+        (x0 - t, y0 - t, height),
+        (x1 + t, y1 + t, height + 0.1),
+        "ceiling",
+        ceil,
+        "ceiling",
+    )
 
 
 def _hole_edges(
-    b: _Builder, hole: tuple[float, float, float, float], room: tuple[float, float, float, float], depth: float, step: float, kind: str
+    b: _Builder,
+    hole: tuple[float, float, float, float],
+    room: tuple[float, float, float, float],
+    depth: float,
+    step: float,
+    kind: str,
 ) -> None:
     """Drop edges along the hole's sides that border robot-level floor (CCW: drop on the left)."""
     hx0, hy0, hx1, hy1 = hole
@@ -309,14 +349,45 @@ def _hole_edges(
         b.drop_edges.append(DropEdge(b.new_id("edge"), (hx0, hy1), (hx0, hy0), depth, step, kind))
 
 
-def _stairs(b: _Builder, hole: tuple[float, float, float, float], z_bottom: float, n: int, riser: float, tread: float) -> None:
+def _stairs(
+    b: _Builder,
+    hole: tuple[float, float, float, float],
+    z_bottom: float,
+    n: int,
+    riser: float,
+    tread: float,
+) -> None:
     """Stairs going down along +x inside ``hole``; the last step is the lower floor."""
     hx0, hy0, hx1, hy1 = hole
-    mat = b.material("stairs", str(b.rng.choice(["wood", "noise", "tiles"])), b.pick(_FLOOR_COLOURS + _WOOD_COLOURS), b.uniform(0.5, 0.8))
-    low = b.material("lower_floor", str(b.rng.choice(["tiles", "noise", "speckle"])), b.pick(_FLOOR_COLOURS), b.uniform(0.6, 1.0))
+    mat = b.material(
+        "stairs",
+        str(b.rng.choice(["wood", "noise", "tiles"])),
+        b.pick(_FLOOR_COLOURS + _WOOD_COLOURS),
+        b.uniform(0.5, 0.8),
+    )
+    low = b.material(
+        "lower_floor",
+        str(b.rng.choice(["tiles", "noise", "speckle"])),
+        b.pick(_FLOOR_COLOURS),
+        b.uniform(0.6, 1.0),
+    )
     for k in range(1, n):
-        b.add(f"tread{k}", (hx0 + (k - 1) * tread, hy0, z_bottom), (hx0 + k * tread, hy1, -k * riser), "tread", mat, "stairs")
-    b.add("lower_floor", (hx0 + (n - 1) * tread, hy0, z_bottom), (hx1, hy1, -n * riser), "lower_floor", low, "stairs")
+        b.add(
+            f"tread{k}",
+            (hx0 + (k - 1) * tread, hy0, z_bottom),
+            (hx0 + k * tread, hy1, -k * riser),
+            "tread",
+            mat,
+            "stairs",
+        )
+    b.add(
+        "lower_floor",
+        (hx0 + (n - 1) * tread, hy0, z_bottom),
+        (hx1, hy1, -n * riser),
+        "lower_floor",
+        low,
+        "stairs",
+    )
 
 
 def _table(b: _Builder, x0: float, y0: float, lx: float, ly: float, height: float) -> None:
@@ -327,7 +398,12 @@ def _table(b: _Builder, x0: float, y0: float, lx: float, ly: float, height: floa
     inset = b.uniform(0.03, 0.08)
     top = b.add(f"{g}_top", (x0, y0, height - th), (x0 + lx, y0 + ly, height), "table_top", mat, g)
     for i, (cx, cy) in enumerate(
-        [(x0 + inset, y0 + inset), (x0 + lx - inset - leg, y0 + inset), (x0 + inset, y0 + ly - inset - leg), (x0 + lx - inset - leg, y0 + ly - inset - leg)]
+        [
+            (x0 + inset, y0 + inset),
+            (x0 + lx - inset - leg, y0 + inset),
+            (x0 + inset, y0 + ly - inset - leg),
+            (x0 + lx - inset - leg, y0 + ly - inset - leg),
+        ]
     ):
         b.add(f"{g}_leg{i}", (cx, cy, 0.0), (cx + leg, cy + leg, height - th), "leg", mat, g)
     b.overhangs.append(Overhang(g, top.lo, top.hi, "table"))
@@ -335,9 +411,14 @@ def _table(b: _Builder, x0: float, y0: float, lx: float, ly: float, height: floa
 
 
 def _shelf(b: _Builder, lo_xy: XY, hi_xy: XY, height: float, wall_side: str) -> None:
-    """A wall shelf board with top at ``height`` over the footprint lo_xy..hi_xy, brackets on the wall side."""
+    """A wall shelf board, top at ``height``, over lo_xy..hi_xy; brackets on the wall side."""
     g = b.new_id("shelf")
-    mat = b.material(f"{g}_board", str(b.rng.choice(["wood", "noise"])), b.pick(_WOOD_COLOURS + _BRIGHT_COLOURS), b.uniform(0.4, 0.7))
+    mat = b.material(
+        f"{g}_board",
+        str(b.rng.choice(["wood", "noise"])),
+        b.pick(_WOOD_COLOURS + _BRIGHT_COLOURS),
+        b.uniform(0.4, 0.7),
+    )
     th = b.uniform(0.02, 0.035)
     (x0, y0), (x1, y1) = lo_xy, hi_xy
     board = b.add(f"{g}_board", (x0, y0, height - th), (x1, y1, height), "shelf", mat, g)
@@ -345,11 +426,15 @@ def _shelf(b: _Builder, lo_xy: XY, hi_xy: XY, height: float, wall_side: str) -> 
     t = 0.02
     if wall_side in ("xmin", "xmax"):
         for i, yb in enumerate((y0 + 0.05, y1 - 0.05 - t)):
-            xa, xb = (x1 - 0.8 * (x1 - x0), x1) if wall_side == "xmax" else (x0, x0 + 0.8 * (x1 - x0))
+            xa, xb = (
+                (x1 - 0.8 * (x1 - x0), x1) if wall_side == "xmax" else (x0, x0 + 0.8 * (x1 - x0))
+            )
             b.add(f"{g}_bracket{i}", (xa, yb, zb), (xb, yb + t, height - th), "bracket", mat, g)
     else:
         for i, xb_ in enumerate((x0 + 0.05, x1 - 0.05 - t)):
-            ya, yb = (y1 - 0.8 * (y1 - y0), y1) if wall_side == "ymax" else (y0, y0 + 0.8 * (y1 - y0))
+            ya, yb = (
+                (y1 - 0.8 * (y1 - y0), y1) if wall_side == "ymax" else (y0, y0 + 0.8 * (y1 - y0))
+            )
             b.add(f"{g}_bracket{i}", (xb_, ya, zb), (xb_ + t, yb, height - th), "bracket", mat, g)
     b.overhangs.append(Overhang(g, (x0, y0, zb), board.hi, "shelf"))
     # A second board above the band now and then (not an overhang for a 1.6 m band).
@@ -362,18 +447,32 @@ def _shelf(b: _Builder, lo_xy: XY, hi_xy: XY, height: float, wall_side: str) -> 
 def _chair(b: _Builder, cx: float, cy: float, stool: bool) -> None:
     g = b.new_id("stool" if stool else "chair")
     role = "stool" if stool else "chair"
-    mat = b.material(f"{g}_mat", str(b.rng.choice(["wood", "noise"])), b.pick(_WOOD_COLOURS + _BRIGHT_COLOURS), b.uniform(0.3, 0.5))
+    mat = b.material(
+        f"{g}_mat",
+        str(b.rng.choice(["wood", "noise"])),
+        b.pick(_WOOD_COLOURS + _BRIGHT_COLOURS),
+        b.uniform(0.3, 0.5),
+    )
     s = b.uniform(0.30, 0.36) if stool else b.uniform(0.38, 0.46)
     h = b.uniform(0.6, 0.78) if stool and b.rng.random() < 0.6 else b.uniform(0.43, 0.48)
     th = 0.03
     leg = b.uniform(0.022, 0.035)
     x0, y0 = cx - s / 2, cy - s / 2
     b.add(f"{g}_seat", (x0, y0, h - th), (x0 + s, y0 + s, h), role, mat, g)
-    for i, (lx, ly) in enumerate([(x0, y0), (x0 + s - leg, y0), (x0, y0 + s - leg), (x0 + s - leg, y0 + s - leg)]):
+    for i, (lx, ly) in enumerate(
+        [(x0, y0), (x0 + s - leg, y0), (x0, y0 + s - leg), (x0 + s - leg, y0 + s - leg)]
+    ):
         b.add(f"{g}_leg{i}", (lx, ly, 0.0), (lx + leg, ly + leg, h - th), role, mat, g)
     if stool:
         r = 0.02
-        b.add(f"{g}_rung", (x0 + leg, y0 + leg, 0.25), (x0 + s - leg, y0 + leg + r, 0.25 + r), role, mat, g)
+        b.add(
+            f"{g}_rung",
+            (x0 + leg, y0 + leg, 0.25),
+            (x0 + s - leg, y0 + leg + r, 0.25 + r),
+            role,
+            mat,
+            g,
+        )
     else:
         top = h + b.uniform(0.38, 0.48)
         side = int(b.rng.integers(4))
@@ -388,8 +487,13 @@ def _chair(b: _Builder, cx: float, cy: float, stool: bool) -> None:
     b.taken.append((x0, y0, x0 + s, y0 + s))
 
 
-def _clutter(b: _Builder, n: int, area: tuple[float, float, float, float], avoid: list[tuple[float, float, float, float]]) -> None:
-    """Up to ``n`` boxes standing on the floor inside ``area``, away from ``avoid`` and taken footprints."""
+def _clutter(
+    b: _Builder,
+    n: int,
+    area: tuple[float, float, float, float],
+    avoid: list[tuple[float, float, float, float]],
+) -> None:
+    """Up to ``n`` boxes on the floor inside ``area``, away from ``avoid`` and taken spots."""
     ax0, ay0, ax1, ay1 = area
     placed = 0
     for _ in range(40 * n):
@@ -404,10 +508,18 @@ def _clutter(b: _Builder, n: int, area: tuple[float, float, float, float], avoid
         rect = (x0, y0, x0 + sx, y0 + sy)
         if not b.free(*rect, gap=0.2):
             continue
-        if any(not (rect[2] <= a0 or rect[0] >= a1 or rect[3] <= c0 or rect[1] >= c1) for a0, c0, a1, c1 in avoid):
+        if any(
+            not (rect[2] <= a0 or rect[0] >= a1 or rect[3] <= c0 or rect[1] >= c1)
+            for a0, c0, a1, c1 in avoid
+        ):
             continue
         g = b.new_id("clutter")
-        mat = b.material(f"{g}_mat", str(b.rng.choice(["noise", "tiles", "speckle"])), b.pick(_BRIGHT_COLOURS + _WOOD_COLOURS), b.uniform(0.3, 0.6))
+        mat = b.material(
+            f"{g}_mat",
+            str(b.rng.choice(["noise", "tiles", "speckle"])),
+            b.pick(_BRIGHT_COLOURS + _WOOD_COLOURS),
+            b.uniform(0.3, 0.6),
+        )
         b.add(g, (x0, y0, 0.0), (x0 + sx, y0 + sy, sz), "clutter", mat, g)
         b.taken.append(rect)
         placed += 1
@@ -419,7 +531,7 @@ def _path(b: _Builder, start_y: float, hazard_x: float, stop_gap: float) -> Path
         start_xy=(0.0, start_y),
         heading=0.0,
         travel=max(hazard_x - stop_gap, 0.5),
-        yaw_amp=float(np.radians(b.uniform(2.0, 5.0))),
+        yaw_amp=float(np.radians(b.uniform(2.0, 4.0))),
         yaw_period=b.uniform(5.0, 9.0),
         yaw_phase=b.uniform(0.0, 2 * np.pi),
         hazard_distance=hazard_x,
@@ -466,12 +578,21 @@ def _drop_scene(b: _Builder, stairs: bool) -> Scene:
     if stairs:
         _stairs(b, hole, z_bottom, n, riser, tread)
     else:
-        low = b.material("lower_floor", str(b.rng.choice(["tiles", "noise", "speckle"])), b.pick(_FLOOR_COLOURS), b.uniform(0.6, 1.0))
+        low = b.material(
+            "lower_floor",
+            str(b.rng.choice(["tiles", "noise", "speckle"])),
+            b.pick(_FLOOR_COLOURS),
+            b.uniform(0.6, 1.0),
+        )
         b.add("lower_floor", (hx0, hy0, z_bottom), (x1, hy1, -depth), "lower_floor", low, "ledge")
     _hole_edges(b, hole, (x0, y0, x1, y1), depth, step, "stairs" if stairs else "ledge")
     b.taken.append((hx0 - 0.3, hy0 - 0.3, x1, hy1 + 0.3))
-    _clutter(b, int(b.rng.integers(2, 6)), (x0 + 0.05, y0 + 0.05, hx0 - 0.3, y1 - 0.05), [_corridor(hx0)])
-    return _finish(b, (x0, y0), (x1, y1), height, _path(b, b.uniform(-0.1, 0.1), hx0, b.uniform(0.6, 1.0)))
+    _clutter(
+        b, int(b.rng.integers(2, 6)), (x0 + 0.05, y0 + 0.05, hx0 - 0.3, y1 - 0.05), [_corridor(hx0)]
+    )
+    return _finish(
+        b, (x0, y0), (x1, y1), height, _path(b, b.uniform(-0.1, 0.1), hx0, b.uniform(0.6, 1.0))
+    )
 
 
 def _table_scene(b: _Builder) -> Scene:
@@ -483,8 +604,12 @@ def _table_scene(b: _Builder) -> Scene:
     height = b.uniform(2.5, 3.0)
     _room(b, x0, x1, y0, y1, height, -0.1, None)
     _table(b, tx0, ty0, lx, ly, b.uniform(0.7, 0.8))
-    _clutter(b, int(b.rng.integers(2, 6)), (x0 + 0.05, y0 + 0.05, x1 - 0.05, y1 - 0.05), [_corridor(tx0)])
-    return _finish(b, (x0, y0), (x1, y1), height, _path(b, b.uniform(-0.1, 0.1), tx0, b.uniform(0.6, 1.0)))
+    _clutter(
+        b, int(b.rng.integers(2, 6)), (x0 + 0.05, y0 + 0.05, x1 - 0.05, y1 - 0.05), [_corridor(tx0)]
+    )
+    return _finish(
+        b, (x0, y0), (x1, y1), height, _path(b, b.uniform(-0.1, 0.1), tx0, b.uniform(0.6, 1.0))
+    )
 
 
 def _shelf_scene(b: _Builder) -> Scene:
@@ -497,13 +622,21 @@ def _shelf_scene(b: _Builder) -> Scene:
     height = b.uniform(2.5, 3.0)
     _room(b, x0, x1, y0, y1, height, -0.1, None)
     _shelf(b, (x1 - depth, c - length / 2), (x1, c + length / 2), b.uniform(1.1, 1.4), "xmax")
-    _clutter(b, int(b.rng.integers(2, 5)), (x0 + 0.05, y0 + 0.05, x1 - 0.05, y1 - 0.05), [_corridor(x1)])
-    return _finish(b, (x0, y0), (x1, y1), height, _path(b, b.uniform(-0.1, 0.1), x1 - depth, b.uniform(0.6, 1.0)))
+    _clutter(
+        b, int(b.rng.integers(2, 5)), (x0 + 0.05, y0 + 0.05, x1 - 0.05, y1 - 0.05), [_corridor(x1)]
+    )
+    return _finish(
+        b,
+        (x0, y0),
+        (x1, y1),
+        height,
+        _path(b, b.uniform(-0.1, 0.1), x1 - depth, b.uniform(0.6, 1.0)),
+    )
 
 
 def _mixed_scene(b: _Builder) -> Scene:
     """Staircase ahead, a table on the left and a wall shelf on the right of the path."""
-    hx0 = b.uniform(8.0, 9.0)
+    hx0 = b.uniform(9.0, 9.8)
     n = int(b.rng.integers(3, 7))
     riser, tread = b.uniform(0.15, 0.19), b.uniform(0.26, 0.30)
     depth = n * riser
@@ -516,12 +649,30 @@ def _mixed_scene(b: _Builder) -> Scene:
     _stairs(b, hole, z_bottom, n, riser, tread)
     _hole_edges(b, hole, (x0, y0, x1, y1), depth, riser, "stairs")
     b.taken.append((hx0 - 0.3, y0, x1, y1))
-    tx0 = b.uniform(3.0, 4.5)
+    tx0 = b.uniform(5.0, 6.0)
     ty0 = b.uniform(0.9, 1.1)
-    _table(b, tx0, ty0, b.uniform(0.7, 1.1), min(b.uniform(0.8, 1.2), y1 - ty0 - 0.3), b.uniform(0.7, 0.8))
-    sx0 = b.uniform(5.0, 6.0)
-    _shelf(b, (sx0, y0), (sx0 + b.uniform(1.2, 2.0), y0 + b.uniform(0.25, 0.35)), b.uniform(1.1, 1.4), "ymin")
-    _clutter(b, int(b.rng.integers(1, 4)), (x0 + 0.05, y0 + 0.05, hx0 - 0.3, y1 - 0.05), [_corridor(hx0, half=0.7)])
+    _table(
+        b,
+        tx0,
+        ty0,
+        b.uniform(0.7, 1.1),
+        min(b.uniform(0.8, 1.2), y1 - ty0 - 0.3),
+        b.uniform(0.7, 0.8),
+    )
+    sx0 = b.uniform(5.5, 6.5)
+    _shelf(
+        b,
+        (sx0, y0),
+        (sx0 + b.uniform(1.2, 2.0), y0 + b.uniform(0.25, 0.35)),
+        b.uniform(1.1, 1.4),
+        "ymin",
+    )
+    _clutter(
+        b,
+        int(b.rng.integers(1, 4)),
+        (x0 + 0.05, y0 + 0.05, hx0 - 0.3, y1 - 0.05),
+        [_corridor(hx0, half=0.7)],
+    )
     return _finish(b, (x0, y0), (x1, y1), height, _path(b, 0.0, hx0, b.uniform(0.6, 0.9)))
 
 
@@ -531,7 +682,12 @@ def _open_scene(b: _Builder) -> Scene:
     height = b.uniform(2.5, 3.0)
     _room(b, x0, x1, y0, y1, height, -0.1, None)
     # A few boxes along the walls, well away from the drive.
-    _clutter(b, int(b.rng.integers(0, 4)), (x0 + 0.05, y0 + 0.05, x1 - 0.05, y1 - 0.05), [_corridor(x1, half=1.2)])
+    _clutter(
+        b,
+        int(b.rng.integers(0, 4)),
+        (x0 + 0.05, y0 + 0.05, x1 - 0.05, y1 - 0.05),
+        [_corridor(x1, half=1.2)],
+    )
     path = _path(b, b.uniform(-0.1, 0.1), x1, b.uniform(1.2, 1.6))
     return _finish(b, (x0, y0), (x1, y1), height, _replace_hazard(path))
 
@@ -560,7 +716,9 @@ def _cafe_scene(b: _Builder) -> Scene:
 
 
 def _replace_hazard(p: PathSpec) -> PathSpec:
-    return PathSpec(p.start_xy, p.heading, p.travel, p.yaw_amp, p.yaw_period, p.yaw_phase, float("inf"))
+    return PathSpec(
+        p.start_xy, p.heading, p.travel, p.yaw_amp, p.yaw_period, p.yaw_phase, float("inf")
+    )
 
 
 def _finish(b: _Builder, lo: XY, hi: XY, height: float, path: PathSpec) -> Scene:

@@ -94,7 +94,9 @@ def ensure_scene(kind: str, seed: int, cache_dir: str | Path, **render_kw: Any) 
         shutil.rmtree(tmp)
     try:
         render_sequence(scene, tmp, texture_dir=root / "textures", **render_kw)
-        (tmp / ".complete").write_text(json.dumps({"kind": kind, "seed": seed, "render": render_kw}, default=str))
+        (tmp / ".complete").write_text(
+            json.dumps({"kind": kind, "seed": seed, "render": render_kw}, default=str)
+        )
         if final.exists():  # an incomplete leftover (or a concurrent render finished first)
             if (final / ".complete").exists():
                 shutil.rmtree(tmp)

@@ -50,7 +50,9 @@ class TextureSpec:
         return f"{self.pattern}_{r:02x}{g:02x}{b:02x}_{self.seed}_{self.size}_v{TEXTURE_VERSION}"
 
 
-def value_noise(size: int, rng: np.random.Generator, octaves: int = 5, base_cells: int = 4) -> NDArray[np.float64]:
+def value_noise(
+    size: int, rng: np.random.Generator, octaves: int = 5, base_cells: int = 4
+) -> NDArray[np.float64]:
     """Tileable multi-octave value noise.
 
     Parameters
@@ -75,14 +77,18 @@ def value_noise(size: int, rng: np.random.Generator, octaves: int = 5, base_cell
         # Periodic bicubic upsampling: pad by wrapping, resize, crop.
         pad = np.pad(lattice, 2, mode="wrap")
         scale = size / cells
-        big = cv2.resize(pad, (round(pad.shape[1] * scale), round(pad.shape[0] * scale)), interpolation=cv2.INTER_CUBIC)
+        big = cv2.resize(
+            pad,
+            (round(pad.shape[1] * scale), round(pad.shape[0] * scale)),
+            interpolation=cv2.INTER_CUBIC,
+        )
         off = round(2 * scale)
         out += amp * big[off : off + size, off : off + size]
         total += amp
         amp *= 0.55
     out /= total
     lo, hi = np.percentile(out, [1, 99])
-    return np.clip((out - lo) / max(hi - lo, 1e-9), 0.0, 1.0)
+    return np.asarray(np.clip((out - lo) / max(hi - lo, 1e-9), 0.0, 1.0), dtype=np.float64)
 
 
 def make_texture(spec: TextureSpec) -> NDArray[np.uint8]:
@@ -104,6 +110,7 @@ def make_texture(spec: TextureSpec) -> NDArray[np.uint8]:
     grain = value_noise(n, rng, octaves=2, base_cells=96)
     detail = 0.6 * (fine - 0.5) + 0.4 * (grain - 0.5)
     yy, xx = np.mgrid[0:n, 0:n] / n
+    lum: NDArray[np.float64]
     if spec.pattern == "tiles":
         k = int(rng.integers(2, 5))
         gu = np.abs(((xx * k) % 1.0) - 0.5)
@@ -118,7 +125,7 @@ def make_texture(spec: TextureSpec) -> NDArray[np.uint8]:
         lum = 0.75 + 0.25 * (rings - 0.5) + 0.45 * detail
     elif spec.pattern == "speckle":
         dots = (rng.random((n, n)) < 0.02).astype(np.float64)
-        dots = cv2.GaussianBlur(dots, (0, 0), 1.2) * 6.0
+        dots = np.asarray(cv2.GaussianBlur(dots, (0, 0), 1.2), dtype=np.float64) * 6.0
         lum = 0.75 + 0.2 * (coarse - 0.5) + 0.4 * detail - 0.35 * np.clip(dots, 0, 1)
     else:  # "noise"
         lum = 0.75 + 0.35 * (coarse - 0.5) + 0.55 * detail
