@@ -1,0 +1,5 @@
+# Upper bound: ground-truth depth through the shared point sensor model, ground-truth poses.
+version: 1
+odometry: {sources: [{kind: external}]}
+cues:
+  - {name: depth_oracle, params: {stride: 6}}
