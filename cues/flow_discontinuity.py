@@ -108,8 +108,9 @@ BoolArray = NDArray[np.bool_]
 class FlowDiscontinuityConfig(CueConfig):
     """Parameters of the flow-discontinuity cue (pixels are work-image pixels unless noted).
 
-    ``{spreading: nearest, confidence_mask: false, use_motion: false, min_texture: 0}``
-    reproduces the paper's pipeline; the defaults add the fixes.
+    ``{spreading: nearest, confidence_mask: false, use_motion: false, min_texture: 0, lk_min_eig: 0}``
+    reproduces the paper's pipeline (every grid point keeps the flow LK returns, as in the paper's
+    implementation, including near-zero flow in featureless regions); the defaults add the fixes.
     """
 
     work_width: int = Field(default=160, ge=32, le=1280, description="width of the downsized work image (px)")
@@ -120,6 +121,9 @@ class FlowDiscontinuityConfig(CueConfig):
     max_corners: int = Field(default=600, ge=10, le=10000, description="corner budget (features=corners)")
     lk_window: int = Field(default=9, ge=3, le=51, description="LK window side (px)")
     lk_levels: int = Field(default=1, ge=0, le=6, description="LK pyramid levels above the base")
+    lk_min_eig: float = Field(
+        default=1e-4, ge=0, description="cv2 LK minEigThreshold (OpenCV default 1e-4); 0 keeps featureless points"
+    )
     forward_backward: bool = Field(default=False, description="reject LK points failing a forward-backward check")
     fb_max_error: float = Field(default=0.5, gt=0, description="forward-backward error limit (px)")
     min_texture: float = Field(
@@ -131,7 +135,9 @@ class FlowDiscontinuityConfig(CueConfig):
     nc_sigma: float = Field(default=1.5, gt=0, le=20, description="normalized-convolution Gaussian (grid cells)")
     confidence_mask: bool = Field(default=True, description="keep only edges with measured support on both sides")
     min_density: float = Field(default=0.35, ge=0, le=1, description="support density required by the mask")
-    use_motion: bool = Field(default=True, description="with metric motion, filter the inverse-depth residual to the floor")
+    use_motion: bool = Field(
+        default=True, description="with metric motion, filter the inverse-depth residual to the floor"
+    )
     min_translation: float = Field(default=0.01, ge=0, description="translation (m) below which motion is not used")
     median_size: int = Field(default=10, ge=1, le=31, description="median window side (px); even sizes round up")
     gauss_sigma: float = Field(default=2.0, gt=0, le=20, description="Gaussian after the median (px)")
@@ -156,7 +162,9 @@ class FlowDiscontinuityConfig(CueConfig):
         if self.flow_method == "dis" and self.features == "corners":
             raise ValueError("features='corners' needs flow_method='lk' (DIS is dense)")
         if self.grid_step * 8 > self.work_width:
-            raise ValueError(f"grid_step={self.grid_step} leaves fewer than 8 cells across work_width={self.work_width}")
+            raise ValueError(
+                f"grid_step={self.grid_step} leaves fewer than 8 cells across work_width={self.work_width}"
+            )
         return self
 
 
@@ -289,7 +297,7 @@ def filter_chain(field: F32, median_size: int, gauss_sigma: float, log_sigma: fl
     g = cv2.GaussianBlur(smooth, (0, 0), log_sigma, borderType=cv2.BORDER_REPLICATE)
     # LoG = d2/dx2 + d2/dy2 of the Gaussian-smoothed field
     log = cv2.Laplacian(g, cv2.CV_32F, ksize=1, borderType=cv2.BORDER_REPLICATE)
-    return smooth, log
+    return np.asarray(smooth, dtype=np.float32), np.asarray(log, dtype=np.float32)
 
 
 def log_edges(log: F32, scale: F32, log_sigma: float, blur_sigma: float) -> F32:
@@ -348,9 +356,9 @@ class _Geometry:
         gh, gw = h // step, w // step
         gv, gu = np.mgrid[0:gh, 0:gw]
         self.grid_shape = (gh, gw)
-        self.grid_uv = np.column_stack(
-            [(gu.ravel() + 0.5) * step - 0.5, (gv.ravel() + 0.5) * step - 0.5]
-        ).astype(np.float64)
+        self.grid_uv = np.column_stack([(gu.ravel() + 0.5) * step - 0.5, (gv.ravel() + 0.5) * step - 0.5]).astype(
+            np.float64
+        )
         gfloor, gvalid = ground_points(camera, base_T_cam, self.grid_uv)
         self.grid_floor_base = gfloor
         self.grid_floor_valid = gvalid
@@ -470,8 +478,8 @@ class FlowDiscontinuityCue(Cue):
         texture = 255.0 * np.sqrt(np.maximum(cv2.cornerMinEigenVal(curr, 5, ksize=3), 0.0))
         if c.flow_method == "dis":
             if self._dis is None:
-                self._dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST)
-            dense = self._dis.calc(curr, prev, None)
+                self._dis = cv2.DISOpticalFlow.create(cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST)
+            dense = np.asarray(self._dis.calc(curr, prev, None), dtype=np.float32)  # type: ignore[call-overload]
             crop = dense[: gh * step, : gw * step]
             flow = cv2.resize(crop, (gw, gh), interpolation=cv2.INTER_AREA).astype(np.float64)
             tex = cv2.resize(texture[: gh * step, : gw * step], (gw, gh), interpolation=cv2.INTER_AREA)
@@ -484,19 +492,36 @@ class FlowDiscontinuityCue(Cue):
             if corners is None:
                 return np.zeros((gh, gw, 2)), np.zeros((gh, gw))
             pts = corners.reshape(-1, 2).astype(np.float32)
-        lk = {
-            "winSize": (c.lk_window, c.lk_window),
-            "maxLevel": c.lk_levels,
-            "criteria": (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 10, 0.03),
-        }
-        nxt, status, _ = cv2.calcOpticalFlowPyrLK(curr, prev, pts.reshape(-1, 1, 2), None, **lk)
+        crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 10, 0.03)
+        win = (c.lk_window, c.lk_window)
+        nxt_raw, status, _ = cv2.calcOpticalFlowPyrLK(
+            curr,
+            prev,
+            pts.reshape(-1, 1, 2),
+            None,
+            winSize=win,
+            maxLevel=c.lk_levels,
+            criteria=crit,
+            minEigThreshold=c.lk_min_eig,
+        )
+        nxt = np.asarray(nxt_raw, dtype=np.float32)
         nxt = nxt.reshape(-1, 2)
-        ok = status.reshape(-1).astype(bool)
+        ok = np.asarray(status).reshape(-1).astype(bool)
         if c.forward_backward:
-            back, st2, _ = cv2.calcOpticalFlowPyrLK(prev, curr, nxt.reshape(-1, 1, 2), None, **lk)
+            back, st2, _ = cv2.calcOpticalFlowPyrLK(
+                prev,
+                curr,
+                nxt.reshape(-1, 1, 2),
+                None,
+                winSize=win,
+                maxLevel=c.lk_levels,
+                criteria=crit,
+                minEigThreshold=c.lk_min_eig,
+            )
+            back = np.asarray(back, dtype=np.float32)
             # forward-backward error = |u - back(fwd(u))|
             fb = np.linalg.norm(back.reshape(-1, 2) - pts, axis=1)
-            ok &= st2.reshape(-1).astype(bool) & (fb < c.fb_max_error)
+            ok &= np.asarray(st2).reshape(-1).astype(bool) & (fb < c.fb_max_error)
         if c.min_texture > 0:
             ui = np.clip(np.round(pts[:, 0]).astype(int), 0, curr.shape[1] - 1)
             vi = np.clip(np.round(pts[:, 1]).astype(int), 0, curr.shape[0] - 1)
@@ -683,8 +708,9 @@ class FlowDiscontinuityCue(Cue):
         pts = g.floor_base[idx]
         ok = g.floor_valid[idx] & (np.hypot(pts[:, 0] - o[0], pts[:, 1] - o[1]) <= max_r)
         drop_xy = pts[ok, :2]
-        drop = _cells(window, odom_T_base, drop_xy, np.concatenate(drop_val)[ok], np.concatenate(drop_hz)[ok],
-                      c.hazard_fraction)
+        drop = _cells(
+            window, odom_T_base, drop_xy, np.concatenate(drop_val)[ok], np.concatenate(drop_hz)[ok], c.hazard_fraction
+        )
 
         # --- overhang
         ov, ou = np.nonzero(edge & (llr_o > 0) & (np.arange(w)[None, :] % c.pixel_stride == 0))
@@ -698,8 +724,11 @@ class FlowDiscontinuityCue(Cue):
             placed = np.zeros(len(pix), bool)
             if ev.residual and prev_T_curr is not None:
                 # depth of the nearer side: rho = field + rho_floor at the side with the larger field
-                side_v = np.where(ev.field[np.maximum(ov - k, 0), ou] > ev.field[np.minimum(ov + k, h - 1), ou],
-                                  np.maximum(ov - k, 0), np.minimum(ov + k, h - 1))
+                side_v = np.where(
+                    ev.field[np.maximum(ov - k, 0), ou] > ev.field[np.minimum(ov + k, h - 1), ou],
+                    np.maximum(ov - k, 0),
+                    np.minimum(ov + k, h - 1),
+                )
                 sp = side_v * w + ou
                 fl = g.floor_base[sp]
                 fl_cam_z = np.where(g.floor_valid[sp], ((fl - o) @ g.base_T_cam[:3, :3])[:, 2], np.inf)
@@ -715,8 +744,9 @@ class FlowDiscontinuityCue(Cue):
                 placed = good  # a measured depth outside the band is not an overhang
             rest = ~placed
             if np.any(rest):
-                xy, v = _band_footprint(o, rays[rest], vals[rest], self.setup.band_min, self.setup.band_max, max_r,
-                                        self.setup.resolution)
+                xy, v = _band_footprint(
+                    o, rays[rest], vals[rest], self.setup.band_min, self.setup.band_max, max_r, self.setup.resolution
+                )
                 xy_list.append(xy)
                 val_list.append(v)
                 hz_list.append(np.ones(len(v), bool))
@@ -728,8 +758,14 @@ class FlowDiscontinuityCue(Cue):
             val_list.append(llr_o[qv, qu][okq].astype(np.float64))
             hz_list.append(np.zeros(int(okq.sum()), bool))
         if xy_list:
-            over = _cells(window, odom_T_base, np.concatenate(xy_list), np.concatenate(val_list),
-                          np.concatenate(hz_list), c.hazard_fraction)
+            over = _cells(
+                window,
+                odom_T_base,
+                np.concatenate(xy_list),
+                np.concatenate(val_list),
+                np.concatenate(hz_list),
+                c.hazard_fraction,
+            )
         else:
             over = (np.zeros(window.shape, np.float32), np.zeros(window.shape, bool))
         return CueObservation(
@@ -746,8 +782,10 @@ class FlowDiscontinuityCue(Cue):
             return None
         curr = self._small(ctx.frame.gray)
         key = (ctx.prev_frame.index, ctx.prev_frame.stamp)
-        prev = self._prev_small if (self._prev_key == key and self._prev_small is not None) else self._small(
-            ctx.prev_frame.gray
+        prev = (
+            self._prev_small
+            if (self._prev_key == key and self._prev_small is not None)
+            else self._small(ctx.prev_frame.gray)
         )
         self._prev_key = (ctx.frame.index, ctx.frame.stamp)
         self._prev_small = curr
@@ -765,8 +803,11 @@ class FlowDiscontinuityCue(Cue):
         if self.cfg.flow_method == "lk" and "sparse_flow" not in ctx.shared:
             uv = self.geom.grid_uv / self.scale
             ok = conf.reshape(-1) > 0
-            ctx.shared["sparse_flow"] = (uv[ok], (self.geom.grid_uv[ok] + flow.reshape(-1, 2)[ok]) / self.scale,
-                                         conf.reshape(-1)[ok])
+            ctx.shared["sparse_flow"] = (
+                uv[ok],
+                (self.geom.grid_uv[ok] + flow.reshape(-1, 2)[ok]) / self.scale,
+                conf.reshape(-1)[ok],
+            )
         ev = self.evidence_from_flow(flow, conf, prev_T_curr)
         if ev is None:
             return None

@@ -70,7 +70,11 @@ def _lookup(tex: NDArray[np.float32], x: FloatArray, y: FloatArray) -> NDArray[n
 
 
 def render(
-    scene: Scene, camera: PinholeCamera, mounting: Mounting, odom_T_base: FloatArray, noise_seed: int = 0,
+    scene: Scene,
+    camera: PinholeCamera,
+    mounting: Mounting,
+    odom_T_base: FloatArray,
+    noise_seed: int = 0,
     texel: float = 0.02,
 ) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
     """Grey image (H, W) uint8 and depth (H, W) float32 (camera z, m) of the scene."""
@@ -117,7 +121,11 @@ def default_rig() -> tuple[PinholeCamera, Mounting]:
 
 
 def frame_pair_context(
-    scene: Scene, step: float = 0.06, x0: float = 0.0, with_motion: bool = True, resolution: float = 0.05,
+    scene: Scene,
+    step: float = 0.06,
+    x0: float = 0.0,
+    with_motion: bool = True,
+    resolution: float = 0.05,
 ) -> tuple[FrameContext, CueSetup]:
     """FrameContext for the robot driving ``step`` m forward from odom x = x0."""
     camera, mounting = default_rig()
@@ -128,8 +136,11 @@ def frame_pair_context(
     prev = Frame(index=0, stamp=0.0, image=cv2.cvtColor(g0, cv2.COLOR_GRAY2BGR), gray=g0)
     cur = Frame(index=1, stamp=0.1, image=cv2.cvtColor(g1, cv2.COLOR_GRAY2BGR), gray=g1, depth=d1)
     prev_T_curr = invert(odom_T_prev) @ odom_T_base
-    motion = MotionEstimate(odom_T_base=odom_T_base, prev_T_curr=prev_T_curr, covariance=np.eye(6) * 1e-6,
-                            source="test") if with_motion else None
+    motion = (
+        MotionEstimate(odom_T_base=odom_T_base, prev_T_curr=prev_T_curr, covariance=np.eye(6) * 1e-6, source="test")
+        if with_motion
+        else None
+    )
     window = GridWindow(resolution, 120, 120, 0, 0).centered_on(float(odom_T_base[0, 3]), 0.0)
     ctx = FrameContext(frame=cur, prev_frame=prev, motion=motion, window=window, odom_T_base=odom_T_base)
     setup = CueSetup(camera=camera, mounting=mounting, resolution=resolution)
