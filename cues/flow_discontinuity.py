@@ -363,6 +363,12 @@ class _Geometry:
         self.grid_floor_base = gfloor
         self.grid_floor_valid = gvalid
         self.grid_rays_base = camera.rays(self.grid_uv) @ base_T_cam[:3, :3].T
+        # inverse floor depth per pixel (1/m, camera z), floored at 0.05 1/m: the labelling scale
+        rho = np.zeros(h * w)
+        # floor point in the camera frame: cam_T_base p = R^T (p - t)
+        z_cam = ((floor[valid] - base_T_cam[:3, 3]) @ base_T_cam[:3, :3])[:, 2]
+        rho[valid] = 1.0 / np.maximum(z_cam, 1e-6)
+        self.rho_floor_ref = np.maximum(rho.reshape(h, w), 0.05)
 
 
 def predicted_flow_terms(
@@ -632,11 +638,7 @@ class FlowDiscontinuityCue(Cue):
         a64 = above.astype(np.float64)
         b64 = below.astype(np.float64)
         if residual:
-            rho_floor_px = np.zeros(h * w)
-            rho_floor_px[g.floor_valid] = 1.0 / np.maximum(
-                ((g.floor_base[g.floor_valid] - g.base_T_cam[:3, 3]) @ g.base_T_cam[:3, :3])[:, 2], 1e-6
-            )
-            ref = np.maximum(rho_floor_px.reshape(h, w), 0.05) * tau
+            ref = g.rho_floor_ref * tau
             # p_drop = sigmoid(4 (-a / (tau rho_floor) - 1)) * exp(-(b / (tau rho_floor))^2 / 2)
             p_drop = _sigmoid(4.0 * (-a64 / ref - 1.0)) * np.exp(-0.5 * (b64 / ref) ** 2)
             # p_over = sigmoid(4 (max(a, b) / (tau rho_floor) - 1))
