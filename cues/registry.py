@@ -24,6 +24,8 @@ NAME_RE = re.compile(r"^[a-z][a-z0-9_]{0,63}$")
 BUILTIN_CUES: dict[str, str] = {
     "depth_oracle": "cues.depth_oracle:DepthOracleCue",
     "cnn_depth": "cues.cnn_depth:CnnDepthCue",
+    "flow_discontinuity": "cues.flow_discontinuity:FlowDiscontinuityCue",
+    "box_model": "cues.box_model:BoxModelCue",
 }
 
 
