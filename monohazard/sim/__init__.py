@@ -11,6 +11,14 @@ from __future__ import annotations
 
 from monohazard.sim.render import render_sequence
 from monohazard.sim.scenes import KINDS, Scene, make_scene
-from monohazard.sim.suites import SUITES, ensure_scene
+from monohazard.sim.suites import SUITES, ensure_scene, ensure_suite
 
-__all__ = ["KINDS", "SUITES", "Scene", "ensure_scene", "make_scene", "render_sequence"]
+__all__ = [
+    "KINDS",
+    "SUITES",
+    "Scene",
+    "ensure_scene",
+    "ensure_suite",
+    "make_scene",
+    "render_sequence",
+]

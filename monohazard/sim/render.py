@@ -71,7 +71,7 @@ def mask_code(box: Box) -> int:
     return OUTSIDE
 
 
-def _gl_backend() -> str:
+def choose_gl_backend() -> str:
     """Pick the offscreen GL backend (sets ``$MUJOCO_GL`` before mujoco is imported)."""
     if os.environ.get("MUJOCO_GL"):
         return os.environ["MUJOCO_GL"]
@@ -109,7 +109,7 @@ def _gl_backend() -> str:
 
 
 def _mujoco() -> Any:
-    _gl_backend()
+    choose_gl_backend()
     try:
         import mujoco
     except ImportError as exc:

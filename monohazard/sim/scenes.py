@@ -251,8 +251,10 @@ class _Builder:
     def material(
         self, name: str, pattern: str, rgb: tuple[float, float, float], tile_m: float
     ) -> str:
+        # Small objects (tile under half a metre) get a smaller PNG: same texel size.
+        size = 512 if tile_m >= 0.5 else 256
         self.materials[name] = TextureSpec(
-            pattern=pattern, rgb=rgb, seed=int(self.rng.integers(1 << 30)), tile_m=tile_m
+            pattern=pattern, rgb=rgb, seed=int(self.rng.integers(1 << 30)), tile_m=tile_m, size=size
         )
         return name
 

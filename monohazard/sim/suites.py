@@ -52,6 +52,30 @@ def suite(name: str) -> list[tuple[str, int]]:
     return list(SUITES[name])
 
 
+def ensure_suite(name: str, cache_dir: str | Path, jobs: int = 1) -> list[Path]:
+    """Render (or reuse) every scene of suite ``name``; ``jobs`` > 1 renders in processes.
+
+    Returns the sequence folders in suite order. Render parameters are ``SUITE_RENDER[name]``.
+    """
+    scenes = suite(name)
+    kw = SUITE_RENDER.get(name, {})
+    if jobs <= 1:
+        return [ensure_scene(k, s, cache_dir, **kw) for k, s in scenes]
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from monohazard.sim.render import choose_gl_backend
+
+    choose_gl_backend()  # probe once here; the workers inherit $MUJOCO_GL
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+        futures = [pool.submit(_ensure_kw, k, s, str(cache_dir), kw) for k, s in scenes]
+        return [f.result() for f in futures]
+
+
+def _ensure_kw(kind: str, seed: int, cache_dir: str, kw: dict[str, Any]) -> Path:
+    return ensure_scene(kind, seed, cache_dir, **kw)
+
+
 def cache_key(kind: str, seed: int, render_kw: dict[str, Any]) -> str:
     """Stable key of a render: kind, seed, parameters and generator versions."""
     doc = {

@@ -109,3 +109,19 @@ def test_cli_render(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert args.func(args) == 0
     assert "wrote 2 frames" in capsys.readouterr().out
     assert (out / "groundtruth.txt").exists() and (out / "ground_truth" / "grid.npz").exists()
+
+
+@needs_mujoco
+@pytest.mark.slow
+def test_smoke_suite_full_size(tmp_path: Path) -> None:
+    """The CI suite renders at full size with a sub-centimetre depth residual."""
+    import json
+
+    from monohazard.sim.suites import ensure_suite
+
+    paths = ensure_suite("smoke", tmp_path, jobs=3)
+    assert len(paths) == len(SUITES["smoke"])
+    for p in paths:
+        res = json.loads((p / "ground_truth" / "depth_residual.json").read_text())
+        assert res["ok"] and res["residual"]["p95"] < 0.002
+        assert len(list((p / "rgb").iterdir())) == 50
