@@ -268,7 +268,8 @@ def render_sequence(
     ----------
     scene : Scene
     out_dir : str or Path
-        Created if missing; existing files of the same names are overwritten.
+        Created if missing; PNGs already in its ``rgb/``, ``depth/`` and ``masks/`` are
+        removed first, other files of the same names are overwritten.
     n_frames : int, optional
         Default: the whole path up to its stop before the first hazard (more is clamped).
     fps : float
@@ -310,6 +311,9 @@ def render_sequence(
     )
     for sub in ("rgb", "depth", "ground_truth") + (("masks",) if masks else ()):
         (out / sub).mkdir(parents=True, exist_ok=True)
+    for sub in ("rgb", "depth", "masks"):  # no stale frames from an earlier, longer render
+        for old in (out / sub).glob("*.png") if (out / sub).is_dir() else ():
+            old.unlink()
     acc: ResidualAccumulator
     rgb_lines: list[str] = []
     depth_lines: list[str] = []

@@ -230,3 +230,14 @@ def test_masks_show_the_drop(texture_dir: Path, tmp_path: Path) -> None:
     camera = load_camera_info(seq / "camera_info.yaml")
     P, m2 = _backproject_files(seq, camera)[-1]
     assert np.all(P[m2 == DROPOFF][:, 2] < -0.04)
+
+
+def test_rerender_leaves_no_stale_frames(tmp_path: Path, texture_dir: Path) -> None:
+    scene = make_scene("open", 2)
+    out = tmp_path / "o"
+    render_sequence(scene, out, n_frames=4, width=64, height=48, texture_dir=texture_dir)
+    render_sequence(
+        scene, out, n_frames=2, width=64, height=48, texture_dir=texture_dir, masks=False
+    )
+    assert len(list((out / "rgb").iterdir())) == len(list((out / "depth").iterdir())) == 2
+    assert not list((out / "masks").iterdir())
