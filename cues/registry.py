@@ -23,6 +23,8 @@ NAME_RE = re.compile(r"^[a-z][a-z0-9_]{0,63}$")
 # name -> "module:Class" of the cues that ship with monohazard (imported when first needed).
 BUILTIN_CUES: dict[str, str] = {
     "depth_oracle": "cues.depth_oracle:DepthOracleCue",
+    "expected_flow": "cues.expected_flow:ExpectedFlowCue",
+    "epipolar_depth": "cues.epipolar_depth:EpipolarDepthCue",
 }
 
 

@@ -1,0 +1,236 @@
+"""Geometry shared by the motion cues (expected flow, epipolar depth).
+
+Inverse-depth parametrisation
+-----------------------------
+A feature first seen at pixel ``x_a`` in camera ``a`` lies on the ray ``r_a = K^-1 [x_a, 1]``
+(so ``r_a`` has z = 1). With inverse depth ``rho = 1 / z_a`` (z_a = depth along the optical
+axis of camera a, metres) the point is ``X_a = r_a / rho``. Mapped into camera ``b`` by
+``b_T_a = (R, t)`` and scaled by ``rho``::
+
+    X~_b = rho * X_b = R r_a + rho t            (homogeneous, same pixel as X_b)
+    x_b(rho) = pi(X~_b) = (fx X~_x / X~_z + cx, fy X~_y / X~_z + cy)
+
+``rho = 0`` is the point at infinity (rotation-only flow); ``d x_b / d rho = dpi/dX~ . t``
+is zero without translation, which is why pure rotation carries no depth evidence.
+
+Motion uncertainty
+------------------
+``MotionEstimate.covariance`` is the covariance of ``prevbase_T_base`` in the current base
+frame (ROS order x, y, z, rx, ry, rz). We model the true motion as ``T Exp(delta)``,
+``delta ~ N(0, Sigma)``. Then ``base_T_prevbase`` becomes ``Exp(-delta) base_T_prevbase`` and
+for ``Y = base_T_cam_a`` applied to ``(r_a, rho)`` (the scaled point in the current base)::
+
+    X~_b(delta) = cam_R_base (Y - rho delta_t + Y x delta_r) + rho cam_t_base
+    dX~/d delta_t = -rho cam_R_base,   dX~/d delta_r = cam_R_base [Y]_x
+
+and the predicted-pixel covariance is ``J Sigma J^T`` with ``J = dpi/dX~ . dX~/d delta``.
+Over several frames the per-frame covariances are summed (random walk, small-motion
+approximation).
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from grids.window import GridWindow
+from monohazard.camera import PinholeCamera
+from monohazard.transforms import invert
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+MIN_Z = 1e-6
+
+
+def skew(v: FloatArray) -> FloatArray:
+    """Cross-product matrices, shape (N, 3, 3), of vectors ``v`` of shape (N, 3)."""
+    S = np.zeros((v.shape[0], 3, 3))
+    S[:, 0, 1] = -v[:, 2]
+    S[:, 0, 2] = v[:, 1]
+    S[:, 1, 0] = v[:, 2]
+    S[:, 1, 2] = -v[:, 0]
+    S[:, 2, 0] = -v[:, 1]
+    S[:, 2, 1] = v[:, 0]
+    return S
+
+
+@dataclass(frozen=True)
+class Projection:
+    """Predicted pixels of inverse-depth points and their Jacobians.
+
+    Attributes
+    ----------
+    uv : ndarray, shape (N, 2)
+        Predicted pixels in camera b (px).
+    J_rho : ndarray, shape (N, 2)
+        d uv / d rho (px per 1/m).
+    J_motion : ndarray, shape (N, 2, 6)
+        d uv / d delta for the motion perturbation delta (x, y, z, rx, ry, rz) in the current base.
+    front : ndarray of bool, shape (N,)
+        Points in front of camera b.
+    """
+
+    uv: FloatArray
+    J_rho: FloatArray
+    J_motion: FloatArray
+    front: BoolArray
+
+
+def project_inverse_depth(
+    camera: PinholeCamera,
+    camb_T_cama: FloatArray,
+    base_T_cam: FloatArray,
+    rays_a: FloatArray,
+    rho: FloatArray,
+) -> Projection:
+    """Project anchored inverse-depth points into camera b, with Jacobians.
+
+    Parameters
+    ----------
+    camera : PinholeCamera
+    camb_T_cama : ndarray, shape (4, 4)
+        Camera a (earlier) into camera b (current).
+    base_T_cam : ndarray, shape (4, 4)
+        Camera mounting (optical -> base).
+    rays_a : ndarray, shape (N, 3)
+        Rays in camera a with z = 1.
+    rho : ndarray, shape (N,)
+        Inverse depths (1/m) along ``rays_a``.
+    """
+    R = camb_T_cama[:3, :3]
+    t = camb_T_cama[:3, 3]
+    # X~_b = R r_a + rho t
+    Xs = rays_a @ R.T + rho[:, None] * t
+    z = Xs[:, 2]
+    front = z > MIN_Z
+    zs = np.where(front, z, MIN_Z)
+    fx, fy = camera.fx, camera.fy
+    uv = np.column_stack([fx * Xs[:, 0] / zs + camera.cx, fy * Xs[:, 1] / zs + camera.cy])
+    # dpi/dX~ = [[fx/z, 0, -fx x/z^2], [0, fy/z, -fy y/z^2]]
+    Jpi = np.zeros((len(rho), 2, 3))
+    Jpi[:, 0, 0] = fx / zs
+    Jpi[:, 0, 2] = -fx * Xs[:, 0] / zs**2
+    Jpi[:, 1, 1] = fy / zs
+    Jpi[:, 1, 2] = -fy * Xs[:, 1] / zs**2
+    J_rho = Jpi @ t
+    # Y = base_T_cam applied to the scaled camera-b point: Y = base_R_cam X~ + rho base_t_cam
+    base_R_cam = base_T_cam[:3, :3]
+    Y = Xs @ base_R_cam.T + rho[:, None] * base_T_cam[:3, 3]
+    cam_R_base = base_R_cam.T
+    dX = np.zeros((len(rho), 3, 6))
+    # dX~/d delta_t = -rho cam_R_base ; dX~/d delta_r = cam_R_base [Y]_x
+    dX[:, :, :3] = -rho[:, None, None] * cam_R_base[None]
+    dX[:, :, 3:] = cam_R_base[None] @ skew(Y)
+    return Projection(uv=uv, J_rho=J_rho, J_motion=Jpi @ dX, front=front)
+
+
+def camb_T_cama(odom_T_base_a: FloatArray, odom_T_base_b: FloatArray, base_T_cam: FloatArray) -> FloatArray:
+    """Camera a into camera b from the two base poses in odom, shape (4, 4)."""
+    return invert(base_T_cam) @ invert(odom_T_base_b) @ odom_T_base_a @ base_T_cam
+
+
+def pixel_covariance(J_motion: FloatArray, cov_motion: FloatArray, sigma_px: float) -> FloatArray:
+    """Predicted-pixel covariance ``J Sigma J^T + sigma_px^2 I``, shape (N, 2, 2)."""
+    S = J_motion @ cov_motion @ np.swapaxes(J_motion, 1, 2)
+    S[:, 0, 0] += sigma_px**2
+    S[:, 1, 1] += sigma_px**2
+    return S
+
+
+def inv2(S: FloatArray) -> FloatArray:
+    """Inverses of (N, 2, 2) symmetric matrices."""
+    a, b, d = S[:, 0, 0], S[:, 0, 1], S[:, 1, 1]
+    det = np.maximum(a * d - b * b, 1e-18)
+    out = np.empty_like(S)
+    out[:, 0, 0] = d / det
+    out[:, 1, 1] = a / det
+    out[:, 0, 1] = -b / det
+    out[:, 1, 0] = -b / det
+    return out
+
+
+class PoseHistory:
+    """Base poses in odom and per-frame motion covariances for the last frames, by frame index."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self._poses: OrderedDict[int, tuple[FloatArray, FloatArray]] = OrderedDict()
+
+    def clear(self) -> None:
+        self._poses.clear()
+
+    def add(self, index: int, odom_T_base: FloatArray, covariance: FloatArray) -> None:
+        """Record frame ``index`` (covariance = of the motion from the previous frame to this one)."""
+        self._poses[index] = (np.asarray(odom_T_base, np.float64), np.asarray(covariance, np.float64))
+        while len(self._poses) > self.size:
+            self._poses.popitem(last=False)
+
+    def pose(self, index: int) -> FloatArray | None:
+        item = self._poses.get(index)
+        return None if item is None else item[0]
+
+    def covariance_between(self, index_a: int, index_b: int) -> FloatArray | None:
+        """Summed motion covariance of frames a+1..b (6, 6), None if a frame is missing."""
+        total = np.zeros((6, 6))
+        for k in range(index_a + 1, index_b + 1):
+            item = self._poses.get(k)
+            if item is None:
+                return None
+            total += item[1]
+        return total
+
+
+def aggregate_cells(
+    window: GridWindow,
+    xy_odom: FloatArray,
+    values: FloatArray,
+    hazard: BoolArray,
+    hazard_fraction: float,
+) -> tuple[NDArray[np.float32], BoolArray]:
+    """Per-cell LLR: mean of readings, or mean of hazard readings when they are frequent enough.
+
+    Same rule as :class:`cues.point_evidence.PointEvidenceModel` (readings in a cell are not
+    independent, but a thin hazard must not be averaged away by the floor around it).
+
+    Parameters
+    ----------
+    window : GridWindow
+    xy_odom : ndarray, shape (N, 2)
+        Reading positions in odom (m).
+    values : ndarray, shape (N,)
+        LLR of each reading.
+    hazard : ndarray of bool, shape (N,)
+        Readings that support the hazard.
+    hazard_fraction : float
+        Share of hazard readings in a cell above which only they count.
+
+    Returns
+    -------
+    llr : ndarray, shape (rows, cols), float32
+    observed : ndarray of bool, shape (rows, cols)
+    """
+    if len(values) == 0:
+        return np.zeros(window.shape, np.float32), np.zeros(window.shape, bool)
+    rows, cols, inside = window.cell_of(xy_odom)
+    flat = rows[inside] * window.cols + cols[inside]
+    v = values[inside]
+    hz = hazard[inside]
+    n = window.rows * window.cols
+    cnt = np.bincount(flat, minlength=n)
+    tot = np.bincount(flat, weights=v, minlength=n)
+    hcnt = np.bincount(flat[hz], minlength=n)
+    htot = np.bincount(flat[hz], weights=v[hz], minlength=n)
+    mean_all = tot / np.maximum(cnt, 1)
+    mean_hz = htot / np.maximum(hcnt, 1)
+    use_hz = (hcnt > 0) & (hcnt >= hazard_fraction * cnt)
+    llr = np.where(use_hz, mean_hz, mean_all).astype(np.float32).reshape(window.shape)
+    return llr, (cnt > 0).reshape(window.shape)
+
+
+def to_odom_xy(odom_T_base: FloatArray, xy_base: FloatArray) -> FloatArray:
+    """Planar points (N, 2) from the base frame into odom."""
+    return np.asarray(xy_base @ odom_T_base[:2, :2].T + odom_T_base[:2, 3], np.float64)
