@@ -40,12 +40,14 @@ since consecutive frames share most of their baseline):
   object (``log L_above`` exceeds both by ``dominance``), since then the floor is hidden;
 - overhang: ``llr = log L_band - log mean(L_floor, L_below, L_above_low, L_room)`` at the
   point's ground footprint, kept only when the structure has free floor under it: a floor
-  feature lower in the image (within ``free_below_du`` px of its column) whose floor point is
-  farther than the footprint by ``free_below_margin`` (a table top or shelf shows floor under
+  ``free_below_count`` floor features lower in the image (within ``free_below_du`` px of its column) whose floor point is
+  farther than the footprint by ``free_below_margin`` (m) (a table top or shelf shows floor under
   it; a box or wall standing on the floor does not), otherwise multiplied by
   ``unsupported_factor``;
-- free space: floor features clear the height band along their ray: ``free_llr`` on the cells
-  of the ray's ground track (stopping two cells short of the floor point).
+- free space: a floor feature's ray only certifies free space at the height it passes each
+  cell; ``free_llr`` goes on the cells where that height is in
+  ``[free_min_height, free_max_height]`` (table-top heights; a ray below the camera cannot
+  clear a shelf above it), stopping two cells short of the floor point.
 
 Without translation ``J_rho = 0``, ``sigma_rho`` is infinite and every likelihood ratio is 1:
 pure rotation gives no evidence. Features with ``sigma_rho > max_rel_sigma * rho_floor``
@@ -111,7 +113,10 @@ class ExpectedFlowConfig(CueConfig):
     llr_clip: float = Field(default=3.0, gt=0, description="per-feature LLR limit")
     evidence_scale: float = Field(default=0.4, gt=0, le=1, description="LLR multiplier (frames share baselines)")
     free_llr: float = Field(default=-0.3, le=0, description="overhang LLR along a floor feature's free ray")
-    free_below_du: float = Field(default=24.0, gt=0, description="column window of the free-below test (px)")
+    free_min_height: float = Field(default=0.3, ge=0, description="lowest ray height certified free (m)")
+    free_max_height: float = Field(default=0.9, gt=0, description="highest ray height certified free (m)")
+    free_below_du: float = Field(default=12.0, gt=0, description="column window of the free-below test (px)")
+    free_below_count: int = Field(default=2, ge=1, description="floor features needed under a structure")
     free_below_margin: float = Field(default=0.15, ge=0, description="floor must reach this far past the footprint (m)")
     unsupported_factor: float = Field(
         default=0.0,
@@ -395,7 +400,7 @@ class ExpectedFlowCue(Cue):
                 close_col = np.abs(P["u"][cand, None] - P["u"][None, fl]) <= c.free_below_du
                 lower = P["v"][None, fl] > P["v"][cand, None]
                 beyond = r_g[None, fl] > r_fp[cand, None] + c.free_below_margin
-                supported = np.any(close_col & lower & beyond, axis=1)
+                supported = np.sum(close_col & lower & beyond, axis=1) >= c.free_below_count
             else:
                 supported = np.zeros(len(cand), bool)
             factor = np.where(supported, 1.0, c.unsupported_factor)
@@ -408,16 +413,22 @@ class ExpectedFlowCue(Cue):
         xy_list = [fp_xy[osel]]
         v_list = [over_v[osel] * c.evidence_scale]
         hz_list = [np.ones(int(osel.sum()), bool)]
-        # free band stretch along floor features' rays: from the camera footprint to 2 cells short
+        # free stretch of floor features' rays: where the ray passes at heights in
+        # [free_min_height, free_max_height] (the heights it certifies free), s in [f0, f1]
         step = 0.5 * self.setup.resolution
         fsel = fl[(r_g[fl] <= self.max_range)]
-        if len(fsel) and c.free_llr < 0:
-            L = np.maximum(r_g[fsel] - 4 * step, 0.0)
-            n = np.ceil(L / step).astype(int)
+        oz = float(cam_odom[2, 3] - ctx.odom_T_base[2, 3])
+        f0 = max(0.0, 1.0 - min(c.free_max_height, oz) / oz)
+        f1 = max(0.0, 1.0 - c.free_min_height / oz)
+        if len(fsel) and c.free_llr < 0 and f1 > f0:
+            L = (f1 - f0) * r_g[fsel]
+            # stop two cells short of the floor point
+            L = np.minimum(L, np.maximum(f1 * r_g[fsel] - 4 * step, 0.0) - f0 * r_g[fsel])
+            n = np.maximum(np.ceil(L / step).astype(int), 0)
             if n.sum() > 0:
                 idx = np.repeat(np.arange(len(fsel)), n)
                 k = np.arange(idx.size) - np.repeat(np.cumsum(n) - n, n)
-                frac = (k + 0.5) * step / np.maximum(r_g[fsel][idx], 1e-9)
+                frac = f0 + (k + 0.5) * step / np.maximum(r_g[fsel][idx], 1e-9)
                 pts = cam_xy + frac[:, None] * (g_odom[fsel][idx] - cam_xy)
                 xy_list.append(pts)
                 v_list.append(np.full(idx.size, c.free_llr * c.evidence_scale))
