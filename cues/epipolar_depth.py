@@ -18,12 +18,13 @@ with ``(R, t) = camb_T_cama`` from the motion source (:mod:`cues.motion_geometry
   linearised measurement ``z_lin = z - h(rho-) + H rho-``::
 
       H = d h / d rho                                   (2 x 1)
-      R = J_m Sigma_motion J_m^T + 2 sigma_px^2 I       (motion covariance anchor->b, both pixels)
+      R = J_m Sigma_motion J_m^T + sigma_px^2 I         (motion covariance anchor->b, current pixel)
       y = z - h(rho-)
       S = H P- H^T + R
       K = P- H^T S^-1
       rho = rho- + K y
       P = (1 - K H) P- (1 - K H)^T + K R K^T           (Joseph form)
+      P = max(P, sigma_px^2 / (H^T H))                  (anchor-pixel error: a bias, not noise)
 
 - Outliers: an update is rejected when the innovation ``y^T S^-1 y > innovation_gate`` or its
   component off the epipolar line (what no depth can explain,
@@ -312,12 +313,15 @@ class EpipolarDepthCue(Cue):
         upd = ~init & np.isfinite(rho)
         if np.any(upd):
             pr = project_inverse_depth(cam, T_ba, base_T_cam, ray[upd], rho[upd])
-            Rm = pixel_covariance(pr.J_motion, cov, np.sqrt(2.0) * c.sigma_px)
+            Rm = pixel_covariance(pr.J_motion, cov, c.sigma_px)
             y = uv_b[upd] - pr.uv
             Q = (c.process_noise * rho[upd]) ** 2
             rho_post, P_post, d2, d2_perp = ekf_update(rho[upd], P[upd], Q, y, pr.J_rho, Rm)
             inlier = pr.front & (d2 <= c.innovation_gate) & (d2_perp <= c.epipolar_gate) & np.isfinite(rho_post)
             inlier &= rho_post > 0
+            # the anchor pixel's error is one fixed bias, it does not average out over updates:
+            # P >= sigma_px^2 / (H^T H)
+            P_post = np.maximum(P_post, c.sigma_px**2 / np.maximum(np.sum(pr.J_rho**2, axis=1), 1e-18))
             ui = np.flatnonzero(upd)
             rho[ui[inlier]] = rho_post[inlier]
             P[ui[inlier]] = P_post[inlier]
