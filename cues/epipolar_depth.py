@@ -263,14 +263,14 @@ class EpipolarDepthCue(Cue):
         if update and len(F):
             uv_b = tracks.uv[pos]
             cam_T_odom = invert(odom_T_cam)
+            # one relative pose per feature: camb_T_cama = cam_T_odom @ odom_T_cama
+            T_ba = np.matmul(cam_T_odom[None], F.odom_T_cama)
+            cov = self._cum_cov[None] - F.cum_cov_a
+            moving = np.linalg.norm(T_ba[:, :3, 3], axis=1) >= c.min_translation
             keep = np.ones(len(F), bool)
-            for a in np.unique(F.anchor):
-                g = np.flatnonzero(F.anchor == a)
-                T_ba = cam_T_odom @ F.odom_T_cama[g[0]]
-                if np.linalg.norm(T_ba[:3, 3]) < c.min_translation:
-                    continue
-                cov = self._cum_cov - F.cum_cov_a[g[0]]
-                keep[g] = self._update_group(g, T_ba, cov, uv_b[g])
+            g = np.flatnonzero(moving)
+            if len(g):
+                keep[g] = self._update_group(g, T_ba[g], cov[g], uv_b[g])
             F.keep(keep)
         # new tracks (not filtered yet, not blacklisted) start filters anchored here
         known = np.isin(tracks.ids, F.ids) | np.isin(tracks.ids, self._dead)
@@ -281,7 +281,8 @@ class EpipolarDepthCue(Cue):
         F.keep(order)
 
     def _update_group(self, g: NDArray[np.intp], T_ba: FloatArray, cov: FloatArray, uv_b: FloatArray) -> BoolArray:
-        """Initialise or update the filters ``g`` sharing one anchor; returns the features to keep."""
+        """Initialise or update the filters ``g`` (relative poses ``T_ba`` (n, 4, 4), motion covariances
+        ``cov`` (n, 6, 6)); returns the features to keep."""
         c = self.cfg
         F = self.filters
         cam = self.setup.camera
@@ -294,12 +295,12 @@ class EpipolarDepthCue(Cue):
         init = ~np.isfinite(rho)
         if np.any(init):
             xb = cam.rays(uv_b[init])
-            A = np.cross(xb, ray[init] @ T_ba[:3, :3].T)
-            B = np.cross(xb, np.broadcast_to(T_ba[:3, 3], xb.shape))
+            A = np.cross(xb, np.einsum("nij,nj->ni", T_ba[init, :3, :3], ray[init]))
+            B = np.cross(xb, T_ba[init, :3, 3])
             # rho0 = -(x_b x R r_a) . (x_b x t) / |x_b x t|^2
             rho0 = -np.sum(A * B, axis=1) / np.maximum(np.sum(B * B, axis=1), 1e-18)
-            pr = project_inverse_depth(cam, T_ba, base_T_cam, ray[init], rho0)
-            Rm = pixel_covariance(pr.J_motion, cov, np.sqrt(2.0) * c.sigma_px)
+            pr = project_inverse_depth(cam, T_ba[init], base_T_cam, ray[init], rho0)
+            Rm = pixel_covariance(pr.J_motion, cov[init], np.sqrt(2.0) * c.sigma_px)
             # P0 = (H^T R^-1 H)^-1
             info = np.einsum("ni,nij,nj->n", pr.J_rho, inv2(Rm), pr.J_rho)
             P0 = 1.0 / np.maximum(info, 1e-18)
@@ -312,8 +313,8 @@ class EpipolarDepthCue(Cue):
         # --- EKF update of the others
         upd = ~init & np.isfinite(rho)
         if np.any(upd):
-            pr = project_inverse_depth(cam, T_ba, base_T_cam, ray[upd], rho[upd])
-            Rm = pixel_covariance(pr.J_motion, cov, c.sigma_px)
+            pr = project_inverse_depth(cam, T_ba[upd], base_T_cam, ray[upd], rho[upd])
+            Rm = pixel_covariance(pr.J_motion, cov[upd], c.sigma_px)
             y = uv_b[upd] - pr.uv
             Q = (c.process_noise * rho[upd]) ** 2
             rho_post, P_post, d2, d2_perp = ekf_update(rho[upd], P[upd], Q, y, pr.J_rho, Rm)

@@ -39,9 +39,10 @@ since consecutive frames share most of their baseline):
   feature's *current* ray meets the floor; not reported when the feature is clearly on an
   object (``log L_above`` exceeds both by ``dominance``), since then the floor is hidden;
 - overhang: ``llr = log L_band - log mean(L_floor, L_below, L_above_low, L_room)`` at the
-  point's ground footprint, kept only when the structure has free floor under it: a floor
-  ``free_below_count`` floor features lower in the image (within ``free_below_du`` px of its column) whose floor point is
-  farther than the footprint by ``free_below_margin`` (m) (a table top or shelf shows floor under
+  point's ground footprint, kept only when the structure has free floor under it:
+  ``free_below_count`` floor features lower in the image (within ``free_below_du`` px of its
+  column) whose floor point is farther than the footprint by ``free_below_margin`` (m)
+  (a table top or shelf shows floor under
   it; a box or wall standing on the floor does not), otherwise multiplied by
   ``unsupported_factor``;
 - free space: a floor feature's ray only certifies free space at the height it passes each

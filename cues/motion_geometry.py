@@ -92,8 +92,8 @@ def project_inverse_depth(
     Parameters
     ----------
     camera : PinholeCamera
-    camb_T_cama : ndarray, shape (4, 4)
-        Camera a (earlier) into camera b (current).
+    camb_T_cama : ndarray, shape (4, 4) or (N, 4, 4)
+        Camera a (earlier) into camera b (current), shared or one per point.
     base_T_cam : ndarray, shape (4, 4)
         Camera mounting (optical -> base).
     rays_a : ndarray, shape (N, 3)
@@ -101,10 +101,15 @@ def project_inverse_depth(
     rho : ndarray, shape (N,)
         Inverse depths (1/m) along ``rays_a``.
     """
-    R = camb_T_cama[:3, :3]
-    t = camb_T_cama[:3, 3]
-    # X~_b = R r_a + rho t
-    Xs = rays_a @ R.T + rho[:, None] * t
+    if camb_T_cama.ndim == 3:  # one transform per point
+        R = camb_T_cama[:, :3, :3]
+        t = camb_T_cama[:, :3, 3]
+        # X~_b = R r_a + rho t
+        Xs = np.einsum("nij,nj->ni", R, rays_a) + rho[:, None] * t
+    else:
+        R = camb_T_cama[:3, :3]
+        t = np.broadcast_to(camb_T_cama[:3, 3], rays_a.shape)
+        Xs = rays_a @ R.T + rho[:, None] * t
     z = Xs[:, 2]
     front = z > MIN_Z
     zs = np.where(front, z, MIN_Z)
@@ -116,7 +121,7 @@ def project_inverse_depth(
     Jpi[:, 0, 2] = -fx * Xs[:, 0] / zs**2
     Jpi[:, 1, 1] = fy / zs
     Jpi[:, 1, 2] = -fy * Xs[:, 1] / zs**2
-    J_rho = Jpi @ t
+    J_rho = np.einsum("nij,nj->ni", Jpi, t)
     # Y = base_T_cam applied to the scaled camera-b point: Y = base_R_cam X~ + rho base_t_cam
     base_R_cam = base_T_cam[:3, :3]
     Y = Xs @ base_R_cam.T + rho[:, None] * base_T_cam[:3, 3]
@@ -134,7 +139,7 @@ def camb_T_cama(odom_T_base_a: FloatArray, odom_T_base_b: FloatArray, base_T_cam
 
 
 def pixel_covariance(J_motion: FloatArray, cov_motion: FloatArray, sigma_px: float) -> FloatArray:
-    """Predicted-pixel covariance ``J Sigma J^T + sigma_px^2 I``, shape (N, 2, 2)."""
+    """Predicted-pixel covariance ``J Sigma J^T + sigma_px^2 I``, shape (N, 2, 2) (Sigma (6, 6) or (N, 6, 6))."""
     S = J_motion @ cov_motion @ np.swapaxes(J_motion, 1, 2)
     S[:, 0, 0] += sigma_px**2
     S[:, 1, 1] += sigma_px**2
