@@ -52,7 +52,7 @@ class TrackerConfig(BaseModel):
     quality_level: float = Field(default=0.005, gt=0, lt=1, description="Shi-Tomasi quality level")
     min_distance: float = Field(default=6.0, gt=0, description="minimum corner spacing (small px)")
     block_size: int = Field(default=5, ge=3, le=31, description="Shi-Tomasi block size (small px)")
-    win_size: int = Field(default=11, ge=5, le=61, description="LK window side (small px)")
+    win_size: int = Field(default=15, ge=5, le=61, description="LK window side (small px)")
     max_level: int = Field(default=2, ge=0, le=6, description="LK pyramid levels above the base")
     fb_threshold: float = Field(default=0.7, gt=0, description="forward-backward error limit (small px)")
     border: int = Field(default=4, ge=0, description="drop tracks closer than this to the border (small px)")
