@@ -51,9 +51,7 @@ class PointEvidenceConfig(BaseModel):
     below_llr: float = Field(default=1.2, ge=0, description="drop-off LLR along a below-floor ray")
     band_llr: float = Field(default=1.0, ge=0, description="overhang LLR of a point in the height band")
     band_free_llr: float = Field(default=-0.25, le=0, description="overhang LLR of a free ray stretch in the band")
-    hazard_fraction: float = Field(
-        default=0.2, gt=0, le=1, description="share of hazard readings that keeps a cell's hazard evidence"
-    )
+    hazard_fraction: float = Field(default=0.2, gt=0, le=1, description="share of hazard readings that keeps a cell's hazard evidence")
     max_range: float = Field(default=4.0, gt=0, description="horizontal range limit (m)")
     range_scale: float = Field(default=6.0, gt=0, description="LLR fades as exp(-(d/range_scale)^2)")
     max_drop_segment: float = Field(default=1.0, gt=0, description="longest ray stretch marked as missing floor (m)")
@@ -140,9 +138,7 @@ class PointEvidenceModel:
             drop_v.append(c.below_llr * p_below[below][idx] * w[below][idx])
             drop_hazard.append(np.ones(len(idx), bool))
             del Pb
-        drop = self._cells(
-            window, to_odom(np.concatenate(drop_xy)), np.concatenate(drop_v), np.concatenate(drop_hazard)
-        )
+        drop = self._cells(window, to_odom(np.concatenate(drop_xy)), np.concatenate(drop_v), np.concatenate(drop_hazard))
 
         # --- overhang: band points (positive) and free ray stretches inside the band (negative)
         over_xy = [P[:, :2]]
@@ -172,9 +168,7 @@ class PointEvidenceModel:
             over_xy.append(o[:2] + s[:, None] * D[idx, :2])
             over_v.append(np.full(idx.size, c.band_free_llr) * w[idx])
             over_hazard.append(np.zeros(idx.size, bool))
-        over = self._cells(
-            window, to_odom(np.concatenate(over_xy)), np.concatenate(over_v), np.concatenate(over_hazard)
-        )
+        over = self._cells(window, to_odom(np.concatenate(over_xy)), np.concatenate(over_v), np.concatenate(over_hazard))
 
         return CueObservation(
             llr={HazardClass.DROPOFF: drop[0], HazardClass.OVERHANG: over[0]},

@@ -61,9 +61,7 @@ class CueRegistry:
             raise PluginError(cls, f"abstract methods not implemented: {missing}")
         existing = self._cues.get(name)
         if existing is not None and existing is not cls:
-            raise PluginError(
-                cls, f"name {name!r} is already registered by {existing.__module__}.{existing.__qualname__}"
-            )
+            raise PluginError(cls, f"name {name!r} is already registered by {existing.__module__}.{existing.__qualname__}")
         self._cues[name] = cls
         return cls
 
@@ -99,9 +97,7 @@ class CueRegistry:
             except Exception as exc:
                 raise PluginError(ep, f"entry point {ep.name!r} = {ep.value!r} failed to import: {exc}") from exc
             if getattr(obj, "name", None) != ep.name:
-                raise PluginError(
-                    obj, f"entry point name {ep.name!r} differs from the class's name {getattr(obj, 'name', None)!r}"
-                )
+                raise PluginError(obj, f"entry point name {ep.name!r} differs from the class's name {getattr(obj, 'name', None)!r}")
             self.register(obj)
 
 

@@ -41,7 +41,9 @@ def project(points_odom: FloatArray, odom_T_base: FloatArray) -> tuple[FloatArra
     return uv, front & CAMERA.in_image(uv, margin=2.0)
 
 
-def occluded(points_odom: FloatArray, odom_T_base: FloatArray, rects: list[tuple[int, float, tuple[float, float, float, float]]]) -> NDArray[np.bool_]:
+def occluded(
+    points_odom: FloatArray, odom_T_base: FloatArray, rects: list[tuple[int, float, tuple[float, float, float, float]]]
+) -> NDArray[np.bool_]:
     """Points hidden behind axis-aligned rectangles ``(axis, value, (a0, a1, b0, b1))``.
 
     A rectangle lies in the plane ``coord[axis] = value`` and spans the other two coordinates
@@ -93,7 +95,9 @@ def track_history(
     )
 
 
-def context(k: int, poses: list[FloatArray], sigma_t: float = 1e-3, sigma_r: float = 1e-4, **shared: object) -> FrameContext:
+def context(
+    k: int, poses: list[FloatArray], sigma_t: float = 1e-3, sigma_r: float = 1e-4, **shared: object
+) -> FrameContext:
     """FrameContext for frame k with a metric motion estimate from the true poses."""
     img = np.zeros((CAMERA.height, CAMERA.width, 3), np.uint8)
     frame = Frame(index=k, stamp=k / 30.0, image=img, gray=img[:, :, 0])
@@ -101,13 +105,15 @@ def context(k: int, poses: list[FloatArray], sigma_t: float = 1e-3, sigma_r: flo
     prev_T_curr = np.eye(4) if k == 0 else invert(poses[k - 1]) @ poses[k]
     cov = np.diag([sigma_t**2] * 3 + [sigma_r**2] * 3)
     motion = MotionEstimate(odom_T_base=poses[k], prev_T_curr=prev_T_curr, covariance=cov, source="test")
-    return FrameContext(frame=frame, prev_frame=prev, motion=motion, window=WINDOW, odom_T_base=poses[k], shared=dict(shared))
+    return FrameContext(
+        frame=frame, prev_frame=prev, motion=motion, window=WINDOW, odom_T_base=poses[k], shared=dict(shared)
+    )
 
 
 def cells_mask(xmin: float, xmax: float, ymin: float, ymax: float) -> NDArray[np.bool_]:
     """Window cells whose centres lie in an odom box."""
     X, Y = WINDOW.centers()
-    return np.asarray((X >= xmin) & (X < xmax) & (Y >= ymin) & (Y < ymax))
+    return np.asarray((xmin <= X) & (xmax > X) & (ymin <= Y) & (ymax > Y))
 
 
 # ---------------------------------------------------------------- rendering a floor with a step down

@@ -28,7 +28,9 @@ def true_depth(cue: EpipolarDepthCue, P: np.ndarray) -> np.ndarray:
     return out
 
 
-def run(cue: EpipolarDepthCue, P: np.ndarray, poses: list[np.ndarray], noise: float, rng: np.random.Generator, corrupt=None):  # type: ignore[no-untyped-def]
+def run(
+    cue: EpipolarDepthCue, P: np.ndarray, poses: list[np.ndarray], noise: float, rng: np.random.Generator, corrupt=None
+):  # type: ignore[no-untyped-def]
     obs = None
     for k in range(len(poses)):
         ts = track_history(P, poses, k, 2, noise, rng)

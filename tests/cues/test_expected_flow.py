@@ -27,7 +27,9 @@ def scene(rng: np.random.Generator) -> tuple[np.ndarray, dict[str, slice]]:
     return np.concatenate([floor, below, table, box]), {}
 
 
-def run(cue: ExpectedFlowCue, poses: list[np.ndarray], P: np.ndarray, rng: np.random.Generator) -> dict[HazardClass, np.ndarray]:
+def run(
+    cue: ExpectedFlowCue, poses: list[np.ndarray], P: np.ndarray, rng: np.random.Generator
+) -> dict[HazardClass, np.ndarray]:
     acc = {h: np.zeros(WINDOW.shape) for h in HazardClass}
     for k in range(len(poses)):
         ts = track_history(P, poses, k, cue.cfg.tracker.history, 0.3, rng, RECTS)
@@ -50,18 +52,18 @@ def test_planes_are_labelled() -> None:
     P, _ = scene(rng)
     cue = ExpectedFlowCue(ExpectedFlowConfig(), SETUP)
     acc = run(cue, straight_poses(25, 0.02), P, rng)
-    D, O = acc[HazardClass.DROPOFF], acc[HazardClass.OVERHANG]
+    D, Ov = acc[HazardClass.DROPOFF], acc[HazardClass.OVERHANG]
     # the missing floor past the edge (where rays to the lower floor cross z = 0) is a drop-off
     assert mean_nonzero(D, cells_mask(2.6, 3.6, -1.0, 0.3)) > 2.0
     # the upper floor is not
     assert mean_nonzero(D, cells_mask(0.8, 2.4, -1.5, 1.5)) < -2.0
     # the table top (floor visible under it) is an overhang; the box standing on the floor much less so
-    table = mean_nonzero(O, cells_mask(2.0, 2.6, 0.4, 1.2))
+    table = mean_nonzero(Ov, cells_mask(2.0, 2.6, 0.4, 1.2))
     assert table > 2.0
-    box = O[cells_mask(1.9, 2.1, -1.2, -0.6)]
+    box = Ov[cells_mask(1.9, 2.1, -1.2, -0.6)]
     assert box.mean() < 0.5 * table
     # open floor carries evidence against overhangs
-    assert mean_nonzero(O, cells_mask(0.8, 1.9, -1.5, 0.3)) < 0
+    assert mean_nonzero(Ov, cells_mask(0.8, 1.9, -1.5, 0.3)) < 0
 
 
 @pytest.mark.parametrize("min_translation", [0.0, 0.02])
