@@ -25,6 +25,7 @@ BUILTIN_CUES: dict[str, str] = {
     "depth_oracle": "cues.depth_oracle:DepthOracleCue",
     "expected_flow": "cues.expected_flow:ExpectedFlowCue",
     "epipolar_depth": "cues.epipolar_depth:EpipolarDepthCue",
+    "cnn_depth": "cues.cnn_depth:CnnDepthCue",
 }
 
 
@@ -61,7 +62,9 @@ class CueRegistry:
             raise PluginError(cls, f"abstract methods not implemented: {missing}")
         existing = self._cues.get(name)
         if existing is not None and existing is not cls:
-            raise PluginError(cls, f"name {name!r} is already registered by {existing.__module__}.{existing.__qualname__}")
+            raise PluginError(
+                cls, f"name {name!r} is already registered by {existing.__module__}.{existing.__qualname__}"
+            )
         self._cues[name] = cls
         return cls
 
@@ -97,15 +100,17 @@ class CueRegistry:
             except Exception as exc:
                 raise PluginError(ep, f"entry point {ep.name!r} = {ep.value!r} failed to import: {exc}") from exc
             if getattr(obj, "name", None) != ep.name:
-                raise PluginError(obj, f"entry point name {ep.name!r} differs from the class's name {getattr(obj, 'name', None)!r}")
+                raise PluginError(
+                    obj, f"entry point name {ep.name!r} differs from the class's name {getattr(obj, 'name', None)!r}"
+                )
             self.register(obj)
 
 
 def _import_object(spec: str) -> type[Cue]:
     module, _, attr = spec.partition(":")
     obj = getattr(importlib.import_module(module), attr)
-    if not inspect.isclass(obj):
-        raise PluginError(obj, f"{spec} is not a class")
+    if not (inspect.isclass(obj) and issubclass(obj, Cue)):
+        raise PluginError(obj, f"{spec} is not a Cue subclass")
     return obj
 
 
