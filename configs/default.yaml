@@ -40,6 +40,16 @@ cues:
     weight: {dropoff: 1.0, overhang: 1.0}
     params: {every_n_frames: 6, stride: 4, model: {path: null, kind: inverse_relative, input_size: [256, 256]}}
 
+  - name: expected_flow      # KLT flow vs. floor / room-model hypotheses under the known motion (docs/CUES.md)
+    enabled: true
+    weight: {dropoff: 1.0, overhang: 1.0}
+    params: {baseline_frames: 8, sigma_px: 0.5, evidence_scale: 0.4}
+
+  - name: epipolar_depth     # per-feature inverse-depth Kalman filters -> point sensor model (docs/CUES.md)
+    enabled: true
+    weight: {dropoff: 1.0, overhang: 1.0}
+    params: {sigma_px: 0.5, converge_rel_sigma: 0.04}
+
 output:
   frame_every: 0
   maps: true
