@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from cnn_helpers import constant_depth_model, conv_depth_net, render_depth
+from tests.cues.cnn_helpers import constant_depth_model, conv_depth_net, render_depth
 
 from cues.base import CueSetup, FrameContext
 from cues.cnn_depth import CnnDepthConfig, CnnDepthCue

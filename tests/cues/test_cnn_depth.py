@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cnn_helpers import constant_depth_model, render_depth
+from tests.cues.cnn_helpers import constant_depth_model, render_depth
 
 from cues.base import CueObservation, CueSetup, FrameContext, HazardClass
 from cues.cnn_depth import CnnDepthConfig, CnnDepthCue

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from cnn_helpers import render_depth
+from tests.cues.cnn_helpers import render_depth
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cnn_helpers import channel_probe_model, constant_depth_model, conv_depth_net, identity_model
+from tests.cues.cnn_helpers import channel_probe_model, constant_depth_model, conv_depth_net, identity_model
 from pydantic import ValidationError
 
 from cues.depth_models import DepthKind, DepthModel, DepthModelConfig, DepthModelError, OnnxDepthModel
