@@ -43,6 +43,14 @@ class MotionEstimate:
         image-space grid.
     valid : bool
         False when the source failed for this frame (the estimate is then a prediction).
+    info : dict of str to float
+        Diagnostics (match counts, residuals...).
+    prev_index : int
+        Index of the frame ``prev_T_curr`` is relative to: the last frame this source
+        processed, which is not the previous frame of the sequence when the source was
+        skipped (a fallback chain did not call it) or failed in between. -1 = unknown
+        (taken as the last frame on which the source returned an estimate). Equal to the
+        current frame's index when the source (re)started on this frame and has no motion.
     """
 
     odom_T_base: FloatArray
@@ -53,6 +61,7 @@ class MotionEstimate:
     image_T_previmage: FloatArray | None = None
     valid: bool = True
     info: dict[str, float] = field(default_factory=dict)
+    prev_index: int = -1
 
 
 @runtime_checkable

@@ -7,9 +7,13 @@ from typing import Annotated
 from pydantic import BaseModel, ConfigDict, Field
 
 from odometry.external import ExternalPosesConfig
+from odometry.image_transform import ImageTransformConfig
+from odometry.visual import VisualOdometryConfig
 
 # Each source's config model carries a ``kind`` literal; this union grows with the sources.
-SourceConfig = Annotated[ExternalPosesConfig, Field(discriminator="kind")]
+SourceConfig = Annotated[
+    ExternalPosesConfig | ImageTransformConfig | VisualOdometryConfig, Field(discriminator="kind")
+]
 
 
 class OdometryConfig(BaseModel):
@@ -17,4 +21,7 @@ class OdometryConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    sources: list[SourceConfig] = Field(default_factory=lambda: [ExternalPosesConfig()], min_length=1)
+    sources: list[SourceConfig] = Field(default_factory=lambda: [ExternalPosesConfig()], min_length=1)  # type: ignore[arg-type]
+    keep_warm: bool = Field(
+        default=False, description="also run the fallback sources every frame so they can take over at once"
+    )

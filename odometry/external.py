@@ -58,7 +58,9 @@ class ExternalPoses:
         if self.trajectory is not None:
             P, ok = self.trajectory.at([frame.stamp])
             if not ok[0]:
-                raise OdometryError(self.name, frame.index, f"no pose within {self.config.max_gap} s of stamp {frame.stamp:.6f}")
+                raise OdometryError(
+                    self.name, frame.index, f"no pose within {self.config.max_gap} s of stamp {frame.stamp:.6f}"
+                )
             pose = P[0]
         elif frame.world_T_cam is not None:
             pose = frame.world_T_cam
