@@ -59,6 +59,7 @@ class FeatureParams(BaseModel):
     ransac_iterations: int = Field(default=1000, ge=1, description="RANSAC iteration cap (paper: 1000)")
     ransac_threshold: float = Field(default=1.25, gt=0, description="RANSAC inlier distance, px (paper: 1.25)")
     ransac_confidence: float = Field(default=0.99, gt=0, lt=1, description="RANSAC confidence (paper: 0.99)")
+    orb_levels: int = Field(default=4, ge=1, description="ORB pyramid levels (scale factor 1.2)")
     min_matches: int = Field(default=8, ge=3, description="fewer matches than this is a tracking failure")
     klt_window: int = Field(default=21, ge=5, description="Lucas-Kanade window side, px")
     klt_levels: int = Field(default=3, ge=0, description="Lucas-Kanade pyramid levels above the base image")
@@ -76,6 +77,7 @@ class FloorParams(BaseModel):
     max_range: float = Field(default=6.0, gt=0, description="floor points farther than this (m) are ignored")
     ransac_threshold: float = Field(default=1.5, gt=0, description="floor RANSAC inlier distance in the image, px")
     ransac_iterations: int = Field(default=200, ge=1, description="floor RANSAC hypotheses (2-point, vectorised)")
+    ransac_points: int = Field(default=100, ge=3, description="hypotheses are scored on at most this many matches")
     min_inliers: int = Field(default=8, ge=3, description="fewer floor inliers than this: no metric motion")
     pixel_sigma: float = Field(default=0.5, gt=0, description="feature position noise, px (for the covariance)")
 
@@ -296,6 +298,8 @@ def planar_motion_from_floor(
     m = params.ransac_iterations
     i = rng.integers(0, n, size=m)
     j = (i + rng.integers(1, n, size=m)) % n
+    # score the hypotheses on a random subset (cost m x ransac_points), refit on all matches
+    sc = rng.choice(n, size=params.ransac_points, replace=False) if n > params.ransac_points else np.arange(n)
     # Two-point rigid hypotheses: theta = angle(b_j - b_i) - angle(a_j - a_i); t = b_i - R a_i
     da = a[j] - a[i]
     db = b[j] - b[i]
@@ -304,19 +308,19 @@ def planar_motion_from_floor(
     tx = b[i, 0] - (c * a[i, 0] - s * a[i, 1])
     ty = b[i, 1] - (s * a[i, 0] + c * a[i, 1])
     # predicted previous floor points (m, n, 2): R a + t
-    px = c[:, None] * a[None, :, 0] - s[:, None] * a[None, :, 1] + tx[:, None]
-    py = s[:, None] * a[None, :, 0] + c[:, None] * a[None, :, 1] + ty[:, None]
+    a_s = a[sc]
+    px = c[:, None] * a_s[None, :, 0] - s[:, None] * a_s[None, :, 1] + tx[:, None]
+    py = s[:, None] * a_s[None, :, 0] + c[:, None] * a_s[None, :, 1] + ty[:, None]
     uv_pred = _apply_h(H, np.stack([px, py], axis=-1))
-    err2 = np.sum((uv_pred - uv_prev[None]) ** 2, axis=-1)
+    err2 = np.sum((uv_pred - uv_prev[sc][None]) ** 2, axis=-1)
     thr2 = params.ransac_threshold**2
     score = np.sum(np.minimum(err2, thr2), axis=1)  # MSAC cost
     best = int(np.argmin(score))
-    inl = err2[best] < thr2
+    T = se2(float(tx[best]), float(ty[best]), float(th[best]))
+    r2 = np.sum((_apply_h(H, a @ T[:2, :2].T + T[:2, 2]) - uv_prev) ** 2, axis=-1)
+    inl = r2 < thr2
     if inl.sum() < params.min_inliers:
         return None
-    T = np.eye(3)
-    w = np.ones(n)
-    r2 = err2[best]
     for _ in range(2):
         # floor position noise grows with range^2: sigma_i ~ sigma_px d_i^2 / (f h)
         rng_m = np.hypot(a[:, 0], a[:, 1])
@@ -425,7 +429,7 @@ class OrbFrontEnd:
 
     def __init__(self, p: FeatureParams) -> None:
         self.p = p
-        self.orb = cv2.ORB_create(nfeatures=p.max_corners, fastThreshold=10)  # type: ignore[attr-defined]
+        self.orb = cv2.ORB_create(nfeatures=p.max_corners, fastThreshold=10, nlevels=p.orb_levels)  # type: ignore[attr-defined]
         self.reset()
 
     def reset(self) -> None:
