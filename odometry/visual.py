@@ -67,8 +67,8 @@ class MotionPriorParams(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     sigma_lateral: float = Field(default=0.02, gt=0, description="lateral velocity (non-holonomic), m/s")
-    sigma_accel: float = Field(default=1.0, gt=0, description="forward and lateral acceleration, m/s^2")
-    sigma_angular_accel: float = Field(default=2.0, gt=0, description="angular acceleration, rad/s^2")
+    sigma_accel: float = Field(default=2.0, gt=0, description="forward and lateral acceleration, m/s^2")
+    sigma_angular_accel: float = Field(default=4.0, gt=0, description="angular acceleration, rad/s^2")
     sigma_speed0: float = Field(default=1.5, gt=0, description="initial speed, m/s")
     sigma_turn_rate0: float = Field(default=1.0, gt=0, description="initial turn rate, rad/s")
 
@@ -85,8 +85,8 @@ class VisualOdometryConfig(FeatureParams):
     prior: MotionPriorParams = Field(default_factory=MotionPriorParams)
     lag: float = Field(default=1.0, gt=0, description="fixed-lag smoother window, s")
     huber_k: float = Field(default=1.345, gt=0, description="Huber threshold on the whitened visual residual")
-    min_sigma_xy: float = Field(default=0.001, gt=0, description="floor on the visual measurement's x, y sigma, m")
-    min_sigma_yaw: float = Field(default=0.001, gt=0, description="floor on the visual measurement's yaw sigma, rad")
+    min_sigma_xy: float = Field(default=0.0005, gt=0, description="floor on the visual measurement's x, y sigma, m")
+    min_sigma_yaw: float = Field(default=0.0005, gt=0, description="floor on the visual measurement's yaw sigma, rad")
     wheel_sigma_xy: float = Field(default=0.005, gt=0, description="wheel odometry increment sigma, m")
     wheel_sigma_yaw: float = Field(default=0.01, gt=0, description="wheel odometry increment sigma, rad")
     on_failure: Literal["predict", "raise"] = Field(default="predict", description="when floor tracking fails")

@@ -52,7 +52,7 @@ def test_gap_raises_then_recovers(tmp_path: Path) -> None:
     f = _write(tmp_path / "gt.txt", stamps)
     src = ExternalPoses(ExternalPosesConfig(trajectory=f, pose_frame="base", max_gap=0.5), MOUNT)
     src.update(_frame(0, 0.5))
-    with pytest.raises(OdometryError, match="no pose within 0.5 s"):
+    with pytest.raises(OdometryError, match=r"no pose within 0\.5 s"):
         src.update(_frame(1, 1.5))
     est = src.update(_frame(2, 2.5))
     np.testing.assert_allclose(est.prev_T_curr, invert(truth(0.5)) @ truth(2.5), atol=1e-6)
