@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
-from motion_synth import MOUNTING, SETUP, WINDOW, cells_mask, context, straight_poses, track_history
+from tests.cues.motion_synth import MOUNTING, SETUP, WINDOW, cells_mask, context, straight_poses, track_history
 
 from cues.base import HazardClass
 from cues.epipolar_depth import EpipolarDepthConfig, EpipolarDepthCue, ekf_update

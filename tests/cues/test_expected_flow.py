@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from motion_synth import SETUP, WINDOW, cells_mask, context, rotating_poses, straight_poses, track_history
+from tests.cues.motion_synth import SETUP, WINDOW, cells_mask, context, rotating_poses, straight_poses, track_history
 
 from cues.base import HazardClass
 from cues.expected_flow import ExpectedFlowConfig, ExpectedFlowCue

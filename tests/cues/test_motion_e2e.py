@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from motion_synth import SETUP, WINDOW, cells_mask, context, make_texture, render_step, straight_poses
+from tests.cues.motion_synth import SETUP, WINDOW, cells_mask, context, make_texture, render_step, straight_poses
 
 from cues.base import HazardClass
 from cues.epipolar_depth import EpipolarDepthConfig, EpipolarDepthCue
