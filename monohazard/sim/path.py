@@ -35,8 +35,8 @@ class CameraPath:
     """
 
     stamps: FloatArray
-    world_T_base: FloatArray  # noqa: N815
-    world_T_cam: FloatArray  # noqa: N815
+    world_T_base: FloatArray
+    world_T_cam: FloatArray
     mounting: Mounting
 
     def __len__(self) -> int:

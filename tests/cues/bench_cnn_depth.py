@@ -16,8 +16,6 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from tests.cues.cnn_helpers import constant_depth_model, conv_depth_net, render_depth
-
 from cues.base import CueSetup, FrameContext
 from cues.cnn_depth import CnnDepthConfig, CnnDepthCue
 from cues.depth_alignment import FloorAligner, FloorAlignmentConfig
@@ -25,6 +23,7 @@ from cues.depth_models import DepthKind, DepthModelConfig, OnnxDepthModel, outpu
 from grids.window import GridWindow
 from monohazard.camera import Mounting, PinholeCamera
 from monohazard.frame import Frame
+from tests.cues.cnn_helpers import constant_depth_model, conv_depth_net, render_depth
 
 
 def timed(fn: object, n: int) -> float:

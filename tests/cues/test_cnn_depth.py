@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from tests.cues.cnn_helpers import constant_depth_model, render_depth
 
 from cues.base import CueObservation, CueSetup, FrameContext, HazardClass
 from cues.cnn_depth import CnnDepthConfig, CnnDepthCue
@@ -16,6 +15,7 @@ from cues.registry import default_registry
 from grids.window import GridWindow
 from monohazard.camera import Mounting, PinholeCamera
 from monohazard.frame import Frame
+from tests.cues.cnn_helpers import constant_depth_model, render_depth
 
 CAM = PinholeCamera.from_fov(320, 240, 90.0)
 MOUNT = Mounting(height=1.0, pitch=np.radians(20.0))

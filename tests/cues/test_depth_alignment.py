@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from tests.cues.cnn_helpers import render_depth
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
@@ -18,6 +17,7 @@ from cues.depth_alignment import (
 )
 from cues.depth_models import DepthKind, output_camera
 from monohazard.camera import Mounting, PinholeCamera
+from tests.cues.cnn_helpers import render_depth
 
 CAM = PinholeCamera.from_fov(320, 240, 90.0)
 MOUNT = Mounting(height=1.0, pitch=np.radians(20.0))

@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from tests.cues.cnn_helpers import channel_probe_model, constant_depth_model, conv_depth_net, identity_model
 from pydantic import ValidationError
 
 from cues.depth_models import DepthKind, DepthModel, DepthModelConfig, DepthModelError, OnnxDepthModel
+from tests.cues.cnn_helpers import channel_probe_model, constant_depth_model, conv_depth_net, identity_model
 
 W, H = 40, 30
 

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
-from tests.cues.motion_synth import MOUNTING, SETUP, WINDOW, cells_mask, context, straight_poses, track_history
 
 from cues.base import HazardClass
 from cues.epipolar_depth import EpipolarDepthConfig, EpipolarDepthCue, ekf_update
 from monohazard.transforms import invert
+from tests.cues.motion_synth import MOUNTING, SETUP, WINDOW, cells_mask, context, straight_poses, track_history
 
 
 def known_points(rng: np.random.Generator, n: int = 200) -> np.ndarray:

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from tests.cues.motion_synth import SETUP, WINDOW, cells_mask, context, rotating_poses, straight_poses, track_history
 
 from cues.base import HazardClass
 from cues.expected_flow import ExpectedFlowConfig, ExpectedFlowCue
+from tests.cues.motion_synth import SETUP, WINDOW, cells_mask, context, rotating_poses, straight_poses, track_history
 
 RECTS = [
     (0, 2.0, (-1.2, -0.6, 0.0, 0.6)),  # box front face, standing on the floor

@@ -5,12 +5,12 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from tests.cues.motion_synth import SETUP, WINDOW, cells_mask, context, make_texture, render_step, straight_poses
 
 from cues.base import HazardClass
 from cues.epipolar_depth import EpipolarDepthConfig, EpipolarDepthCue
 from cues.expected_flow import ExpectedFlowConfig, ExpectedFlowCue
 from monohazard.frame import Frame
+from tests.cues.motion_synth import SETUP, WINDOW, cells_mask, context, make_texture, render_step, straight_poses
 
 EDGE_X = 2.6
 
