@@ -98,3 +98,12 @@ def test_image_transform_metric_on_rendered_floor(rig, floor_sequence, detector)
     e = np.abs(np.array(errs))
     assert e[:, :2].max() < 5e-3  # a few mm per frame
     assert np.degrees(e[:, 2]).max() < 0.1
+
+
+def test_covariance_lifted_to_ros_ordering() -> None:
+    C3 = np.array([[4.0, 0.5, 0.1], [0.5, 2.0, 0.2], [0.1, 0.2, 3.0]]) * 1e-6
+    C = planar_covariance_ros(C3, sigma_z=1e-3, sigma_rp=2e-3)
+    ix = [0, 1, 5]  # x, y, rot_z
+    np.testing.assert_allclose(C[np.ix_(ix, ix)], C3)
+    np.testing.assert_allclose(np.diag(C)[[2, 3, 4]], [1e-6, 4e-6, 4e-6])
+    assert C[0, 5] == C3[0, 2] and C[2, 5] == 0.0
