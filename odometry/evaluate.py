@@ -143,13 +143,17 @@ def make_synthetic(root: Path) -> list[Path]:
     from odometry.synthetic import FloorScene, default_rig, unicycle_trajectory, write_sequence
 
     camera, mounting = default_rig()
-    scene = FloorScene.random(size_m=30.0, resolution=0.006, seed=1)
+    scenes = {"plain": FloorScene.random(size_m=30.0, resolution=0.006, seed=1),
+              "faint": FloorScene.random(size_m=30.0, resolution=0.006, seed=4, contrast=12.0)}
     out = []
-    for name, speed, turn, seed in (("floor_walk", 0.8, 0.5, 1), ("floor_fast", 1.6, 0.9, 2)):
+    for name, speed, turn, seed, tex, noise in (("floor_walk", 0.8, 0.5, 1, "plain", 0.0),
+                                                ("floor_fast", 1.6, 0.9, 2, "plain", 0.0),
+                                                ("floor_faint_noisy", 1.0, 0.7, 3, "faint", 3.0)):
+        scene = scenes[tex]
         stamps, poses = unicycle_trajectory(600, 30.0, seed=seed, speed=speed, turn=turn)
         centre = 0.5 * (poses[:, :2, 2].min(axis=0) + poses[:, :2, 2].max(axis=0))
         poses[:, :2, 2] -= centre  # keep the path (and the 6 m view) on the 30 m texture
-        out.append(write_sequence(root / name, scene, camera, mounting, stamps, poses))
+        out.append(write_sequence(root / name, scene, camera, mounting, stamps, poses, noise_sigma=noise, seed=seed))
     return out
 
 

@@ -23,8 +23,8 @@ from monohazard.transforms import se2, se3_from_se2
 FloatArray = NDArray[np.float64]
 
 
-def floor_texture(size: int, seed: int) -> NDArray[np.uint8]:
-    """A (size, size) uint8 texture: sum of blurred noise at 1, 3 and 8 px scales, contrast stretched."""
+def floor_texture(size: int, seed: int, contrast: float = 45.0) -> NDArray[np.uint8]:
+    """A (size, size) uint8 texture: blurred noise at 1, 3 and 8 px scales, grey 128 +- ``contrast`` (1 sigma)."""
     rng = np.random.default_rng(seed)
     acc = np.zeros((size, size), np.float32)
     for sigma, w in ((1.0, 0.6), (3.0, 1.0), (8.0, 1.2)):
@@ -32,7 +32,7 @@ def floor_texture(size: int, seed: int) -> NDArray[np.uint8]:
         b = cv2.GaussianBlur(n, (0, 0), sigma)
         acc += np.float32(w) * b / np.float32(b.std() + 1e-6)
     acc = (acc - acc.mean()) / (acc.std() + 1e-6)
-    return np.asarray(np.clip(128 + 45 * acc, 0, 255), dtype=np.uint8)
+    return np.asarray(np.clip(128 + contrast * acc, 0, 255), dtype=np.uint8)
 
 
 @dataclass(frozen=True)
@@ -53,14 +53,20 @@ class FloorScene:
     origin: tuple[float, float]
 
     @classmethod
-    def random(cls, size_m: float = 16.0, resolution: float = 0.004, seed: int = 0) -> FloorScene:
+    def random(
+        cls, size_m: float = 16.0, resolution: float = 0.004, seed: int = 0, contrast: float = 45.0
+    ) -> FloorScene:
         n = round(size_m / resolution)
-        return cls(floor_texture(n, seed), resolution, (-size_m / 2.0, -size_m / 2.0))
+        return cls(floor_texture(n, seed, contrast), resolution, (-size_m / 2.0, -size_m / 2.0))
 
     def render(
-        self, camera: PinholeCamera, mounting: Mounting, world_T_base: FloatArray, supersample: int = 2
+        self, camera: PinholeCamera, mounting: Mounting, world_T_base: FloatArray, supersample: int = 2,
+        noise_sigma: float = 0.0, rng: np.random.Generator | None = None,
     ) -> NDArray[np.uint8]:
-        """Grey image (H, W) of the floor seen from the planar base pose ``world_T_base`` (3, 3)."""
+        """Grey image (H, W) of the floor seen from the planar base pose ``world_T_base`` (3, 3).
+
+        ``noise_sigma`` > 0 adds Gaussian sensor noise (grey levels) drawn from ``rng``.
+        """
         base_T_cam = mounting.base_T_cam
         s = supersample
         cam_s = camera.scaled(s)
@@ -74,7 +80,11 @@ class FloorScene:
         rows = np.arange(cam_s.height)
         hz = max(horizon_row(cam_s, base_T_cam, 0.0), horizon_row(cam_s, base_T_cam, cam_s.width - 1.0))
         img[rows <= hz + 2 * s] = 128
-        return np.asarray(cv2.resize(img, (camera.width, camera.height), interpolation=cv2.INTER_AREA), np.uint8)
+        out = cv2.resize(img, (camera.width, camera.height), interpolation=cv2.INTER_AREA)
+        if noise_sigma > 0:
+            g = rng if rng is not None else np.random.default_rng()
+            out = np.clip(out + g.normal(scale=noise_sigma, size=out.shape), 0, 255)
+        return np.asarray(out, dtype=np.uint8)
 
 
 def unicycle_trajectory(
@@ -107,16 +117,18 @@ def unicycle_trajectory(
 
 
 def write_sequence(folder: str | Path, scene: FloorScene, camera: PinholeCamera, mounting: Mounting,
-                   stamps: FloatArray, world_T_bases: FloatArray, start_stamp: float = 1000.0) -> Path:
+                   stamps: FloatArray, world_T_bases: FloatArray, start_stamp: float = 1000.0,
+                   noise_sigma: float = 0.0, seed: int = 0) -> Path:
     """Render and write a TUM-layout sequence (rgb.txt, rgb/, groundtruth.txt = world_T_cam, yaml files)."""
     root = Path(folder)
     (root / "rgb").mkdir(parents=True, exist_ok=True)
     base_T_cam = mounting.base_T_cam
     lines = ["# timestamp filename"]
     world_T_cams = []
+    rng = np.random.default_rng(seed)
     for t, W in zip(stamps, world_T_bases, strict=True):
         name = f"rgb/{start_stamp + t:.6f}.png"
-        cv2.imwrite(str(root / name), scene.render(camera, mounting, W))
+        cv2.imwrite(str(root / name), scene.render(camera, mounting, W, noise_sigma=noise_sigma, rng=rng))
         lines.append(f"{start_stamp + t:.6f} {name}")
         world_T_cams.append(se3_from_se2(W) @ base_T_cam)
     (root / "rgb.txt").write_text("\n".join(lines) + "\n")
