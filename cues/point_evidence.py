@@ -16,7 +16,8 @@ floor tolerance tau and the standard normal CDF Phi:
   where its ray crosses z = 0 and everywhere along the ray from there to the point's
   footprint: ``llr_drop += below_llr * p_below`` on those cells (below_llr > 0).
 - ``p_band = Phi((band_max - z) / sigma_h) - Phi((band_min - z) / sigma_h)`` -- the point lies
-  in the robot's height band: ``llr_over += band_llr * p_band`` at its footprint.
+  in the robot's height band: ``llr_over += band_llr * p_band`` at its footprint when
+  p_band > 0.5, else ``band_free_llr * (1 - p_band)`` (a surface seen outside the band).
 - The ray's free stretch inside the height band, before the point, is evidence against an
   overhang on the cells it passes: ``llr_over += band_free_llr`` (band_free_llr < 0).
 
@@ -56,6 +57,8 @@ class PointEvidenceConfig(BaseModel):
     )
     max_range: float = Field(default=4.0, gt=0, description="horizontal range limit (m)")
     range_scale: float = Field(default=6.0, gt=0, description="LLR fades as exp(-(d/range_scale)^2)")
+    free_ray_stride: int = Field(default=3, ge=1, description="carve free band space along every n-th ray")
+    free_sample_cells: float = Field(default=1.5, gt=0, description="spacing of free-ray samples, in cells")
     max_drop_segment: float = Field(default=1.0, gt=0, description="longest ray stretch marked as missing floor (m)")
 
 
@@ -115,19 +118,23 @@ class PointEvidenceModel:
         p_floor = ndtr((tau - z) / sigma_h) - p_below
         p_band = ndtr((self.band_max - z) / sigma_h) - ndtr((self.band_min - z) / sigma_h)
 
+        # Work in odom coordinates from here on: rotate once, then every sample is o + s D.
         R = odom_T_base[:2, :2]
         t = odom_T_base[:2, 3]
-
-        def to_odom(xy: FloatArray) -> FloatArray:
-            return xy @ R.T + t
+        # xy_odom = R xy_base + t (written out: much faster than a (N, 2) matmul)
+        P_xy = np.column_stack(
+            [R[0, 0] * P[:, 0] + R[0, 1] * P[:, 1] + t[0], R[1, 0] * P[:, 0] + R[1, 1] * P[:, 1] + t[1]]
+        )
+        D_xy = np.column_stack([R[0, 0] * D[:, 0] + R[0, 1] * D[:, 1], R[1, 0] * D[:, 0] + R[1, 1] * D[:, 1]])
+        o_xy = R @ o[:2] + t
 
         # --- drop-off: floor points (negative) and below-floor ray stretches (positive)
-        drop_xy = [P[:, :2]]
+        drop_xy = [P_xy]
         drop_v = [c.floor_llr * p_floor * w]
         drop_hazard = [np.zeros(len(P), bool)]
         below = p_below > 0.5
         if np.any(below):
-            Pb, Db = P[below], D[below]
+            Db = D[below]
             # ray o + s D crosses z = 0 at s0 = -o_z / D_z (0 < s0 < 1 for points below the floor)
             s0 = np.clip(-o[2] / np.where(Db[:, 2] < -1e-9, Db[:, 2], -1e-9), 0.0, 1.0)
             horiz_len = np.hypot(Db[:, 0], Db[:, 1])
@@ -135,23 +142,27 @@ class PointEvidenceModel:
             # missing-floor stretch: from the crossing, at most max_drop_segment long, not beyond max_range
             seg = np.minimum(np.minimum(seg, c.max_drop_segment), np.maximum(c.max_range - s0 * horiz_len, 0.0))
             n = np.maximum(1, np.ceil(seg / self.step).astype(int) + 1)
-            idx = np.repeat(np.arange(len(Pb)), n)
+            idx = np.repeat(np.arange(len(Db)), n)
             k = np.arange(idx.size) - np.repeat(np.cumsum(n) - n, n)
             frac = k / np.maximum(n[idx] - 1, 1)
             s = s0[idx] + frac * np.minimum(1.0 - s0[idx], seg[idx] / np.maximum(horiz_len[idx], 1e-9))
-            xy = o[:2] + s[:, None] * Db[idx, :2]
+            Dxy = D_xy[below]
+            xy = o_xy + s[:, None] * Dxy[idx]
             drop_xy.append(xy)
             drop_v.append(c.below_llr * p_below[below][idx] * w[below][idx])
             drop_hazard.append(np.ones(len(idx), bool))
-            del Pb
         drop = self._cells(
-            window, to_odom(np.concatenate(drop_xy)), np.concatenate(drop_v), np.concatenate(drop_hazard),
+            window,
+            np.concatenate(drop_xy),
+            np.concatenate(drop_v),
+            np.concatenate(drop_hazard),
             np.zeros(sum(len(v) for v in drop_v), bool),
         )
 
         # --- overhang: band points (positive) and free ray stretches inside the band (negative)
-        over_xy = [P[:, :2]]
-        over_v = [c.band_llr * p_band * w]
+        over_xy = [P_xy]
+        # a surface point outside the band (e.g. floor) says the ray reached its cell low: weak free evidence
+        over_v = [np.where(p_band > 0.5, c.band_llr * p_band, c.band_free_llr * (1.0 - p_band)) * w]
         over_hazard = [p_band > 0.5]
         over_free = [np.zeros(len(P), bool)]
         # ray heights go from o_z at s=0 to z at s=1; the stretch with z(s) in the band, s < 1 - margin
@@ -169,18 +180,25 @@ class PointEvidenceModel:
         margin = np.minimum(1.0, 4 * self.step / np.maximum(horiz, 1e-9))
         hi = np.minimum(hi, 1.0 - margin)
         length = np.maximum(hi - lo, 0.0) * horiz
-        n = np.where(length > 0, np.ceil(length / (2 * self.step)).astype(int) + 1, 0)
+        # free stretches are sampled on every free_ray_stride-th ray, free_sample_cells apart
+        carve = np.zeros(len(P), bool)
+        carve[:: c.free_ray_stride] = True
+        spacing = 2 * self.step * c.free_sample_cells
+        n = np.where((length > 0) & carve, np.ceil(length / spacing).astype(int) + 1, 0)
         if n.sum() > 0:
             idx = np.repeat(np.arange(len(P)), n)
             k = np.arange(idx.size) - np.repeat(np.cumsum(n) - n, n)
             frac = k / np.maximum(n[idx] - 1, 1)
             s = lo[idx] + frac * (hi[idx] - lo[idx])
-            over_xy.append(o[:2] + s[:, None] * D[idx, :2])
+            over_xy.append(o_xy + s[:, None] * D_xy[idx])
             over_v.append(np.full(idx.size, c.band_free_llr) * w[idx])
             over_hazard.append(np.zeros(idx.size, bool))
             over_free.append(np.ones(idx.size, bool))
         over = self._cells(
-            window, to_odom(np.concatenate(over_xy)), np.concatenate(over_v), np.concatenate(over_hazard),
+            window,
+            np.concatenate(over_xy),
+            np.concatenate(over_v),
+            np.concatenate(over_hazard),
             np.concatenate(over_free),
         )
 
