@@ -30,7 +30,7 @@ class ExternalPosesConfig(BaseModel):
     trajectory: Path | None = Field(default=None, description="TUM file; None = the input folder's groundtruth.txt")
     pose_frame: Literal["camera", "base"] = "camera"
     max_gap: float = Field(default=0.5, gt=0, description="largest pose gap (s) to interpolate across")
-    sigma_translation: float = Field(default=0.002, ge=0, description="per-frame translation std dev, m (SLAM relative accuracy)")
+    sigma_translation: float = Field(default=0.002, ge=0, description="per-frame translation std, m (SLAM)")
     sigma_rotation: float = Field(default=0.0005, ge=0, description="per-frame rotation std dev, rad")
 
 
