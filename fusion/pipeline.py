@@ -192,9 +192,10 @@ class HazardPipeline:
         for h in HAZARD_CLASSES:
             if h in image_ev:
                 ig.integrate(h, image_ev[h])
-            vals, obs = ig.project(
-                h, self.mounting.base_T_cam, self.grid.window, self.odom_T_base, self.config.hazard.max_range
-            )
+        projected = ig.project(
+            self.mounting.base_T_cam, self.grid.window, self.odom_T_base, self.config.hazard.max_range
+        )
+        for h, (vals, obs) in projected.items():
             self.grid.set_observed_values(h, vals, obs)
 
     def _check(self, name: str, index: int, obs: CueObservation) -> None:

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from cues.base import HAZARD_CLASSES, HazardClass
 from grids.window import GridWindow
-from monohazard.camera import PinholeCamera, ground_points
+from monohazard.camera import PinholeCamera, project_base_points
 
 
 class ImageHypothesisGrid:
@@ -77,22 +77,50 @@ class ImageHypothesisGrid:
 
     def project(
         self,
-        hazard: HazardClass,
         base_T_cam: NDArray[np.float64],
         window: GridWindow,
         odom_T_base: NDArray[np.float64],
         max_range: float,
-    ) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
-        """Project the grid's floor-region cells into the odom window (max log-odds per cell)."""
+    ) -> dict[HazardClass, tuple[NDArray[np.float32], NDArray[np.bool_]]]:
+        """Floor projection of every class into the odom window: (log-odds, observed) per class.
+
+        Inverse mapping: each window cell within ``max_range`` of the camera whose centre (on
+        the floor) projects into the image reads the image-grid cell under that pixel. Every
+        visible cell gets exactly one value; a forward projection of image-grid cell centres
+        (one point per 8 x 8 px cell) leaves rows of floor cells unwritten wherever an image
+        cell spans more than one floor cell (everywhere closer than ~3 m at 640 x 480).
+        """
         h, w = self.shape
-        vs, us = np.mgrid[0:h, 0:w]
-        uv = np.column_stack([(us.ravel() + 0.5) / self.sx - 0.5, (vs.ravel() + 0.5) / self.sy - 0.5])
-        P, valid = ground_points(self.camera, base_T_cam, uv)
-        valid &= np.hypot(P[:, 0], P[:, 1]) <= max_range
-        xy = P[valid, :2] @ odom_T_base[:2, :2].T + odom_T_base[:2, 3]
-        rows, cols, inside = window.cell_of(xy)
-        vals = self.logodds[hazard].ravel()[valid][inside]
-        out = np.full(window.shape, -np.inf, np.float32)
-        np.maximum.at(out, (rows[inside], cols[inside]), vals)
-        obs = np.isfinite(out)
-        return np.where(obs, out, 0.0).astype(np.float32), obs
+        res = window.resolution
+        o = base_T_cam[:3, 3]
+        # camera position in odom: c = odom_R_base o + odom_t_base
+        c_odom = odom_T_base[:2, :2] @ o[:2] + odom_T_base[:2, 3]
+        ox, oy = window.origin_xy
+        c0 = max(0, int(np.floor((c_odom[0] - max_range - ox) / res)))
+        c1 = min(window.cols, int(np.ceil((c_odom[0] + max_range - ox) / res)) + 1)
+        r0 = max(0, int(np.floor((c_odom[1] - max_range - oy) / res)))
+        r1 = min(window.rows, int(np.ceil((c_odom[1] + max_range - oy) / res)) + 1)
+        out = {hz: (np.zeros(window.shape, np.float32), np.zeros(window.shape, bool)) for hz in HAZARD_CLASSES}
+        if c1 <= c0 or r1 <= r0:
+            return out
+        rr, cc = np.mgrid[r0:r1, c0:c1]
+        xo = ox + (cc.ravel() + 0.5) * res
+        yo = oy + (rr.ravel() + 0.5) * res
+        near = np.hypot(xo - c_odom[0], yo - c_odom[1]) <= max_range
+        rr, cc, xo, yo = rr.ravel()[near], cc.ravel()[near], xo[near], yo[near]
+        # p_base = odom_R_base^T (p_odom - odom_t_base)
+        R = odom_T_base[:2, :2]
+        dx, dy = xo - odom_T_base[0, 3], yo - odom_T_base[1, 3]
+        xb = R[0, 0] * dx + R[1, 0] * dy
+        yb = R[0, 1] * dx + R[1, 1] * dy
+        uv, front = project_base_points(self.camera, base_T_cam, np.column_stack([xb, yb, np.zeros_like(xb)]))
+        ok = front & self.camera.in_image(uv)
+        # image-grid cell of pixel (u, v): (floor((v + 0.5) sy), floor((u + 0.5) sx))
+        gr = np.clip(np.floor((uv[ok, 1] + 0.5) * self.sy).astype(np.intp), 0, h - 1)
+        gc = np.clip(np.floor((uv[ok, 0] + 0.5) * self.sx).astype(np.intp), 0, w - 1)
+        rows, cols = rr[ok], cc[ok]
+        for hz in HAZARD_CLASSES:
+            vals, obs = out[hz]
+            vals[rows, cols] = self.logodds[hz][gr, gc]
+            obs[rows, cols] = True
+        return out

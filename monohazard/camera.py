@@ -204,10 +204,17 @@ def floor_homography(camera: PinholeCamera, base_T_cam: ArrayLike) -> FloatArray
 
     For floor points p = (x, y, 0): ``s [u v 1]^T = K [r1 r2 t] [x y 1]^T`` with r1, r2, t
     taken from ``cam_T_base``. Its inverse maps pixels to floor points.
+
+    Normalised to ``H[2, 2] = 1`` when possible. ``H[2, 2]`` is the projective depth of the
+    base origin, which is 0 when the camera sits straight above it (mounting x = y = 0 and a
+    level camera, as on the wheelchair): then H is normalised to unit Frobenius norm instead
+    (a homography is defined up to scale; dividing by 0 made it all inf/NaN).
     """
     cam_T_base = invert(check_transform(base_T_cam, "base_T_cam"))
     H = camera.K @ np.column_stack([cam_T_base[:3, 0], cam_T_base[:3, 1], cam_T_base[:3, 3]])
-    return np.asarray(H / H[2, 2], dtype=np.float64)
+    norm = float(np.linalg.norm(H))
+    scale = H[2, 2] if abs(H[2, 2]) > 1e-9 * norm else norm
+    return np.asarray(H / scale, dtype=np.float64)
 
 
 def horizon_row(camera: PinholeCamera, base_T_cam: ArrayLike, u: float | None = None) -> float:

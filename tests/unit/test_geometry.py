@@ -86,6 +86,18 @@ def test_floor_homography_matches_projection() -> None:
     np.testing.assert_allclose(q[:, :2] / q[:, 2:], uv, atol=1e-8)
 
 
+def test_floor_homography_finite_for_level_camera_above_base_origin() -> None:
+    # camera straight above the base origin: H[2, 2] (the origin's projective depth) is 0
+    base_T_cam = Mounting(height=1.0).base_T_cam
+    H = floor_homography(CAM, base_T_cam)
+    assert np.all(np.isfinite(H))
+    rng = np.random.default_rng(2)
+    pts = np.column_stack([rng.uniform(1, 6, 50), rng.uniform(-2, 2, 50), np.zeros(50)])
+    uv, _ = project_base_points(CAM, base_T_cam, pts)
+    q = np.column_stack([pts[:, :2], np.ones(50)]) @ H.T
+    np.testing.assert_allclose(q[:, :2] / q[:, 2:], uv, atol=1e-8)
+
+
 def test_paper_formula_agrees_with_general_code_once_corrected() -> None:
     cam = PinholeCamera.from_fov(640, 480, 65.0)
     rows = np.arange(250, 480)

@@ -13,6 +13,7 @@ from grids.rolling import GridParams, HazardGrid
 from grids.window import GridWindow, scatter_sum
 
 D = HazardClass.DROPOFF
+O = HazardClass.OVERHANG
 
 
 @settings(max_examples=200, deadline=None)
@@ -111,3 +112,31 @@ def test_image_grid_warp_moves_hypotheses() -> None:
     ig.warp(shift)
     assert ig.logodds[D][30, 30] == pytest.approx(2.0, rel=1e-5)
     assert ig.logodds[D][30, 20] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_image_grid_projection_covers_every_visible_floor_cell() -> None:
+    from grids.image_grid import ImageHypothesisGrid
+    from monohazard.camera import Mounting, PinholeCamera, project_base_points
+
+    cam = PinholeCamera.from_fov(640, 480, 65)
+    mount = Mounting(height=1.0)
+    ig = ImageHypothesisGrid(cam, (60, 80))
+    ig.logodds[D][:] = 1.0
+    ig.logodds[D][55:, :] = 2.5  # bottom image rows: the nearest floor
+    g = HazardGrid(0.05, 12.0)
+    odom_T_base = np.eye(4)
+    odom_T_base[:2, 3] = [0.3, -0.2]
+    out = ig.project(mount.base_T_cam, g.window, odom_T_base, 4.0)
+    vals, obs = out[D]
+    X, Y = g.window.centers()
+    xb, yb = X - 0.3, Y + 0.2
+    uv, front = project_base_points(cam, mount.base_T_cam, np.column_stack([xb.ravel(), yb.ravel(), 0 * xb.ravel()]))
+    inside = (front & cam.in_image(uv, margin=1.0)).reshape(X.shape) & (np.hypot(xb, yb) <= 3.95)
+    assert inside.sum() > 1000
+    assert obs[inside].all()  # no gaps, also where one image cell spans several floor cells
+    assert not obs[np.hypot(xb, yb) > 4.05].any()
+    # the nearest floor (bottom image rows, ~2.1-2.3 m ahead) reads the bottom cells' value
+    near = inside & (xb < 2.2)
+    assert near.any() and np.allclose(vals[near], 2.5)
+    assert np.allclose(vals[inside & (xb > 3.0)], 1.0)
+    assert set(out) == {D, O}
