@@ -148,6 +148,13 @@ class FlowDiscontinuityConfig(CueConfig):
     noise_floor_rho: float = Field(default=0.08, gt=0, description="inverse-depth noise floor of the residual (1/m)")
     label_offset: int = Field(default=4, ge=1, le=30, description="px above/below an edge where its sides are read")
     label_tau: float = Field(default=0.1, gt=0, le=5, description="relative flow change that makes a label certain")
+    floor_tau: float = Field(
+        default=0.25, gt=0, le=5, description="residual field: relative inverse-depth error still floor-like"
+    )
+    drop_side: Literal["near", "far"] = Field(
+        default="far", description="drop-off evidence on the lip and behind it (far) or on the floor before it (near)"
+    )
+    drop_rows: int = Field(default=4, ge=0, le=30, description="far side: rows above the edge that get the evidence")
     horizon_margin: float = Field(default=2.0, ge=0, description="rows below the horizon still treated as horizon")
     min_flow: float = Field(default=0.05, ge=0, description="median flow (px) below which the frame says nothing")
     dropoff_llr: float = Field(default=1.5, ge=0, description="drop-off LLR of a saturated edge")
@@ -369,6 +376,7 @@ class _Geometry:
         z_cam = ((floor[valid] - base_T_cam[:3, 3]) @ base_T_cam[:3, :3])[:, 2]
         rho[valid] = 1.0 / np.maximum(z_cam, 1e-6)
         self.rho_floor_ref = np.maximum(rho.reshape(h, w), 0.05)
+        self.rho_floor_ref32 = self.rho_floor_ref.astype(np.float32)
 
 
 def predicted_flow_terms(
@@ -624,26 +632,23 @@ class FlowDiscontinuityCue(Cue):
             strength = np.where(support >= c.min_density, strength, 0.0).astype(np.float32)
         edge = strength > c.edge_threshold
 
-        # sides of each edge: a = field above, b = field below (label_offset px)
+        # sides of each edge: a = field above, b = field below (label_offset px); only edge pixels
         k = c.label_offset
-        above = np.empty_like(smooth)
-        below = np.empty_like(smooth)
-        above[k:] = smooth[:-k]
-        above[:k] = smooth[:1]
-        below[:-k] = smooth[k:]
-        below[-k:] = smooth[-1:]
-        vv = np.arange(h, dtype=np.float32)[:, None]
-        floor_region = vv > g.horizon + c.horizon_margin
+        ev_, eu_ = np.nonzero(edge)
+        a64 = smooth[np.maximum(ev_ - k, 0), eu_].astype(np.float64)
+        b64 = smooth[np.minimum(ev_ + k, h - 1), eu_].astype(np.float64)
+        floor_region = np.arange(h, dtype=np.float32)[:, None] > g.horizon + c.horizon_margin
+        in_floor = floor_region[ev_, eu_]
         tau = c.label_tau
-        a64 = above.astype(np.float64)
-        b64 = below.astype(np.float64)
         if residual:
-            ref = g.rho_floor_ref * tau
-            # p_drop = sigmoid(4 (-a / (tau rho_floor) - 1)) * exp(-(b / (tau rho_floor))^2 / 2)
-            p_drop = _sigmoid(4.0 * (-a64 / ref - 1.0)) * np.exp(-0.5 * (b64 / ref) ** 2)
+            rf = g.rho_floor_ref[ev_, eu_]
+            ref = rf * tau
+            fref = rf * c.floor_tau
+            # p_drop = sigmoid(4 (-a / (tau rho_floor) - 1)) * exp(-(b / (floor_tau rho_floor))^2 / 2)
+            p_drop = _sigmoid(4.0 * (-a64 / ref - 1.0)) * np.exp(-0.5 * (b64 / fref) ** 2)
             # p_over = sigmoid(4 (max(a, b) / (tau rho_floor) - 1))
             p_over = _sigmoid(4.0 * (np.maximum(a64, b64) / ref - 1.0))
-            p_drop = np.where(floor_region, p_drop, 0.0)
+            p_drop = np.where(in_floor, p_drop, 0.0)
             tot = p_drop + p_over
             scale_p = np.where(tot > 1.0, 1.0 / np.maximum(tot, 1e-9), 1.0)
             p_drop *= scale_p
@@ -652,31 +657,37 @@ class FlowDiscontinuityCue(Cue):
             mean_ab = np.maximum(0.5 * (a64 + b64), 1e-6)
             # p_drop = sigmoid((b - a) / (tau (a + b) / 2))
             p_d = _sigmoid((b64 - a64) / (tau * mean_ab))
-            p_drop = np.where(floor_region, p_d, 0.0)
-            p_over = np.where(floor_region, 1.0 - p_d, 1.0)
-            ref = np.ones((h, w))
+            p_drop = np.where(in_floor, p_d, 0.0)
+            p_over = np.where(in_floor, 1.0 - p_d, 1.0)
         # s = 1 - exp(-(e - e_thr) / e_scale)
-        s = np.where(edge, 1.0 - np.exp(-(strength - c.edge_threshold) / c.edge_scale), 0.0)
-        dens64 = density.astype(np.float64)
-        llr_drop = c.dropoff_llr * s * p_drop * dens64
-        llr_over = c.overhang_llr * s * p_over * dens64
+        s_e = 1.0 - np.exp(-(strength[ev_, eu_].astype(np.float64) - c.edge_threshold) / c.edge_scale)
+        d_e = density[ev_, eu_].astype(np.float64)
+        llr_drop = np.zeros((h, w), np.float32)
+        llr_over = np.zeros((h, w), np.float32)
+        # llr_h = L_h s p_h c
+        llr_drop[ev_, eu_] = c.dropoff_llr * s_e * p_drop * d_e
+        llr_over[ev_, eu_] = c.overhang_llr * s_e * p_over * d_e
         # no-edge pixels: valid floor view without a discontinuity nearby
         near_edge = cv2.dilate(edge.astype(np.uint8), np.ones((2 * k + 1, 2 * k + 1), np.uint8)) > 0
-        quiet = floor_region & ~near_edge & (dens64 >= c.min_density)
+        quiet = floor_region & ~near_edge & (density >= c.min_density)
         if residual:
-            floorlike = np.abs(smooth.astype(np.float64)) < ref
+            floorlike = np.abs(smooth) < g.rho_floor_ref32 * np.float32(c.floor_tau)
             quiet &= floorlike
-            llr_over = np.where(quiet, c.clear_llr * dens64, llr_over)
-        llr_drop = np.where(quiet, c.floor_llr * dens64, llr_drop)
+            llr_over[quiet] = np.float32(c.clear_llr) * density[quiet]
+        llr_drop[quiet] = np.float32(c.floor_llr) * density[quiet]
+        p_drop_img = np.zeros((h, w), np.float32)
+        p_over_img = np.zeros((h, w), np.float32)
+        p_drop_img[ev_, eu_] = p_drop
+        p_over_img[ev_, eu_] = p_over
         return FlowEvidence(
             field=smooth,
             log=log.astype(np.float32),
             strength=np.where(edge, strength, 0.0).astype(np.float32),
             density=density,
-            p_drop=np.where(edge, p_drop, 0.0).astype(np.float32),
-            p_over=np.where(edge, p_over, 0.0).astype(np.float32),
-            llr_drop=llr_drop.astype(np.float32),
-            llr_over=llr_over.astype(np.float32),
+            p_drop=p_drop_img,
+            p_over=p_over_img,
+            llr_drop=llr_drop,
+            llr_over=llr_over,
             residual=residual,
         )
 
@@ -696,12 +707,14 @@ class FlowDiscontinuityCue(Cue):
         edge = ev.strength > 0
         stride_mask = np.zeros((h, w), bool)
         stride_mask[:: c.pixel_stride, :: c.pixel_stride] = True
-        # --- drop-off: edge pixels -> floor point of the pixel k rows below; quiet pixels -> own floor point
+        # --- drop-off: edge pixels -> floor points of the rows from the edge up to drop_rows above it
+        # (the lip and the unseen drop behind it); quiet pixels -> own floor point
         vv, uu = np.nonzero(edge & (llr_d > 0))
-        vb = np.minimum(vv + k, h - 1)
-        drop_idx = [vb * w + uu]
-        drop_val = [llr_d[vv, uu].astype(np.float64)]
-        drop_hz = [np.ones(len(vv), bool)]
+        rows_off = np.array([k]) if c.drop_side == "near" else -np.arange(0, c.drop_rows + 1)
+        vb = np.clip(vv[:, None] + rows_off[None, :], 0, h - 1)
+        drop_idx = [(vb * w + uu[:, None]).ravel()]
+        drop_val = [np.repeat(llr_d[vv, uu].astype(np.float64), len(rows_off))]
+        drop_hz = [np.ones(vb.size, bool)]
         qv, qu = np.nonzero(stride_mask & ~edge & (llr_d != 0))
         drop_idx.append(qv * w + qu)
         drop_val.append(llr_d[qv, qu].astype(np.float64))
@@ -892,16 +905,26 @@ def _cells(
     # p_odom = odom_R_base p_base + odom_t_base
     xy_odom = xy_base @ odom_T_base[:2, :2].T + odom_T_base[:2, 3]
     rows, cols, inside = window.cell_of(xy_odom)
+    out = np.zeros(window.shape, np.float32)
+    seen = np.zeros(window.shape, bool)
+    if not np.any(inside):
+        return out, seen
     flat = rows[inside] * window.cols + cols[inside]
     v = values[inside]
     hz = hazard[inside]
-    n = window.rows * window.cols
-    cnt = np.bincount(flat, minlength=n)
-    tot = np.bincount(flat, weights=v, minlength=n)
-    hcnt = np.bincount(flat[hz], minlength=n)
-    htot = np.bincount(flat[hz], weights=v[hz], minlength=n)
-    mean_all = np.where(cnt > 0, tot / np.maximum(cnt, 1), 0.0)
-    mean_hz = np.where(hcnt > 0, htot / np.maximum(hcnt, 1), 0.0)
-    use_hz = (hcnt > 0) & (hcnt >= hazard_fraction * cnt)
-    llr = np.where(use_hz, mean_hz, mean_all).astype(np.float32).reshape(window.shape)
-    return llr, (cnt > 0).reshape(window.shape)
+    # accumulate over the touched index range only (the window has ~58k cells, a frame touches a few k)
+    lo = int(flat.min())
+    f = flat - lo
+    n = int(f.max()) + 1
+    cnt = np.bincount(f, minlength=n)
+    tot = np.bincount(f, weights=v, minlength=n)
+    hcnt = np.bincount(f[hz], minlength=n)
+    htot = np.bincount(f[hz], weights=v[hz], minlength=n)
+    touched = np.flatnonzero(cnt)
+    c_all, c_hz = cnt[touched], hcnt[touched]
+    mean_all = tot[touched] / c_all
+    mean_hz = htot[touched] / np.maximum(c_hz, 1)
+    use_hz = (c_hz > 0) & (c_hz >= hazard_fraction * c_all)
+    out.ravel()[touched + lo] = np.where(use_hz, mean_hz, mean_all)
+    seen.ravel()[touched + lo] = True
+    return out, seen
