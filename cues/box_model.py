@@ -92,8 +92,12 @@ class BoxModelConfig(CueConfig):
     floor_band_rows: int = Field(default=8, ge=2, description="bottom rows that define the floor colour")
     floor_colour_sigma: float = Field(default=3.0, gt=0, description="floor colour match, in floor-colour stds")
     min_gap_px: float = Field(default=4.0, ge=0, description="floor ending this far short of the box is a gap")
-    dropoff_llr: float = Field(default=0.6, ge=0, description="drop-off LLR of a floor that stops short")
-    floor_llr: float = Field(default=-0.1, le=0, description="drop-off LLR of floor that reaches the wall")
+    # Defaults calibrated on the rendered standard suite (docs/CUES.md): per reading, a candidate is
+    # not more frequent on drop-off edge cells than on free floor (empirical LLR ~ -0.1), and "floor
+    # reaches the wall" is not rarer there (~ +0.5), so both carry no evidence until the edge and
+    # line stages find real room boundaries; set them > 0 / < 0 for rooms with plain walls.
+    dropoff_llr: float = Field(default=0.0, ge=0, description="drop-off LLR of a floor that stops short")
+    floor_llr: float = Field(default=0.0, le=0, description="drop-off LLR of floor that reaches the wall")
     no_boundary_confidence: float = Field(default=0.2, ge=0, le=1, description="confidence with no visible boundary")
     pixel_stride: int = Field(default=4, ge=1, le=32, description="row/column stride of floor samples")
 

@@ -145,7 +145,7 @@ class FlowDiscontinuityConfig(CueConfig):
     edge_threshold: float = Field(default=0.12, ge=0, description="minimum edge strength (relative step of the field)")
     edge_scale: float = Field(default=0.3, gt=0, description="strength above threshold giving 63% of the maximum LLR")
     noise_floor_px: float = Field(default=0.3, gt=0, description="flow noise floor added to the scale (px at 160 wide)")
-    noise_floor_rho: float = Field(default=0.08, gt=0, description="inverse-depth noise floor of the residual (1/m)")
+    noise_floor_rho: float = Field(default=0.04, gt=0, description="inverse-depth noise floor of the residual (1/m)")
     label_offset: int = Field(default=4, ge=1, le=30, description="px above/below an edge where its sides are read")
     label_tau: float = Field(default=0.1, gt=0, le=5, description="relative flow change that makes a label certain")
     floor_tau: float = Field(
@@ -158,7 +158,7 @@ class FlowDiscontinuityConfig(CueConfig):
     horizon_margin: float = Field(default=2.0, ge=0, description="rows below the horizon still treated as horizon")
     min_flow: float = Field(default=0.05, ge=0, description="median flow (px) below which the frame says nothing")
     dropoff_llr: float = Field(default=1.5, ge=0, description="drop-off LLR of a saturated edge")
-    overhang_llr: float = Field(default=1.0, ge=0, description="overhang LLR of a saturated edge")
+    overhang_llr: float = Field(default=0.7, ge=0, description="overhang LLR of a saturated edge")
     floor_llr: float = Field(default=-0.1, le=0, description="drop-off LLR of a valid floor pixel with no edge")
     clear_llr: float = Field(default=-0.1, le=0, description="overhang LLR of a floor-consistent ray (motion only)")
     hazard_fraction: float = Field(default=0.15, gt=0, le=1, description="share of hazard readings that wins a cell")
@@ -705,8 +705,7 @@ class FlowDiscontinuityCue(Cue):
         llr_d = ev.llr_drop
         llr_o = ev.llr_over
         edge = ev.strength > 0
-        stride_mask = np.zeros((h, w), bool)
-        stride_mask[:: c.pixel_stride, :: c.pixel_stride] = True
+        ps = c.pixel_stride
         # --- drop-off: edge pixels -> floor points of the rows from the edge up to drop_rows above it
         # (the lip and the unseen drop behind it); quiet pixels -> own floor point
         vv, uu = np.nonzero(edge & (llr_d > 0))
@@ -715,7 +714,8 @@ class FlowDiscontinuityCue(Cue):
         drop_idx = [(vb * w + uu[:, None]).ravel()]
         drop_val = [np.repeat(llr_d[vv, uu].astype(np.float64), len(rows_off))]
         drop_hz = [np.ones(vb.size, bool)]
-        qv, qu = np.nonzero(stride_mask & ~edge & (llr_d != 0))
+        qv, qu = np.nonzero(~edge[::ps, ::ps] & (llr_d[::ps, ::ps] != 0))
+        qv, qu = qv * ps, qu * ps
         drop_idx.append(qv * w + qu)
         drop_val.append(llr_d[qv, qu].astype(np.float64))
         drop_hz.append(np.zeros(len(qv), bool))
@@ -728,7 +728,8 @@ class FlowDiscontinuityCue(Cue):
         )
 
         # --- overhang
-        ov, ou = np.nonzero(edge & (llr_o > 0) & (np.arange(w)[None, :] % c.pixel_stride == 0))
+        ov, ou = np.nonzero(edge[:, ::ps] & (llr_o[:, ::ps] > 0))
+        ou = ou * ps
         xy_list: list[FloatArray] = []
         val_list: list[FloatArray] = []
         hz_list: list[BoolArray] = []
@@ -765,7 +766,8 @@ class FlowDiscontinuityCue(Cue):
                 xy_list.append(xy)
                 val_list.append(v)
                 hz_list.append(np.ones(len(v), bool))
-        qv, qu = np.nonzero(stride_mask & ~edge & (llr_o < 0))
+        qv, qu = np.nonzero(~edge[::ps, ::ps] & (llr_o[::ps, ::ps] < 0))
+        qv, qu = qv * ps, qu * ps
         if len(qv):
             pts = g.floor_base[qv * w + qu]
             okq = g.floor_valid[qv * w + qu] & (np.hypot(pts[:, 0] - o[0], pts[:, 1] - o[1]) <= max_r)

@@ -91,7 +91,7 @@ def _ctx(img: np.ndarray) -> FrameContext:
 
 
 def test_observe_shapes_shared_layout_and_every_n() -> None:
-    cue = BoxModelCue(BoxModelConfig(every_n_frames=3), _setup())
+    cue = BoxModelCue(BoxModelConfig(every_n_frames=3, dropoff_llr=0.6, floor_llr=-0.1), _setup())
     img = _room(0, 300, 280)
     ctx = _ctx(img)
     obs = cue.observe(ctx)
@@ -112,7 +112,7 @@ def test_floor_that_stops_is_a_dropoff_candidate() -> None:
     img = _room(4, 300, 300)
     # a dark gap (the floor ends at row 380; beyond it: something that is neither floor nor wall)
     img[330:380, 200:440] = (20, 20, 20)
-    cue = BoxModelCue(BoxModelConfig(), _setup())
+    cue = BoxModelCue(BoxModelConfig(dropoff_llr=0.6, floor_llr=-0.1), _setup())
     ctx = _ctx(img)
     obs = cue.observe(ctx)
     assert obs is not None
