@@ -52,7 +52,8 @@ Pipeline (all image work happens on a copy downsized to ``work_width`` pixels)
      candidate (``p_over = 1``).
    - residual field (motion known): ``p_drop = sigmoid(4 (-a / (tau rho_floor) - 1))`` (the far
      side is at least tau farther than the floor, relatively) times the
-     floor-likeness of the near side ``exp(-(b / (tau rho_floor))^2 / 2)``; ``p_over`` =
+     floor-likeness of the near side ``exp(-(b / (floor_tau rho_floor))^2 / 2)`` (``floor_tau``:
+     the floor's own residual scatters by ~10-15 % of rho_floor on rendered scenes); ``p_over`` =
      ``sigmoid(4 (max(a, b) / (tau rho_floor) - 1))`` (something nearer than the floor, i.e.
      above it). The top edge of a box on the floor, which the magnitude rule
      calls a drop-off, has a near side that is not floor and is labelled an obstacle.
@@ -66,14 +67,17 @@ For an edge pixel with strength e, class share p_h and confidence c (the density
 
 Valid non-edge pixels below the horizon are "looked at, no discontinuity" and add
 ``floor_llr`` (<= 0) to the drop-off LLR at their floor point, weighted by c (with motion only
-when the pixel is floor-consistent, ``|r| < tau rho_floor``; then they also add
+when the pixel is floor-consistent, ``|r| < floor_tau rho_floor``; then they also add
 ``clear_llr`` <= 0 to the overhang LLR: the ray reached the floor through the height band).
 These per-pixel LLRs are ``CueObservation.image_llr`` (work resolution).
 
 Image -> grid
 -------------
-- Drop-off: the hazard is the floor's last visible row: the pixel ``label_offset`` px below the
-  edge is intersected with the floor (``ground_points``); its cell gets the LLR.
+- Drop-off (``drop_side="far"``, default): the edge row is the lip; the pixels from the edge up
+  to ``drop_rows`` rows above it are intersected with the floor plane (``ground_points``): the
+  lip and the floor-plane footprint of what is seen behind it (the drop itself, which no floor
+  pixel shows), ~0.3 m deep at 3 m. ``drop_side="near"``: the last visible floor, the pixel
+  ``label_offset`` px below the edge (0.1-0.5 m in front of the lip: free floor).
 - Overhang with motion: the near side's inverse depth gives the 3D point along the ray; if its
   height is in ``[band_min, band_max]`` the LLR goes to its footprint.
 - Overhang without motion: the depth is unknown; the hazard is somewhere on the ray's footprint
