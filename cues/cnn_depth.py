@@ -100,6 +100,7 @@ class CnnDepthCue(Cue):
         self._warned_nonfinite = False
         self.last_alignment = None
         self.last_depth = None
+        self.evidence.reset()
         self.stats = {"frames": 0, "inferred": 0, "nonfinite": 0, "align_failed": 0, "used": 0}
 
     def _camera(self, shape: tuple[int, int]) -> PinholeCamera:

@@ -129,8 +129,15 @@ def floor_region(camera: PinholeCamera, base_T_cam: FloatArray, cfg: FloorAlignm
     return FloorRegion(rows=vs.ravel()[sel].astype(np.intp), cols=us.ravel()[sel].astype(np.intp), depth=z)
 
 
-def _fail(reason: str, n: int, s: float = float("nan"), b: float = float("nan"), frac: float = 0.0,
-          res: float = float("nan"), n_in: int = 0) -> AlignmentResult:
+def _fail(
+    reason: str,
+    n: int,
+    s: float = float("nan"),
+    b: float = float("nan"),
+    frac: float = 0.0,
+    res: float = float("nan"),
+    n_in: int = 0,
+) -> AlignmentResult:
     return AlignmentResult(False, s, b, frac, res, n, n_in, reason)
 
 
@@ -228,8 +235,9 @@ def fit_floor_alignment(
     zi = z[inl]
     ratio = float(zi.max() / zi.min())
     if ratio < cfg.min_depth_ratio:
-        return _fail(f"inliers span too little depth (max/min {ratio:.2f} < {cfg.min_depth_ratio})", n, s, b, frac,
-                     res, n_in)
+        return _fail(
+            f"inliers span too little depth (max/min {ratio:.2f} < {cfg.min_depth_ratio})", n, s, b, frac, res, n_in
+        )
     return AlignmentResult(True, s, b, frac, res, n, n_in)
 
 

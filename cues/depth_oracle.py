@@ -35,6 +35,9 @@ class DepthOracleCue(Cue):
         self.cfg = config
         self.model = PointEvidenceModel(config.evidence, setup.band_min, setup.band_max, setup.resolution)
 
+    def reset(self) -> None:
+        self.model.reset()
+
     def observe(self, ctx: FrameContext) -> CueObservation | None:
         depth = ctx.frame.depth
         if depth is None:

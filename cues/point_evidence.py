@@ -19,7 +19,11 @@ floor tolerance tau and the standard normal CDF Phi:
   in the robot's height band: ``llr_over += band_llr * p_band`` at its footprint when
   p_band > 0.5, else ``band_free_llr * (1 - p_band)`` (a surface seen outside the band).
 - The ray's free stretch inside the height band, before the point, is evidence against an
-  overhang on the cells it passes: ``llr_over += band_free_llr`` (band_free_llr < 0).
+  overhang on the cells it passes: ``llr_over += band_free_llr`` (band_free_llr < 0) -- but only
+  where it contradicts what was seen: each cell remembers the lowest and highest height at
+  which band structure was observed (:class:`StructureHeights`), and a free reading at height
+  z counts there only if ``lo - tol <= z <= hi + tol`` (or nothing was seen). A ray passing
+  0.2 m above a table top, or the floor seen under it, leaves the top's evidence alone.
 
 Per cell and frame the point contributions are averaged (points in one cell are not
 independent readings), except that hazard evidence is kept when at least
@@ -36,6 +40,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from scipy.special import ndtr
 
 from cues.base import CueObservation, HazardClass
+from grids.rolling import shift_window_array
 from grids.window import GridWindow
 
 FloatArray = NDArray[np.float64]
@@ -57,9 +62,46 @@ class PointEvidenceConfig(BaseModel):
     )
     max_range: float = Field(default=4.0, gt=0, description="horizontal range limit (m)")
     range_scale: float = Field(default=6.0, gt=0, description="LLR fades as exp(-(d/range_scale)^2)")
+    free_height_tolerance: float = Field(
+        default=0.1, ge=0, description="free readings clear a cell only within this of its seen structure heights (m)"
+    )
     free_ray_stride: int = Field(default=3, ge=1, description="carve free band space along every n-th ray")
     free_sample_cells: float = Field(default=1.5, gt=0, description="spacing of free-ray samples, in cells")
     max_drop_segment: float = Field(default=1.0, gt=0, description="longest ray stretch marked as missing floor (m)")
+
+
+class StructureHeights:
+    """Per cell of the rolling window: the lowest and highest height (m) at which band structure was seen.
+
+    Moves with the window by whole cells (like the grids). NaN where nothing was seen.
+    """
+
+    def __init__(self) -> None:
+        self.window: GridWindow | None = None
+        self.lo: NDArray[np.float32] = np.zeros((0, 0), np.float32)
+        self.hi: NDArray[np.float32] = np.zeros((0, 0), np.float32)
+
+    def align(self, window: GridWindow) -> None:
+        w = self.window
+        if w is None or w.shape != window.shape or w.resolution != window.resolution:
+            self.lo = np.full(window.shape, np.nan, np.float32)
+            self.hi = np.full(window.shape, np.nan, np.float32)
+        elif (w.origin_i, w.origin_j) != (window.origin_i, window.origin_j):
+            di, dj = window.origin_i - w.origin_i, window.origin_j - w.origin_j
+            self.lo = np.asarray(shift_window_array(self.lo, di, dj, np.float32(np.nan)), np.float32)
+            self.hi = np.asarray(shift_window_array(self.hi, di, dj, np.float32(np.nan)), np.float32)
+        self.window = window
+
+    def add(self, flat: NDArray[np.intp], z: FloatArray) -> None:
+        np.fmin.at(self.lo.reshape(-1), flat, z.astype(np.float32))
+        np.fmax.at(self.hi.reshape(-1), flat, z.astype(np.float32))
+
+    def contradicts(self, flat: NDArray[np.intp], z: FloatArray, tol: float) -> NDArray[np.bool_]:
+        """Whether a free reading at height z in cell ``flat`` says anything: the cell has no seen
+        structure, or z lies within ``tol`` of the heights at which structure was seen there."""
+        lo = self.lo.reshape(-1)[flat]
+        hi = self.hi.reshape(-1)[flat]
+        return np.isnan(lo) | ((z >= lo - tol) & (z <= hi + tol))
 
 
 class PointEvidenceModel:
@@ -70,6 +112,11 @@ class PointEvidenceModel:
         self.band_min = band_min
         self.band_max = band_max
         self.step = 0.5 * resolution
+        self.heights = StructureHeights()
+
+    def reset(self) -> None:
+        """Forget the remembered structure heights (new sequence)."""
+        self.heights = StructureHeights()
 
     def observe(
         self,
@@ -165,6 +212,7 @@ class PointEvidenceModel:
         over_v = [np.where(p_band > 0.5, c.band_llr * p_band, c.band_free_llr * (1.0 - p_band)) * w]
         over_hazard = [p_band > 0.5]
         over_free = [np.zeros(len(P), bool)]
+        over_z = [z]
         # ray heights go from o_z at s=0 to z at s=1; the stretch with z(s) in the band, s < 1 - margin
         dz = D[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -194,13 +242,20 @@ class PointEvidenceModel:
             over_v.append(np.full(idx.size, c.band_free_llr) * w[idx])
             over_hazard.append(np.zeros(idx.size, bool))
             over_free.append(np.ones(idx.size, bool))
-        over = self._cells(
-            window,
-            np.concatenate(over_xy),
-            np.concatenate(over_v),
-            np.concatenate(over_hazard),
-            np.concatenate(over_free),
-        )
+            over_z.append(o[2] + s * D[idx, 2])
+        oxy = np.concatenate(over_xy)
+        ov = np.concatenate(over_v)
+        oh = np.concatenate(over_hazard)
+        ofree = np.concatenate(over_free)
+        oz = np.concatenate(over_z)
+        # A free reading (ray stretch, or a surface outside the band) only clears a cell at the heights
+        # where structure was seen there: a ray above a table top at 0.9 m says nothing about the top.
+        self.heights.align(window)
+        rows, cols, inside = window.cell_of(oxy)
+        flat = rows * window.cols + cols
+        self.heights.add(flat[inside & oh], oz[inside & oh])
+        informative = oh | ~inside | self.heights.contradicts(flat, oz, c.free_height_tolerance)
+        over = self._cells(window, oxy[informative], ov[informative], oh[informative], ofree[informative])
 
         return CueObservation(
             llr={HazardClass.DROPOFF: drop[0], HazardClass.OVERHANG: over[0]},

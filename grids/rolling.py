@@ -96,10 +96,10 @@ class HazardGrid:
         if di == 0 and dj == 0:
             return 0, 0
         for h in HAZARD_CLASSES:
-            self.logodds[h] = _shift(self.logodds[h], di, dj, np.float32(self.params.prior)).astype(
+            self.logodds[h] = shift_window_array(self.logodds[h], di, dj, np.float32(self.params.prior)).astype(
                 np.float32, copy=False
             )
-            self.observed[h] = _shift(self.observed[h], di, dj, np.False_).astype(bool, copy=False)
+            self.observed[h] = shift_window_array(self.observed[h], di, dj, np.False_).astype(bool, copy=False)
         self.window = new
         return di, dj
 
@@ -162,7 +162,7 @@ class HazardGrid:
         self.observed[hazard] |= observed
 
 
-def _shift(a: NDArray[np.generic], di: int, dj: int, fill: np.generic) -> NDArray[np.generic]:
+def shift_window_array(a: NDArray[np.generic], di: int, dj: int, fill: np.generic) -> NDArray[np.generic]:
     """Array of the window moved by (di, dj) cells: new[r, c] = old[r + dj, c + di]."""
     out = np.full_like(a, fill)
     rows, cols = a.shape
