@@ -252,9 +252,9 @@ class PointEvidenceModel:
         # where structure was seen there: a ray above a table top at 0.9 m says nothing about the top.
         self.heights.align(window)
         rows, cols, inside = window.cell_of(oxy)
-        flat = rows * window.cols + cols
-        self.heights.add(flat[inside & oh], oz[inside & oh])
-        informative = oh | ~inside | self.heights.contradicts(flat, oz, c.free_height_tolerance)
+        cell_index = rows * window.cols + cols
+        self.heights.add(cell_index[inside & oh], oz[inside & oh])
+        informative = oh | ~inside | self.heights.contradicts(cell_index, oz, c.free_height_tolerance)
         over = self._cells(window, oxy[informative], ov[informative], oh[informative], ofree[informative])
 
         return CueObservation(
