@@ -17,6 +17,14 @@ def add_bench_parsers(sub: Any) -> None:
     b.add_argument("--max-scenes", type=int, default=None)
     b.set_defaults(func=_cmd_bench)
 
+    k = sub.add_parser("soak", help="run many frames of a scene and report memory over time")
+    k.add_argument("scene", type=Path, help="a sequence folder (e.g. a rendered scene)")
+    k.add_argument("--config", type=Path, default=None, help="default: configs/default.yaml")
+    k.add_argument("--frames", type=int, default=10_000)
+    k.add_argument("--every", type=int, default=500)
+    k.add_argument("--trace-heap", action="store_true", help="also trace the Python heap (slow)")
+    k.set_defaults(func=_cmd_soak)
+
     d = sub.add_parser("demo", help="render the built-in demo scene, run the full pipeline, write maps and a video")
     d.add_argument("--out", type=Path, default=Path("demo_out"))
     d.add_argument("--config", type=Path, default=None, help="default: configs/default.yaml")
@@ -34,6 +42,20 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     (args.out / "table.md").write_text(table + "\n")
     write_json(results, args.out / "results.json")
     print(f"\nmonohazard bench: {len(results)} configurations on suite {args.suite!r}; {args.out / 'results.json'}")
+    return 0
+
+
+def _cmd_soak(args: argparse.Namespace) -> int:
+    from monohazard.bench.soak import format_rows, soak
+    from monohazard.config import default_config_path, load_config
+
+    print(
+        format_rows(
+            soak(
+                args.scene, load_config(args.config or default_config_path()), args.frames, args.every, args.trace_heap
+            )
+        )
+    )
     return 0
 
 
