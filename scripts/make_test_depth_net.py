@@ -11,7 +11,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from tests.cues.cnn_helpers import conv_depth_net
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from tests.cues.cnn_helpers import conv_depth_net  # noqa: E402
 
 if __name__ == "__main__":
     out = Path(sys.argv[1] if len(sys.argv) > 1 else "bench_out/testnet.onnx")
