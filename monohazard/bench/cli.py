@@ -13,7 +13,7 @@ def add_bench_parsers(sub: Any) -> None:
     b.add_argument("--configs", nargs="*", default=None, help="names in configs/bench/ (default: all)")
     b.add_argument("--out", type=Path, default=Path("bench_out"))
     b.add_argument("--cache", type=Path, default=None, help="scene render cache (default ~/.cache/monohazard/scenes)")
-    b.add_argument("--threads", type=int, default=1, help="OpenCV threads (default 1: single core)")
+    b.add_argument("--threads", type=int, default=1, help="OpenCV threads (default 1: single core; -1: OpenCV default)")
     b.add_argument("--max-scenes", type=int, default=None)
     b.set_defaults(func=_cmd_bench)
 
