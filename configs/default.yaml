@@ -48,7 +48,7 @@ cues:
   - name: epipolar_depth     # per-feature inverse-depth Kalman filters -> point sensor model (docs/CUES.md)
     enabled: true
     weight: {dropoff: 1.0, overhang: 1.0}
-    params: {sigma_px: 0.5, converge_rel_sigma: 0.04}
+    params: {sigma_px: 0.7, converge_rel_sigma: 0.05}
 
 output:
   frame_every: 0

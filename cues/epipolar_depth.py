@@ -62,11 +62,26 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 
+#: Point sensor model of the epipolar cue (tuned on the rendered benchmark scenes): KLT depths have
+#: heavier tails than a depth camera (floor points near the image bottom sit up to ~0.1 m low), so
+#: a wider floor band; sparse points need the back-fill to reach the cells just past a drop edge;
+#: weaker, less dominant band evidence because one feature repeats its footprint error every frame.
+def _epipolar_evidence() -> PointEvidenceConfig:
+    return PointEvidenceConfig(
+        floor_tolerance=0.1,
+        height_noise=0.02,
+        edge_fill=0.5,
+        max_drop_segment=1.5,
+        band_llr=0.7,
+        hazard_fraction=0.4,
+    )
+
+
 class EpipolarDepthConfig(CueConfig):
     """Parameters of the epipolar depth cue."""
 
     tracker: TrackerConfig = Field(default_factory=TrackerConfig, description="shared KLT tracker")
-    sigma_px: float = Field(default=0.5, gt=0, description="tracking noise per position (full-res px)")
+    sigma_px: float = Field(default=0.7, gt=0, description="tracking noise per position (full-res px)")
     motion_cov_scale: float = Field(default=1.0, ge=0, description="multiplies the motion covariance")
     min_translation: float = Field(default=0.02, ge=0, description="anchor->current translation to start (m)")
     init_rel_sigma: float = Field(default=0.5, gt=0, description="initialise when std(rho)/rho is below this")
@@ -75,11 +90,13 @@ class EpipolarDepthConfig(CueConfig):
     epipolar_gate: float = Field(default=10.8, gt=0, description="chi2 (1 dof) gate on the off-epipolar residual")
     max_outliers: int = Field(default=3, ge=0, description="rejections tolerated before a feature is dropped")
     min_updates: int = Field(default=3, ge=1, description="updates needed before a feature counts")
-    converge_rel_sigma: float = Field(default=0.04, gt=0, description="converged when std(rho)/rho is below this")
+    converge_rel_sigma: float = Field(default=0.05, gt=0, description="converged when std(rho)/rho is below this")
     min_depth: float = Field(default=0.3, gt=0, description="nearer points are discarded (m)")
     max_depth: float = Field(default=12.0, gt=0, description="farther points are discarded (m)")
     min_points: int = Field(default=5, ge=1, description="fewer converged points -> no evidence")
-    evidence: PointEvidenceConfig = Field(default_factory=PointEvidenceConfig, description="point sensor model")
+    evidence: PointEvidenceConfig = Field(
+        default_factory=_epipolar_evidence, description="point sensor model"
+    )
 
     @model_validator(mode="after")
     def _check(self) -> EpipolarDepthConfig:

@@ -60,6 +60,13 @@ class PointEvidenceConfig(BaseModel):
     free_ray_stride: int = Field(default=3, ge=1, description="carve free band space along every n-th ray")
     free_sample_cells: float = Field(default=1.5, gt=0, description="spacing of free-ray samples, in cells")
     max_drop_segment: float = Field(default=1.0, gt=0, description="longest ray stretch marked as missing floor (m)")
+    edge_fill: float = Field(
+        default=0.0, ge=0, description="widest floor-to-crossing gap back-filled as missing floor (m, 0 = off)"
+    )
+    edge_fill_margin: float = Field(
+        default=0.05, ge=0, description="back-fill starts this far past the last floor point (m)"
+    )
+    edge_fill_bin_deg: float = Field(default=1.0, gt=0, le=10, description="azimuth bin of the back-fill (deg)")
 
 
 class PointEvidenceModel:
@@ -151,6 +158,12 @@ class PointEvidenceModel:
             drop_xy.append(xy)
             drop_v.append(c.below_llr * p_below[below][idx] * w[below][idx])
             drop_hazard.append(np.ones(len(idx), bool))
+            if c.edge_fill > 0:
+                fill = self._edge_fill(D, horiz, p_floor, below, s0, horiz_len, o_xy, D_xy, w, p_below)
+                if fill is not None:
+                    drop_xy.append(fill[0])
+                    drop_v.append(fill[1])
+                    drop_hazard.append(np.ones(len(fill[1]), bool))
         drop = self._cells(
             window,
             np.concatenate(drop_xy),
@@ -206,6 +219,65 @@ class PointEvidenceModel:
             llr={HazardClass.DROPOFF: drop[0], HazardClass.OVERHANG: over[0]},
             observed={HazardClass.DROPOFF: drop[1], HazardClass.OVERHANG: over[1]},
         )
+
+    def _edge_fill(
+        self,
+        D: FloatArray,
+        horiz: FloatArray,
+        p_floor: FloatArray,
+        below: NDArray[np.bool_],
+        s0: FloatArray,
+        horiz_len: FloatArray,
+        o_xy: FloatArray,
+        D_xy: FloatArray,
+        w: FloatArray,
+        p_below: FloatArray,
+    ) -> tuple[FloatArray, FloatArray] | None:
+        """Missing floor between the last floor point and the first below-floor crossing, per azimuth bin.
+
+        A sparse cue sees few points just past a drop edge: the ray that crosses z = 0 nearest to
+        the camera in an azimuth bin proves the floor missing there, and the last floor point of
+        the bin before that crossing proves it present. The edge lies between them; when the gap
+        is at most ``edge_fill``, the stretch from ``r_f + edge_fill_margin`` to the crossing gets
+        the below-floor ray's LLR. Bins without a floor point, or with a wider gap, get nothing.
+        """
+        c = self.config
+        az = np.arctan2(D[:, 1], D[:, 0])
+        nb = max(1, int(np.ceil(360.0 / c.edge_fill_bin_deg)))
+        b = np.clip(((az + np.pi) / (2 * np.pi) * nb).astype(np.intp), 0, nb - 1)
+        ib = np.flatnonzero(below)
+        r_cross = s0 * horiz_len
+        # nearest crossing per bin, and which below point makes it
+        cross_min = np.full(nb, np.inf)
+        np.minimum.at(cross_min, b[ib], r_cross)
+        floor_pt = (p_floor > 0.5) & ~below
+        fb = b[floor_pt]
+        fr = horiz[floor_pt]
+        keep = fr < cross_min[fb]
+        r_f = np.full(nb, -np.inf)
+        np.maximum.at(r_f, fb[keep], fr[keep])
+        first = r_cross <= cross_min[b[ib]]
+        j = np.flatnonzero(first)
+        if len(j) == 0:
+            return None
+        bins = b[ib[j]]
+        # back-fill stretch [r_f + margin, crossing] along the crossing ray, only where the edge is
+        # bracketed closely: crossing - r_f <= edge_fill
+        rc = r_cross[j]
+        start = r_f[bins] + c.edge_fill_margin
+        ok = np.isfinite(r_f[bins]) & (start < rc) & (rc - r_f[bins] <= c.edge_fill)
+        j, start, rc = j[ok], start[ok], rc[ok]
+        if len(j) == 0:
+            return None
+        hl = np.maximum(horiz_len[j], 1e-9)
+        n = np.ceil((rc - start) / self.step).astype(int) + 1
+        idx = np.repeat(np.arange(len(j)), n)
+        k = np.arange(idx.size) - np.repeat(np.cumsum(n) - n, n)
+        r = start[idx] + (rc - start)[idx] * k / np.maximum(n[idx] - 1, 1)
+        src = ib[j]
+        xy = o_xy + (r / hl[idx])[:, None] * D_xy[src][idx]
+        v = c.below_llr * p_below[src][idx] * w[src][idx]
+        return xy, v
 
     def _cells(
         self,

@@ -13,7 +13,8 @@ Method
 - When fewer than ``redetect_fraction * max_tracks`` tracks survive, Shi-Tomasi corners
   (``cv2.goodFeaturesToTrack``) are detected away from existing tracks and bucketed on a
   ``grid_cols x grid_rows`` grid so no cell holds more than its share: tracks stay spread
-  over the image (the floor near the robot and the far structure both get features).
+  over the image (the floor near the robot and the far structure both get features);
+  ``row_weights`` sets the share of each row (default: most just below the horizon).
 - Coordinates handed out are full-resolution pixels (pixel-centre convention).
 
 Each track keeps the last ``history`` positions, so cues can take a baseline of several
@@ -29,7 +30,7 @@ from typing import Any
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from monohazard.frame import Frame
 
@@ -39,13 +40,19 @@ TRACKS_KEY = "tracks"
 _tracker_serial = itertools.count(1)
 
 
+#: Default share of tracks per image sixth, top to bottom: most tracks just below the horizon (the
+#: floor 2.5-6 m ahead of a level camera, where drop edges appear), few on the ceiling and upper
+#: walls. Tuned on the rendered benchmark scenes.
+DEFAULT_ROW_PROFILE = (0.3, 0.6, 1.4, 1.8, 1.3, 0.6)
+
+
 class TrackerConfig(BaseModel):
     """Parameters of :class:`FeatureTracker` (pixel sizes refer to the downsized image)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     scale: float = Field(default=0.5, gt=0.05, le=1.0, description="image downsizing factor before tracking")
-    max_tracks: int = Field(default=400, ge=8, le=5000, description="target number of tracks")
+    max_tracks: int = Field(default=500, ge=8, le=5000, description="target number of tracks")
     redetect_fraction: float = Field(default=0.85, gt=0, le=1, description="re-detect below this share of max_tracks")
     grid_cols: int = Field(default=8, ge=1, le=64, description="bucketing grid columns")
     grid_rows: int = Field(default=6, ge=1, le=64, description="bucketing grid rows")
@@ -57,6 +64,21 @@ class TrackerConfig(BaseModel):
     fb_threshold: float = Field(default=0.7, gt=0, description="forward-backward error limit (small px)")
     border: int = Field(default=4, ge=0, description="drop tracks closer than this to the border (small px)")
     history: int = Field(default=10, ge=2, le=64, description="positions kept per track (frames)")
+    row_weights: tuple[float, ...] | None = Field(
+        default=None,
+        description="relative share of tracks per bucketing row, top to bottom (grid_rows values; "
+        "None = DEFAULT_ROW_PROFILE resampled to grid_rows)",
+    )
+
+    @model_validator(mode="after")
+    def _check(self) -> TrackerConfig:
+        w = self.row_weights
+        if w is not None:
+            if len(w) != self.grid_rows:
+                raise ValueError(f"row_weights needs grid_rows = {self.grid_rows} values, got {len(w)}")
+            if min(w) < 0 or sum(w) <= 0:
+                raise ValueError("row_weights must be >= 0 with a positive sum")
+        return self
 
 
 @dataclass(frozen=True)
@@ -194,7 +216,14 @@ class FeatureTracker:
             return
         cand = corners.reshape(-1, 2).astype(np.float32)  # sorted by corner quality
         ncell = c.grid_cols * c.grid_rows
-        quota = int(np.ceil(c.max_tracks / ncell))
+        # per-cell quota: max_tracks * w_row / (sum(w) * grid_cols), equal rows by default
+        if c.row_weights is None:
+            prof = np.asarray(DEFAULT_ROW_PROFILE)
+            w = np.interp(np.linspace(0, 1, c.grid_rows), np.linspace(0, 1, len(prof)), prof)
+        else:
+            w = np.asarray(c.row_weights, np.float64)
+        quota_row = np.ceil(c.max_tracks * w / (w.sum() * c.grid_cols)).astype(np.intp)
+        quota = np.repeat(quota_row, c.grid_cols)
 
         def cell_of(p: NDArray[np.float32]) -> NDArray[np.intp]:
             gx = np.clip((p[:, 0] * c.grid_cols / sw).astype(np.intp), 0, c.grid_cols - 1)
@@ -209,7 +238,7 @@ class FeatureTracker:
         first = np.searchsorted(sorted_cells, sorted_cells, side="left")
         rank = np.empty_like(order)
         rank[order] = np.arange(len(order)) - first
-        ok = rank < np.maximum(quota - have[cc], 0)
+        ok = rank < np.maximum(quota[cc] - have[cc], 0)
         new = cand[ok][:need]
         if len(new) == 0:
             return

@@ -43,7 +43,8 @@ def run(
 def test_converges_within_two_percent() -> None:
     rng = np.random.default_rng(10)
     P = known_points(rng)
-    cue = EpipolarDepthCue(EpipolarDepthConfig(converge_rel_sigma=0.01), SETUP)
+    # the filter's pixel noise matches the synthetic tracks' 0.5 px
+    cue = EpipolarDepthCue(EpipolarDepthConfig(converge_rel_sigma=0.01, sigma_px=0.5), SETUP)
     run(cue, P, straight_poses(40, 0.02, lateral=0.005), 0.5, rng)
     conv = cue.converged()
     assert conv.sum() >= 0.6 * len(cue.filters)
