@@ -18,6 +18,9 @@ floor tolerance tau and the standard normal CDF Phi:
 - ``p_band = Phi((band_max - z) / sigma_h) - Phi((band_min - z) / sigma_h)`` -- the point lies
   in the robot's height band: ``llr_over += band_llr * p_band`` at its footprint when
   p_band > 0.5, else ``band_free_llr * (1 - p_band)`` (a surface seen outside the band).
+- Edge back-fill (``edge_fill`` > 0): per azimuth bin, the nearest below-floor crossing ``r_c``
+  and the last floor point ``r_f`` before it bracket the edge; if ``r_c - r_f <= edge_fill``
+  the ray stretch ``[r_f + edge_fill_margin, r_c]`` also gets ``below_llr * p_below``.
 - The ray's free stretch inside the height band, before the point, is evidence against an
   overhang on the cells it passes: ``llr_over += band_free_llr`` (band_free_llr < 0).
 
@@ -276,6 +279,7 @@ class PointEvidenceModel:
         r = start[idx] + (rc - start)[idx] * k / np.maximum(n[idx] - 1, 1)
         src = ib[j]
         xy = o_xy + (r / hl[idx])[:, None] * D_xy[src][idx]
+        # llr_drop = below_llr * p_below * w on the back-filled stretch (same as the ray's own stretch)
         v = c.below_llr * p_below[src][idx] * w[src][idx]
         return xy, v
 
