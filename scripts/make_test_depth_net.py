@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from tests.cues.cnn_helpers import conv_depth_net  # noqa: E402
+from tests.cues.cnn_helpers import conv_depth_net
 
 if __name__ == "__main__":
     out = Path(sys.argv[1] if len(sys.argv) > 1 else "bench_out/testnet.onnx")
