@@ -32,10 +32,10 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
-from monohazard.camera import Mounting, PinholeCamera, floor_homography, ground_points, horizon_row
+from monohazard.camera import Mounting, PinholeCamera, ground_points, horizon_row
 from monohazard.errors import GeometryError
 from monohazard.frame import Frame
-from monohazard.transforms import se2, se3_from_se2
+from monohazard.transforms import invert, se2, se3_from_se2
 from odometry.base import MotionEstimate
 from odometry.errors import OdometryError
 
@@ -66,6 +66,14 @@ class FeatureParams(BaseModel):
     klt_min_distance: float = Field(default=8.0, gt=0, description="min distance between KLT corners, px")
     klt_max_error: float = Field(default=1.0, gt=0, description="forward-backward check tolerance, px")
     klt_fb_check: bool = Field(default=True, description="track back and reject inconsistent tracks (2x cost)")
+    klt_quality: float = Field(default=0.005, gt=0, lt=1, description="Shi-Tomasi quality level (fraction of the best)")
+    klt_grid: tuple[int, int] = Field(
+        default=(1, 1), description="detection buckets (columns, rows) over the mask's bounding box; corners are "
+        "detected per bucket (quality relative to the bucket's best) so weak textures get features too",
+    )
+    klt_redetect: float = Field(
+        default=0.5, gt=0, le=1, description="detect new corners when fewer than this fraction of max_corners survive"
+    )
 
 
 class FloorParams(BaseModel):
@@ -79,7 +87,20 @@ class FloorParams(BaseModel):
     ransac_iterations: int = Field(default=200, ge=1, description="floor RANSAC hypotheses (2-point, vectorised)")
     ransac_points: int = Field(default=100, ge=3, description="hypotheses are scored on at most this many matches")
     min_inliers: int = Field(default=8, ge=3, description="fewer floor inliers than this: no metric motion")
+    min_inlier_ratio: float = Field(
+        default=0.0, ge=0, lt=1, description="fewer floor inliers than this fraction of the floor-band matches: no "
+        "metric motion (a wall or furniture fills the floor band; its bottom rows mimic a faster floor motion)",
+    )
     pixel_sigma: float = Field(default=0.5, gt=0, description="feature position noise, px (for the covariance)")
+    parallax_weight: bool = Field(
+        default=True, description="weight each match's RANSAC cost by its floor parallax (d0 / d)^2: near floor "
+        "points move most per metre and are the likeliest to be floor (lower or raised planes, walls and furniture "
+        "bottoms appear farther up the image)",
+    )
+    gate_sigmas: float = Field(
+        default=3.5, gt=0, description="with a motion prediction, hypotheses farther than this many sigmas "
+        "(Mahalanobis, x y yaw) from it are rejected",
+    )
 
 
 class ImageTransformConfig(FeatureParams):
@@ -245,6 +266,20 @@ def kabsch_2d(src: FloatArray, dst: FloatArray, w: FloatArray | None = None) -> 
     return se2(float(t[0]), float(t[1]), th)
 
 
+def floor_homography_unit(camera: PinholeCamera, base_T_cam: FloatArray) -> FloatArray:
+    """Floor homography ``s [u v 1]^T = K [r1 r2 t] [x y 1]^T`` scaled to unit Frobenius norm.
+
+    :func:`monohazard.camera.floor_homography` divides by ``H[2, 2]``, which is zero for a level
+    camera straight above the base origin (the base origin lies on the camera's principal plane),
+    as on the rendered wheelchair scenes; a homography is defined up to scale, so the norm is a
+    safe normaliser.
+    """
+    cam_T_base = invert(base_T_cam)
+    H = camera.K @ np.column_stack([cam_T_base[:3, 0], cam_T_base[:3, 1], cam_T_base[:3, 3]])
+    # H / ||H||_F
+    return np.asarray(H / np.linalg.norm(H), dtype=np.float64)
+
+
 def _apply_h(H: FloatArray, xy: FloatArray) -> FloatArray:
     # [u v w]^T = H [x y 1]^T ; pixel = (u/w, v/w)
     p = xy @ H[:2, :2].T + H[:2, 2]
@@ -252,9 +287,22 @@ def _apply_h(H: FloatArray, xy: FloatArray) -> FloatArray:
     return np.asarray(p / w[..., None], dtype=np.float64)
 
 
+def _gate_cost(T_xyth: FloatArray, prediction: tuple[FloatArray, FloatArray] | None) -> FloatArray:
+    """Squared Mahalanobis distances (m,) of hypotheses (m, 3) (x, y, yaw) from a prediction (0 without one)."""
+    if prediction is None:
+        return np.zeros(len(T_xyth))
+    P, C = prediction
+    px, py, pth = float(P[0, 2]), float(P[1, 2]), float(np.arctan2(P[1, 0], P[0, 0]))
+    d = T_xyth - np.array([px, py, pth])
+    d[:, 2] = np.arctan2(np.sin(d[:, 2]), np.cos(d[:, 2]))
+    # m_i = d_i^T C^-1 d_i
+    return np.asarray(np.einsum("ij,jk,ik->i", d, np.linalg.inv(C), d), dtype=np.float64)
+
+
 def planar_motion_from_floor(
     camera: PinholeCamera, base_T_cam: FloatArray, prev_uv: FloatArray, curr_uv: FloatArray,
-    params: FloorParams, rng: np.random.Generator,
+    params: FloorParams, rng: np.random.Generator, prediction: tuple[FloatArray, FloatArray] | None = None,
+    weights: FloatArray | None = None,
 ) -> PlanarMotion | None:
     """Metric planar motion from pixel matches on the floor.
 
@@ -273,11 +321,17 @@ def planar_motion_from_floor(
     params : FloorParams
     rng : numpy.random.Generator
         For the RANSAC samples.
+    prediction : (prev_T_curr (3, 3), covariance (3, 3)), optional
+        Predicted motion (e.g. from a motion model) and its covariance (x, y, yaw): hypotheses
+        and the refined fit farther than ``params.gate_sigmas`` from it are rejected.
+    weights : ndarray, shape (N,), optional
+        Prior weight in [0, 1] of each match being on the floor (e.g. from its track's history);
+        multiplies its RANSAC cost.
 
     Returns
     -------
     PlanarMotion or None
-        None when fewer than ``params.min_inliers`` matches agree.
+        None when fewer than ``params.min_inliers`` matches agree (within the gate).
     """
     if len(prev_uv) < params.min_inliers:
         return None
@@ -294,7 +348,7 @@ def planar_motion_from_floor(
     a = P_curr[idx, :2]
     b = P_prev[idx, :2]
     uv_prev = prev_uv[idx]
-    H = floor_homography(camera, base_T_cam)
+    H = floor_homography_unit(camera, base_T_cam)
     m = params.ransac_iterations
     i = rng.integers(0, n, size=m)
     j = (i + rng.integers(1, n, size=m)) % n
@@ -314,7 +368,21 @@ def planar_motion_from_floor(
     uv_pred = _apply_h(H, np.stack([px, py], axis=-1))
     err2 = np.sum((uv_pred - uv_prev[sc][None]) ** 2, axis=-1)
     thr2 = params.ransac_threshold**2
-    score = np.sum(np.minimum(err2, thr2), axis=1)  # MSAC cost
+    if params.parallax_weight:
+        # floor parallax per metre of motion ~ f h / d^2: w_i = (d_min / d_i)^2 (w = 1 for the nearest match)
+        d2 = np.sum(a**2, axis=1)
+        w_sc = d2[sc].min() / d2[sc]
+    else:
+        w_sc = np.ones(sc.size)
+    if weights is not None:
+        w_sc = w_sc * weights[idx[sc]]
+    # weighted MSAC cost: sum_i w_i min(e_i^2, thr^2) + (1 - w_i) thr^2 ; the second term is constant, dropped
+    score = np.minimum(err2, thr2) @ w_sc
+    gate2 = params.gate_sigmas**2
+    in_gate = _gate_cost(np.column_stack([tx, ty, th]), prediction) <= gate2
+    if not in_gate.any():
+        return None
+    score[~in_gate] = np.inf
     best = int(np.argmin(score))
     T = se2(float(tx[best]), float(ty[best]), float(th[best]))
     r2 = np.sum((_apply_h(H, a @ T[:2, :2].T + T[:2, 2]) - uv_prev) ** 2, axis=-1)
@@ -325,13 +393,18 @@ def planar_motion_from_floor(
         # floor position noise grows with range^2: sigma_i ~ sigma_px d_i^2 / (f h)
         rng_m = np.hypot(a[:, 0], a[:, 1])
         w = 1.0 / (1e-3 + rng_m**2) ** 2
-        T = kabsch_2d(a[inl], b[inl], w[inl])
-        pred = a @ T[:2, :2].T + T[:2, 2]
-        r2 = np.sum((_apply_h(H, pred) - uv_prev) ** 2, axis=-1)
-        new_inl = r2 < thr2
+        T_new = kabsch_2d(a[inl], b[inl], w[inl])
+        if _gate_cost(np.array([[T_new[0, 2], T_new[1, 2], np.arctan2(T_new[1, 0], T_new[0, 0])]]),
+                      prediction)[0] > gate2:
+            break
+        pred = a @ T_new[:2, :2].T + T_new[:2, 2]
+        r2_new = np.sum((_apply_h(H, pred) - uv_prev) ** 2, axis=-1)
+        new_inl = r2_new < thr2
         if new_inl.sum() < params.min_inliers:
             break
-        inl = new_inl
+        T, r2, inl = T_new, r2_new, new_inl
+    if inl.sum() < params.min_inlier_ratio * n:
+        return None
     cov = _planar_covariance(T, a[inl], camera, base_T_cam, params.pixel_sigma)
     rms = float(np.sqrt(np.mean(r2[inl]))) if inl.any() else float("nan")
     full = np.zeros(len(prev_uv), bool)
@@ -465,23 +538,56 @@ class KltFrontEnd:
     def reset(self) -> None:
         self._prev_gray: NDArray[np.uint8] | None = None
         self._pts = np.zeros((0, 1, 2), np.float32)
+        self._ids = np.zeros(0, np.int64)
+        self._next_id = 0
+        #: track ids of the matches returned by the last :meth:`match` (persist while a corner is tracked)
+        self.last_ids = np.zeros(0, np.int64)
 
-    def _detect(self, gray: NDArray[np.uint8], mask: NDArray[np.uint8] | None, existing: NDArray[np.float32]) -> None:
+    def _detect(
+        self, gray: NDArray[np.uint8], mask: NDArray[np.uint8] | None, existing: NDArray[np.float32],
+        existing_ids: NDArray[np.int64],
+    ) -> None:
         m = np.full(gray.shape, 255, np.uint8) if mask is None else mask.copy()
         for u, v in existing.reshape(-1, 2):
             cv2.circle(m, (int(u), int(v)), int(self.p.klt_min_distance), 0, -1)
         need = self.p.max_corners - len(existing)
-        new = cv2.goodFeaturesToTrack(gray, maxCorners=need, qualityLevel=0.005, minDistance=self.p.klt_min_distance,
-                                      mask=m, blockSize=5)
-        if new is not None:
-            self._pts = np.concatenate([existing.reshape(-1, 1, 2), new.astype(np.float32)], axis=0)
-        else:
-            self._pts = existing.reshape(-1, 1, 2)
+        found: list[FloatArray] = [existing.reshape(-1, 2).astype(np.float64)]
+        if need > 0:
+            found.extend(self._detect_buckets(gray, m, need))
+        self._pts = np.concatenate(found, axis=0).astype(np.float32).reshape(-1, 1, 2)
+        n_new = len(self._pts) - len(existing)
+        self._ids = np.concatenate([existing_ids, self._next_id + np.arange(n_new, dtype=np.int64)])
+        self._next_id += n_new
+
+    def _detect_buckets(self, gray: NDArray[np.uint8], m: NDArray[np.uint8], need: int) -> list[FloatArray]:
+        """Up to ``need`` new corners, spread over the ``klt_grid`` buckets of the free mask ``m``."""
+        gc, gr = self.p.klt_grid
+        rows = np.flatnonzero(m.any(axis=1))
+        if rows.size == 0:
+            return []
+        r0, r1 = int(rows[0]), int(rows[-1]) + 1
+        re = np.linspace(r0, r1, gr + 1).astype(int)
+        ce = np.linspace(0, gray.shape[1], gc + 1).astype(int)
+        # each bucket gets an equal share of the budget (rounded up)
+        per = -(-need // (gc * gr))
+        out = []
+        for i in range(gr):
+            for j in range(gc):
+                sub = m[re[i]:re[i + 1], ce[j]:ce[j + 1]]
+                if sub.shape[0] < 3 or sub.shape[1] < 3 or not sub.any():
+                    continue
+                new = cv2.goodFeaturesToTrack(gray[re[i]:re[i + 1], ce[j]:ce[j + 1]], maxCorners=per,
+                                              qualityLevel=self.p.klt_quality, minDistance=self.p.klt_min_distance,
+                                              mask=np.ascontiguousarray(sub), blockSize=5)
+                if new is not None:
+                    out.append(new.reshape(-1, 2).astype(np.float64) + np.array([ce[j], re[i]], np.float64))
+        return out
 
     def match(self, gray: NDArray[np.uint8], mask: NDArray[np.uint8] | None) -> tuple[FloatArray, FloatArray]:
         prev_gray, self._prev_gray = self._prev_gray, gray
         if prev_gray is None or len(self._pts) == 0:
-            self._detect(gray, mask, np.zeros((0, 1, 2), np.float32))
+            self._detect(gray, mask, np.zeros((0, 1, 2), np.float32), np.zeros(0, np.int64))
+            self.last_ids = np.zeros(0, np.int64)
             return np.zeros((0, 2)), np.zeros((0, 2))
         p0 = self._pts
         p1, st, _ = cv2.calcOpticalFlowPyrLK(prev_gray, gray, p0, None, **self._lk)
@@ -500,10 +606,12 @@ class KltFrontEnd:
         prev_uv = p0.reshape(-1, 2)[good].astype(np.float64)
         curr_uv = q[good].astype(np.float64)
         survivors = p1[good]
-        if len(survivors) < self.p.max_corners // 2:
-            self._detect(gray, mask, survivors)
+        self.last_ids = self._ids[good]
+        if len(survivors) < self.p.klt_redetect * self.p.max_corners:
+            self._detect(gray, mask, survivors, self.last_ids)
         else:
             self._pts = survivors.reshape(-1, 1, 2)
+            self._ids = self.last_ids
         return prev_uv, curr_uv
 
 
@@ -516,8 +624,12 @@ def make_front_end(p: FeatureParams) -> HarrisSiftFrontEnd | OrbFrontEnd | KltFr
     return KltFrontEnd(p)
 
 
-def floor_mask(camera: PinholeCamera, base_T_cam: FloatArray, margin: float) -> NDArray[np.uint8]:
-    """Mask (H, W), 255 on rows at least ``margin`` px below the horizon (both image corners)."""
+def floor_mask(
+    camera: PinholeCamera, base_T_cam: FloatArray, margin: float, max_range: float | None = None
+) -> NDArray[np.uint8]:
+    """Mask (H, W), 255 on floor rows: ``margin`` px below the horizon (both image corners) and,
+    with ``max_range``, no row whose floor point (at the left, centre or right column) is farther
+    than ``max_range`` m from the base origin (those rows carry little metric parallax)."""
     m = np.zeros((camera.height, camera.width), np.uint8)
     try:
         r0 = horizon_row(camera, base_T_cam, 0.0)
@@ -525,6 +637,14 @@ def floor_mask(camera: PinholeCamera, base_T_cam: FloatArray, margin: float) -> 
     except GeometryError:  # vertical horizon (camera rolled 90 degrees): no usable floor band
         return m
     start = int(np.clip(np.ceil(max(r0, r1) + margin), 0, camera.height))
+    if max_range is not None and start < camera.height:
+        v = np.arange(start, camera.height, dtype=np.float64)
+        near = np.zeros(v.size, bool)
+        for u in (0.0, camera.cx, camera.width - 1.0):
+            P, ok = ground_points(camera, base_T_cam, np.column_stack([np.full(v.size, u), v]))
+            with np.errstate(invalid="ignore"):
+                near |= ok & (np.hypot(P[:, 0], P[:, 1]) < max_range)
+        start = int(v[np.argmax(near)]) if near.any() else camera.height
     m[start:] = 255
     return m
 

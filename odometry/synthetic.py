@@ -16,9 +16,10 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from monohazard.camera import Mounting, PinholeCamera, camera_info_dict, floor_homography, horizon_row
+from monohazard.camera import Mounting, PinholeCamera, camera_info_dict, horizon_row
 from monohazard.io.trajectory import write_tum_trajectory
 from monohazard.transforms import se2, se3_from_se2
+from odometry.image_transform import floor_homography_unit
 
 FloatArray = NDArray[np.float64]
 
@@ -70,7 +71,7 @@ class FloorScene:
         base_T_cam = mounting.base_T_cam
         s = supersample
         cam_s = camera.scaled(s)
-        H = floor_homography(cam_s, base_T_cam)  # base floor (x, y, 1) -> pixels
+        H = floor_homography_unit(cam_s, base_T_cam)  # base floor (x, y, 1) -> pixels
         world_T_tex = np.array([[self.resolution, 0.0, self.origin[0]], [0.0, self.resolution, self.origin[1]],
                                 [0.0, 0.0, 1.0]])
         # pixel ~ H base_T_world world_T_tex tex

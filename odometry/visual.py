@@ -67,7 +67,7 @@ class MotionPriorParams(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     sigma_lateral: float = Field(default=0.02, gt=0, description="lateral velocity (non-holonomic), m/s")
-    sigma_accel: float = Field(default=2.0, gt=0, description="forward and lateral acceleration, m/s^2")
+    sigma_accel: float = Field(default=0.7, gt=0, description="forward and lateral acceleration, m/s^2")
     sigma_angular_accel: float = Field(default=4.0, gt=0, description="angular acceleration, rad/s^2")
     sigma_speed0: float = Field(default=1.5, gt=0, description="initial speed, m/s")
     sigma_turn_rate0: float = Field(default=1.0, gt=0, description="initial turn rate, rad/s")
@@ -81,9 +81,20 @@ class VisualOdometryConfig(FeatureParams):
     max_corners: int = Field(default=150, ge=8, description="floor features tracked")
     klt_window: int = Field(default=15, ge=5, description="Lucas-Kanade window side, px")
     klt_fb_check: bool = Field(default=False, description="forward-backward LK check (floor RANSAC rejects outliers)")
-    floor: FloorParams = Field(default_factory=FloorParams)
+    klt_grid: tuple[int, int] = Field(default=(4, 3), description="detection buckets (columns, rows), floor band")
+    floor: FloorParams = Field(
+        # rendered wheelchair scenes (level camera 1 m high, floor from 2.1 m): beyond ~3.5 m the floor band is
+        # dominated by lower levels, walls and furniture bottoms that mimic a floor moving at another speed
+        default_factory=lambda: FloorParams(ransac_threshold=0.5, max_range=3.5, min_inlier_ratio=0.6)
+    )
     prior: MotionPriorParams = Field(default_factory=MotionPriorParams)
     lag: float = Field(default=1.0, gt=0, description="fixed-lag smoother window, s")
+    gate: bool = Field(default=True, description="reject floor fits outside the motion prior's prediction gate")
+    track_memory: bool = Field(
+        default=True, description="weight each KLT track in the floor RANSAC by its history of floor inliers "
+        "(keeps the floor winning when a lower level, a wall or furniture fills most of the floor band)",
+    )
+    track_score_max: float = Field(default=4.0, gt=0, description="clamp of a track's floor log-odds score")
     huber_k: float = Field(default=1.345, gt=0, description="Huber threshold on the whitened visual residual")
     min_sigma_xy: float = Field(default=0.0005, gt=0, description="floor on the visual measurement's x, y sigma, m")
     min_sigma_yaw: float = Field(default=0.0005, gt=0, description="floor on the visual measurement's yaw sigma, rad")
@@ -123,6 +134,7 @@ class PlanarSmoother:
         self._prev_dt = 0.0
         self._last_stamp = 0.0
         self._last_D = gtsam.Pose2()
+        self._last_cov = np.zeros((3, 3))
         self._since_rebase = 0
 
     def _rebase(self) -> None:
@@ -139,6 +151,23 @@ class PlanarSmoother:
         ts.insert((key, self._last_stamp))  # type: ignore[no-untyped-call]
         self.smoother.update(g, v, ts)
         self._since_rebase = 0
+
+    def predict(self, dt: float) -> tuple[FloatArray, FloatArray]:
+        """The motion prior's prediction of the next increment and its covariance (x, y, yaw).
+
+        Constant twist: ``D_k = Exp(r Log(D_{k-1}))`` (r = dt / dt_{k-1}) with covariance
+        ``r^2 P_{k-1} + diag(a dt^2, a dt^2, alpha dt^2)^2`` (P_{k-1} the marginal of ``D_{k-1}``);
+        before the first increment: identity with the initial speed / turn-rate sigmas.
+        """
+        p = self.config.prior
+        if self._k < 0:
+            sig0 = np.array([p.sigma_speed0, p.sigma_speed0, p.sigma_turn_rate0]) * dt
+            return np.eye(3), np.diag(sig0**2)
+        r = dt / self._prev_dt
+        D = gtsam.Pose2.Expmap(r * gtsam.Pose2.Logmap(self._last_D))
+        q = np.array([p.sigma_accel, p.sigma_accel, p.sigma_angular_accel]) * dt * dt
+        # C = r^2 P + Q
+        return _matrix(D), r * r * self._last_cov + np.diag(q**2)
 
     def add(
         self, stamp: float, dt: float, measurement: tuple[FloatArray, FloatArray] | None,
@@ -211,6 +240,7 @@ class PlanarSmoother:
         self._k += 1
         self._since_rebase += 1
         self._last_D = D
+        self._last_cov = cov
         self._prev_dt = dt
         self._last_stamp = stamp
         return _matrix(D), cov
@@ -240,7 +270,7 @@ class VisualOdometry:
         self.config = config
         self.camera = camera
         self.base_T_cam = mounting.base_T_cam
-        self.mask = floor_mask(camera, self.base_T_cam, config.floor.horizon_margin)
+        self.mask = floor_mask(camera, self.base_T_cam, config.floor.horizon_margin, config.floor.max_range)
         self.front = make_front_end(config)
         self.back = PlanarSmoother(config)
         self._wheel_t: list[float] = []
@@ -251,6 +281,7 @@ class VisualOdometry:
         self.front.reset()
         self.back.reset()
         self._rng = np.random.default_rng(0)
+        self._track_score: dict[int, float] = {}
         self._prev_index: int | None = None
         self._prev_stamp = 0.0
         self._odom_T_base: FloatArray = np.eye(4)
@@ -297,6 +328,18 @@ class VisualOdometry:
 
     # -- per frame ---------------------------------------------------------------------------
 
+    def _update_track_scores(
+        self, ids: NDArray[np.int64], score: FloatArray, inliers: NDArray[np.bool_] | None
+    ) -> None:
+        """Floor log-odds per track: +1 when a floor inlier, -1 when not (clamped); tracks not seen are dropped."""
+        if inliers is None:  # no trusted fit: keep the scores of the surviving tracks unchanged
+            new = score
+        else:
+            m = self.config.track_score_max
+            # s <- clip(s + (+1 if inlier else -1), -m, m)
+            new = np.clip(score + np.where(inliers, 1.0, -1.0), -m, m)
+        self._track_score = {int(i): float(v) for i, v in zip(ids, new, strict=True)}
+
     def _restart(self, frame: Frame) -> MotionEstimate:
         self.reset()
         self.front.match(frame.gray, self.mask)
@@ -325,7 +368,17 @@ class VisualOdometry:
         if self.camera.has_distortion and len(prev_uv):
             prev_uv = self.camera.undistort_points(prev_uv)
             curr_uv = self.camera.undistort_points(curr_uv)
-        meas = planar_motion_from_floor(self.camera, self.base_T_cam, prev_uv, curr_uv, cfg.floor, self._rng)
+        prediction = self.back.predict(dt) if cfg.gate else None
+        ids = getattr(self.front, "last_ids", None) if cfg.track_memory else None
+        weights = None
+        if ids is not None and len(ids) == len(prev_uv):
+            score = np.array([self._track_score.get(int(i), 0.0) for i in ids])
+            # P(floor | track history) = 1 / (1 + exp(-s)), s = floor log-odds (0 for a new track)
+            weights = 1.0 / (1.0 + np.exp(-score))
+        meas = planar_motion_from_floor(self.camera, self.base_T_cam, prev_uv, curr_uv, cfg.floor, self._rng,
+                                        prediction, weights)
+        if ids is not None and weights is not None:
+            self._update_track_scores(ids, score, None if meas is None else meas.inliers)
         wheel = self._wheel_increment(self._prev_stamp, frame.stamp)
         try:
             D, cov3 = self.back.add(frame.stamp, dt, None if meas is None else (meas.prev_T_curr, meas.covariance),
