@@ -32,7 +32,8 @@ class OdometryChain:
 
     so a source that was skipped or failed on some frames (while another source moved the
     pose) re-anchors instead of double-counting the motion the other source already
-    integrated. A source whose estimate has no usable reference (its first estimate after
+    integrated. A non-metric estimate (``metric=False``: the image transform without floor
+    matches) holds the pose. A source whose estimate has no usable reference (its first estimate after
     the chain started, or a reference older than ``history`` frames) counts as failed for
     that frame. When every source fails, :meth:`update` returns None and the pose is held
     (the grids do not move, motion cues give no evidence).
@@ -106,10 +107,15 @@ class OdometryChain:
             else:
                 if ref != self._last_frame:
                     est_image_T_previmage = None  # relative to an older image: cannot warp frame to frame
-                # odom_T_curr = odom_T_ref @ ref_T_curr ;  prev_T_curr = odom_T_prev^-1 @ odom_T_curr
-                odom_T_curr = self._history[ref] @ est.prev_T_curr
-                prev_T_curr = invert(self.odom_T_base) @ odom_T_curr
-                self.odom_T_base = odom_T_curr
+                if est.metric:
+                    # odom_T_curr = odom_T_ref @ ref_T_curr ;  prev_T_curr = odom_T_prev^-1 @ odom_T_curr
+                    odom_T_curr = self._history[ref] @ est.prev_T_curr
+                    prev_T_curr = invert(self.odom_T_base) @ odom_T_curr
+                    self.odom_T_base = odom_T_curr
+                else:
+                    # no metric motion (a placeholder identity): hold the pose. Placing the placeholder on an
+                    # older reference would rewind the motion other sources integrated since then.
+                    prev_T_curr = np.eye(4)
             result = MotionEstimate(
                 odom_T_base=self.odom_T_base.copy(),
                 prev_T_curr=prev_T_curr,

@@ -42,7 +42,18 @@ from odometry.image_transform import ImageTransform, ImageTransformConfig, simil
 from odometry.visual import VisualOdometry, VisualOdometryConfig
 
 FloatArray = NDArray[np.float64]
-SOURCES = ("vo", "vo_orb", "sift", "orb", "klt", "external")
+SOURCES = ("vo", "vo_orb", "sift", "orb", "klt", "external", "vo>sift")
+
+
+def make_sources(name: str, camera: PinholeCamera, mounting: Mounting | None) -> list[OdometrySource]:
+    """Sources in fallback order by benchmark name: one source, or ``"vo>sift"`` (VO raising on a tracking
+    failure so that the chain falls back to the paper's SIFT transform)."""
+    if name == "vo>sift":
+        if mounting is None:
+            raise ValueError("vo needs mounting.yaml")
+        return [VisualOdometry(VisualOdometryConfig(on_failure="raise"), camera, mounting),
+                make_source("sift", camera, mounting)]
+    return [make_source(name, camera, mounting)]
 
 
 def make_source(name: str, camera: PinholeCamera, mounting: Mounting | None) -> OdometrySource:
@@ -71,6 +82,8 @@ class Result:
     rpe30_m: float = float("nan")
     rpe30_deg: float = float("nan")
     sim_angle_err_deg: float = float("nan")
+    used: str = ""
+    with_image_transform: int = 0
 
 
 def _evo_metrics(
@@ -103,10 +116,12 @@ def run(seq_dir: Path, source: str, max_frames: int | None) -> Result:
     if camera is None:
         raise ValueError(f"{seq_dir}: no camera_info.yaml")
     mounting = seq.mounting()
-    chain = OdometryChain([make_source(source, camera, mounting)])
+    chain = OdometryChain(make_sources(source, camera, mounting))
     frames: list[Frame] = list(seq.frames(stop=max_frames))
     stamps, odom_T_bases, times, sim_err = [], [], [], []
     failed = 0
+    used: dict[str, int] = {}
+    with_sim = 0
     prev_world_T_cam: FloatArray | None = None
     for f in frames:
         t0 = time.perf_counter()
@@ -114,6 +129,9 @@ def run(seq_dir: Path, source: str, max_frames: int | None) -> Result:
         times.append(time.perf_counter() - t0)
         if est is None or not est.valid:
             failed += 1
+        if est is not None:
+            used[est.source] = used.get(est.source, 0) + 1
+            with_sim += est.image_T_previmage is not None
         stamps.append(f.stamp)
         odom_T_bases.append(chain.odom_T_base.copy())
         if (est is not None and est.image_T_previmage is not None and f.world_T_cam is not None
@@ -122,7 +140,8 @@ def run(seq_dir: Path, source: str, max_frames: int | None) -> Result:
             # pixels rotate by minus the camera's rotation about its optical axis
             sim_err.append(similarity_params(est.image_T_previmage)[1] + float(np.arctan2(R[1, 0], R[0, 0])))
         prev_world_T_cam = f.world_T_cam
-    res = Result(seq_dir.name, source, len(frames), failed, 1000.0 * float(np.mean(times[1:])))
+    res = Result(seq_dir.name, source, len(frames), failed, 1000.0 * float(np.mean(times[1:])),
+                 used=" ".join(f"{k}:{v}" for k, v in sorted(used.items())), with_image_transform=with_sim)
     if sim_err:
         res.sim_angle_err_deg = float(np.degrees(np.sqrt(np.mean(np.square(sim_err)))))
     if mounting is not None and seq.groundtruth is not None:
@@ -175,9 +194,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {p}")
         return 0
     header = ("| sequence | source | frames | failed | ms/frame | ATE m | RPE1 mm | RPE1 deg | RPE30 m | RPE30 deg "
-              "| sim angle err deg |")
+              "| sim angle err deg | frames per source | with image_T_previmage |")
     print(header)
-    print("|" + "|".join(["---"] * 11) + "|")
+    print("|" + "|".join(["---"] * 13) + "|")
     for seq in a.sequences:
         for src in a.sources.split(","):
             try:
@@ -188,7 +207,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| {r.sequence} | {r.source} | {r.frames} | {r.failed} | {r.ms_per_frame:.2f} "
                   f"| {_fmt(r.ate_m, '.3f')} | {_fmt(r.rpe1_mm, '.2f')} | {_fmt(r.rpe1_deg, '.3f')} "
                   f"| {_fmt(r.rpe30_m, '.3f')} "
-                  f"| {_fmt(r.rpe30_deg, '.2f')} | {_fmt(r.sim_angle_err_deg, '.3f')} |", flush=True)
+                  f"| {_fmt(r.rpe30_deg, '.2f')} | {_fmt(r.sim_angle_err_deg, '.3f')} | {r.used} "
+                  f"| {r.with_image_transform} |", flush=True)
     return 0
 
 

@@ -103,12 +103,20 @@ class FloorParams(BaseModel):
     )
 
 
+#: Floor-fit defaults for the rendered wheelchair scenes (level camera 1 m high, floor from 2.1 m): beyond
+#: ~3.5 m the floor band is dominated by lower levels, walls and furniture bottoms that mimic a floor moving
+#: at another speed; rendered KLT/descriptor positions are good to ~0.1 px.
+def wheelchair_floor() -> FloorParams:
+    """The default floor fit of the motion sources (see above)."""
+    return FloorParams(ransac_threshold=0.5, max_range=3.5, min_inlier_ratio=0.6)
+
+
 class ImageTransformConfig(FeatureParams):
     """The paper's image similarity transform, plus metric planar motion from floor matches."""
 
     kind: Literal["image_transform"] = "image_transform"
     metric_from_floor: bool = Field(default=True, description="derive metric prev_T_curr from floor matches")
-    floor: FloorParams = Field(default_factory=FloorParams)
+    floor: FloorParams = Field(default_factory=wheelchair_floor)
     unmetric_sigma: float = Field(default=1.0, gt=0, description="std dev (m, rad) reported when motion is not metric")
 
 
@@ -756,4 +764,5 @@ __all__ = [
     "planar_motion_from_floor",
     "similarity_params",
     "similarity_transform",
+    "wheelchair_floor",
 ]

@@ -54,6 +54,7 @@ from odometry.image_transform import (
     make_front_end,
     planar_covariance_ros,
     planar_motion_from_floor,
+    wheelchair_floor,
 )
 
 FloatArray = NDArray[np.float64]
@@ -82,11 +83,7 @@ class VisualOdometryConfig(FeatureParams):
     klt_window: int = Field(default=15, ge=5, description="Lucas-Kanade window side, px")
     klt_fb_check: bool = Field(default=False, description="forward-backward LK check (floor RANSAC rejects outliers)")
     klt_grid: tuple[int, int] = Field(default=(4, 3), description="detection buckets (columns, rows), floor band")
-    floor: FloorParams = Field(
-        # rendered wheelchair scenes (level camera 1 m high, floor from 2.1 m): beyond ~3.5 m the floor band is
-        # dominated by lower levels, walls and furniture bottoms that mimic a floor moving at another speed
-        default_factory=lambda: FloorParams(ransac_threshold=0.5, max_range=3.5, min_inlier_ratio=0.6)
-    )
+    floor: FloorParams = Field(default_factory=wheelchair_floor)
     prior: MotionPriorParams = Field(default_factory=MotionPriorParams)
     lag: float = Field(default=1.0, gt=0, description="fixed-lag smoother window, s")
     gate: bool = Field(default=True, description="reject floor fits outside the motion prior's prediction gate")

@@ -11,8 +11,10 @@ from monohazard.camera import Mounting, PinholeCamera
 from monohazard.frame import Frame
 from monohazard.io.trajectory import write_tum_trajectory
 from monohazard.transforms import invert, make_transform, rot_z
+from odometry.base import MotionEstimate
 from odometry.chain import OdometryChain, build_odometry
 from odometry.config import OdometryConfig
+from odometry.errors import OdometryError
 from odometry.external import ExternalPoses, ExternalPosesConfig
 from odometry.image_transform import ImageTransform
 from odometry.visual import VisualOdometry
@@ -83,3 +85,52 @@ def test_build_odometry_from_config() -> None:
     chain = build_odometry(cfg, PinholeCamera.from_fov(640, 480, 70.0), MOUNT)
     assert [type(s) for s in chain.sources] == [ExternalPoses, VisualOdometry, ImageTransform]
     assert chain.keep_warm
+
+
+class _NonMetric:
+    """A source that sees only some frames and never has metric motion (an image transform without floor)."""
+
+    name = "nonmetric"
+
+    def __init__(self) -> None:
+        self.last: int | None = None
+
+    def update(self, frame: Frame) -> MotionEstimate:
+        prev, self.last = self.last, frame.index
+        return MotionEstimate(odom_T_base=np.eye(4), prev_T_curr=np.eye(4), covariance=np.eye(6), source=self.name,
+                              metric=False, prev_index=frame.index if prev is None else prev)
+
+    def reset(self) -> None:
+        self.last = None
+
+
+class _FailsOn:
+    """Wraps a source and raises OdometryError on the given frames."""
+
+    def __init__(self, inner: ExternalPoses, bad: set[int]) -> None:
+        self.inner, self.bad, self.name = inner, bad, "a"
+
+    def update(self, frame: Frame) -> MotionEstimate:
+        est = self.inner.update(frame)
+        if frame.index in self.bad:
+            raise OdometryError(self.name, frame.index, "test failure")
+        return est
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+
+def test_non_metric_fallback_holds_the_pose_instead_of_rewinding(tmp_path: Path) -> None:
+    """The fallback last ran on frame 5; on frame 12 its identity placeholder must not rewind to frame 5's pose."""
+    a = _FailsOn(_source(tmp_path, "a.txt", missing=None), bad={5, 12})
+    chain = OdometryChain([a, _NonMetric()])
+    poses = {}
+    for f in _frames(20):
+        est = chain.update(f)
+        if est is not None:
+            poses[f.index] = est.odom_T_base
+    # frame 12: held at frame 11's pose (not frame 5's)
+    np.testing.assert_allclose(poses[12], poses[11], atol=1e-12)
+    # A saw frame 12 (then failed): its next motion is 12 -> 13, placed on the held pose (the hold loses 11 -> 12)
+    rel = invert(truth(1.2)) @ truth(1.3)
+    np.testing.assert_allclose(poses[13], poses[12] @ rel, atol=1e-9)
