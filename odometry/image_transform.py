@@ -116,11 +116,9 @@ class ImageTransformConfig(FeatureParams):
 
     kind: Literal["image_transform"] = "image_transform"
     metric_from_floor: bool = Field(default=True, description="derive metric prev_T_curr from floor matches")
-    floor: FloorParams = Field(
-        # descriptor keypoints (ORB: pyramid-level positions) are coarser than KLT tracks, and descriptor matching
-        # over the whole image has many wrong matches: the range bound only, no tight threshold or ratio check
-        default_factory=lambda: FloorParams(max_range=wheelchair_floor().max_range)
-    )
+    # The generic floor fit (6 m, 1.5 px), not wheelchair_floor(): this source matches over the whole image, so
+    # few of its matches lie within 3.5 m, and descriptor keypoints are too coarse for a 0.5 px threshold.
+    floor: FloorParams = Field(default_factory=FloorParams)
     unmetric_sigma: float = Field(default=1.0, gt=0, description="std dev (m, rad) reported when motion is not metric")
 
 
