@@ -207,7 +207,9 @@ def floor_homography(camera: PinholeCamera, base_T_cam: ArrayLike) -> FloatArray
     """
     cam_T_base = invert(check_transform(base_T_cam, "base_T_cam"))
     H = camera.K @ np.column_stack([cam_T_base[:3, 0], cam_T_base[:3, 1], cam_T_base[:3, 3]])
-    return np.asarray(H / H[2, 2], dtype=np.float64)
+    # Scaled to unit Frobenius norm, not by H[2, 2]: that entry is the floor origin's depth in
+    # the camera frame, exactly 0 for a level camera above the base origin.
+    return np.asarray(H / np.linalg.norm(H), dtype=np.float64)
 
 
 def horizon_row(camera: PinholeCamera, base_T_cam: ArrayLike, u: float | None = None) -> float:

@@ -32,10 +32,10 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
-from monohazard.camera import Mounting, PinholeCamera, ground_points, horizon_row
+from monohazard.camera import Mounting, PinholeCamera, floor_homography, ground_points, horizon_row
 from monohazard.errors import GeometryError
 from monohazard.frame import Frame
-from monohazard.transforms import invert, se2, se3_from_se2
+from monohazard.transforms import se2, se3_from_se2
 from odometry.base import MotionEstimate
 from odometry.errors import OdometryError
 
@@ -279,15 +279,10 @@ def kabsch_2d(src: FloatArray, dst: FloatArray, w: FloatArray | None = None) -> 
 def floor_homography_unit(camera: PinholeCamera, base_T_cam: FloatArray) -> FloatArray:
     """Floor homography ``s [u v 1]^T = K [r1 r2 t] [x y 1]^T`` scaled to unit Frobenius norm.
 
-    :func:`monohazard.camera.floor_homography` divides by ``H[2, 2]``, which is zero for a level
-    camera straight above the base origin (the base origin lies on the camera's principal plane),
-    as on the rendered wheelchair scenes; a homography is defined up to scale, so the norm is a
-    safe normaliser.
+    Kept as a name for the odometry code; it is :func:`monohazard.camera.floor_homography`
+    (which used to divide by ``H[2, 2]``, zero for a level camera above the base origin).
     """
-    cam_T_base = invert(base_T_cam)
-    H = camera.K @ np.column_stack([cam_T_base[:3, 0], cam_T_base[:3, 1], cam_T_base[:3, 3]])
-    # H / ||H||_F
-    return np.asarray(H / np.linalg.norm(H), dtype=np.float64)
+    return floor_homography(camera, base_T_cam)
 
 
 def _apply_h(H: FloatArray, xy: FloatArray) -> FloatArray:

@@ -42,8 +42,7 @@ def test_floor_homography_is_finite_for_a_level_camera_above_the_base_origin() -
     # the floor point 3 m ahead projects to the row cy + f h / 3
     p = H @ np.array([3.0, 0.0, 1.0])
     np.testing.assert_allclose(p[:2] / p[2], [CAMERA.cx, CAMERA.cy + CAMERA.fy / 3.0], atol=1e-9)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        assert not np.all(np.isfinite(floor_homography(CAMERA, MOUNTING.base_T_cam)))  # the core one divides by 0
+    np.testing.assert_allclose(floor_homography(CAMERA, MOUNTING.base_T_cam), H, atol=1e-12)
 
 
 def test_level_camera_floor_motion() -> None:

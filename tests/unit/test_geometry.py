@@ -76,12 +76,14 @@ def test_ground_projection_round_trip(
     np.testing.assert_allclose(uv[0], [u, v], atol=1e-6)
 
 
-def test_floor_homography_matches_projection() -> None:
-    base_T_cam = Mounting(height=1.1, pitch=0.1).base_T_cam
+@pytest.mark.parametrize("pitch", [0.0, 0.1])
+def test_floor_homography_matches_projection(pitch: float) -> None:
+    base_T_cam = Mounting(height=1.1, pitch=pitch).base_T_cam  # pitch 0: H[2, 2] is exactly 0
     rng = np.random.default_rng(1)
     pts = np.column_stack([rng.uniform(1, 6, 50), rng.uniform(-2, 2, 50), np.zeros(50)])
     uv, _ = project_base_points(CAM, base_T_cam, pts)
     H = floor_homography(CAM, base_T_cam)
+    assert np.all(np.isfinite(H))
     q = np.column_stack([pts[:, :2], np.ones(50)]) @ H.T
     np.testing.assert_allclose(q[:, :2] / q[:, 2:], uv, atol=1e-8)
 
