@@ -1,0 +1,43 @@
+"""Smoke tests of `monohazard bench` and `monohazard demo` on tiny real renders."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from monohazard.cli import main
+
+
+@pytest.fixture()
+def tiny_suite(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Path:
+    import monohazard.sim.suites as suites
+
+    monkeypatch.setitem(suites.SUITES, "tiny", [("stairs", 1)])
+    monkeypatch.setitem(suites.SUITE_RENDER, "tiny", {"n_frames": 6, "width": 160, "height": 120})
+    monkeypatch.setenv("MONOHAZARD_CACHE", str(tmp_path / "cache"))
+    return tmp_path
+
+
+def test_bench_prints_table_and_json(tiny_suite: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tiny_suite / "bench"
+    assert main(["bench", "--suite", "tiny", "--configs", "oracle", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "| configuration |" in text and "| oracle |" in text
+    res = json.loads((out / "results.json").read_text())
+    assert res[0]["name"] == "oracle" and res[0]["frames"] == 6
+    assert res[0]["scenes"][0]["scene"] == "stairs_1"
+
+
+def test_bench_unknown_suite_is_one_line_error(tiny_suite: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["bench", "--suite", "nope", "--configs", "oracle", "--out", str(tiny_suite / "b")]) == 1
+    assert "unknown suite 'nope'" in capsys.readouterr().err
+
+
+def test_demo_writes_maps_video_and_summary(tiny_suite: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tiny_suite / "demo"
+    assert main(["demo", "--out", str(out), "--frames", "4"]) == 0
+    assert (out / "overlay.mp4").stat().st_size > 0
+    assert (out / "final_map.png").exists() and (out / "run" / "maps" / "costmap.yaml").exists()
+    assert "drop edges first detected" in capsys.readouterr().out
