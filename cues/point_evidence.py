@@ -18,8 +18,15 @@ floor tolerance tau and the standard normal CDF Phi:
 - ``p_band = Phi((band_max - z) / sigma_h) - Phi((band_min - z) / sigma_h)`` -- the point lies
   in the robot's height band: ``llr_over += band_llr * p_band`` at its footprint when
   p_band > 0.5, else ``band_free_llr * (1 - p_band)`` (a surface seen outside the band).
+- Edge back-fill (``edge_fill`` > 0): per azimuth bin, the nearest below-floor crossing ``r_c``
+  and the last floor point ``r_f`` before it bracket the edge; if ``r_c - r_f <= edge_fill``
+  the ray stretch ``[r_f + edge_fill_margin, r_c]`` also gets ``below_llr * p_below``.
 - The ray's free stretch inside the height band, before the point, is evidence against an
-  overhang on the cells it passes: ``llr_over += band_free_llr`` (band_free_llr < 0).
+  overhang on the cells it passes: ``llr_over += band_free_llr`` (band_free_llr < 0) -- but only
+  where it contradicts what was seen: each cell remembers the lowest and highest height at
+  which band structure was observed (:class:`StructureHeights`), and a free reading at height
+  z counts there only if ``lo - tol <= z <= hi + tol`` (or nothing was seen). A ray passing
+  0.2 m above a table top, or the floor seen under it, leaves the top's evidence alone.
 
 Per cell and frame the point contributions are averaged (points in one cell are not
 independent readings), except that hazard evidence is kept when at least
@@ -36,6 +43,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from scipy.special import ndtr
 
 from cues.base import CueObservation, HazardClass
+from grids.rolling import shift_window_array
 from grids.window import GridWindow
 
 FloatArray = NDArray[np.float64]
@@ -57,9 +65,53 @@ class PointEvidenceConfig(BaseModel):
     )
     max_range: float = Field(default=4.0, gt=0, description="horizontal range limit (m)")
     range_scale: float = Field(default=6.0, gt=0, description="LLR fades as exp(-(d/range_scale)^2)")
+    free_height_tolerance: float = Field(
+        default=0.1, ge=0, description="free readings clear a cell only within this of its seen structure heights (m)"
+    )
     free_ray_stride: int = Field(default=3, ge=1, description="carve free band space along every n-th ray")
     free_sample_cells: float = Field(default=1.5, gt=0, description="spacing of free-ray samples, in cells")
     max_drop_segment: float = Field(default=1.0, gt=0, description="longest ray stretch marked as missing floor (m)")
+    edge_fill: float = Field(
+        default=0.0, ge=0, description="widest floor-to-crossing gap back-filled as missing floor (m, 0 = off)"
+    )
+    edge_fill_margin: float = Field(
+        default=0.05, ge=0, description="back-fill starts this far past the last floor point (m)"
+    )
+    edge_fill_bin_deg: float = Field(default=1.0, gt=0, le=10, description="azimuth bin of the back-fill (deg)")
+
+
+class StructureHeights:
+    """Per cell of the rolling window: the lowest and highest height (m) at which band structure was seen.
+
+    Moves with the window by whole cells (like the grids). NaN where nothing was seen.
+    """
+
+    def __init__(self) -> None:
+        self.window: GridWindow | None = None
+        self.lo: NDArray[np.float32] = np.zeros((0, 0), np.float32)
+        self.hi: NDArray[np.float32] = np.zeros((0, 0), np.float32)
+
+    def align(self, window: GridWindow) -> None:
+        w = self.window
+        if w is None or w.shape != window.shape or w.resolution != window.resolution:
+            self.lo = np.full(window.shape, np.nan, np.float32)
+            self.hi = np.full(window.shape, np.nan, np.float32)
+        elif (w.origin_i, w.origin_j) != (window.origin_i, window.origin_j):
+            di, dj = window.origin_i - w.origin_i, window.origin_j - w.origin_j
+            self.lo = np.asarray(shift_window_array(self.lo, di, dj, np.float32(np.nan)), np.float32)
+            self.hi = np.asarray(shift_window_array(self.hi, di, dj, np.float32(np.nan)), np.float32)
+        self.window = window
+
+    def add(self, flat: NDArray[np.intp], z: FloatArray) -> None:
+        np.fmin.at(self.lo.reshape(-1), flat, z.astype(np.float32))
+        np.fmax.at(self.hi.reshape(-1), flat, z.astype(np.float32))
+
+    def contradicts(self, flat: NDArray[np.intp], z: FloatArray, tol: float) -> NDArray[np.bool_]:
+        """Whether a free reading at height z in cell ``flat`` says anything: the cell has no seen
+        structure, or z lies within ``tol`` of the heights at which structure was seen there."""
+        lo = self.lo.reshape(-1)[flat]
+        hi = self.hi.reshape(-1)[flat]
+        return np.isnan(lo) | ((z >= lo - tol) & (z <= hi + tol))
 
 
 class PointEvidenceModel:
@@ -70,6 +122,11 @@ class PointEvidenceModel:
         self.band_min = band_min
         self.band_max = band_max
         self.step = 0.5 * resolution
+        self.heights = StructureHeights()
+
+    def reset(self) -> None:
+        """Forget the remembered structure heights (new sequence)."""
+        self.heights = StructureHeights()
 
     def observe(
         self,
@@ -151,6 +208,12 @@ class PointEvidenceModel:
             drop_xy.append(xy)
             drop_v.append(c.below_llr * p_below[below][idx] * w[below][idx])
             drop_hazard.append(np.ones(len(idx), bool))
+            if c.edge_fill > 0:
+                fill = self._edge_fill(D, horiz, p_floor, below, s0, horiz_len, o_xy, D_xy, w, p_below)
+                if fill is not None:
+                    drop_xy.append(fill[0])
+                    drop_v.append(fill[1])
+                    drop_hazard.append(np.ones(len(fill[1]), bool))
         drop = self._cells(
             window,
             np.concatenate(drop_xy),
@@ -165,6 +228,7 @@ class PointEvidenceModel:
         over_v = [np.where(p_band > 0.5, c.band_llr * p_band, c.band_free_llr * (1.0 - p_band)) * w]
         over_hazard = [p_band > 0.5]
         over_free = [np.zeros(len(P), bool)]
+        over_z = [z]
         # ray heights go from o_z at s=0 to z at s=1; the stretch with z(s) in the band, s < 1 - margin
         dz = D[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -194,18 +258,85 @@ class PointEvidenceModel:
             over_v.append(np.full(idx.size, c.band_free_llr) * w[idx])
             over_hazard.append(np.zeros(idx.size, bool))
             over_free.append(np.ones(idx.size, bool))
-        over = self._cells(
-            window,
-            np.concatenate(over_xy),
-            np.concatenate(over_v),
-            np.concatenate(over_hazard),
-            np.concatenate(over_free),
-        )
+            over_z.append(o[2] + s * D[idx, 2])
+        oxy = np.concatenate(over_xy)
+        ov = np.concatenate(over_v)
+        oh = np.concatenate(over_hazard)
+        ofree = np.concatenate(over_free)
+        oz = np.concatenate(over_z)
+        # A free reading (ray stretch, or a surface outside the band) only clears a cell at the heights
+        # where structure was seen there: a ray above a table top at 0.9 m says nothing about the top.
+        self.heights.align(window)
+        rows, cols, inside = window.cell_of(oxy)
+        cell_index = rows * window.cols + cols
+        self.heights.add(cell_index[inside & oh], oz[inside & oh])
+        informative = oh | ~inside | self.heights.contradicts(cell_index, oz, c.free_height_tolerance)
+        over = self._cells(window, oxy[informative], ov[informative], oh[informative], ofree[informative])
 
         return CueObservation(
             llr={HazardClass.DROPOFF: drop[0], HazardClass.OVERHANG: over[0]},
             observed={HazardClass.DROPOFF: drop[1], HazardClass.OVERHANG: over[1]},
         )
+
+    def _edge_fill(
+        self,
+        D: FloatArray,
+        horiz: FloatArray,
+        p_floor: FloatArray,
+        below: NDArray[np.bool_],
+        s0: FloatArray,
+        horiz_len: FloatArray,
+        o_xy: FloatArray,
+        D_xy: FloatArray,
+        w: FloatArray,
+        p_below: FloatArray,
+    ) -> tuple[FloatArray, FloatArray] | None:
+        """Missing floor between the last floor point and the first below-floor crossing, per azimuth bin.
+
+        A sparse cue sees few points just past a drop edge: the ray that crosses z = 0 nearest to
+        the camera in an azimuth bin proves the floor missing there, and the last floor point of
+        the bin before that crossing proves it present. The edge lies between them; when the gap
+        is at most ``edge_fill``, the stretch from ``r_f + edge_fill_margin`` to the crossing gets
+        the below-floor ray's LLR. Bins without a floor point, or with a wider gap, get nothing.
+        """
+        c = self.config
+        az = np.arctan2(D[:, 1], D[:, 0])
+        nb = max(1, int(np.ceil(360.0 / c.edge_fill_bin_deg)))
+        b = np.clip(((az + np.pi) / (2 * np.pi) * nb).astype(np.intp), 0, nb - 1)
+        ib = np.flatnonzero(below)
+        r_cross = s0 * horiz_len
+        # nearest crossing per bin, and which below point makes it
+        cross_min = np.full(nb, np.inf)
+        np.minimum.at(cross_min, b[ib], r_cross)
+        floor_pt = (p_floor > 0.5) & ~below
+        fb = b[floor_pt]
+        fr = horiz[floor_pt]
+        keep = fr < cross_min[fb]
+        r_f = np.full(nb, -np.inf)
+        np.maximum.at(r_f, fb[keep], fr[keep])
+        first = r_cross <= cross_min[b[ib]]
+        j = np.flatnonzero(first)
+        if len(j) == 0:
+            return None
+        bins = b[ib[j]]
+        # back-fill stretch [r_f + margin, crossing] along the crossing ray, only where the edge is
+        # bracketed closely: crossing - r_f <= edge_fill
+        rc = r_cross[j]
+        start = r_f[bins] + c.edge_fill_margin
+        ok = np.isfinite(r_f[bins]) & (start < rc) & (rc - r_f[bins] <= c.edge_fill)
+        j, start, rc = j[ok], start[ok], rc[ok]
+        if len(j) == 0:
+            return None
+        hl = np.maximum(horiz_len[j], 1e-9)
+        n = np.ceil((rc - start) / self.step).astype(int) + 1
+        idx = np.repeat(np.arange(len(j)), n)
+        k = np.arange(idx.size) - np.repeat(np.cumsum(n) - n, n)
+        r = start[idx] + (rc - start)[idx] * k / np.maximum(n[idx] - 1, 1)
+        src = ib[j]
+        xy = o_xy + (r / hl[idx])[:, None] * D_xy[src][idx]
+        # llr_drop = below_llr * p_below * w on the back-filled stretch (same as the ray's own stretch)
+        v = c.below_llr * p_below[src][idx] * w[src][idx]
+        return xy, v
 
     def _cells(
         self,
