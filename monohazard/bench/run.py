@@ -160,8 +160,10 @@ def run_bench(
     names = config_names or available_configs()
     loaded: dict[str, LoadedConfig] = {}
     results: list[ConfigResult] = []
-    for n in names:
-        path = BENCH_CONFIGS / f"{n}.yaml" if not n.endswith(".yaml") else Path(n)
+    for spec in names:
+        # a bare name is a file of configs/bench/; a path ending in .yaml is used as given
+        path = Path(spec) if spec.endswith(".yaml") else BENCH_CONFIGS / f"{spec}.yaml"
+        n = path.stem  # the row name and the output folder name
         try:
             loaded[n] = load_config(path)
         except ConfigError as exc:

@@ -41,3 +41,15 @@ def test_demo_writes_maps_video_and_summary(tiny_suite: Path, capsys: pytest.Cap
     assert (out / "overlay.mp4").stat().st_size > 0
     assert (out / "final_map.png").exists() and (out / "run" / "maps" / "costmap.yaml").exists()
     assert "drop edges first detected" in capsys.readouterr().out
+
+
+def test_bench_accepts_a_config_path(tiny_suite: Path) -> None:
+    import shutil
+
+    cfg = tiny_suite / "elsewhere" / "my_oracle.yaml"
+    cfg.parent.mkdir()
+    shutil.copy(Path(__file__).resolve().parents[2] / "configs" / "bench" / "oracle.yaml", cfg)
+    out = tiny_suite / "bench"
+    assert main(["bench", "--suite", "tiny", "--configs", str(cfg), "--out", str(out)]) == 0
+    assert json.loads((out / "results.json").read_text())[0]["name"] == "my_oracle"
+    assert (out / "my_oracle" / "stairs_1" / "final.npz").exists()
