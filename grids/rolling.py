@@ -138,16 +138,22 @@ class HazardGrid:
             raise ValueError(
                 f"integrate: expected arrays of shape {self.window.shape}, got {llr.shape} and {observed.shape}"
             )
-        ev = (
-            _normalized_smooth(llr, observed, p.smoothing_sigma)
-            if p.smoothing_sigma > 0
-            else np.where(observed, llr, 0)
-        )
-        l = self.logodds[hazard]
+        rows = np.flatnonzero(observed.any(axis=1))
+        if rows.size == 0:
+            return
+        cols = np.flatnonzero(observed.any(axis=0))
+        # work on the bounding box of the observed cells, padded by the smoothing kernel's reach
+        pad = int(np.ceil(2.5 * p.smoothing_sigma)) + 1
+        r0, r1 = max(rows[0] - pad, 0), min(rows[-1] + pad + 1, observed.shape[0])
+        c0, c1 = max(cols[0] - pad, 0), min(cols[-1] + pad + 1, observed.shape[1])
+        obs = observed[r0:r1, c0:c1]
+        sub = llr[r0:r1, c0:c1]
+        ev = _normalized_smooth(sub, obs, p.smoothing_sigma) if p.smoothing_sigma > 0 else np.where(obs, sub, 0)
+        l = self.logodds[hazard][r0:r1, c0:c1]
         # l_t = clamp(l_{t-1} + llr_t)
         l += ev.astype(np.float32)
         if p.decay > 0:
-            no_support = observed & (ev <= 0)
+            no_support = obs & (ev <= 0)
             # l <- l0 + (1 - decay)(l - l0)
             l[no_support] = p.prior + (1.0 - p.decay) * (l[no_support] - p.prior)
         np.clip(l, p.clamp_min, p.clamp_max, out=l)
