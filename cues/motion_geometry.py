@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from grids.window import GridWindow
+from grids.window import GridWindow, hazard_cell_means
 from monohazard.camera import PinholeCamera
 from monohazard.transforms import invert
 
@@ -220,20 +220,7 @@ def aggregate_cells(
     """
     if len(values) == 0:
         return np.zeros(window.shape, np.float32), np.zeros(window.shape, bool)
-    rows, cols, inside = window.cell_of(xy_odom)
-    flat = rows[inside] * window.cols + cols[inside]
-    v = values[inside]
-    hz = hazard[inside]
-    n = window.rows * window.cols
-    cnt = np.bincount(flat, minlength=n)
-    tot = np.bincount(flat, weights=v, minlength=n)
-    hcnt = np.bincount(flat[hz], minlength=n)
-    htot = np.bincount(flat[hz], weights=v[hz], minlength=n)
-    mean_all = tot / np.maximum(cnt, 1)
-    mean_hz = htot / np.maximum(hcnt, 1)
-    use_hz = (hcnt > 0) & (hcnt >= hazard_fraction * cnt)
-    llr = np.where(use_hz, mean_hz, mean_all).astype(np.float32).reshape(window.shape)
-    return llr, (cnt > 0).reshape(window.shape)
+    return hazard_cell_means(window, xy_odom, values, hazard, hazard_fraction)
 
 
 def to_odom_xy(odom_T_base: FloatArray, xy_base: FloatArray) -> FloatArray:

@@ -44,7 +44,7 @@ from scipy.special import ndtr
 
 from cues.base import CueObservation, HazardClass
 from grids.rolling import shift_window_array
-from grids.window import GridWindow
+from grids.window import GridWindow, hazard_cell_means
 
 FloatArray = NDArray[np.float64]
 
@@ -352,23 +352,7 @@ class PointEvidenceModel:
         surface readings (``free`` ray-pass samples are not counted there: a ray passing above
         a table top at 0.9 m says nothing about the top at 0.75 m).
         """
-        rows, cols, inside = window.cell_of(xy_odom)
-        flat = rows[inside] * window.cols + cols[inside]
-        v = values[inside]
-        hz = hazard[inside]
-        surf = ~free[inside]
-        n = window.rows * window.cols
-        cnt = np.bincount(flat, minlength=n)
-        scnt = np.bincount(flat[surf], minlength=n)
-        tot = np.bincount(flat, weights=v, minlength=n)
-        hcnt = np.bincount(flat[hz], minlength=n)
-        htot = np.bincount(flat[hz], weights=v[hz], minlength=n)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            mean_all = np.where(cnt > 0, tot / np.maximum(cnt, 1), 0.0)
-            mean_hz = np.where(hcnt > 0, htot / np.maximum(hcnt, 1), 0.0)
-        use_hz = (hcnt > 0) & (hcnt >= self.config.hazard_fraction * scnt)
-        llr = np.where(use_hz, mean_hz, mean_all).astype(np.float32).reshape(window.shape)
-        return llr, (cnt > 0).reshape(window.shape)
+        return hazard_cell_means(window, xy_odom, values, hazard, self.config.hazard_fraction, surface=~free)
 
 
 def backproject_depth(

@@ -108,3 +108,65 @@ def scatter_sum(
     sums = np.bincount(flat, weights=v[inside], minlength=n).astype(np.float32).reshape(window.shape)
     counts = np.bincount(flat, minlength=n).astype(np.int32).reshape(window.shape)
     return sums, counts
+
+
+def hazard_cell_means(
+    window: GridWindow,
+    xy_odom: ArrayLike,
+    values: ArrayLike,
+    hazard: ArrayLike,
+    hazard_fraction: float,
+    surface: ArrayLike | None = None,
+) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+    """Per-cell evidence from readings that are not independent within a cell.
+
+    A cell's LLR is the mean of its readings, or the mean of its hazard readings when those
+    are at least ``hazard_fraction`` of its ``surface`` readings (a thin hazard must not be
+    averaged away by the floor around it; ray-pass samples are usually not surface readings).
+
+    Parameters
+    ----------
+    window : GridWindow
+    xy_odom : array-like, shape (N, 2)
+        Reading positions in odom (m).
+    values : array-like, shape (N,)
+        LLR of each reading.
+    hazard : array-like of bool, shape (N,)
+        Readings that support the hazard.
+    hazard_fraction : float
+    surface : array-like of bool, shape (N,), optional
+        Readings that count in the denominator of the fraction (default: all).
+
+    Returns
+    -------
+    llr : ndarray, shape (rows, cols), float32
+    observed : ndarray of bool, shape (rows, cols)
+    """
+    rows, cols, inside = window.cell_of(xy_odom)
+    flat = rows[inside] * window.cols + cols[inside]
+    v = np.asarray(values, dtype=np.float64)[inside]
+    hz = np.asarray(hazard, dtype=bool)[inside]
+    surf = np.ones(len(flat), bool) if surface is None else np.asarray(surface, dtype=bool)[inside]
+    n_cells = window.rows * window.cols
+    llr = np.zeros(n_cells, np.float32)
+    seen = np.zeros(n_cells, bool)
+    if flat.size == 0:
+        return llr.reshape(window.shape), seen.reshape(window.shape)
+    # few readings: group over the touched cells only; many: dense counts are cheaper than a sort
+    if flat.size < n_cells // 2:
+        cells, idx = np.unique(flat, return_inverse=True)
+    else:
+        cells, idx = np.arange(n_cells), flat
+    m = len(cells)
+    cnt = np.bincount(idx, minlength=m)
+    scnt = np.bincount(idx[surf], minlength=m)
+    tot = np.bincount(idx, weights=v, minlength=m)
+    hcnt = np.bincount(idx[hz], minlength=m)
+    htot = np.bincount(idx[hz], weights=v[hz], minlength=m)
+    # mean over all readings, or over the hazard readings when hcnt >= fraction * scnt
+    mean_all = tot / np.maximum(cnt, 1)
+    mean_hz = htot / np.maximum(hcnt, 1)
+    use_hz = (hcnt > 0) & (hcnt >= hazard_fraction * scnt)
+    llr[cells] = np.where(use_hz, mean_hz, mean_all)
+    seen[cells] = cnt > 0
+    return llr.reshape(window.shape), seen.reshape(window.shape)

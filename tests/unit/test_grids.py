@@ -140,3 +140,28 @@ def test_image_grid_projection_covers_every_visible_floor_cell() -> None:
     assert near.any() and np.allclose(vals[near], 2.5)
     assert np.allclose(vals[inside & (xb > 3.0)], 1.0)
     assert set(out) == {D, O}
+
+
+def test_hazard_cell_means_sparse_and_dense_paths_agree() -> None:
+    from grids.window import hazard_cell_means
+
+    w = GridWindow(0.1, 20, 20, -10, -10)
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(-1.2, 1.2, (5000, 2))  # dense path (more readings than half the cells)
+    v = rng.normal(size=5000)
+    hz = v > 1.0
+    dense = hazard_cell_means(w, xy, v, hz, 0.2)
+    sparse = [hazard_cell_means(w, xy[k : k + 1], v[k : k + 1], hz[k : k + 1], 0.2) for k in range(3)]
+    assert dense[1].sum() == 400
+    # one reading per call: the sparse path puts exactly that value in exactly that cell
+    for k, (llr, seen) in enumerate(sparse):
+        r, c, inside = w.cell_of(xy[k : k + 1])
+        assert seen.sum() == int(inside[0])
+        if inside[0]:
+            assert llr[r[0], c[0]] == pytest.approx(v[k], rel=1e-6)
+    # a cell with 1 hazard reading among 4 surface readings: 1 >= 0.2 * 4 -> the hazard mean wins
+    pts = np.array([[0.05, 0.05]] * 4)
+    llr, _ = hazard_cell_means(w, pts, np.array([2.0, -1.0, -1.0, -1.0]), np.array([True, False, False, False]), 0.2)
+    assert llr[10, 10] == pytest.approx(2.0)
+    llr, _ = hazard_cell_means(w, pts, np.array([2.0, -1.0, -1.0, -1.0]), np.array([True, False, False, False]), 0.3)
+    assert llr[10, 10] == pytest.approx(-0.25)
