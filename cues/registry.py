@@ -28,6 +28,7 @@ BUILTIN_CUES: dict[str, str] = {
     "cnn_depth": "cues.cnn_depth:CnnDepthCue",
     "flow_discontinuity": "cues.flow_discontinuity:FlowDiscontinuityCue",
     "box_model": "cues.box_model:BoxModelCue",
+    "plane_sweep": "cues.plane_sweep:PlaneSweepCue",
 }
 
 
