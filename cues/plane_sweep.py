@@ -54,6 +54,7 @@ LLRs are small (several consistent frames make a cell lethal).
 
 from __future__ import annotations
 
+import itertools
 from collections import deque
 from dataclasses import dataclass
 
@@ -63,8 +64,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 from scipy.special import ndtr
 
-from cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext
-from cues.base import HazardClass
+from cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext, HazardClass
 from cues.point_evidence import StructureHeights
 from grids.window import GridWindow
 from monohazard.camera import PinholeCamera
@@ -107,7 +107,7 @@ class SweepEvidenceConfig(BaseModel):
     floor_tolerance: float = Field(default=0.08, gt=0, le=0.5, description="|z| below this is floor (m)")
     height_noise: float = Field(default=0.02, ge=0, le=0.5, description="height std added to the sweep's (m)")
     floor_llr: float = Field(default=-0.3, ge=-3, le=0, description="drop-off LLR of a floor pixel at its cell")
-    below_llr: float = Field(default=0.5, ge=0, le=3, description="drop-off LLR at a below-floor ray's crossing")
+    below_llr: float = Field(default=0.8, ge=0, le=3, description="drop-off LLR at a below-floor ray's crossing")
     band_llr: float = Field(default=0.4, ge=0, le=3, description="overhang LLR of a band point at its footprint")
     band_free_llr: float = Field(default=-0.15, ge=-3, le=0, description="overhang LLR of free band space")
     hazard_fraction: float = Field(
@@ -121,7 +121,7 @@ class SweepEvidenceConfig(BaseModel):
     carve_stride: int = Field(default=4, ge=1, le=32, description="carve free band space along every n-th px ray")
     free_sample_cells: float = Field(default=1.5, gt=0, le=10, description="spacing of free-ray samples (cells)")
     edge_fill: float = Field(
-        default=0.4, ge=0, le=2, description="widest floor-to-crossing gap in a column filled as missing floor (m)"
+        default=0.6, ge=0, le=2, description="widest floor-to-crossing gap in a column filled as missing floor (m)"
     )
     edge_fill_margin: float = Field(default=0.05, ge=0, le=1, description="fill starts this far past the floor (m)")
 
@@ -147,7 +147,7 @@ class PlaneSweepConfig(CueConfig):
         default=0.12, ge=0, le=2, description="band point counts if the floor below is farther by this (m)"
     )
     max_footprint_sigma: float = Field(
-        default=0.15, gt=0, le=5, description="band points with a less certain footprint range are dropped (m)"
+        default=0.1, gt=0, le=5, description="band points with a less certain footprint range are dropped (m)"
     )
     camera_clearance: float = Field(default=0.05, gt=0, le=1, description="planes this near the camera are skipped")
     evidence: SweepEvidenceConfig = Field(default_factory=SweepEvidenceConfig, description="dense sensor model")
@@ -155,7 +155,7 @@ class PlaneSweepConfig(CueConfig):
     @field_validator("heights")
     @classmethod
     def _sorted(cls, v: tuple[float, ...]) -> tuple[float, ...]:
-        if any(b <= a for a, b in zip(v, v[1:], strict=False)):
+        if any(b <= a for a, b in itertools.pairwise(v)):
             raise ValueError("heights must be strictly increasing")
         return v
 
@@ -308,7 +308,7 @@ def sweep(
     margin = np.full(h_img * w_img, np.inf, np.float32)
     ok_tex = (texture >= config.min_texture).reshape(-1)
     for below in (True, False):
-        sel = np.flatnonzero((H < c - config.camera_clearance) if below else (H > c + config.camera_clearance))
+        sel = np.flatnonzero((c - config.camera_clearance > H) if below else (c + config.camera_clearance < H))
         if len(sel) < 3:
             continue
         side = (ray_z < -1e-6) if below else (ray_z > 1e-6)
@@ -345,13 +345,13 @@ def sweep(
         suf = np.empty_like(C)
         pre[0] = C[0]
         suf[-1] = C[-1]
-        for k in range(1, n_k):
-            np.minimum(pre[k - 1], C[k], out=pre[k])
-            np.minimum(suf[n_k - k], C[n_k - 1 - k], out=suf[n_k - 1 - k])
+        for i in range(1, n_k):
+            np.minimum(pre[i - 1], C[i], out=pre[i])
+            np.minimum(suf[n_k - i], C[n_k - 1 - i], out=suf[n_k - 1 - i])
         c1 = pre[-1]
         kb = np.zeros(C.shape[1], np.intp)
-        for k in range(n_k - 1, -1, -1):
-            kb[C[k] == c1] = k
+        for i in range(n_k - 1, -1, -1):
+            kb[C[i] == c1] = i
         km = np.maximum(kb - 1, 0)
         kp = np.minimum(kb + 1, n_k - 1)
         cm = C[km, cols]
@@ -381,9 +381,15 @@ def sweep(
             c_nb = np.where(kb == 0, cp, cm)
             a_end = (c_nb - cb) / (q_nb - q1) ** 2
             a = np.where(inner, a_in, a_end)
-            q_star = np.where(inner & (a_in > 0), np.clip(q_in, np.minimum(q0, q2), np.maximum(q0, q2)), q1)
-            # sigma_q = sqrt(cost_noise / a); h = c - 1 / q  =>  sigma_h = sigma_q / q^2
-            sig_h = np.sqrt(config.cost_noise / np.where(a > 0, a, np.nan)) / q_star**2
+            # refine only inside the match basin (both neighbours matched too): across wide plane gaps
+            # the neighbours' costs saturate and a parabola would pull the minimum toward the gap
+            basin = inner & (a_in > 0) & (cm <= config.max_cost) & (cp <= config.max_cost)
+            q_star = np.where(basin, np.clip(q_in, np.minimum(q0, q2), np.maximum(q0, q2)), q1)
+            # sigma_q = sqrt(cost_noise / a) in the basin, else half the nearer plane gap
+            gap = 0.5 * np.minimum(np.where(kb > 0, q1 - q0, np.inf), np.where(kb < n_k - 1, q2 - q1, np.inf))
+            sig_q = np.where(basin, np.sqrt(config.cost_noise / np.where(a > 0, a, np.nan)), gap)
+            # h = c - 1 / q  =>  sigma_h = sigma_q / q^2
+            sig_h = sig_q / q_star**2
             h_star = c - 1.0 / q_star
         acc = (
             (c1 <= config.max_cost)
@@ -492,7 +498,6 @@ class PlaneSweepCue(Cue):
         window = ctx.window
         o = self.setup.base_T_cam[:3, 3]
         D = self.rays_base
-        h_img, w_img = res.height.shape
         z = res.height
         acc = res.accepted
         down = D[..., 2] < -1e-9
@@ -539,7 +544,9 @@ class PlaneSweepCue(Cue):
             drop_r.append(r0[m])
             drop_v.append(fv[m])
             drop_h.append(np.ones(int(m.sum()), bool))
-        d_xy = np.concatenate([self._odom_xy(o, D[m], sv, ctx.odom_T_base) for m, sv in zip(drop_m, drop_s, strict=True)])
+        d_xy = np.concatenate(
+            [self._odom_xy(o, D[m], sv, ctx.odom_T_base) for m, sv in zip(drop_m, drop_s, strict=True)]
+        )
         rr = np.concatenate(drop_r)
         # range fading: w = exp(-(d / range_scale)^2)
         d_v = np.concatenate(drop_v) * np.exp(-((rr / ev.range_scale) ** 2))
