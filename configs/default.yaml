@@ -29,26 +29,22 @@ odometry:
   sources:                   # fallback order
     - kind: external         # poses the robot already has (the input folder's groundtruth.txt)
 
-cues:
-  - name: depth_oracle       # needs depth/ in the input folder: the benchmark's upper bound
-    enabled: true
+cues:                        # every monocular cue on (docs/CUES.md); weights per cue and class
+  - name: plane_sweep        # dense sweep over horizontal planes with the known motion: carries the drop-off layer
     weight: {dropoff: 1.0, overhang: 1.0}
-    params: {stride: 6}
-
+  - name: epipolar_depth     # per-feature inverse-depth Kalman filters -> point sensor model
+    weight: {dropoff: 0.3, overhang: 0.2}
+  - name: expected_flow      # KLT flow vs. floor / room-model hypotheses under the known motion
+    weight: {dropoff: 0.3, overhang: 0.2}
+  - name: flow_discontinuity # the first paper's cue, with its weaknesses fixed
+    weight: {dropoff: 0.5, overhang: 0.5}
+  - name: box_model          # IDE-3D box model: publishes the room layout (its grid evidence is calibrated to 0)
+    params: {every_n_frames: 15}
+  - name: depth_oracle       # ground-truth / RGB-D depth from the input folder: the benchmark's upper bound
+    enabled: false
   - name: cnn_depth          # an exported ONNX depth network (docs/CNN.md); needs params.model.path
     enabled: false
-    weight: {dropoff: 1.0, overhang: 1.0}
     params: {every_n_frames: 6, stride: 4, model: {path: null, kind: inverse_relative, input_size: [256, 256]}}
-
-  - name: expected_flow      # KLT flow vs. floor / room-model hypotheses under the known motion (docs/CUES.md)
-    enabled: true
-    weight: {dropoff: 1.0, overhang: 1.0}
-    params: {baseline_frames: 8, sigma_px: 0.5, evidence_scale: 0.4}
-
-  - name: epipolar_depth     # per-feature inverse-depth Kalman filters -> point sensor model (docs/CUES.md)
-    enabled: true
-    weight: {dropoff: 1.0, overhang: 1.0}
-    params: {sigma_px: 0.7, converge_rel_sigma: 0.05}
 
 output:
   frame_every: 0

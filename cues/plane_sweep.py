@@ -66,7 +66,7 @@ from scipy.special import ndtr
 
 from cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext, HazardClass
 from cues.point_evidence import StructureHeights
-from grids.window import GridWindow
+from grids.window import GridWindow, hazard_cell_means
 from monohazard.camera import PinholeCamera
 from monohazard.transforms import invert
 
@@ -690,25 +690,7 @@ def _cells(
     free: NDArray[np.bool_],
     hazard_fraction: float,
 ) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
-    """Per-cell LLR (rows, cols): mean of the readings, or of the hazard readings when they are at
-    least ``hazard_fraction`` of the cell's surface (non-``free``) readings; and the observed mask."""
-    rows, cols, inside = window.cell_of(xy)
-    flat = rows[inside] * window.cols + cols[inside]
-    v = values[inside]
-    hz = hazard[inside]
-    n = window.rows * window.cols
-    cnt = np.bincount(flat, minlength=n)
-    scnt = np.bincount(flat[~free[inside]], minlength=n)
-    tot = np.bincount(flat, weights=v, minlength=n)
-    hcnt = np.bincount(flat[hz], minlength=n)
-    htot = np.bincount(flat[hz], weights=v[hz], minlength=n)
-    u = np.flatnonzero(cnt)
-    c_u, h_u = cnt[u], hcnt[u]
-    # llr = mean over hazard readings if hcnt >= f scnt, else mean over all readings
-    mean_all = tot[u] / c_u
-    mean_hz = htot[u] / np.maximum(h_u, 1)
-    use_hz = (h_u > 0) & (h_u >= hazard_fraction * scnt[u])
-    llr = np.zeros(n, np.float32)
-    llr[u] = np.where(use_hz, mean_hz, mean_all)
-    llr = llr.reshape(window.shape)
-    return llr, (cnt > 0).reshape(window.shape)
+    """Per-cell LLR (rows, cols) and observed mask: the shared rule of :func:`grids.window.hazard_cell_means`."""
+    return hazard_cell_means(window, xy, values, hazard, hazard_fraction, surface=~free)
+
+

@@ -1,8 +1,12 @@
-# All cues, with the GTSAM-smoothed visual odometry instead of ground-truth poses.
+# Every monocular cue, visual odometry (GTSAM-smoothed, kind: vo) instead of ground-truth poses; the same cue set and weights as configs/default.yaml.
+# The dense plane sweep carries the drop-off layer; the sparse motion cues and the flow
+# discontinuity add weight-reduced evidence (their per-feature errors repeat frame after frame);
+# the box model publishes the room layout only (its calibrated grid evidence is zero).
 version: 1
 odometry: {sources: [{kind: vo}]}
 cues:
-  - {name: box_model, weight: {dropoff: 0.3, overhang: 0.0}}
-  - {name: flow_discontinuity, weight: {dropoff: 0.3, overhang: 0.3}}
-  - {name: expected_flow}
-  - {name: epipolar_depth}
+  - {name: plane_sweep, weight: {dropoff: 1.0, overhang: 1.0}}
+  - {name: epipolar_depth, weight: {dropoff: 0.3, overhang: 0.2}}
+  - {name: expected_flow, weight: {dropoff: 0.3, overhang: 0.2}}
+  - {name: flow_discontinuity, weight: {dropoff: 0.5, overhang: 0.5}}
+  - {name: box_model, params: {every_n_frames: 15}}
