@@ -37,7 +37,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     args.out.mkdir(parents=True, exist_ok=True)
     results = run_bench(args.suite, args.configs, args.out, args.cache, args.threads, args.max_scenes)
-    table = format_table(results)
+    table = format_table(results, threads=args.threads)
     print(table)
     (args.out / "table.md").write_text(table + "\n")
     write_json(results, args.out / "results.json")

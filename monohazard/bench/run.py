@@ -204,16 +204,21 @@ def _f(v: float | None, pct: bool = False, nd: int = 2) -> str:
     return f"{100 * v:.{max(nd - 1, 0)}f}%" if pct else f"{v:.{nd}f}"
 
 
-def format_table(results: list[ConfigResult], oracle: str = "oracle") -> str:
+def format_table(results: list[ConfigResult], oracle: str = "oracle", threads: int | None = 1) -> str:
     """The benchmark table (Markdown)."""
     ref = next((r for r in results if r.name == oracle), None)
     ref_f1 = None
     if ref is not None:
         fs = [f for f in (ref.micro("dropoff")[2], ref.micro("overhang")[2]) if f is not None]
         ref_f1 = float(np.mean(fs)) if fs else None
+    fps_label = (
+        "1 core"
+        if threads == 1
+        else ("OpenCV default threads" if threads is None or threads < 0 else f"{threads} threads")
+    )
     head = (
         "| configuration | drop R | drop P | drop F1 | over R | over P | over F1 | false alarms | "
-        "detect dist (m) | edges found | F1 / oracle | fps (1 core) | ms/frame by stage |"
+        f"detect dist (m) | edges found | F1 / oracle | fps ({fps_label}) | ms/frame by stage |"
     )
     lines = [head, "|" + "---|" * 13]
     for r in results:
