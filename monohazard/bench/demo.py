@@ -59,6 +59,10 @@ def overlay(pipe: HazardPipeline, image: NDArray[np.uint8], thr: float) -> NDArr
     return np.asarray(cv2.addWeighted(out, 0.6, image, 0.4, 0), dtype=np.uint8)
 
 
+def _pct(v: float | None) -> str:
+    return "n/a (nothing to score)" if v is None else f"{100 * v:.0f} %"
+
+
 def run_demo(out: Path, config: Path | None = None, frames: int | None = None) -> str:
     """Render the demo scene (cached), run the pipeline, write maps, video, PNG and summary."""
     from monohazard.bench.run import default_cache, score_run
@@ -106,8 +110,8 @@ def run_demo(out: Path, config: Path | None = None, frames: int | None = None) -
     lines = [
         f"demo scene: {scene}",
         f"frames: {info['frames']} at {info['fps']:.1f} fps",
-        f"drop-off edge recall {score.dropoff.recall}, precision {score.dropoff.precision}",
-        f"overhang recall {score.overhang.recall}, precision {score.overhang.precision}",
+        f"drop-off edge recall {_pct(score.dropoff.recall)}, precision {_pct(score.dropoff.precision)}",
+        f"overhang recall {_pct(score.overhang.recall)}, precision {_pct(score.overhang.precision)}",
         f"drop edges first detected: {det}",
         f"outputs: {out / 'run'} (maps, final.npz), {out / 'overlay.mp4'}, {out / 'final_map.png'}",
     ]
