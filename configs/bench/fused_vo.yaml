@@ -2,11 +2,13 @@
 # The dense plane sweep carries the drop-off layer; the sparse motion cues and the flow
 # discontinuity add weight-reduced evidence (their per-feature errors repeat frame after frame);
 # the box model publishes the room layout only (its calibrated grid evidence is zero).
+# Overhang comes from the flow discontinuity alone: on the standard suite the 3D cues' overhang
+# evidence was mostly false (precision 0.12-0.31) and cancelled the flow cue's (0.72).
 version: 1
 odometry: {sources: [{kind: vo}]}
 cues:
-  - {name: plane_sweep, weight: {dropoff: 1.0, overhang: 1.0}}
-  - {name: epipolar_depth, weight: {dropoff: 0.3, overhang: 0.2}}
-  - {name: expected_flow, weight: {dropoff: 0.3, overhang: 0.2}}
-  - {name: flow_discontinuity, weight: {dropoff: 0.5, overhang: 0.5}}
+  - {name: plane_sweep, weight: {dropoff: 1.0, overhang: 0.0}}
+  - {name: epipolar_depth, weight: {dropoff: 0.3, overhang: 0.0}}
+  - {name: expected_flow, weight: {dropoff: 0.3, overhang: 0.0}}
+  - {name: flow_discontinuity, weight: {dropoff: 0.5, overhang: 1.0}}
   - {name: box_model, params: {every_n_frames: 15}}
