@@ -32,7 +32,9 @@ wider than tall keeps the image rows of a drop edge apart). Pixels whose local s
 ``min_texture`` grey levels are unknown (no evidence), never free.
 
 Per pixel: best plane ``k*`` with cost ``c1``; ``c2`` = best cost of the planes at least two
-steps away from ``k*``; accepted when ``c1 <= max_cost`` and ``c2 - c1 >= min_margin``. The
+steps away from ``k*``; accepted when ``c1 <= min(max_cost, rel_cost * median(c1))`` (the
+median over this frame's textured pixels: the threshold follows the camera's noise) and
+``c2 - c1 >= min_margin``. The
 minimum is refined by a parabola through the costs of ``k* - 1, k*, k* + 1`` in ``q``; its
 curvature ``a`` gives ``sigma_q = sqrt(cost_noise / a)`` and ``sigma_h = sigma_q / q^2``.
 
@@ -140,6 +142,12 @@ class PlaneSweepConfig(CueConfig):
     texture_floor: float = Field(default=2.0, gt=0, le=50, description="added to the local std (grey levels)")
     min_texture: float = Field(default=3.0, ge=0, le=100, description="local std below this = unknown (grey)")
     max_cost: float = Field(default=0.6, gt=0, le=3, description="best cost above this = no match")
+    rel_cost: float = Field(
+        default=1.0,
+        ge=0,
+        le=20,
+        description="best cost above rel_cost x this frame's median best cost = no match (0: off)",
+    )
     min_margin: float = Field(default=0.08, ge=0, le=3, description="least cost gap to non-adjacent planes")
     cost_noise: float = Field(default=0.01, gt=0, le=1, description="cost std for the height uncertainty")
     max_sigma_height: float = Field(default=0.15, gt=0, le=2, description="points less certain are dropped (m)")
@@ -349,6 +357,11 @@ def sweep(
             np.minimum(pre[i - 1], C[i], out=pre[i])
             np.minimum(suf[n_k - i], C[n_k - 1 - i], out=suf[n_k - 1 - i])
         c1 = pre[-1]
+        # accept matches relative to this frame's typical match quality (image noise varies by
+        # camera): c1 <= min(max_cost, rel_cost * median(c1)); rel_cost = 0 keeps max_cost alone
+        thr = config.max_cost
+        if config.rel_cost > 0 and c1.size:
+            thr = min(config.max_cost, config.rel_cost * float(np.median(c1)))
         kb = np.zeros(C.shape[1], np.intp)
         for i in range(n_k - 1, -1, -1):
             kb[C[i] == c1] = i
@@ -383,7 +396,7 @@ def sweep(
             a = np.where(inner, a_in, a_end)
             # refine only inside the match basin (both neighbours matched too): across wide plane gaps
             # the neighbours' costs saturate and a parabola would pull the minimum toward the gap
-            basin = inner & (a_in > 0) & (cm <= config.max_cost) & (cp <= config.max_cost)
+            basin = inner & (a_in > 0) & (cm <= thr) & (cp <= thr)
             q_star = np.where(basin, np.clip(q_in, np.minimum(q0, q2), np.maximum(q0, q2)), q1)
             # sigma_q = sqrt(cost_noise / a) in the basin, else half the nearer plane gap
             gap = 0.5 * np.minimum(np.where(kb > 0, q1 - q0, np.inf), np.where(kb < n_k - 1, q2 - q1, np.inf))
@@ -391,12 +404,7 @@ def sweep(
             # h = c - 1 / q  =>  sigma_h = sigma_q / q^2
             sig_h = sig_q / q_star**2
             h_star = c - 1.0 / q_star
-        acc = (
-            (c1 <= config.max_cost)
-            & ((c2 - c1) >= config.min_margin)
-            & np.isfinite(sig_h)
-            & (sig_h <= config.max_sigma_height)
-        )
+        acc = (c1 <= thr) & ((c2 - c1) >= config.min_margin) & np.isfinite(sig_h) & (sig_h <= config.max_sigma_height)
         height[idx[acc]] = h_star[acc]
         sigma_h[idx[acc]] = sig_h[acc]
     shape = (h_img, w_img)
@@ -692,5 +700,3 @@ def _cells(
 ) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
     """Per-cell LLR (rows, cols) and observed mask: the shared rule of :func:`grids.window.hazard_cell_means`."""
     return hazard_cell_means(window, xy, values, hazard, hazard_fraction, surface=~free)
-
-

@@ -184,3 +184,17 @@ def test_registered() -> None:
 def test_config_errors(params: dict[str, object], match: str) -> None:
     with pytest.raises(ValidationError, match=match):
         PlaneSweepConfig.model_validate(params)
+
+
+def test_relative_cost_threshold_only_tightens_and_follows_the_frame() -> None:
+    """rel_cost accepts fewer (never more) matches than max_cost alone, and still finds the drop."""
+    poses = [make_transform(np.eye(3), [0.09 * k, 0.0, 0.0]) for k in range(5)]
+    loose = _drive(PlaneSweepCue(PlaneSweepConfig(baseline_frames=4, rel_cost=0.0), SETUP), poses)[-1]
+    tight = _drive(PlaneSweepCue(PlaneSweepConfig(baseline_frames=4, rel_cost=1.2), SETUP), poses)[-1]
+    assert loose is not None and tight is not None
+    n_loose = int(loose.observed[HazardClass.DROPOFF].sum())
+    n_tight = int(tight.observed[HazardClass.DROPOFF].sum())
+    assert 0 < n_tight < n_loose
+    X, Y = WINDOW.centers()
+    band = tight.observed[HazardClass.DROPOFF] & (X > EDGE_X) & (X < EDGE_X + 0.3) & (np.abs(Y) < 0.5)
+    assert band.sum() > 5 and np.mean(tight.llr[HazardClass.DROPOFF][band] > 0) > 0.7
