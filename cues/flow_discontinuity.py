@@ -102,6 +102,7 @@ from scipy import ndimage
 from cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext, HazardClass
 from grids.window import GridWindow
 from monohazard.camera import PinholeCamera, ground_points, horizon_row
+from monohazard.flow import track_lk
 from monohazard.transforms import invert
 
 FloatArray = NDArray[np.float64]
@@ -510,36 +511,16 @@ class FlowDiscontinuityCue(Cue):
             if corners is None:
                 return np.zeros((gh, gw, 2)), np.zeros((gh, gw))
             pts = corners.reshape(-1, 2).astype(np.float32)
-        crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 10, 0.03)
-        win = (c.lk_window, c.lk_window)
-        nxt_raw, status, _ = cv2.calcOpticalFlowPyrLK(
+        nxt, ok = track_lk(
             curr,
             prev,
-            pts.reshape(-1, 1, 2),
-            None,
-            winSize=win,
-            maxLevel=c.lk_levels,
-            criteria=crit,
-            minEigThreshold=c.lk_min_eig,
+            pts,
+            win_size=c.lk_window,
+            max_level=c.lk_levels,
+            iterations=10,
+            min_eig=c.lk_min_eig,
+            fb_max_error=c.fb_max_error if c.forward_backward else None,
         )
-        nxt = np.asarray(nxt_raw, dtype=np.float32)
-        nxt = nxt.reshape(-1, 2)
-        ok = np.asarray(status).reshape(-1).astype(bool)
-        if c.forward_backward:
-            back, st2, _ = cv2.calcOpticalFlowPyrLK(
-                prev,
-                curr,
-                nxt.reshape(-1, 1, 2),
-                None,
-                winSize=win,
-                maxLevel=c.lk_levels,
-                criteria=crit,
-                minEigThreshold=c.lk_min_eig,
-            )
-            back = np.asarray(back, dtype=np.float32)
-            # forward-backward error = |u - back(fwd(u))|
-            fb = np.linalg.norm(back.reshape(-1, 2) - pts, axis=1)
-            ok &= np.asarray(st2).reshape(-1).astype(bool) & (fb < c.fb_max_error)
         if c.min_texture > 0:
             ui = np.clip(np.round(pts[:, 0]).astype(int), 0, curr.shape[1] - 1)
             vi = np.clip(np.round(pts[:, 1]).astype(int), 0, curr.shape[0] - 1)

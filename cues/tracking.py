@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from monohazard.flow import track_lk
 from monohazard.frame import Frame
 
 FloatArray = NDArray[np.float64]
@@ -165,26 +166,11 @@ class FeatureTracker:
 
     def _track(self, prev_small: NDArray[np.uint8], small: NDArray[np.uint8], sw: int, sh: int) -> None:
         c = self.config
-        p0 = self._pts.reshape(-1, 1, 2)
-        lk: dict[str, Any] = {
-            "winSize": (c.win_size, c.win_size),
-            "maxLevel": c.max_level,
-            "criteria": (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.03),
-        }
-        p1, st1, _ = cv2.calcOpticalFlowPyrLK(prev_small, small, p0, None, **lk)
-        p0r, st2, _ = cv2.calcOpticalFlowPyrLK(small, prev_small, p1, None, **lk)
-        fb = np.linalg.norm((p0 - p0r).reshape(-1, 2), axis=1)
-        p1f = p1.reshape(-1, 2)
-        b = c.border
-        keep = (
-            (st1.ravel() == 1)
-            & (st2.ravel() == 1)
-            & (fb < c.fb_threshold)
-            & (p1f[:, 0] >= b)
-            & (p1f[:, 1] >= b)
-            & (p1f[:, 0] <= sw - 1 - b)
-            & (p1f[:, 1] <= sh - 1 - b)
+        p1f, ok = track_lk(
+            prev_small, small, self._pts, win_size=c.win_size, max_level=c.max_level, fb_max_error=c.fb_threshold
         )
+        b = c.border
+        keep = ok & (p1f[:, 0] >= b) & (p1f[:, 1] >= b) & (p1f[:, 0] <= sw - 1 - b) & (p1f[:, 1] <= sh - 1 - b)
         self._pts = p1f[keep].astype(np.float32)
         self._ids = self._ids[keep]
         self._ages = self._ages[keep]

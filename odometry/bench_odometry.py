@@ -77,8 +77,7 @@ def _tum_frames(root: Path, sparse: bool, n: int) -> list[Frame]:
         img = np.asarray(cv2.imread(str(p), cv2.IMREAD_COLOR), dtype=np.uint8)
         gray = np.asarray(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
         P, ok = gt.at([t])
-        out.append(Frame(index=k, stamp=t, image=img, gray=gray,
-                         world_T_cam=P[0] if ok[0] else None, source=str(p)))
+        out.append(Frame(index=k, stamp=t, image=img, gray=gray, world_T_cam=P[0] if ok[0] else None, source=str(p)))
     return out
 
 

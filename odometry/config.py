@@ -11,9 +11,7 @@ from odometry.image_transform import ImageTransformConfig
 from odometry.visual import VisualOdometryConfig
 
 # Each source's config model carries a ``kind`` literal; this union grows with the sources.
-SourceConfig = Annotated[
-    ExternalPosesConfig | ImageTransformConfig | VisualOdometryConfig, Field(discriminator="kind")
-]
+SourceConfig = Annotated[ExternalPosesConfig | ImageTransformConfig | VisualOdometryConfig, Field(discriminator="kind")]
 
 
 class OdometryConfig(BaseModel):

@@ -51,8 +51,10 @@ def make_sources(name: str, camera: PinholeCamera, mounting: Mounting | None) ->
     if name == "vo>sift":
         if mounting is None:
             raise ValueError("vo needs mounting.yaml")
-        return [VisualOdometry(VisualOdometryConfig(on_failure="raise"), camera, mounting),
-                make_source("sift", camera, mounting)]
+        return [
+            VisualOdometry(VisualOdometryConfig(on_failure="raise"), camera, mounting),
+            make_source("sift", camera, mounting),
+        ]
     return [make_source(name, camera, mounting)]
 
 
@@ -102,8 +104,10 @@ def _evo_metrics(
     for delta, key, scale in ((1, "rpe1", 1000.0), (30, "rpe30", 1.0)):
         if t_ref.num_poses <= delta:
             continue
-        for rel, suffix, s in ((metrics.PoseRelation.translation_part, "_mm" if delta == 1 else "_m", scale),
-                               (metrics.PoseRelation.rotation_angle_deg, "_deg", 1.0)):
+        for rel, suffix, s in (
+            (metrics.PoseRelation.translation_part, "_mm" if delta == 1 else "_m", scale),
+            (metrics.PoseRelation.rotation_angle_deg, "_deg", 1.0),
+        ):
             rpe = metrics.RPE(rel, delta=delta, delta_unit=metrics.Unit.frames, all_pairs=False)
             rpe.process_data((t_ref, t_est))
             out[key + suffix] = s * rpe.get_statistic(metrics.StatisticsType.rmse)
@@ -134,14 +138,26 @@ def run(seq_dir: Path, source: str, max_frames: int | None) -> Result:
             with_sim += est.image_T_previmage is not None
         stamps.append(f.stamp)
         odom_T_bases.append(chain.odom_T_base.copy())
-        if (est is not None and est.image_T_previmage is not None and f.world_T_cam is not None
-                and prev_world_T_cam is not None and est.prev_index == f.index - 1):
+        if (
+            est is not None
+            and est.image_T_previmage is not None
+            and f.world_T_cam is not None
+            and prev_world_T_cam is not None
+            and est.prev_index == f.index - 1
+        ):
             R = (invert(prev_world_T_cam) @ f.world_T_cam)[:3, :3]
             # pixels rotate by minus the camera's rotation about its optical axis
             sim_err.append(similarity_params(est.image_T_previmage)[1] + float(np.arctan2(R[1, 0], R[0, 0])))
         prev_world_T_cam = f.world_T_cam
-    res = Result(seq_dir.name, source, len(frames), failed, 1000.0 * float(np.mean(times[1:])),
-                 used=" ".join(f"{k}:{v}" for k, v in sorted(used.items())), with_image_transform=with_sim)
+    res = Result(
+        seq_dir.name,
+        source,
+        len(frames),
+        failed,
+        1000.0 * float(np.mean(times[1:])),
+        used=" ".join(f"{k}:{v}" for k, v in sorted(used.items())),
+        with_image_transform=with_sim,
+    )
     if sim_err:
         res.sim_angle_err_deg = float(np.degrees(np.sqrt(np.mean(np.square(sim_err)))))
     if mounting is not None and seq.groundtruth is not None:
@@ -162,12 +178,16 @@ def make_synthetic(root: Path) -> list[Path]:
     from odometry.synthetic import FloorScene, default_rig, unicycle_trajectory, write_sequence
 
     camera, mounting = default_rig()
-    scenes = {"plain": FloorScene.random(size_m=30.0, resolution=0.006, seed=1),
-              "faint": FloorScene.random(size_m=30.0, resolution=0.006, seed=4, contrast=12.0)}
+    scenes = {
+        "plain": FloorScene.random(size_m=30.0, resolution=0.006, seed=1),
+        "faint": FloorScene.random(size_m=30.0, resolution=0.006, seed=4, contrast=12.0),
+    }
     out = []
-    for name, speed, turn, seed, tex, noise in (("floor_walk", 0.8, 0.5, 1, "plain", 0.0),
-                                                ("floor_fast", 1.6, 0.9, 2, "plain", 0.0),
-                                                ("floor_faint_noisy", 1.0, 0.7, 3, "faint", 3.0)):
+    for name, speed, turn, seed, tex, noise in (
+        ("floor_walk", 0.8, 0.5, 1, "plain", 0.0),
+        ("floor_fast", 1.6, 0.9, 2, "plain", 0.0),
+        ("floor_faint_noisy", 1.0, 0.7, 3, "faint", 3.0),
+    ):
         scene = scenes[tex]
         stamps, poses = unicycle_trajectory(600, 30.0, seed=seed, speed=speed, turn=turn)
         centre = 0.5 * (poses[:, :2, 2].min(axis=0) + poses[:, :2, 2].max(axis=0))
@@ -193,8 +213,10 @@ def main(argv: list[str] | None = None) -> int:
         for p in make_synthetic(a.make_synthetic):
             print(f"wrote {p}")
         return 0
-    header = ("| sequence | source | frames | failed | ms/frame | ATE m | RPE1 mm | RPE1 deg | RPE30 m | RPE30 deg "
-              "| sim angle err deg | frames per source | with image_T_previmage |")
+    header = (
+        "| sequence | source | frames | failed | ms/frame | ATE m | RPE1 mm | RPE1 deg | RPE30 m | RPE30 deg "
+        "| sim angle err deg | frames per source | with image_T_previmage |"
+    )
     print(header)
     print("|" + "|".join(["---"] * 13) + "|")
     for seq in a.sequences:
@@ -204,11 +226,14 @@ def main(argv: list[str] | None = None) -> int:
             except ValueError as exc:
                 print(f"| {seq.name} | {src} | skipped: {exc} |")
                 continue
-            print(f"| {r.sequence} | {r.source} | {r.frames} | {r.failed} | {r.ms_per_frame:.2f} "
-                  f"| {_fmt(r.ate_m, '.3f')} | {_fmt(r.rpe1_mm, '.2f')} | {_fmt(r.rpe1_deg, '.3f')} "
-                  f"| {_fmt(r.rpe30_m, '.3f')} "
-                  f"| {_fmt(r.rpe30_deg, '.2f')} | {_fmt(r.sim_angle_err_deg, '.3f')} | {r.used} "
-                  f"| {r.with_image_transform} |", flush=True)
+            print(
+                f"| {r.sequence} | {r.source} | {r.frames} | {r.failed} | {r.ms_per_frame:.2f} "
+                f"| {_fmt(r.ate_m, '.3f')} | {_fmt(r.rpe1_mm, '.2f')} | {_fmt(r.rpe1_deg, '.3f')} "
+                f"| {_fmt(r.rpe30_m, '.3f')} "
+                f"| {_fmt(r.rpe30_deg, '.2f')} | {_fmt(r.sim_angle_err_deg, '.3f')} | {r.used} "
+                f"| {r.with_image_transform} |",
+                flush=True,
+            )
     return 0
 
 

@@ -25,7 +25,7 @@ Faster front ends, chosen by ``detector``: ``"orb"`` (FAST + rBRIEF, Hamming mat
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Literal, Protocol
+from typing import Literal, Protocol
 
 import cv2
 import numpy as np
@@ -34,6 +34,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from monohazard.camera import Mounting, PinholeCamera, floor_homography, ground_points, horizon_row
 from monohazard.errors import GeometryError
+from monohazard.flow import track_lk
 from monohazard.frame import Frame
 from monohazard.transforms import se2, se3_from_se2
 from odometry.base import MotionEstimate
@@ -68,7 +69,8 @@ class FeatureParams(BaseModel):
     klt_fb_check: bool = Field(default=True, description="track back and reject inconsistent tracks (2x cost)")
     klt_quality: float = Field(default=0.005, gt=0, lt=1, description="Shi-Tomasi quality level (fraction of the best)")
     klt_grid: tuple[int, int] = Field(
-        default=(1, 1), description="detection buckets (columns, rows) over the mask's bounding box; corners are "
+        default=(1, 1),
+        description="detection buckets (columns, rows) over the mask's bounding box; corners are "
         "detected per bucket (quality relative to the bucket's best) so weak textures get features too",
     )
     klt_redetect: float = Field(
@@ -88,17 +90,23 @@ class FloorParams(BaseModel):
     ransac_points: int = Field(default=100, ge=3, description="hypotheses are scored on at most this many matches")
     min_inliers: int = Field(default=8, ge=3, description="fewer floor inliers than this: no metric motion")
     min_inlier_ratio: float = Field(
-        default=0.0, ge=0, lt=1, description="fewer floor inliers than this fraction of the floor-band matches: no "
+        default=0.0,
+        ge=0,
+        lt=1,
+        description="fewer floor inliers than this fraction of the floor-band matches: no "
         "metric motion (a wall or furniture fills the floor band; its bottom rows mimic a faster floor motion)",
     )
     pixel_sigma: float = Field(default=0.5, gt=0, description="feature position noise, px (for the covariance)")
     parallax_weight: bool = Field(
-        default=True, description="weight each match's RANSAC cost by its floor parallax (d0 / d)^2: near floor "
+        default=True,
+        description="weight each match's RANSAC cost by its floor parallax (d0 / d)^2: near floor "
         "points move most per metre and are the likeliest to be floor (lower or raised planes, walls and furniture "
         "bottoms appear farther up the image)",
     )
     gate_sigmas: float = Field(
-        default=3.5, gt=0, description="with a motion prediction, hypotheses farther than this many sigmas "
+        default=3.5,
+        gt=0,
+        description="with a motion prediction, hypotheses farther than this many sigmas "
         "(Mahalanobis, x y yaw) from it are rejected",
     )
 
@@ -128,7 +136,11 @@ class ImageTransformConfig(FeatureParams):
 
 
 def harris_corners(
-    gray: NDArray[np.uint8], sigma: float, radius: int, max_corners: int, k: float = 0.04,
+    gray: NDArray[np.uint8],
+    sigma: float,
+    radius: int,
+    max_corners: int,
+    k: float = 0.04,
     mask: NDArray[np.uint8] | None = None,
 ) -> FloatArray:
     """Harris corners, strongest first.
@@ -205,8 +217,13 @@ def similarity_transform(
     if len(prev_uv) < 2:
         return None
     A, inl = cv2.estimateAffinePartial2D(
-        prev_uv.astype(np.float32), curr_uv.astype(np.float32), method=cv2.RANSAC,
-        ransacReprojThreshold=threshold, maxIters=iterations, confidence=confidence, refineIters=10,
+        prev_uv.astype(np.float32),
+        curr_uv.astype(np.float32),
+        method=cv2.RANSAC,
+        ransacReprojThreshold=threshold,
+        maxIters=iterations,
+        confidence=confidence,
+        refineIters=10,
     )
     if A is None or inl is None:
         return None
@@ -276,15 +293,6 @@ def kabsch_2d(src: FloatArray, dst: FloatArray, w: FloatArray | None = None) -> 
     return se2(float(t[0]), float(t[1]), th)
 
 
-def floor_homography_unit(camera: PinholeCamera, base_T_cam: FloatArray) -> FloatArray:
-    """Floor homography ``s [u v 1]^T = K [r1 r2 t] [x y 1]^T`` scaled to unit Frobenius norm.
-
-    Kept as a name for the odometry code; it is :func:`monohazard.camera.floor_homography`
-    (which used to divide by ``H[2, 2]``, zero for a level camera above the base origin).
-    """
-    return floor_homography(camera, base_T_cam)
-
-
 def _apply_h(H: FloatArray, xy: FloatArray) -> FloatArray:
     # [u v w]^T = H [x y 1]^T ; pixel = (u/w, v/w)
     p = xy @ H[:2, :2].T + H[:2, 2]
@@ -305,8 +313,13 @@ def _gate_cost(T_xyth: FloatArray, prediction: tuple[FloatArray, FloatArray] | N
 
 
 def planar_motion_from_floor(
-    camera: PinholeCamera, base_T_cam: FloatArray, prev_uv: FloatArray, curr_uv: FloatArray,
-    params: FloorParams, rng: np.random.Generator, prediction: tuple[FloatArray, FloatArray] | None = None,
+    camera: PinholeCamera,
+    base_T_cam: FloatArray,
+    prev_uv: FloatArray,
+    curr_uv: FloatArray,
+    params: FloorParams,
+    rng: np.random.Generator,
+    prediction: tuple[FloatArray, FloatArray] | None = None,
     weights: FloatArray | None = None,
 ) -> PlanarMotion | None:
     """Metric planar motion from pixel matches on the floor.
@@ -353,7 +366,7 @@ def planar_motion_from_floor(
     a = P_curr[idx, :2]
     b = P_prev[idx, :2]
     uv_prev = prev_uv[idx]
-    H = floor_homography_unit(camera, base_T_cam)
+    H = floor_homography(camera, base_T_cam)
     m = params.ransac_iterations
     i = rng.integers(0, n, size=m)
     j = (i + rng.integers(1, n, size=m)) % n
@@ -399,8 +412,10 @@ def planar_motion_from_floor(
         rng_m = np.hypot(a[:, 0], a[:, 1])
         w = 1.0 / (1e-3 + rng_m**2) ** 2
         T_new = kabsch_2d(a[inl], b[inl], w[inl])
-        if _gate_cost(np.array([[T_new[0, 2], T_new[1, 2], np.arctan2(T_new[1, 0], T_new[0, 0])]]),
-                      prediction)[0] > gate2:
+        if (
+            _gate_cost(np.array([[T_new[0, 2], T_new[1, 2], np.arctan2(T_new[1, 0], T_new[0, 0])]]), prediction)[0]
+            > gate2
+        ):
             break
         pred = a @ T_new[:2, :2].T + T_new[:2, 2]
         r2_new = np.sum((_apply_h(H, pred) - uv_prev) ** 2, axis=-1)
@@ -535,9 +550,6 @@ class KltFrontEnd:
 
     def __init__(self, p: FeatureParams) -> None:
         self.p = p
-        win = (p.klt_window, p.klt_window)
-        crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.03)
-        self._lk: dict[str, Any] = {"winSize": win, "maxLevel": p.klt_levels, "criteria": crit}
         self.reset()
 
     def reset(self) -> None:
@@ -549,7 +561,10 @@ class KltFrontEnd:
         self.last_ids = np.zeros(0, np.int64)
 
     def _detect(
-        self, gray: NDArray[np.uint8], mask: NDArray[np.uint8] | None, existing: NDArray[np.float32],
+        self,
+        gray: NDArray[np.uint8],
+        mask: NDArray[np.uint8] | None,
+        existing: NDArray[np.float32],
         existing_ids: NDArray[np.int64],
     ) -> None:
         m = np.full(gray.shape, 255, np.uint8) if mask is None else mask.copy()
@@ -578,12 +593,17 @@ class KltFrontEnd:
         out = []
         for i in range(gr):
             for j in range(gc):
-                sub = m[re[i]:re[i + 1], ce[j]:ce[j + 1]]
+                sub = m[re[i] : re[i + 1], ce[j] : ce[j + 1]]
                 if sub.shape[0] < 3 or sub.shape[1] < 3 or not sub.any():
                     continue
-                new = cv2.goodFeaturesToTrack(gray[re[i]:re[i + 1], ce[j]:ce[j + 1]], maxCorners=per,
-                                              qualityLevel=self.p.klt_quality, minDistance=self.p.klt_min_distance,
-                                              mask=np.ascontiguousarray(sub), blockSize=5)
+                new = cv2.goodFeaturesToTrack(
+                    gray[re[i] : re[i + 1], ce[j] : ce[j + 1]],
+                    maxCorners=per,
+                    qualityLevel=self.p.klt_quality,
+                    minDistance=self.p.klt_min_distance,
+                    mask=np.ascontiguousarray(sub),
+                    blockSize=5,
+                )
                 if new is not None:
                     out.append(new.reshape(-1, 2).astype(np.float64) + np.array([ce[j], re[i]], np.float64))
         return out
@@ -595,22 +615,22 @@ class KltFrontEnd:
             self.last_ids = np.zeros(0, np.int64)
             return np.zeros((0, 2)), np.zeros((0, 2))
         p0 = self._pts
-        p1, st, _ = cv2.calcOpticalFlowPyrLK(prev_gray, gray, p0, None, **self._lk)
-        good = st.ravel() == 1
-        if self.p.klt_fb_check:
-            p0r, st2, _ = cv2.calcOpticalFlowPyrLK(gray, prev_gray, p1, None, **self._lk)
-            # forward-backward consistency |p0 - LK^-1(LK(p0))| < tol
-            fb = np.linalg.norm((p0 - p0r).reshape(-1, 2), axis=1)
-            good &= (st2.ravel() == 1) & (fb < self.p.klt_max_error)
+        q, good = track_lk(
+            prev_gray,
+            gray,
+            p0,
+            win_size=self.p.klt_window,
+            max_level=self.p.klt_levels,
+            fb_max_error=self.p.klt_max_error if self.p.klt_fb_check else None,
+        )
         h, w = gray.shape
-        q = p1.reshape(-1, 2)
         good &= (q[:, 0] >= 0) & (q[:, 0] <= w - 1) & (q[:, 1] >= 0) & (q[:, 1] <= h - 1)
         if mask is not None:
             qi = np.clip(q.astype(np.intp), 0, [w - 1, h - 1])
             good &= mask[qi[:, 1], qi[:, 0]] > 0
         prev_uv = p0.reshape(-1, 2)[good].astype(np.float64)
         curr_uv = q[good].astype(np.float64)
-        survivors = p1[good]
+        survivors = q[good].reshape(-1, 1, 2)
         self.last_ids = self._ids[good]
         if len(survivors) < self.p.klt_redetect * self.p.max_corners:
             self._detect(gray, mask, survivors, self.last_ids)
@@ -716,35 +736,56 @@ class ImageTransform:
         prev_index, self._prev_index = self._prev_index, frame.index
         if prev_index is None:
             self._odom_T_base = np.eye(4)
-            return MotionEstimate(odom_T_base=np.eye(4), prev_T_curr=np.eye(4), covariance=np.zeros((6, 6)),
-                                  source=self.name, image_T_previmage=np.eye(3), prev_index=frame.index)
+            return MotionEstimate(
+                odom_T_base=np.eye(4),
+                prev_T_curr=np.eye(4),
+                covariance=np.zeros((6, 6)),
+                source=self.name,
+                image_T_previmage=np.eye(3),
+                prev_index=frame.index,
+            )
         if len(prev_uv) < cfg.min_matches:
             raise OdometryError(self.name, frame.index, f"{len(prev_uv)} matches, need {cfg.min_matches}")
         k = min(cfg.max_pairs, len(prev_uv))  # matches arrive sorted best first (sift/orb)
-        sim = similarity_transform(prev_uv[:k], curr_uv[:k], cfg.ransac_threshold, cfg.ransac_iterations,
-                                   cfg.ransac_confidence)
+        sim = similarity_transform(
+            prev_uv[:k], curr_uv[:k], cfg.ransac_threshold, cfg.ransac_iterations, cfg.ransac_confidence
+        )
         if sim is None:
             raise OdometryError(self.name, frame.index, "RANSAC found no similarity transform")
         image_T_previmage, inl = sim
         info = {"matches": float(len(prev_uv)), "similarity_inliers": float(inl.sum())}
         motion = None
         if cfg.metric_from_floor and self.base_T_cam is not None:
-            motion = planar_motion_from_floor(self.camera, self.base_T_cam, self._undistort(prev_uv),
-                                              self._undistort(curr_uv), cfg.floor, self._rng)
+            motion = planar_motion_from_floor(
+                self.camera, self.base_T_cam, self._undistort(prev_uv), self._undistort(curr_uv), cfg.floor, self._rng
+            )
         if motion is None:
             s = cfg.unmetric_sigma
-            return MotionEstimate(odom_T_base=self._odom_T_base.copy(), prev_T_curr=np.eye(4),
-                                  covariance=np.eye(6) * s * s,
-                                  source=self.name, metric=False, image_T_previmage=image_T_previmage, info=info,
-                                  prev_index=prev_index)
+            return MotionEstimate(
+                odom_T_base=self._odom_T_base.copy(),
+                prev_T_curr=np.eye(4),
+                covariance=np.eye(6) * s * s,
+                source=self.name,
+                metric=False,
+                image_T_previmage=image_T_previmage,
+                info=info,
+                prev_index=prev_index,
+            )
         info["floor_inliers"] = float(motion.inliers.sum())
         info["floor_rms_px"] = motion.rms_px
         prev_T_curr = se3_from_se2(motion.prev_T_curr)
         # odom_T_curr = odom_T_prev prev_T_curr
         self._odom_T_base = self._odom_T_base @ prev_T_curr
-        return MotionEstimate(odom_T_base=self._odom_T_base.copy(), prev_T_curr=prev_T_curr,
-                              covariance=planar_covariance_ros(motion.covariance), source=self.name, metric=True,
-                              image_T_previmage=image_T_previmage, info=info, prev_index=prev_index)
+        return MotionEstimate(
+            odom_T_base=self._odom_T_base.copy(),
+            prev_T_curr=prev_T_curr,
+            covariance=planar_covariance_ros(motion.covariance),
+            source=self.name,
+            metric=True,
+            image_T_previmage=image_T_previmage,
+            info=info,
+            prev_index=prev_index,
+        )
 
 
 __all__ = [

@@ -16,10 +16,9 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from monohazard.camera import Mounting, PinholeCamera, camera_info_dict, horizon_row
+from monohazard.camera import Mounting, PinholeCamera, camera_info_dict, floor_homography, horizon_row
 from monohazard.io.trajectory import write_tum_trajectory
 from monohazard.transforms import se2, se3_from_se2
-from odometry.image_transform import floor_homography_unit
 
 FloatArray = NDArray[np.float64]
 
@@ -61,8 +60,13 @@ class FloorScene:
         return cls(floor_texture(n, seed, contrast), resolution, (-size_m / 2.0, -size_m / 2.0))
 
     def render(
-        self, camera: PinholeCamera, mounting: Mounting, world_T_base: FloatArray, supersample: int = 2,
-        noise_sigma: float = 0.0, rng: np.random.Generator | None = None,
+        self,
+        camera: PinholeCamera,
+        mounting: Mounting,
+        world_T_base: FloatArray,
+        supersample: int = 2,
+        noise_sigma: float = 0.0,
+        rng: np.random.Generator | None = None,
     ) -> NDArray[np.uint8]:
         """Grey image (H, W) of the floor seen from the planar base pose ``world_T_base`` (3, 3).
 
@@ -71,13 +75,20 @@ class FloorScene:
         base_T_cam = mounting.base_T_cam
         s = supersample
         cam_s = camera.scaled(s)
-        H = floor_homography_unit(cam_s, base_T_cam)  # base floor (x, y, 1) -> pixels
-        world_T_tex = np.array([[self.resolution, 0.0, self.origin[0]], [0.0, self.resolution, self.origin[1]],
-                                [0.0, 0.0, 1.0]])
+        H = floor_homography(cam_s, base_T_cam)  # base floor (x, y, 1) -> pixels
+        world_T_tex = np.array(
+            [[self.resolution, 0.0, self.origin[0]], [0.0, self.resolution, self.origin[1]], [0.0, 0.0, 1.0]]
+        )
         # pixel ~ H base_T_world world_T_tex tex
         M = H @ np.linalg.inv(world_T_base) @ world_T_tex
-        img = cv2.warpPerspective(self.texture, M, (cam_s.width, cam_s.height), flags=cv2.INTER_LINEAR,
-                                  borderMode=cv2.BORDER_CONSTANT, borderValue=128)
+        img = cv2.warpPerspective(
+            self.texture,
+            M,
+            (cam_s.width, cam_s.height),
+            flags=cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=128,
+        )
         rows = np.arange(cam_s.height)
         hz = max(horizon_row(cam_s, base_T_cam, 0.0), horizon_row(cam_s, base_T_cam, cam_s.width - 1.0))
         img[rows <= hz + 2 * s] = 128
@@ -117,9 +128,17 @@ def unicycle_trajectory(
     return np.asarray(t, dtype=np.float64), poses
 
 
-def write_sequence(folder: str | Path, scene: FloorScene, camera: PinholeCamera, mounting: Mounting,
-                   stamps: FloatArray, world_T_bases: FloatArray, start_stamp: float = 1000.0,
-                   noise_sigma: float = 0.0, seed: int = 0) -> Path:
+def write_sequence(
+    folder: str | Path,
+    scene: FloorScene,
+    camera: PinholeCamera,
+    mounting: Mounting,
+    stamps: FloatArray,
+    world_T_bases: FloatArray,
+    start_stamp: float = 1000.0,
+    noise_sigma: float = 0.0,
+    seed: int = 0,
+) -> Path:
     """Render and write a TUM-layout sequence (rgb.txt, rgb/, groundtruth.txt = world_T_cam, yaml files)."""
     root = Path(folder)
     (root / "rgb").mkdir(parents=True, exist_ok=True)
@@ -135,8 +154,14 @@ def write_sequence(folder: str | Path, scene: FloorScene, camera: PinholeCamera,
     (root / "rgb.txt").write_text("\n".join(lines) + "\n")
     write_tum_trajectory(root / "groundtruth.txt", start_stamp + np.asarray(stamps), np.asarray(world_T_cams))
     (root / "camera_info.yaml").write_text(yaml.safe_dump(camera_info_dict(camera, "synthetic")))
-    m = {"height": mounting.height, "pitch": mounting.pitch, "roll": mounting.roll, "yaw": mounting.yaw,
-         "x": mounting.x, "y": mounting.y}
+    m = {
+        "height": mounting.height,
+        "pitch": mounting.pitch,
+        "roll": mounting.roll,
+        "yaw": mounting.yaw,
+        "x": mounting.x,
+        "y": mounting.y,
+    }
     (root / "mounting.yaml").write_text(yaml.safe_dump(m))
     return root
 

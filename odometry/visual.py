@@ -88,7 +88,8 @@ class VisualOdometryConfig(FeatureParams):
     lag: float = Field(default=1.0, gt=0, description="fixed-lag smoother window, s")
     gate: bool = Field(default=True, description="reject floor fits outside the motion prior's prediction gate")
     track_memory: bool = Field(
-        default=True, description="weight each KLT track in the floor RANSAC by its history of floor inliers "
+        default=True,
+        description="weight each KLT track in the floor RANSAC by its history of floor inliers "
         "(keeps the floor winning when a lower level, a wall or furniture fills most of the floor band)",
     )
     track_score_max: float = Field(default=4.0, gt=0, description="clamp of a track's floor log-odds score")
@@ -167,7 +168,10 @@ class PlanarSmoother:
         return _matrix(D), r * r * self._last_cov + np.diag(q**2)
 
     def add(
-        self, stamp: float, dt: float, measurement: tuple[FloatArray, FloatArray] | None,
+        self,
+        stamp: float,
+        dt: float,
+        measurement: tuple[FloatArray, FloatArray] | None,
         wheel: tuple[FloatArray, FloatArray] | None = None,
     ) -> tuple[FloatArray, FloatArray]:
         """Add the increment of one frame and return its smoothed estimate.
@@ -215,16 +219,20 @@ class PlanarSmoother:
             D_guess = self._last_D.compose(between)
             # change of an increment under acceleration a over dt: sigma = a dt^2
             sig_cv = np.array([p.sigma_accel, p.sigma_accel, p.sigma_angular_accel]) * dt * dt
-            g.add(gtsam.BetweenFactorPose2(gtsam.symbol("d", self._k), key, between,
-                                           gtsam.noiseModel.Diagonal.Sigmas(sig_cv)))
+            g.add(
+                gtsam.BetweenFactorPose2(
+                    gtsam.symbol("d", self._k), key, between, gtsam.noiseModel.Diagonal.Sigmas(sig_cv)
+                )
+            )
         # non-holonomic: Log(D_k)_y = v_lateral dt ~ N(0, (sigma_lateral dt)^2)
         sig_nh = np.array([_BIG_SIGMA, p.sigma_lateral * dt, _BIG_SIGMA])
         g.add(gtsam.PriorFactorPose2(key, gtsam.Pose2(), gtsam.noiseModel.Diagonal.Sigmas(sig_nh)))
         if measurement is not None:
             z_T, z_C = measurement
             C = z_C + np.diag([cfg.min_sigma_xy**2, cfg.min_sigma_xy**2, cfg.min_sigma_yaw**2])
-            noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(cfg.huber_k),
-                                                   gtsam.noiseModel.Gaussian.Covariance(C))
+            noise = gtsam.noiseModel.Robust.Create(
+                gtsam.noiseModel.mEstimator.Huber.Create(cfg.huber_k), gtsam.noiseModel.Gaussian.Covariance(C)
+            )
             g.add(gtsam.PriorFactorPose2(key, _pose2(z_T), noise))
         if wheel is not None:
             w_T, w_C = wheel
@@ -342,8 +350,13 @@ class VisualOdometry:
         self.front.match(frame.gray, self.mask)
         self._prev_index = frame.index
         self._prev_stamp = frame.stamp
-        return MotionEstimate(odom_T_base=np.eye(4), prev_T_curr=np.eye(4), covariance=np.zeros((6, 6)),
-                              source=self.name, prev_index=frame.index)
+        return MotionEstimate(
+            odom_T_base=np.eye(4),
+            prev_T_curr=np.eye(4),
+            covariance=np.zeros((6, 6)),
+            source=self.name,
+            prev_index=frame.index,
+        )
 
     def update(self, frame: Frame) -> MotionEstimate:
         """Track floor features into this frame and smooth the motion since the previous frame.
@@ -372,14 +385,16 @@ class VisualOdometry:
             score = np.array([self._track_score.get(int(i), 0.0) for i in ids])
             # P(floor | track history) = 1 / (1 + exp(-s)), s = floor log-odds (0 for a new track)
             weights = 1.0 / (1.0 + np.exp(-score))
-        meas = planar_motion_from_floor(self.camera, self.base_T_cam, prev_uv, curr_uv, cfg.floor, self._rng,
-                                        prediction, weights)
+        meas = planar_motion_from_floor(
+            self.camera, self.base_T_cam, prev_uv, curr_uv, cfg.floor, self._rng, prediction, weights
+        )
         if ids is not None and weights is not None:
             self._update_track_scores(ids, score, None if meas is None else meas.inliers)
         wheel = self._wheel_increment(self._prev_stamp, frame.stamp)
         try:
-            D, cov3 = self.back.add(frame.stamp, dt, None if meas is None else (meas.prev_T_curr, meas.covariance),
-                                    wheel)
+            D, cov3 = self.back.add(
+                frame.stamp, dt, None if meas is None else (meas.prev_T_curr, meas.covariance), wheel
+            )
         except RuntimeError as exc:  # GTSAM's IndeterminantLinearSystemException and kin
             self._prev_index = None
             raise OdometryError(self.name, frame.index, f"smoother failed ({exc}); restarting") from exc
@@ -392,11 +407,21 @@ class VisualOdometry:
         n_inl = 0.0 if meas is None else float(meas.inliers.sum())
         info = {"floor_matches": float(len(prev_uv)), "floor_inliers": n_inl, "wheel": float(wheel is not None)}
         if meas is None and cfg.on_failure == "raise":
-            raise OdometryError(self.name, frame.index,
-                                f"floor tracking failed ({len(prev_uv)} matches, need {cfg.floor.min_inliers} inliers)")
-        return MotionEstimate(odom_T_base=self._odom_T_base.copy(), prev_T_curr=prev_T_curr,
-                              covariance=planar_covariance_ros(cov3), source=self.name, metric=True,
-                              valid=meas is not None, info=info, prev_index=prev_index)
+            raise OdometryError(
+                self.name,
+                frame.index,
+                f"floor tracking failed ({len(prev_uv)} matches, need {cfg.floor.min_inliers} inliers)",
+            )
+        return MotionEstimate(
+            odom_T_base=self._odom_T_base.copy(),
+            prev_T_curr=prev_T_curr,
+            covariance=planar_covariance_ros(cov3),
+            source=self.name,
+            metric=True,
+            valid=meas is not None,
+            info=info,
+            prev_index=prev_index,
+        )
 
 
 __all__ = ["MotionPriorParams", "PlanarSmoother", "VisualOdometry", "VisualOdometryConfig"]

@@ -80,8 +80,11 @@ def test_chain_relative_motion_is_consistent(tmp_path: Path) -> None:
 
 def test_build_odometry_from_config() -> None:
     cfg = OdometryConfig.model_validate(
-        {"sources": [{"kind": "external"}, {"kind": "vo"}, {"kind": "image_transform", "detector": "klt"}],
-         "keep_warm": True})
+        {
+            "sources": [{"kind": "external"}, {"kind": "vo"}, {"kind": "image_transform", "detector": "klt"}],
+            "keep_warm": True,
+        }
+    )
     chain = build_odometry(cfg, PinholeCamera.from_fov(640, 480, 70.0), MOUNT)
     assert [type(s) for s in chain.sources] == [ExternalPoses, VisualOdometry, ImageTransform]
     assert chain.keep_warm
@@ -97,8 +100,14 @@ class _NonMetric:
 
     def update(self, frame: Frame) -> MotionEstimate:
         prev, self.last = self.last, frame.index
-        return MotionEstimate(odom_T_base=np.eye(4), prev_T_curr=np.eye(4), covariance=np.eye(6), source=self.name,
-                              metric=False, prev_index=frame.index if prev is None else prev)
+        return MotionEstimate(
+            odom_T_base=np.eye(4),
+            prev_T_curr=np.eye(4),
+            covariance=np.eye(6),
+            source=self.name,
+            metric=False,
+            prev_index=frame.index if prev is None else prev,
+        )
 
     def reset(self) -> None:
         self.last = None

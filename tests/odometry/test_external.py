@@ -61,8 +61,9 @@ def test_gap_raises_then_recovers(tmp_path: Path) -> None:
 def test_out_of_order_rows_are_sorted(tmp_path: Path) -> None:
     stamps = np.arange(0.0, 2.01, 0.1)
     a = ExternalPoses(ExternalPosesConfig(trajectory=_write(tmp_path / "a.txt", stamps), pose_frame="base"), MOUNT)
-    b = ExternalPoses(ExternalPosesConfig(trajectory=_write(tmp_path / "b.txt", stamps, True), pose_frame="base"),
-                      MOUNT)
+    b = ExternalPoses(
+        ExternalPosesConfig(trajectory=_write(tmp_path / "b.txt", stamps, True), pose_frame="base"), MOUNT
+    )
     for k, t in enumerate(np.arange(0.05, 1.9, 0.07)):
         np.testing.assert_allclose(a.update(_frame(k, t)).odom_T_base, b.update(_frame(k, t)).odom_T_base, atol=1e-9)
 

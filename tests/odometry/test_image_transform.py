@@ -75,9 +75,13 @@ def test_config_rejects_unknown_field_and_bad_values() -> None:
 
 
 def test_config_union_dispatches_on_kind() -> None:
-    cfg = OdometryConfig.model_validate({"sources": [{"kind": "vo"}, {"kind": "image_transform", "detector": "orb"},
-                                                     {"kind": "external"}]})
-    assert [type(s).__name__ for s in cfg.sources] == ["VisualOdometryConfig", "ImageTransformConfig",
-                                                       "ExternalPosesConfig"]
+    cfg = OdometryConfig.model_validate(
+        {"sources": [{"kind": "vo"}, {"kind": "image_transform", "detector": "orb"}, {"kind": "external"}]}
+    )
+    assert [type(s).__name__ for s in cfg.sources] == [
+        "VisualOdometryConfig",
+        "ImageTransformConfig",
+        "ExternalPosesConfig",
+    ]
     with pytest.raises(ValidationError, match="does not match any of the expected tags"):
         OdometryConfig.model_validate({"sources": [{"kind": "lidar"}]})

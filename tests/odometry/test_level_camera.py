@@ -13,7 +13,7 @@ import pytest
 
 from monohazard.camera import Mounting, PinholeCamera, floor_homography, project_base_points
 from monohazard.transforms import apply, invert, se2, se2_params, se3_from_se2
-from odometry.image_transform import FloorParams, floor_homography_unit, floor_mask, planar_motion_from_floor
+from odometry.image_transform import FloorParams, floor_mask, planar_motion_from_floor
 from odometry.visual import VisualOdometry, VisualOdometryConfig
 
 CAMERA = PinholeCamera.from_fov(640, 480, 65.0)
@@ -28,8 +28,10 @@ def _matches(points_prev: np.ndarray, rng: np.random.Generator, noise: float = 0
     u0, f0 = project_base_points(CAMERA, b, points_prev)
     u1, f1 = project_base_points(CAMERA, b, pts_curr)
     keep = f0 & f1 & CAMERA.in_image(u0, 2) & CAMERA.in_image(u1, 2)
-    return (u0[keep] + rng.normal(scale=noise, size=u0[keep].shape),
-            u1[keep] + rng.normal(scale=noise, size=u1[keep].shape))
+    return (
+        u0[keep] + rng.normal(scale=noise, size=u0[keep].shape),
+        u1[keep] + rng.normal(scale=noise, size=u1[keep].shape),
+    )
 
 
 def _points(rng: np.random.Generator, n: int, x: tuple[float, float], z: float) -> np.ndarray:
@@ -37,12 +39,11 @@ def _points(rng: np.random.Generator, n: int, x: tuple[float, float], z: float) 
 
 
 def test_floor_homography_is_finite_for_a_level_camera_above_the_base_origin() -> None:
-    H = floor_homography_unit(CAMERA, MOUNTING.base_T_cam)
+    H = floor_homography(CAMERA, MOUNTING.base_T_cam)
     assert np.all(np.isfinite(H))
     # the floor point 3 m ahead projects to the row cy + f h / 3
     p = H @ np.array([3.0, 0.0, 1.0])
     np.testing.assert_allclose(p[:2] / p[2], [CAMERA.cx, CAMERA.cy + CAMERA.fy / 3.0], atol=1e-9)
-    np.testing.assert_allclose(floor_homography(CAMERA, MOUNTING.base_T_cam), H, atol=1e-12)
 
 
 def test_level_camera_floor_motion() -> None:
@@ -102,9 +103,16 @@ def test_vo_on_a_rendered_scene(tmp_path: Path) -> None:
     from monohazard.sim.scenes import make_scene
     from monohazard.transforms import se2_from_se3
 
-    out = render_sequence(make_scene("open", 1), tmp_path / "open", n_frames=12, width=320, height=240,
-                          masks=False, check=False,
-                          texture_dir=tmp_path / "textures")
+    out = render_sequence(
+        make_scene("open", 1),
+        tmp_path / "open",
+        n_frames=12,
+        width=320,
+        height=240,
+        masks=False,
+        check=False,
+        texture_dir=tmp_path / "textures",
+    )
     seq = Sequence(out)
     camera, mounting = seq.camera(), seq.mounting()
     assert camera is not None and mounting is not None

@@ -91,9 +91,17 @@ def test_image_transform_metric_on_rendered_floor(rig, floor_sequence, detector)
             continue
         assert est.metric and est.image_T_previmage is not None
         true = np.array(se2_params(np.linalg.inv(poses[k - 1]) @ poses[k]))
-        got = np.array(se2_params(np.array([[est.prev_T_curr[0, 0], est.prev_T_curr[0, 1], est.prev_T_curr[0, 3]],
-                                            [est.prev_T_curr[1, 0], est.prev_T_curr[1, 1], est.prev_T_curr[1, 3]],
-                                            [0, 0, 1]])))
+        got = np.array(
+            se2_params(
+                np.array(
+                    [
+                        [est.prev_T_curr[0, 0], est.prev_T_curr[0, 1], est.prev_T_curr[0, 3]],
+                        [est.prev_T_curr[1, 0], est.prev_T_curr[1, 1], est.prev_T_curr[1, 3]],
+                        [0, 0, 1],
+                    ]
+                )
+            )
+        )
         errs.append(got - true)
     e = np.abs(np.array(errs))
     assert e[:, :2].max() < 5e-3  # a few mm per frame
