@@ -1,6 +1,6 @@
 """Cue plugins: each turns the camera stream into per-cell hazard evidence."""
 
-from cues.base import (
+from monohazard.cues.base import (
     HAZARD_CLASSES,
     Cue,
     CueConfig,

@@ -22,10 +22,10 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict
 
-from grids.window import GridWindow
-from monohazard.camera import Mounting, PinholeCamera
 from monohazard.frame import Frame
-from odometry.base import MotionEstimate
+from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.grids.window import GridWindow
+from monohazard.odometry.base import MotionEstimate
 
 
 class HazardClass(str, enum.Enum):

@@ -64,9 +64,9 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
 
-from cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext, HazardClass
-from grids.window import GridWindow
-from monohazard.camera import ground_points, horizon_row
+from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext, HazardClass
+from monohazard.geometry.camera import ground_points, horizon_row
+from monohazard.grids.window import GridWindow
 
 FloatArray = NDArray[np.float64]
 F32 = NDArray[np.float32]

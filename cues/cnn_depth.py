@@ -22,9 +22,9 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
 
-from cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext
-from cues.depth_alignment import AlignmentResult, FloorAligner, FloorAlignmentConfig, apply_alignment
-from cues.depth_models import (
+from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext
+from monohazard.cues.depth_alignment import AlignmentResult, FloorAligner, FloorAlignmentConfig, apply_alignment
+from monohazard.cues.depth_models import (
     DepthKind,
     DepthModel,
     DepthModelConfig,
@@ -32,8 +32,8 @@ from cues.depth_models import (
     OnnxDepthModel,
     output_camera,
 )
-from cues.point_evidence import PointEvidenceConfig, PointEvidenceModel, backproject_depth
-from monohazard.camera import PinholeCamera
+from monohazard.cues.point_evidence import PointEvidenceConfig, PointEvidenceModel, backproject_depth
+from monohazard.geometry.camera import PinholeCamera
 
 log = logging.getLogger(__name__)
 

@@ -24,9 +24,9 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from cues.depth_models import DepthKind, output_camera
-from monohazard.camera import PinholeCamera, ground_points
-from monohazard.transforms import invert
+from monohazard.cues.depth_models import DepthKind, output_camera
+from monohazard.geometry.camera import PinholeCamera, ground_points
+from monohazard.geometry.transforms import invert
 
 FloatArray = NDArray[np.float64]
 
@@ -109,7 +109,7 @@ def floor_region(camera: PinholeCamera, base_T_cam: FloatArray, cfg: FloorAlignm
     Parameters
     ----------
     camera : PinholeCamera
-        Intrinsics of the depth map (see :func:`cues.depth_models.output_camera`).
+        Intrinsics of the depth map (see :func:`monohazard.cues.depth_models.output_camera`).
     base_T_cam : ndarray, shape (4, 4)
     cfg : FloorAlignmentConfig
     """

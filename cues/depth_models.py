@@ -30,8 +30,8 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from monohazard.camera import PinholeCamera
 from monohazard.errors import ConfigError
+from monohazard.geometry.camera import PinholeCamera
 
 log = logging.getLogger(__name__)
 

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from pydantic import Field
 
-from cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext
-from cues.point_evidence import PointEvidenceConfig, PointEvidenceModel, backproject_depth
+from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext
+from monohazard.cues.point_evidence import PointEvidenceConfig, PointEvidenceModel, backproject_depth
 
 
 class DepthOracleConfig(CueConfig):

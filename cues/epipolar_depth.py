@@ -8,7 +8,7 @@ Filter (one scalar state per feature, anchored in the frame where the track star
 ------------------------------------------------------------------------------------
 State ``rho`` = inverse depth (1/m) along the anchor ray ``r_a`` (z = 1), variance ``P``.
 Measurement: the track's pixel ``z`` (2,) in the current frame b; ``h(rho) = pi(R r_a + rho t)``
-with ``(R, t) = camb_T_cama`` from the motion source (:mod:`cues.motion_geometry`).
+with ``(R, t) = camb_T_cama`` from the motion source (:mod:`monohazard.cues.motion_geometry`).
 
 - Initialisation: once the anchor->current baseline makes rho observable, the linear
   triangulation ``rho0 = -(x_b x R r_a) . (x_b x t) / |x_b x t|^2`` with
@@ -40,7 +40,7 @@ Evidence
 --------
 Converged features become 3D points in the current base frame with range std
 ``sigma_range = range * sqrt(P) / rho`` and go through the shared point sensor model
-(:class:`cues.point_evidence.PointEvidenceModel`): points below the floor -> drop-off where
+(:class:`monohazard.cues.point_evidence.PointEvidenceModel`): points below the floor -> drop-off where
 their rays cross it; points in the height band -> overhang at their footprint; floor points
 and free rays -> evidence against. No evidence without a metric motion source. State is
 kept only for live tracks (dead tracks are dropped every frame).
@@ -52,11 +52,11 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field, model_validator
 
-from cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext
-from cues.motion_geometry import inv2, pixel_covariance, project_inverse_depth
-from cues.point_evidence import PointEvidenceConfig, PointEvidenceModel
-from cues.tracking import FeatureTracker, TrackerConfig, TrackSet, shared_tracks
-from monohazard.transforms import invert
+from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext
+from monohazard.cues.motion_geometry import inv2, pixel_covariance, project_inverse_depth
+from monohazard.cues.point_evidence import PointEvidenceConfig, PointEvidenceModel
+from monohazard.cues.tracking import FeatureTracker, TrackerConfig, TrackSet, shared_tracks
+from monohazard.geometry.transforms import invert
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

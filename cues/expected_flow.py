@@ -8,7 +8,7 @@ Sensor model
 For every track the cue takes the longest available baseline ``a -> b`` (up to
 ``baseline_frames`` frames back, camera translation at least ``min_translation``) and works
 in the feature's inverse depth ``rho`` along its ray in camera a (see
-:mod:`cues.motion_geometry`). The observed pixel in b gives a measurement of rho: a linear
+:mod:`monohazard.cues.motion_geometry`). The observed pixel in b gives a measurement of rho: a linear
 (algebraic) triangulation followed by one Gauss-Newton step in the metric of the predicted-
 pixel covariance::
 
@@ -65,8 +65,8 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from scipy.special import ndtr
 
-from cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext, HazardClass
-from cues.motion_geometry import (
+from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext, HazardClass
+from monohazard.cues.motion_geometry import (
     PoseHistory,
     aggregate_cells,
     camb_T_cama,
@@ -75,9 +75,9 @@ from cues.motion_geometry import (
     project_inverse_depth,
     to_odom_xy,
 )
-from cues.tracking import FeatureTracker, TrackerConfig, TrackSet, shared_tracks
-from monohazard.camera import ground_points
-from monohazard.transforms import invert
+from monohazard.cues.tracking import FeatureTracker, TrackerConfig, TrackSet, shared_tracks
+from monohazard.geometry.camera import ground_points
+from monohazard.geometry.transforms import invert
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

@@ -85,7 +85,7 @@ Image -> grid
   ``log(1 + (exp(L) - 1) / n)`` (edge pixels of every ``pixel_stride``-th column).
 - Per cell and class the pixel LLRs are averaged (neighbouring pixels are not independent),
   except that hazard readings win when they are at least ``hazard_fraction`` of the cell's
-  readings (as in :mod:`cues.point_evidence`).
+  readings (as in :mod:`monohazard.cues.point_evidence`).
 """
 
 from __future__ import annotations
@@ -99,11 +99,11 @@ from numpy.typing import NDArray
 from pydantic import Field, model_validator
 from scipy import ndimage
 
-from cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext, HazardClass
-from grids.window import GridWindow
-from monohazard.camera import PinholeCamera, ground_points, horizon_row
+from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext, HazardClass
 from monohazard.flow import track_lk
-from monohazard.transforms import invert
+from monohazard.geometry.camera import PinholeCamera, ground_points, horizon_row
+from monohazard.geometry.transforms import invert
+from monohazard.grids.window import GridWindow
 
 FloatArray = NDArray[np.float64]
 F32 = NDArray[np.float32]

@@ -36,9 +36,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from grids.window import GridWindow, hazard_cell_means
-from monohazard.camera import PinholeCamera
-from monohazard.transforms import invert
+from monohazard.geometry.camera import PinholeCamera
+from monohazard.geometry.transforms import invert
+from monohazard.grids.window import GridWindow, hazard_cell_means
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -198,7 +198,7 @@ def aggregate_cells(
 ) -> tuple[NDArray[np.float32], BoolArray]:
     """Per-cell LLR: mean of readings, or mean of hazard readings when they are frequent enough.
 
-    Same rule as :class:`cues.point_evidence.PointEvidenceModel` (readings in a cell are not
+    Same rule as :class:`monohazard.cues.point_evidence.PointEvidenceModel` (readings in a cell are not
     independent, but a thin hazard must not be averaged away by the floor around it).
 
     Parameters

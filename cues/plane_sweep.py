@@ -41,7 +41,7 @@ curvature ``a`` gives ``sigma_q = sqrt(cost_noise / a)`` and ``sigma_h = sigma_q
 Evidence
 --------
 Accepted pixels (every ``stride``-th) become base-frame points at their plane height and go
-through the shared :class:`~cues.point_evidence.PointEvidenceModel` with range std
+through the shared :class:`~monohazard.cues.point_evidence.PointEvidenceModel` with range std
 ``sigma_h / |dir_z|``: floor points are evidence against a drop-off at their cell, below-floor
 points mark missing floor from their ray's floor crossing on (vertical risers and stairwell
 walls also pick heights below 0, which is the right answer), band points are overhang evidence
@@ -66,11 +66,11 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 from scipy.special import ndtr
 
-from cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext, HazardClass
-from cues.point_evidence import StructureHeights
-from grids.window import GridWindow, hazard_cell_means
-from monohazard.camera import PinholeCamera
-from monohazard.transforms import invert
+from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext, HazardClass
+from monohazard.cues.point_evidence import StructureHeights
+from monohazard.geometry.camera import PinholeCamera
+from monohazard.geometry.transforms import invert
+from monohazard.grids.window import GridWindow, hazard_cell_means
 
 FloatArray = NDArray[np.float64]
 F32 = NDArray[np.float32]
@@ -101,7 +101,7 @@ _OUTSIDE = 50.0
 class SweepEvidenceConfig(BaseModel):
     """Dense sensor model of the plane sweep (LLRs per frame in log-odds units, lengths in m).
 
-    The equations follow :mod:`cues.point_evidence`, written for one reading per pixel.
+    The equations follow :mod:`monohazard.cues.point_evidence`, written for one reading per pixel.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -698,5 +698,8 @@ def _cells(
     free: NDArray[np.bool_],
     hazard_fraction: float,
 ) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
-    """Per-cell LLR (rows, cols) and observed mask: the shared rule of :func:`grids.window.hazard_cell_means`."""
+    """Per-cell LLR (rows, cols) and observed mask.
+
+    The shared rule of :func:`monohazard.grids.window.hazard_cell_means`.
+    """
     return hazard_cell_means(window, xy, values, hazard, hazard_fraction, surface=~free)

@@ -42,9 +42,9 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.special import ndtr
 
-from cues.base import CueObservation, HazardClass
-from grids.rolling import shift_window_array
-from grids.window import GridWindow, hazard_cell_means
+from monohazard.cues.base import CueObservation, HazardClass
+from monohazard.grids.rolling import shift_window_array
+from monohazard.grids.window import GridWindow, hazard_cell_means
 
 FloatArray = NDArray[np.float64]
 
@@ -115,7 +115,7 @@ class StructureHeights:
 
 
 class PointEvidenceModel:
-    """Turns points along camera rays into a :class:`~cues.base.CueObservation`."""
+    """Turns points along camera rays into a :class:`~monohazard.cues.base.CueObservation`."""
 
     def __init__(self, config: PointEvidenceConfig, band_min: float, band_max: float, resolution: float) -> None:
         self.config = config

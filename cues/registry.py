@@ -14,26 +14,26 @@ from importlib.metadata import entry_points
 
 from pydantic import ValidationError
 
-from cues.base import Cue, CueConfig
-from cues.errors import PluginError, UnknownCueError
+from monohazard.cues.base import Cue, CueConfig
+from monohazard.cues.errors import PluginError, UnknownCueError
 
 ENTRY_POINT_GROUP = "monohazard.cues"
 NAME_RE = re.compile(r"^[a-z][a-z0-9_]{0,63}$")
 
 # name -> "module:Class" of the cues that ship with monohazard (imported when first needed).
 BUILTIN_CUES: dict[str, str] = {
-    "depth_oracle": "cues.depth_oracle:DepthOracleCue",
-    "expected_flow": "cues.expected_flow:ExpectedFlowCue",
-    "epipolar_depth": "cues.epipolar_depth:EpipolarDepthCue",
-    "cnn_depth": "cues.cnn_depth:CnnDepthCue",
-    "flow_discontinuity": "cues.flow_discontinuity:FlowDiscontinuityCue",
-    "box_model": "cues.box_model:BoxModelCue",
-    "plane_sweep": "cues.plane_sweep:PlaneSweepCue",
+    "depth_oracle": "monohazard.cues.depth_oracle:DepthOracleCue",
+    "expected_flow": "monohazard.cues.expected_flow:ExpectedFlowCue",
+    "epipolar_depth": "monohazard.cues.epipolar_depth:EpipolarDepthCue",
+    "cnn_depth": "monohazard.cues.cnn_depth:CnnDepthCue",
+    "flow_discontinuity": "monohazard.cues.flow_discontinuity:FlowDiscontinuityCue",
+    "box_model": "monohazard.cues.box_model:BoxModelCue",
+    "plane_sweep": "monohazard.cues.plane_sweep:PlaneSweepCue",
 }
 
 
 class CueRegistry:
-    """Maps cue names to validated :class:`~cues.base.Cue` subclasses."""
+    """Maps cue names to validated :class:`~monohazard.cues.base.Cue` subclasses."""
 
     def __init__(self) -> None:
         self._cues: dict[str, type[Cue]] = {}
@@ -47,13 +47,15 @@ class CueRegistry:
             If the class breaks the contract; the message says which rule and carries the class.
         """
         if not inspect.isclass(cls) or not issubclass(cls, Cue):
-            raise PluginError(cls, f"expected a subclass of cues.base.Cue, got {cls!r}")
+            raise PluginError(cls, f"expected a subclass of monohazard.cues.base.Cue, got {cls!r}")
         name = getattr(cls, "name", None)
         if not isinstance(name, str) or not NAME_RE.match(name):
             raise PluginError(cls, f"expected class attribute name matching {NAME_RE.pattern}, got {name!r}")
         cfg = getattr(cls, "Config", None)
         if not (inspect.isclass(cfg) and issubclass(cfg, CueConfig)):
-            raise PluginError(cls, f"expected class attribute Config, a subclass of cues.base.CueConfig, got {cfg!r}")
+            raise PluginError(
+                cls, f"expected class attribute Config, a subclass of monohazard.cues.base.CueConfig, got {cfg!r}"
+            )
         if cfg.model_config.get("extra") != "forbid":
             raise PluginError(cls, "Config must forbid unknown fields (model_config extra='forbid')")
         try:

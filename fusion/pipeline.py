@@ -21,17 +21,17 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from cues.base import HAZARD_CLASSES, Cue, CueObservation, CueSetup, FrameContext, HazardClass
-from cues.errors import CueRuntimeError
-from cues.registry import CueRegistry, default_registry
-from fusion.timing import StageTimer
-from grids.image_grid import ImageHypothesisGrid
-from grids.rolling import GridParams, HazardGrid
-from monohazard.camera import Mounting, PinholeCamera
 from monohazard.config import LoadedConfig, Weights
+from monohazard.cues.base import HAZARD_CLASSES, Cue, CueObservation, CueSetup, FrameContext, HazardClass
+from monohazard.cues.errors import CueRuntimeError
+from monohazard.cues.registry import CueRegistry, default_registry
 from monohazard.frame import Frame
-from odometry.base import MotionEstimate
-from odometry.chain import OdometryChain, build_odometry
+from monohazard.fusion.timing import StageTimer
+from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.grids.image_grid import ImageHypothesisGrid
+from monohazard.grids.rolling import GridParams, HazardGrid
+from monohazard.odometry.base import MotionEstimate
+from monohazard.odometry.chain import OdometryChain, build_odometry
 
 log = logging.getLogger(__name__)
 

@@ -13,13 +13,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from cues.base import HAZARD_CLASSES
-from fusion.pipeline import FrameResult, HazardPipeline
-from grids.logodds import sigmoid
-from grids.rolling import HazardGrid
 from monohazard.config import LoadedConfig
 from monohazard.costmap import combine_costs, logodds_to_cost, probability_to_occupancy
+from monohazard.cues.base import HAZARD_CLASSES
 from monohazard.errors import MonohazardError
+from monohazard.fusion.pipeline import FrameResult, HazardPipeline
+from monohazard.grids.logodds import sigmoid
+from monohazard.grids.rolling import HazardGrid
 from monohazard.io.maps import write_occupancy_map
 from monohazard.io.sequence import FrameReadError, Sequence
 from monohazard.io.trajectory import write_tum_trajectory

@@ -1,5 +1,5 @@
 """Log-odds hazard grids: a rolling odom-frame window and the paper's image-space grid."""
 
-from grids.window import GridWindow, scatter_sum
+from monohazard.grids.window import GridWindow, scatter_sum
 
 __all__ = ["GridWindow", "scatter_sum"]

@@ -14,9 +14,9 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from cues.base import HAZARD_CLASSES, HazardClass
-from grids.window import GridWindow
-from monohazard.camera import PinholeCamera, project_base_points
+from monohazard.cues.base import HAZARD_CLASSES, HazardClass
+from monohazard.geometry.camera import PinholeCamera, project_base_points
+from monohazard.grids.window import GridWindow
 
 
 class ImageHypothesisGrid:
@@ -29,7 +29,7 @@ class ImageHypothesisGrid:
     shape : (h, w)
         Grid size in cells; cell (r, c) covers image pixels scaled by (W / w, H / h).
     clamp_min, clamp_max, decay : float
-        As in :class:`grids.rolling.GridParams`.
+        As in :class:`monohazard.grids.rolling.GridParams`.
     """
 
     def __init__(

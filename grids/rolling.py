@@ -15,8 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import gaussian_filter
 
-from cues.base import HAZARD_CLASSES, HazardClass
-from grids.window import GridWindow
+from monohazard.cues.base import HAZARD_CLASSES, HazardClass
+from monohazard.grids.window import GridWindow
 
 
 @dataclass(frozen=True)

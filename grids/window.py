@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from monohazard.checks import check_points
+from monohazard.geometry.checks import check_points
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,8 @@ from pathlib import Path
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from fusion.runner import run_sequence
     from monohazard.config import default_config_path, load_config
+    from monohazard.fusion.runner import run_sequence
 
     loaded = load_config(args.config or default_config_path())
     summary = run_sequence(args.input, loaded, args.out, max_frames=args.max_frames, progress=not args.quiet)
@@ -20,7 +20,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_cues(args: argparse.Namespace) -> int:
-    from cues.registry import default_registry
+    from monohazard.cues.registry import default_registry
 
     reg = default_registry()
     for name in reg.names():

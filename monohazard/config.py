@@ -14,12 +14,12 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from cues.base import CueConfig, HazardClass
-from cues.errors import UnknownCueError
-from cues.registry import CueRegistry, default_registry
-from monohazard.camera import Mounting, PinholeCamera, load_camera_info
+from monohazard.cues.base import CueConfig, HazardClass
+from monohazard.cues.errors import UnknownCueError
+from monohazard.cues.registry import CueRegistry, default_registry
 from monohazard.errors import ConfigError
-from odometry.config import OdometryConfig
+from monohazard.geometry.camera import Mounting, PinholeCamera, load_camera_info
+from monohazard.odometry.config import OdometryConfig
 
 CONFIG_VERSION = 1
 

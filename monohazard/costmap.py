@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from grids.logodds import sigmoid
+from monohazard.grids.logodds import sigmoid
 
 FREE_SPACE = 0
 INSCRIBED = 253

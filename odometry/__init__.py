@@ -1,5 +1,5 @@
 """Motion sources: external (SLAM) poses, the paper's image transform, smoothed visual odometry."""
 
-from odometry.base import MotionEstimate, OdometrySource
+from monohazard.odometry.base import MotionEstimate, OdometrySource
 
 __all__ = ["MotionEstimate", "OdometrySource"]

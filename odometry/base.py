@@ -75,7 +75,7 @@ class OdometrySource(Protocol):
 
         Raises
         ------
-        odometry.errors.OdometryError
+        monohazard.odometry.errors.OdometryError
             When the source cannot give any estimate (e.g. no pose for this stamp and no
             fallback); the pipeline then tries the next source of the fallback chain.
         """

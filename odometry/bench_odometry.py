@@ -2,7 +2,7 @@
 
 Usage::
 
-    python -m odometry.bench_odometry [--frames 150] [--tum /work/shared/data/tum_fr3_long_office_household]
+    python -m monohazard.odometry.bench_odometry [--frames 150] [--tum /work/shared/data/tum_fr3_long_office_household]
 
 Prints markdown tables: median and 90th-percentile ms/frame of every front end as the paper's
 image transform (``image_transform``, with and without the floor metric step) and as visual
@@ -23,15 +23,15 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from monohazard.camera import load_camera_info
 from monohazard.frame import Frame
+from monohazard.geometry.camera import load_camera_info
+from monohazard.geometry.transforms import invert
 from monohazard.io.trajectory import load_tum_trajectory
-from monohazard.transforms import invert
-from odometry.base import OdometrySource
-from odometry.errors import OdometryError
-from odometry.image_transform import ImageTransform, ImageTransformConfig, similarity_params
-from odometry.synthetic import FloorScene, default_rig, unicycle_trajectory
-from odometry.visual import VisualOdometry, VisualOdometryConfig
+from monohazard.odometry.base import OdometrySource
+from monohazard.odometry.errors import OdometryError
+from monohazard.odometry.image_transform import ImageTransform, ImageTransformConfig, similarity_params
+from monohazard.odometry.synthetic import FloorScene, default_rig, unicycle_trajectory
+from monohazard.odometry.visual import VisualOdometry, VisualOdometryConfig
 
 DETECTORS = ("sift", "orb", "klt")
 
@@ -94,7 +94,9 @@ def _angle_errors(frames: list[Frame], infos: list[dict[str, float]], fails: lis
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m odometry.bench_odometry", description="odometry timing table")
+    ap = argparse.ArgumentParser(
+        prog="python -m monohazard.odometry.bench_odometry", description="odometry timing table"
+    )
     ap.add_argument("--frames", type=int, default=150)
     ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (1 = the single-core target)")
     ap.add_argument("--tum", type=Path, default=None, help="TUM fr3 excerpt folder")

@@ -7,15 +7,15 @@ import logging
 import numpy as np
 from numpy.typing import NDArray
 
-from monohazard.camera import Mounting, PinholeCamera
 from monohazard.frame import Frame
-from monohazard.transforms import invert
-from odometry.base import MotionEstimate, OdometrySource
-from odometry.config import OdometryConfig
-from odometry.errors import OdometryError
-from odometry.external import ExternalPoses, ExternalPosesConfig
-from odometry.image_transform import ImageTransform, ImageTransformConfig
-from odometry.visual import VisualOdometry, VisualOdometryConfig
+from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.geometry.transforms import invert
+from monohazard.odometry.base import MotionEstimate, OdometrySource
+from monohazard.odometry.config import OdometryConfig
+from monohazard.odometry.errors import OdometryError
+from monohazard.odometry.external import ExternalPoses, ExternalPosesConfig
+from monohazard.odometry.image_transform import ImageTransform, ImageTransformConfig
+from monohazard.odometry.visual import VisualOdometry, VisualOdometryConfig
 
 log = logging.getLogger(__name__)
 

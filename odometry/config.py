@@ -6,9 +6,9 @@ from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from odometry.external import ExternalPosesConfig
-from odometry.image_transform import ImageTransformConfig
-from odometry.visual import VisualOdometryConfig
+from monohazard.odometry.external import ExternalPosesConfig
+from monohazard.odometry.image_transform import ImageTransformConfig
+from monohazard.odometry.visual import VisualOdometryConfig
 
 # Each source's config model carries a ``kind`` literal; this union grows with the sources.
 SourceConfig = Annotated[ExternalPosesConfig | ImageTransformConfig | VisualOdometryConfig, Field(discriminator="kind")]

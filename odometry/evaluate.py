@@ -2,10 +2,10 @@
 
 Usage::
 
-    python -m odometry.evaluate SEQ [SEQ ...] [--sources vo,sift,orb,klt,external] [--max-frames N]
-    python -m odometry.evaluate --make-synthetic DIR      # write the synthetic floor sequences
+    python -m monohazard.odometry.evaluate SEQ [SEQ ...] [--sources vo,sift,orb,klt,external] [--max-frames N]
+    python -m monohazard.odometry.evaluate --make-synthetic DIR      # write the synthetic floor sequences
 
-Each source runs alone (inside an :class:`~odometry.chain.OdometryChain`, so a failed frame holds
+Each source runs alone (inside an :class:`~monohazard.odometry.chain.OdometryChain`, so a failed frame holds
 the pose). The estimate ``odom_T_base`` is placed in the world by the first ground-truth pose
 (``world_T_base(0) odom_T_base(k)``, no further alignment: odometry must get the scale and the
 heading itself) and compared with ``groundtruth.txt`` converted to the base frame through
@@ -31,15 +31,15 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from monohazard.camera import Mounting, PinholeCamera
 from monohazard.frame import Frame
+from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.geometry.transforms import invert
 from monohazard.io.sequence import Sequence
-from monohazard.transforms import invert
-from odometry.base import OdometrySource
-from odometry.chain import OdometryChain
-from odometry.external import ExternalPoses, ExternalPosesConfig
-from odometry.image_transform import ImageTransform, ImageTransformConfig, similarity_params
-from odometry.visual import VisualOdometry, VisualOdometryConfig
+from monohazard.odometry.base import OdometrySource
+from monohazard.odometry.chain import OdometryChain
+from monohazard.odometry.external import ExternalPoses, ExternalPosesConfig
+from monohazard.odometry.image_transform import ImageTransform, ImageTransformConfig, similarity_params
+from monohazard.odometry.visual import VisualOdometry, VisualOdometryConfig
 
 FloatArray = NDArray[np.float64]
 SOURCES = ("vo", "vo_orb", "sift", "orb", "klt", "external", "vo>sift")
@@ -175,7 +175,7 @@ def run(seq_dir: Path, source: str, max_frames: int | None) -> Result:
 
 def make_synthetic(root: Path) -> list[Path]:
     """Write the synthetic floor benchmark sequences (600 frames each, 30 Hz) under ``root``."""
-    from odometry.synthetic import FloorScene, default_rig, unicycle_trajectory, write_sequence
+    from monohazard.odometry.synthetic import FloorScene, default_rig, unicycle_trajectory, write_sequence
 
     camera, mounting = default_rig()
     scenes = {
@@ -201,7 +201,7 @@ def _fmt(v: float, spec: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m odometry.evaluate", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m monohazard.odometry.evaluate", description=__doc__.split("\n")[0])
     ap.add_argument("sequences", nargs="*", type=Path)
     ap.add_argument("--sources", default=",".join(SOURCES))
     ap.add_argument("--max-frames", type=int, default=None)

@@ -9,12 +9,12 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
-from monohazard.camera import Mounting
 from monohazard.frame import Frame
+from monohazard.geometry.camera import Mounting
+from monohazard.geometry.transforms import invert
 from monohazard.io.trajectory import Trajectory, load_tum_trajectory
-from monohazard.transforms import invert
-from odometry.base import MotionEstimate
-from odometry.errors import OdometryError
+from monohazard.odometry.base import MotionEstimate
+from monohazard.odometry.errors import OdometryError
 
 
 class ExternalPosesConfig(BaseModel):

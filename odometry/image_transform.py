@@ -12,7 +12,7 @@ Pipeline per frame pair (``detector="sift"``, the paper's method):
    previous-frame pixels to current-frame pixels.
 
 The similarity has no metric scale. The floor does: matches below the horizon are mapped to
-floor points in the base frame through the floor homography (:func:`monohazard.camera.ground_points`)
+floor points in the base frame through the floor homography (:func:`monohazard.geometry.camera.ground_points`)
 and a 2D rigid transform between the two floor point sets (RANSAC + Kabsch) gives
 ``prev_T_curr`` in metres (:func:`planar_motion_from_floor`). Floor matches are taken from all
 mutual matches below the horizon, not only the similarity's inliers: under forward motion the
@@ -32,13 +32,13 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
-from monohazard.camera import Mounting, PinholeCamera, floor_homography, ground_points, horizon_row
 from monohazard.errors import GeometryError
 from monohazard.flow import track_lk
 from monohazard.frame import Frame
-from monohazard.transforms import se2, se3_from_se2
-from odometry.base import MotionEstimate
-from odometry.errors import OdometryError
+from monohazard.geometry.camera import Mounting, PinholeCamera, floor_homography, ground_points, horizon_row
+from monohazard.geometry.transforms import se2, se3_from_se2
+from monohazard.odometry.base import MotionEstimate
+from monohazard.odometry.errors import OdometryError
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

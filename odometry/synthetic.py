@@ -16,9 +16,9 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from monohazard.camera import Mounting, PinholeCamera, camera_info_dict, floor_homography, horizon_row
+from monohazard.geometry.camera import Mounting, PinholeCamera, camera_info_dict, floor_homography, horizon_row
+from monohazard.geometry.transforms import se2, se3_from_se2
 from monohazard.io.trajectory import write_tum_trajectory
-from monohazard.transforms import se2, se3_from_se2
 
 FloatArray = NDArray[np.float64]
 

@@ -2,7 +2,7 @@
 
 Front end: floor features (``detector="klt"`` by default: Shi-Tomasi corners below the horizon
 tracked by Lucas-Kanade) give a metric planar motion measurement per frame through the floor
-homography (:func:`odometry.image_transform.planar_motion_from_floor`).
+homography (:func:`monohazard.odometry.image_transform.planar_motion_from_floor`).
 
 Back end: a fixed-lag smoother (``gtsam.IncrementalFixedLagSmoother``, window ``lag`` seconds)
 over the per-frame motion increments ``D_k = prev_T_curr`` at frame k (``gtsam.Pose2``, base
@@ -28,7 +28,7 @@ x, y, theta in the current base frame) lifted to the ROS 6x6 ordering.
 Tracking failure (fewer than ``floor.min_inliers`` floor matches): the increment is then given by
 the motion prior alone. With ``on_failure="predict"`` (default) the source returns that prediction
 with ``valid=False`` and its (inflated, by construction) marginal covariance; with
-``on_failure="raise"`` it raises :class:`~odometry.errors.OdometryError` so the chain falls back,
+``on_failure="raise"`` it raises :class:`~monohazard.odometry.errors.OdometryError` so the chain falls back,
 and its next estimate is relative to the failed frame (``prev_index``), so nothing is counted twice.
 """
 
@@ -42,12 +42,12 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
-from monohazard.camera import Mounting, PinholeCamera
 from monohazard.frame import Frame
-from monohazard.transforms import se2, se2_params, se3_from_se2
-from odometry.base import MotionEstimate
-from odometry.errors import OdometryError
-from odometry.image_transform import (
+from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.geometry.transforms import se2, se2_params, se3_from_se2
+from monohazard.odometry.base import MotionEstimate
+from monohazard.odometry.errors import OdometryError
+from monohazard.odometry.image_transform import (
     FeatureParams,
     FloorParams,
     floor_mask,

@@ -13,9 +13,9 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from monohazard.camera import Mounting, PinholeCamera, camera_info_dict
+from monohazard.geometry.camera import Mounting, PinholeCamera, camera_info_dict
+from monohazard.geometry.transforms import make_transform, rot_z
 from monohazard.io.trajectory import write_tum_trajectory
-from monohazard.transforms import make_transform, rot_z
 
 Box = tuple[tuple[float, float, float], tuple[float, float, float]]
 

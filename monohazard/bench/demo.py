@@ -10,11 +10,11 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from cues.base import HazardClass
-from fusion.pipeline import FrameResult, HazardPipeline
-from monohazard.camera import project_base_points
 from monohazard.config import default_config_path, load_config
-from monohazard.transforms import invert
+from monohazard.cues.base import HazardClass
+from monohazard.fusion.pipeline import FrameResult, HazardPipeline
+from monohazard.geometry.camera import project_base_points
+from monohazard.geometry.transforms import invert
 
 DROP_BGR = np.array([0, 0, 255], np.uint8)  # red
 OVER_BGR = np.array([255, 128, 0], np.uint8)  # blue-ish

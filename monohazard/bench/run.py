@@ -13,8 +13,6 @@ from typing import Any
 
 import numpy as np
 
-from fusion.pipeline import FrameResult, HazardPipeline
-from fusion.runner import run_sequence
 from monohazard.bench.score import (
     DetectionTracker,
     GroundTruth,
@@ -25,6 +23,8 @@ from monohazard.bench.score import (
 )
 from monohazard.config import LoadedConfig, load_config
 from monohazard.errors import ConfigError, MonohazardError
+from monohazard.fusion.pipeline import FrameResult, HazardPipeline
+from monohazard.fusion.runner import run_sequence
 from monohazard.io.sequence import Sequence
 
 log = logging.getLogger(__name__)
@@ -106,7 +106,7 @@ def score_run(
             state["world_T_odom"] = world_T_base @ np.linalg.inv(res.odom_T_base)
         vis = views.add(world_T_base)
         if gt.drop_edges and res.index % track_every == 0:
-            from cues.base import HazardClass
+            from monohazard.cues.base import HazardClass
 
             g = pipe.grid
             lethal = sample_run_grid(

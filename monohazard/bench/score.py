@@ -15,9 +15,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import binary_dilation
 
-from monohazard.camera import Mounting, PinholeCamera, project_base_points
 from monohazard.errors import InputError
-from monohazard.transforms import invert
+from monohazard.geometry.camera import Mounting, PinholeCamera, project_base_points
+from monohazard.geometry.transforms import invert
 
 FREE, DROPOFF, OVERHANG, OBSTACLE, OUTSIDE = 0, 1, 2, 3, 4
 EDGE_BAND = 0.3  # m behind a drop edge

@@ -14,9 +14,9 @@ import tracemalloc
 from collections.abc import Iterator
 from pathlib import Path
 
-from fusion.pipeline import HazardPipeline
 from monohazard.config import LoadedConfig
 from monohazard.frame import Frame
+from monohazard.fusion.pipeline import HazardPipeline
 from monohazard.io.sequence import Sequence
 
 

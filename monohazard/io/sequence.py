@@ -12,9 +12,9 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from monohazard.camera import Mounting, PinholeCamera, load_camera_info
 from monohazard.errors import ConfigError, GeometryError, InputError
 from monohazard.frame import Frame
+from monohazard.geometry.camera import Mounting, PinholeCamera, load_camera_info
 from monohazard.io.trajectory import Trajectory, load_tum_trajectory
 
 log = logging.getLogger(__name__)

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from monohazard.errors import GeometryError, InputError
-from monohazard.transforms import from_tum, interpolate, to_tum
+from monohazard.geometry.transforms import from_tum, interpolate, to_tum
 
 
 @dataclass(frozen=True)

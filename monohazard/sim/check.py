@@ -11,10 +11,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-from monohazard.camera import PinholeCamera
 from monohazard.errors import MonohazardError
+from monohazard.geometry.camera import PinholeCamera
+from monohazard.geometry.transforms import apply
 from monohazard.sim.scenes import Scene
-from monohazard.transforms import apply
 
 #: Residual (95th percentile) above which a rendered sequence is rejected, metres.
 MAX_RESIDUAL_P95 = 0.01

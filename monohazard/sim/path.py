@@ -1,7 +1,7 @@
 """The wheelchair-like camera path through a scene.
 
 The base drives on the floor (z = 0) at constant speed with a gentle sinusoidal heading
-change; the camera rides on it through :class:`monohazard.camera.Mounting`. Poses are
+change; the camera rides on it through :class:`monohazard.geometry.camera.Mounting`. Poses are
 ``world_T_base`` (REP 103 base) and ``world_T_cam`` (OpenCV optical frame).
 """
 
@@ -12,10 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from monohazard.camera import Mounting
 from monohazard.errors import ConfigError
+from monohazard.geometry.camera import Mounting
+from monohazard.geometry.transforms import make_transform, rot_z
 from monohazard.sim.scenes import Scene
-from monohazard.transforms import make_transform, rot_z
 
 FloatArray = NDArray[np.float64]
 

@@ -22,8 +22,9 @@ import yaml
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from monohazard.camera import Mounting, PinholeCamera, camera_info_dict
 from monohazard.errors import ConfigError
+from monohazard.geometry.camera import Mounting, PinholeCamera, camera_info_dict
+from monohazard.geometry.transforms import to_tum
 from monohazard.sim.check import MAX_RESIDUAL_P95, ResidualAccumulator, SimCheckError
 from monohazard.sim.groundtruth import (
     DROPOFF,
@@ -38,7 +39,6 @@ from monohazard.sim.mjcf import scene_xml
 from monohazard.sim.path import CameraPath, camera_path
 from monohazard.sim.scenes import BAND, DROP_Z, FOOTPRINT_ROLES, SUPPORT_ROLES, Box, Scene
 from monohazard.sim.textures import default_cache_dir
-from monohazard.transforms import to_tum
 
 GENERATOR_VERSION = 1
 

@@ -15,7 +15,7 @@ from monohazard.bench.score import (
     sample_run_grid,
     score_maps,
 )
-from monohazard.transforms import make_transform, rot_z
+from monohazard.geometry.transforms import make_transform, rot_z
 
 
 def _gt(codes: np.ndarray, edges: list | None = None) -> GroundTruth:

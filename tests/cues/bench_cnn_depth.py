@@ -16,13 +16,13 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from cues.base import CueSetup, FrameContext
-from cues.cnn_depth import CnnDepthConfig, CnnDepthCue
-from cues.depth_alignment import FloorAligner, FloorAlignmentConfig
-from cues.depth_models import DepthKind, DepthModelConfig, OnnxDepthModel, output_camera
-from grids.window import GridWindow
-from monohazard.camera import Mounting, PinholeCamera
+from monohazard.cues.base import CueSetup, FrameContext
+from monohazard.cues.cnn_depth import CnnDepthConfig, CnnDepthCue
+from monohazard.cues.depth_alignment import FloorAligner, FloorAlignmentConfig
+from monohazard.cues.depth_models import DepthKind, DepthModelConfig, OnnxDepthModel, output_camera
 from monohazard.frame import Frame
+from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.grids.window import GridWindow
 from tests.cues.cnn_helpers import constant_depth_model, conv_depth_net, render_depth
 
 

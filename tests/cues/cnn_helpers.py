@@ -12,7 +12,7 @@ import onnx
 from numpy.typing import NDArray
 from onnx import TensorProto, helper, numpy_helper
 
-from monohazard.camera import Mounting, PinholeCamera
+from monohazard.geometry.camera import Mounting, PinholeCamera
 
 OPSET = 17
 IR_VERSION = 8

@@ -6,13 +6,13 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from cues.base import CueSetup, FrameContext
-from cues.tracking import TrackSet
-from grids.window import GridWindow
-from monohazard.camera import Mounting, PinholeCamera
+from monohazard.cues.base import CueSetup, FrameContext
+from monohazard.cues.tracking import TrackSet
 from monohazard.frame import Frame
-from monohazard.transforms import invert, make_transform, rot_z
-from odometry.base import MotionEstimate
+from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.geometry.transforms import invert, make_transform, rot_z
+from monohazard.grids.window import GridWindow
+from monohazard.odometry.base import MotionEstimate
 
 FloatArray = NDArray[np.float64]
 

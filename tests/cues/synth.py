@@ -8,12 +8,12 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from cues.base import CueSetup, FrameContext
-from grids.window import GridWindow
-from monohazard.camera import Mounting, PinholeCamera
+from monohazard.cues.base import CueSetup, FrameContext
 from monohazard.frame import Frame
-from monohazard.transforms import invert, make_transform
-from odometry.base import MotionEstimate
+from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.geometry.transforms import invert, make_transform
+from monohazard.grids.window import GridWindow
+from monohazard.odometry.base import MotionEstimate
 
 FloatArray = NDArray[np.float64]
 

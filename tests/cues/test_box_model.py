@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from cues.base import CueObservation, CueSetup, FrameContext, HazardClass
-from cues.box_model import BoxModelConfig, BoxModelCue, RoomLayout, best_fit_lines, remove_outliers
-from cues.registry import CueRegistry
-from grids.window import GridWindow
-from monohazard.camera import ground_points
+from monohazard.cues.base import CueObservation, CueSetup, FrameContext, HazardClass
+from monohazard.cues.box_model import BoxModelConfig, BoxModelCue, RoomLayout, best_fit_lines, remove_outliers
+from monohazard.cues.registry import CueRegistry
 from monohazard.frame import Frame
+from monohazard.geometry.camera import ground_points
+from monohazard.grids.window import GridWindow
 from tests.cues.synth import default_rig
 
 H, W = 480, 640

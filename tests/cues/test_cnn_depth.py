@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cues.base import CueObservation, CueSetup, FrameContext, HazardClass
-from cues.cnn_depth import CnnDepthConfig, CnnDepthCue
-from cues.depth_models import DepthKind, DepthModelError, output_camera
-from cues.registry import default_registry
-from grids.window import GridWindow
-from monohazard.camera import Mounting, PinholeCamera
+from monohazard.cues.base import CueObservation, CueSetup, FrameContext, HazardClass
+from monohazard.cues.cnn_depth import CnnDepthConfig, CnnDepthCue
+from monohazard.cues.depth_models import DepthKind, DepthModelError, output_camera
+from monohazard.cues.registry import default_registry
 from monohazard.frame import Frame
+from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.grids.window import GridWindow
 from tests.cues.cnn_helpers import constant_depth_model, render_depth
 
 CAM = PinholeCamera.from_fov(320, 240, 90.0)
@@ -99,7 +99,7 @@ def test_relative_model_of_a_drop_scene(tmp_path: Path, kind: DepthKind) -> None
 
 
 def test_sigma_is_wider_than_the_oracle() -> None:
-    from cues.depth_oracle import DepthOracleConfig
+    from monohazard.cues.depth_oracle import DepthOracleConfig
 
     assert CnnDepthConfig().sigma_depth_rel > 5 * DepthOracleConfig().sigma_depth_rel
 
@@ -108,7 +108,7 @@ def test_nan_output_gives_no_evidence_and_warns_once(tmp_path: Path, caplog: pyt
     z = render_depth(CAM_OUT, MOUNT, wall_x=8.0).astype(np.float32)
     z[10, 10] = np.nan
     cue = cue_for(tmp_path, z, "relative")
-    with caplog.at_level(logging.WARNING, logger="cues.cnn_depth"):
+    with caplog.at_level(logging.WARNING, logger="monohazard.cues.cnn_depth"):
         assert cue.observe(ctx(0)) is None
         assert cue.observe(ctx(1)) is None
     assert len([r for r in caplog.records if "NaN/inf" in r.getMessage()]) == 1

@@ -8,15 +8,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
-from cues.depth_alignment import (
+from monohazard.cues.depth_alignment import (
     FloorAligner,
     FloorAlignmentConfig,
     apply_alignment,
     fit_floor_alignment,
     floor_region,
 )
-from cues.depth_models import DepthKind, output_camera
-from monohazard.camera import Mounting, PinholeCamera
+from monohazard.cues.depth_models import DepthKind, output_camera
+from monohazard.geometry.camera import Mounting, PinholeCamera
 from tests.cues.cnn_helpers import render_depth
 
 CAM = PinholeCamera.from_fov(320, 240, 90.0)

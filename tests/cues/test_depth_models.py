@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from cues.depth_models import DepthKind, DepthModel, DepthModelConfig, DepthModelError, OnnxDepthModel
+from monohazard.cues.depth_models import DepthKind, DepthModel, DepthModelConfig, DepthModelError, OnnxDepthModel
 from tests.cues.cnn_helpers import channel_probe_model, constant_depth_model, conv_depth_net, identity_model
 
 W, H = 40, 30
@@ -23,7 +23,7 @@ def bgr_image(b: int, g: int, r: int, w: int = 64, h: int = 48) -> np.ndarray:
 
 
 def test_import_does_not_load_onnxruntime() -> None:
-    code = "import sys, cues.cnn_depth, cues.depth_models; print('onnxruntime' in sys.modules)"
+    code = "import sys, monohazard.cues.cnn_depth, monohazard.cues.depth_models; print('onnxruntime' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 

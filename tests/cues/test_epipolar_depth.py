@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from cues.base import HazardClass
-from cues.epipolar_depth import EpipolarDepthConfig, EpipolarDepthCue, ekf_update
-from monohazard.transforms import invert
+from monohazard.cues.base import HazardClass
+from monohazard.cues.epipolar_depth import EpipolarDepthConfig, EpipolarDepthCue, ekf_update
+from monohazard.geometry.transforms import invert
 from tests.cues.motion_synth import MOUNTING, SETUP, WINDOW, cells_mask, context, straight_poses, track_history
 
 

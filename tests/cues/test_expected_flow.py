@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cues.base import HazardClass
-from cues.expected_flow import ExpectedFlowConfig, ExpectedFlowCue
+from monohazard.cues.base import HazardClass
+from monohazard.cues.expected_flow import ExpectedFlowConfig, ExpectedFlowCue
 from tests.cues.motion_synth import SETUP, WINDOW, cells_mask, context, rotating_poses, straight_poses, track_history
 
 RECTS = [

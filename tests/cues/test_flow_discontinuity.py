@@ -7,15 +7,15 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from cues.base import CueObservation, FrameContext, HazardClass
-from cues.flow_discontinuity import (
+from monohazard.cues.base import CueObservation, FrameContext, HazardClass
+from monohazard.cues.flow_discontinuity import (
     FlowDiscontinuityConfig,
     FlowDiscontinuityCue,
     filter_chain,
     log_edges,
 )
-from cues.registry import CueRegistry
-from grids.window import GridWindow
+from monohazard.cues.registry import CueRegistry
+from monohazard.grids.window import GridWindow
 from tests.cues.synth import HPlane, Scene, VPlane, default_rig, frame_pair_context
 
 DROP = Scene(hplanes=[HPlane(0.0, x1=2.5), HPlane(-0.6, x0=2.5, texture_seed=3)], vplanes=[VPlane(6.0)])
@@ -161,7 +161,7 @@ def test_config_errors() -> None:
     with pytest.raises(ValidationError, match="spreading"):
         FlowDiscontinuityConfig(spreading="bilinear")  # type: ignore[arg-type]
     with pytest.raises(TypeError, match="FlowDiscontinuityConfig"):
-        from cues.box_model import BoxModelConfig
+        from monohazard.cues.box_model import BoxModelConfig
 
         FlowDiscontinuityCue(BoxModelConfig(), frame_pair_context(FLOOR)[1])
 
@@ -192,7 +192,7 @@ def test_dropoff_evidence_behind_the_lip_or_before_it() -> None:
 
 
 def test_cells_matches_a_per_cell_loop() -> None:
-    from cues.flow_discontinuity import _cells
+    from monohazard.cues.flow_discontinuity import _cells
 
     rng = np.random.default_rng(5)
     win = GridWindow(0.1, 30, 40, -20, -15)

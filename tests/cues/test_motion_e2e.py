@@ -6,9 +6,9 @@ import time
 
 import numpy as np
 
-from cues.base import HazardClass
-from cues.epipolar_depth import EpipolarDepthConfig, EpipolarDepthCue
-from cues.expected_flow import ExpectedFlowConfig, ExpectedFlowCue
+from monohazard.cues.base import HazardClass
+from monohazard.cues.epipolar_depth import EpipolarDepthConfig, EpipolarDepthCue
+from monohazard.cues.expected_flow import ExpectedFlowConfig, ExpectedFlowCue
 from monohazard.frame import Frame
 from tests.cues.motion_synth import SETUP, WINDOW, cells_mask, context, make_texture, render_step, straight_poses
 

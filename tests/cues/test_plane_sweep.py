@@ -7,14 +7,21 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from cues.base import CueObservation, CueSetup, FrameContext, HazardClass
-from cues.plane_sweep import PlaneSweepConfig, PlaneSweepCue, next_floor_range, normalize_image, plane_homography, sweep
-from cues.registry import default_registry
-from grids.window import GridWindow
-from monohazard.camera import Mounting, PinholeCamera
+from monohazard.cues.base import CueObservation, CueSetup, FrameContext, HazardClass
+from monohazard.cues.plane_sweep import (
+    PlaneSweepConfig,
+    PlaneSweepCue,
+    next_floor_range,
+    normalize_image,
+    plane_homography,
+    sweep,
+)
+from monohazard.cues.registry import default_registry
 from monohazard.frame import Frame
-from monohazard.transforms import invert, make_transform, rot_z
-from odometry.base import MotionEstimate
+from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.geometry.transforms import invert, make_transform, rot_z
+from monohazard.grids.window import GridWindow
+from monohazard.odometry.base import MotionEstimate
 from tests.cues.synth import HPlane, Scene, render
 
 CAMERA = PinholeCamera.from_fov(640, 480, 65.0)

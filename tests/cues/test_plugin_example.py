@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from cues.registry import CueRegistry
 from monohazard.config import parse_config
+from monohazard.cues.registry import CueRegistry
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "monohazard-curb-cue"
 
@@ -35,7 +35,7 @@ def test_entry_point_plugin_registers_and_runs(installed: Path, synthetic_sequen
     assert "dark_floor" in reg.names()
     loaded = parse_config({"version": 1, "cues": [{"name": "dark_floor", "params": {"threshold": 30}}]},
                           tmp_path / "c.yaml", registry=reg)
-    from fusion.pipeline import HazardPipeline
+    from monohazard.fusion.pipeline import HazardPipeline
     from monohazard.io.sequence import Sequence
 
     seq = Sequence(synthetic_sequence)

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from cues.base import HazardClass
-from cues.point_evidence import PointEvidenceConfig, PointEvidenceModel
-from grids.window import GridWindow
+from monohazard.cues.base import HazardClass
+from monohazard.cues.point_evidence import PointEvidenceConfig, PointEvidenceModel
+from monohazard.grids.window import GridWindow
 
 O = HazardClass.OVERHANG
 D = HazardClass.DROPOFF

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from cues.base import HazardClass
-from cues.point_evidence import PointEvidenceConfig, PointEvidenceModel
-from cues.tracking import FeatureTracker, TrackerConfig
+from monohazard.cues.base import HazardClass
+from monohazard.cues.point_evidence import PointEvidenceConfig, PointEvidenceModel
+from monohazard.cues.tracking import FeatureTracker, TrackerConfig
 from monohazard.frame import Frame
 from tests.cues.motion_synth import WINDOW, cells_mask
 

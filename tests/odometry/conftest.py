@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from monohazard.camera import Mounting, PinholeCamera
 from monohazard.frame import Frame
-from odometry.synthetic import FloorScene, default_rig, unicycle_trajectory
+from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.odometry.synthetic import FloorScene, default_rig, unicycle_trajectory
 
 
 @pytest.fixture(scope="session")

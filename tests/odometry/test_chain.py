@@ -7,17 +7,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from monohazard.camera import Mounting, PinholeCamera
 from monohazard.frame import Frame
+from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.geometry.transforms import invert, make_transform, rot_z
 from monohazard.io.trajectory import write_tum_trajectory
-from monohazard.transforms import invert, make_transform, rot_z
-from odometry.base import MotionEstimate
-from odometry.chain import OdometryChain, build_odometry
-from odometry.config import OdometryConfig
-from odometry.errors import OdometryError
-from odometry.external import ExternalPoses, ExternalPosesConfig
-from odometry.image_transform import ImageTransform
-from odometry.visual import VisualOdometry
+from monohazard.odometry.base import MotionEstimate
+from monohazard.odometry.chain import OdometryChain, build_odometry
+from monohazard.odometry.config import OdometryConfig
+from monohazard.odometry.errors import OdometryError
+from monohazard.odometry.external import ExternalPoses, ExternalPosesConfig
+from monohazard.odometry.image_transform import ImageTransform
+from monohazard.odometry.visual import VisualOdometry
 
 MOUNT = Mounting(height=0.8, pitch=0.4)
 FPS = 10.0

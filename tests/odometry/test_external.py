@@ -7,12 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from monohazard.camera import Mounting
 from monohazard.frame import Frame
+from monohazard.geometry.camera import Mounting
+from monohazard.geometry.transforms import invert, make_transform, rot_z
 from monohazard.io.trajectory import write_tum_trajectory
-from monohazard.transforms import invert, make_transform, rot_z
-from odometry.errors import OdometryError
-from odometry.external import ExternalPoses, ExternalPosesConfig
+from monohazard.odometry.errors import OdometryError
+from monohazard.odometry.external import ExternalPoses, ExternalPosesConfig
 
 MOUNT = Mounting(height=0.8, pitch=0.4, x=0.3)
 

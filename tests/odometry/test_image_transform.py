@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from monohazard.camera import PinholeCamera
 from monohazard.frame import Frame
-from odometry.config import OdometryConfig
-from odometry.errors import OdometryError
-from odometry.image_transform import ImageTransform, ImageTransformConfig, harris_corners, similarity_params
-from odometry.synthetic import floor_texture
-from odometry.visual import VisualOdometryConfig
+from monohazard.geometry.camera import PinholeCamera
+from monohazard.odometry.config import OdometryConfig
+from monohazard.odometry.errors import OdometryError
+from monohazard.odometry.image_transform import ImageTransform, ImageTransformConfig, harris_corners, similarity_params
+from monohazard.odometry.synthetic import floor_texture
+from monohazard.odometry.visual import VisualOdometryConfig
 
 CAM = PinholeCamera.from_fov(640, 480, 70.0)
 

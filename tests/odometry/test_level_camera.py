@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from monohazard.camera import Mounting, PinholeCamera, floor_homography, project_base_points
-from monohazard.transforms import apply, invert, se2, se2_params, se3_from_se2
-from odometry.image_transform import FloorParams, floor_mask, planar_motion_from_floor
-from odometry.visual import VisualOdometry, VisualOdometryConfig
+from monohazard.geometry.camera import Mounting, PinholeCamera, floor_homography, project_base_points
+from monohazard.geometry.transforms import apply, invert, se2, se2_params, se3_from_se2
+from monohazard.odometry.image_transform import FloorParams, floor_mask, planar_motion_from_floor
+from monohazard.odometry.visual import VisualOdometry, VisualOdometryConfig
 
 CAMERA = PinholeCamera.from_fov(640, 480, 65.0)
 MOUNTING = Mounting(height=1.0)
@@ -98,10 +98,10 @@ def test_lower_level_wins_without_help_and_loses_to_track_memory_and_the_gate() 
 
 @pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reason="mujoco not installed")
 def test_vo_on_a_rendered_scene(tmp_path: Path) -> None:
+    from monohazard.geometry.transforms import se2_from_se3
     from monohazard.io.sequence import Sequence
     from monohazard.sim.render import render_sequence
     from monohazard.sim.scenes import make_scene
-    from monohazard.transforms import se2_from_se3
 
     out = render_sequence(
         make_scene("open", 1),

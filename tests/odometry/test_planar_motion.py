@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from monohazard.camera import Mounting, PinholeCamera, project_base_points
-from monohazard.transforms import apply, invert, se2, se2_params, se3_from_se2
-from odometry.image_transform import (
+from monohazard.geometry.camera import Mounting, PinholeCamera, project_base_points
+from monohazard.geometry.transforms import apply, invert, se2, se2_params, se3_from_se2
+from monohazard.odometry.image_transform import (
     FloorParams,
     ImageTransform,
     ImageTransformConfig,

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from monohazard.frame import Frame
-from monohazard.transforms import se2, se2_from_se3, se2_params
-from odometry.errors import OdometryError
-from odometry.synthetic import unicycle_trajectory
-from odometry.visual import PlanarSmoother, VisualOdometry, VisualOdometryConfig
+from monohazard.geometry.transforms import se2, se2_from_se3, se2_params
+from monohazard.odometry.errors import OdometryError
+from monohazard.odometry.synthetic import unicycle_trajectory
+from monohazard.odometry.visual import PlanarSmoother, VisualOdometry, VisualOdometryConfig
 
 
 def _err(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -3,8 +3,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from monohazard.camera import Mounting
 from monohazard.errors import ConfigError
+from monohazard.geometry.camera import Mounting
 from monohazard.sim.path import camera_path, max_frames
 from monohazard.sim.scenes import make_scene
 

@@ -12,12 +12,12 @@ import yaml
 if importlib.util.find_spec("mujoco") is None:  # do not import it: the GL backend is chosen first
     pytest.skip("mujoco not installed", allow_module_level=True)
 
-from monohazard.camera import PinholeCamera, ground_points, load_camera_info
+from monohazard.geometry.camera import PinholeCamera, ground_points, load_camera_info
+from monohazard.geometry.transforms import from_tum, invert
 from monohazard.sim.check import ResidualAccumulator, backproject
 from monohazard.sim.groundtruth import DROPOFF, FREE, OUTSIDE, OVERHANG
 from monohazard.sim.render import SceneRenderer, render_sequence
 from monohazard.sim.scenes import make_scene
-from monohazard.transforms import from_tum, invert
 
 W, H = 160, 120
 HEIGHT, PITCH = 1.1, 3.0

@@ -3,8 +3,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from monohazard.camera import Mounting
 from monohazard.errors import ConfigError
+from monohazard.geometry.camera import Mounting
 from monohazard.sim.groundtruth import obstacle_footprints
 from monohazard.sim.path import camera_path
 from monohazard.sim.scenes import HAZARD_FREE_KINDS, KINDS, SUPPORT_ROLES, make_scene

@@ -7,10 +7,10 @@ from typing import ClassVar
 
 import pytest
 
-from cues.base import Cue, CueConfig, CueObservation, FrameContext
-from cues.errors import PluginError, UnknownCueError
-from cues.registry import CueRegistry, default_registry
 from monohazard.config import load_config, parse_config
+from monohazard.cues.base import Cue, CueConfig, CueObservation, FrameContext
+from monohazard.cues.errors import PluginError, UnknownCueError
+from monohazard.cues.registry import CueRegistry, default_registry
 from monohazard.errors import ConfigError
 
 REPO = Path(__file__).resolve().parents[2]
@@ -109,7 +109,7 @@ def test_registry_validates_at_registration() -> None:
     with pytest.raises(PluginError, match=r"abstract methods not implemented: observe"):
         reg.register(Abstract)
 
-    with pytest.raises(PluginError, match=r"expected a subclass of cues.base.Cue"):
+    with pytest.raises(PluginError, match=r"expected a subclass of monohazard.cues.base.Cue"):
         reg.register(int)  # type: ignore[arg-type]
 
     with pytest.raises(UnknownCueError, match=r"unknown cue 'x'; known cues: good_cue"):

@@ -9,7 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from monohazard.camera import (
+from monohazard.errors import ConfigError, GeometryError
+from monohazard.geometry.camera import (
     Mounting,
     PinholeCamera,
     floor_homography,
@@ -19,8 +20,7 @@ from monohazard.camera import (
     paper_level_depth,
     project_base_points,
 )
-from monohazard.errors import ConfigError, GeometryError
-from monohazard.transforms import (
+from monohazard.geometry.transforms import (
     apply,
     from_tum,
     interpolate,
@@ -130,7 +130,7 @@ def test_bad_intrinsics_and_mounting_are_rejected() -> None:
 def test_camera_info_round_trip(tmp_path) -> None:  # type: ignore[no-untyped-def]
     import yaml
 
-    from monohazard.camera import camera_info_dict
+    from monohazard.geometry.camera import camera_info_dict
 
     p = tmp_path / "ci.yaml"
     cam = PinholeCamera(500, 501, 320, 240, 640, 480, (0.1, 0.0, 0.0, 0.0, 0.0))

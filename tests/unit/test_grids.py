@@ -7,10 +7,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cues.base import HazardClass
-from grids.logodds import logit, sigmoid, updates_to_flip
-from grids.rolling import GridParams, HazardGrid
-from grids.window import GridWindow, scatter_sum
+from monohazard.cues.base import HazardClass
+from monohazard.grids.logodds import logit, sigmoid, updates_to_flip
+from monohazard.grids.rolling import GridParams, HazardGrid
+from monohazard.grids.window import GridWindow, scatter_sum
 
 D = HazardClass.DROPOFF
 O = HazardClass.OVERHANG
@@ -100,8 +100,8 @@ def test_integrate_rejects_wrong_shape() -> None:
 
 
 def test_image_grid_warp_moves_hypotheses() -> None:
-    from grids.image_grid import ImageHypothesisGrid
-    from monohazard.camera import PinholeCamera
+    from monohazard.geometry.camera import PinholeCamera
+    from monohazard.grids.image_grid import ImageHypothesisGrid
 
     cam = PinholeCamera.from_fov(640, 480, 65)
     ig = ImageHypothesisGrid(cam, (48, 64))
@@ -115,8 +115,8 @@ def test_image_grid_warp_moves_hypotheses() -> None:
 
 
 def test_image_grid_projection_covers_every_visible_floor_cell() -> None:
-    from grids.image_grid import ImageHypothesisGrid
-    from monohazard.camera import Mounting, PinholeCamera, project_base_points
+    from monohazard.geometry.camera import Mounting, PinholeCamera, project_base_points
+    from monohazard.grids.image_grid import ImageHypothesisGrid
 
     cam = PinholeCamera.from_fov(640, 480, 65)
     mount = Mounting(height=1.0)
@@ -143,7 +143,7 @@ def test_image_grid_projection_covers_every_visible_floor_cell() -> None:
 
 
 def test_hazard_cell_means_sparse_and_dense_paths_agree() -> None:
-    from grids.window import hazard_cell_means
+    from monohazard.grids.window import hazard_cell_means
 
     w = GridWindow(0.1, 20, 20, -10, -10)
     rng = np.random.default_rng(5)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from cues.base import Cue, CueConfig, CueObservation, FrameContext, HazardClass
-from monohazard.camera import ground_points
+from monohazard.cues.base import Cue, CueConfig, CueObservation, FrameContext, HazardClass
+from monohazard.geometry.camera import ground_points
 
 
 class DarkFloorConfig(CueConfig):

@@ -5,7 +5,7 @@ Frames
 - ``base``: robot base on the floor, REP 103: x forward, y left, z up; z = 0 is the floor.
 - ``cam``: OpenCV optical frame of the camera: x right, y down, z along the optical axis.
 
-``base_T_cam`` maps camera coordinates into the base frame (see :mod:`monohazard.transforms`).
+``base_T_cam`` maps camera coordinates into the base frame (see :mod:`monohazard.geometry.transforms`).
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ import numpy as np
 import yaml
 from numpy.typing import ArrayLike, NDArray
 
-from monohazard.checks import check_points, check_transform
 from monohazard.errors import ConfigError, GeometryError
-from monohazard.transforms import invert, make_transform, rot_x, rot_y, rot_z
+from monohazard.geometry.checks import check_points, check_transform
+from monohazard.geometry.transforms import invert, make_transform, rot_x, rot_y, rot_z
 
 FloatArray = NDArray[np.float64]
 

@@ -16,8 +16,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
-from monohazard.checks import check_points, check_transform
 from monohazard.errors import GeometryError
+from monohazard.geometry.checks import check_points, check_transform
 
 FloatArray = NDArray[np.float64]
 
