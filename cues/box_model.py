@@ -1,57 +1,10 @@
-"""Box-model cue: the IDE-3D room box (paper 001, Ripke & Lee 2016), made metric.
+"""Box-model cue: the IDE-3D room box (Ripke & Lee, "IDE-3D: Predicting Indoor Depth Utilizing
+Geometric and Monocular Cues", CSCI 2016), made metric.
 
-Pipeline (on a copy downsized to ``work_width`` px)
---------------------------------------------------
-1. Sobel edges: ``|grad I| > sobel_threshold`` (grey levels per px).
-2. Colour-similarity edges: a pixel whose CIELAB colour differs from its right or lower
-   neighbour by more than ``colour_threshold`` (the paper's "magenta" pixels). The edge map is
-   the AND of both (``edge_combine="and"``; the paper applies one after the other and does not
-   say how they combine) or their OR.
-3. Outlier removal: 8-connected components smaller than ``min_component`` (paper: 10) px are
-   dropped; the rest is cut into pieces ``linear_run`` (paper: 30) px wide and a piece is kept
-   only if it is straight: the smaller principal standard deviation of its pixels is at most
-   ``line_tolerance`` px (the paper's "resembled a linear line"; it does not define the test).
-4. Best-fit line search: seeds are remaining edge pixels (at most ``max_seeds``, evenly spread
-   in scan order). For each seed the paper tries 240 slopes and counts the edge pixels the line
-   overlays. Vectorised here: the direction from the seed to every edge pixel is binned into
-   ``n_slopes`` (240) angle bins over [0, pi); a bin's count (+ its two neighbours) is the
-   number of pixels within ~one bin width of that line. The best (seed, slope) over all seeds
-   wins (the paper scans seeds in order and is vague about which line is kept; the global best
-   is order-independent), its inliers (within ``line_tolerance``) are removed and the search
-   repeats, up to ``max_lines`` lines with at least ``min_line_support`` pixels. Each line is
-   refined by a least-squares fit (``cv2.fitLine``) to its inliers.
-5. Box model: lines that are below the horizon and not steeper than ``max_floor_slope_deg``
-   are floor/wall boundaries; near-vertical lines are wall/wall corners; lines above the
-   horizon are ceiling/wall boundaries. The floor boundary per column is the lowest (largest
-   row) floor line there: the floor is every pixel below it.
-6. Metric depth (beyond the paper, which only paints a colour gradient): floor depth from the
-   ground plane (known camera height, intrinsics, mounting); each floor line's two ends meet
-   the floor at known 3D points, so its wall is the vertical plane through them and a wall
-   pixel's depth is its ray's intersection with that plane. The ceiling is not made metric
-   (its height is unknown): wall planes continue up to the image top.
+Finds floor/wall boundary lines in one image, builds the room box and its metric depth
+(:class:`RoomLayout`), and emits drop-off evidence where the floor colour stops short of the box.
 
-Shared product
---------------
-``ctx.shared["room_layout"]`` = :class:`RoomLayout` (floor mask, boundary polyline, wall
-distances, lines, metric depth), for the expected-flow cue. Written on the frames the model
-runs (every ``every_n_frames``) and re-published, marked with its frame index, on the others.
-
-Sensor model (grid evidence, drop-off only)
--------------------------------------------
-Per column the floor is followed upwards from the image bottom through pixels whose colour
-matches the floor (CIELAB distance to the bottom band's mean < ``floor_colour_sigma`` times its
-spread). Let ``v_end`` be the row where that stops and ``v_box`` the box's floor boundary row.
-
-- ``v_end - v_box > min_gap_px`` and no box line within ``line_tolerance`` of ``v_end``: the
-  floor stops short of the wall with no wall behind it: drop-off candidate at the floor point of
-  ``v_end``: ``llr = dropoff_llr * c``.
-- ``|v_end - v_box| <= min_gap_px``: the floor reaches the wall: its floor points (every
-  ``pixel_stride`` rows) get ``floor_llr * c`` (<= 0).
-
-The confidence ``c`` is the boundary support: the share of image columns in which the floor
-boundary is backed by line inliers; with no floor line at all the box boundary is the horizon
-and ``c = no_boundary_confidence`` (the paper: the model fails where no boundary is visible).
-Obstacles on the floor also stop the floor: the default weight of this cue should stay low.
+The method, its equations and its measured behaviour: docs/CUES.md (``box_model``).
 """
 
 from __future__ import annotations

@@ -1,49 +1,10 @@
 """Epipolar depth cue: per-feature inverse-depth filters over KLT tracks, with known motion.
 
-Paper 000, sections V-C and VII-B ("depth from motion"): with the motion known, the depth of
-a tracked feature follows from the epipolar geometry, and refining it over many frames makes
-it accurate enough to tell the floor from a step down or a table top.
+Depth from motion as in "Inspecting Monocular Depth Perception" (sections V-C, VII-B): one scalar
+EKF per track (vectorised, equal to filterpy update by update); converged features go through
+the point sensor model.
 
-Filter (one scalar state per feature, anchored in the frame where the track started)
-------------------------------------------------------------------------------------
-State ``rho`` = inverse depth (1/m) along the anchor ray ``r_a`` (z = 1), variance ``P``.
-Measurement: the track's pixel ``z`` (2,) in the current frame b; ``h(rho) = pi(R r_a + rho t)``
-with ``(R, t) = camb_T_cama`` from the motion source (:mod:`monohazard.cues.motion_geometry`).
-
-- Initialisation: once the anchor->current baseline makes rho observable, the linear
-  triangulation ``rho0 = -(x_b x R r_a) . (x_b x t) / |x_b x t|^2`` with
-  ``P0 = 1 / (H^T R^-1 H)``; accepted when ``sqrt(P0) < init_rel_sigma * rho0``.
-- Predict (static world): ``rho- = rho``, ``P- = P + Q``, ``Q = (process_noise * rho)^2``.
-- Update (EKF, linearised at rho-), exactly filterpy's ``KalmanFilter.update`` with the
-  linearised measurement ``z_lin = z - h(rho-) + H rho-``::
-
-      H = d h / d rho                                   (2 x 1)
-      R = J_m Sigma_motion J_m^T + sigma_px^2 I         (motion covariance anchor->b, current pixel)
-      y = z - h(rho-)
-      S = H P- H^T + R
-      K = P- H^T S^-1
-      rho = rho- + K y
-      P = (1 - K H) P- (1 - K H)^T + K R K^T           (Joseph form)
-      P = max(P, sigma_px^2 / (H^T H))                  (anchor-pixel error: a bias, not noise)
-
-- Outliers: an update is rejected when the innovation ``y^T S^-1 y > innovation_gate`` or its
-  component off the epipolar line (what no depth can explain,
-  ``y^T S^-1 y - (H^T S^-1 y)^2 / (H^T S^-1 H)``) exceeds ``epipolar_gate``; a feature with more
-  than ``max_outliers`` rejections and more rejections than updates is dropped for good.
-- Converged: at least ``min_updates`` updates and ``sqrt(P) / rho < converge_rel_sigma``.
-
-The filters are a vectorised equivalent of one filterpy ``KalmanFilter(dim_x=1, dim_z=2)``
-per feature (the tests check update-by-update agreement): a Python loop over 400 filterpy
-objects costs several ms per frame, the vectorised form well under one.
-
-Evidence
---------
-Converged features become 3D points in the current base frame with range std
-``sigma_range = range * sqrt(P) / rho`` and go through the shared point sensor model
-(:class:`monohazard.cues.point_evidence.PointEvidenceModel`): points below the floor -> drop-off where
-their rays cross it; points in the height band -> overhang at their footprint; floor points
-and free rays -> evidence against. No evidence without a metric motion source. State is
-kept only for live tracks (dead tracks are dropped every frame).
+The method, its equations and its measured behaviour: docs/CUES.md (``epipolar_depth``).
 """
 
 from __future__ import annotations

@@ -1,59 +1,10 @@
 """Expected-flow room-model cue: does each tracked feature move like the floor, a wall, or neither?
 
-Paper 000, sections V-B, VI-B and VII-A: project features onto an empty-room model, move them
-with the known camera motion, and compare the flow they *would* have with the flow they have.
+The expected-flow method of "Inspecting Monocular Depth Perception" (sections V-B, VI-B, VII-A):
+per KLT track, an inverse-depth measurement under the known motion is scored against floor,
+below-floor, object, height-band and room-surface hypotheses.
 
-Sensor model
-------------
-For every track the cue takes the longest available baseline ``a -> b`` (up to
-``baseline_frames`` frames back, camera translation at least ``min_translation``) and works
-in the feature's inverse depth ``rho`` along its ray in camera a (see
-:mod:`monohazard.cues.motion_geometry`). The observed pixel in b gives a measurement of rho: a linear
-(algebraic) triangulation followed by one Gauss-Newton step in the metric of the predicted-
-pixel covariance::
-
-    S = J_m Sigma_motion J_m^T + 2 sigma_px^2 I          (motion covariance propagated to flow)
-    sigma_rho^2 = 1 / (J_rho^T S^-1 J_rho)
-    chi2 = e^T S^-1 e     (e = observed - predicted pixel at rho_hat; epipolar consistency)
-
-Tracks with ``chi2 > epipolar_gate`` (off the epipolar line: bad track, moving object) are
-dropped. With ``rho_hat ~ N(rho, sigma_rho^2)`` each room-model hypothesis is a likelihood;
-heights map to inverse depth by ``rho(z) = d_z / (z - o_z)`` (o = camera centre, d = ray in
-base, both at frame a):
-
-- floor (rays below the horizon): ``rho = rho(0)`` with the floor-height tolerance
-  ``floor_tolerance`` mapped to rho: ``N(rho_hat; rho(0), sigma_rho^2 + (rho'(0) tau)^2)``;
-- below the floor (drop-off): rho uniform on ``[rho(-drop_max), rho(-drop_min)]``;
-- above the floor (objects, low obstacles): rho uniform on ``[rho(tau_3), rho_max]``;
-- in the height band (overhang candidates): rho uniform on the band's interval, limited to
-  the horizontal range ``max_range`` and to depths ``>= min_depth``;
-- room surface (rays above the horizon): rho uniform on ``[0, rho_wall]`` where ``rho_wall``
-  is the first wall/ceiling of ``ctx.shared["room_layout"]`` (``planes_base``: (M, 4) rows
-  ``n . p + d = 0`` in the current base frame) or of the configured corridor prior.
-
-A uniform likelihood with Gaussian noise is ``[Phi((hi - rho_hat)/s) - Phi((lo - rho_hat)/s)] / (hi - lo)``.
-Evidence per feature (each clipped to ``+-llr_clip`` and multiplied by ``evidence_scale``,
-since consecutive frames share most of their baseline):
-
-- drop-off, below the horizon: ``llr = log L_below - log L_floor`` at the cell where the
-  feature's *current* ray meets the floor; not reported when the feature is clearly on an
-  object (``log L_above`` exceeds both by ``dominance``), since then the floor is hidden;
-- overhang: ``llr = log L_band - log mean(L_floor, L_below, L_above_low, L_room)`` at the
-  point's ground footprint, kept only when the structure has free floor under it:
-  ``free_below_count`` floor features lower in the image (within ``free_below_du`` px of its
-  column) whose floor point is farther than the footprint by ``free_below_margin`` (m)
-  (a table top or shelf shows floor under
-  it; a box or wall standing on the floor does not), otherwise multiplied by
-  ``unsupported_factor``;
-- free space: a floor feature's ray only certifies free space at the height it passes each
-  cell; ``free_llr`` goes on the cells where that height is in
-  ``[free_min_height, free_max_height]`` (table-top heights; a ray below the camera cannot
-  clear a shelf above it), stopping two cells short of the floor point.
-
-Without translation ``J_rho = 0``, ``sigma_rho`` is infinite and every likelihood ratio is 1:
-pure rotation gives no evidence. Features with ``sigma_rho > max_rel_sigma * rho_floor``
-(uninformative) are skipped, and a frame with fewer than ``min_features`` usable tracks
-reports nothing, so small motion and textureless views do not invent hazards.
+The method, its equations and its measured behaviour: docs/CUES.md (``expected_flow``).
 """
 
 from __future__ import annotations

@@ -1,91 +1,9 @@
 """Flow-discontinuity cue: sudden changes of optical flow are depth edges, depth edges are hazards.
 
-This is the method of paper 000 ("Inspecting Monocular Depth Perception", sections V-A and
-VI-C), with the weaknesses the paper names fixed.
+The method of "Inspecting Monocular Depth Perception" (sections V-A, VI-C), with the weaknesses
+the paper names fixed; with metric motion the field is the inverse-depth residual to the floor.
 
-Pipeline (all image work happens on a copy downsized to ``work_width`` pixels)
------------------------------------------------------------------------------
-1. Grey image -> ``cv2.resize`` (INTER_AREA) -> Gaussian (``presmooth_sigma``), as in V-A.
-2. Flow *from the current into the previous* image, so that every result lives on current
-   pixels (and therefore in the current base frame). ``flow_method="lk"`` (paper): pyramidal
-   Lucas-Kanade at points of a regular grid (``features="grid"``, every ``grid_step`` px) or
-   at Shi-Tomasi corners (``features="corners"``). ``flow_method="dis"``: OpenCV DIS dense
-   flow (ULTRAFAST preset) averaged into the same grid cells.
-3. A confidence per grid cell in [0, 1]: LK status, a texture test (the minimum eigenvalue of
-   the structure tensor, ``min_texture``), optionally a forward-backward check. Featureless
-   cells get confidence 0: LK "tracks" sensor noise there and returns near-zero flow, which
-   is what makes the paper's "feature islands" read as depth edges.
-4. The scalar field that is filtered:
-
-   - no metric motion (paper): the flow magnitude ``m = |f|`` (px);
-   - metric motion known (``use_motion``): the flow is explained by the camera motion
-     ``prev_T_curr`` and an inverse depth rho per pixel, linearised as
-     ``f = f_inf + rho * b`` with ``f_inf`` the flow of a point at infinity and ``b`` the
-     flow change per unit inverse depth (both computed from ``prev_T_curr``, ``base_T_cam``
-     and the camera). The field is the inverse depth *residual to the floor*
-     ``r = rho - rho_floor`` (1/m), ``rho_floor`` = inverse depth of the floor along the ray
-     (0 above the horizon). A safe floor gives ``r = 0`` everywhere: floor flow, including
-     floor feature islands, is discounted exactly, and the floor's smooth flow ramp no longer
-     feeds the LoG.
-
-5. Spreading to feature-poor cells: ``spreading="nearest"`` (paper: every empty cell takes
-   its nearest neighbour's value) or ``"normalized_convolution"``: ``(G * (c x)) / (G * c)``
-   with a Gaussian G of ``nc_sigma`` cells, whose denominator is also the *density* of
-   support (a confidence map).
-6. The paper's filter chain on the field: median ``median_size`` x ``median_size``, Gaussian
-   sigma ``gauss_sigma``, Laplacian of Gaussian sigma ``log_sigma`` (work-image pixels).
-7. Edges = zero crossings of the LoG whose lobe amplitude is large. The edge strength is made
-   dimensionless (relative change of flow):
-   ``e = sqrt(2 pi e) (gauss_sigma^2 + log_sigma^2) |LoG| / (local mean of the unsigned signal + noise floor)``,
-   i.e. the height of a step relative to the local signal (1 = the flow doubles across it).
-   With ``confidence_mask`` edges are kept only where the density is at least
-   ``min_density`` over the whole LoG support (both sides of the edge are measured), which
-   removes the edges at the borders of feature islands.
-8. Drop-off vs overhang, from the smoothed field ``a`` just above and ``b`` just below the
-   edge (``label_offset`` px):
-
-   - magnitude field, below the horizon (``horizon_row`` + ``horizon_margin``): flow that
-     drops going up the image (``b > a``: a farther surface seen just beyond the floor) is a
-     drop-off, ``p_drop = sigmoid((b - a) / (label_tau (a + b)/2))``; flow that rises going up
-     (a nearer surface above a farther one: table top over the floor behind it) is an
-     overhang, ``p_over = 1 - p_drop``. Above the horizon every depth edge is an overhang
-     candidate (``p_over = 1``).
-   - residual field (motion known): ``p_drop = sigmoid(4 (-a / (tau rho_floor) - 1))`` (the far
-     side is at least tau farther than the floor, relatively) times the
-     floor-likeness of the near side ``exp(-(b / (floor_tau rho_floor))^2 / 2)`` (``floor_tau``:
-     the floor's own residual scatters by ~10-15 % of rho_floor on rendered scenes); ``p_over`` =
-     ``sigmoid(4 (max(a, b) / (tau rho_floor) - 1))`` (something nearer than the floor, i.e.
-     above it). The top edge of a box on the floor, which the magnitude rule
-     calls a drop-off, has a near side that is not floor and is labelled an obstacle.
-
-Sensor model (image space -> LLR)
----------------------------------
-For an edge pixel with strength e, class share p_h and confidence c (the density)::
-
-    s       = 1 - exp(-(e - e_thr) / e_scale)        (saturating strength, 0 at the threshold)
-    llr_h   = L_h * s * p_h * c                      (L_drop = dropoff_llr, L_over = overhang_llr)
-
-Valid non-edge pixels below the horizon are "looked at, no discontinuity" and add
-``floor_llr`` (<= 0) to the drop-off LLR at their floor point, weighted by c (with motion only
-when the pixel is floor-consistent, ``|r| < floor_tau rho_floor``; then they also add
-``clear_llr`` <= 0 to the overhang LLR: the ray reached the floor through the height band).
-These per-pixel LLRs are ``CueObservation.image_llr`` (work resolution).
-
-Image -> grid
--------------
-- Drop-off (``drop_side="far"``, default): the edge row is the lip; the pixels from the edge up
-  to ``drop_rows`` rows above it are intersected with the floor plane (``ground_points``): the
-  lip and the floor-plane footprint of what is seen behind it (the drop itself, which no floor
-  pixel shows), ~0.3 m deep at 3 m. ``drop_side="near"``: the last visible floor, the pixel
-  ``label_offset`` px below the edge (0.1-0.5 m in front of the lip: free floor).
-- Overhang with motion: the near side's inverse depth gives the 3D point along the ray; if its
-  height is in ``[band_min, band_max]`` the LLR goes to its footprint.
-- Overhang without motion: the depth is unknown; the hazard is somewhere on the ray's footprint
-  while the ray is inside the height band (up to ``max_range``), n cells: each gets
-  ``log(1 + (exp(L) - 1) / n)`` (edge pixels of every ``pixel_stride``-th column).
-- Per cell and class the pixel LLRs are averaged (neighbouring pixels are not independent),
-  except that hazard readings win when they are at least ``hazard_fraction`` of the cell's
-  readings (as in :mod:`monohazard.cues.point_evidence`).
+The method, its equations and its measured behaviour: docs/CUES.md (``flow_discontinuity``).
 """
 
 from __future__ import annotations
@@ -441,7 +359,7 @@ def predicted_flow_terms(
 
 
 class FlowDiscontinuityCue(Cue):
-    """Depth edges from sudden changes of optical flow (paper 000, V-A / VI-C), with fixes.
+    """Depth edges from sudden changes of optical flow ("Inspecting Monocular Depth Perception", V-A, VI-C).
 
     Writes ``ctx.shared["sparse_flow"]`` = (uv_curr (N, 2), uv_prev (N, 2), conf (N,)) in
     full-resolution pixels when it computed LK flow and nobody else did.

@@ -1,31 +1,9 @@
 """Geometry shared by the motion cues (expected flow, epipolar depth).
 
-Inverse-depth parametrisation
------------------------------
-A feature first seen at pixel ``x_a`` in camera ``a`` lies on the ray ``r_a = K^-1 [x_a, 1]``
-(so ``r_a`` has z = 1). With inverse depth ``rho = 1 / z_a`` (z_a = depth along the optical
-axis of camera a, metres) the point is ``X_a = r_a / rho``. Mapped into camera ``b`` by
-``b_T_a = (R, t)`` and scaled by ``rho``::
+Inverse-depth parametrisation of a feature along its anchor ray, the pixel it predicts under
+``b_T_a``, and the predicted-pixel covariance from the motion covariance.
 
-    X~_b = rho * X_b = R r_a + rho t            (homogeneous, same pixel as X_b)
-    x_b(rho) = pi(X~_b) = (fx X~_x / X~_z + cx, fy X~_y / X~_z + cy)
-
-``rho = 0`` is the point at infinity (rotation-only flow); ``d x_b / d rho = dpi/dX~ . t``
-is zero without translation, which is why pure rotation carries no depth evidence.
-
-Motion uncertainty
-------------------
-``MotionEstimate.covariance`` is the covariance of ``prevbase_T_base`` in the current base
-frame (ROS order x, y, z, rx, ry, rz). We model the true motion as ``T Exp(delta)``,
-``delta ~ N(0, Sigma)``. Then ``base_T_prevbase`` becomes ``Exp(-delta) base_T_prevbase`` and
-for ``Y = base_T_cam_a`` applied to ``(r_a, rho)`` (the scaled point in the current base)::
-
-    X~_b(delta) = cam_R_base (Y - rho delta_t + Y x delta_r) + rho cam_t_base
-    dX~/d delta_t = -rho cam_R_base,   dX~/d delta_r = cam_R_base [Y]_x
-
-and the predicted-pixel covariance is ``J Sigma J^T`` with ``J = dpi/dX~ . dX~/d delta``.
-Over several frames the per-frame covariances are summed (random walk, small-motion
-approximation).
+The method, its equations and its measured behaviour: docs/CUES.md (``motion_geometry``).
 """
 
 from __future__ import annotations

@@ -1,57 +1,10 @@
 """Plane-sweep stereo over horizontal planes: a dense motion cue for drop-offs and overhangs.
 
-For a set of horizontal hypothesis planes ``z = h_k`` in the current base frame, each plane
-induces a homography between a reference frame ``baseline_frames`` ago and the current frame.
-The reference image, warped into the current one with each homography, is compared with the
-current image over small windows; per pixel the best plane gives the height of the surface
-seen there, the cost curve around it a confidence and a height uncertainty.
+Per pixel, the horizontal plane whose homography best explains the image ``baseline_frames``
+ago gives the height of the surface seen there; a dense version of the point sensor model turns
+those heights into drop-off and overhang evidence.
 
-Geometry (frames as in ``docs/ARCHITECTURE.md``)
------------------------------------------------
-``refcam_T_cam = cam_T_base @ refbase_T_base @ base_T_cam`` with
-``refbase_T_base = inv(odom_T_refbase) @ odom_T_base`` (the reference pose is the odom pose
-recorded with the reference image). Let ``(R, t) = refcam_T_cam``. The plane ``z = h`` of the
-current base, in current camera coordinates X, is ``n^T X = d`` with ``n = base_R_cam^T e_z``
-(row 2 of ``base_R_cam``) and ``d = h - base_t_cam_z``. For X on the plane
-``X_ref = R X + t = R X + t (n^T X) / d = (R + t n^T / d) X``, hence the homography from
-current to reference pixels ``H_k = K (R + t n^T / d) K^-1`` (``cv2.warpPerspective`` with
-``WARP_INVERSE_MAP`` samples the reference image at ``H_k x``).
-
-Along the ray of a current pixel with base direction ``D`` (from the camera centre, height
-``c = base_t_cam_z``), the plane point is at ``s = (h - c) / D_z``: its inverse depth is
-proportional to ``q = 1 / (c - h)`` and the image parallax between planes is close to linear
-in ``q``. Planes below the camera (h < c) apply to pixels looking down (``D_z < 0``), the
-others to pixels looking up.
-
-Photometric cost
-----------------
-Both images are downsized (``work_width``), locally normalised,
-``g_n = (g - mean_w(g)) / (std_w(g) + texture_floor)`` over ``norm_window`` px, and the cost
-of plane k is ``C_k = box_w(|g_n - warp_k(g_n^ref)|)`` over a ``cost_window`` (width x height;
-wider than tall keeps the image rows of a drop edge apart). Pixels whose local std is below
-``min_texture`` grey levels are unknown (no evidence), never free.
-
-Per pixel: best plane ``k*`` with cost ``c1``; ``c2`` = best cost of the planes at least two
-steps away from ``k*``; accepted when ``c1 <= min(max_cost, rel_cost * median(c1))`` (the
-median over this frame's textured pixels: the threshold follows the camera's noise) and
-``c2 - c1 >= min_margin``. The
-minimum is refined by a parabola through the costs of ``k* - 1, k*, k* + 1`` in ``q``; its
-curvature ``a`` gives ``sigma_q = sqrt(cost_noise / a)`` and ``sigma_h = sigma_q / q^2``.
-
-Evidence
---------
-Accepted pixels (every ``stride``-th) become base-frame points at their plane height and go
-through the shared :class:`~monohazard.cues.point_evidence.PointEvidenceModel` with range std
-``sigma_h / |dir_z|``: floor points are evidence against a drop-off at their cell, below-floor
-points mark missing floor from their ray's floor crossing on (vertical risers and stairwell
-walls also pick heights below 0, which is the right answer), band points are overhang evidence
-at their footprint. A band point counts only when the structure below it in the image does not
-stand on the floor there: the first floor pixel below in the same column must lie farther than
-the point's footprint by ``standing_margin`` (a table top has floor far behind its edge below
-it; a box face, a stool or a wall reaches the floor at its own footprint). No evidence without
-``min_baseline`` of camera translation between the two frames (pure rotation, standstill).
-The grid adds LLRs every frame and one persistent mismatch repeats each frame, so the per-frame
-LLRs are small (several consistent frames make a cell lethal).
+The method, its equations and its measured behaviour: docs/CUES.md (``plane_sweep``).
 """
 
 from __future__ import annotations

@@ -1,38 +1,9 @@
-"""Sensor model shared by every cue that produces 3D points (depth oracle, CNN depth, epipolar depth).
+"""Sensor model shared by the cues that produce 3D points (depth oracle, CNN depth, epipolar depth).
 
-Given points seen along camera rays, with a depth uncertainty per point, it writes drop-off
-and overhang log-likelihood ratios into the grid window.
+Turns points seen along camera rays, each with a depth std, into drop-off and overhang
+log-likelihood ratios on the grid window.
 
-Model (all heights in the base frame, floor at z = 0)
------------------------------------------------------
-For a point at height z seen at range d with depth std ``sigma_d``, the height std is
-``sigma_h = sigma_d * |dir_z|`` (dir = unit ray direction) plus ``height_noise``. With the
-floor tolerance tau and the standard normal CDF Phi:
-
-- ``p_floor = Phi((tau - z) / sigma_h) - Phi((-tau - z) / sigma_h)`` -- the point is floor.
-  Floor support at the point's cell is evidence *against* a drop-off:
-  ``llr_drop += floor_llr * p_floor`` (floor_llr < 0).
-- ``p_below = Phi((-tau - z) / sigma_h)`` -- the point is below the floor: the floor is missing
-  where its ray crosses z = 0 and everywhere along the ray from there to the point's
-  footprint: ``llr_drop += below_llr * p_below`` on those cells (below_llr > 0).
-- ``p_band = Phi((band_max - z) / sigma_h) - Phi((band_min - z) / sigma_h)`` -- the point lies
-  in the robot's height band: ``llr_over += band_llr * p_band`` at its footprint when
-  p_band > 0.5, else ``band_free_llr * (1 - p_band)`` (a surface seen outside the band).
-- Edge back-fill (``edge_fill`` > 0): per azimuth bin, the nearest below-floor crossing ``r_c``
-  and the last floor point ``r_f`` before it bracket the edge; if ``r_c - r_f <= edge_fill``
-  the ray stretch ``[r_f + edge_fill_margin, r_c]`` also gets ``below_llr * p_below``.
-- The ray's free stretch inside the height band, before the point, is evidence against an
-  overhang on the cells it passes: ``llr_over += band_free_llr`` (band_free_llr < 0) -- but only
-  where it contradicts what was seen: each cell remembers the lowest and highest height at
-  which band structure was observed (:class:`StructureHeights`), and a free reading at height
-  z counts there only if ``lo - tol <= z <= hi + tol`` (or nothing was seen). A ray passing
-  0.2 m above a table top, or the floor seen under it, leaves the top's evidence alone.
-
-Per cell and frame the point contributions are averaged (points in one cell are not
-independent readings), except that hazard evidence is kept when at least
-``hazard_fraction`` of the cell's readings support it (a thin edge must not be averaged
-away by the floor around it). Evidence fades with range: every LLR is multiplied by
-``exp(-(d / range_scale)^2)`` and nothing beyond ``max_range`` (horizontal, m) counts.
+The method, its equations and its measured behaviour: docs/CUES.md (``point_evidence``).
 """
 
 from __future__ import annotations

@@ -1,24 +1,9 @@
 """Shared KLT feature tracker for the motion cues.
 
-One tracker runs per frame; its result (:class:`TrackSet`) goes into
-``ctx.shared["tracks"]`` so every cue that needs sparse flow reuses it
-(:func:`shared_tracks` computes it once per frame).
+Pyramidal Lucas-Kanade with a forward-backward check on a downsized grey image, Shi-Tomasi
+re-detection bucketed on a grid; positions in full-resolution pixels with a per-track history.
 
-Method
-------
-- Works on the grey image resized by ``scale`` (e.g. 640x480 -> 320x240, INTER_AREA).
-- Pyramidal Lucas-Kanade (``cv2.calcOpticalFlowPyrLK``) forward and backward; a track is
-  kept when both passes succeed and the forward-backward error is below
-  ``fb_threshold`` (small-image pixels).
-- When fewer than ``redetect_fraction * max_tracks`` tracks survive, Shi-Tomasi corners
-  (``cv2.goodFeaturesToTrack``) are detected away from existing tracks and bucketed on a
-  ``grid_cols x grid_rows`` grid so no cell holds more than its share: tracks stay spread
-  over the image (the floor near the robot and the far structure both get features);
-  ``row_weights`` sets the share of each row (default: most just below the horizon).
-- Coordinates handed out are full-resolution pixels (pixel-centre convention).
-
-Each track keeps the last ``history`` positions, so cues can take a baseline of several
-frames (``TrackSet.history[:, j]`` is the position ``j`` frames ago, NaN if not tracked then).
+The method, its equations and its measured behaviour: docs/CUES.md (``tracking``).
 """
 
 from __future__ import annotations
