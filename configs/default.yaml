@@ -32,19 +32,19 @@ odometry:
 cues:                        # every monocular cue on (docs/CUES.md); weights per cue and class
   # Overhang weights: only the flow discontinuity's overhang evidence is trustworthy so far
   # (BENCHMARKS.md); the 3D cues' overhang evidence is off until it is.
-  - name: plane_sweep        # dense sweep over horizontal planes with the known motion: carries the drop-off layer
+  - cue: plane_sweep        # dense sweep over horizontal planes with the known motion: carries the drop-off layer
     weight: {dropoff: 1.0, overhang: 0.0}
-  - name: epipolar_depth     # per-feature inverse-depth Kalman filters -> point sensor model
+  - cue: epipolar_depth     # per-feature inverse-depth Kalman filters -> point sensor model
     weight: {dropoff: 0.3, overhang: 0.0}
-  - name: expected_flow      # KLT flow vs. floor / room-model hypotheses under the known motion
+  - cue: expected_flow      # KLT flow vs. floor / room-model hypotheses under the known motion
     weight: {dropoff: 0.3, overhang: 0.0}
-  - name: flow_discontinuity # the first paper's cue, with its weaknesses fixed
+  - cue: flow_discontinuity # the first paper's cue, with its weaknesses fixed
     weight: {dropoff: 0.5, overhang: 1.0}
-  - name: box_model          # IDE-3D box model: publishes the room layout (its grid evidence is calibrated to 0)
+  - cue: box_model          # IDE-3D box model: publishes the room layout (its grid evidence is calibrated to 0)
     params: {every_n_frames: 15}
-  - name: depth_oracle       # ground-truth / RGB-D depth from the input folder: the benchmark's upper bound
+  - cue: depth_oracle       # ground-truth / RGB-D depth from the input folder: the benchmark's upper bound
     enabled: false
-  - name: cnn_depth          # an exported ONNX depth network (docs/CNN.md); needs params.model.path
+  - cue: cnn_depth          # an exported ONNX depth network (docs/CNN.md); needs params.model.path
     enabled: false
     params: {every_n_frames: 6, stride: 4, model: {path: null, kind: inverse_relative, input_size: [256, 256]}}
 

@@ -26,6 +26,6 @@ odometry:
     - kind: external         # SLAM poses (the chair runs LIDAR SLAM)
 
 cues:
-  - name: depth_oracle
+  - cue: depth_oracle
     enabled: true
     params: {stride: 6}

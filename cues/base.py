@@ -16,12 +16,13 @@ from __future__ import annotations
 import enum
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Generic, TypeVar, get_args, get_origin
 
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict
 
+from monohazard.cues.products import FrameProducts, ProductRequest
 from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera
 from monohazard.grids.window import GridWindow
@@ -87,10 +88,20 @@ class FrameContext:
     window : GridWindow
         The grid window the observation must be expressed on (odom frame).
     odom_T_base : ndarray, shape (4, 4)
-        Current pose of the base in the odom frame.
-    shared : dict
-        Per-frame products cues share (documented keys: ``"room_layout"`` from the box
-        model cue, ``"sparse_flow"`` tracks). Cleared every frame.
+        Current pose of the base in the odom frame (held at the last vouched pose when the
+        odometry has none for this frame).
+    products : FrameProducts
+        The frame's shared products (:mod:`monohazard.cues.products`): the pipeline's downsized
+        grey images and KLT tracks, and what producer cues published before this cue ran.
+    gated : str or None
+        None when the pipeline will use this cue's evidence for this frame; otherwise why it
+        will drop it (``"no_motion"``, ``"odometry_invalid"``, ``"not_metric"``,
+        ``"first_frame"``). The cue is called anyway so it can keep its state; it may skip
+        computing evidence.
+    pose_vouched : bool
+        The odometry vouched for ``odom_T_base`` at this frame (a valid metric estimate, or the
+        first frame, which defines odom). When False the pose is a held guess: evidence is
+        dropped, and a stateful cue must not anchor new state at it.
     """
 
     frame: Frame
@@ -98,7 +109,15 @@ class FrameContext:
     motion: MotionEstimate | None
     window: GridWindow
     odom_T_base: NDArray[np.float64]
-    shared: dict[str, Any] = field(default_factory=dict)
+    products: FrameProducts = field(default_factory=FrameProducts)
+    gated: str | None = None
+    pose_vouched: bool = True
+
+    def __post_init__(self) -> None:
+        if self.products.frame is None and self.products.frame_index in (-1, self.frame.index):
+            # a context built by hand (tests, notebooks): downsized images are made on first use
+            self.products.frame = self.frame
+            self.products.frame_index = self.frame.index
 
     @property
     def dt(self) -> float:
@@ -132,27 +151,67 @@ class CueObservation:
         return cls(llr={h: z.copy() for h in HAZARD_CLASSES}, observed={h: f.copy() for h in HAZARD_CLASSES})
 
 
-class Cue(ABC):
-    """Base class of cue plugins.
+ConfigT = TypeVar("ConfigT", bound=CueConfig)
 
-    Subclasses set ``name`` (lower_snake_case, unique), ``Config`` (a :class:`CueConfig`
-    subclass; its defaults must be valid) and implement :meth:`observe`.
-    ``needs_motion`` cues are skipped (no evidence) on frames without a metric motion
-    estimate. ``produces`` lists image-space products the cue writes into ``ctx.shared``.
+
+class Cue(ABC, Generic[ConfigT]):
+    """Base class of cue plugins, generic over the cue's parameter model.
+
+    Subclass as ``class MyCue(Cue[MyConfig])``: ``Config`` is then ``MyConfig`` (it may also be
+    set explicitly) and ``self.config`` is typed as ``MyConfig``. Set ``name`` (lower_snake_case,
+    unique) and implement :meth:`observe`. The pipeline calls every enabled cue on every frame,
+    in an order where producers run before the consumers of their products; it drops the
+    evidence of frames it gates (``ctx.gated``; e.g. no metric motion for a ``needs_motion``
+    cue), never the call, so stateful cues keep their state.
+
+    Class attributes
+    ----------------
+    name : str
+        The plugin name used as ``cue:`` in configuration files.
+    Config : type of CueConfig
+        The parameter model (``params:`` in YAML).
+    needs_motion : bool
+        Evidence needs a metric motion estimate since the previous frame.
+    needs_depth : bool
+        Frames must carry their depth image (``Frame.depth``).
+    produces : tuple of types
+        Cue products this cue publishes each frame (``ctx.products.publish(value)``).
+    consumes : tuple of types
+        Cue products this cue reads (``ctx.products.get(Type)``); an enabled producer must exist.
     """
 
     name: ClassVar[str]
     Config: ClassVar[type[CueConfig]]
     needs_motion: ClassVar[bool] = False
     needs_depth: ClassVar[bool] = False
+    produces: ClassVar[tuple[type, ...]] = ()
+    consumes: ClassVar[tuple[type, ...]] = ()
 
-    def __init__(self, config: CueConfig, setup: CueSetup) -> None:
-        self.config = config
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "Config" in cls.__dict__:
+            return
+        for base in getattr(cls, "__orig_bases__", ()):
+            if get_origin(base) is Cue:
+                (arg,) = get_args(base)
+                if isinstance(arg, type) and issubclass(arg, CueConfig):
+                    cls.Config = arg
+                return
+
+    def __init__(self, config: ConfigT, setup: CueSetup) -> None:
+        cfg_cls = getattr(type(self), "Config", None)
+        if cfg_cls is not None and not isinstance(config, cfg_cls):
+            raise TypeError(f"{type(self).__name__}: expected {cfg_cls.__name__}, got {type(config).__name__}")
+        self.config: ConfigT = config
         self.setup = setup
+
+    def requests(self) -> tuple[ProductRequest, ...]:
+        """Pipeline products this cue reads (downsized images, tracks), from its configuration."""
+        return ()
 
     @abstractmethod
     def observe(self, ctx: FrameContext) -> CueObservation | None:
         """Evidence for this frame, or None when the cue has nothing to say."""
 
-    def reset(self) -> None:  # noqa: B027 - optional hook
+    def reset(self) -> None:
         """Forget per-sequence state (tracks, filters)."""

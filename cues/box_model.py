@@ -86,7 +86,7 @@ class BoxLine:
 
 @dataclass(frozen=True)
 class RoomLayout:
-    """The box model of the room for one frame (shared as ``ctx.shared["room_layout"]``).
+    """The box model of the room for one frame (published as a cue product: ``ctx.products.get(RoomLayout)``).
 
     Attributes
     ----------
@@ -274,17 +274,15 @@ def best_fit_lines(edges: BoolArray, cfg: BoxModelConfig) -> list[BoxLine]:
     return lines
 
 
-class BoxModelCue(Cue):
+class BoxModelCue(Cue[BoxModelConfig]):
     """IDE-3D box model: floor/wall boundaries -> metric room box -> 'floor that stops' evidence."""
 
     name = "box_model"
-    Config = BoxModelConfig
     needs_motion = False
+    produces = (RoomLayout,)
 
-    def __init__(self, config: CueConfig, setup: CueSetup) -> None:
+    def __init__(self, config: BoxModelConfig, setup: CueSetup) -> None:
         super().__init__(config, setup)
-        if not isinstance(config, BoxModelConfig):
-            raise TypeError(f"box_model: expected BoxModelConfig, got {type(config).__name__}")
         self.cfg = config
         self.scale = config.work_width / setup.camera.width
         self.work_camera = setup.camera.scaled(self.scale)
@@ -461,11 +459,11 @@ class BoxModelCue(Cue):
         self._count += 1
         if not run:
             if self._layout is not None:
-                ctx.shared["room_layout"] = self._layout
+                ctx.products.publish(self._layout)
             return None
         lay = self.layout(ctx.frame.image, ctx.frame.index)
         self._layout = lay
-        ctx.shared["room_layout"] = lay
+        ctx.products.publish(lay)
         small = np.asarray(
             cv2.resize(
                 ctx.frame.image, (self.work_camera.width, self.work_camera.height), interpolation=cv2.INTER_AREA

@@ -53,7 +53,7 @@ class CnnDepthConfig(CueConfig):
     evidence: PointEvidenceConfig = Field(default_factory=PointEvidenceConfig)
 
 
-class CnnDepthCue(Cue):
+class CnnDepthCue(Cue[CnnDepthConfig]):
     """Monocular depth network -> floor-aligned metric depth -> drop-off / overhang evidence.
 
     Parameters
@@ -71,12 +71,9 @@ class CnnDepthCue(Cue):
     """
 
     name = "cnn_depth"
-    Config = CnnDepthConfig
 
-    def __init__(self, config: CueConfig, setup: CueSetup, model: DepthModel | None = None) -> None:
+    def __init__(self, config: CnnDepthConfig, setup: CueSetup, model: DepthModel | None = None) -> None:
         super().__init__(config, setup)
-        if not isinstance(config, CnnDepthConfig):
-            raise TypeError(f"cnn_depth: expected CnnDepthConfig, got {type(config).__name__}")
         self.cfg = config
         if model is None:
             if config.model.path is None:

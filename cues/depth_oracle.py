@@ -21,17 +21,14 @@ class DepthOracleConfig(CueConfig):
     evidence: PointEvidenceConfig = Field(default_factory=PointEvidenceConfig)
 
 
-class DepthOracleCue(Cue):
+class DepthOracleCue(Cue[DepthOracleConfig]):
     """Per-pixel depth -> 3D points in base -> drop-off / overhang evidence."""
 
     name = "depth_oracle"
-    Config = DepthOracleConfig
     needs_depth = True
 
-    def __init__(self, config: CueConfig, setup: CueSetup) -> None:
+    def __init__(self, config: DepthOracleConfig, setup: CueSetup) -> None:
         super().__init__(config, setup)
-        if not isinstance(config, DepthOracleConfig):
-            raise TypeError(f"depth_oracle: expected DepthOracleConfig, got {type(config).__name__}")
         self.cfg = config
         self.model = PointEvidenceModel(config.evidence, setup.band_min, setup.band_max, setup.resolution)
 

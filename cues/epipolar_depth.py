@@ -16,7 +16,8 @@ from pydantic import Field, model_validator
 from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext
 from monohazard.cues.motion_geometry import inv2, pixel_covariance, project_inverse_depth
 from monohazard.cues.point_evidence import PointEvidenceConfig, PointEvidenceModel
-from monohazard.cues.tracking import FeatureTracker, TrackerConfig, TrackSet, shared_tracks
+from monohazard.cues.products import ProductRequest, TrackRequest
+from monohazard.cues.tracking import TrackerConfig, TrackSet
 from monohazard.geometry.transforms import invert
 
 FloatArray = NDArray[np.float64]
@@ -170,25 +171,23 @@ def ekf_update(
     return rho_post, P_post, d2, d2_perp
 
 
-class EpipolarDepthCue(Cue):
+class EpipolarDepthCue(Cue[EpipolarDepthConfig]):
     """KLT tracks + known motion -> per-feature inverse-depth filters -> 3D points -> evidence."""
 
     name = "epipolar_depth"
-    Config = EpipolarDepthConfig
     needs_motion = True
 
-    def __init__(self, config: CueConfig, setup: CueSetup) -> None:
+    def __init__(self, config: EpipolarDepthConfig, setup: CueSetup) -> None:
         super().__init__(config, setup)
-        if not isinstance(config, EpipolarDepthConfig):
-            raise TypeError(f"epipolar_depth: expected EpipolarDepthConfig, got {type(config).__name__}")
         self.cfg = config
-        self.tracker = FeatureTracker(config.tracker)
         self.model = PointEvidenceModel(config.evidence, setup.band_min, setup.band_max, setup.resolution)
         self.filters = DepthFilters()
         self.reset()
 
+    def requests(self) -> tuple[ProductRequest, ...]:
+        return (TrackRequest(self.config.tracker),)
+
     def reset(self) -> None:
-        self.tracker.reset()
         self.filters.clear()
         self._dead = np.zeros(0, np.int64)
         self._source: int | None = None
@@ -197,15 +196,17 @@ class EpipolarDepthCue(Cue):
         self.last_stats: dict[str, float] = {}
 
     def observe(self, ctx: FrameContext) -> CueObservation | None:
-        tracks = shared_tracks(ctx.shared, ctx.frame, self.tracker)
+        tracks = ctx.products.tracks(self.config.tracker)
         motion = ctx.motion
-        usable = motion is not None and motion.metric and motion.valid
+        usable = motion is not None and motion.metric and motion.valid and ctx.gated is None
         gap = self._last_index is None or ctx.frame.index != self._last_index + 1
         if tracks.source != self._source or gap:
             self.filters.clear()
             self._dead = np.zeros(0, np.int64)
             self._source = tracks.source
         self._last_index = ctx.frame.index
+        if not ctx.pose_vouched:
+            return None  # keep the filters; anchor nothing at a pose the odometry did not vouch for
         if motion is not None:
             self._cum_cov = self._cum_cov + np.asarray(motion.covariance, np.float64) * self.cfg.motion_cov_scale
         self.step(tracks, ctx.frame.index, ctx.odom_T_base, update=usable)

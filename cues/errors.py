@@ -35,3 +35,11 @@ class CueRuntimeError(MonohazardError):
         self.cue = cue
         self.frame_index = frame_index
         super().__init__(f"cue {cue!r}, frame {frame_index}: {message}")
+
+
+class ProductError(MonohazardError):
+    """A shared per-frame product was asked for but not built, or declared inconsistently."""
+
+    def __init__(self, product: str, message: str) -> None:
+        self.product = product
+        super().__init__(f"product {product}: {message}")

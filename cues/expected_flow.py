@@ -9,8 +9,6 @@ The method, its equations and its measured behaviour: docs/CUES.md (``expected_f
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -26,7 +24,8 @@ from monohazard.cues.motion_geometry import (
     project_inverse_depth,
     to_odom_xy,
 )
-from monohazard.cues.tracking import FeatureTracker, TrackerConfig, TrackSet, shared_tracks
+from monohazard.cues.products import ProductRequest, TrackRequest
+from monohazard.cues.tracking import TrackerConfig, TrackSet
 from monohazard.geometry.camera import ground_points
 from monohazard.geometry.transforms import invert
 
@@ -36,7 +35,9 @@ LOG_TINY = -700.0
 
 
 class RoomPrior(BaseModel):
-    """Corridor/room prior used when no room layout is shared (base frame, metres)."""
+    """Corridor/room prior for the room-surface hypothesis (base frame, metres).
+
+    The box model's room layout is not used: docs/CUES.md, "expected_flow and the room layout"."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -111,20 +112,9 @@ def _logmeanexp(*terms: FloatArray) -> FloatArray:
     return np.asarray(m + np.log(np.mean(np.exp(A - m), axis=0)), np.float64)
 
 
-def room_planes(shared: dict[str, Any], prior: RoomPrior) -> FloatArray:
-    """Room surfaces as planes ``n . p + d = 0`` in the current base frame, shape (M, 4).
-
-    Uses ``shared["room_layout"]`` when it carries ``planes_base`` (attribute or key), else the
-    corridor prior (side walls, ceiling, end wall).
-    """
-    layout = shared.get("room_layout")
-    planes = None
-    if layout is not None:
-        planes = layout.get("planes_base") if isinstance(layout, dict) else getattr(layout, "planes_base", None)
-    if planes is not None:
-        P = np.asarray(planes, np.float64)
-        if P.ndim == 2 and P.shape[1] == 4 and len(P) > 0 and np.all(np.isfinite(P)):
-            return P
+def room_planes(prior: RoomPrior) -> FloatArray:
+    """Room surfaces of the corridor prior as planes ``n . p + d = 0`` in the current base frame, shape (4, 4):
+    side walls, ceiling, end wall."""
     return np.array(
         [
             [0.0, -1.0, 0.0, prior.half_width],
@@ -158,40 +148,37 @@ def _planes_in_a(planes_b: FloatArray, odom_T_base_a: FloatArray, odom_T_base_b:
     return np.column_stack([n_a, d_a])
 
 
-class ExpectedFlowCue(Cue):
+class ExpectedFlowCue(Cue[ExpectedFlowConfig]):
     """Floor / wall / below / above hypotheses per tracked feature from its flow under known motion."""
 
     name = "expected_flow"
-    Config = ExpectedFlowConfig
     needs_motion = True
 
-    def __init__(self, config: CueConfig, setup: CueSetup) -> None:
+    def __init__(self, config: ExpectedFlowConfig, setup: CueSetup) -> None:
         super().__init__(config, setup)
-        if not isinstance(config, ExpectedFlowConfig):
-            raise TypeError(f"expected_flow: expected ExpectedFlowConfig, got {type(config).__name__}")
-        self.cfg = config
-        self.tracker = FeatureTracker(config.tracker)
         self.poses = PoseHistory(config.tracker.history + 1)
         self.max_range = min(config.max_range, setup.max_range)
         self.last_stats: dict[str, float] = {}
 
+    def requests(self) -> tuple[ProductRequest, ...]:
+        return (TrackRequest(self.config.tracker),)
+
     def reset(self) -> None:
-        self.tracker.reset()
         self.poses.clear()
 
     def observe(self, ctx: FrameContext) -> CueObservation | None:
-        tracks = shared_tracks(ctx.shared, ctx.frame, self.tracker)
+        tracks = ctx.products.tracks(self.config.tracker)
         motion = ctx.motion
         cov = np.zeros((6, 6)) if motion is None else np.asarray(motion.covariance, np.float64)
-        self.poses.add(ctx.frame.index, ctx.odom_T_base, cov * self.cfg.motion_cov_scale)
-        if motion is None or not motion.metric or not motion.valid:
+        self.poses.add(ctx.frame.index, ctx.odom_T_base, cov * self.config.motion_cov_scale)
+        if ctx.gated is not None or motion is None or not motion.metric or not motion.valid:
             return None
         return self.evidence(tracks, ctx)
 
     # ------------------------------------------------------------------ evidence
     def evidence(self, tracks: TrackSet, ctx: FrameContext) -> CueObservation:
         """Evidence from ``tracks`` given the pose history (public for tests with synthetic tracks)."""
-        c = self.cfg
+        c = self.config
         base_T_cam = self.setup.base_T_cam
         idx_b = ctx.frame.index
         odom_T_base_b = ctx.odom_T_base
@@ -208,7 +195,7 @@ class ExpectedFlowCue(Cue):
             if np.linalg.norm(T[:3, 3]) < c.min_translation:
                 continue
             jsel = np.where(valid_hist[:, j], j, jsel)
-        planes_b = room_planes(ctx.shared, c.room)
+        planes_b = room_planes(c.room)
         parts: list[dict[str, FloatArray]] = []
         for j in np.unique(jsel[jsel > 0]):
             sel = np.flatnonzero(jsel == j)
@@ -236,7 +223,7 @@ class ExpectedFlowCue(Cue):
         odom_T_base_b: FloatArray,
         planes_b: FloatArray,
     ) -> dict[str, FloatArray] | None:
-        c = self.cfg
+        c = self.config
         cam = self.setup.camera
         base_T_cam = self.setup.base_T_cam
         odom_T_base_a = self.poses.pose(idx_b - j)
@@ -320,7 +307,7 @@ class ExpectedFlowCue(Cue):
         }
 
     def _to_grid(self, P: dict[str, FloatArray], ctx: FrameContext, origin_b: FloatArray) -> CueObservation:
-        c = self.cfg
+        c = self.config
         cam = self.setup.camera
         base_T_cam = self.setup.base_T_cam
         clip = c.llr_clip

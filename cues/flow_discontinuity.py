@@ -18,6 +18,7 @@ from pydantic import Field, model_validator
 from scipy import ndimage
 
 from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext, HazardClass
+from monohazard.cues.products import GrayImageRequest, ProductRequest
 from monohazard.flow import track_lk
 from monohazard.geometry.camera import PinholeCamera, ground_points, horizon_row
 from monohazard.geometry.transforms import invert
@@ -358,21 +359,14 @@ def predicted_flow_terms(
     return f_inf, b, np.nan_to_num(rho_floor, nan=0.0)
 
 
-class FlowDiscontinuityCue(Cue):
-    """Depth edges from sudden changes of optical flow ("Inspecting Monocular Depth Perception", V-A, VI-C).
-
-    Writes ``ctx.shared["sparse_flow"]`` = (uv_curr (N, 2), uv_prev (N, 2), conf (N,)) in
-    full-resolution pixels when it computed LK flow and nobody else did.
-    """
+class FlowDiscontinuityCue(Cue[FlowDiscontinuityConfig]):
+    """Depth edges from sudden changes of optical flow ("Inspecting Monocular Depth Perception", V-A, VI-C)."""
 
     name = "flow_discontinuity"
-    Config = FlowDiscontinuityConfig
     needs_motion = False
 
-    def __init__(self, config: CueConfig, setup: CueSetup) -> None:
+    def __init__(self, config: FlowDiscontinuityConfig, setup: CueSetup) -> None:
         super().__init__(config, setup)
-        if not isinstance(config, FlowDiscontinuityConfig):
-            raise TypeError(f"flow_discontinuity: expected FlowDiscontinuityConfig, got {type(config).__name__}")
         self.cfg = config
         self.scale = config.work_width / setup.camera.width
         self.work_camera = setup.camera.scaled(self.scale)
@@ -380,6 +374,9 @@ class FlowDiscontinuityCue(Cue):
         self._prev_key: tuple[int, float] | None = None
         self._prev_small: NDArray[np.uint8] | None = None
         self._dis: cv2.DISOpticalFlow | None = None
+
+    def requests(self) -> tuple[ProductRequest, ...]:
+        return (GrayImageRequest(self.work_camera.width, self.work_camera.height),)
 
     def reset(self) -> None:
         self._prev_key = None
@@ -698,9 +695,9 @@ class FlowDiscontinuityCue(Cue):
     def observe(self, ctx: FrameContext) -> CueObservation | None:
         if ctx.prev_frame is None:
             self._prev_key = (ctx.frame.index, ctx.frame.stamp)
-            self._prev_small = self._small(ctx.frame.gray)
+            self._prev_small = self._small(ctx.products.gray(self.work_camera.width, self.work_camera.height))
             return None
-        curr = self._small(ctx.frame.gray)
+        curr = self._small(ctx.products.gray(self.work_camera.width, self.work_camera.height))
         key = (ctx.prev_frame.index, ctx.prev_frame.stamp)
         prev = (
             self._prev_small
@@ -720,14 +717,6 @@ class FlowDiscontinuityCue(Cue):
             and float(np.linalg.norm(m.prev_T_curr[:3, 3])) >= self.cfg.min_translation
         ):
             prev_T_curr = np.asarray(m.prev_T_curr, dtype=np.float64)
-        if self.cfg.flow_method == "lk" and "sparse_flow" not in ctx.shared:
-            uv = self.geom.grid_uv / self.scale
-            ok = conf.reshape(-1) > 0
-            ctx.shared["sparse_flow"] = (
-                uv[ok],
-                (self.geom.grid_uv[ok] + flow.reshape(-1, 2)[ok]) / self.scale,
-                conf.reshape(-1)[ok],
-            )
         ev = self.evidence_from_flow(flow, conf, prev_T_curr)
         if ev is None:
             return None

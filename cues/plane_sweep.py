@@ -21,6 +21,7 @@ from scipy.special import ndtr
 
 from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext, HazardClass
 from monohazard.cues.point_evidence import StructureHeights
+from monohazard.cues.products import GrayImageRequest, ProductRequest
 from monohazard.geometry.camera import PinholeCamera
 from monohazard.geometry.transforms import invert
 from monohazard.grids.window import GridWindow, hazard_cell_means
@@ -394,17 +395,14 @@ def next_floor_range(floor: NDArray[np.bool_], rng: FloatArray) -> FloatArray:
     return np.asarray(np.take_along_axis(padded, nxt, axis=0), np.float64)
 
 
-class PlaneSweepCue(Cue):
+class PlaneSweepCue(Cue[PlaneSweepConfig]):
     """Dense drop-off / overhang evidence from horizontal-plane sweep stereo over a known motion."""
 
     name = "plane_sweep"
-    Config = PlaneSweepConfig
     needs_motion = True
 
-    def __init__(self, config: CueConfig, setup: CueSetup) -> None:
+    def __init__(self, config: PlaneSweepConfig, setup: CueSetup) -> None:
         super().__init__(config, setup)
-        if not isinstance(config, PlaneSweepConfig):
-            raise TypeError(f"plane_sweep: expected PlaneSweepConfig, got {type(config).__name__}")
         self.cfg = config
         cam = setup.camera
         factor = config.work_width / cam.width
@@ -419,6 +417,9 @@ class PlaneSweepCue(Cue):
         rays = np.stack([(us - wc.cx) / wc.fx, (vs - wc.cy) / wc.fy, np.ones_like(us)], axis=-1)
         self.rays_base = rays @ setup.base_T_cam[:3, :3].T
 
+    def requests(self) -> tuple[ProductRequest, ...]:
+        return (GrayImageRequest(*self.size),)
+
     def reset(self) -> None:
         self.heights = StructureHeights()
         self.buffer.clear()
@@ -426,7 +427,7 @@ class PlaneSweepCue(Cue):
 
     def observe(self, ctx: FrameContext) -> CueObservation | None:
         cfg = self.cfg
-        cur, tex = normalize_image(ctx.frame.gray, self.size, cfg.norm_window, cfg.texture_floor)
+        cur, tex = normalize_image(ctx.products.gray(*self.size), self.size, cfg.norm_window, cfg.texture_floor)
         pose = np.asarray(ctx.odom_T_base, np.float64)
         ref = self._reference(pose)
         self.buffer.append(_Reference(ctx.frame.index, pose.copy(), cur))

@@ -3,6 +3,10 @@
 Pyramidal Lucas-Kanade with a forward-backward check on a downsized grey image, Shi-Tomasi
 re-detection bucketed on a grid; positions in full-resolution pixels with a per-track history.
 
+The pipeline owns the trackers (:class:`monohazard.cues.products.ProductBuilder`: one per distinct
+:class:`TrackerConfig` the enabled cues request); cues read the frame's :class:`TrackSet`
+from ``ctx.products.tracks(config)``.
+
 The method, its equations and its measured behaviour: docs/CUES.md (``tracking``).
 """
 
@@ -10,7 +14,6 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
-from typing import Any
 
 import cv2
 import numpy as np
@@ -21,7 +24,6 @@ from monohazard.flow import track_lk
 from monohazard.frame import Frame
 
 FloatArray = NDArray[np.float64]
-TRACKS_KEY = "tracks"
 
 _tracker_serial = itertools.count(1)
 
@@ -104,6 +106,7 @@ class FeatureTracker:
     def __init__(self, config: TrackerConfig | None = None) -> None:
         self.config = config or TrackerConfig()
         self.serial = next(_tracker_serial)
+        self._next_id = 0  # never reset: ids stay unique over restarts
         self.reset()
 
     def reset(self) -> None:
@@ -115,15 +118,21 @@ class FeatureTracker:
         self._ids = np.zeros(0, np.int64)
         self._ages = np.zeros(0, np.int64)
         self._hist = np.zeros((0, K, 2))
-        self._next_id = 0
 
-    def update(self, frame: Frame) -> TrackSet:
-        """Track into ``frame`` (frames must come in order; a gap in ``index`` restarts)."""
+    def update(self, frame: Frame, small: NDArray[np.uint8] | None = None) -> TrackSet:
+        """Track into ``frame`` (frames must come in order; a gap in ``index`` restarts).
+
+        ``small``: the grey image already downsized to the tracker's size (the pipeline's shared
+        image, :class:`monohazard.cues.products.GrayImageRequest`); computed here when None.
+        """
         c = self.config
         gray = frame.gray
         h, w = gray.shape[:2]
         sw, sh = max(8, round(w * c.scale)), max(8, round(h * c.scale))
-        small = np.asarray(cv2.resize(gray, (sw, sh), interpolation=cv2.INTER_AREA), np.uint8)
+        if small is None:
+            small = np.asarray(cv2.resize(gray, (sw, sh), interpolation=cv2.INTER_AREA), np.uint8)
+        elif small.shape[:2] != (sh, sw):
+            raise ValueError(f"tracker: expected a {sw}x{sh} image, got {small.shape[1]}x{small.shape[0]}")
         sx, sy = w / sw, h / sh
         if self._prev_index is None or frame.index != self._prev_index + 1 or self._prev_small is None:
             self.reset()
@@ -223,23 +232,3 @@ class FeatureTracker:
         self._next_id += n
         self._ages = np.concatenate([self._ages, np.zeros(n, np.int64)])
         self._hist = np.concatenate([self._hist, hist])
-
-
-def shared_tracks(shared: dict[str, Any], frame: Frame, tracker: FeatureTracker) -> TrackSet:
-    """The frame's tracks: from ``shared[TRACKS_KEY]`` if another cue already tracked this frame,
-    else computed with ``tracker`` and published there.
-
-    Parameters
-    ----------
-    shared : dict
-        ``FrameContext.shared`` (cleared every frame by the pipeline).
-    frame : Frame
-    tracker : FeatureTracker
-        The calling cue's own tracker, used when nobody tracked this frame yet.
-    """
-    ts = shared.get(TRACKS_KEY)
-    if isinstance(ts, TrackSet) and ts.frame_index == frame.index:
-        return ts
-    ts = tracker.update(frame)
-    shared[TRACKS_KEY] = ts
-    return ts

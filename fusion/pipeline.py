@@ -1,30 +1,42 @@
-"""The per-frame pipeline: motion -> move grids -> cues -> weighted evidence -> grids.
+"""The per-frame pipeline: motion -> move grids -> shared products -> cues -> gated, weighted evidence -> grids.
 
 ::
 
-    frame --> odometry chain --> MotionEstimate (odom_T_base, prev_T_curr, covariance)
+    frame --> odometry chain --> MotionEstimate (odom_T_base, prev_T_curr, covariance, valid, metric)
           --> HazardGrid.move_to(odom_T_base)  (whole-cell shift of the rolling window)
-          --> each enabled cue: observe(FrameContext) -> CueObservation (LLR per cell/class)
-          --> sum_k w_k,h * llr_k,h  over cues k, per class h
+          --> ProductBuilder.build(frame)      (downsized images, KLT tracks: once, for all cues)
+          --> every enabled cue instance, producers before consumers:
+                observe(FrameContext) -> CueObservation (LLR per cell/class) or None
+          --> gate: drop the evidence of a frame whose pose the odometry did not vouch for
+              (every cue), and of a frame without metric motion for ``needs_motion`` cues
+          --> sum_k w_k,h * llr_k,h  over the cues k that were not gated, per class h
           --> HazardGrid.integrate (smooth, add, decay, clamp)
+
+A cue that raises (anything) is reported with its id and the frame index, logged at WARNING,
+counted, reset, and contributes nothing to that frame; the run goes on. See docs/ARCHITECTURE.md,
+"Per-frame health", for the policy.
 
 In ``grid.mode: image`` the cues' image-space evidence feeds the paper's image-space grid,
 warped by the motion's image similarity transform, and its floor projection is written
-into the odom grid each frame.
+into the odom grid on frames with a vouched pose.
 """
 
 from __future__ import annotations
 
+import inspect
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from monohazard.config import LoadedConfig, Weights
 from monohazard.cues.base import HAZARD_CLASSES, Cue, CueObservation, CueSetup, FrameContext, HazardClass
-from monohazard.cues.errors import CueRuntimeError
+from monohazard.cues.errors import ProductError
+from monohazard.cues.products import FrameProducts, ProductBuilder
 from monohazard.cues.registry import CueRegistry, default_registry
+from monohazard.errors import ConfigError, InputError
 from monohazard.frame import Frame
 from monohazard.fusion.timing import StageTimer
 from monohazard.geometry.camera import Mounting, PinholeCamera
@@ -33,18 +45,149 @@ from monohazard.grids.rolling import GridParams, HazardGrid
 from monohazard.odometry.base import MotionEstimate
 from monohazard.odometry.chain import OdometryChain, build_odometry
 
+if TYPE_CHECKING:  # the validated configuration is handed in; fusion sits below monohazard.config
+    from monohazard.config import LoadedConfig, Weights
+
 log = logging.getLogger(__name__)
+
+#: Why a frame's evidence was dropped (FrameResult.cues_gated values).
+GATE_NO_MOTION = "no_motion"  # no motion source gave an estimate: the pose is held, not known
+GATE_ODOMETRY_INVALID = "odometry_invalid"  # the source marked its estimate invalid (a prediction)
+GATE_NOT_METRIC = "not_metric"  # the motion has no metric scale: the pose is held
+GATE_FIRST_FRAME = "first_frame"  # needs_motion cue, no motion since a previous frame yet
+POSE_GATES = (GATE_NO_MOTION, GATE_ODOMETRY_INVALID, GATE_NOT_METRIC)
 
 
 @dataclass
 class FrameResult:
-    """What one processed frame produced."""
+    """What one processed frame produced, and how healthy it was.
+
+    Attributes
+    ----------
+    index, stamp : int, float
+        The frame.
+    motion : MotionEstimate or None
+        The odometry chain's estimate (None: no source succeeded).
+    odom_T_base : ndarray, shape (4, 4)
+        Pose used for the frame (held at the last vouched pose when ``pose_vouched`` is False).
+    cues_run : list of str
+        Ids of the cue instances whose evidence went into the grids.
+    cues_gated : dict of str to str
+        Id -> reason the pipeline dropped that cue's evidence (``GATE_*``); the cue was still called.
+    cues_failed : dict of str to str
+        Id -> ``"ExceptionType: message"`` of the cue instances that raised or returned malformed
+        evidence; they contributed nothing to this frame.
+    cues_silent : list of str
+        Ids of the cue instances that were called, not gated, and had nothing to say (None).
+    odometry_source : str or None
+        Name of the motion source that produced ``motion`` (None: no source).
+    pose_vouched : bool
+        The odometry vouched for the pose: a valid metric estimate, or the frame that defines odom.
+    """
 
     index: int
     stamp: float
     motion: MotionEstimate | None
     odom_T_base: NDArray[np.float64]
     cues_run: list[str]
+    cues_gated: dict[str, str] = field(default_factory=dict)
+    cues_failed: dict[str, str] = field(default_factory=dict)
+    cues_silent: list[str] = field(default_factory=list)
+    odometry_source: str | None = None
+    pose_vouched: bool = True
+
+    @property
+    def healthy(self) -> bool:
+        """The pose was vouched for and no cue failed: the frame's evidence, free or hazard, is trustworthy.
+
+        The grids use it to decide which frames may lower a lethal cell (``HazardGrid.integrate(healthy=...)``).
+        """
+        return self.pose_vouched and not self.cues_failed
+
+
+@dataclass
+class CueInstance:
+    """One configured cue: its instance id, the cue object and its fusion weights."""
+
+    id: str
+    cue: Cue[Any]
+    weight: Weights
+
+
+@dataclass
+class HealthCounts:
+    """Run totals of the per-frame health (written to ``run.json`` as ``health``)."""
+
+    frames: int = 0
+    unhealthy_frames: int = 0
+    pose_not_vouched: int = 0
+    unhealthy_ranges: list[list[int]] = field(default_factory=list)
+    cue_failures: dict[str, int] = field(default_factory=dict)
+    cue_gated: dict[str, dict[str, int]] = field(default_factory=dict)
+    cue_evidence_frames: dict[str, int] = field(default_factory=dict)
+    odometry_sources: dict[str, int] = field(default_factory=dict)
+    last_failure: dict[str, str] = field(default_factory=dict)
+
+    def add(self, res: FrameResult) -> None:
+        self.frames += 1
+        src = res.odometry_source or "none"
+        self.odometry_sources[src] = self.odometry_sources.get(src, 0) + 1
+        if not res.pose_vouched:
+            self.pose_not_vouched += 1
+        if not res.healthy:
+            self.unhealthy_frames += 1
+            r = self.unhealthy_ranges
+            if r and r[-1][1] == res.index - 1:
+                r[-1][1] = res.index
+            else:
+                r.append([res.index, res.index])
+        for cid in res.cues_run:
+            self.cue_evidence_frames[cid] = self.cue_evidence_frames.get(cid, 0) + 1
+        for cid, why in res.cues_gated.items():
+            g = self.cue_gated.setdefault(cid, {})
+            g[why] = g.get(why, 0) + 1
+        for cid, why in res.cues_failed.items():
+            self.cue_failures[cid] = self.cue_failures.get(cid, 0) + 1
+            self.last_failure[cid] = f"frame {res.index}: {why}"
+
+
+def order_cues(instances: list[CueInstance], source: str | Path = "<config>") -> list[CueInstance]:
+    """Producers before consumers, ties by id: the configuration's order never matters.
+
+    Raises
+    ------
+    ConfigError
+        A consumed product without an enabled producer, two producers of one product, or a cycle.
+    """
+    producer: dict[type, str] = {}
+    for inst in instances:
+        for kind in type(inst.cue).produces:
+            if kind in producer:
+                raise ConfigError(
+                    source, f"cues {producer[kind]!r} and {inst.id!r} both produce {kind.__name__}; enable one of them"
+                )
+            producer[kind] = inst.id
+    deps: dict[str, set[str]] = {}
+    for inst in instances:
+        need = set()
+        for kind in type(inst.cue).consumes:
+            if kind not in producer:
+                raise ConfigError(source, f"cue {inst.id!r} consumes {kind.__name__}, which no enabled cue produces")
+            need.add(producer[kind])
+        need.discard(inst.id)
+        deps[inst.id] = need
+    by_id = {inst.id: inst for inst in instances}
+    out: list[CueInstance] = []
+    done: set[str] = set()
+    while len(out) < len(instances):
+        ready = sorted(i for i in by_id if i not in done and deps[i] <= done)
+        if not ready:
+            cycle = ", ".join(sorted(i for i in by_id if i not in done))
+            raise ConfigError(source, f"cue products form a cycle between {cycle}")
+        for i in ready:
+            out.append(by_id[i])
+            done.add(i)
+    return out
 
 
 class HazardPipeline:
@@ -94,16 +237,26 @@ class HazardPipeline:
             band_max=cfg.hazard.band_max,
             max_range=cfg.hazard.max_range,
         )
-        self.cues: list[tuple[Cue, Weights]] = []
-        for entry, params in zip(cfg.cues, loaded.cue_configs, strict=True):
-            if entry.enabled:
-                self.cues.append((reg.get(entry.name)(params, setup), entry.weight))
+        instances = [
+            CueInstance(entry.id, reg.get(entry.cue)(params, setup), entry.weight)
+            for entry, params in zip(cfg.cues, loaded.cue_configs, strict=True)
+            if entry.enabled
+        ]
+        self.instances = order_cues(instances, loaded.source)
+        self.products = ProductBuilder.for_cues([i.cue for i in self.instances], camera.width, camera.height)
         self.odometry: OdometryChain = build_odometry(cfg.odometry, camera, mounting)
         self.timer = StageTimer()
-        self.needs_depth = any(c.needs_depth for c, _ in self.cues)
+        self.needs_depth = any(i.cue.needs_depth for i in self.instances)
         self._prev: Frame | None = None
         self.odom_T_base: NDArray[np.float64] = np.eye(4)
         self.frames_without_motion = 0
+        self.health = HealthCounts()
+        self._integrate_healthy = "healthy" in inspect.signature(self.grid.integrate).parameters
+
+    @property
+    def cues(self) -> list[tuple[Cue[Any], Weights]]:
+        """The enabled cues with their weights, in the order they run."""
+        return [(i.cue, i.weight) for i in self.instances]
 
     @property
     def last_frame(self) -> Frame | None:
@@ -112,21 +265,39 @@ class HazardPipeline:
 
     def reset(self) -> None:
         self.odometry.reset()
-        for cue, _ in self.cues:
-            cue.reset()
+        self.products.reset()
+        for inst in self.instances:
+            inst.cue.reset()
         self._prev = None
+
+    def health_summary(self) -> dict[str, Any]:
+        """Run totals of the per-frame health (for ``run.json``)."""
+        from dataclasses import asdict
+
+        doc = asdict(self.health)
+        doc["cues"] = [{"id": i.id, "cue": type(i.cue).name} for i in self.instances]
+        return doc
+
+    def _pose_gate(self, motion: MotionEstimate | None, frame: Frame) -> tuple[str | None, bool]:
+        """(reason the pose is not vouched for or None, whether the odometry has no motion since a previous frame)."""
+        if motion is None:
+            return GATE_NO_MOTION, True
+        start = motion.prev_index is None or motion.prev_index == frame.index
+        if not motion.valid:
+            return GATE_ODOMETRY_INVALID, start
+        if not motion.metric and not start:
+            return GATE_NOT_METRIC, start
+        return None, start or self._prev is None
 
     def process(self, frame: Frame) -> FrameResult:
         """Process one frame; the grids are updated in place.
 
         Raises
         ------
-        CueRuntimeError
-            When a cue raises: names the cue and the frame.
+        InputError
+            When the image size differs from the camera calibration.
         """
         if frame.gray.shape != (self.camera.height, self.camera.width):
-            from monohazard.errors import InputError
-
             raise InputError(
                 frame.source,
                 f"frame {frame.index}: image is {frame.gray.shape[1]}x{frame.gray.shape[0]}, "
@@ -139,31 +310,56 @@ class HazardPipeline:
             self.odom_T_base = motion.odom_T_base
         else:
             self.frames_without_motion += 1
+        pose_gate, no_motion_yet = self._pose_gate(motion, frame)
         with t.stage("grid_move"):
             self.grid.move_to(float(self.odom_T_base[0, 3]), float(self.odom_T_base[1, 3]))
             if motion is not None and self._prev is not None:
                 self.grid.add_motion_uncertainty(float(motion.covariance[0, 0]), float(motion.covariance[1, 1]))
+        product_error: str | None = None
+        with t.stage("products"):
+            try:
+                products = self.products.build(frame)
+            except Exception as exc:
+                product_error = f"{type(exc).__name__}: {exc}"
+                log.warning("frame %d: shared products failed (%s); trackers restart", frame.index, product_error)
+                self.products.reset()
+                products = FrameProducts(frame.index, frame=frame)
         ctx = FrameContext(
-            frame=frame, prev_frame=self._prev, motion=motion, window=self.grid.window, odom_T_base=self.odom_T_base
+            frame=frame,
+            prev_frame=self._prev,
+            motion=motion,
+            window=self.grid.window,
+            odom_T_base=self.odom_T_base,
+            products=products,
+            pose_vouched=pose_gate is None,
+        )
+        res = FrameResult(
+            frame.index,
+            frame.stamp,
+            motion,
+            self.odom_T_base.copy(),
+            [],
+            odometry_source=None if motion is None else motion.source,
+            pose_vouched=pose_gate is None,
         )
         fused = {h: np.zeros(self.grid.window.shape, np.float32) for h in HAZARD_CLASSES}
         seen = {h: np.zeros(self.grid.window.shape, bool) for h in HAZARD_CLASSES}
         image_ev: dict[HazardClass, NDArray[np.float32]] = {}
-        ran: list[str] = []
-        for cue, weight in self.cues:
-            if cue.needs_motion and (motion is None or not motion.metric or not motion.valid or self._prev is None):
+        for inst in self.instances:
+            cue = inst.cue
+            gate = pose_gate or (GATE_FIRST_FRAME if cue.needs_motion and no_motion_yet else None)
+            obs = self._observe(inst, replace(ctx, gated=gate), res, product_error)
+            if gate is not None:
+                res.cues_gated[inst.id] = gate
                 continue
-            with t.stage(f"cue:{cue.name}"):
-                try:
-                    obs = cue.observe(ctx)
-                except (ValueError, ArithmeticError, IndexError, KeyError, RuntimeError) as exc:
-                    raise CueRuntimeError(cue.name, frame.index, f"{type(exc).__name__}: {exc}") from exc
+            if inst.id in res.cues_failed:
+                continue
             if obs is None:
+                res.cues_silent.append(inst.id)
                 continue
-            self._check(cue.name, frame.index, obs)
-            ran.append(cue.name)
+            res.cues_run.append(inst.id)
             for h in HAZARD_CLASSES:
-                w = weight.of(h)
+                w = inst.weight.of(h)
                 if h in obs.llr and w > 0:
                     # fused_h = sum_k w_k,h llr_k,h
                     fused[h] += w * np.where(obs.observed[h], obs.llr[h], 0.0).astype(np.float32)
@@ -174,15 +370,55 @@ class HazardPipeline:
         with t.stage("grid_update"):
             if self.image_grid is None:
                 for h in HAZARD_CLASSES:
-                    self.grid.integrate(h, fused[h], seen[h])
+                    if self._integrate_healthy:
+                        self.grid.integrate(h, fused[h], seen[h], healthy=res.healthy)  # type: ignore[call-arg]
+                    else:
+                        self.grid.integrate(h, fused[h], seen[h])
             else:
-                self._update_image_grid(motion, image_ev)
+                self._update_image_grid(motion, image_ev, project=res.pose_vouched)
         self._prev = frame
         t.frames += 1
-        return FrameResult(frame.index, frame.stamp, motion, self.odom_T_base.copy(), ran)
+        self.health.add(res)
+        return res
+
+    def _observe(
+        self, inst: CueInstance, ctx: FrameContext, res: FrameResult, product_error: str | None
+    ) -> CueObservation | None:
+        """Call one cue; any exception or malformed observation is recorded in ``res`` (None returned)."""
+        cue = inst.cue
+        before = ctx.products.published_types()
+        try:
+            with self.timer.stage(f"cue:{inst.id}"):
+                obs = cue.observe(ctx)
+            extra = ctx.products.published_types() - before - set(type(cue).produces)
+            if extra:
+                names = ", ".join(sorted(k.__name__ for k in extra))
+                raise ProductError(names, f"published by {inst.id!r}, which does not declare it in produces")
+            if obs is not None:
+                self._check(obs)
+        except Exception as exc:
+            why = f"{type(exc).__name__}: {exc}"
+            if product_error is not None and isinstance(exc, ProductError):
+                why = f"shared products failed: {product_error}"
+            res.cues_failed[inst.id] = why
+            log.warning(
+                "frame %d: cue %r (%s) failed, no evidence from it this frame: %s",
+                ctx.frame.index,
+                inst.id,
+                type(cue).name,
+                why,
+            )
+            try:
+                cue.reset()
+            except Exception as reset_exc:
+                log.warning(
+                    "frame %d: cue %r: reset after the failure also failed: %s", ctx.frame.index, inst.id, reset_exc
+                )
+            return None
+        return obs
 
     def _update_image_grid(
-        self, motion: MotionEstimate | None, image_ev: dict[HazardClass, NDArray[np.float32]]
+        self, motion: MotionEstimate | None, image_ev: dict[HazardClass, NDArray[np.float32]], project: bool
     ) -> None:
         ig = self.image_grid
         if ig is None:
@@ -192,21 +428,22 @@ class HazardPipeline:
         for h in HAZARD_CLASSES:
             if h in image_ev:
                 ig.integrate(h, image_ev[h])
+        if not project:
+            return  # the pose is not vouched for: the projection would land at the wrong place
         projected = ig.project(
             self.mounting.base_T_cam, self.grid.window, self.odom_T_base, self.config.hazard.max_range
         )
         for h, (vals, obs) in projected.items():
             self.grid.set_observed_values(h, vals, obs)
 
-    def _check(self, name: str, index: int, obs: CueObservation) -> None:
+    def _check(self, obs: CueObservation) -> None:
+        """Raise ValueError when an observation is not on the window or not finite on observed cells."""
         shape = self.grid.window.shape
         for h, arr in obs.llr.items():
             if arr.shape != shape or obs.observed.get(h) is None or obs.observed[h].shape != shape:
-                raise CueRuntimeError(
-                    name, index, f"{h.value}: expected llr and observed of shape {shape}, got {arr.shape}"
-                )
+                raise ValueError(f"{h.value}: expected llr and observed of shape {shape}, got {arr.shape}")
             if not np.all(np.isfinite(arr[obs.observed[h]])):
-                raise CueRuntimeError(name, index, f"{h.value}: NaN or inf log-likelihood ratio on observed cells")
+                raise ValueError(f"{h.value}: NaN or inf log-likelihood ratio on observed cells")
 
 
 def cv_resize_like(a: NDArray[np.float32], like: NDArray[np.float32]) -> NDArray[np.float32]:

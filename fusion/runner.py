@@ -8,12 +8,11 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from monohazard.config import LoadedConfig
 from monohazard.costmap import combine_costs, logodds_to_cost, probability_to_occupancy
 from monohazard.cues.base import HAZARD_CLASSES
 from monohazard.errors import MonohazardError
@@ -23,6 +22,9 @@ from monohazard.grids.rolling import HazardGrid
 from monohazard.io.maps import write_occupancy_map
 from monohazard.io.sequence import FrameReadError, Sequence
 from monohazard.io.trajectory import write_tum_trajectory
+
+if TYPE_CHECKING:  # fusion sits below monohazard.config (tests/test_layers.py)
+    from monohazard.config import LoadedConfig
 
 log = logging.getLogger(__name__)
 
@@ -187,4 +189,5 @@ def _finish(
         "height": pipe.camera.height,
     }
     doc["mounting"] = asdict(pipe.mounting)
+    doc["health"] = pipe.health_summary()  # per-cue gating / failures, odometry sources, unhealthy frames
     (out / "run.json").write_text(json.dumps(doc, indent=2))

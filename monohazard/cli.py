@@ -20,11 +20,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_cues(args: argparse.Namespace) -> int:
+    from monohazard.cues.errors import PluginError
     from monohazard.cues.registry import default_registry
 
     reg = default_registry()
     for name in reg.names():
-        cls = reg.get(name)
+        try:
+            cls = reg.get(name)
+        except PluginError as exc:
+            print(f"{name}  (broken plugin: {exc})")
+            continue
         doc = (cls.__doc__ or "").strip().splitlines()
         print(f"{name}  ({cls.__module__}.{cls.__qualname__}){'  [needs motion]' if cls.needs_motion else ''}")
         if doc:

@@ -2,12 +2,15 @@
 
 Every section forbids unknown fields; every error names the file, the field path
 (``cues[1].params.stride``) and what was expected. Cue parameters are validated against
-the registered cue's own ``Config`` model, chosen by the entry's ``name``.
+the registered cue's own ``Config`` model, chosen by the entry's ``cue``; only the cues a
+file names are loaded.
 """
 
 from __future__ import annotations
 
 import math
+import re
+import warnings
 from pathlib import Path
 from typing import Any, Literal
 
@@ -15,13 +18,14 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from monohazard.cues.base import CueConfig, HazardClass
-from monohazard.cues.errors import UnknownCueError
+from monohazard.cues.errors import PluginError, UnknownCueError
 from monohazard.cues.registry import CueRegistry, default_registry
 from monohazard.errors import ConfigError
 from monohazard.geometry.camera import Mounting, PinholeCamera, load_camera_info
 from monohazard.odometry.config import OdometryConfig
 
 CONFIG_VERSION = 1
+CUE_ID_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_-]{0,63}$")
 
 
 class _Strict(BaseModel):
@@ -141,12 +145,35 @@ class Weights(_Strict):
 
 
 class CueEntry(_Strict):
-    """One cue: ``name`` selects the plugin; ``params`` are validated by its Config."""
+    """One cue instance: ``cue`` selects the plugin, ``id`` names the instance (default: the
+    plugin name; two instances of one plugin need distinct ids); ``params`` are validated by the
+    plugin's Config. After :func:`parse_config`, ``params`` hold every field of the Config, defaults
+    included (the effective parameters written to ``run.json``).
 
-    name: str
+    ``name:`` is the deprecated spelling of ``cue:`` (configuration files before contract v2);
+    it is accepted with a FutureWarning.
+    """
+
+    id: str = Field(default="", description="instance name, unique in the file (default: the cue name)")
+    cue: str = Field(default="", description="the plugin (see `monohazard cues`)")
+    name: str | None = Field(default=None, description="deprecated: use cue")
     enabled: bool = True
     weight: Weights = Field(default_factory=Weights)
     params: dict[str, Any] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _plugin_and_id(self) -> CueEntry:
+        if self.name is not None:
+            if self.cue and self.cue != self.name:
+                raise ValueError(f"give cue ({self.cue!r}) or the deprecated name ({self.name!r}), not both")
+            object.__setattr__(self, "cue", self.name)
+        if not self.cue:
+            raise ValueError("cue: field required (the plugin to run)")
+        if not self.id:
+            object.__setattr__(self, "id", self.cue)
+        if not CUE_ID_RE.match(self.id):
+            raise ValueError(f"id: expected letters, digits, '_' or '-' starting with a letter, got {self.id!r}")
+        return self
 
 
 class OutputSection(_Strict):
@@ -168,7 +195,7 @@ class MonohazardConfig(_Strict):
 
 
 class LoadedConfig:
-    """A validated configuration plus each enabled cue's parsed parameters."""
+    """A validated configuration plus each cue entry's parsed parameters (same order as ``config.cues``)."""
 
     def __init__(self, config: MonohazardConfig, cue_configs: list[CueConfig], source: Path) -> None:
         self.config = config
@@ -215,19 +242,37 @@ def parse_config(doc: object, source: str | Path = "<config>", registry: CueRegi
         raise ConfigError(src, _format(exc)) from exc
     reg = registry or default_registry()
     parsed: list[CueConfig] = []
-    names_seen: set[str] = set()
+    entries: list[CueEntry] = []
+    ids_seen: dict[str, int] = {}
     for i, entry in enumerate(cfg.cues):
+        key = "name" if entry.name is not None else "cue"
+        if entry.name is not None:
+            warnings.warn(
+                f"{src}: cues[{i}].name is deprecated, write 'cue: {entry.name}' (and 'id:' to name the instance)",
+                FutureWarning,
+                stacklevel=2,
+            )
         try:
-            cls = reg.get(entry.name)
+            cls = reg.get(entry.cue)
         except UnknownCueError as exc:
-            raise ConfigError(src, f"cues[{i}].name: {exc}") from exc
-        if entry.name in names_seen:
-            raise ConfigError(src, f"cues[{i}].name: cue {entry.name!r} is listed twice")
-        names_seen.add(entry.name)
+            raise ConfigError(src, f"cues[{i}].{key}: {exc}") from exc
+        except PluginError as exc:
+            raise ConfigError(src, f"cues[{i}].{key}: {exc}") from exc
+        if entry.id in ids_seen:
+            raise ConfigError(
+                src,
+                f"cues[{i}].id: {entry.id!r} is already the id of cues[{ids_seen[entry.id]}]; "
+                "give each instance its own id",
+            )
+        ids_seen[entry.id] = i
         try:
-            parsed.append(cls.Config.model_validate(entry.params))
+            params = cls.Config.model_validate(entry.params)
         except ValidationError as exc:
             raise ConfigError(src, _format(exc, f"cues[{i}].params")) from exc
+        parsed.append(params)
+        effective = params.model_dump(mode="json")
+        entries.append(entry.model_copy(update={"params": effective, "name": None}))
+    cfg = cfg.model_copy(update={"cues": entries})
     return LoadedConfig(cfg, parsed, src)
 
 

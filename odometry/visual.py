@@ -35,9 +35,8 @@ and its next estimate is relative to the failed frame (``prev_index``), so nothi
 from __future__ import annotations
 
 import bisect
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
-import gtsam
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
@@ -56,6 +55,9 @@ from monohazard.odometry.image_transform import (
     planar_motion_from_floor,
     wheelchair_floor,
 )
+
+if TYPE_CHECKING:  # GTSAM (~70 ms to import) is loaded only when a VO source is built
+    import gtsam
 
 FloatArray = NDArray[np.float64]
 
@@ -104,6 +106,8 @@ class VisualOdometryConfig(FeatureParams):
 
 
 def _pose2(T: FloatArray) -> gtsam.Pose2:
+    import gtsam
+
     x, y, th = se2_params(T)
     return gtsam.Pose2(x, y, th)
 
@@ -127,6 +131,8 @@ class PlanarSmoother:
 
     def reset(self) -> None:
         """Start a new chain of increments."""
+        import gtsam
+
         self.smoother = gtsam.IncrementalFixedLagSmoother(self.config.lag, gtsam.ISAM2Params())
         self._k = -1
         self._prev_dt = 0.0
@@ -137,6 +143,8 @@ class PlanarSmoother:
 
     def _rebase(self) -> None:
         """Re-seed a fresh smoother with the latest increment and its marginal (bounds iSAM2's slot table)."""
+        import gtsam
+
         key = gtsam.symbol("d", self._k)
         cov = self.smoother.marginalCovariance(key)
         D = self.smoother.calculateEstimatePose2(key)
@@ -157,6 +165,8 @@ class PlanarSmoother:
         ``r^2 P_{k-1} + diag(a dt^2, a dt^2, alpha dt^2)^2`` (P_{k-1} the marginal of ``D_{k-1}``);
         before the first increment: identity with the initial speed / turn-rate sigmas.
         """
+        import gtsam
+
         p = self.config.prior
         if self._k < 0:
             sig0 = np.array([p.sigma_speed0, p.sigma_speed0, p.sigma_turn_rate0]) * dt
@@ -199,6 +209,8 @@ class PlanarSmoother:
         RuntimeError
             From GTSAM when the system is singular (should not happen: the priors constrain every key).
         """
+        import gtsam
+
         cfg = self.config
         p = cfg.prior
         if self._since_rebase >= cfg.rebase_every:

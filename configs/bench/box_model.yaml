@@ -1,4 +1,4 @@
 version: 1
 odometry: {sources: [{kind: external}]}
 cues:
-  - {name: box_model}
+  - {cue: box_model}

@@ -1,4 +1,4 @@
 version: 1
 odometry: {sources: [{kind: external}]}
 cues:
-  - {name: epipolar_depth}
+  - {cue: epipolar_depth}

@@ -1,4 +1,4 @@
 version: 1
 odometry: {sources: [{kind: external}]}
 cues:
-  - {name: expected_flow}
+  - {cue: expected_flow}

@@ -1,4 +1,4 @@
 version: 1
 odometry: {sources: [{kind: external}]}
 cues:
-  - {name: flow_discontinuity}
+  - {cue: flow_discontinuity}

@@ -7,8 +7,8 @@
 version: 1
 odometry: {sources: [{kind: external}]}
 cues:
-  - {name: plane_sweep, weight: {dropoff: 1.0, overhang: 0.0}}
-  - {name: epipolar_depth, weight: {dropoff: 0.3, overhang: 0.0}}
-  - {name: expected_flow, weight: {dropoff: 0.3, overhang: 0.0}}
-  - {name: flow_discontinuity, weight: {dropoff: 0.5, overhang: 1.0}}
-  - {name: box_model, params: {every_n_frames: 15}}
+  - {cue: plane_sweep, weight: {dropoff: 1.0, overhang: 0.0}}
+  - {cue: epipolar_depth, weight: {dropoff: 0.3, overhang: 0.0}}
+  - {cue: expected_flow, weight: {dropoff: 0.3, overhang: 0.0}}
+  - {cue: flow_discontinuity, weight: {dropoff: 0.5, overhang: 1.0}}
+  - {cue: box_model, params: {every_n_frames: 15}}

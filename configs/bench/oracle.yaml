@@ -2,4 +2,4 @@
 version: 1
 odometry: {sources: [{kind: external}]}
 cues:
-  - {name: depth_oracle, params: {stride: 6}}
+  - {cue: depth_oracle, params: {stride: 6}}

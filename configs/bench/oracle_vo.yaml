@@ -3,4 +3,4 @@
 version: 1
 odometry: {sources: [{kind: vo}]}
 cues:
-  - {name: depth_oracle, params: {stride: 6}}
+  - {cue: depth_oracle, params: {stride: 6}}

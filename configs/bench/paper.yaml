@@ -8,6 +8,6 @@ version: 1
 grid: {mode: image}
 odometry: {sources: [{kind: image_transform, detector: sift}]}
 cues:
-  - name: flow_discontinuity
+  - cue: flow_discontinuity
     params: {spreading: nearest, confidence_mask: false, use_motion: false, min_texture: 0, lk_min_eig: 0,
              overhang_llr: 1.0}

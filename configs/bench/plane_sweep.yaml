@@ -2,4 +2,4 @@
 version: 1
 odometry: {sources: [{kind: external}]}
 cues:
-  - {name: plane_sweep}
+  - {cue: plane_sweep}

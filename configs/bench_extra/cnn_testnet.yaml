@@ -3,7 +3,7 @@
 version: 1
 odometry: {sources: [{kind: external}]}
 cues:
-  - name: cnn_depth
+  - cue: cnn_depth
     params:
       every_n_frames: 1
       model: {path: bench_out/testnet.onnx, kind: inverse_relative, input_size: [256, 256]}

@@ -7,7 +7,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from monohazard.cues.base import CueSetup, FrameContext
-from monohazard.cues.tracking import TrackSet
+from monohazard.cues.products import FrameProducts
+from monohazard.cues.tracking import TrackerConfig, TrackSet
 from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera
 from monohazard.geometry.transforms import invert, make_transform, rot_z
@@ -95,10 +96,27 @@ def track_history(
     )
 
 
+class SyntheticTracks(FrameProducts):
+    """Products whose tracks are given (synthetic), whatever tracker settings the cue asks for."""
+
+    def __init__(self, frame: Frame, tracks: TrackSet | None) -> None:
+        super().__init__(frame.index, frame=frame)
+        self._given = tracks
+
+    def tracks(self, tracker: TrackerConfig) -> TrackSet:
+        if self._given is None:
+            return super().tracks(tracker)
+        return self._given
+
+
 def context(
-    k: int, poses: list[FloatArray], sigma_t: float = 1e-3, sigma_r: float = 1e-4, **shared: object
+    k: int,
+    poses: list[FloatArray],
+    sigma_t: float = 1e-3,
+    sigma_r: float = 1e-4,
+    tracks: TrackSet | None = None,
 ) -> FrameContext:
-    """FrameContext for frame k with a metric motion estimate from the true poses."""
+    """FrameContext for frame k with a metric motion estimate from the true poses (and synthetic ``tracks``)."""
     img = np.zeros((CAMERA.height, CAMERA.width, 3), np.uint8)
     frame = Frame(index=k, stamp=k / 30.0, image=img, gray=img[:, :, 0])
     prev = None if k == 0 else Frame(index=k - 1, stamp=(k - 1) / 30.0, image=img, gray=img[:, :, 0])
@@ -106,7 +124,12 @@ def context(
     cov = np.diag([sigma_t**2] * 3 + [sigma_r**2] * 3)
     motion = MotionEstimate(odom_T_base=poses[k], prev_T_curr=prev_T_curr, covariance=cov, source="test")
     return FrameContext(
-        frame=frame, prev_frame=prev, motion=motion, window=WINDOW, odom_T_base=poses[k], shared=dict(shared)
+        frame=frame,
+        prev_frame=prev,
+        motion=motion,
+        window=WINDOW,
+        odom_T_base=poses[k],
+        products=SyntheticTracks(frame, tracks),
     )
 
 

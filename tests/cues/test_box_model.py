@@ -101,11 +101,11 @@ def test_observe_shapes_shared_layout_and_every_n() -> None:
     assert obs.observed[HazardClass.DROPOFF].any()
     # the floor reaches the wall: evidence against drop-offs only
     assert float(obs.llr[HazardClass.DROPOFF].max()) <= 0.0
-    lay = ctx.shared["room_layout"]
+    lay = ctx.products.get(RoomLayout)
     assert isinstance(lay, RoomLayout)
     ctx2 = _ctx(img)
     assert cue.observe(ctx2) is None
-    assert ctx2.shared["room_layout"] is lay
+    assert ctx2.products.get(RoomLayout) is lay
 
 
 def test_floor_that_stops_is_a_dropoff_candidate() -> None:

@@ -32,7 +32,7 @@ def run(
 ) -> dict[HazardClass, np.ndarray]:
     acc = {h: np.zeros(WINDOW.shape) for h in HazardClass}
     for k in range(len(poses)):
-        ts = track_history(P, poses, k, cue.cfg.tracker.history, 0.3, rng, RECTS)
+        ts = track_history(P, poses, k, cue.config.tracker.history, 0.3, rng, RECTS)
         obs = cue.observe(context(k, poses, tracks=ts))
         if obs is not None:
             for h in HazardClass:

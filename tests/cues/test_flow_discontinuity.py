@@ -146,9 +146,6 @@ def test_observe_shapes(method: str) -> None:
         assert obs.image_llr[hc].shape == (120, 160)
         assert np.all(np.isfinite(obs.llr[hc]))
     assert obs.observed[HazardClass.DROPOFF].any()
-    if method == "lk":
-        uv, uv_prev, conf = ctx.shared["sparse_flow"]
-        assert uv.shape == uv_prev.shape and uv.shape[1] == 2 and conf.shape == (len(uv),)
 
 
 def test_config_errors() -> None:

@@ -33,8 +33,9 @@ def test_entry_point_plugin_registers_and_runs(installed: Path, synthetic_sequen
     reg.load_builtins()
     reg.load_entry_points()
     assert "dark_floor" in reg.names()
-    loaded = parse_config({"version": 1, "cues": [{"name": "dark_floor", "params": {"threshold": 30}}]},
+    loaded = parse_config({"version": 1, "cues": [{"cue": "dark_floor", "params": {"threshold": 30}}]},
                           tmp_path / "c.yaml", registry=reg)
+    assert CueRegistry().get("dark_floor").Config.__name__ == "DarkFloorConfig"  # loaded by name, lazily
     from monohazard.fusion.pipeline import HazardPipeline
     from monohazard.io.sequence import Sequence
 

@@ -112,9 +112,83 @@ def test_registry_validates_at_registration() -> None:
     with pytest.raises(PluginError, match=r"expected a subclass of monohazard.cues.base.Cue"):
         reg.register(int)  # type: ignore[arg-type]
 
-    with pytest.raises(UnknownCueError, match=r"unknown cue 'x'; known cues: good_cue"):
+    with pytest.raises(UnknownCueError, match=r"unknown cue 'x'; known cues: .*good_cue"):
         reg.get("x")
 
 
 def test_default_registry_has_builtins() -> None:
     assert "depth_oracle" in default_registry().names()
+
+
+@pytest.fixture()
+def broken_plugin(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
+    """An installed distribution whose cue entry point fails to import."""
+    site = tmp_path / "site"
+    dist = site / "broken_cue_plugin-0.1.dist-info"
+    dist.mkdir(parents=True)
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: broken-cue-plugin\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[monohazard.cues]\nbroken_cue = broken_cue_mod:BrokenCue\n")
+    (site / "broken_cue_mod.py").write_text("raise ImportError('needs libfoo, which is not installed')\n")
+    monkeypatch.syspath_prepend(str(site))
+    return "broken_cue"
+
+
+def test_a_broken_plugin_only_breaks_configs_that_name_it(
+    broken_plugin: str, synthetic_sequence: Path, tmp_path: Path
+) -> None:
+    reg = CueRegistry()
+    assert broken_plugin in reg.names()  # advertised, not imported
+    loaded = parse_config({"version": 1, "cues": [{"cue": "depth_oracle"}]}, tmp_path / "ok.yaml", registry=reg)
+    from monohazard.fusion.pipeline import HazardPipeline
+    from monohazard.io.sequence import Sequence
+
+    seq = Sequence(synthetic_sequence)
+    cam, mnt = seq.camera(), seq.mounting()
+    assert cam is not None and mnt is not None
+    pipe = HazardPipeline(loaded, cam, mnt, registry=reg)
+    assert pipe.process(next(iter(seq.frames(with_depth=True, stop=1)))).cues_run == ["depth_oracle"]
+    with pytest.raises(
+        ConfigError, match=r"bad\.yaml: cues\[0\]\.cue: cue plugin .*broken_cue.* failed to import: needs libfoo"
+    ):
+        parse_config({"version": 1, "cues": [{"cue": broken_plugin}]}, tmp_path / "bad.yaml", registry=reg)
+    failed = CueRegistry().load_entry_points()
+    assert [e.plugin.name for e in failed if hasattr(e.plugin, "name")] == [broken_plugin]
+
+
+def test_cues_listing_survives_a_broken_plugin(broken_plugin: str, capsys: pytest.CaptureFixture[str]) -> None:
+    from monohazard.cli import main
+
+    assert main(["cues"]) == 0
+    out = capsys.readouterr().out
+    assert f"{broken_plugin}  (broken plugin:" in out and "depth_oracle  (" in out
+
+
+def test_only_named_cues_are_imported(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from monohazard.config import parse_config\n"
+        "parse_config({'version': 1, 'cues': [{'cue': 'depth_oracle'}]})\n"
+        "print(sorted(m for m in sys.modules if m.startswith('monohazard.cues.')))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True).stdout
+    loaded = eval(out)
+    assert "monohazard.cues.depth_oracle" in loaded
+    for other in ("plane_sweep", "flow_discontinuity", "box_model", "cnn_depth", "expected_flow"):
+        assert f"monohazard.cues.{other}" not in loaded
+
+
+def test_cue_config_type_is_inferred_and_checked() -> None:
+    assert _GoodCue.Config is _GoodConfig
+
+    class Typed(Cue[_GoodConfig]):
+        name = "typed_cue"
+
+        def observe(self, ctx: FrameContext) -> CueObservation | None:
+            return None
+
+    assert Typed.Config is _GoodConfig
+    with pytest.raises(TypeError, match=r"Typed: expected _GoodConfig, got CueConfig"):
+        Typed(CueConfig(), None)  # type: ignore[arg-type]

@@ -15,16 +15,13 @@ class DarkFloorConfig(CueConfig):
     stride: int = Field(default=16, ge=1)
 
 
-class DarkFloorCue(Cue):
+class DarkFloorCue(Cue[DarkFloorConfig]):
     """Toy cue: very dark pixels below the horizon are drop-off evidence, bright ones against."""
 
     name = "dark_floor"
-    Config = DarkFloorConfig
 
     def observe(self, ctx: FrameContext) -> CueObservation | None:
-        cfg = self.config
-        if not isinstance(cfg, DarkFloorConfig):
-            raise TypeError(f"dark_floor: expected DarkFloorConfig, got {type(cfg).__name__}")
+        cfg = self.config  # typed: DarkFloorConfig
         g = ctx.frame.gray[:: cfg.stride, :: cfg.stride]
         vs, us = np.mgrid[0 : g.shape[0], 0 : g.shape[1]] * cfg.stride
         P, ok = ground_points(self.setup.camera, self.setup.base_T_cam, np.column_stack([us.ravel(), vs.ravel()]))
