@@ -29,7 +29,7 @@ odometry:
   sources:                   # fallback order
     - kind: external         # poses the robot already has (the input folder's groundtruth.txt)
 
-cues:                        # every monocular cue on (docs/CUES.md); weights per cue and class
+cues:                        # every monocular cue but box_model on (docs/CUES.md); weights per cue and class
   # Overhang weights: only the flow discontinuity's overhang evidence is trustworthy so far
   # (BENCHMARKS.md); the 3D cues' overhang evidence is off until it is.
   - cue: plane_sweep        # dense sweep over horizontal planes with the known motion: carries the drop-off layer
@@ -40,7 +40,8 @@ cues:                        # every monocular cue on (docs/CUES.md); weights pe
     weight: {dropoff: 0.3, overhang: 0.0}
   - cue: flow_discontinuity # the first paper's cue, with its weaknesses fixed
     weight: {dropoff: 0.5, overhang: 1.0}
-  - cue: box_model          # IDE-3D box model: publishes the room layout (its grid evidence is calibrated to 0)
+  - cue: box_model          # IDE-3D box model: its grid evidence is calibrated to 0 and nothing reads its layout
+    enabled: false           # (docs/CUES.md: fused figures identical with and without it, ~8 % of the frame time)
     params: {every_n_frames: 15}
   - cue: depth_oracle       # ground-truth / RGB-D depth from the input folder: the benchmark's upper bound
     enabled: false

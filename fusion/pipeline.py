@@ -369,11 +369,10 @@ class HazardPipeline:
                     image_ev[h] = ev if h not in image_ev else image_ev[h] + cv_resize_like(ev, image_ev[h])
         with t.stage("grid_update"):
             if self.image_grid is None:
+                # only a healthy frame may take a cell out of lethal (grids that know the flag)
+                health: dict[str, Any] = {"healthy": res.healthy} if self._integrate_healthy else {}
                 for h in HAZARD_CLASSES:
-                    if self._integrate_healthy:
-                        self.grid.integrate(h, fused[h], seen[h], healthy=res.healthy)  # type: ignore[call-arg]
-                    else:
-                        self.grid.integrate(h, fused[h], seen[h])
+                    self.grid.integrate(h, fused[h], seen[h], **health)
             else:
                 self._update_image_grid(motion, image_ev, project=res.pose_vouched)
         self._prev = frame

@@ -271,6 +271,26 @@ def test_every_cue_is_called_every_frame_and_unvouched_poses_write_nothing(synth
     assert h["cue_gated"]["const_test"] == {GATE_FIRST_FRAME: 1, GATE_NO_MOTION: 2, GATE_ODOMETRY_INVALID: 1}
 
 
+def test_the_grid_is_told_which_frames_are_healthy(synthetic_sequence: Path) -> None:
+    pipe = pipeline(synthetic_sequence, [{"cue": "const_test"}])
+    pipe.odometry = ScriptedOdometry(pipe.odometry, none={2}, invalid=set())  # type: ignore[assignment]
+    flags: list[tuple[int, bool]] = []
+    integrate = pipe.grid.integrate
+
+    def recording(h: HazardClass, llr: Any, observed: Any, healthy: bool = True) -> Any:
+        flags.append((len(flags) // 2, healthy))
+        return integrate(h, llr, observed, **({"healthy": healthy} if grid_takes_flag else {}))
+
+    import inspect
+
+    grid_takes_flag = "healthy" in inspect.signature(integrate).parameters
+    pipe.grid.integrate = recording  # type: ignore[method-assign]
+    pipe._integrate_healthy = True  # the grids' signature is checked once, at construction
+    for f in frames(synthetic_sequence, 4):
+        pipe.process(f)
+    assert [ok for _, ok in flags] == [True, True, True, True, False, False, True, True]
+
+
 def test_a_failing_cue_is_reported_and_the_run_goes_on(
     synthetic_sequence: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:

@@ -26,7 +26,7 @@ def _cells(f: np.lib.npyio.NpzFile, key: str) -> tuple[np.ndarray, np.ndarray]:
 def run_dir(synthetic_sequence: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("run")
     cfg = out / "c.yaml"
-    cfg.write_text("version: 1\noutput: {frame_every: 4}\ncues:\n  - name: depth_oracle\n    params: {stride: 2}\n")
+    cfg.write_text("version: 1\noutput: {frame_every: 4}\ncues:\n  - cue: depth_oracle\n    params: {stride: 2}\n")
     assert main(["run", str(synthetic_sequence), "--out", str(out / "o"), "--config", str(cfg), "--quiet"]) == 0
     return out / "o"
 

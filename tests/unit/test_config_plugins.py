@@ -38,11 +38,11 @@ def test_shipped_configs_load() -> None:
             r"cues\[0\]\.name: unknown cue 'nope'; known cues: .*depth_oracle",
         ),
         (
-            {"version": 1, "cues": [{"name": "depth_oracle", "params": {"stride": 0}}]},
+            {"version": 1, "cues": [{"cue": "depth_oracle", "params": {"stride": 0}}]},
             r"cues\[0\]\.params\.stride: Input should be greater than or equal to 1 \(got 0\)",
         ),
         (
-            {"version": 1, "cues": [{"name": "depth_oracle", "params": {"evidence": {"floor_llr": 1}}}]},
+            {"version": 1, "cues": [{"cue": "depth_oracle", "params": {"evidence": {"floor_llr": 1}}}]},
             r"cues\[0\]\.params\.evidence\.floor_llr: Input should be less than or equal to 0",
         ),
         ({"version": 1, "hazard": {"band_min": 2.0, "band_max": 1.0}}, r"hazard: Value error, band_max \(1.0\)"),
