@@ -57,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _add_optional(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Sub-commands that live in optional modules (simulator, benchmark)."""
+    """Sub-commands that live in optional modules (simulator, benchmark) and the ROS node."""
     try:
         from monohazard.sim.cli import add_render_parser
     except ImportError:
@@ -70,6 +70,9 @@ def _add_optional(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
         pass
     else:
         add_bench_parsers(sub)
+    from monohazard.ros.cli import add_ros_parser
+
+    add_ros_parser(sub)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
