@@ -29,13 +29,16 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seq", type=Path, required=True)
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--pose-via", choices=["odom", "tf"], default="odom")
     ap.add_argument("--frame-timeout", type=float, default=20.0)
     ap.add_argument("--connect-timeout", type=float, default=30.0)
     args = ap.parse_args(argv)
 
     rospy = import_rospy()
+    from geometry_msgs.msg import TransformStamped
     from nav_msgs.msg import OccupancyGrid, Odometry
     from sensor_msgs.msg import CameraInfo, Image
+    from tf2_msgs.msg import TFMessage
 
     rospy.init_node("hazard_player", anonymous=True, disable_signals=True)
     seq = Sequence(args.seq)
@@ -56,7 +59,11 @@ def main(argv: list[str] | None = None) -> int:
     subs = [rospy.Subscriber(f"/hazards/{layer}", OccupancyGrid, on_grid(layer), queue_size=100) for layer in LAYERS]
     pub_img = rospy.Publisher("/camera/image_raw", Image, queue_size=10)
     pub_info = rospy.Publisher("/camera/camera_info", CameraInfo, queue_size=10)
-    pub_odom = rospy.Publisher("/odom", Odometry, queue_size=10)
+    pub_odom = (
+        rospy.Publisher("/odom", Odometry, queue_size=10)
+        if args.pose_via == "odom"
+        else rospy.Publisher("/tf", TFMessage, queue_size=10)
+    )
     deadline = time.monotonic() + args.connect_timeout
     while any(p.get_num_connections() < 1 for p in (pub_img, pub_info, pub_odom)) or any(
         s.get_num_connections() < 1 for s in subs
@@ -93,12 +100,23 @@ def main(argv: list[str] | None = None) -> int:
         stamp = rospy.Time(ns // 1_000_000_000, ns % 1_000_000_000)
         stamps.append(ns)
         pub_info.publish(info_msg(stamp))
-        od = Odometry()
-        od.header.stamp, od.header.frame_id, od.child_frame_id = stamp, "odom", "base_link"
         tx, ty, tz, qx, qy, qz, qw = to_tum(odom_T_base)
-        p, q = od.pose.pose.position, od.pose.pose.orientation
-        p.x, p.y, p.z, q.x, q.y, q.z, q.w = tx, ty, tz, qx, qy, qz, qw
-        pub_odom.publish(od)
+        if args.pose_via == "odom":
+            od = Odometry()
+            od.header.stamp, od.header.frame_id, od.child_frame_id = stamp, "odom", "base_link"
+            p, q = od.pose.pose.position, od.pose.pose.orientation
+            p.x, p.y, p.z, q.x, q.y, q.z, q.w = tx, ty, tz, qx, qy, qz, qw
+            pub_odom.publish(od)
+        else:
+            # a tf message with an unrelated edge first: the node must pick odom -> base_link
+            other = TransformStamped()
+            other.header.stamp, other.header.frame_id, other.child_frame_id = stamp, "base_link", "camera_link"
+            other.transform.rotation.w = 1.0
+            tr = TransformStamped()
+            tr.header.stamp, tr.header.frame_id, tr.child_frame_id = stamp, "odom", "base_link"
+            t, q = tr.transform.translation, tr.transform.rotation
+            t.x, t.y, t.z, q.x, q.y, q.z, q.w = tx, ty, tz, qx, qy, qz, qw
+            pub_odom.publish(TFMessage(transforms=[other, tr]))
         img = Image()
         img.header.stamp, img.header.frame_id = stamp, "camera_optical_frame"
         img.height, img.width = frame.image.shape[:2]
