@@ -23,6 +23,7 @@ from monohazard.costmap import probability_to_occupancy
 from monohazard.fusion.runner import run_sequence
 from monohazard.grids.logodds import sigmoid
 from monohazard.io.maps import read_pgm
+from tests.ros.conftest import HEIGHT, N_FRAMES, PITCH_DEG
 from tests.ros.rosmaster import RosCore, stop_process
 
 pytestmark = pytest.mark.ros
@@ -31,8 +32,6 @@ if os.environ.get("MONOHAZARD_SKIP_ROS_TESTS") == "1":  # explicit opt-out only;
     pytest.skip("MONOHAZARD_SKIP_ROS_TESTS=1", allow_module_level=True)
 
 REPO = Path(__file__).resolve().parents[2]
-N_FRAMES = 30
-HEIGHT, PITCH_DEG = 1.0, 5.0  # 39 lethal drop-off cells offline
 LAYERS = ("dropoff", "overhang", "costmap")
 
 
@@ -43,26 +42,6 @@ def roscore(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosCore]:
     yield core
     left = core.stop()
     assert not left, f"processes left after roscore stopped: {left}"
-
-
-@pytest.fixture(scope="module")
-def scene(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    from monohazard.sim.render import render_sequence
-    from monohazard.sim.scenes import make_scene
-
-    root = tmp_path_factory.mktemp("ros_scene")
-    return render_sequence(
-        make_scene("demo", 0),
-        root / "demo",
-        n_frames=N_FRAMES,
-        width=160,
-        height=120,
-        camera_height=HEIGHT,
-        pitch_deg=PITCH_DEG,
-        masks=False,
-        texture_dir=root / "textures",
-    )
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,291 @@
+"""The node's ROS-free core and message-field conversions (no ROS installation needed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from monohazard.config import default_config_path, load_config, parse_config
+from monohazard.cues.base import HazardClass
+from monohazard.errors import ConfigError, InputError
+from monohazard.fusion.runner import write_maps
+from monohazard.geometry.camera import PinholeCamera
+from monohazard.geometry.transforms import invert, se2, se3_from_se2, to_tum
+from monohazard.grids.rolling import HazardGrid
+from monohazard.io.maps import read_pgm
+from monohazard.io.sequence import Sequence
+from monohazard.ros.core import (
+    HazardNodeCore,
+    NodeSettings,
+    PoseBuffer,
+    load_node_config,
+    merge_overrides,
+    split_parameters,
+)
+from monohazard.ros.fields import (
+    camera_from_info,
+    decode_image,
+    occupancy_layers,
+    stamp_seconds,
+    transform_from_pose,
+)
+
+CAM = PinholeCamera.from_fov(32, 24, 60.0)
+
+
+def _no_cue_config() -> object:
+    return parse_config({"version": 1, "cues": []}, "<test>")
+
+
+def _img(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    bgr = np.random.default_rng(seed).integers(0, 255, (CAM.height, CAM.width, 3), dtype=np.uint8)
+    return bgr, cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+
+
+# ---------------------------------------------------------------- fields
+@pytest.mark.parametrize("encoding", ["mono8", "bgr8", "rgb8", "bgra8", "rgba8"])
+def test_decode_image_matches_folder_reader(encoding: str) -> None:
+    bgr, gray = _img(1)
+    src = {
+        "mono8": gray,
+        "bgr8": bgr,
+        "rgb8": bgr[:, :, ::-1],
+        "bgra8": cv2.cvtColor(bgr, cv2.COLOR_BGR2BGRA),
+        "rgba8": cv2.cvtColor(bgr, cv2.COLOR_BGR2RGBA),
+    }[encoding]
+    h, w = src.shape[:2]
+    row = src.reshape(h, -1)
+    padded = np.zeros((h, row.shape[1] + 3), np.uint8)  # a step with padding bytes
+    padded[:, : row.shape[1]] = row
+    got_bgr, got_gray = decode_image(encoding, h, w, padded.shape[1], padded.tobytes())
+    if encoding == "mono8":
+        assert np.array_equal(got_gray, gray) and np.array_equal(got_bgr[:, :, 1], gray)
+    else:
+        assert np.array_equal(got_bgr, bgr) and np.array_equal(got_gray, gray)
+
+
+def test_decode_image_errors_name_the_topic() -> None:
+    with pytest.raises(InputError, match=r"/cam/image: image encoding '16UC1' not supported"):
+        decode_image("16UC1", 2, 2, 4, bytes(8), "/cam/image")
+    with pytest.raises(InputError, match=r"/cam/image: image data has 5 bytes, expected height\*step = 12"):
+        decode_image("bgr8", 2, 2, 6, bytes(5), "/cam/image")
+    with pytest.raises(InputError, match=r"step 4 is not a valid bgr8 image"):
+        decode_image("bgr8", 2, 2, 4, bytes(8), "/cam/image")
+
+
+def test_pose_round_trip_and_errors() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        T = se3_from_se2(se2(*rng.uniform(-5, 5, 2), rng.uniform(-np.pi, np.pi)))
+        T[2, 3] = rng.uniform(-0.1, 0.1)
+        tx, ty, tz, qx, qy, qz, qw = to_tum(T)
+        assert np.allclose(transform_from_pose((tx, ty, tz), (qx, qy, qz, qw)), T, atol=1e-12)
+    with pytest.raises(InputError, match=r"/odom: quaternion: expected a non-zero"):
+        transform_from_pose((0, 0, 0), (0, 0, 0, 0), "/odom")
+    with pytest.raises(InputError, match=r"/odom: pose: expected 3 finite position"):
+        transform_from_pose((np.nan, 0, 0), (0, 0, 0, 1), "/odom")
+
+
+def test_camera_from_info() -> None:
+    K = [100.0, 0, 15.5, 0, 101.0, 11.5, 0, 0, 1]
+    cam = camera_from_info(32, 24, K, [0.1, 0, 0, 0, 0], "plumb_bob")
+    assert (cam.fx, cam.fy, cam.cx, cam.cy, cam.width, cam.height) == (100.0, 101.0, 15.5, 11.5, 32, 24)
+    assert cam.dist == (0.1, 0, 0, 0, 0)
+    assert camera_from_info(32, 24, K, [0.0] * 4, "equidistant").dist == (0.0,) * 4  # no distortion: any model
+    with pytest.raises(InputError, match=r"ci: distortion_model 'equidistant' not supported"):
+        camera_from_info(32, 24, K, [0.1, 0, 0, 0], "equidistant", "ci")
+    with pytest.raises(InputError, match=r"ci: camera: expected positive focal lengths.*is the camera calibrated"):
+        camera_from_info(32, 24, [0.0] * 9, [], "", "ci")
+    with pytest.raises(InputError, match=r"ci: K: expected 9 numbers, got 4"):
+        camera_from_info(32, 24, [1.0] * 4, [], "", "ci")
+
+
+def test_stamps_come_back_as_the_decimal_seconds() -> None:
+    for k in range(2000):
+        t = float(f"{1_700_000_000 + k / 15:.6f}") if k % 2 else float(f"{k / 15:.6f}")
+        assert stamp_seconds(round(t * 1e9)) == t
+
+
+def test_occupancy_layers_equal_written_maps(tmp_path: Path) -> None:
+    rng = np.random.default_rng(5)
+    grid = HazardGrid(0.05, 2.0)
+    for h in grid.logodds:
+        grid.logodds[h] = rng.uniform(-2, 3.5, grid.window.shape).astype(np.float32)
+        grid.observed[h] = rng.random(grid.window.shape) < 0.7
+    grid.move_to(0.33, -0.71)
+    write_maps(grid, tmp_path, 0.8)
+    layers = occupancy_layers(grid, 0.8)
+    assert set(layers) == {"dropoff", "overhang", "costmap"}
+    for name, values in layers.items():
+        pix = np.flipud(read_pgm(tmp_path / "maps" / f"{name}.pgm")).astype(np.int16)
+        assert np.array_equal(values, np.where(pix == 255, -1, pix)), name
+        assert np.any(values == -1) and values.max() >= 90  # unknown and near-lethal cells are both present
+
+
+# ---------------------------------------------------------------- parameters
+def test_split_parameters() -> None:
+    settings, overrides = split_parameters({"pose_source": "tf", "grid": {"resolution": 0.1}, "cues": []})
+    assert settings.pose_source == "tf" and overrides == {"grid": {"resolution": 0.1}, "cues": []}
+    with pytest.raises(ConfigError, match=r"/monohazard: unknown parameter\(s\) \['grid_resolution'\]"):
+        split_parameters({"grid_resolution": 0.1}, "/monohazard")
+    with pytest.raises(ConfigError, match=r"/monohazard: pose_source: Input should be 'odom', 'tf' or 'none'"):
+        split_parameters({"pose_source": "gps"}, "/monohazard")
+
+
+def test_merge_overrides_merges_mappings_and_replaces_lists() -> None:
+    doc = {"grid": {"resolution": 0.05, "size": 12.0}, "cues": [{"name": "a"}, {"name": "b"}]}
+    out = merge_overrides(doc, {"grid": {"resolution": 0.1}, "cues": [{"name": "c"}]})
+    assert out == {"grid": {"resolution": 0.1, "size": 12.0}, "cues": [{"name": "c"}]}
+    assert doc["grid"]["resolution"] == 0.05  # input untouched
+
+
+def test_load_node_config_names_file_and_field(tmp_path: Path) -> None:
+    loaded = load_node_config(None, {"grid": {"resolution": 0.1}, "mounting": {"auto": False, "height": 0.8}})
+    assert loaded.config.grid.resolution == 0.1 and loaded.config.grid.size == 12.0
+    assert loaded.source == default_config_path()
+    with pytest.raises(ConfigError, match=r"default\.yaml \(\+ ROS parameters\): grid\.resolution: Input should be"):
+        load_node_config(None, {"grid": {"resolution": 5.0}})
+    with pytest.raises(ConfigError, match=r"nope\.yaml: cannot read config"):
+        load_node_config(tmp_path / "nope.yaml", {})
+
+
+def test_configs_the_node_cannot_run() -> None:
+    doc = yaml.safe_load(default_config_path().read_text())
+    with pytest.raises(ConfigError, match=r"cues: depth_oracle needs depth images"):
+        HazardNodeCore.from_parameters({"cues": [{"name": "depth_oracle"}]})
+    with pytest.raises(ConfigError, match=r"odometry.sources: only external poses, but pose_source is 'none'"):
+        HazardNodeCore(load_config(default_config_path()), NodeSettings(pose_source="none"))
+    assert doc["odometry"]["sources"] == [{"kind": "external"}]
+
+
+def test_inline_camera_from_config_needs_no_camera_info() -> None:
+    cam = {"camera_info": None, "fx": 20.0, "fy": 20.0, "cx": 15.5, "cy": 11.5, "width": 32, "height": 24}
+    core = HazardNodeCore.from_parameters({"camera": cam, "cues": []})
+    assert core.camera is not None and core.camera.fx == 20.0
+
+
+# ---------------------------------------------------------------- poses
+def test_pose_buffer_lookup() -> None:
+    buf = PoseBuffer(max_gap=0.5)
+    assert buf.lookup(0) == ("wait", None)
+    buf.add(1_000_000_000, se3_from_se2(se2(1.0, 0.0, 0.0)))
+    buf.add(1_200_000_000, se3_from_se2(se2(2.0, 0.0, np.pi / 2)))
+    state, P = buf.lookup(1_100_000_000)
+    assert state == "ok" and P is not None
+    assert P[:3, 3] == pytest.approx([1.5, 0.0, 0.0]) and np.arctan2(P[1, 0], P[0, 0]) == pytest.approx(np.pi / 4)
+    state, P = buf.lookup(1_200_000_000)
+    assert state == "ok" and P is not None and P[0, 3] == 2.0
+    assert buf.lookup(1_200_000_001) == ("wait", None)
+    assert buf.lookup(999_999_999) == ("none", None)
+    buf.add(2_000_000_000, np.eye(4))  # 0.8 s gap: too large to interpolate
+    assert buf.lookup(1_500_000_000) == ("none", None)
+    buf.add(1_200_000_000, np.eye(4))  # same stamp replaces
+    assert len(buf) == 3 and buf.lookup(1_200_000_000)[1] == pytest.approx(np.eye(4))
+    buf.prune(10_000_000_000)
+    assert len(buf) == 1 and buf.newest_ns == 2_000_000_000
+
+
+# ---------------------------------------------------------------- the core on frames
+def _core(**settings: object) -> HazardNodeCore:
+    return HazardNodeCore(_no_cue_config(), NodeSettings(**settings), CAM)  # type: ignore[arg-type]
+
+
+def test_images_wait_for_their_pose() -> None:
+    core = _core()
+    bgr, gray = _img()
+    assert core.add_image(100, bgr, gray) == []  # no pose yet: waits
+    assert core.add_pose(50, np.eye(4)) == []  # older pose: still waiting for one at/after 100
+    out = core.add_pose(150, se3_from_se2(se2(0.1, 0.0, 0.0)))
+    assert len(out) == 1 and out[0].had_pose and out[0].stamp_ns == 100
+    grids = out[0].grids
+    assert [g.layer for g in grids] == ["dropoff", "overhang", "costmap"]
+    g = grids[0]
+    assert (g.frame_id, g.stamp_ns, g.width, g.height, g.resolution) == ("odom", 100, 240, 240, 0.05)
+    assert g.data.dtype == np.int8 and g.data.shape == (240 * 240,) and np.all(g.data == -1)
+    assert g.stamp_secs_nsecs == (0, 100) and g.origin_xyzw == (0.0, 0.0, 0.0, 1.0)
+
+
+def test_dropped_images_are_counted() -> None:
+    core = HazardNodeCore(_no_cue_config(), NodeSettings(pose_source="odom", max_pending=1))  # type: ignore[arg-type]
+    bgr, gray = _img()
+    assert core.add_image(10, bgr, gray) == [] and core.counters.before_camera_info == 1
+    core.set_camera(CAM)
+    assert not core.set_camera(CAM)  # same calibration: nothing restarts
+    assert core.add_image(20, bgr, gray) == []
+    assert core.add_image(20, bgr, gray) == [] and core.counters.stamp_not_increasing == 1
+    out = core.add_image(30, bgr, gray)  # two waiting, max_pending 1: the oldest goes on without a pose
+    assert [o.stamp_ns for o in out] == [20] and not out[0].had_pose and core.counters.without_pose == 1
+    assert core.add_image(25, bgr, gray) == [] and core.counters.stamp_not_increasing == 2
+
+
+def test_pose_source_none_processes_at_once() -> None:
+    loaded = parse_config({"version": 1, "cues": [], "odometry": {"sources": [{"kind": "vo"}]}}, "<t>")
+    core = HazardNodeCore(loaded, NodeSettings(pose_source="none"), CAM)
+    bgr, gray = _img()
+    out = core.add_image(5, bgr, gray)
+    assert len(out) == 1 and not out[0].had_pose and core.counters.without_pose == 0
+
+
+def _run_core(core: HazardNodeCore, seq: Sequence, robot_odom_T_start: np.ndarray) -> dict[str, np.ndarray]:
+    mounting = seq.mounting()
+    assert mounting is not None
+    world_T_start = None
+    last = None
+    for entry in seq.entries:
+        frame = seq.read(entry)
+        assert frame.world_T_cam is not None
+        world_T_base = frame.world_T_cam @ mounting.cam_T_base
+        world_T_start = world_T_base if world_T_start is None else world_T_start
+        ns = round(entry.stamp * 1e9)
+        core.add_pose(ns, robot_odom_T_start @ invert(world_T_start) @ world_T_base)
+        out = core.add_image(ns, frame.image, frame.gray)
+        assert len(out) == 1
+        last = out[0]
+    assert last is not None
+    return {g.layer: g for g in last.grids}  # type: ignore[misc]
+
+
+def _lethal_xy(g: object) -> set[tuple[int, int]]:
+    """Lethal cells as odom tiling indices (i along x, j along y)."""
+    arr = g.array()  # type: ignore[attr-defined]
+    ox, oy = g.origin_xyz[:2]  # type: ignore[attr-defined]
+    res = g.resolution  # type: ignore[attr-defined]
+    r, c = np.nonzero(arr == 100)
+    return {(round(ox / res) + int(cc), round(oy / res) + int(rr)) for rr, cc in zip(r, c, strict=True)}
+
+
+@pytest.fixture(scope="module")
+def start_run(scene: Path) -> dict[str, object]:
+    params = {"mounting": {"auto": False, "height": 1.0, "pitch_deg": 5.0}}
+    core = HazardNodeCore.from_parameters(params)
+    core.set_camera(Sequence(scene).camera())  # type: ignore[arg-type]
+    return _run_core(core, Sequence(scene), np.eye(4))
+
+
+def test_grids_are_in_the_robots_odom_frame(scene: Path, start_run: dict[str, object]) -> None:
+    """A robot that starts away from its odom origin: the same hazards, where odom says they are."""
+    base = _lethal_xy(start_run["costmap"])
+    assert len(base) > 5
+    params = {"mounting": {"auto": False, "height": 1.0, "pitch_deg": 5.0}}
+    for x, y, yaw in [(1.0, -0.5, 0.0), (-2.0, 3.0, np.pi / 2)]:
+        core = HazardNodeCore.from_parameters(params)
+        core.set_camera(Sequence(scene).camera())  # type: ignore[arg-type]
+        got = _run_core(core, Sequence(scene), se3_from_se2(se2(x, y, yaw)))
+        i0, j0 = round(x / 0.05), round(y / 0.05)
+        # tiling index (i, j) of the start frame -> robot odom: rotate by yaw (90 deg maps the tiling onto
+        # itself: cell (i, j) -> (-j - 1, i)), then shift by whole cells
+        turned = base if yaw == 0.0 else {(-j - 1, i) for i, j in base}
+        expected = {(i + i0, j + j0) for i, j in turned}
+        lethal = _lethal_xy(got["costmap"])
+        iou = len(lethal & expected) / len(lethal | expected)
+        print(f"start ({x}, {y}, {yaw:.3f}): lethal IoU {iou:.3f} ({len(lethal)} vs {len(expected)} cells)")
+        assert iou >= 0.95, (x, y, yaw, iou, len(lethal), len(expected))  # measured: 1.000 for both
+        assert got["costmap"].frame_id == "odom" and got["costmap"].origin_xyzw == (0.0, 0.0, 0.0, 1.0)
+
+
+def test_hazard_class_names_are_the_layer_names() -> None:
+    assert [h.value for h in HazardClass] == ["dropoff", "overhang"]
