@@ -228,6 +228,12 @@ class FrameOutput:
     grids: list[GridFields]
 
 
+def _log_counted(count: int, msg: str, *args: object) -> None:
+    """Log a warning on its 1st, 10th, 100th... occurrence (a camera-rate condition must not flood the log)."""
+    if count > 0 and 10 ** int(np.log10(count)) == count:
+        log.warning(msg + (f" ({count} so far)" if count > 1 else ""), *args)
+
+
 @dataclass
 class NodeCounters:
     """Images the node could not use normally (also logged)."""
@@ -329,13 +335,18 @@ class HazardNodeCore:
         self.counters.images += 1
         if self.pipeline is None:
             self.counters.before_camera_info += 1
-            if self.counters.before_camera_info == 1:
-                log.warning("%s: image before the first camera_info; images are dropped until it arrives", source)
+            _log_counted(self.counters.before_camera_info, "%s: image before the first camera_info: dropped", source)
             return []
         newest = self.pending[-1][0] if self.pending else self._last_stamp_ns
         if newest is not None and stamp_ns <= newest:
             self.counters.stamp_not_increasing += 1
-            log.warning("%s: image stamp %d ns not after the previous image's %d ns: dropped", source, stamp_ns, newest)
+            _log_counted(
+                self.counters.stamp_not_increasing,
+                "%s: image stamp %d ns not after the previous image's %d ns: dropped",
+                source,
+                stamp_ns,
+                newest,
+            )
             return []
         self.pending.append((int(stamp_ns), bgr, gray, source))
         return self._drain()
@@ -361,7 +372,15 @@ class HazardNodeCore:
             raise RuntimeError("no camera")
         if pose is None and self.settings.pose_source != "none":
             self.counters.without_pose += 1
-            log.warning("%s: no %s pose for the image at %.6f s", source, self.settings.pose_source, stamp_ns / 1e9)
+            _log_counted(
+                self.counters.without_pose,
+                "%s: no %s pose (%s -> %s) for the image at %.6f s: processed without one",
+                source,
+                self.settings.pose_source,
+                self.settings.odom_frame,
+                self.settings.base_frame,
+                stamp_ns / 1e9,
+            )
         world_T_cam = None if pose is None else pose @ self.mounting.base_T_cam
         frame = Frame(
             index=self.counters.processed,

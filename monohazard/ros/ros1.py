@@ -12,6 +12,7 @@ minor version (compiled modules such as ``netifaces``); docs/ROS.md.
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
 import threading
@@ -65,6 +66,41 @@ def import_rospy() -> ModuleType:
             ) from exc
     module: ModuleType = rospy
     return module
+
+
+class RospyLogHandler(logging.Handler):
+    """Forwards Python ``logging`` records (the core's warnings) to rospy's log (console and /rosout)."""
+
+    def __init__(self, rospy: Any) -> None:
+        super().__init__()
+        self.rospy = rospy
+
+    def emit(self, record: logging.LogRecord) -> None:
+        msg = f"{record.name}: {record.getMessage()}"
+        if record.levelno >= logging.ERROR:
+            self.rospy.logerr(msg)
+        elif record.levelno >= logging.WARNING:
+            self.rospy.logwarn(msg)
+        elif record.levelno >= logging.INFO:
+            self.rospy.loginfo(msg)
+        else:
+            self.rospy.logdebug(msg)
+
+
+def route_logging_to_rospy(rospy: Any) -> None:
+    """Send ``monohazard.*`` log records to rospy.
+
+    ``rospy.init_node`` configures logging with ``logging.config.fileConfig``, which disables
+    every logger that existed before (the core's module loggers); they are enabled again.
+    """
+    root = logging.getLogger("monohazard")
+    for name, lg in logging.root.manager.loggerDict.items():
+        if name.startswith("monohazard") and isinstance(lg, logging.Logger):
+            lg.disabled = False
+    root.disabled = False
+    root.addHandler(RospyLogHandler(rospy))
+    root.setLevel(logging.INFO)
+    root.propagate = False
 
 
 class Ros1HazardNode:
@@ -175,7 +211,8 @@ class Ros1HazardNode:
         c = self.core.counters
         return (
             f"monohazard: {c.processed} of {c.images} images processed; dropped {c.before_camera_info} before "
-            f"camera_info, {c.stamp_not_increasing} with non-increasing stamps; {c.without_pose} without a pose"
+            f"camera_info, {c.stamp_not_increasing} with non-increasing stamps; {c.without_pose} without a pose; "
+            f"{len(self.core.pending)} still waiting for a pose"
         )
 
 
@@ -183,6 +220,7 @@ def run_node(argv: list[str], config: Path | None = None) -> int:
     """Start the node (blocks until shutdown). ``argv``: ROS remappings and ``_param:=value`` pairs."""
     rospy = import_rospy()
     rospy.init_node(NODE_NAME, argv=[NODE_NAME, *argv])
+    route_logging_to_rospy(rospy)
     params = dict(rospy.get_param("~", {}))
     if config is not None:
         if "config" in params and Path(str(params["config"])) != config:

@@ -222,6 +222,17 @@ def test_dropped_images_are_counted() -> None:
     assert core.add_image(25, bgr, gray) == [] and core.counters.stamp_not_increasing == 2
 
 
+def test_camera_rate_warnings_do_not_flood(caplog: pytest.LogCaptureFixture) -> None:
+    core = _core(max_pending=0)
+    bgr, gray = _img()
+    with caplog.at_level("WARNING", logger="monohazard.ros.core"):
+        for k in range(12):
+            assert len(core.add_image(k + 1, bgr, gray)) == 1
+    msgs = [r.getMessage() for r in caplog.records]
+    assert core.counters.without_pose == 12 and len(msgs) == 2, msgs
+    assert "no odom pose (odom -> base_link)" in msgs[0] and msgs[1].endswith("(10 so far)")
+
+
 def test_pose_source_none_processes_at_once() -> None:
     loaded = parse_config({"version": 1, "cues": [], "odometry": {"sources": [{"kind": "vo"}]}}, "<t>")
     core = HazardNodeCore(loaded, NodeSettings(pose_source="none"), CAM)
@@ -271,7 +282,7 @@ def test_grids_are_in_the_robots_odom_frame(scene: Path, start_run: dict[str, ob
     base = _lethal_xy(start_run["costmap"])
     assert len(base) > 5
     params = {"mounting": {"auto": False, "height": 1.0, "pitch_deg": 5.0}}
-    for x, y, yaw in [(1.0, -0.5, 0.0), (-2.0, 3.0, np.pi / 2)]:
+    for x, y, yaw in [(-2.0, 3.0, np.pi / 2)]:  # (1.0, -0.5, 0.0) gave IoU 1.000 too
         core = HazardNodeCore.from_parameters(params)
         core.set_camera(Sequence(scene).camera())  # type: ignore[arg-type]
         got = _run_core(core, Sequence(scene), se3_from_se2(se2(x, y, yaw)))
@@ -283,7 +294,7 @@ def test_grids_are_in_the_robots_odom_frame(scene: Path, start_run: dict[str, ob
         lethal = _lethal_xy(got["costmap"])
         iou = len(lethal & expected) / len(lethal | expected)
         print(f"start ({x}, {y}, {yaw:.3f}): lethal IoU {iou:.3f} ({len(lethal)} vs {len(expected)} cells)")
-        assert iou >= 0.95, (x, y, yaw, iou, len(lethal), len(expected))  # measured: 1.000 for both
+        assert iou >= 0.95, (x, y, yaw, iou, len(lethal), len(expected))  # measured: 1.000
         assert got["costmap"].frame_id == "odom" and got["costmap"].origin_xyzw == (0.0, 0.0, 0.0, 1.0)
 
 

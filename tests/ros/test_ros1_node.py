@@ -8,7 +8,9 @@ offline run, so the grids are compared cell for cell, on every frame.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import re
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -21,8 +23,11 @@ import yaml
 from monohazard.config import default_config_path, load_config
 from monohazard.costmap import probability_to_occupancy
 from monohazard.fusion.runner import run_sequence
+from monohazard.geometry.transforms import from_tum, invert, to_tum
 from monohazard.grids.logodds import sigmoid
 from monohazard.io.maps import read_pgm
+from monohazard.io.sequence import Sequence
+from monohazard.ros.core import HazardNodeCore
 from tests.ros.conftest import HEIGHT, N_FRAMES, PITCH_DEG
 from tests.ros.rosmaster import RosCore, stop_process
 
@@ -62,37 +67,52 @@ def offline(scene: Path, config_file: Path, tmp_path_factory: pytest.TempPathFac
     return out
 
 
-def _play(roscore: RosCore, scene: Path, config_file: Path, out: Path, pose_via: str) -> dict[str, np.ndarray]:
-    """Start the node, play the scene through it, stop it; returns the player's recording."""
-    node_log = out / f"node_{pose_via}.log"
-    node_cmd = [
-        sys.executable, "-m", "monohazard", "ros", "--config", str(config_file),
+@contextlib.contextmanager
+def _node(roscore: RosCore, config_file: Path, log: Path, name: str, *extra: str) -> Iterator[subprocess.Popen[bytes]]:
+    """The node process for the duration of the block, stopped by SIGINT (SIGKILL after 15 s).
+
+    Each run has its own node name: private parameters stay on the master after a node exits.
+    On leaving, the node must have exited 0.
+    """
+    cmd = [
+        sys.executable, "-m", "monohazard", "ros", "--config", str(config_file), f"__name:={name}",
         "image:=/camera/image_raw", "camera_info:=/camera/camera_info",
-        f"_pose_source:={pose_via}",
         # mounting from parameters (the offline run reads the scene's mounting.yaml)
         "_mounting/auto:=false", f"_mounting/height:={HEIGHT}", f"_mounting/pitch_deg:={PITCH_DEG}",
-        "_queue_size:=50",
+        *extra,
     ]  # fmt: skip
-    with node_log.open("wb") as fh:
+    with log.open("wb") as fh:
         node = subprocess.Popen(
-            node_cmd, cwd=REPO, env=roscore.env, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True
+            cmd, cwd=REPO, env=roscore.env, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True
         )
     try:
-        rec = out / f"grids_{pose_via}.npz"
-        player = subprocess.run(
-            [sys.executable, "-m", "tests.ros.player", "--seq", str(scene), "--out", str(rec), "--pose-via", pose_via],
-            cwd=REPO,
-            env=roscore.env,
-            capture_output=True,
-            timeout=120,
-        )
-        node_tail = node_log.read_text()[-3000:]
-        assert player.returncode == 0, f"player: {player.stderr.decode()[-2000:]}\nnode: {node_tail}"
+        yield node
     finally:
         rc = stop_process(node, 15.0)
-    text = node_log.read_text()
-    assert rc == 0, f"node exited with {rc}: {text[-3000:]}"
-    assert f"{N_FRAMES} of {N_FRAMES} images processed" in text and "0 without a pose" in text, text[-3000:]
+    assert rc == 0, f"node exited with {rc}: {log.read_text()[-3000:]}"
+
+
+def _player(roscore: RosCore, *args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[bytes]:
+    return subprocess.run(
+        [sys.executable, "-m", "tests.ros.player", *args],
+        cwd=REPO,
+        env=roscore.env,
+        capture_output=True,
+        timeout=timeout,
+    )
+
+
+def _play(roscore: RosCore, scene: Path, config_file: Path, out: Path, pose_via: str) -> dict[str, np.ndarray]:
+    """Start the node, play the scene through it in lockstep, stop it; returns the player's recording."""
+    log = out / f"node_{pose_via}.log"
+    rec = out / f"grids_{pose_via}.npz"
+    with _node(roscore, config_file, log, f"monohazard_{pose_via}", f"_pose_source:={pose_via}", "_queue_size:=50"):
+        player = _player(roscore, "lockstep", "--seq", str(scene), "--out", str(rec), "--pose-via", pose_via)
+        assert player.returncode == 0, f"player: {player.stderr.decode()[-2000:]}\nnode: {log.read_text()[-3000:]}"
+    text = log.read_text()
+    assert f"{N_FRAMES} of {N_FRAMES} images processed" in text and "0 without a pose; 0 still waiting" in text, text[
+        -3000:
+    ]
     return dict(np.load(rec))
 
 
@@ -157,3 +177,79 @@ def test_bad_parameter_is_one_line_error(roscore: RosCore) -> None:
     assert proc.returncode == 1
     err = [ln for ln in proc.stderr.decode().splitlines() if ln.startswith("monohazard: error:")]
     assert len(err) == 1 and "unknown parameter(s) ['grid_resolution']" in err[0], proc.stderr.decode()
+
+
+def test_rosbag_play_at_camera_rate(roscore: RosCore, scene: Path, config_file: Path, tmp_path: Path) -> None:
+    """``rosbag play`` of the scene at its recorded rate (15 fps), the node's default queue.
+
+    Free-running, the subscriber queue may drop images when the node is slower than the
+    camera (the machine is shared), and the first image may come before the first
+    camera_info, so the reference is the node's core run in-process on exactly the frames the
+    node published grids for: equal cell for cell.
+    """
+    bag = tmp_path / "scene.bag"
+    made = _player(roscore, "bag", "--seq", str(scene), "--out", str(bag))
+    assert made.returncode == 0, made.stderr.decode()[-2000:]
+    rec = tmp_path / "grids.npz"
+    log = tmp_path / "node.log"
+    with _node(roscore, config_file, log, "monohazard_bag"):
+        listener = subprocess.Popen(
+            [sys.executable, "-m", "tests.ros.player", "listen", "--out", str(rec), "--idle", "2"],
+            cwd=REPO,
+            env=roscore.env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            start_new_session=True,
+        )
+        try:
+            assert listener.stdout is not None
+            assert listener.stdout.readline().strip() == b"ready", (
+                listener.stderr.read().decode()[-2000:] if listener.stderr else ""
+            )
+            play = subprocess.run(
+                ["rosbag", "play", "-q", "-d", "1", str(bag)], env=roscore.env, capture_output=True, timeout=60
+            )
+            assert play.returncode == 0, play.stderr.decode()[-2000:]
+            assert listener.wait(60) == 0, listener.stderr.read().decode()[-2000:] if listener.stderr else ""
+        finally:
+            stop_process(listener, 5.0)
+    text = log.read_text()
+    live = dict(np.load(rec))
+    stamps = [int(s) for s in live["stamps"]]
+    m = re.search(r"(\d+) of (\d+) images processed", text)
+    assert m is not None, text[-3000:]
+    processed, received = int(m.group(1)), int(m.group(2))
+    assert "0 without a pose; 0 still waiting for a pose" in text, text[-3000:]
+    print(f"rosbag play: node received {received} of {N_FRAMES} images, processed {processed}, published {len(stamps)}")
+    assert len(stamps) == processed >= N_FRAMES // 3 and received <= N_FRAMES
+    # the node's core, in this process, on exactly the frames the node processed (with every pose, as the
+    # node had them): the ROS transport loses and changes nothing. The core itself equals the offline
+    # pipeline (the lockstep tests above); starting on a later frame keeps the odom of the first pose.
+    seq = Sequence(scene)
+    mounting = seq.mounting()
+    camera = seq.camera()
+    assert mounting is not None and camera is not None
+    core = HazardNodeCore.from_parameters(
+        {"config": str(config_file), "mounting": {"auto": False, "height": HEIGHT, "pitch_deg": PITCH_DEG}}
+    )
+    core.set_camera(camera)
+    world_T_start = None
+    last = None
+    for entry in seq.entries:
+        frame = seq.read(entry)
+        assert frame.world_T_cam is not None
+        world_T_base = frame.world_T_cam @ mounting.cam_T_base
+        world_T_start = world_T_base if world_T_start is None else world_T_start
+        ns = round(entry.stamp * 1e9)
+        core.add_pose(ns, from_tum(*to_tum(invert(world_T_start) @ world_T_base)))  # as the odom message carried it
+        if ns in stamps:
+            out = core.add_image(ns, frame.image, frame.gray)
+            assert [o.stamp_ns for o in out] == [ns]
+            last = {g.layer: g for g in out[0].grids}
+    assert last is not None
+    for layer in LAYERS:
+        got = live[f"{layer}_data"][-1]
+        expected = last[layer].array()
+        assert np.array_equal(got, expected), f"{layer}: {np.count_nonzero(got != expected)} cells differ"
+        assert live[f"{layer}_origin"][-1] == pytest.approx(last[layer].origin_xyz[:2], abs=1e-12)
+    assert np.count_nonzero(live["costmap_data"][-1] == 100) > 5
