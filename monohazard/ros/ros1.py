@@ -172,7 +172,7 @@ class Ros1HazardNode:
                 outputs = self.core.add_pose(int(stamp.to_nsec()), odom_T_base)
                 self._publish(outputs)
         except MonohazardError as exc:
-            self.rospy.logerr(f"monohazard: {exc}")
+            self.rospy.logerr_throttle(10.0, f"monohazard: {exc}")
 
     def on_image(self, msg: Any) -> None:
         topic = self._topic("image")
@@ -182,7 +182,8 @@ class Ros1HazardNode:
                 outputs = self.core.add_image(int(msg.header.stamp.to_nsec()), bgr, gray, topic)
                 self._publish(outputs)
         except MonohazardError as exc:
-            self.rospy.logerr(f"monohazard: {exc}")
+            # bad input (encoding, size), a cue failing on a frame: that image is lost, the node goes on
+            self.rospy.logerr_throttle(10.0, f"monohazard: {exc}")
 
     # ------------------------------------------------------------------ output
     def _publish(self, outputs: list[FrameOutput]) -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib.util
+import sys
 from pathlib import Path
 
 import cv2
@@ -9,6 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
+from monohazard.cli import main
 from monohazard.config import default_config_path, load_config, parse_config
 from monohazard.cues.base import HazardClass
 from monohazard.errors import ConfigError, InputError
@@ -300,3 +303,16 @@ def test_grids_are_in_the_robots_odom_frame(scene: Path, start_run: dict[str, ob
 
 def test_hazard_class_names_are_the_layer_names() -> None:
     assert [h.value for h in HazardClass] == ["dropoff", "overhang"]
+
+
+def test_missing_rospy_is_a_one_line_error(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    monkeypatch.setenv("MONOHAZARD_ROS_PYTHONPATH", str(tmp_path / "no_ros"))
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if "dist-packages" not in p])
+    monkeypatch.delitem(sys.modules, "rospy", raising=False)
+    if importlib.util.find_spec("rospy") is not None:
+        pytest.skip("rospy is importable without the system folder here")
+    assert main(["ros", "image:=/cam"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot import rospy" in err[0] and "no_ros" in err[0], err
