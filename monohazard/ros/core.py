@@ -34,6 +34,7 @@ from monohazard.config import LoadedConfig, MonohazardConfig, default_config_pat
 from monohazard.errors import ConfigError
 from monohazard.frame import Frame
 from monohazard.fusion.pipeline import FrameResult, HazardPipeline
+from monohazard.fusion.runner import grid_arrays, write_maps
 from monohazard.geometry.camera import Mounting, PinholeCamera
 from monohazard.geometry.transforms import interpolate, invert, se2_from_se3, se3_from_se2
 from monohazard.odometry.base import MotionEstimate
@@ -63,6 +64,7 @@ class NodeSettings(BaseModel):
     max_pose_gap: float = Field(default=0.5, gt=0, description="largest gap (s) between poses to interpolate across")
     max_pending: int = Field(default=10, ge=0, description="images kept waiting for a later pose")
     queue_size: int = Field(default=5, ge=1, description="subscriber queue of the image topic")
+    out: Path | None = Field(default=None, description="folder for final.npz and maps/ at shutdown (None: none)")
 
 
 def split_parameters(params: dict[str, Any], source: str = "~") -> tuple[NodeSettings, dict[str, Any]]:
@@ -321,6 +323,17 @@ class HazardNodeCore:
         pipe.odometry = AnchoredOdometry(pipe.odometry, self.mounting)
         self.pipeline = pipe
         self._last_stamp_ns = None
+        return True
+
+    def write_outputs(self, out_dir: Path) -> bool:
+        """Write the grids as ``monohazard run`` does (``final.npz``, ``maps/``); False before any frame."""
+        pipe = self.pipeline
+        if pipe is None or self.counters.processed == 0:
+            return False
+        out_dir.mkdir(parents=True, exist_ok=True)
+        lp = self.loaded.config.grid.lethal_probability
+        np.savez_compressed(out_dir / "final.npz", **grid_arrays(pipe.grid, lp))
+        write_maps(pipe.grid, out_dir, lp)
         return True
 
     def add_pose(self, stamp_ns: int, odom_T_base: FloatArray) -> list[FrameOutput]:

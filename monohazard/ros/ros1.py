@@ -208,6 +208,22 @@ class Ros1HazardNode:
     def _topic(self, name: str) -> str:
         return str(self.rospy.resolve_name(name))
 
+    def write_outputs(self) -> None:
+        """The final grids to ``~out`` (at shutdown), under the lock so no frame is half-integrated."""
+        out = self.core.settings.out
+        if out is None:
+            return
+        with self.lock:
+            try:
+                written = self.core.write_outputs(out)
+            except OSError as exc:
+                self.rospy.logerr(f"monohazard: cannot write the final maps to {out}: {exc}")
+                return
+        if written:
+            self.rospy.loginfo(f"monohazard: final maps written to {out}")
+        else:
+            self.rospy.logwarn(f"monohazard: no frame processed, nothing written to {out}")
+
     def summary(self) -> str:
         c = self.core.counters
         return (
@@ -230,6 +246,8 @@ def run_node(argv: list[str], config: Path | None = None) -> int:
     core = HazardNodeCore.from_parameters(params, source=f"{rospy.get_name()} parameters")
     node = Ros1HazardNode(rospy, core)
     rospy.on_shutdown(lambda: rospy.loginfo(node.summary()))
+    if core.settings.out is not None:
+        rospy.on_shutdown(lambda: node.write_outputs())
     rospy.loginfo(
         "monohazard: publishing %s in %s (poses from %s)",
         ", ".join(rospy.resolve_name(f"hazards/{layer}") for layer in LAYERS),

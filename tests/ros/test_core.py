@@ -225,6 +225,15 @@ def test_dropped_images_are_counted() -> None:
     assert core.add_image(25, bgr, gray) == [] and core.counters.stamp_not_increasing == 2
 
 
+def test_write_outputs(tmp_path: Path) -> None:
+    core = _core(max_pending=0)
+    assert not core.write_outputs(tmp_path / "o")  # nothing processed: nothing written
+    bgr, gray = _img()
+    core.add_image(1, bgr, gray)
+    assert core.write_outputs(tmp_path / "o")
+    assert (tmp_path / "o" / "final.npz").exists() and (tmp_path / "o" / "maps" / "costmap.yaml").exists()
+
+
 def test_camera_rate_warnings_do_not_flood(caplog: pytest.LogCaptureFixture) -> None:
     core = _core(max_pending=0)
     bgr, gray = _img()

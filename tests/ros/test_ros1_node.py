@@ -106,14 +106,17 @@ def _play(roscore: RosCore, scene: Path, config_file: Path, out: Path, pose_via:
     """Start the node, play the scene through it in lockstep, stop it; returns the player's recording."""
     log = out / f"node_{pose_via}.log"
     rec = out / f"grids_{pose_via}.npz"
-    with _node(roscore, config_file, log, f"monohazard_{pose_via}", f"_pose_source:={pose_via}", "_queue_size:=50"):
+    node_args = [f"_pose_source:={pose_via}", "_queue_size:=50", f"_out:={out / 'maps_at_shutdown'}"]
+    with _node(roscore, config_file, log, f"monohazard_{pose_via}", *node_args):
         player = _player(roscore, "lockstep", "--seq", str(scene), "--out", str(rec), "--pose-via", pose_via)
         assert player.returncode == 0, f"player: {player.stderr.decode()[-2000:]}\nnode: {log.read_text()[-3000:]}"
     text = log.read_text()
     assert f"{N_FRAMES} of {N_FRAMES} images processed" in text and "0 without a pose; 0 still waiting" in text, text[
         -3000:
     ]
-    return dict(np.load(rec))
+    rec_d = dict(np.load(rec))
+    rec_d["out"] = np.array(str(out / "maps_at_shutdown"))
+    return rec_d
 
 
 @pytest.fixture(scope="module", params=["odom", "tf"])
@@ -160,6 +163,9 @@ def test_last_grids_equal_offline_maps(live: dict[str, np.ndarray], offline: Pat
         assert np.array_equal(got, expected), f"{layer}: {np.count_nonzero(got != expected)} cells differ"
         meta = yaml.safe_load((offline / "maps" / f"{layer}.yaml").read_text())
         assert live[f"{layer}_origin"][-1] == pytest.approx(meta["origin"][:2], abs=1e-9)
+        # what the node wrote at shutdown (~out) is the same map, as files
+        shutdown_pix = read_pgm(Path(str(live["out"])) / "maps" / f"{layer}.pgm")
+        assert np.array_equal(shutdown_pix, read_pgm(offline / "maps" / f"{layer}.pgm")), layer
     costmap = live["costmap_data"][-1]
     lethal = int(np.count_nonzero(costmap == 100))
     # the comparison is not vacuous: the scene's drop-off is mapped, and unknown stays unknown
