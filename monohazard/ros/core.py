@@ -284,7 +284,7 @@ class HazardNodeCore:
                 "pose_source %s: the odometry chain has no external source; the poses are unused", settings.pose_source
             )
         for entry in cfg.cues:
-            if entry.enabled and entry.name == "depth_oracle":
+            if entry.enabled and entry.cue == "depth_oracle":
                 raise ConfigError(
                     loaded.source, "cues: depth_oracle needs depth images, which the ROS node does not subscribe to"
                 )
