@@ -28,15 +28,6 @@ class UnknownCueError(MonohazardError, KeyError):
         return str(self.args[0])
 
 
-class CueRuntimeError(MonohazardError):
-    """A cue failed on a frame (wraps the original exception with cue name and frame)."""
-
-    def __init__(self, cue: str, frame_index: int, message: str) -> None:
-        self.cue = cue
-        self.frame_index = frame_index
-        super().__init__(f"cue {cue!r}, frame {frame_index}: {message}")
-
-
 class ProductError(MonohazardError):
     """A shared per-frame product was asked for but not built, or declared inconsistently."""
 
