@@ -37,6 +37,10 @@ class GrayImageRequest:
     width: int
     height: int
 
+    def __post_init__(self) -> None:
+        if not (isinstance(self.width, int) and isinstance(self.height, int) and self.width > 0 and self.height > 0):
+            raise ProductError(f"grey image {self.width}x{self.height}", "width and height must be positive integers")
+
     @classmethod
     def at_width(cls, width: int, image_width: int, image_height: int) -> GrayImageRequest:
         """The request for ``width`` px wide at the image's aspect ratio (height rounded)."""

@@ -124,10 +124,11 @@ def modules() -> list[tuple[str, Path]]:
     return found
 
 
-def violations() -> tuple[list[str], list[str]]:
-    """(upward imports not in KNOWN_VIOLATIONS, modules on no floor)."""
+def violations() -> tuple[list[str], list[str], set[tuple[str, str]]]:
+    """(upward imports not in KNOWN_VIOLATIONS, modules on no floor, KNOWN_VIOLATIONS entries that no longer occur)."""
     bad: list[str] = []
     unplaced: list[str] = []
+    used: set[tuple[str, str]] = set()
     for mod, path in modules():
         f = floor_of(mod)
         if f is None:
@@ -137,16 +138,19 @@ def violations() -> tuple[list[str], list[str]]:
             g = floor_of(target)
             if g is None or g <= f:
                 continue
-            if any(mod.startswith(a) and target.startswith(b) for a, b in KNOWN_VIOLATIONS):
+            known = {(a, b) for a, b in KNOWN_VIOLATIONS if mod.startswith(a) and target.startswith(b)}
+            if known:
+                used |= known
                 continue
             bad.append(f"{mod} (line {line}) imports {target}: floor {f} -> {g}")
-    return bad, unplaced
+    return bad, unplaced, KNOWN_VIOLATIONS - used
 
 
 def test_no_import_runs_up_a_floor() -> None:
-    bad, unplaced = violations()
+    bad, unplaced, stale = violations()
     assert not unplaced, f"modules on no floor (add them to FLOORS): {unplaced}"
     assert not bad, "imports from a lower floor up to a higher one:\n" + "\n".join(bad)
+    assert not stale, f"fixed, delete these entries from KNOWN_VIOLATIONS in tests/test_layers.py: {sorted(stale)}"
 
 
 def test_the_check_catches_an_upward_import(tmp_path: Path) -> None:
