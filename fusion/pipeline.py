@@ -282,7 +282,8 @@ class HazardPipeline:
         """(reason the pose is not vouched for or None, whether the odometry has no motion since a previous frame)."""
         if motion is None:
             return GATE_NO_MOTION, True
-        start = motion.prev_index is None or motion.prev_index == frame.index
+        # the chain's first estimate (prev_index -1: no previous frame) defines odom: vouched, but no motion yet
+        start = motion.prev_index is None or motion.prev_index < 0 or motion.prev_index == frame.index
         if not motion.valid:
             return GATE_ODOMETRY_INVALID, start
         if not motion.metric and not start:

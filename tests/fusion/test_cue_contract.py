@@ -271,6 +271,26 @@ def test_every_cue_is_called_every_frame_and_unvouched_poses_write_nothing(synth
     assert h["cue_gated"]["const_test"] == {GATE_FIRST_FRAME: 1, GATE_NO_MOTION: 2, GATE_ODOMETRY_INVALID: 1}
 
 
+def test_a_late_odometry_start_defines_odom(synthetic_sequence: Path) -> None:
+    """Frames before the chain's first estimate are gated; its first estimate is vouched for, without motion."""
+    pipe = pipeline(synthetic_sequence, [{"cue": "const_test"}])
+    chain = pipe.odometry
+
+    class LateStart:
+        failures = chain.failures
+
+        def reset(self) -> None:
+            chain.reset()
+
+        def update(self, frame: Frame) -> MotionEstimate | None:
+            return None if frame.index < 3 else chain.update(frame)
+
+    pipe.odometry = LateStart()  # type: ignore[assignment]
+    res = [pipe.process(f) for f in frames(synthetic_sequence, 5)]
+    assert [r.cues_gated.get("const_test") for r in res] == [GATE_NO_MOTION] * 3 + [GATE_FIRST_FRAME, None]
+    assert [r.pose_vouched for r in res] == [False, False, False, True, True]
+
+
 def test_the_grid_is_told_which_frames_are_healthy(synthetic_sequence: Path) -> None:
     pipe = pipeline(synthetic_sequence, [{"cue": "const_test"}])
     pipe.odometry = ScriptedOdometry(pipe.odometry, none={2}, invalid=set())  # type: ignore[assignment]
