@@ -14,11 +14,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from monohazard.config import LoadedConfig
-from monohazard.costmap import combine_costs, logodds_to_cost, probability_to_occupancy
+from monohazard.costmap import combine_costs, layer_occupancies, logodds_to_cost
 from monohazard.cues.base import HAZARD_CLASSES
 from monohazard.errors import MonohazardError
 from monohazard.fusion.pipeline import FrameResult, HazardPipeline
-from monohazard.grids.logodds import sigmoid
 from monohazard.grids.rolling import HazardGrid
 from monohazard.io.maps import write_occupancy_map
 from monohazard.io.sequence import FrameReadError, Sequence
@@ -69,15 +68,11 @@ def write_maps(grid: HazardGrid, out_dir: Path, lethal_probability: float) -> No
     """map_server maps of each class and of the combined costmap (OccupancyGrid convention)."""
     maps = out_dir / "maps"
     res, origin = grid.window.resolution, grid.window.origin_xy
-    costs = []
-    for h in HAZARD_CLASSES:
-        p = sigmoid(grid.logodds[h])
-        write_occupancy_map(maps / h.value, probability_to_occupancy(p, grid.observed[h]), res, origin)
-        costs.append(logodds_to_cost(grid.logodds[h], grid.observed[h], lethal_probability))
+    layers = {h.value: (grid.logodds[h], grid.observed[h]) for h in HAZARD_CLASSES}
+    for name, occ in layer_occupancies(layers, lethal_probability).items():
+        write_occupancy_map(maps / name, occ, res, origin)
+    costs = [logodds_to_cost(grid.logodds[h], grid.observed[h], lethal_probability) for h in HAZARD_CLASSES]
     combined = combine_costs(*costs)
-    # Combined layer as OccupancyGrid: unknown -1, lethal 100, graded cost scaled to 0..99.
-    occ = np.where(combined == 255, -1, np.where(combined == 254, 100, np.rint(combined / 252.0 * 99))).astype(np.int8)
-    write_occupancy_map(maps / "costmap", occ, res, origin)
     np.save(maps / "costmap_nav2.npy", combined)
 
 

@@ -17,10 +17,25 @@ threshold p_L (default 0.8) and the free threshold p_F = 0.5 (the prior):
 - otherwise -> 1 + round(251 (p - p_F) / (p_L - p_F)) clipped to 1..252
 
 253 is never produced by this layer: inscribed inflation is the planner's inflation
-layer's job. ``nav_msgs/OccupancyGrid`` values: -1 unknown, else round(100 p), so that
-costmap_2d's StaticLayer (``lethal_cost_threshold`` 100 scaled by p_L) reads them back
-consistently. The combined costmap takes, per cell, the most severe class: lethal if any
-class is lethal, otherwise unknown if any class is unknown, otherwise the larger cost.
+layer's job.
+
+``nav_msgs/OccupancyGrid`` values are chosen for the StaticLayer of Nav2 and costmap_2d
+(``interpretValue``: a value >= ``lethal_cost_threshold`` (default 100) is lethal; with
+``trinary_costmap: true`` (default) everything else known is free; otherwise the cost is
+``value / lethal_cost_threshold * 254``; -1 is unknown only with ``track_unknown_space:
+true``)::
+
+    -1        never observed
+    100       p >= p_L (lethal)
+    0         p <= 0.5
+    1..99     round(100 (p - 0.5) / (p_L - 0.5)) in between
+
+so a lethal cell is lethal under the default StaticLayer settings, and the graded band
+reads back as a graded cost with ``trinary_costmap: false``. The combined costmap takes,
+per cell, the most severe class: lethal if any class is lethal, otherwise unknown if any
+class is unknown, otherwise the larger cost.
+
+Non-finite input is never free: NaN (and -inf) is unknown, +inf is lethal.
 """
 
 from __future__ import annotations
@@ -35,17 +50,30 @@ INSCRIBED = 253
 LETHAL = 254
 NO_INFORMATION = 255
 
+OCC_UNKNOWN = -1
+OCC_FREE = 0
+OCC_LETHAL = 100
+
+
+def _known(P: NDArray[np.float64], observed: ArrayLike) -> NDArray[np.bool_]:
+    """Observed cells whose value is usable: NaN and -inf count as never observed."""
+    return np.asarray(observed, dtype=bool) & ~np.isnan(P) & ~np.isneginf(P)
+
 
 def probability_to_cost(p: ArrayLike, observed: ArrayLike, lethal_probability: float = 0.8) -> NDArray[np.uint8]:
-    """Nav2 cost values (uint8) of probabilities; unobserved cells are NO_INFORMATION."""
+    """Nav2 cost values (uint8) of probabilities; unobserved cells are NO_INFORMATION.
+
+    NaN and -inf are NO_INFORMATION, +inf (and anything >= ``lethal_probability``) LETHAL.
+    """
     P = np.asarray(p, dtype=np.float64)
-    obs = np.asarray(observed, dtype=bool)
+    known = _known(P, observed)
     span = lethal_probability - 0.5
+    Pf = np.where(known & np.isfinite(P), P, 0.5)
     # cost = 1 + round(251 (p - 0.5) / (p_L - 0.5)) in the graded band
-    graded = 1 + np.rint(251.0 * (P - 0.5) / span)
-    cost = np.where(P <= 0.5, FREE_SPACE, np.clip(graded, 1, 252))
-    cost = np.where(lethal_probability <= P, LETHAL, cost)
-    cost = np.where(obs, cost, NO_INFORMATION)
+    graded = 1 + np.rint(251.0 * (Pf - 0.5) / span)
+    cost = np.where(Pf <= 0.5, FREE_SPACE, np.clip(graded, 1, 252))
+    cost = np.where((lethal_probability <= Pf) | np.isposinf(P), LETHAL, cost)
+    cost = np.where(known, cost, NO_INFORMATION)
     return cost.astype(np.uint8)
 
 
@@ -65,17 +93,38 @@ def cost_to_probability(
     return np.where(observed, p, np.nan), observed
 
 
-def probability_to_occupancy(p: ArrayLike, observed: ArrayLike) -> NDArray[np.int8]:
-    """``nav_msgs/OccupancyGrid`` data values: -1 unknown, else round(100 p)."""
+def probability_to_occupancy(p: ArrayLike, observed: ArrayLike, lethal_probability: float = 0.8) -> NDArray[np.int8]:
+    """``nav_msgs/OccupancyGrid`` data values (int8) of probabilities (see the module docstring).
+
+    -1 unknown (also NaN, -inf), 100 lethal (p >= p_L, +inf), 0 for p <= 0.5, else
+    ``round(100 (p - 0.5) / (p_L - 0.5))`` clipped to 1..99.
+    """
     P = np.asarray(p, dtype=np.float64)
-    occ = np.where(np.asarray(observed, dtype=bool), np.rint(100.0 * np.clip(P, 0, 1)), -1)
-    return occ.astype(np.int8)
+    known = _known(P, observed)
+    Pf = np.where(known & np.isfinite(P), P, 0.5)
+    graded = np.clip(np.rint(100.0 * (Pf - 0.5) / (lethal_probability - 0.5)), 1, 99)
+    occ = np.where(Pf <= 0.5, OCC_FREE, graded)
+    occ = np.where((lethal_probability <= Pf) | np.isposinf(P), OCC_LETHAL, occ)
+    return np.where(known, occ, OCC_UNKNOWN).astype(np.int8)
 
 
-def occupancy_to_cost(occ: ArrayLike, lethal_probability: float = 0.8) -> NDArray[np.uint8]:
-    """Nav2 cost of OccupancyGrid values, consistent with :func:`probability_to_cost`."""
+def occupancy_to_cost(occ: ArrayLike) -> NDArray[np.uint8]:
+    """Nav2 cost of OccupancyGrid values written by this module (inverse up to quantisation).
+
+    -1 (and any negative value) -> 255, 100 -> 254, 0 -> 0, 1..99 -> ``1 + round(251 (o - 1) / 98)``.
+    """
     o = np.asarray(occ, dtype=np.int16)
-    return probability_to_cost(o / 100.0, o >= 0, lethal_probability)
+    graded = 1 + np.rint(251.0 * (np.clip(o, 1, 99) - 1) / 98.0)
+    cost = np.where(o <= 0, FREE_SPACE, np.where(o >= OCC_LETHAL, LETHAL, graded))
+    return np.where(o < 0, NO_INFORMATION, cost).astype(np.uint8)
+
+
+def cost_to_occupancy(cost: ArrayLike) -> NDArray[np.int8]:
+    """OccupancyGrid values of Nav2 costs: 255 -> -1, 253/254 -> 100, 0 -> 0, 1..252 -> 1..99."""
+    c = np.asarray(cost, dtype=np.int16)
+    graded = np.clip(1 + np.rint(98.0 * (c - 1) / 251.0), 1, 99)
+    occ = np.where(c == FREE_SPACE, OCC_FREE, np.where(c >= INSCRIBED, OCC_LETHAL, graded))
+    return np.where(c == NO_INFORMATION, OCC_UNKNOWN, occ).astype(np.int8)
 
 
 def combine_costs(*costs: NDArray[np.uint8]) -> NDArray[np.uint8]:
@@ -89,5 +138,44 @@ def combine_costs(*costs: NDArray[np.uint8]) -> NDArray[np.uint8]:
 
 
 def logodds_to_cost(l: ArrayLike, observed: ArrayLike, lethal_probability: float = 0.8) -> NDArray[np.uint8]:
-    """Shortcut: Nav2 cost of log-odds."""
-    return probability_to_cost(sigmoid(l), observed, lethal_probability)
+    """Nav2 cost of log-odds: NaN and -inf unknown, +inf lethal."""
+    L = np.asarray(l, dtype=np.float64)
+    return probability_to_cost(_logodds_probability(L), observed, lethal_probability)
+
+
+def logodds_to_occupancy(l: ArrayLike, observed: ArrayLike, lethal_probability: float = 0.8) -> NDArray[np.int8]:
+    """OccupancyGrid values of log-odds: NaN and -inf unknown, +inf lethal."""
+    L = np.asarray(l, dtype=np.float64)
+    return probability_to_occupancy(_logodds_probability(L), observed, lethal_probability)
+
+
+def _logodds_probability(L: NDArray[np.float64]) -> NDArray[np.float64]:
+    """sigmoid(l), keeping the non-finite markers: NaN -> NaN, -inf -> -inf, +inf -> +inf."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        p = np.asarray(sigmoid(np.nan_to_num(L, nan=0.0, posinf=0.0, neginf=0.0)), dtype=np.float64)
+    return np.where(np.isfinite(L), p, L)
+
+
+def layer_occupancies(
+    layers: dict[str, tuple[ArrayLike, ArrayLike]], lethal_probability: float = 0.8
+) -> dict[str, NDArray[np.int8]]:
+    """OccupancyGrid values of every hazard layer plus the combined ``costmap``.
+
+    Parameters
+    ----------
+    layers : dict
+        Layer name (``dropoff``, ``overhang``) -> (log-odds, observed), arrays of one shape.
+
+    Returns
+    -------
+    dict
+        The same names plus ``costmap`` -> int8 arrays (-1, 0..100), the values written to
+        ``maps/*.pgm`` and published as ``/hazards/<name>``.
+    """
+    out: dict[str, NDArray[np.int8]] = {}
+    costs = []
+    for name, (l, observed) in layers.items():
+        out[name] = logodds_to_occupancy(l, observed, lethal_probability)
+        costs.append(logodds_to_cost(l, observed, lethal_probability))
+    out["costmap"] = cost_to_occupancy(combine_costs(*costs))
+    return out

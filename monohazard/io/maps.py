@@ -33,14 +33,20 @@ def read_pgm(path: Path) -> NDArray[np.uint8]:
 
 
 def write_occupancy_map(
-    stem: Path, occupancy: NDArray[np.int8], resolution: float, origin_xy: tuple[float, float]
+    stem: Path,
+    occupancy: NDArray[np.int8],
+    resolution: float,
+    origin_xy: tuple[float, float],
+    frame_id: str = "odom",
 ) -> Path:
     """Write an OccupancyGrid as a map_server map in ``mode: raw``.
 
     Raw mode stores the OccupancyGrid value itself in each pixel (0..100, 255 = -1 unknown),
-    so ``nav2_map_server`` reloads exactly the published grid. Grid row 0 (lowest y) becomes
-    the bottom PGM row; ``origin`` is the lower-left corner in the odom frame.
-    Returns the YAML path.
+    so ``nav2_map_server`` and ROS 1 ``map_server`` reload exactly the published grid
+    (docs/COSTMAP.md). Grid row 0 (lowest y) becomes the bottom PGM row; ``origin`` is the
+    lower-left corner in ``frame_id``'s frame. Neither map_server reads a frame from the YAML
+    (both publish in their ``frame_id`` parameter, default "map"), so the frame is written as a
+    comment that says which parameter to set. Returns the YAML path.
     """
     stem.parent.mkdir(parents=True, exist_ok=True)
     pix = np.where(occupancy < 0, 255, occupancy).astype(np.uint8)
@@ -54,10 +60,14 @@ def write_occupancy_map(
         "negate": 0,
         "occupied_thresh": 0.65,
         "free_thresh": 0.25,
-        "frame_id": "odom",
     }
+    header = (
+        f"# monohazard hazard map, frame {frame_id!r}: map_server ignores frames in this file; start it\n"
+        f"# with the parameter frame_id:={frame_id} (ROS 1: _frame_id:={frame_id}). mode: raw keeps the\n"
+        "# OccupancyGrid values (-1 unknown, 0 free, 1..99 graded, 100 lethal); see docs/COSTMAP.md.\n"
+    )
     out = stem.with_suffix(".yaml")
-    out.write_text(yaml.safe_dump(meta, sort_keys=False))
+    out.write_text(header + yaml.safe_dump(meta, sort_keys=False))
     return out
 
 

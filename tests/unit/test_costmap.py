@@ -12,6 +12,9 @@ from monohazard.costmap import (
     NO_INFORMATION,
     combine_costs,
     cost_to_probability,
+    layer_occupancies,
+    logodds_to_cost,
+    logodds_to_occupancy,
     occupancy_to_cost,
     probability_to_cost,
     probability_to_occupancy,
@@ -46,12 +49,36 @@ def test_graded_cost_round_trip(cost: int) -> None:
 
 def test_unknown_is_never_free() -> None:
     occ = probability_to_occupancy(np.array([0.1, 0.1]), np.array([True, False]))
-    assert occ.tolist() == [10, -1]
+    assert occ.tolist() == [0, -1]
     assert occupancy_to_cost(occ).tolist() == [0, NO_INFORMATION]
     # combined: unknown in one class beats free in the other; lethal beats unknown
     a = np.array([0, 0, 254], np.uint8)
     b = np.array([0, 255, 255], np.uint8)
     assert combine_costs(a, b).tolist() == [0, 255, 254]
+
+
+def test_occupancy_values_lethal_graded_free() -> None:
+    p = np.array([0.0, 0.5, 0.51, 0.65, 0.79, 0.8, 0.97, 1.0])
+    occ = probability_to_occupancy(p, np.ones(p.shape, bool), lethal_probability=0.8)
+    assert occ.tolist() == [0, 0, 3, 50, 97, 100, 100, 100]
+    cost = occupancy_to_cost(occ)
+    np.testing.assert_array_equal(cost == LETHAL, p >= 0.8)
+    assert np.all(np.diff(cost.astype(int)) >= 0)
+
+
+@pytest.mark.parametrize(
+    ("value", "expected_occ", "expected_cost"),
+    [(np.nan, -1, NO_INFORMATION), (np.inf, 100, LETHAL), (-np.inf, -1, NO_INFORMATION)],
+)
+def test_non_finite_log_odds_never_free(value: float, expected_occ: int, expected_cost: int) -> None:
+    l = np.array([value, 0.0])
+    obs = np.array([True, True])
+    assert int(logodds_to_occupancy(l, obs)[0]) == expected_occ
+    assert int(logodds_to_cost(l, obs)[0]) == expected_cost
+    assert int(probability_to_cost(np.array([value]), np.array([True]))[0]) == expected_cost
+    assert int(probability_to_occupancy(np.array([value]), np.array([True]))[0]) == expected_occ
+    layers = layer_occupancies({"dropoff": (l, obs), "overhang": (np.zeros(2), obs)})
+    assert int(layers["costmap"][0]) == expected_occ
 
 
 def test_map_server_round_trip(tmp_path) -> None:  # type: ignore[no-untyped-def]
