@@ -27,7 +27,8 @@ hazard:
 
 odometry:
   sources:                   # fallback order
-    - kind: external         # poses the robot already has (the input folder's groundtruth.txt)
+    - kind: external         # poses the robot already has (groundtruth.txt, a bag's odometry or tf)
+    - kind: vo               # GTSAM visual odometry when the input has no poses (or they have a gap)
 
 cues:                        # every monocular cue on (docs/CUES.md); weights per cue and class
   # Overhang weights: only the flow discontinuity's overhang evidence is trustworthy so far

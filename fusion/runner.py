@@ -20,7 +20,9 @@ from monohazard.errors import MonohazardError
 from monohazard.fusion.pipeline import FrameResult, HazardPipeline
 from monohazard.grids.rolling import HazardGrid
 from monohazard.io.maps import write_occupancy_map
-from monohazard.io.sequence import FrameReadError, Sequence
+from monohazard.io.readers.base import ReaderOptions
+from monohazard.io.readers.prepare import open_run_input
+from monohazard.io.sequence import FrameReadError
 from monohazard.io.trajectory import write_tum_trajectory
 
 log = logging.getLogger(__name__)
@@ -41,14 +43,36 @@ class RunSummary:
     lethal_cells: dict[str, int] = field(default_factory=dict)
     observed_cells: dict[str, int] = field(default_factory=dict)
     odometry_failures: dict[str, int] = field(default_factory=dict)
+    input_format: str = ""
+    mounting_source: str = ""
+    distortion: str = "none"
+    path_length_m: float = 0.0
+    warnings: list[str] = field(default_factory=list)
     error: str | None = None
 
     def line(self) -> str:
         lethal = ", ".join(f"{k} {v}" for k, v in self.lethal_cells.items())
-        return (
+        text = (
             f"{self.frames} frames at {self.fps:.1f} fps; lethal cells: {lethal}; "
             f"skipped {len(self.skipped_frames)}; no motion on {self.frames_without_motion}"
         )
+        return text + "".join(f"\nWARNING: {w}" for w in self.warnings)
+
+
+def motion_warnings(frames: int, frames_without_motion: int, path_length_m: float) -> list[str]:
+    """Loud notes for a run whose robot never moved or that had no motion on most frames."""
+    out = []
+    if frames >= 2 and frames_without_motion > frames // 2:
+        out.append(
+            f"no motion estimate on {frames_without_motion} of {frames} frames: the motion cues gave no "
+            "evidence there and the grid did not move (input without poses and visual odometry failing?)"
+        )
+    if frames >= 2 and path_length_m < 0.05:
+        out.append(
+            f"the robot never moved (path {path_length_m:.3f} m over {frames} frames): the maps hold "
+            "single-view evidence only; check the odometry sources and the input's poses"
+        )
+    return out
 
 
 def grid_arrays(grid: HazardGrid, lethal_probability: float) -> dict[str, Any]:
@@ -84,6 +108,8 @@ def run_sequence(
     max_frames: int | None = None,
     progress: bool = False,
     on_frame: Callable[[HazardPipeline, FrameResult], None] | None = None,
+    input_format: str | None = None,
+    reader_options: ReaderOptions | None = None,
 ) -> RunSummary:
     """Run the pipeline over a sequence folder and write every output into ``out_dir``.
 
@@ -91,17 +117,21 @@ def run_sequence(
     error, everything computed up to the last good frame is still written, the error is
     recorded in ``run.json`` and re-raised.
     """
-    seq = Sequence(input_dir)
+    seq = open_run_input(input_dir, loaded, input_format, reader_options)
     cfg = loaded.config
-    camera = cfg.camera.resolve(loaded.source, seq.root)
-    mounting = cfg.mounting.resolve(seq.mounting())
+    camera, mounting = seq.camera, seq.mounting  # camera: undistorted pinhole (the reader undistorts frames)
+    if not seq.has_poses and cfg.odometry.sources[0].kind == "external" and len(cfg.odometry.sources) == 1:
+        log.warning("%s has no poses and odometry.sources is external only: add '- kind: vo'", seq.source.root)
     pipe = HazardPipeline(loaded, camera, mounting)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     frames_dir = out / "frames"
     if cfg.output.frame_every:
         frames_dir.mkdir(exist_ok=True)
-    summary = RunSummary(input=str(seq.root))
+    summary = RunSummary(input=str(seq.source.root), input_format=seq.format, mounting_source=seq.mounting_source)
+    cal = seq.calibrated_camera
+    if cal.has_distortion:
+        summary.distortion = f"{cal.distortion_model} {list(cal.dist)} (frames undistorted before the pipeline)"
     stamps: list[float] = []
     poses: list[NDArray[np.float64]] = []
     lp = cfg.grid.lethal_probability
@@ -139,6 +169,7 @@ def run_sequence(
         summary.error = str(exc)
         raise
     finally:
+        seq.close()
         if bar is not None:
             bar.close()
         summary.wall_seconds = time.perf_counter() - t0
@@ -166,6 +197,12 @@ def _finish(
     summary.ms_per_frame = pipe.timer.ms_per_frame()
     summary.frames_without_motion = pipe.frames_without_motion
     summary.odometry_failures = dict(pipe.odometry.failures)
+    if len(poses) >= 2:
+        xyz = np.asarray(poses)[:, :3, 3]
+        summary.path_length_m = float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).sum())
+    summary.warnings = motion_warnings(summary.frames, summary.frames_without_motion, summary.path_length_m)
+    for w in summary.warnings:
+        log.warning("%s", w)
     thr = float(np.log(lp / (1 - lp)))
     for h in HAZARD_CLASSES:
         summary.lethal_cells[h.value] = int(np.count_nonzero(pipe.grid.logodds[h] >= thr))

@@ -9,14 +9,97 @@ from collections.abc import Sequence
 from pathlib import Path
 
 
+def _reader_options(args: argparse.Namespace) -> object:
+    from monohazard.io.readers.base import ReaderOptions
+
+    return ReaderOptions(
+        image_topic=args.image_topic,
+        camera_info_topic=args.camera_info_topic,
+        depth_topic=args.depth_topic,
+        odom_topic=args.odom_topic,
+        odometry=args.odometry,
+        base_frame=args.base_frame,
+        odom_frame=args.odom_frame,
+        camera_frame=args.camera_frame,
+    )
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from monohazard.config import default_config_path, load_config
     from monohazard.fusion.runner import run_sequence
+    from monohazard.io.readers.base import ReaderOptions
+    from monohazard.run_outputs import FrameOutputs
 
     loaded = load_config(args.config or default_config_path())
-    summary = run_sequence(args.input, loaded, args.out, max_frames=args.max_frames, progress=not args.quiet)
+    opts = _reader_options(args)
+    assert isinstance(opts, ReaderOptions)
+    mcap = None if args.mcap is None else (args.mcap if args.mcap != Path("-") else args.out / "hazards.mcap")
+    with FrameOutputs(args.out, mcap_path=mcap, overlay=args.overlay, overlay_every=args.overlay_every) as outputs:
+        summary = run_sequence(
+            args.input,
+            loaded,
+            args.out,
+            max_frames=args.max_frames,
+            progress=not args.quiet,
+            on_frame=outputs if (mcap is not None or args.overlay) else None,
+            input_format=args.format,
+            reader_options=opts,
+        )
     print(f"monohazard run: {summary.line()}; maps in {args.out}")
+    for w in summary.warnings:
+        print(f"monohazard: WARNING: {w}", file=sys.stderr)
     return 0
+
+
+def _cmd_inspect(args: argparse.Namespace) -> int:
+    from monohazard.io.readers.base import ReaderOptions
+    from monohazard.io.readers.detect import detect_format, open_source
+
+    opts = _reader_options(args)
+    assert isinstance(opts, ReaderOptions)
+    fmt = args.format or detect_format(args.input)
+    src = open_source(args.input, fmt, opts)
+    try:
+        describe = getattr(src, "describe", None)
+        lines = list(describe()) if callable(describe) else [f"format: {fmt}", f"frames: {len(src)}"]
+        cam = src.camera()
+        if cam is not None:
+            dist = f", {cam.distortion_model} {list(cam.dist)}" if cam.has_distortion else ", no distortion"
+            lines.append(
+                f"intrinsics: fx={cam.fx:.2f} fy={cam.fy:.2f} cx={cam.cx:.2f} cy={cam.cy:.2f} "
+                f"{cam.width}x{cam.height}{dist}"
+            )
+        m = src.mounting()
+        if m is not None:
+            lines.append(
+                f"mounting: height {m.height:.3f} m, pitch {m.pitch:.4f}, roll {m.roll:.4f}, yaw {m.yaw:.4f} rad, "
+                f"x {m.x:.3f}, y {m.y:.3f} m"
+            )
+        print(f"{args.input}:")
+        for line in lines:
+            print(f"  {line}")
+    finally:
+        close = getattr(src, "close", None)
+        if callable(close):
+            close()
+    return 0
+
+
+def _add_reader_flags(p: argparse.ArgumentParser) -> None:
+    from monohazard.io.readers.detect import FORMATS
+
+    p.add_argument("--format", choices=FORMATS, default=None, help="input format (default: detected)")
+    g = p.add_argument_group("bag topics and frames (ROS 1 .bag, ROS 2 .db3 / .mcap)")
+    g.add_argument("--image-topic", default=None, help="sensor_msgs/Image or CompressedImage topic")
+    g.add_argument("--camera-info-topic", default=None, help="sensor_msgs/CameraInfo topic")
+    g.add_argument("--depth-topic", default=None, help="depth Image topic (16UC1 mm / 32FC1 m), for depth_oracle")
+    g.add_argument("--odom-topic", default=None, help="nav_msgs/Odometry topic (external poses)")
+    g.add_argument(
+        "--odometry", choices=("auto", "topic", "tf", "none"), default="auto", help="external poses from (default auto)"
+    )
+    g.add_argument("--base-frame", default="base_link", help="robot base frame in tf")
+    g.add_argument("--odom-frame", default="odom", help="odometry frame in tf")
+    g.add_argument("--camera-frame", default=None, help="camera optical frame in tf (default: the images' frame_id)")
 
 
 def _cmd_cues(args: argparse.Namespace) -> int:
@@ -41,13 +124,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = p.add_subparsers(dest="command", required=True)
 
-    r = sub.add_parser("run", help="run the pipeline over an image folder or TUM RGB-D style folder")
+    r = sub.add_parser(
+        "run", help="run the pipeline over a folder (TUM, images, EuRoC, KITTI), a bag (.bag/.db3/.mcap) or a video"
+    )
     r.add_argument("input", type=Path)
     r.add_argument("--config", type=Path, default=None, help="YAML config (default: configs/default.yaml)")
     r.add_argument("--out", type=Path, required=True, help="output folder")
     r.add_argument("--max-frames", type=int, default=None)
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument(
+        "--mcap",
+        type=Path,
+        nargs="?",
+        const=Path("-"),
+        default=None,
+        help="write per-frame OccupancyGrid / Path / tf (/ overlay) messages to this MCAP file "
+        "(no value: OUT/hazards.mcap)",
+    )
+    r.add_argument("--overlay", action="store_true", help="write overlay/NNNNNN.jpg pictures and maps/hazards.png")
+    r.add_argument("--overlay-every", type=int, default=1, help="overlay picture every N frames")
+    _add_reader_flags(r)
     r.set_defaults(func=_cmd_run)
+
+    i = sub.add_parser("inspect", help="what an input holds: format, topics, frames, camera, mounting, poses")
+    i.add_argument("input", type=Path)
+    _add_reader_flags(i)
+    i.set_defaults(func=_cmd_inspect)
 
     c = sub.add_parser("cues", help="list the registered cues and their config fields")
     c.set_defaults(func=_cmd_cues)

@@ -40,6 +40,8 @@ Non-finite input is never free: NaN (and -inf) is unknown, +inf is lethal.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -157,7 +159,7 @@ def _logodds_probability(L: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def layer_occupancies(
-    layers: dict[str, tuple[ArrayLike, ArrayLike]], lethal_probability: float = 0.8
+    layers: Mapping[str, tuple[ArrayLike, ArrayLike]], lethal_probability: float = 0.8
 ) -> dict[str, NDArray[np.int8]]:
     """OccupancyGrid values of every hazard layer plus the combined ``costmap``.
 

@@ -19,7 +19,11 @@ class OdometryConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    sources: list[SourceConfig] = Field(default_factory=lambda: [ExternalPosesConfig()], min_length=1)  # type: ignore[arg-type]
+    # External poses when the input has them, else the GTSAM visual odometry: a run never silently stands still.
+    sources: list[SourceConfig] = Field(
+        default_factory=lambda: [ExternalPosesConfig(), VisualOdometryConfig()],  # type: ignore[arg-type]
+        min_length=1,
+    )
     keep_warm: bool = Field(
         default=False, description="also run the fallback sources every frame so they can take over at once"
     )

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -24,6 +25,11 @@ from monohazard.geometry.transforms import invert, make_transform, rot_x, rot_y,
 
 FloatArray = NDArray[np.float64]
 
+# ROS ``sensor_msgs/CameraInfo.distortion_model`` values this package undistorts (via OpenCV).
+# plumb_bob / rational_polynomial: cv2.initUndistortRectifyMap with (k1, k2, p1, p2[, k3[, k4, k5, k6]]);
+# equidistant: cv2.fisheye with (k1, k2, k3, k4).
+DISTORTION_MODELS = ("plumb_bob", "rational_polynomial", "equidistant")
+
 # Rotation taking optical-frame axes into REP 103 base axes for a level, forward camera:
 # cam z (optical axis) -> base x, cam x (right) -> base -y, cam y (down) -> base -z.
 BASE_R_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -33,9 +39,11 @@ BASE_R_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 class PinholeCamera:
     """Pinhole intrinsics in pixels; image size in pixels; optional OpenCV distortion.
 
-    ``dist`` follows OpenCV's (k1, k2, p1, p2[, k3...]) "plumb_bob" model. Geometry in this
-    package works on undistorted pixels: call :meth:`undistort_points` first when
-    ``dist`` is not all zero.
+    ``dist`` holds the coefficients of ``distortion_model`` (one of :data:`DISTORTION_MODELS`,
+    ROS names): plumb_bob (k1, k2, p1, p2[, k3]), rational_polynomial (8 coefficients),
+    equidistant (k1, k2, k3, k4). Geometry in this package works on undistorted pixels: the
+    input layer undistorts each frame once (:class:`Undistorter`) and hands the pipeline
+    :meth:`pinhole`, the same camera without distortion.
     """
 
     fx: float
@@ -45,8 +53,20 @@ class PinholeCamera:
     width: int
     height: int
     dist: tuple[float, ...] = field(default=())
+    distortion_model: str = "plumb_bob"
 
     def __post_init__(self) -> None:
+        if self.distortion_model not in DISTORTION_MODELS:
+            raise GeometryError(
+                f"camera: distortion_model {self.distortion_model!r} is not supported; "
+                f"expected one of {', '.join(DISTORTION_MODELS)}"
+            )
+        if self.distortion_model == "equidistant" and self.dist and len(self.dist) != 4:
+            raise GeometryError(f"camera: equidistant distortion needs 4 coefficients, got {len(self.dist)}")
+        if self.distortion_model != "equidistant" and self.dist and len(self.dist) not in (4, 5, 8, 12, 14):
+            raise GeometryError(
+                f"camera: {self.distortion_model} distortion needs 4, 5, 8, 12 or 14 coefficients, got {len(self.dist)}"
+            )
         if not (self.fx > 0 and self.fy > 0):
             raise GeometryError(f"camera: expected positive focal lengths, got fx={self.fx}, fy={self.fy}")
         if not (self.width > 0 and self.height > 0):
@@ -82,14 +102,41 @@ class PinholeCamera:
             width=round(self.width * factor),
             height=round(self.height * factor),
             dist=self.dist,
+            distortion_model=self.distortion_model,
         )
+
+    def pinhole(self) -> PinholeCamera:
+        """The same intrinsics without distortion (what the pipeline sees after undistortion)."""
+        return PinholeCamera(self.fx, self.fy, self.cx, self.cy, self.width, self.height)
 
     def undistort_points(self, uv: ArrayLike) -> FloatArray:
         """Undistorted pixel coordinates (N, 2) of distorted ones (N, 2)."""
         P = check_points(uv, 2, "uv")
         if not self.has_distortion:
             return P
-        out = cv2.undistortPoints(P.reshape(-1, 1, 2), self.K, np.asarray(self.dist), P=self.K)
+        D = np.asarray(self.dist, dtype=np.float64)
+        if self.distortion_model == "equidistant":
+            out = cv2.fisheye.undistortPoints(P.reshape(-1, 1, 2), self.K, D, P=self.K)
+        else:
+            crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
+            if hasattr(cv2, "undistortPointsIter"):  # OpenCV 4
+                out = cv2.undistortPointsIter(P.reshape(-1, 1, 2), self.K, D, None, self.K, crit)
+            else:  # OpenCV 5: the iteration criteria moved into undistortPoints
+                out = cv2.undistortPoints(P.reshape(-1, 1, 2), self.K, D, P=self.K, criteria=crit)
+        return np.asarray(out, dtype=np.float64).reshape(-1, 2)
+
+    def distort_points(self, uv: ArrayLike) -> FloatArray:
+        """Distorted pixel coordinates (N, 2) of undistorted ones (N, 2) (inverse of :meth:`undistort_points`)."""
+        P = check_points(uv, 2, "uv")
+        if not self.has_distortion:
+            return P
+        D = np.asarray(self.dist, dtype=np.float64)
+        n = np.column_stack([(P[:, 0] - self.cx) / self.fx, (P[:, 1] - self.cy) / self.fy])
+        if self.distortion_model == "equidistant":
+            out = cv2.fisheye.distortPoints(n.reshape(-1, 1, 2), self.K, D)
+        else:
+            pts = np.column_stack([n, np.ones(len(n))]).reshape(-1, 1, 3)
+            out, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), self.K, D)
         return np.asarray(out, dtype=np.float64).reshape(-1, 2)
 
     def rays(self, uv: ArrayLike) -> FloatArray:
@@ -115,6 +162,64 @@ class PinholeCamera:
             & (P[:, 1] >= -0.5 + margin)
             & (P[:, 1] <= self.height - 0.5 - margin)
         )
+
+
+class Undistorter:
+    """Undistorts whole frames through maps computed once (``cv2.remap``).
+
+    The output image has the same size and intrinsics as the input (``camera.pinhole()``):
+    every cue then works on an ideal pinhole image. Pixels that map outside the source
+    image are black (colour) and 0 (depth: unknown).
+
+    Parameters
+    ----------
+    camera : PinholeCamera
+        The calibrated camera, with its distortion.
+    """
+
+    def __init__(self, camera: PinholeCamera) -> None:
+        self.source_camera = camera
+        self.camera = camera.pinhole()
+        self.active = camera.has_distortion
+        self._map1: NDArray[np.float32] | None = None
+        self._map2: NDArray[np.float32] | None = None
+        if self.active:
+            size = (camera.width, camera.height)
+            D = np.asarray(camera.dist, dtype=np.float64)
+            if camera.distortion_model == "equidistant":
+                m1, m2 = cv2.fisheye.initUndistortRectifyMap(camera.K, D, np.eye(3), camera.K, size, cv2.CV_32FC1)
+            else:
+                m1, m2 = cv2.initUndistortRectifyMap(camera.K, D, np.eye(3), camera.K, size, cv2.CV_32FC1)
+            self._map1, self._map2 = np.asarray(m1, np.float32), np.asarray(m2, np.float32)
+
+    def image(self, img: NDArray[Any], nearest: bool = False) -> NDArray[Any]:
+        """Undistorted image (H, W[, C]) of the same dtype; ``nearest`` for depth or label images."""
+        if not self.active or self._map1 is None or self._map2 is None:
+            return img
+        interp = cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR
+        out = cv2.remap(img, self._map1, self._map2, interp, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        return np.asarray(out, dtype=img.dtype)
+
+
+def distortion_from_ros(model: str, D: ArrayLike) -> tuple[str, tuple[float, ...]]:
+    """(distortion_model, coefficients) from a CameraInfo / camera_calibration pair.
+
+    An empty model with all-zero (or no) coefficients is no distortion; an empty model with
+    coefficients is refused, as is any model outside :data:`DISTORTION_MODELS`.
+    """
+    coeffs = tuple(float(x) for x in np.asarray(D, dtype=np.float64).ravel())
+    m = (model or "").strip()
+    if not m or m == "none":
+        if any(abs(c) > 0 for c in coeffs):
+            raise GeometryError("distortion_model: empty but distortion coefficients are given")
+        return "plumb_bob", ()
+    if m not in DISTORTION_MODELS:
+        raise GeometryError(
+            f"distortion_model: {m!r} is not supported; expected one of {', '.join(DISTORTION_MODELS)}"
+        )
+    if not any(abs(c) > 0 for c in coeffs):
+        coeffs = ()
+    return m, coeffs
 
 
 @dataclass(frozen=True)
@@ -159,6 +264,53 @@ class Mounting:
     @property
     def cam_T_base(self) -> FloatArray:
         return invert(self.base_T_cam)
+
+    @classmethod
+    def from_base_T_cam(cls, base_T_cam: ArrayLike, camera_frame: str = "optical") -> Mounting:
+        """The mounting of a REP 103 transform: base_link -> camera frame (metres, rotation matrix).
+
+        Parameters
+        ----------
+        base_T_cam : array-like, shape (4, 4)
+            Pose of the camera frame in base_link (``tf2_echo base_link camera_optical_frame``).
+        camera_frame : {"optical", "body"}
+            ``optical``: the child is the optical frame (z forward, x right, y down);
+            ``body``: a REP 103 camera body frame such as ``camera_link`` (x forward, y left, z up).
+
+        Raises
+        ------
+        GeometryError
+            If the optical centre is not above the floor (z <= 0) or the transform is not rigid.
+        """
+        T = check_transform(base_T_cam, "base_T_cam")
+        if camera_frame == "body":
+            T = T @ make_transform(BASE_R_OPTICAL, [0.0, 0.0, 0.0])
+        elif camera_frame != "optical":
+            raise GeometryError(f"camera_frame: expected 'optical' or 'body', got {camera_frame!r}")
+        # base_R_cam = Rz(yaw) Ry(pitch) Rx(roll) base_R_optical  =>  R_zyx = base_R_cam base_R_optical^T
+        R = T[:3, :3] @ BASE_R_OPTICAL.T
+        pitch = float(np.arcsin(np.clip(-R[2, 0], -1.0, 1.0)))
+        yaw = float(np.arctan2(R[1, 0], R[0, 0]))
+        roll = float(np.arctan2(R[2, 1], R[2, 2]))
+        return cls(height=float(T[2, 3]), pitch=pitch, roll=roll, yaw=yaw, x=float(T[0, 3]), y=float(T[1, 3]))
+
+    @classmethod
+    def from_translation_quaternion(
+        cls, translation: ArrayLike, rotation_xyzw: ArrayLike, camera_frame: str = "optical"
+    ) -> Mounting:
+        """The mounting of ``translation`` (m) + quaternion (x, y, z, w), as ``tf2_echo`` and
+        ``static_transform_publisher`` print it (see :meth:`from_base_T_cam`)."""
+        t = np.asarray(translation, dtype=np.float64).ravel()
+        q = np.asarray(rotation_xyzw, dtype=np.float64).ravel()
+        if t.shape != (3,) or q.shape != (4,) or not (np.all(np.isfinite(t)) and np.all(np.isfinite(q))):
+            raise GeometryError("mounting: expected translation [x, y, z] and rotation [qx, qy, qz, qw], finite")
+        n = float(np.linalg.norm(q))
+        if abs(n - 1.0) > 1e-3:
+            raise GeometryError(f"mounting.rotation: quaternion norm is {n:.6f}, expected 1 (order x, y, z, w)")
+        from scipy.spatial.transform import Rotation
+
+        R = Rotation.from_quat(q / n).as_matrix()
+        return cls.from_base_T_cam(make_transform(R, t), camera_frame)
 
 
 def ground_points(camera: PinholeCamera, base_T_cam: ArrayLike, uv: ArrayLike) -> tuple[FloatArray, NDArray[np.bool_]]:
@@ -286,12 +438,20 @@ def load_camera_info(path: str | Path) -> PinholeCamera:
         raise ConfigError(p, f"camera_matrix.data: expected 9 numbers ({exc})") from exc
     if len(data) != 9:
         raise ConfigError(p, f"camera_matrix.data: expected 9 numbers, got {len(data)}")
-    dist: tuple[float, ...] = ()
+    raw_dist: list[float] = []
     dc = doc.get("distortion_coefficients")
     if isinstance(dc, dict) and dc.get("data") is not None:
-        dist = tuple(float(x) for x in dc["data"])
+        try:
+            raw_dist = [float(x) for x in dc["data"]]
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(p, f"distortion_coefficients.data: expected numbers ({exc})") from exc
+    model_field = doc.get("distortion_model", "plumb_bob" if raw_dist else "")
     try:
-        return PinholeCamera(fx=data[0], fy=data[4], cx=data[2], cy=data[5], width=width, height=height, dist=dist)
+        model, dist = distortion_from_ros(str(model_field or ""), raw_dist)
+        return PinholeCamera(
+            fx=data[0], fy=data[4], cx=data[2], cy=data[5], width=width, height=height, dist=dist,
+            distortion_model=model,
+        )
     except GeometryError as exc:
         raise ConfigError(p, str(exc)) from exc
 
@@ -299,15 +459,58 @@ def load_camera_info(path: str | Path) -> PinholeCamera:
 def camera_info_dict(camera: PinholeCamera, name: str = "camera") -> dict[str, object]:
     """The camera as a ROS ``camera_calibration`` YAML mapping (inverse of :func:`load_camera_info`)."""
     K = camera.K
-    dist = list(camera.dist) if camera.dist else [0.0, 0.0, 0.0, 0.0, 0.0]
+    default = [0.0] * (4 if camera.distortion_model == "equidistant" else 5)
+    dist = list(camera.dist) if camera.dist else default
     P = np.column_stack([K, np.zeros(3)])
     return {
         "image_width": camera.width,
         "image_height": camera.height,
         "camera_name": name,
         "camera_matrix": {"rows": 3, "cols": 3, "data": [float(x) for x in K.ravel()]},
-        "distortion_model": "plumb_bob",
+        "distortion_model": camera.distortion_model,
         "distortion_coefficients": {"rows": 1, "cols": len(dist), "data": [float(x) for x in dist]},
         "rectification_matrix": {"rows": 3, "cols": 3, "data": [float(x) for x in np.eye(3).ravel()]},
         "projection_matrix": {"rows": 3, "cols": 4, "data": [float(x) for x in P.ravel()]},
     }
+
+
+MOUNTING_ANGLE_FIELDS = {"height", "pitch", "roll", "yaw", "x", "y"}
+MOUNTING_TRANSFORM_FIELDS = {"translation", "rotation", "camera_frame", "parent_frame", "child_frame"}
+
+
+def parse_mounting(doc: object, source: str | Path) -> Mounting:
+    """A mounting from a ``mounting.yaml`` mapping, in either of its two forms.
+
+    - angles: ``height``, ``pitch``, ``roll``, ``yaw`` (radians), ``x``, ``y`` (metres);
+    - REP 103 transform base_link -> camera: ``translation: [x, y, z]`` (m),
+      ``rotation: [qx, qy, qz, qw]``, optional ``camera_frame: optical | body``
+      (default optical) and informative ``parent_frame`` / ``child_frame`` names.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``source`` and the field.
+    """
+    if not isinstance(doc, dict):
+        raise ConfigError(source, "expected a mapping of height, pitch, roll, yaw, x, y or translation, rotation")
+    keys = set(doc)
+    try:
+        if keys & {"translation", "rotation"}:
+            extra = keys - MOUNTING_TRANSFORM_FIELDS
+            if extra:
+                raise ConfigError(
+                    source, f"unknown field(s) {sorted(extra)} next to translation/rotation; "
+                    f"expected {sorted(MOUNTING_TRANSFORM_FIELDS)}"
+                )
+            for k in ("translation", "rotation"):
+                if k not in doc:
+                    raise ConfigError(source, f"{k}: field required with the transform form")
+            return Mounting.from_translation_quaternion(
+                doc["translation"], doc["rotation"], str(doc.get("camera_frame", "optical"))
+            )
+        extra = keys - MOUNTING_ANGLE_FIELDS
+        if extra:
+            raise ConfigError(source, f"unknown field(s) {sorted(extra)}; expected {sorted(MOUNTING_ANGLE_FIELDS)}")
+        return Mounting(**{k: float(v) for k, v in doc.items()})
+    except (TypeError, ValueError, GeometryError) as exc:
+        raise ConfigError(source, str(exc)) from exc

@@ -12,9 +12,10 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from monohazard.errors import ConfigError, GeometryError, InputError
+from monohazard.errors import ConfigError, InputError
 from monohazard.frame import Frame
-from monohazard.geometry.camera import Mounting, PinholeCamera, load_camera_info
+from monohazard.geometry.camera import Mounting, PinholeCamera, load_camera_info, parse_mounting
+from monohazard.io.readers.naming import natural_sorted
 from monohazard.io.trajectory import Trajectory, load_tum_trajectory
 
 log = logging.getLogger(__name__)
@@ -65,7 +66,8 @@ class Sequence:
     """A camera sequence on disk.
 
     A folder with ``rgb.txt`` is read TUM-style; otherwise every image file in the folder
-    (sorted by name) is a frame, at ``fps`` from ``sequence.yaml`` (default 30).
+    (in natural order of the names: ``frame_2`` before ``frame_10``) is a frame, at ``fps``
+    from ``sequence.yaml`` (default 30).
 
     Attributes
     ----------
@@ -89,7 +91,8 @@ class Sequence:
         if rgb_list.exists():
             self.entries = self._tum_entries(rgb_list)
         else:
-            files = sorted(p for p in self.root.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+            # natural order: frame_2 before frame_10
+            files = natural_sorted([p for p in self.root.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES])
             if not files:
                 raise InputError(self.root, "no rgb.txt and no image files (.png, .jpg, ...) in folder")
             self.entries = [FrameEntry(i, i / fps, f, None) for i, f in enumerate(files)]
@@ -163,16 +166,7 @@ class Sequence:
             doc = yaml.safe_load(p.read_text())
         except yaml.YAMLError as exc:
             raise ConfigError(p, f"not valid YAML: {exc}") from exc
-        if not isinstance(doc, dict):
-            raise ConfigError(p, "expected a mapping of height, pitch, roll, yaw, x, y")
-        allowed = {"height", "pitch", "roll", "yaw", "x", "y"}
-        extra = set(doc) - allowed
-        if extra:
-            raise ConfigError(p, f"unknown field(s) {sorted(extra)}; expected {sorted(allowed)}")
-        try:
-            return Mounting(**{k: float(v) for k, v in doc.items()})
-        except (TypeError, ValueError, GeometryError) as exc:
-            raise ConfigError(p, str(exc)) from exc
+        return parse_mounting(doc, p)
 
     def read(self, entry: FrameEntry, with_depth: bool = False) -> Frame:
         """Load one frame.
@@ -208,6 +202,17 @@ class Sequence:
             world_T_cam=pose,
             source=str(entry.rgb),
         )
+
+    def describe(self) -> list[str]:
+        """Lines for ``monohazard inspect``."""
+        e = self.entries
+        kind = "TUM RGB-D folder (rgb.txt)" if (self.root / "rgb.txt").exists() else "image folder (natural order)"
+        return [
+            f"format: {kind}",
+            f"frames: {len(e)}, {e[0].stamp:.3f} .. {e[-1].stamp:.3f} s; first {e[0].rgb.name}, last {e[-1].rgb.name}",
+            f"depth: {'depth.txt' if any(x.depth for x in e) else 'none'}",
+            f"external poses: {'groundtruth.txt' if self.groundtruth is not None else 'none'}",
+        ]
 
     def frames(self, with_depth: bool = False, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
         """Iterate frames in order (loading lazily)."""

@@ -87,7 +87,7 @@ def test_unobserved_cells_are_unknown_in_costmap(run_dir: Path) -> None:
 def test_cli_reports_bad_input_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["run", str(tmp_path / "nope"), "--out", str(tmp_path / "o"), "--quiet"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "nope: input is not a folder" in err[0]
+    assert len(err) == 1 and "nope: input does not exist" in err[0]
 
 
 def test_corrupt_frame_is_skipped_and_named(synthetic_sequence: Path, tmp_path: Path) -> None:

@@ -1,0 +1,129 @@
+"""Everything a run needs from its input: frames, the camera, the mounting, undistortion.
+
+The pipeline always sees an undistorted pinhole image and pinhole intrinsics: frames are
+undistorted here, once, through maps computed once (:class:`Undistorter`), so no cue deals
+with lens distortion. External poses that a reader gives of the robot base (a bag's
+odometry or tf) are turned into the camera poses the odometry expects with the run's
+mounting.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from monohazard.errors import ConfigError
+from monohazard.frame import Frame
+from monohazard.geometry.camera import Mounting, PinholeCamera, Undistorter
+from monohazard.io.readers.base import Entry, FrameSource, ReaderOptions
+from monohazard.io.readers.detect import detect_format, open_source
+from monohazard.io.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from monohazard.config import LoadedConfig
+
+log = logging.getLogger(__name__)
+
+
+class RunInput:
+    """An opened input with the resolved camera and mounting.
+
+    Attributes
+    ----------
+    source : FrameSource
+    format : str
+    calibrated_camera : PinholeCamera
+        The camera as calibrated (with its distortion).
+    camera : PinholeCamera
+        What the pipeline uses: the same intrinsics, no distortion.
+    mounting : Mounting
+    mounting_source : str
+        Where the mounting came from (for run.json and ``inspect``).
+    """
+
+    def __init__(
+        self,
+        source: FrameSource,
+        fmt: str,
+        camera: PinholeCamera,
+        mounting: Mounting,
+        mounting_source: str,
+    ) -> None:
+        self.source = source
+        self.format = fmt
+        self.calibrated_camera = camera
+        self.undistorter = Undistorter(camera)
+        self.camera = self.undistorter.camera
+        self.mounting = mounting
+        self.mounting_source = mounting_source
+        base_poses: Trajectory | None = getattr(source, "base_poses", None)
+        self._base_poses = base_poses
+
+    @property
+    def entries(self) -> Any:
+        return self.source.entries
+
+    @property
+    def has_poses(self) -> bool:
+        """Whether the input carries external poses (ground truth, odometry or tf)."""
+        return self.source.groundtruth is not None or self._base_poses is not None
+
+    def read(self, entry: Entry, with_depth: bool = False) -> Frame:
+        """One frame, undistorted, with its external camera pose when the input has one."""
+        frame = self.source.read(entry, with_depth)
+        if self.undistorter.active:
+            u = self.undistorter
+            frame = dataclasses.replace(
+                frame,
+                image=np.asarray(u.image(frame.image), np.uint8),
+                gray=np.asarray(u.image(frame.gray), np.uint8),
+                depth=None if frame.depth is None else np.asarray(u.image(frame.depth, nearest=True), np.float32),
+            )
+        if frame.world_T_cam is None and self._base_poses is not None:
+            P, ok = self._base_poses.at([frame.stamp])
+            if ok[0]:
+                # world_T_cam = world_T_base @ base_T_cam
+                frame = dataclasses.replace(frame, world_T_cam=P[0] @ self.mounting.base_T_cam)
+        return frame
+
+    def close(self) -> None:
+        close = getattr(self.source, "close", None)
+        if callable(close):
+            close()
+
+
+def resolve_camera(loaded: LoadedConfig, source: FrameSource) -> PinholeCamera:
+    """The config's camera: inline or a file as given, else (``auto``) the input's own calibration."""
+    section = loaded.config.camera
+    if section.fx is not None or section.camera_info not in (None, "auto"):
+        root = source.root if source.root.is_dir() else None
+        return section.resolve(loaded.source, root)
+    cam = source.camera()
+    if cam is None:
+        raise ConfigError(
+            loaded.source,
+            f"camera: 'auto' needs the input's calibration (camera_info.yaml, CameraInfo topic, sensor.yaml, "
+            f"calib.txt); none found in {source.root}: give camera.camera_info or inline intrinsics",
+        )
+    return cam
+
+
+def open_run_input(
+    path: str | Path,
+    loaded: LoadedConfig,
+    input_format: str | None = None,
+    options: ReaderOptions | None = None,
+) -> RunInput:
+    """Open ``path`` and resolve the camera and the mounting for ``loaded``'s config."""
+    fmt = input_format or detect_format(path)
+    source = open_source(path, fmt, options)
+    camera = resolve_camera(loaded, source)
+    input_mounting = source.mounting()
+    mounting = loaded.config.mounting.resolve(input_mounting)
+    used_input = loaded.config.mounting.auto and input_mounting is not None
+    where = {"ros1": "tf", "ros2": "tf", "kitti": "KITTI default"}.get(fmt, "mounting.yaml")
+    return RunInput(source, fmt, camera, mounting, f"input ({where})" if used_input else "config")
