@@ -30,11 +30,11 @@ FOV: BGR = (0, 200, 200)
 FONT = cv2.FONT_HERSHEY_SIMPLEX
 
 
-def _text(
-    img: NDArray[np.uint8], text: str, org: tuple[int, int], scale: float = 0.45, colour: BGR = (0, 0, 0)
-) -> None:
-    """Text with a white halo, readable on any background."""
-    cv2.putText(img, text, org, FONT, scale, (255, 255, 255), 3, cv2.LINE_AA)
+def _text(img: NDArray[np.uint8], text: str, org: tuple[int, int], scale: float = 0.45, colour: BGR = (0, 0, 0)) -> None:
+    """Text on a white box, readable on any background (``org``: baseline start, px)."""
+    (w, h), base = cv2.getTextSize(text, FONT, scale, 1)
+    x, y = org
+    cv2.rectangle(img, (x - 2, y - h - 3), (x + w + 2, y + base), (255, 255, 255), -1)
     cv2.putText(img, text, org, FONT, scale, colour, 1, cv2.LINE_AA)
 
 
@@ -171,8 +171,18 @@ def overlay_picture(
     *,
     frame: int | None = None,
     max_range: float = 4.0,
+    min_height: int = 480,
 ) -> NDArray[np.uint8]:
-    """The camera image with hazard cells drawn on the floor, range rings and the horizon."""
+    """The camera image with hazard cells drawn on the floor, range rings and the horizon.
+
+    Images smaller than ``min_height`` rows are enlarged first so the labels stay legible.
+    """
+    factor = max(1.0, min_height / camera.height)
+    if factor > 1.0:
+        camera = camera.scaled(factor)
+        image = np.asarray(
+            cv2.resize(image, (camera.width, camera.height), interpolation=cv2.INTER_LINEAR), dtype=np.uint8
+        )
     out = np.ascontiguousarray(image.copy())
     base_T_odom = invert(np.asarray(odom_T_base, dtype=np.float64))
     base_T_cam = mounting.base_T_cam
