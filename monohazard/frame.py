@@ -29,6 +29,9 @@ class Frame:
         External pose of the camera (SLAM or ground truth) in some fixed world frame.
     source : str
         Where the frame came from (file path), for error messages.
+    pose_covariance : ndarray, shape (6, 6), optional
+        Covariance of the external base pose (``nav_msgs/Odometry.pose.covariance``: x, y, z,
+        roll, pitch, yaw; m^2, rad^2) when the input carries one.
     """
 
     index: int
@@ -38,3 +41,4 @@ class Frame:
     depth: NDArray[np.float32] | None = None
     world_T_cam: NDArray[np.float64] | None = None
     source: str = ""
+    pose_covariance: NDArray[np.float64] | None = None

@@ -30,7 +30,9 @@ FOV: BGR = (0, 200, 200)
 FONT = cv2.FONT_HERSHEY_SIMPLEX
 
 
-def _text(img: NDArray[np.uint8], text: str, org: tuple[int, int], scale: float = 0.45, colour: BGR = (0, 0, 0)) -> None:
+def _text(
+    img: NDArray[np.uint8], text: str, org: tuple[int, int], scale: float = 0.45, colour: BGR = (0, 0, 0)
+) -> None:
     """Text on a white box, readable on any background (``org``: baseline start, px)."""
     (w, h), base = cv2.getTextSize(text, FONT, scale, 1)
     x, y = org

@@ -53,6 +53,7 @@ class ExternalPoses:
     def reset(self) -> None:
         self._world_T_odom: NDArray[np.float64] | None = None
         self._prev_world_T_base: NDArray[np.float64] | None = None
+        self._prev_var: NDArray[np.float64] | None = None
 
     def _pose(self, frame: Frame) -> NDArray[np.float64]:
         if self.trajectory is not None:
@@ -79,7 +80,16 @@ class ExternalPoses:
             prev_T_curr = invert(self._prev_world_T_base) @ world_T_base
         self._prev_world_T_base = world_T_base
         s_t, s_r = self.config.sigma_translation, self.config.sigma_rotation
-        cov = np.diag([s_t**2] * 3 + [s_r**2] * 3)
+        floor = np.array([s_t**2] * 3 + [s_r**2] * 3)
+        var = floor
+        if frame.pose_covariance is not None:
+            # the input's own pose covariance (e.g. nav_msgs/Odometry): the frame-to-frame increment's
+            # variance is the growth of the absolute variance, never below the configured floor
+            d = np.diag(np.asarray(frame.pose_covariance, dtype=np.float64))
+            if self._prev_var is not None and np.all(np.isfinite(d)):
+                var = np.maximum(d - self._prev_var, floor)
+            self._prev_var = d
+        cov = np.diag(var)
         return MotionEstimate(
             odom_T_base=invert(self._world_T_odom) @ world_T_base,
             prev_T_curr=prev_T_curr,

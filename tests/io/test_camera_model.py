@@ -40,7 +40,9 @@ LETHAL_L = float(np.log(0.8 / 0.2))
     st.floats(-1.0, 1.0),
     st.floats(-1.0, 1.0),
 )
-def test_mounting_round_trips_through_rep103(h: float, pitch: float, roll: float, yaw: float, x: float, y: float) -> None:
+def test_mounting_round_trips_through_rep103(
+    h: float, pitch: float, roll: float, yaw: float, x: float, y: float
+) -> None:
     m = Mounting(height=h, pitch=pitch, roll=roll, yaw=yaw, x=x, y=y)
     T = m.base_T_cam
     q = Rotation.from_matrix(T[:3, :3]).as_quat()
@@ -62,7 +64,7 @@ def test_mounting_yaml_forms(tmp_path: Path) -> None:
         parse_mounting({"translation": [0, 0, 1]}, "m.yaml")
     with pytest.raises(ConfigError, match=r"unknown field\(s\) \['pitch'\] next to translation/rotation"):
         parse_mounting({"translation": [0, 0, 1], "rotation": [0, 0, 0, 1], "pitch": 1}, "m.yaml")
-    with pytest.raises(ConfigError, match="mounting.height: expected > 0 m"):
+    with pytest.raises(ConfigError, match=r"mounting\.height: expected > 0 m"):
         parse_mounting({"translation": [0, 0, -1], "rotation": [float(v) for v in q]}, "m.yaml")
 
 

@@ -58,7 +58,8 @@ def _euroc(root: Path, n: int = 5) -> Path:
         lines.append(f"{t},{t}.png")
     (cam / "data.csv").write_text("\n".join(lines) + "\n")
     (cam / "sensor.yaml").write_text(
-        "%YAML:1.0\nsensor_type: camera\nT_BS:\n  cols: 4\n  rows: 4\n  data: [1, 0, 0, 0.1, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]\n"
+        "%YAML:1.0\nsensor_type: camera\nT_BS:\n  cols: 4\n  rows: 4\n"
+        "  data: [1, 0, 0, 0.1, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]\n"
         "rate_hz: 20\nresolution: [64, 48]\ncamera_model: pinhole\nintrinsics: [40.0, 41.0, 31.5, 23.5]\n"
         "distortion_model: radial-tangential\ndistortion_coefficients: [-0.28, 0.07, 0.0002, 0.00002]\n"
     )
@@ -133,9 +134,9 @@ def test_video_file_with_stamps(tmp_path: Path) -> None:
     assert len(src) == 6
     np.testing.assert_allclose([e.stamp for e in src.entries], np.arange(6) * 0.1, atol=1e-6)
     frames = [src.read(e) for e in src.entries]
-    assert [int(round(float(f.gray.mean()) / 40)) for f in frames] == [0, 1, 2, 3, 4, 5]
+    assert [round(float(f.gray.mean()) / 40) for f in frames] == [0, 1, 2, 3, 4, 5]
     again = src.read(src.entries[2])  # random access seeks back
-    assert int(round(float(again.gray.mean()) / 40)) == 2
+    assert round(float(again.gray.mean()) / 40) == 2
     assert src.camera() is not None
 
 
@@ -167,7 +168,7 @@ def test_bayer_depth_compressed_and_errors() -> None:
     np.testing.assert_allclose(decode_depth("16UC1", 2, 2, 4, mm.view(np.uint8).ravel()), mm / 1000.0, rtol=1e-6)
     m = np.array([[1.5, np.nan]], np.float32)
     np.testing.assert_array_equal(decode_depth("32FC1", 1, 2, 8, m.view(np.uint8).ravel()), m)
-    ok, buf = cv2.imencode(".png", _img(1))
+    _, buf = cv2.imencode(".png", _img(1))
     np.testing.assert_array_equal(decode_compressed("png", buf.ravel()), _img(1))
     with pytest.raises(ImageDecodeError, match="encoding 'yuv422' is not supported"):
         decode_image("yuv422", 2, 2, 4, np.zeros(8, np.uint8))
@@ -211,7 +212,7 @@ def test_bag_without_tf_uses_config_mounting(synthetic_sequence: Path, tmp_path:
     bag = write_bag(synthetic_sequence, tmp_path / "s.bag", "ros1", tf_static=False, odom="none")
     src = open_source(bag)
     assert src.mounting() is None
-    assert getattr(src, "base_poses") is None
+    assert src.base_poses is None  # type: ignore[attr-defined]
 
 
 def test_inspect_lists_topics(synthetic_sequence: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -244,3 +245,24 @@ def _opts(**kw: object):  # type: ignore[no-untyped-def]
     from monohazard.io.readers.base import ReaderOptions
 
     return ReaderOptions(**kw)  # type: ignore[arg-type]
+
+
+def test_odometry_covariance_reaches_the_motion_estimate(synthetic_sequence: Path, tmp_path: Path) -> None:
+    from monohazard.config import parse_config
+    from monohazard.io.readers.prepare import open_run_input
+    from monohazard.odometry.external import ExternalPoses, ExternalPosesConfig
+
+    bag = write_bag(synthetic_sequence, tmp_path / "s.bag", "ros1")
+    inp = open_run_input(bag, parse_config({"version": 1}))
+    frames = [inp.read(e) for e in inp.entries[:3]]
+    assert frames[1].pose_covariance is not None and frames[1].pose_covariance[0, 0] == pytest.approx(1e-4)
+    src = ExternalPoses(ExternalPosesConfig(), inp.mounting)
+    # an odometry whose x variance grows by 4e-4 m^2 per frame: that is the increment's variance
+    grown = [
+        f.__class__(**{**f.__dict__, "pose_covariance": np.diag([1e-4 + 4e-4 * k, 1e-4, 0, 0, 0, 0])})
+        for k, f in enumerate(frames)
+    ]
+    est = [src.update(f) for f in grown]
+    assert est[2].covariance[0, 0] == pytest.approx(4e-4)
+    assert est[2].covariance[1, 1] == pytest.approx(0.002**2)  # no growth: the configured floor
+    inp.close()

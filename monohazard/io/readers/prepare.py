@@ -87,7 +87,9 @@ class RunInput:
             P, ok = self._base_poses.at([frame.stamp])
             if ok[0]:
                 # world_T_cam = world_T_base @ base_T_cam
-                frame = dataclasses.replace(frame, world_T_cam=P[0] @ self.mounting.base_T_cam)
+                cov_at = getattr(self.source, "pose_covariance_at", None)
+                cov = cov_at(frame.stamp) if callable(cov_at) else None
+                frame = dataclasses.replace(frame, world_T_cam=P[0] @ self.mounting.base_T_cam, pose_covariance=cov)
         return frame
 
     def close(self) -> None:

@@ -305,7 +305,8 @@ class RosbagSource:
                     )
                 child_T_base = child_T
             self.base_poses = self._trajectory([(s, P @ child_T_base) for s, P, _ in odom_rows])
-            self.pose_covariances = np.stack([c for _, _, c in odom_rows])
+            by_stamp = {s: c for s, _, c in odom_rows}
+            self.pose_covariances = np.stack([by_stamp[s] for s in self.base_poses.stamps])
             self.odometry_source = f"topic {odom_topic} (nav_msgs/Odometry)"
         elif tf_odom and o.odometry in ("auto", "tf"):
             self.base_poses = self._trajectory(tf_odom)
@@ -325,6 +326,13 @@ class RosbagSource:
             stamps.append(s)
             poses.append(P)
         return Trajectory(np.asarray(stamps), np.asarray(poses))
+
+    def pose_covariance_at(self, stamp: float) -> NDArray[np.float64] | None:
+        """The odometry pose covariance (6, 6) nearest to ``stamp`` (None without an Odometry topic)."""
+        if self.pose_covariances is None or self.base_poses is None or not len(self.base_poses.stamps):
+            return None
+        k = int(np.argmin(np.abs(self.base_poses.stamps - stamp)))
+        return np.asarray(self.pose_covariances[k])
 
     def _camera_from_msg(self, msg: Any, topic: str) -> PinholeCamera:
         from monohazard.errors import GeometryError
