@@ -2,6 +2,13 @@
 # monohazard/config.py and `monohazard cues` lists each cue's parameters.
 version: 1
 
+input:                       # how INPUT is read; each field is overridden by its `monohazard run` flag
+  format: null               # detected: folder, ros1 (.bag), ros2 (.db3/.mcap), video, euroc, kitti
+  image_topic: null          # bags: null = the only Image/CompressedImage topic
+  odometry: auto             # external poses: auto | topic (nav_msgs/Odometry) | tf (odom_frame -> base_frame) | none
+  base_frame: base_link
+  odom_frame: odom
+
 camera:
   camera_info: auto          # the input folder's camera_info.yaml; or a path; or inline fx/fy/cx/cy/width/height
 

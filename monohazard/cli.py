@@ -9,30 +9,21 @@ from collections.abc import Sequence
 from pathlib import Path
 
 
-def _reader_options(args: argparse.Namespace) -> object:
-    from monohazard.io.readers.base import ReaderOptions
-
-    return ReaderOptions(
-        image_topic=args.image_topic,
-        camera_info_topic=args.camera_info_topic,
-        depth_topic=args.depth_topic,
-        odom_topic=args.odom_topic,
-        odometry=args.odometry,
-        base_frame=args.base_frame,
-        odom_frame=args.odom_frame,
-        camera_frame=args.camera_frame,
-    )
+def _reader_flags(args: argparse.Namespace) -> dict[str, object]:
+    """The reader flags given on the command line (None: not given, the config decides)."""
+    keys: tuple[str, ...] = ("format", "image_topic", "camera_info_topic", "depth_topic", "odom_topic")
+    keys = (*keys, "odometry", "base_frame", "odom_frame", "camera_frame")
+    return {k: getattr(args, k) for k in keys}
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from monohazard.config import default_config_path, load_config
     from monohazard.fusion.runner import run_sequence
-    from monohazard.io.readers.base import ReaderOptions
+    from monohazard.io.readers.prepare import reader_options
     from monohazard.run_outputs import FrameOutputs
 
     loaded = load_config(args.config or default_config_path())
-    opts = _reader_options(args)
-    assert isinstance(opts, ReaderOptions)
+    fmt, opts = reader_options(loaded, **_reader_flags(args))
     mcap = None if args.mcap is None else (args.mcap if args.mcap != Path("-") else args.out / "hazards.mcap")
     with FrameOutputs(args.out, mcap_path=mcap, overlay=args.overlay, overlay_every=args.overlay_every) as outputs:
         summary = run_sequence(
@@ -42,7 +33,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             max_frames=args.max_frames,
             progress=not args.quiet,
             on_frame=outputs if (mcap is not None or args.overlay) else None,
-            input_format=args.format,
+            input_format=fmt,
             reader_options=opts,
         )
     print(f"monohazard run: {summary.line()}; maps in {args.out}")
@@ -52,12 +43,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
-    from monohazard.io.readers.base import ReaderOptions
+    from monohazard.config import load_config
     from monohazard.io.readers.detect import detect_format, open_source
+    from monohazard.io.readers.prepare import reader_options
 
-    opts = _reader_options(args)
-    assert isinstance(opts, ReaderOptions)
-    fmt = args.format or detect_format(args.input)
+    fmt_cfg, opts = reader_options(load_config(args.config) if args.config else None, **_reader_flags(args))
+    fmt = fmt_cfg or detect_format(args.input)
     src = open_source(args.input, fmt, opts)
     try:
         describe = getattr(src, "describe", None)
@@ -88,17 +79,17 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
 def _add_reader_flags(p: argparse.ArgumentParser) -> None:
     from monohazard.io.readers.detect import FORMATS
 
-    p.add_argument("--format", choices=FORMATS, default=None, help="input format (default: detected)")
+    p.add_argument("--format", choices=FORMATS, default=None, help="input format (default: config, else detected)")
     g = p.add_argument_group("bag topics and frames (ROS 1 .bag, ROS 2 .db3 / .mcap)")
     g.add_argument("--image-topic", default=None, help="sensor_msgs/Image or CompressedImage topic")
     g.add_argument("--camera-info-topic", default=None, help="sensor_msgs/CameraInfo topic")
     g.add_argument("--depth-topic", default=None, help="depth Image topic (16UC1 mm / 32FC1 m), for depth_oracle")
     g.add_argument("--odom-topic", default=None, help="nav_msgs/Odometry topic (external poses)")
     g.add_argument(
-        "--odometry", choices=("auto", "topic", "tf", "none"), default="auto", help="external poses from (default auto)"
+        "--odometry", choices=("auto", "topic", "tf", "none"), default=None, help="external poses from (default auto)"
     )
-    g.add_argument("--base-frame", default="base_link", help="robot base frame in tf")
-    g.add_argument("--odom-frame", default="odom", help="odometry frame in tf")
+    g.add_argument("--base-frame", default=None, help="robot base frame in tf (default base_link)")
+    g.add_argument("--odom-frame", default=None, help="odometry frame in tf (default odom)")
     g.add_argument("--camera-frame", default=None, help="camera optical frame in tf (default: the images' frame_id)")
 
 
@@ -148,6 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     i = sub.add_parser("inspect", help="what an input holds: format, topics, frames, camera, mounting, poses")
     i.add_argument("input", type=Path)
+    i.add_argument("--config", type=Path, default=None, help="YAML config whose input section applies")
     _add_reader_flags(i)
     i.set_defaults(func=_cmd_inspect)
 

@@ -149,6 +149,21 @@ class CueEntry(_Strict):
     params: dict[str, Any] = Field(default_factory=dict)
 
 
+class InputSection(_Strict):
+    """How the input is read (bags above all); each field is overridden by the ``monohazard run`` flag of
+    the same name (``--image-topic`` ...). None = detected / chosen automatically (docs/DATASET.md)."""
+
+    format: Literal["folder", "ros1", "ros2", "video", "euroc", "kitti"] | None = None
+    image_topic: str | None = None
+    camera_info_topic: str | None = None
+    depth_topic: str | None = None
+    odom_topic: str | None = None
+    odometry: Literal["auto", "topic", "tf", "none"] = "auto"
+    base_frame: str = "base_link"
+    odom_frame: str = "odom"
+    camera_frame: str | None = None
+
+
 class OutputSection(_Strict):
     frame_every: int = Field(default=0, ge=0, description="write frames/NNNNNN.npz every N frames (0: never)")
     maps: bool = True
@@ -158,6 +173,7 @@ class MonohazardConfig(_Strict):
     """The whole configuration file."""
 
     version: Literal[1]
+    input: InputSection = Field(default_factory=InputSection)
     camera: CameraSection = Field(default_factory=CameraSection)
     mounting: MountingSection = Field(default_factory=MountingSection)
     grid: GridSection = Field(default_factory=GridSection)

@@ -266,3 +266,19 @@ def test_odometry_covariance_reaches_the_motion_estimate(synthetic_sequence: Pat
     assert est[2].covariance[0, 0] == pytest.approx(4e-4)
     assert est[2].covariance[1, 1] == pytest.approx(0.002**2)  # no growth: the configured floor
     inp.close()
+
+
+def test_topics_from_config_and_flags(synthetic_sequence: Path, tmp_path: Path) -> None:
+    from monohazard.config import parse_config
+    from monohazard.io.readers.prepare import reader_options
+
+    loaded = parse_config({"version": 1, "input": {"image_topic": "/cam/a", "odometry": "tf"}})
+    fmt, opts = reader_options(loaded, image_topic=None, odometry="topic", format="ros1")
+    assert (fmt, opts.image_topic, opts.odometry, opts.base_frame) == ("ros1", "/cam/a", "topic", "base_link")
+    bag = write_bag(synthetic_sequence, tmp_path / "s.bag", "ros1")
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("version: 1\ninput: {image_topic: /missing}\n")
+    out = tmp_path / "o"
+    assert main(["run", str(bag), "--out", str(out), "--config", str(cfg), "--quiet"]) == 1
+    with pytest.raises(InputError, match="image topic '/missing' is not in the bag"):
+        open_source(bag, options=_opts(image_topic="/missing"))

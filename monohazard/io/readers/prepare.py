@@ -114,14 +114,30 @@ def resolve_camera(loaded: LoadedConfig, source: FrameSource) -> PinholeCamera:
     return cam
 
 
+def reader_options(loaded: LoadedConfig | None, **flags: object) -> tuple[str | None, ReaderOptions]:
+    """(format, ReaderOptions) from the config's ``input`` section, each field overridden by a flag
+    that is not None."""
+    base: dict[str, object] = loaded.config.input.model_dump() if loaded is not None else {}
+    for key, value in flags.items():
+        if value is not None:
+            base[key] = value
+    fmt = base.pop("format", None)
+    return (None if fmt is None else str(fmt)), ReaderOptions(**base)  # type: ignore[arg-type]
+
+
 def open_run_input(
     path: str | Path,
     loaded: LoadedConfig,
     input_format: str | None = None,
     options: ReaderOptions | None = None,
 ) -> RunInput:
-    """Open ``path`` and resolve the camera and the mounting for ``loaded``'s config."""
-    fmt = input_format or detect_format(path)
+    """Open ``path`` and resolve the camera and the mounting for ``loaded``'s config.
+
+    ``input_format`` / ``options`` None: the config's ``input`` section.
+    """
+    cfg_format, cfg_options = reader_options(loaded)
+    options = options or cfg_options
+    fmt = input_format or cfg_format or detect_format(path)
     source = open_source(path, fmt, options)
     camera = resolve_camera(loaded, source)
     input_mounting = source.mounting()
