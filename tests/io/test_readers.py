@@ -83,6 +83,9 @@ def test_euroc_folder(tmp_path: Path) -> None:
     assert cam is not None and cam.distortion_model == "plumb_bob" and cam.dist[0] == -0.28
     f = src.read(src.entries[2])
     assert f.world_T_cam is not None
+    # the image folder given by hand keeps the dataset's stamps and calibration
+    by_hand = root / "mav0" / "cam0" / "data"
+    assert detect_format(by_hand) == "euroc" and open_source(by_hand).entries[1].stamp == src.entries[1].stamp
     # body moves 0.01 m per 25 ms along x; the camera sits 0.1 m ahead of the body
     assert f.world_T_cam[0, 3] == pytest.approx(0.04 + 0.1)
 
@@ -109,6 +112,7 @@ def test_kitti_folder(tmp_path: Path) -> None:
     assert cam is not None and (cam.fx, cam.cx, cam.cy, cam.width, cam.height) == (71.0, 60.0, 19.0, 120, 40)
     m = src.mounting()
     assert m is not None and m.height == 1.65
+    assert detect_format(seq / "image_0") == "kitti" and len(open_source(seq / "image_0")) == 4
     assert src.read(src.entries[3]).world_T_cam[2, 3] == pytest.approx(2.4)  # type: ignore[index]
 
 

@@ -43,6 +43,8 @@ def detect_format(path: str | Path) -> str:
         )
     if (p / "metadata.yaml").exists():
         return "ros2"
+    if dataset_root(p) != p:
+        return detect_format(dataset_root(p))
     if (p / "mav0" / "cam0" / "data.csv").exists() or (p / "cam0" / "data.csv").exists():
         return "euroc"
     if (p / "times.txt").exists() and ((p / "image_0").is_dir() or (p / "image_2").is_dir()):
@@ -50,9 +52,22 @@ def detect_format(path: str | Path) -> str:
     return "folder"
 
 
+def dataset_root(path: Path) -> Path:
+    """The dataset folder an image folder given by hand belongs to, so its stamps and calibration
+    are not lost: ``.../mav0/cam0/data`` -> the EuRoC root, ``.../sequences/07/image_0`` -> ``07``."""
+    if path.name == "data" and (path.parent / "data.csv").exists():
+        cam = path.parent
+        return cam.parent.parent if cam.parent.name == "mav0" else cam.parent
+    if path.name in ("image_0", "image_1", "image_2", "image_3") and (path.parent / "times.txt").exists():
+        return path.parent
+    return path
+
+
 def open_source(path: str | Path, input_format: str | None = None, options: ReaderOptions | None = None) -> FrameSource:
     """Open ``path`` with the reader for ``input_format`` (detected when None)."""
     fmt = input_format or detect_format(path)
+    if fmt in ("euroc", "kitti"):
+        path = dataset_root(Path(path))
     if fmt not in FORMATS:
         raise InputError(path, f"--format {fmt!r}: expected one of {', '.join(FORMATS)}")
     if fmt in ("ros1", "ros2"):
