@@ -8,12 +8,11 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from monohazard.config import LoadedConfig
 from monohazard.costmap import combine_costs, layer_occupancies, logodds_to_cost
 from monohazard.cues.base import HAZARD_CLASSES
 from monohazard.errors import MonohazardError
@@ -24,6 +23,9 @@ from monohazard.io.readers.base import ReaderOptions
 from monohazard.io.readers.prepare import open_run_input
 from monohazard.io.sequence import FrameReadError
 from monohazard.io.trajectory import write_tum_trajectory
+
+if TYPE_CHECKING:  # fusion sits below monohazard.config (tests/test_layers.py)
+    from monohazard.config import LoadedConfig
 
 log = logging.getLogger(__name__)
 
@@ -219,4 +221,5 @@ def _finish(
         "height": pipe.camera.height,
     }
     doc["mounting"] = asdict(pipe.mounting)
+    doc["health"] = pipe.health_summary()  # per-cue gating / failures, odometry sources, unhealthy frames
     (out / "run.json").write_text(json.dumps(doc, indent=2))

@@ -45,8 +45,6 @@ from collections.abc import Mapping
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from monohazard.grids.logodds import sigmoid
-
 FREE_SPACE = 0
 INSCRIBED = 253
 LETHAL = 254
@@ -152,10 +150,15 @@ def logodds_to_occupancy(l: ArrayLike, observed: ArrayLike, lethal_probability: 
 
 
 def _logodds_probability(L: NDArray[np.float64]) -> NDArray[np.float64]:
-    """sigmoid(l), keeping the non-finite markers: NaN -> NaN, -inf -> -inf, +inf -> +inf."""
-    with np.errstate(over="ignore", invalid="ignore"):
-        p = np.asarray(sigmoid(np.nan_to_num(L, nan=0.0, posinf=0.0, neginf=0.0)), dtype=np.float64)
-    return np.where(np.isfinite(L), p, L)
+    """p = 1 / (1 + exp(-l)), keeping the non-finite markers: NaN -> NaN, -inf -> -inf, +inf -> +inf.
+
+    Evaluated without overflow on either side (the same function as ``grids.logodds.sigmoid``;
+    repeated here so the bottom-floor costmap does not import the grids).
+    """
+    x = np.nan_to_num(L, nan=0.0, posinf=0.0, neginf=0.0)
+    e = np.exp(-np.abs(x))
+    p = np.where(x >= 0, 1.0 / (1.0 + e), e / (1.0 + e))
+    return np.asarray(np.where(np.isfinite(L), p, L), dtype=np.float64)
 
 
 def layer_occupancies(
