@@ -20,13 +20,32 @@ def write_pgm(path: Path, image: NDArray[np.uint8]) -> None:
 
 
 def read_pgm(path: Path) -> NDArray[np.uint8]:
-    """Read a binary PGM (P5, maxval 255) written by :func:`write_pgm`."""
+    """Read a binary PGM (P5, maxval 255) written by :func:`write_pgm`.
+
+    The header is ``P5``, width, height, maxval separated by whitespace (``#`` comments allowed),
+    then exactly one whitespace byte: pixel bytes that happen to be whitespace (9..13, 32) are
+    data, not separators.
+    """
     data = path.read_bytes()
-    parts = data.split(maxsplit=4)
-    if len(parts) < 5 or parts[0] != b"P5" or parts[3] != b"255":
+    tokens: list[bytes] = []
+    i = 0
+    while len(tokens) < 4 and i < len(data):
+        c = data[i : i + 1]
+        if c == b"#":
+            while i < len(data) and data[i : i + 1] not in (b"\n", b"\r"):
+                i += 1
+        elif c.isspace():
+            i += 1
+        else:
+            j = i
+            while j < len(data) and not data[j : j + 1].isspace():
+                j += 1
+            tokens.append(data[i:j])
+            i = j
+    if len(tokens) < 4 or tokens[0] != b"P5" or tokens[3] != b"255":
         raise InputError(path, "expected a binary PGM (P5) with maxval 255")
-    w, h = int(parts[1]), int(parts[2])
-    pix = np.frombuffer(parts[4][: w * h], np.uint8)
+    w, h = int(tokens[1]), int(tokens[2])
+    pix = np.frombuffer(data[i + 1 : i + 1 + w * h], np.uint8)  # one whitespace byte after maxval
     if pix.size != w * h:
         raise InputError(path, f"truncated PGM: expected {w * h} pixels, got {pix.size}")
     return pix.reshape(h, w)

@@ -16,12 +16,11 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from monohazard.costmap import combine_costs, logodds_to_cost, probability_to_occupancy
+from monohazard.costmap import layer_occupancies
 from monohazard.cues.base import HAZARD_CLASSES
 from monohazard.errors import GeometryError, InputError
 from monohazard.geometry.camera import PinholeCamera
 from monohazard.geometry.transforms import from_tum
-from monohazard.grids.logodds import sigmoid
 from monohazard.grids.rolling import HazardGrid
 
 FloatArray = NDArray[np.float64]
@@ -179,17 +178,8 @@ def occupancy_layers(grid: HazardGrid, lethal_probability: float) -> dict[str, N
     The same values ``monohazard run`` writes to ``maps/*.pgm`` (``mode: raw``); kept in
     this one function so the mapping can follow :mod:`monohazard.costmap` in one place.
     """
-    out: dict[str, NDArray[np.int8]] = {}
-    costs = []
-    for h in HAZARD_CLASSES:
-        out[h.value] = probability_to_occupancy(sigmoid(grid.logodds[h]), grid.observed[h])
-        costs.append(logodds_to_cost(grid.logodds[h], grid.observed[h], lethal_probability))
-    combined = combine_costs(*costs)
-    # Combined layer: unknown -1, lethal 100, graded cost 0..252 scaled to 0..99.
-    out["costmap"] = np.where(
-        combined == 255, -1, np.where(combined == 254, 100, np.rint(combined / 252.0 * 99))
-    ).astype(np.int8)
-    return out
+    layers = {h.value: (grid.logodds[h], grid.observed[h]) for h in HAZARD_CLASSES}
+    return layer_occupancies(layers, lethal_probability)
 
 
 def grid_fields(grid: HazardGrid, lethal_probability: float, stamp_ns: int, frame_id: str) -> list[GridFields]:

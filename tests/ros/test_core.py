@@ -160,9 +160,12 @@ def test_configs_the_node_cannot_run() -> None:
     doc = yaml.safe_load(default_config_path().read_text())
     with pytest.raises(ConfigError, match=r"cues: depth_oracle needs depth images"):
         HazardNodeCore.from_parameters({"cues": [{"name": "depth_oracle"}]})
+    external_only = parse_config({"version": 1, "odometry": {"sources": [{"kind": "external"}]}})
     with pytest.raises(ConfigError, match=r"odometry.sources: only external poses, but pose_source is 'none'"):
-        HazardNodeCore(load_config(default_config_path()), NodeSettings(pose_source="none"))
-    assert doc["odometry"]["sources"] == [{"kind": "external"}]
+        HazardNodeCore(external_only, NodeSettings(pose_source="none"))
+    # the default chain falls back to the visual odometry, so the node runs without poses too
+    assert doc["odometry"]["sources"] == [{"kind": "external"}, {"kind": "vo"}]
+    HazardNodeCore(load_config(default_config_path()), NodeSettings(pose_source="none"))
 
 
 def test_inline_camera_from_config_needs_no_camera_info() -> None:

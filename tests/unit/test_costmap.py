@@ -101,3 +101,11 @@ def test_read_rejects_non_raw(tmp_path) -> None:  # type: ignore[no-untyped-def]
     (tmp_path / "x.yaml").write_text("image: x.pgm\nmode: trinary\n")
     with pytest.raises(InputError, match="expected a map_server YAML with mode: raw"):
         read_occupancy_map(tmp_path / "x.yaml")
+
+
+def test_pgm_pixels_that_are_whitespace_bytes(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from monohazard.io.maps import read_pgm, write_pgm
+
+    img = np.array([[10, 32, 9], [13, 0, 255]], np.uint8)  # first pixel is a newline byte
+    write_pgm(tmp_path / "w.pgm", img)
+    np.testing.assert_array_equal(read_pgm(tmp_path / "w.pgm"), img)
