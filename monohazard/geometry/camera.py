@@ -181,8 +181,8 @@ class Undistorter:
         self.source_camera = camera
         self.camera = camera.pinhole()
         self.active = camera.has_distortion
-        self._map1: NDArray[np.float32] | None = None
-        self._map2: NDArray[np.float32] | None = None
+        self._map1: NDArray[Any] | None = None
+        self._map2: NDArray[Any] | None = None
         if self.active:
             size = (camera.width, camera.height)
             D = np.asarray(camera.dist, dtype=np.float64)
@@ -190,7 +190,9 @@ class Undistorter:
                 m1, m2 = cv2.fisheye.initUndistortRectifyMap(camera.K, D, np.eye(3), camera.K, size, cv2.CV_32FC1)
             else:
                 m1, m2 = cv2.initUndistortRectifyMap(camera.K, D, np.eye(3), camera.K, size, cv2.CV_32FC1)
-            self._map1, self._map2 = np.asarray(m1, np.float32), np.asarray(m2, np.float32)
+            # fixed-point maps: cv2.remap is about twice as fast with them, sub-pixel 1/32 px
+            f1, f2 = cv2.convertMaps(np.asarray(m1, np.float32), np.asarray(m2, np.float32), cv2.CV_16SC2)
+            self._map1, self._map2 = f1, f2
 
     def image(self, img: NDArray[Any], nearest: bool = False) -> NDArray[Any]:
         """Undistorted image (H, W[, C]) of the same dtype; ``nearest`` for depth or label images."""

@@ -15,7 +15,7 @@ from monohazard.cli import main
 from monohazard.io.maps import read_occupancy_map
 from tests.io.bagwriter import write_bag
 
-CONFIG = "version: 1\ncues:\n  - name: depth_oracle\n    params: {stride: 2}\n"
+CONFIG = "version: 1\ncues:\n  - cue: depth_oracle\n    params: {stride: 2}\n"
 
 
 def grids(mcap: Path) -> dict[str, list[tuple[int, Any]]]:

@@ -143,7 +143,7 @@ def test_distorted_scene_with_coefficients_scores_like_undistorted(synthetic_seq
     """Barrel distortion D = [-0.25, 0.08, 0.001, -0.0005, 0] (the issue's): with D in camera_info the
     run scores within 0.02 of the undistorted one; with D ignored it does not."""
     cfg = tmp_path / "c.yaml"
-    cfg.write_text("version: 1\ncues:\n  - name: depth_oracle\n    params: {stride: 1}\n")
+    cfg.write_text("version: 1\ncues:\n  - cue: depth_oracle\n    params: {stride: 1}\n")
     runs = {}
     for name, src in (
         ("ideal", synthetic_sequence),

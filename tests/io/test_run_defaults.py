@@ -38,7 +38,7 @@ def test_static_image_folder_says_so_loudly(
         shutil.copy(p, plain / f"frame_{k + 1}.png")
     shutil.copy(synthetic_sequence / "camera_info.yaml", plain)
     cfg = tmp_path / "c.yaml"
-    cfg.write_text("version: 1\nodometry: {sources: [{kind: external}]}\ncues:\n  - name: flow_discontinuity\n")
+    cfg.write_text("version: 1\nodometry: {sources: [{kind: external}]}\ncues:\n  - cue: flow_discontinuity\n")
     out = tmp_path / "o"
     assert main(["run", str(plain), "--out", str(out), "--config", str(cfg), "--quiet"]) == 0
     captured = capsys.readouterr()

@@ -14,6 +14,7 @@ import logging
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import cv2
 import numpy as np
 
 from monohazard.errors import ConfigError
@@ -77,10 +78,11 @@ class RunInput:
         frame = self.source.read(entry, with_depth)
         if self.undistorter.active:
             u = self.undistorter
+            image = np.asarray(u.image(frame.image), np.uint8)
             frame = dataclasses.replace(
                 frame,
-                image=np.asarray(u.image(frame.image), np.uint8),
-                gray=np.asarray(u.image(frame.gray), np.uint8),
+                image=image,
+                gray=np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), np.uint8),
                 depth=None if frame.depth is None else np.asarray(u.image(frame.depth, nearest=True), np.float32),
             )
         if frame.world_T_cam is None and self._base_poses is not None:
