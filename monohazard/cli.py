@@ -24,7 +24,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     loaded = load_config(args.config or default_config_path())
     fmt, opts = reader_options(loaded, **_reader_flags(args))
-    mcap = None if args.mcap is None else (args.mcap if args.mcap != Path("-") else args.out / "hazards.mcap")
+    mcap = None if args.mcap is None else (args.mcap if args.mcap != Path("-") else args.out / "hazards")
     with FrameOutputs(args.out, mcap_path=mcap, overlay=args.overlay, overlay_every=args.overlay_every) as outputs:
         summary = run_sequence(
             args.input,
@@ -134,8 +134,8 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="?",
         const=Path("-"),
         default=None,
-        help="write per-frame OccupancyGrid / Path / tf (/ overlay) messages to this MCAP file "
-        "(no value: OUT/hazards.mcap)",
+        help="write per-frame OccupancyGrid / Path / tf (/ overlay) messages: FILE.mcap, or a folder that "
+        "becomes a ROS 2 bag (no value: OUT/hazards/, i.e. hazards_0.mcap + metadata.yaml)",
     )
     r.add_argument("--overlay", action="store_true", help="write overlay/NNNNNN.jpg pictures and maps/hazards.png")
     r.add_argument("--overlay-every", type=int, default=1, help="overlay picture every N frames")

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from monohazard.costmap import layer_occupancies
 from monohazard.cues.base import HAZARD_CLASSES
+from monohazard.errors import InputError
 from monohazard.fusion.pipeline import FrameResult, HazardPipeline
 from monohazard.io.mcap_output import McapHazardWriter
 from monohazard.pictures import map_picture, overlay_picture
@@ -35,7 +36,8 @@ class FrameOutputs:
     out_dir : Path
         The run's output folder (pictures go to ``overlay/`` and ``maps/``).
     mcap_path : Path or None
-        MCAP file to write (None: no MCAP).
+        MCAP file to write (None: no MCAP); a path not ending in ``.mcap`` is a folder that
+        becomes a ROS 2 bag (``<folder>/<name>_0.mcap`` + ``metadata.yaml``).
     overlay : bool
         Write ``overlay/NNNNNN.jpg`` (camera overlay beside the map) every ``overlay_every``
         frames and ``maps/hazards.png`` at the end.
@@ -47,7 +49,14 @@ class FrameOutputs:
         self.out = Path(out_dir)
         self.overlay = overlay
         self.overlay_every = max(1, overlay_every)
-        self.mcap = McapHazardWriter(mcap_path) if mcap_path is not None else None
+        self.mcap: McapHazardWriter | None = None
+        if mcap_path is not None:
+            if mcap_path.suffix == ".mcap":
+                self.mcap = McapHazardWriter(mcap_path)
+            else:
+                if mcap_path.exists():
+                    raise InputError(mcap_path, "MCAP bag folder exists already; not overwriting")
+                self.mcap = McapHazardWriter(mcap_path / f"{mcap_path.name}_0.mcap", bag_metadata=True)
         self.frames = 0
         self._path: list[tuple[float, float]] = []
         self._last: tuple[HazardPipeline, FrameResult] | None = None

@@ -84,9 +84,19 @@ class McapHazardWriter:
         Frames of the grids / path and of the robot.
     path_every : int
         Write ``/hazards/path`` every this many frames (it holds every pose so far).
+    bag_metadata : bool
+        Also write a rosbag2 ``metadata.yaml`` beside the file when it closes, making its folder
+        a ROS 2 bag (``ros2 bag info/play FOLDER`` on every distro); use a folder of its own.
     """
 
-    def __init__(self, path: str | Path, frame_id: str = "odom", base_frame: str = "base_link", path_every: int = 1):
+    def __init__(
+        self,
+        path: str | Path,
+        frame_id: str = "odom",
+        base_frame: str = "base_link",
+        path_every: int = 1,
+        bag_metadata: bool = False,
+    ):
         from mcap.writer import CompressionType, Writer
         from rosbags.typesys import Stores, get_typestore
 
@@ -105,6 +115,11 @@ class McapHazardWriter:
         self._poses: list[NDArray[np.float64]] = []
         self.frames = 0
         self._closed = False
+        self.bag_metadata = bag_metadata
+        self._counts: dict[str, int] = {}
+        self._types: dict[str, str] = {}
+        self._t_min: int | None = None
+        self._t_max = 0
 
     def _channel(self, topic: str, msgtype: str) -> int:
         if topic not in self._channels:
@@ -120,6 +135,10 @@ class McapHazardWriter:
         data = self.typestore.serialize_cdr(msg, msgtype)
         ns = round(stamp * 1e9)
         self._writer.add_message(self._channel(topic, msgtype), log_time=ns, data=bytes(data), publish_time=ns)
+        self._counts[topic] = self._counts.get(topic, 0) + 1
+        self._types[topic] = msgtype
+        self._t_min = ns if self._t_min is None else min(self._t_min, ns)
+        self._t_max = max(self._t_max, ns)
 
     def write_frame(
         self,
@@ -150,6 +169,50 @@ class McapHazardWriter:
         self._closed = True
         self._writer.finish()  # type: ignore[no-untyped-call]
         self._fh.close()
+        if self.bag_metadata:
+            self._write_metadata()
+
+    def _write_metadata(self) -> None:
+        """rosbag2 ``metadata.yaml`` describing the closed file, in version 5 (Humble's; later rosbag2
+        releases read it too): QoS profiles left empty, so ``ros2 bag play`` uses its defaults."""
+        import yaml
+
+        start = self._t_min or 0
+        duration = max(0, self._t_max - start)
+        count = sum(self._counts.values())
+        topics = [
+            {
+                "topic_metadata": {
+                    "name": t,
+                    "type": self._types[t],
+                    "serialization_format": "cdr",
+                    "offered_qos_profiles": "",
+                },
+                "message_count": n,
+            }
+            for t, n in self._counts.items()
+        ]
+        info = {
+            "version": 5,
+            "storage_identifier": "mcap",
+            "relative_file_paths": [self.path.name],
+            "duration": {"nanoseconds": duration},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": count,
+            "topics_with_message_count": topics,
+            "compression_format": "",
+            "compression_mode": "",
+            "files": [
+                {
+                    "path": self.path.name,
+                    "starting_time": {"nanoseconds_since_epoch": start},
+                    "duration": {"nanoseconds": duration},
+                    "message_count": count,
+                }
+            ],
+        }
+        meta = self.path.parent / "metadata.yaml"
+        meta.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False))
 
     def __enter__(self) -> McapHazardWriter:
         return self

@@ -50,7 +50,7 @@ def test_bag_run_equals_folder_run(
     ref_dir, cfg = folder_run
     bag = write_bag(synthetic_sequence, tmp_path / ("scene.bag" if kind == "ros1" else "scene"), kind, odom=odom)
     out = run(bag, tmp_path / "out", cfg)
-    ref, got = grids(ref_dir / "hazards.mcap"), grids(out / "hazards.mcap")
+    ref, got = grids(ref_dir / "hazards"), grids(out / "hazards")
     assert set(got) == {"/hazards/dropoff", "/hazards/overhang", "/hazards/costmap"} == set(ref)
     for topic, ref_msgs in ref.items():
         assert len(got[topic]) == len(ref_msgs) == 12
@@ -79,7 +79,7 @@ def test_path_tf_and_overlay_messages(synthetic_sequence: Path, folder_run: tupl
 
     _, cfg = folder_run
     out = run(synthetic_sequence, tmp_path / "o", cfg, "--overlay", "--overlay-every", "6")
-    with AnyReader([out / "hazards.mcap"]) as reader:
+    with AnyReader([out / "hazards"]) as reader:
         counts = {t: i.msgcount for t, i in reader.topics.items()}
         path = None
         for conn, _, raw in reader.messages(connections=[c for c in reader.connections if c.topic == "/hazards/path"]):

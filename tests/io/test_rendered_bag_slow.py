@@ -34,13 +34,13 @@ def test_rendered_scene_bags_equal_folder(tmp_path: Path) -> None:
     cfg = str(default_config_path())
     ref_out = tmp_path / "folder"
     assert main(["run", str(seq), "--out", str(ref_out), "--config", cfg, "--quiet", "--mcap"]) == 0
-    ref = grids(ref_out / "hazards.mcap")
+    ref = grids(ref_out / "hazards")
     assert np.count_nonzero(np.asarray(ref["/hazards/costmap"][-1][1].data) >= 0) > 1000
     for kind, odom in (("ros1", "topic"), ("db3", "tf"), ("mcap", "topic")):
         bag = write_bag(seq, tmp_path / ("s.bag" if kind == "ros1" else f"s_{kind}"), kind, odom=odom, depth=False)
         out = tmp_path / f"run_{kind}"
         assert main(["run", str(bag), "--out", str(out), "--config", cfg, "--quiet", "--mcap"]) == 0
-        got = grids(out / "hazards.mcap")
+        got = grids(out / "hazards")
         for topic, msgs in ref.items():
             assert len(got[topic]) == len(msgs) == 24
             for (_, a), (_, b) in zip(msgs, got[topic], strict=True):
