@@ -286,3 +286,39 @@ def test_topics_from_config_and_flags(synthetic_sequence: Path, tmp_path: Path) 
     assert main(["run", str(bag), "--out", str(out), "--config", str(cfg), "--quiet"]) == 1
     with pytest.raises(InputError, match="image topic '/missing' is not in the bag"):
         open_source(bag, options=_opts(image_topic="/missing"))
+
+
+def test_ros2_bag_folder_and_topic_choice(synthetic_sequence: Path, tmp_path: Path) -> None:
+    db3 = write_bag(synthetic_sequence, tmp_path / "b", "db3")
+    folder = db3.parent
+    assert detect_format(folder) == "ros2"
+    src = open_source(folder)
+    assert len(src) == 12 and src.camera() is not None
+    # the depth topic is recognised by name and not taken as the image topic
+    assert src.image_topic == "/camera/image_raw" and src.depth_topic == "/camera/depth/image_raw"  # type: ignore[attr-defined]
+    f = src.read(src.entries[5], with_depth=True)
+    ref = Sequence(synthetic_sequence)
+    want = ref.read(ref.entries[5], with_depth=True)
+    assert f.depth is not None and want.depth is not None
+    np.testing.assert_allclose(f.depth, want.depth, atol=1e-6)
+    with pytest.raises(InputError, match=r"two\.bag: several image topics \(/left/image_raw, /right/image_raw\)"):
+        _two_image_topics(synthetic_sequence, tmp_path)
+
+
+def _two_image_topics(seq: Path, tmp_path: Path) -> None:
+    """A bag with two colour image topics and no hint which to use."""
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from monohazard.io.mcap_output import build_message
+    from tests.io.bagwriter import _image_fields
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    img = Sequence(seq).read(Sequence(seq).entries[0]).image
+    path = tmp_path / "two.bag"
+    with Writer(path) as w:
+        for topic in ("/left/image_raw", "/right/image_raw"):
+            c = w.add_connection(topic, "sensor_msgs/msg/Image", typestore=ts)
+            msg = build_message(ts, "sensor_msgs/msg/Image", _image_fields(img, 0.0, "bgr8"))
+            w.write(c, 1, ts.serialize_ros1(msg, "sensor_msgs/msg/Image"))
+    open_source(path)
