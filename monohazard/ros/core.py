@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from monohazard.config import LoadedConfig, MonohazardConfig, default_config_path, parse_config
+from monohazard.cues.registry import default_registry
 from monohazard.errors import ConfigError
 from monohazard.frame import Frame
 from monohazard.fusion.pipeline import FrameResult, HazardPipeline
@@ -283,10 +284,13 @@ class HazardNodeCore:
             log.warning(
                 "pose_source %s: the odometry chain has no external source; the poses are unused", settings.pose_source
             )
-        for entry in cfg.cues:
-            if entry.enabled and entry.name == "depth_oracle":
+        registry = default_registry()
+        for i, entry in enumerate(cfg.cues):
+            if entry.enabled and registry.get(entry.cue).needs_depth:
                 raise ConfigError(
-                    loaded.source, "cues: depth_oracle needs depth images, which the ROS node does not subscribe to"
+                    loaded.source,
+                    f"cues[{i}] ({entry.id}): cue {entry.cue} needs depth images, which the ROS node does not "
+                    "subscribe to; disable it",
                 )
         self.poses = PoseBuffer(settings.max_pose_gap)
         self.pending: deque[tuple[int, NDArray[np.uint8], NDArray[np.uint8], str]] = deque()

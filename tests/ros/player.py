@@ -8,7 +8,7 @@
   for cell with an offline run; records the grids to ``FILE`` (npz).
 - ``bag --seq DIR``: writes the same messages to a ROS 1 bag ``FILE`` (for ``rosbag play``).
 - ``listen``: prints ``ready`` once subscribed to the node's three grids, records every grid
-  until none came for ``--idle`` seconds, saves ``FILE`` (npz).
+  until the grids of ``--until-stamp`` (the last image's) came, saves ``FILE`` (npz).
 
 Exit 0 on success, 2 on a timeout (naming the frame), 3 when the node never connected.
 """
@@ -184,10 +184,11 @@ def listen(rospy: Any, args: argparse.Namespace) -> int:
         print("player: the hazard node never connected", file=sys.stderr)
         return 3
     print("ready", flush=True)
-    if not _wait(lambda: rec.last_arrival > 0, args.timeout):
-        print("player: no grid arrived", file=sys.stderr)
+    # the newest image is never the one a full subscriber queue drops: wait for its grids
+    if not _wait(lambda: args.until_stamp in rec.complete_stamps(), args.timeout):
+        print(f"player: no grids for the last stamp {args.until_stamp} ns within {args.timeout} s", file=sys.stderr)
         return 2
-    _wait(lambda: time.monotonic() - rec.last_arrival > args.idle, args.timeout)
+    time.sleep(0.5)  # anything published after it would be a bug the test sees
     rec.save(args.out, rec.complete_stamps())
     return 0
 
@@ -200,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pose-via", choices=["odom", "tf"], default="odom")
     ap.add_argument("--frame-timeout", type=float, default=20.0)
     ap.add_argument("--timeout", type=float, default=30.0, help="connecting, first grid")
-    ap.add_argument("--idle", type=float, default=3.0, help="listen: stop after this long without a grid")
+    ap.add_argument("--until-stamp", type=int, default=-1, help="listen: stop once the grids of this stamp (ns) came")
     args = ap.parse_args(argv)
     rospy = import_rospy()
     if args.mode == "bag":

@@ -158,8 +158,8 @@ def test_load_node_config_names_file_and_field(tmp_path: Path) -> None:
 
 def test_configs_the_node_cannot_run() -> None:
     doc = yaml.safe_load(default_config_path().read_text())
-    with pytest.raises(ConfigError, match=r"cues: depth_oracle needs depth images"):
-        HazardNodeCore.from_parameters({"cues": [{"name": "depth_oracle"}]})
+    with pytest.raises(ConfigError, match=r"cues\[0\] \(gt\): cue depth_oracle needs depth images"):
+        HazardNodeCore.from_parameters({"cues": [{"cue": "depth_oracle", "id": "gt"}]})
     with pytest.raises(ConfigError, match=r"odometry.sources: only external poses, but pose_source is 'none'"):
         HazardNodeCore(load_config(default_config_path()), NodeSettings(pose_source="none"))
     assert doc["odometry"]["sources"] == [{"kind": "external"}]

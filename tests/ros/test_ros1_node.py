@@ -198,9 +198,21 @@ def test_rosbag_play_at_camera_rate(roscore: RosCore, scene: Path, config_file: 
     assert made.returncode == 0, made.stderr.decode()[-2000:]
     rec = tmp_path / "grids.npz"
     log = tmp_path / "node.log"
+    last_ns = round(Sequence(scene).entries[-1].stamp * 1e9)
     with _node(roscore, config_file, log, "monohazard_bag"):
         listener = subprocess.Popen(
-            [sys.executable, "-m", "tests.ros.player", "listen", "--out", str(rec), "--idle", "2"],
+            [
+                sys.executable,
+                "-m",
+                "tests.ros.player",
+                "listen",
+                "--out",
+                str(rec),
+                "--until-stamp",
+                str(last_ns),
+                "--timeout",
+                "60",
+            ],
             cwd=REPO,
             env=roscore.env,
             stdout=subprocess.PIPE,
@@ -216,7 +228,7 @@ def test_rosbag_play_at_camera_rate(roscore: RosCore, scene: Path, config_file: 
                 ["rosbag", "play", "-q", "-d", "1", str(bag)], env=roscore.env, capture_output=True, timeout=60
             )
             assert play.returncode == 0, play.stderr.decode()[-2000:]
-            assert listener.wait(60) == 0, listener.stderr.read().decode()[-2000:] if listener.stderr else ""
+            assert listener.wait(90) == 0, listener.stderr.read().decode()[-2000:] if listener.stderr else ""
         finally:
             stop_process(listener, 5.0)
     text = log.read_text()
