@@ -1,14 +1,37 @@
-"""Running the pipeline over a sequence on disk and writing its outputs."""
+"""Running the pipeline over a sequence on disk and writing its outputs.
+
+Reliability policy (docs/SAFETY.md):
+
+* one bad frame (undecodable, another size, 16-bit, grey in a colour sequence, a non-finite,
+  duplicated or backward time stamp, an error inside the pipeline) skips that frame, logged
+  at WARNING with the frame and the reason and listed in ``run.json``; the run goes on;
+* SIGINT and SIGTERM finish the current frame, write every output and end the run with
+  ``ended: "interrupted by SIGTERM"`` (the CLI exits 128 + signal number); a second signal
+  of the same kind ends the process at once (the outputs on disk stay complete);
+* every output file is written to a temporary file and renamed into place, so a kill -9 at
+  any moment leaves each output file either absent or complete; ``run.json`` is written
+  first with ``ended: "running"`` and rewritten last, so it tells how the run ended;
+* degraded operation (frames skipped, cues that did not run, odometry failures, stamp gaps,
+  refused pose rows) is counted in ``run.json``, named in the summary line, and recorded
+  per frame in ``frames.jsonl``.
+"""
 
 from __future__ import annotations
 
+import io
 import json
 import logging
+import shutil
+import signal
+import threading
 import time
-from collections.abc import Callable
+from collections import Counter
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from types import FrameType
+from typing import Any, TextIO
 
 import numpy as np
 from numpy.typing import NDArray
@@ -16,15 +39,22 @@ from numpy.typing import NDArray
 from monohazard.config import LoadedConfig
 from monohazard.costmap import combine_costs, logodds_to_cost, probability_to_occupancy
 from monohazard.cues.base import HAZARD_CLASSES
-from monohazard.errors import MonohazardError
+from monohazard.errors import ConfigError, MonohazardError, OutputError
+from monohazard.frame import Frame
 from monohazard.fusion.pipeline import FrameResult, HazardPipeline
 from monohazard.grids.logodds import sigmoid
 from monohazard.grids.rolling import HazardGrid
-from monohazard.io.maps import write_occupancy_map
-from monohazard.io.sequence import FrameReadError, Sequence
+from monohazard.io.maps import atomic_output, atomic_write_bytes, write_occupancy_map
+from monohazard.io.sequence import FrameEntry, FrameReadError, Sequence
 from monohazard.io.trajectory import write_tum_trajectory
+from monohazard.io.validate import FrameRejectedError, StampGate, check_camera, check_camera_matches_image
 
 log = logging.getLogger(__name__)
+
+#: What a run writes into its output folder (``--overwrite`` removes exactly these first).
+OUTPUT_NAMES = ("run.json", "final.npz", "trajectory.txt", "frames.jsonl", "frames.jsonl.partial", "maps", "frames")
+
+SIGNAL_NAMES: dict[int, str] = {int(signal.SIGINT): "SIGINT", int(signal.SIGTERM): "SIGTERM"}
 
 
 @dataclass
@@ -34,6 +64,7 @@ class RunSummary:
     input: str
     frames: int = 0
     skipped_frames: list[int] = field(default_factory=list)
+    skipped: list[dict[str, Any]] = field(default_factory=list)
     frames_without_motion: int = 0
     first_stamp: float | None = None
     wall_seconds: float = 0.0
@@ -42,14 +73,34 @@ class RunSummary:
     lethal_cells: dict[str, int] = field(default_factory=dict)
     observed_cells: dict[str, int] = field(default_factory=dict)
     odometry_failures: dict[str, int] = field(default_factory=dict)
+    odometry_rejected_jumps: dict[str, int] = field(default_factory=dict)
+    odometry_sources: dict[str, int] = field(default_factory=dict)
+    frames_without_valid_odometry: int = 0
+    cue_frames: dict[str, int] = field(default_factory=dict)
+    frames_degraded: int = 0
+    stamp_gaps: list[dict[str, float]] = field(default_factory=list)
+    refused_pose_rows: list[str] = field(default_factory=list)
+    faults: list[str] = field(default_factory=list)
+    ended: str = "running"
+    exit_signal: int | None = None
     error: str | None = None
 
     def line(self) -> str:
         lethal = ", ".join(f"{k} {v}" for k, v in self.lethal_cells.items())
-        return (
+        text = (
             f"{self.frames} frames at {self.fps:.1f} fps; lethal cells: {lethal}; "
             f"skipped {len(self.skipped_frames)}; no motion on {self.frames_without_motion}"
         )
+        if self.faults:
+            text += "; DEGRADED: " + "; ".join(self.faults)
+        if self.ended != "completed":
+            text += f"; run {self.ended}"
+        return text
+
+    def skip(self, index: int, reason: str) -> None:
+        log.warning("frame %d skipped: %s", index, reason)
+        self.skipped_frames.append(index)
+        self.skipped.append({"frame": index, "reason": reason})
 
 
 def grid_arrays(grid: HazardGrid, lethal_probability: float) -> dict[str, Any]:
@@ -65,6 +116,12 @@ def grid_arrays(grid: HazardGrid, lethal_probability: float) -> dict[str, Any]:
     return out
 
 
+def save_npz(path: Path, **arrays: Any) -> None:
+    """``np.savez_compressed`` through a temporary file renamed into place."""
+    with atomic_output(path) as fh:
+        np.savez_compressed(fh, **arrays)
+
+
 def write_maps(grid: HazardGrid, out_dir: Path, lethal_probability: float) -> None:
     """map_server maps of each class and of the combined costmap (OccupancyGrid convention)."""
     maps = out_dir / "maps"
@@ -78,7 +135,85 @@ def write_maps(grid: HazardGrid, out_dir: Path, lethal_probability: float) -> No
     # Combined layer as OccupancyGrid: unknown -1, lethal 100, graded cost scaled to 0..99.
     occ = np.where(combined == 255, -1, np.where(combined == 254, 100, np.rint(combined / 252.0 * 99))).astype(np.int8)
     write_occupancy_map(maps / "costmap", occ, res, origin)
-    np.save(maps / "costmap_nav2.npy", combined)
+    buf = io.BytesIO()
+    np.save(buf, combined)
+    atomic_write_bytes(maps / "costmap_nav2.npy", buf.getvalue())
+
+
+def prepare_output(out: Path, overwrite: bool) -> None:
+    """Make ``out`` ready for a run: a fresh folder, or (``overwrite``) one whose earlier outputs are removed.
+
+    Raises
+    ------
+    OutputError
+        ``out`` is a file, cannot be created or written, or holds an earlier run's outputs
+        and ``overwrite`` is False.
+    """
+    if out.exists() and not out.is_dir():
+        raise OutputError(out, "--out exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(out, f"cannot create output folder: {exc.strerror}") from exc
+    present = [name for name in OUTPUT_NAMES if (out / name).exists()]
+    if present and not overwrite:
+        raise OutputError(
+            out, f"holds the outputs of an earlier run ({', '.join(present)}); use a fresh --out or --overwrite"
+        )
+    try:
+        probe = out / f".monohazard-write-test-{threading.get_ident()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+        for name in present:  # stale files of an earlier run must not sit among the new ones
+            target = out / name
+            if target.is_dir():
+                shutil.rmtree(target)
+            else:
+                target.unlink()
+    except OSError as exc:
+        raise OutputError(out, f"output folder is not writable: {exc.strerror}") from exc
+
+
+class _StopRequest:
+    """SIGINT / SIGTERM handlers that ask the frame loop to stop after the current frame."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def _handle(self, signum: int, _frame: FrameType | None) -> None:
+        if self.signum == signum:  # the second identical signal: stop at once, default action
+            signal.signal(signum, self._previous.get(signum, signal.SIG_DFL))
+            signal.raise_signal(signum)
+            return
+        self.signum = signum
+        log.warning("%s received: finishing the current frame and writing the outputs", SIGNAL_NAMES[signum])
+
+    @contextmanager
+    def installed(self) -> Iterator[_StopRequest]:
+        if threading.current_thread() is not threading.main_thread():
+            yield self  # signal handlers can only be set from the main thread
+            return
+        for s in SIGNAL_NAMES:
+            self._previous[s] = signal.signal(s, self._handle)
+        try:
+            yield self
+        finally:
+            for s, h in self._previous.items():
+                signal.signal(s, h)
+
+
+def _resolve_camera(seq: Sequence, loaded: LoadedConfig) -> Any:
+    cam_cfg = loaded.config.camera
+    camera = cam_cfg.resolve(loaded.source, seq.root)
+    if cam_cfg.fx is not None:
+        source: str | Path = f"{loaded.source} (camera section)"
+    elif cam_cfg.camera_info in (None, "auto"):
+        source = seq.root / "camera_info.yaml"
+    else:
+        p = Path(cam_cfg.camera_info)
+        source = p if p.is_absolute() else loaded.source.parent / p
+    return check_camera(camera, source), source
 
 
 def run_sequence(
@@ -89,102 +224,272 @@ def run_sequence(
     max_frames: int | None = None,
     progress: bool = False,
     on_frame: Callable[[HazardPipeline, FrameResult], None] | None = None,
+    overwrite: bool = True,
+    max_stamp_gap: float = 1.0,
 ) -> RunSummary:
     """Run the pipeline over a sequence folder and write every output into ``out_dir``.
 
-    Frames that cannot be read are skipped (listed in the summary). If the run stops on an
-    error, everything computed up to the last good frame is still written, the error is
-    recorded in ``run.json`` and re-raised.
+    Frames that cannot be used are skipped (listed in the summary with the reason). SIGINT /
+    SIGTERM end the loop after the current frame (``summary.exit_signal`` is set). If the
+    run stops on an error, everything computed up to the last good frame is still written,
+    the error is recorded in ``run.json`` and re-raised.
+
+    Parameters
+    ----------
+    overwrite : bool
+        Remove an earlier run's outputs from ``out_dir`` first; when False such a folder is
+        refused (the CLI's default without ``--overwrite``).
+    max_stamp_gap : float
+        Seconds between accepted frames beyond which the step is recorded as a gap.
     """
+    if max_frames is not None and max_frames < 0:
+        raise ConfigError("--max-frames", f"expected a number >= 0, got {max_frames}")
     seq = Sequence(input_dir)
     cfg = loaded.config
-    camera = cfg.camera.resolve(loaded.source, seq.root)
+    camera, camera_source = _resolve_camera(seq, loaded)
     mounting = cfg.mounting.resolve(seq.mounting())
-    pipe = HazardPipeline(loaded, camera, mounting)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_output(out, overwrite)
+    pipe = HazardPipeline(loaded, camera, mounting)
     frames_dir = out / "frames"
     if cfg.output.frame_every:
         frames_dir.mkdir(exist_ok=True)
     summary = RunSummary(input=str(seq.root))
-    stamps: list[float] = []
-    poses: list[NDArray[np.float64]] = []
-    lp = cfg.grid.lethal_probability
+    if seq.groundtruth is not None:
+        summary.refused_pose_rows = list(seq.groundtruth.rejected)
+    writer = _Outputs(pipe, summary, out, loaded, camera_source)
+    writer.write_run_json()  # ended: "running" until the run ends
+    gate = StampGate(max_gap=max_stamp_gap)
     entries = seq.entries[:max_frames]
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=len(entries), unit="frame", leave=False)
+    stop = _StopRequest()
+    checkpoint_every = cfg.output.checkpoint_every
     t0 = time.perf_counter()
     try:
-        for entry in entries:
-            try:
-                frame = seq.read(entry, with_depth=pipe.needs_depth)
-            except FrameReadError as exc:
-                log.warning("%s", exc)
-                summary.skipped_frames.append(entry.index)
-                continue
-            res = pipe.process(frame)
-            if summary.first_stamp is None:
-                summary.first_stamp = frame.stamp
-            stamps.append(frame.stamp)
-            poses.append(res.odom_T_base)
-            summary.frames += 1
-            if cfg.output.frame_every and summary.frames % cfg.output.frame_every == 0:
-                arrs = grid_arrays(pipe.grid, lp)
-                np.savez_compressed(
-                    frames_dir / f"{entry.index:06d}.npz", odom_T_base=res.odom_T_base, stamp=frame.stamp, **arrs
-                )
-            if on_frame is not None:
-                on_frame(pipe, res)
-            if bar is not None:
-                bar.update(1)
-    except MonohazardError as exc:
-        summary.error = str(exc)
+        with stop.installed(), (out / "frames.jsonl.partial").open("w") as frame_log:
+            for entry in entries:
+                if stop.signum is not None:
+                    break
+                done = _run_frame(seq, pipe, entry, gate, summary, writer, frame_log, camera, camera_source)
+                if bar is not None:
+                    bar.update(1)
+                if done is None:
+                    continue
+                frame, res = done
+                if cfg.output.frame_every and summary.frames % cfg.output.frame_every == 0:
+                    save_npz(
+                        frames_dir / f"{entry.index:06d}.npz",
+                        odom_T_base=res.odom_T_base,
+                        stamp=frame.stamp,
+                        **grid_arrays(pipe.grid, cfg.grid.lethal_probability),
+                    )
+                if on_frame is not None:
+                    on_frame(pipe, res)
+                if checkpoint_every and summary.frames % checkpoint_every == 0:
+                    summary.wall_seconds = time.perf_counter() - t0
+                    writer.write_all()
+        if stop.signum is not None:
+            summary.exit_signal = stop.signum
+            summary.ended = f"interrupted by {SIGNAL_NAMES[stop.signum]}"
+        elif summary.frames == 0 and entries:
+            raise MonohazardError(f"{seq.root}: no frame could be processed ({len(summary.skipped)} skipped)")
+        else:
+            summary.ended = "completed"
+    except BaseException as exc:
+        summary.error = str(exc) if isinstance(exc, MonohazardError) else f"{type(exc).__name__}: {exc}"
+        summary.ended = f"error: {summary.error}"
         raise
     finally:
         if bar is not None:
             bar.close()
         summary.wall_seconds = time.perf_counter() - t0
         summary.fps = summary.frames / summary.wall_seconds if summary.wall_seconds > 0 else 0.0
-        _finish(pipe, summary, out, stamps, poses, lp, loaded)
+        summary.stamp_gaps = [{"frame": i, "seconds": round(dt, 6)} for i, dt in gate.gaps]
+        writer.write_all()
+        partial = out / "frames.jsonl.partial"
+        if partial.exists():
+            partial.replace(out / "frames.jsonl")
     return summary
 
 
-def _finish(
+def _run_frame(
+    seq: Sequence,
     pipe: HazardPipeline,
+    entry: FrameEntry,
+    gate: StampGate,
     summary: RunSummary,
-    out: Path,
-    stamps: list[float],
-    poses: list[NDArray[np.float64]],
-    lp: float,
-    loaded: LoadedConfig,
-) -> None:
-    """Write the final maps and the summary (also after an error)."""
-    with pipe.timer.stage("output"):
-        np.savez_compressed(out / "final.npz", **grid_arrays(pipe.grid, lp))
-        if loaded.config.output.maps:
-            write_maps(pipe.grid, out, lp)
-        if stamps:
-            write_tum_trajectory(out / "trajectory.txt", stamps, np.asarray(poses))
-    summary.ms_per_frame = pipe.timer.ms_per_frame()
-    summary.frames_without_motion = pipe.frames_without_motion
-    summary.odometry_failures = dict(pipe.odometry.failures)
-    thr = float(np.log(lp / (1 - lp)))
-    for h in HAZARD_CLASSES:
-        summary.lethal_cells[h.value] = int(np.count_nonzero(pipe.grid.logodds[h] >= thr))
-        summary.observed_cells[h.value] = int(np.count_nonzero(pipe.grid.observed[h]))
-    doc = asdict(summary)
-    doc["config"] = loaded.config.model_dump(mode="json")
-    doc["config_file"] = str(loaded.source)
-    doc["camera"] = {
-        "fx": pipe.camera.fx,
-        "fy": pipe.camera.fy,
-        "cx": pipe.camera.cx,
-        "cy": pipe.camera.cy,
-        "width": pipe.camera.width,
-        "height": pipe.camera.height,
-    }
-    doc["mounting"] = asdict(pipe.mounting)
-    (out / "run.json").write_text(json.dumps(doc, indent=2))
+    writer: _Outputs,
+    frame_log: TextIO,
+    camera: Any,
+    camera_source: str | Path,
+) -> tuple[Frame, FrameResult] | None:
+    """One frame: gate, read, check, process, record. None when the frame was skipped."""
+    try:
+        gate.check(entry.index, entry.stamp, entry.rgb)
+        frame = seq.read(entry, with_depth=pipe.needs_depth)
+    except (FrameReadError, FrameRejectedError) as exc:
+        reason = exc.reason if isinstance(exc, FrameRejectedError) else exc.detail.split(": ", 1)[-1]
+        summary.skip(entry.index, f"{entry.rgb.name}: {reason}")
+        _log_frame(frame_log, {"frame": entry.index, "skipped": reason})
+        return None
+    shape = frame.gray.shape
+    if shape != (camera.height, camera.width):
+        if summary.frames == 0:
+            # the first readable frames decide whether the calibration belongs to this sequence:
+            # three of them of another size than calibrated is a calibration error, not a bad frame
+            writer.size_mismatches += 1
+            if writer.size_mismatches >= 3:
+                check_camera_matches_image(camera, shape, camera_source)
+        reason = f"image is {shape[1]}x{shape[0]}, camera calibration says {camera.width}x{camera.height}"
+        summary.skip(entry.index, f"{entry.rgb.name}: {reason}")
+        _log_frame(frame_log, {"frame": entry.index, "skipped": reason})
+        return None
+    try:
+        res = pipe.process(frame)
+    except MonohazardError as exc:
+        summary.skip(entry.index, f"pipeline: {exc}")
+        _log_frame(frame_log, {"frame": entry.index, "skipped": f"pipeline: {exc}"})
+        return None
+    if summary.first_stamp is None:
+        summary.first_stamp = frame.stamp
+    writer.stamps.append(frame.stamp)
+    writer.poses.append(res.odom_T_base)
+    summary.frames += 1
+    odo = pipe.odometry.status
+    source = odo.source if odo.source is not None else "none"
+    summary.odometry_sources[source] = summary.odometry_sources.get(source, 0) + 1
+    if not odo.valid:
+        summary.frames_without_valid_odometry += 1
+    for name in res.cues_run:
+        summary.cue_frames[name] = summary.cue_frames.get(name, 0) + 1
+    missing = [name for name in writer.enabled_cues if name not in res.cues_run]
+    if not odo.valid:
+        summary.frames_degraded += 1
+    _log_frame(
+        frame_log,
+        {
+            "frame": entry.index,
+            "stamp": frame.stamp,
+            "odometry": source,
+            "odometry_valid": odo.valid,
+            "odometry_failures": odo.failures,
+            "cues": res.cues_run,
+            "cues_not_run": missing,
+        },
+    )
+    return frame, res
+
+
+def _log_frame(fh: TextIO, record: dict[str, Any]) -> None:
+    fh.write(json.dumps(record) + "\n")
+
+
+class _Outputs:
+    """Writes the final maps, the trajectory and ``run.json`` (each file atomically)."""
+
+    def __init__(
+        self, pipe: HazardPipeline, summary: RunSummary, out: Path, loaded: LoadedConfig, camera_source: str | Path
+    ) -> None:
+        self.pipe = pipe
+        self.summary = summary
+        self.out = out
+        self.loaded = loaded
+        self.camera_source = str(camera_source)
+        self.stamps: list[float] = []
+        self.poses: list[NDArray[np.float64]] = []
+        self.size_mismatches = 0
+        self.enabled_cues = [cue.name for cue, _ in pipe.cues]
+
+    def write_all(self) -> None:
+        """Maps first, ``run.json`` last: a reader that finds ``ended`` set finds complete maps."""
+        pipe, out, lp = self.pipe, self.out, self.loaded.config.grid.lethal_probability
+        with pipe.timer.stage("output"):
+            save_npz(out / "final.npz", **grid_arrays(pipe.grid, lp))
+            if self.loaded.config.output.maps:
+                write_maps(pipe.grid, out, lp)
+            if self.stamps:
+                tmp = out / f".trajectory.txt.tmp-{id(self)}"
+                write_tum_trajectory(tmp, self.stamps, np.asarray(self.poses))
+                tmp.replace(out / "trajectory.txt")
+        self._update_counts()
+        self.write_run_json()
+
+    def _update_counts(self) -> None:
+        s, pipe = self.summary, self.pipe
+        lp = self.loaded.config.grid.lethal_probability
+        s.ms_per_frame = pipe.timer.ms_per_frame()
+        s.frames_without_motion = pipe.frames_without_motion
+        s.odometry_failures = dict(pipe.odometry.failures)
+        s.odometry_rejected_jumps = dict(pipe.odometry.rejected_jumps)
+        thr = float(np.log(lp / (1 - lp)))
+        for h in HAZARD_CLASSES:
+            s.lethal_cells[h.value] = int(np.count_nonzero(pipe.grid.logodds[h] >= thr))
+            s.observed_cells[h.value] = int(np.count_nonzero(pipe.grid.observed[h]))
+        s.faults = describe_faults(s)
+
+    def write_run_json(self) -> None:
+        pipe = self.pipe
+        doc = asdict(self.summary)
+        doc["config"] = self.loaded.config.model_dump(mode="json")
+        doc["config_file"] = str(self.loaded.source)
+        doc["camera"] = {
+            "fx": pipe.camera.fx,
+            "fy": pipe.camera.fy,
+            "cx": pipe.camera.cx,
+            "cy": pipe.camera.cy,
+            "width": pipe.camera.width,
+            "height": pipe.camera.height,
+            "source": self.camera_source,
+        }
+        doc["mounting"] = asdict(pipe.mounting)
+        atomic_write_bytes(self.out / "run.json", json.dumps(doc, indent=2).encode())
+
+
+def describe_faults(s: RunSummary) -> list[str]:
+    """One short sentence per kind of degraded operation in the run (empty for a clean run).
+
+    A cue that gave no evidence on a frame by its own schedule (``every_n_frames``, no
+    baseline yet) is not a fault; which cues ran on each frame is in ``frames.jsonl`` and the
+    per-cue frame counts in ``cue_frames``.
+    """
+    faults: list[str] = []
+    if s.skipped:
+        kinds = Counter(_reason_kind(str(item["reason"])) for item in s.skipped)
+        detail = ", ".join(f"{n} {k}" for k, n in kinds.most_common())
+        faults.append(f"{len(s.skipped)} frame(s) skipped ({detail})")
+    bad_odo = {k: v for k, v in s.odometry_failures.items() if v}
+    if bad_odo:
+        faults.append("odometry failures: " + ", ".join(f"{k} {v}" for k, v in bad_odo.items()))
+    jumps = {k: v for k, v in s.odometry_rejected_jumps.items() if v}
+    if jumps:
+        faults.append("pose jumps rejected: " + ", ".join(f"{k} {v}" for k, v in jumps.items()))
+    if s.frames_without_valid_odometry:
+        faults.append(f"{s.frames_without_valid_odometry} frame(s) without valid odometry")
+    if s.stamp_gaps:
+        longest = max(g["seconds"] for g in s.stamp_gaps)
+        faults.append(f"{len(s.stamp_gaps)} time-stamp gap(s) (longest {longest:.2f} s)")
+    if s.refused_pose_rows:
+        faults.append(f"{len(s.refused_pose_rows)} pose row(s) refused ({s.refused_pose_rows[0]})")
+    return faults
+
+
+def _reason_kind(reason: str) -> str:
+    r = reason.lower()
+    for key, kind in (
+        ("duplicates", "duplicated stamp"),
+        ("before the previous", "backward stamp"),
+        ("time stamp is", "non-finite stamp"),
+        ("cannot decode", "undecodable"),
+        ("file missing", "missing file"),
+        ("camera calibration says", "wrong size"),
+        ("-bit", "wrong bit depth"),
+        ("grey image", "grey"),
+        ("pipeline", "pipeline error"),
+    ):
+        if key in r:
+            return kind
+    return "other"

@@ -14,9 +14,23 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from monohazard.fusion.runner import run_sequence
 
     loaded = load_config(args.config or default_config_path())
-    summary = run_sequence(args.input, loaded, args.out, max_frames=args.max_frames, progress=not args.quiet)
+    summary = run_sequence(
+        args.input, loaded, args.out, max_frames=args.max_frames, progress=not args.quiet, overwrite=args.overwrite
+    )
     print(f"monohazard run: {summary.line()}; maps in {args.out}")
+    if summary.exit_signal is not None:
+        return 128 + summary.exit_signal  # the shell's convention: 130 for SIGINT, 143 for SIGTERM
     return 0
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {value}")
+    return value
 
 
 def _cmd_cues(args: argparse.Namespace) -> int:
@@ -45,7 +59,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("input", type=Path)
     r.add_argument("--config", type=Path, default=None, help="YAML config (default: configs/default.yaml)")
     r.add_argument("--out", type=Path, required=True, help="output folder")
-    r.add_argument("--max-frames", type=int, default=None)
+    r.add_argument("--max-frames", type=_non_negative_int, default=None, help="stop after this many frames")
+    r.add_argument(
+        "--overwrite", action="store_true", help="replace the outputs of an earlier run in --out (default: refuse)"
+    )
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run)
 
@@ -57,19 +74,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _add_optional(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Sub-commands that live in optional modules (simulator, benchmark)."""
-    try:
-        from monohazard.sim.cli import add_render_parser
-    except ImportError:
-        pass
-    else:
-        add_render_parser(sub)
-    try:
-        from monohazard.bench.cli import add_bench_parsers
-    except ImportError:
-        pass
-    else:
-        add_bench_parsers(sub)
+    """Sub-commands of the simulator and the benchmark.
+
+    Their parser modules import nothing heavy (MuJoCo, GTSAM... are imported when a command
+    runs), so an ImportError here is a broken installation and is not hidden: a sub-command
+    must never vanish silently.
+    """
+    from monohazard.bench.cli import add_bench_parsers
+    from monohazard.sim.cli import add_render_parser
+
+    add_render_parser(sub)
+    add_bench_parsers(sub)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

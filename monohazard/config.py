@@ -152,6 +152,9 @@ class CueEntry(_Strict):
 class OutputSection(_Strict):
     frame_every: int = Field(default=0, ge=0, description="write frames/NNNNNN.npz every N frames (0: never)")
     maps: bool = True
+    checkpoint_every: int = Field(
+        default=0, ge=0, description="rewrite the final maps and run.json every N frames (0: only at the end)"
+    )
 
 
 class MonohazardConfig(_Strict):
@@ -194,6 +197,28 @@ def _format(exc: ValidationError, prefix: str = "") -> str:
     return "; ".join(msgs)
 
 
+def _non_finite(value: object, where: str) -> str | None:
+    """The path of the first NaN / inf float inside a validated model (None when all are finite)."""
+    if isinstance(value, float):
+        return None if math.isfinite(value) else f"{where}: expected a finite number, got {value}"
+    if isinstance(value, BaseModel):
+        for name in type(value).model_fields:
+            bad = _non_finite(getattr(value, name), f"{where}.{name}" if where else name)
+            if bad:
+                return bad
+    elif isinstance(value, list | tuple):
+        for i, item in enumerate(value):
+            bad = _non_finite(item, f"{where}[{i}]")
+            if bad:
+                return bad
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            bad = _non_finite(item, f"{where}.{key}" if where else str(key))
+            if bad:
+                return bad
+    return None
+
+
 def parse_config(doc: object, source: str | Path = "<config>", registry: CueRegistry | None = None) -> LoadedConfig:
     """Validate a parsed YAML document.
 
@@ -213,6 +238,10 @@ def parse_config(doc: object, source: str | Path = "<config>", registry: CueRegi
         cfg = MonohazardConfig.model_validate(doc)
     except ValidationError as exc:
         raise ConfigError(src, _format(exc)) from exc
+    # NaN / inf pass pydantic's bounds (an inf weight turns the grid NaN): refuse them everywhere.
+    bad = _non_finite(cfg, "")
+    if bad:
+        raise ConfigError(src, bad)
     reg = registry or default_registry()
     parsed: list[CueConfig] = []
     names_seen: set[str] = set()
@@ -225,9 +254,13 @@ def parse_config(doc: object, source: str | Path = "<config>", registry: CueRegi
             raise ConfigError(src, f"cues[{i}].name: cue {entry.name!r} is listed twice")
         names_seen.add(entry.name)
         try:
-            parsed.append(cls.Config.model_validate(entry.params))
+            cue_config = cls.Config.model_validate(entry.params)
         except ValidationError as exc:
             raise ConfigError(src, _format(exc, f"cues[{i}].params")) from exc
+        bad = _non_finite(cue_config, f"cues[{i}].params")
+        if bad:
+            raise ConfigError(src, bad)
+        parsed.append(cue_config)
     return LoadedConfig(cfg, parsed, src)
 
 

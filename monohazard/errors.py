@@ -39,5 +39,14 @@ class InputError(MonohazardError):
         super().__init__(f"{self.path}: {message}")
 
 
+class OutputError(MonohazardError):
+    """The output folder cannot be used (not a folder, not writable, holds an earlier run)."""
+
+    def __init__(self, path: str | Path, message: str) -> None:
+        self.path = str(path)
+        self.detail = message
+        super().__init__(f"{self.path}: {message}")
+
+
 class GeometryError(MonohazardError, ValueError):
     """An array or transform does not have the expected shape or properties."""

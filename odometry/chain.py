@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,6 +19,60 @@ from monohazard.odometry.image_transform import ImageTransform, ImageTransformCo
 from monohazard.odometry.visual import VisualOdometry, VisualOdometryConfig
 
 log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class PlausibilityLimits:
+    """How far the robot can move between two frames; larger steps are rejected as jumps.
+
+    A step from frame ``ref`` to the current frame is plausible when its translation is at
+    most ``max_speed * dt + slack_translation`` and its rotation angle at most
+    ``max_turn_rate * dt + slack_rotation`` (``dt`` = stamp difference, at least
+    ``min_dt``). Defaults fit a powered wheelchair (top speed ~ 2 m/s, on-the-spot turns).
+    """
+
+    max_speed: float = 3.0
+    max_turn_rate: float = 3.5
+    slack_translation: float = 0.05
+    slack_rotation: float = 0.05
+    min_dt: float = 1.0 / 60.0
+
+    def violation(self, ref_T_curr: NDArray[np.float64], dt: float) -> str | None:
+        """Why the step is implausible (None when it is plausible)."""
+        if not np.all(np.isfinite(ref_T_curr)):
+            return "non-finite motion"
+        dt = max(float(dt), self.min_dt) if np.isfinite(dt) else self.min_dt
+        dist = float(np.linalg.norm(ref_T_curr[:3, 3]))
+        if dist > self.max_speed * dt + self.slack_translation:
+            return f"pose jump of {dist:.2f} m in {dt:.3f} s (limit {self.max_speed:g} m/s)"
+        cos_angle = (float(np.trace(ref_T_curr[:3, :3])) - 1.0) / 2.0
+        angle = float(np.arccos(np.clip(cos_angle, -1.0, 1.0)))
+        if angle > self.max_turn_rate * dt + self.slack_rotation:
+            limit = np.degrees(self.max_turn_rate)
+            return f"rotation jump of {np.degrees(angle):.1f} deg in {dt:.3f} s (limit {limit:.0f} deg/s)"
+        return None
+
+
+@dataclass
+class OdometryStatus:
+    """What the chain did on one frame (recorded per frame in ``run.json``).
+
+    Attributes
+    ----------
+    index : int
+        Frame index.
+    source : str or None
+        Source whose estimate placed the frame; None when no source vouched for it (pose held).
+    valid : bool
+        True when that estimate is a real measurement (not a prediction or a held pose).
+    failures : list of str
+        One ``"<source>: <reason>"`` per source that failed or was rejected on this frame.
+    """
+
+    index: int
+    source: str | None = None
+    valid: bool = False
+    failures: list[str] = field(default_factory=list)
 
 
 class OdometryChain:
@@ -38,6 +93,15 @@ class OdometryChain:
     that frame. When every source fails, :meth:`update` returns None and the pose is held
     (the grids do not move, motion cues give no evidence).
 
+    Plausibility (docs/SAFETY.md): a metric step that is non-finite or larger than
+    ``limits`` allow for the elapsed time (a relocalisation jump, a corrupt pose) is
+    rejected like a failure; the source's next estimate is relative to the rejected frame,
+    so a one-off jump is removed from the odom frame instead of being integrated. An
+    estimate the source itself marks ``valid=False`` (a prediction after lost tracking) is
+    used only when no other source has a valid one, and counts as a failure either way.
+    Every failure is counted in :attr:`failures` and logged at WARNING with the frame and
+    the source (the first ``log_first`` per source, then every ``log_every``-th).
+
     Parameters
     ----------
     sources : list of OdometrySource
@@ -47,28 +111,41 @@ class OdometryChain:
         source (e.g. visual odometry) keeps tracking and can take over immediately.
     history : int
         Frames whose pose is kept for re-anchoring.
+    limits : PlausibilityLimits, optional
     """
 
-    def __init__(self, sources: list[OdometrySource], keep_warm: bool = False, history: int = 1000) -> None:
+    log_first = 10
+    log_every = 100
+
+    def __init__(
+        self,
+        sources: list[OdometrySource],
+        keep_warm: bool = False,
+        history: int = 1000,
+        limits: PlausibilityLimits | None = None,
+    ) -> None:
         if not sources:
             raise ValueError("OdometryChain: expected at least one source")
         self.sources = sources
         self.keep_warm = keep_warm
         self.history_size = history
+        self.limits = limits or PlausibilityLimits()
         self.failures: dict[str, int] = {s.name: 0 for s in sources}
+        self.rejected_jumps: dict[str, int] = {s.name: 0 for s in sources}
+        self.status = OdometryStatus(index=-1)
         self.reset()
 
     def reset(self) -> None:
         self.odom_T_base: NDArray[np.float64] = np.eye(4)
         self._started = False
-        self._history: dict[int, NDArray[np.float64]] = {}
+        self._history: dict[int, tuple[NDArray[np.float64], float]] = {}  # index -> (odom_T_base, stamp)
         self._last_ok: dict[int, int] = {}  # id(source) -> last frame index it returned an estimate for
         self._last_frame = -1
         for s in self.sources:
             s.reset()
 
-    def _remember(self, index: int) -> None:
-        self._history[index] = self.odom_T_base.copy()
+    def _remember(self, index: int, stamp: float) -> None:
+        self._history[index] = (self.odom_T_base.copy(), stamp)
         while len(self._history) > self.history_size:
             del self._history[next(iter(self._history))]
 
@@ -77,9 +154,41 @@ class OdometryChain:
         self._last_ok[id(src)] = index
         return ref
 
+    def _fail(self, status: OdometryStatus, name: str, index: int, reason: str) -> None:
+        n = self.failures.get(name, 0) + 1
+        self.failures[name] = n
+        status.failures.append(f"{name}: {reason}")
+        if n <= self.log_first or n % self.log_every == 0:
+            log.warning("frame %d: odometry source %r failed (%d so far): %s", index, name, n, reason)
+
+    def _place(
+        self, src: OdometrySource, est: MotionEstimate, frame: Frame, ref: int | None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None] | str:
+        """(odom_T_curr, prev_T_curr, image_T_previmage) for an estimate, or why it cannot be used."""
+        if not self._started:
+            return np.eye(4), np.eye(4), est.image_T_previmage
+        if ref is None or ref == frame.index:
+            return "(re)started on this frame, no motion yet"
+        if ref not in self._history:
+            return f"motion relative to frame {ref}, which is no longer in the history"
+        image_T_previmage = est.image_T_previmage if ref == self._last_frame else None
+        if not est.metric:
+            # no metric motion (a placeholder identity): hold the pose. Placing the placeholder on an
+            # older reference would rewind the motion other sources integrated since then.
+            return self.odom_T_base.copy(), np.eye(4), image_T_previmage
+        odom_T_ref, ref_stamp = self._history[ref]
+        why = self.limits.violation(est.prev_T_curr, frame.stamp - ref_stamp)
+        if why is not None:
+            self.rejected_jumps[src.name] = self.rejected_jumps.get(src.name, 0) + 1
+            return f"implausible motion since frame {ref}: {why}"
+        # odom_T_curr = odom_T_ref @ ref_T_curr ;  prev_T_curr = odom_T_prev^-1 @ odom_T_curr
+        odom_T_curr = odom_T_ref @ est.prev_T_curr
+        return odom_T_curr, invert(self.odom_T_base) @ odom_T_curr, image_T_previmage
+
     def update(self, frame: Frame) -> MotionEstimate | None:
-        errors = []
+        status = OdometryStatus(index=frame.index)
         result: MotionEstimate | None = None
+        fallback: tuple[MotionEstimate, NDArray[np.float64], NDArray[np.float64]] | None = None
         for src in self.sources:
             if result is not None and not self.keep_warm:
                 break
@@ -87,51 +196,47 @@ class OdometryChain:
                 est = src.update(frame)
             except OdometryError as exc:
                 if result is None:
-                    self.failures[src.name] = self.failures.get(src.name, 0) + 1
-                    errors.append(str(exc))
+                    self._fail(status, src.name, frame.index, str(exc))
                 continue
             ref = self._reference(src, est, frame.index)
-            est_image_T_previmage = est.image_T_previmage
             if result is not None:
                 continue  # kept warm only
-            if not self._started:
-                self._started = True
-                self.odom_T_base = np.eye(4)
-                prev_T_curr = np.eye(4)
-            elif ref is None or ref == frame.index:
-                errors.append(f"{src.name}: (re)started on this frame, no motion yet")
-                continue
-            elif ref not in self._history:
-                errors.append(f"{src.name}: motion relative to frame {ref}, which is no longer in the history")
-                continue
-            else:
-                if ref != self._last_frame:
-                    est_image_T_previmage = None  # relative to an older image: cannot warp frame to frame
-                if est.metric:
-                    # odom_T_curr = odom_T_ref @ ref_T_curr ;  prev_T_curr = odom_T_prev^-1 @ odom_T_curr
-                    odom_T_curr = self._history[ref] @ est.prev_T_curr
-                    prev_T_curr = invert(self.odom_T_base) @ odom_T_curr
-                    self.odom_T_base = odom_T_curr
+            placed = self._place(src, est, frame, ref)
+            if isinstance(placed, str):
+                if ref is None or ref == frame.index:
+                    status.failures.append(f"{src.name}: {placed}")  # a (re)start is not a failure
                 else:
-                    # no metric motion (a placeholder identity): hold the pose. Placing the placeholder on an
-                    # older reference would rewind the motion other sources integrated since then.
-                    prev_T_curr = np.eye(4)
-            result = MotionEstimate(
-                odom_T_base=self.odom_T_base.copy(),
+                    self._fail(status, src.name, frame.index, placed)
+                continue
+            odom_T_curr, prev_T_curr, image_T_previmage = placed
+            candidate = MotionEstimate(
+                odom_T_base=odom_T_curr.copy(),
                 prev_T_curr=prev_T_curr,
                 covariance=est.covariance,
                 source=est.source,
                 metric=est.metric,
-                image_T_previmage=est_image_T_previmage,
+                image_T_previmage=image_T_previmage,
                 valid=est.valid,
                 info=est.info,
                 prev_index=self._last_frame,
             )
+            if not est.valid:
+                self._fail(status, src.name, frame.index, "estimate marked invalid (prediction only, tracking lost)")
+                if fallback is None:
+                    fallback = (candidate, odom_T_curr, prev_T_curr)
+                continue
+            self._started = True
+            self.odom_T_base = odom_T_curr
+            result = candidate
+        if result is None and fallback is not None:
+            result, self.odom_T_base, _ = fallback
+            self._started = True
         if self._started:
-            self._remember(frame.index)
+            self._remember(frame.index, frame.stamp)
             self._last_frame = frame.index
-        if result is None:
-            log.debug("frame %d: no motion source succeeded: %s", frame.index, "; ".join(errors))
+        if result is not None:
+            status.source, status.valid = result.source, result.valid
+        self.status = status
         return result
 
 
@@ -147,4 +252,5 @@ def build_odometry(config: OdometryConfig, camera: PinholeCamera, mounting: Moun
             sources.append(VisualOdometry(sc, camera, mounting))
         else:  # pragma: no cover - the discriminated union makes this unreachable
             raise TypeError(f"no motion source for config {type(sc).__name__}")
-    return OdometryChain(sources, keep_warm=config.keep_warm)
+    limits = PlausibilityLimits(max_speed=config.max_speed, max_turn_rate=float(np.radians(config.max_turn_rate_deg)))
+    return OdometryChain(sources, keep_warm=config.keep_warm, limits=limits)

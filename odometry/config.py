@@ -23,3 +23,9 @@ class OdometryConfig(BaseModel):
     keep_warm: bool = Field(
         default=False, description="also run the fallback sources every frame so they can take over at once"
     )
+    max_speed: float = Field(
+        default=3.0, gt=0, le=50, description="m/s; a larger step between frames is rejected as a pose jump"
+    )
+    max_turn_rate_deg: float = Field(
+        default=200.0, gt=0, le=3600, description="deg/s; a larger rotation between frames is rejected as a jump"
+    )

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+from collections.abc import Iterator
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 import yaml
@@ -11,10 +15,35 @@ from numpy.typing import NDArray
 from monohazard.errors import InputError
 
 
+@contextlib.contextmanager
+def atomic_output(path: Path) -> Iterator[BinaryIO]:
+    """Open a temporary file next to ``path``; on success it is flushed to disk and renamed
+    onto ``path`` (``os.replace``, atomic on POSIX). On an exception, or a kill at any moment,
+    ``path`` keeps its previous complete content (or stays absent); a kill -9 may leave a
+    ``.<name>.tmp-<pid>`` file behind, never a half-written ``path``.
+    """
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with tmp.open("wb") as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through :func:`atomic_output`."""
+    with atomic_output(path) as fh:
+        fh.write(data)
+
+
 def write_pgm(path: Path, image: NDArray[np.uint8]) -> None:
-    """Binary PGM (P5) of an 8-bit image, row 0 at the top."""
+    """Binary PGM (P5) of an 8-bit image, row 0 at the top (written atomically)."""
     h, w = image.shape
-    with path.open("wb") as fh:
+    with atomic_output(path) as fh:
         fh.write(f"P5\n{w} {h}\n255\n".encode("ascii"))
         fh.write(np.ascontiguousarray(image, dtype=np.uint8).tobytes())
 
@@ -57,7 +86,7 @@ def write_occupancy_map(
         "frame_id": "odom",
     }
     out = stem.with_suffix(".yaml")
-    out.write_text(yaml.safe_dump(meta, sort_keys=False))
+    atomic_write_bytes(out, yaml.safe_dump(meta, sort_keys=False).encode())
     return out
 
 

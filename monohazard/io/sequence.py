@@ -16,6 +16,7 @@ from monohazard.errors import ConfigError, GeometryError, InputError
 from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera, load_camera_info
 from monohazard.io.trajectory import Trajectory, load_tum_trajectory
+from monohazard.io.validate import check_camera, check_frame_image, check_mounting, check_stamp_list
 
 log = logging.getLogger(__name__)
 
@@ -84,6 +85,7 @@ class Sequence:
         meta = self._read_meta()
         self.depth_scale = float(meta.get("depth_scale", 5000.0))
         self.missing = 0
+        self.colour: bool | None = None  # set by the first frame read: grey frames in a colour sequence are refused
         fps = float(meta.get("fps", 30.0))
         rgb_list = self.root / "rgb.txt"
         if rgb_list.exists():
@@ -127,7 +129,11 @@ class Sequence:
             depth_rows = _read_list(dl)
         dstamps = np.array([s for s, _ in depth_rows])
         entries = []
-        rgb.sort(key=lambda r: r[0])
+        # File order is kept: duplicated / backward stamps are gated frame by frame by the runner
+        # (monohazard.io.validate.StampGate), never silently re-sorted.
+        problems = check_stamp_list([s for s, _ in rgb], rgb_list)
+        if problems:
+            log.warning("%s: %s (those frames will be skipped)", rgb_list, ", ".join(problems))
         present = [(s, n) for s, n in rgb if (self.root / n).exists()]
         self.missing = len(rgb) - len(present)
         if self.missing:
@@ -152,7 +158,7 @@ class Sequence:
     def camera(self) -> PinholeCamera | None:
         """Intrinsics from ``camera_info.yaml`` in the folder, if present."""
         p = self.root / "camera_info.yaml"
-        return load_camera_info(p) if p.exists() else None
+        return check_camera(load_camera_info(p), p) if p.exists() else None
 
     def mounting(self) -> Mounting | None:
         """Mounting from ``mounting.yaml`` in the folder, if present."""
@@ -170,9 +176,10 @@ class Sequence:
         if extra:
             raise ConfigError(p, f"unknown field(s) {sorted(extra)}; expected {sorted(allowed)}")
         try:
-            return Mounting(**{k: float(v) for k, v in doc.items()})
+            mounting = Mounting(**{k: float(v) for k, v in doc.items()})
         except (TypeError, ValueError, GeometryError) as exc:
             raise ConfigError(p, str(exc)) from exc
+        return check_mounting(mounting, p)
 
     def read(self, entry: FrameEntry, with_depth: bool = False) -> Frame:
         """Load one frame.
@@ -184,9 +191,13 @@ class Sequence:
         """
         if not entry.rgb.exists():
             raise FrameReadError(entry.rgb, entry.index, "file missing")
-        img = cv2.imread(str(entry.rgb), cv2.IMREAD_COLOR)
-        if img is None:
+        raw = cv2.imread(str(entry.rgb), cv2.IMREAD_UNCHANGED)
+        if raw is None:
             raise FrameReadError(entry.rgb, entry.index, "cannot decode image")
+        # 8-bit only; the first decoded frame says whether the sequence is colour (then grey frames are refused)
+        if self.colour is None:
+            self.colour = raw.ndim == 3 and raw.shape[2] >= 3
+        img = check_frame_image(raw, entry.rgb, entry.index, colour=self.colour)
         gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
         depth: NDArray[np.float32] | None = None
         if with_depth and entry.depth is not None:

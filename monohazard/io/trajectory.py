@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -10,6 +11,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from monohazard.errors import GeometryError, InputError
 from monohazard.geometry.transforms import from_tum, interpolate, to_tum
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -23,11 +26,15 @@ class Trajectory:
     poses : ndarray, shape (N, 4, 4)
     max_gap : float
         Largest gap (s) across which :meth:`at` interpolates; beyond it there is no pose.
+    rejected : tuple of str
+        ``"line N: reason"`` of every row the loader refused (non-finite values, a zero or
+        non-unit quaternion, a duplicated stamp).
     """
 
     stamps: NDArray[np.float64]
     poses: NDArray[np.float64]
     max_gap: float = 0.5
+    rejected: tuple[str, ...] = ()
 
     def at(self, query: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Interpolated poses (M, 4, 4) at ``query`` stamps and a mask of valid ones.
@@ -55,13 +62,23 @@ class Trajectory:
         return out, ok
 
 
+#: A quaternion whose norm differs from 1 by more than this is refused (not renormalised):
+#: rounding to 4 decimals gives ~1e-4; a larger error means a corrupt row.
+QUATERNION_NORM_TOLERANCE = 0.01
+
+
 def load_tum_trajectory(path: str | Path, max_gap: float = 0.5) -> Trajectory:
     """Read a TUM trajectory; out-of-order rows are sorted, duplicate stamps keep the first.
+
+    Rows with NaN / inf values or a quaternion that is zero or not of unit norm (beyond
+    :data:`QUATERNION_NORM_TOLERANCE`) are refused one by one, logged at WARNING and listed in
+    ``Trajectory.rejected``: a frame near a refused row is interpolated from its neighbours
+    when they are within ``max_gap``, otherwise it has no pose (the odometry says so).
 
     Raises
     ------
     InputError
-        Naming the file and line of a malformed row.
+        Naming the file and line of a row that is not 8 numbers, or when no row is usable.
     """
     p = Path(path)
     try:
@@ -70,6 +87,8 @@ def load_tum_trajectory(path: str | Path, max_gap: float = 0.5) -> Trajectory:
         raise InputError(p, f"cannot read trajectory: {exc.strerror}") from exc
     stamps: list[float] = []
     poses: list[NDArray[np.float64]] = []
+    rejected: list[str] = []
+    lines_kept: list[int] = []
     for n, line in enumerate(lines, start=1):
         s = line.strip()
         if not s or s.startswith("#"):
@@ -82,20 +101,30 @@ def load_tum_trajectory(path: str | Path, max_gap: float = 0.5) -> Trajectory:
         except ValueError as exc:
             raise InputError(p, f"line {n}: not a number ({exc})") from exc
         if not all(np.isfinite(vals)):
-            raise InputError(p, f"line {n}: NaN or inf in pose")
+            rejected.append(f"line {n}: NaN or inf in pose")
+            continue
+        qnorm = float(np.linalg.norm(vals[4:8]))
+        if abs(qnorm - 1.0) > QUATERNION_NORM_TOLERANCE:
+            rejected.append(f"line {n}: quaternion norm {qnorm:.4g} is not 1")
+            continue
         try:
             poses.append(from_tum(*vals[1:]))
         except GeometryError as exc:
-            raise InputError(p, f"line {n}: {exc}") from exc
+            rejected.append(f"line {n}: {exc}")
+            continue
         stamps.append(vals[0])
+        lines_kept.append(n)
     if not stamps:
-        raise InputError(p, "no poses in trajectory file")
+        raise InputError(p, "no usable poses in trajectory file" + (f" ({rejected[0]})" if rejected else ""))
     t = np.asarray(stamps)
     order = np.argsort(t, kind="stable")
     t = t[order]
     P = np.asarray(poses)[order]
     keep = np.concatenate([[True], np.diff(t) > 0])
-    return Trajectory(stamps=t[keep], poses=P[keep], max_gap=max_gap)
+    rejected += [f"line {lines_kept[i]}: duplicated stamp {t[k]:.6f}" for k, i in enumerate(order) if not keep[k]]
+    if rejected:
+        log.warning("%s: %d pose row(s) refused: %s", p, len(rejected), "; ".join(rejected[:5]))
+    return Trajectory(stamps=t[keep], poses=P[keep], max_gap=max_gap, rejected=tuple(rejected))
 
 
 def write_tum_trajectory(path: str | Path, stamps: ArrayLike, poses: ArrayLike) -> None:

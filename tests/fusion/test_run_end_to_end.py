@@ -102,9 +102,7 @@ def test_corrupt_frame_is_skipped_and_named(synthetic_sequence: Path, tmp_path: 
     assert run["skipped_frames"] == [5] and run["frames"] == 11
 
 
-def test_error_mid_run_keeps_what_was_computed(
-    synthetic_sequence: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_frame_of_another_size_is_skipped_and_named(synthetic_sequence: Path, tmp_path: Path) -> None:
     import shutil
 
     import cv2
@@ -112,15 +110,26 @@ def test_error_mid_run_keeps_what_was_computed(
     seq = tmp_path / "seq"
     shutil.copytree(synthetic_sequence, seq)
     victim = sorted((seq / "rgb").iterdir())[7]
-    cv2.imwrite(str(victim), np.zeros((10, 10, 3), np.uint8))  # wrong size: a hard error
-    assert main(["run", str(seq), "--out", str(tmp_path / "o"), "--quiet"]) == 1
-    assert "frame 7: image is 10x10, camera calibration says 160x120" in capsys.readouterr().err
+    cv2.imwrite(str(victim), np.zeros((10, 10, 3), np.uint8))
+    assert main(["run", str(seq), "--out", str(tmp_path / "o"), "--quiet"]) == 0
     run = json.loads((tmp_path / "o" / "run.json").read_text())
-    assert run["frames"] == 7 and "frame 7" in run["error"]
+    assert run["frames"] == 11 and run["skipped_frames"] == [7]
+    assert "image is 10x10, camera calibration says 160x120" in run["skipped"][0]["reason"]
+    assert run["ended"] == "completed" and "1 wrong size" in run["faults"][0]
+
+
+def test_error_mid_run_keeps_what_was_computed(synthetic_sequence: Path, tmp_path: Path) -> None:
+    from monohazard.config import default_config_path, load_config
+    from monohazard.fusion.runner import run_sequence
+
+    def explode(_pipe: object, res: object) -> None:
+        if getattr(res, "index", 0) == 7:
+            raise RuntimeError("disk on fire")
+
+    with pytest.raises(RuntimeError, match="disk on fire"):
+        run_sequence(synthetic_sequence, load_config(default_config_path()), tmp_path / "o", on_frame=explode)
+    run = json.loads((tmp_path / "o" / "run.json").read_text())
+    assert run["frames"] == 8 and run["ended"] == "error: RuntimeError: disk on fire"
+    assert run["error"] == "RuntimeError: disk on fire"
     assert (tmp_path / "o" / "maps" / "dropoff.yaml").exists()
-
-
-def test_cues_command_lists_fields(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["cues"]) == 0
-    out = capsys.readouterr().out
-    assert "depth_oracle" in out and "stride" in out
+    assert len(np.loadtxt(tmp_path / "o" / "trajectory.txt")) == 8

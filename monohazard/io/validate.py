@@ -1,0 +1,212 @@
+"""Checks at the input boundary: camera_info, mounting, time stamps and decoded frames.
+
+Every check raises a one-line error naming the file (or config section) and the field, so a
+bad calibration or a broken recording is refused before it can turn into a wrong map. The
+policy each check enforces is documented in docs/SAFETY.md.
+
+* :func:`check_camera` -- intrinsics finite, focal lengths positive, principal point inside
+  the image.
+* :func:`check_camera_matches_image` -- the calibrated image size is the size of the frames.
+* :func:`check_mounting` -- mounting finite, pitch and roll within the range the ground-plane
+  geometry supports.
+* :class:`StampGate` -- per frame: a time stamp must be finite and strictly after the last
+  accepted one (duplicated / backward stamps are rejected, never re-sorted); gaps are reported.
+* :func:`check_frame_image` -- the decoded image is 8-bit colour (or what was expected).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from monohazard.errors import ConfigError, InputError
+from monohazard.geometry.camera import Mounting, PinholeCamera
+
+#: Largest downward pitch / roll (degrees) the floor-plane geometry is valid for: beyond it
+#: the horizon leaves the image or the camera looks at the sky.
+MAX_PITCH_DEG = 60.0
+MAX_ROLL_DEG = 30.0
+
+
+class FrameRejectedError(InputError):
+    """One frame was refused by a check (bad stamp, wrong size, wrong pixel format).
+
+    The run skips the frame and goes on; ``reason`` is what the run records.
+    """
+
+    def __init__(self, path: str | Path, index: int, reason: str) -> None:
+        self.index = index
+        self.reason = reason
+        super().__init__(path, f"frame {index}: {reason}")
+
+
+def _finite(value: float) -> bool:
+    return math.isfinite(float(value))
+
+
+def check_camera(camera: PinholeCamera, source: str | Path) -> PinholeCamera:
+    """Refuse intrinsics that cannot describe a real camera.
+
+    Parameters
+    ----------
+    camera : PinholeCamera
+    source : str or Path
+        The camera_info file (or config section) the intrinsics came from, named in the error.
+
+    Raises
+    ------
+    ConfigError
+        ``<source>: camera_info.<field>: ...`` for a non-finite value, a focal length <= 0 or
+        a principal point outside the image.
+    """
+    for name in ("fx", "fy", "cx", "cy"):
+        v = float(getattr(camera, name))
+        if not _finite(v):
+            raise ConfigError(source, f"camera_info.{name}: expected a finite number, got {v}")
+    for name in ("fx", "fy"):
+        if not float(getattr(camera, name)) > 0:
+            raise ConfigError(source, f"camera_info.{name}: expected > 0 pixels, got {getattr(camera, name)}")
+    if not all(_finite(d) for d in camera.dist):
+        raise ConfigError(source, f"camera_info.distortion_coefficients: expected finite numbers, got {camera.dist}")
+    if not (0.0 <= camera.cx <= camera.width - 1):
+        raise ConfigError(source, f"camera_info.cx: {camera.cx} is outside the image (0..{camera.width - 1} px)")
+    if not (0.0 <= camera.cy <= camera.height - 1):
+        raise ConfigError(source, f"camera_info.cy: {camera.cy} is outside the image (0..{camera.height - 1} px)")
+    return camera
+
+
+def check_camera_matches_image(camera: PinholeCamera, image_shape: tuple[int, ...], source: str | Path) -> None:
+    """The calibration's image size must be the size of the sequence's images.
+
+    Raises
+    ------
+    ConfigError
+        Naming the camera_info file and ``image_width`` / ``image_height``.
+    """
+    h, w = int(image_shape[0]), int(image_shape[1])
+    if (w, h) != (camera.width, camera.height):
+        raise ConfigError(
+            source,
+            f"camera_info.image_width/image_height: calibration is {camera.width}x{camera.height}, "
+            f"the sequence's first image is {w}x{h}",
+        )
+
+
+def check_mounting(mounting: Mounting, source: str | Path) -> Mounting:
+    """Refuse a mounting the ground-plane geometry cannot work with.
+
+    ``pitch`` (downward tilt) must lie within +-60 degrees and ``roll`` within +-30 degrees
+    (radians in :class:`Mounting`); every value must be finite.
+
+    Raises
+    ------
+    ConfigError
+        ``<source>: mounting.<field>: ...``.
+    """
+    for name in ("height", "pitch", "roll", "yaw", "x", "y"):
+        v = float(getattr(mounting, name))
+        if not _finite(v):
+            raise ConfigError(source, f"mounting.{name}: expected a finite number, got {v}")
+    for name, limit in (("pitch", MAX_PITCH_DEG), ("roll", MAX_ROLL_DEG)):
+        v = float(getattr(mounting, name))
+        if abs(math.degrees(v)) > limit:
+            raise ConfigError(
+                source,
+                f"mounting.{name}: {v:.4f} rad ({math.degrees(v):.1f} deg) is outside +-{limit:.0f} deg "
+                "(angles in mounting.yaml are radians)",
+            )
+    if abs(mounting.yaw) > math.pi + 1e-9:
+        raise ConfigError(source, f"mounting.yaw: {mounting.yaw} rad is outside +-pi")
+    return mounting
+
+
+@dataclass
+class StampGate:
+    """Per-frame time-stamp policy.
+
+    A frame is accepted when its stamp is finite and strictly later than the last accepted
+    frame's stamp. Duplicated and backward stamps are **rejected** (the frame is skipped and
+    named), never re-sorted: re-sorting gives an image the pose of another moment. A forward
+    gap larger than ``max_gap`` seconds is accepted but recorded (``gaps``): the odometry's
+    plausibility gate scales with the elapsed time, and the summary names the gap.
+
+    Attributes
+    ----------
+    max_gap : float
+        Seconds; a larger step between accepted frames is a gap.
+    gaps : list of (int, float)
+        (frame index, seconds since the previous accepted frame).
+    """
+
+    max_gap: float = 1.0
+    last: float | None = None
+
+    def __post_init__(self) -> None:
+        self.gaps: list[tuple[int, float]] = []
+
+    def check(self, index: int, stamp: float, source: str | Path) -> None:
+        """Accept the stamp or raise :class:`FrameRejectedError`."""
+        if not _finite(stamp):
+            raise FrameRejectedError(source, index, f"time stamp is {stamp}")
+        if self.last is not None:
+            dt = stamp - self.last
+            if dt == 0:
+                raise FrameRejectedError(source, index, f"time stamp {stamp:.6f} duplicates the previous frame's")
+            if dt < 0:
+                raise FrameRejectedError(
+                    source, index, f"time stamp {stamp:.6f} is {-dt:.3f} s before the previous frame's"
+                )
+            if dt > self.max_gap:
+                self.gaps.append((index, dt))
+        self.last = stamp
+
+
+def check_stamp_list(stamps: list[float], source: str | Path) -> list[str]:
+    """Describe the problems of a whole stamp list (for a warning when a sequence is opened).
+
+    Returns one short description per kind of problem (empty when the list is strictly
+    increasing and finite). The frames themselves are gated one by one by :class:`StampGate`.
+    """
+    t = np.asarray(stamps, dtype=np.float64)
+    out: list[str] = []
+    bad = ~np.isfinite(t)
+    if bad.any():
+        out.append(f"{int(bad.sum())} non-finite time stamp(s)")
+    d = np.diff(t[~bad])
+    if (d == 0).any():
+        out.append(f"{int((d == 0).sum())} duplicated time stamp(s)")
+    if (d < 0).any():
+        out.append(f"{int((d < 0).sum())} backward time stamp(s)")
+    return out
+
+
+def check_frame_image(
+    raw: NDArray[np.generic], path: str | Path, index: int, colour: bool = True
+) -> NDArray[np.uint8]:
+    """Check a decoded image (as read with ``cv2.IMREAD_UNCHANGED``) and return it as 8-bit BGR.
+
+    Raises
+    ------
+    FrameRejectedError
+        For an empty image, a pixel type other than 8-bit, or a grey image where colour was
+        expected (``colour=True``). Silent conversion would change what the cues see (a 16-bit
+        image scaled down is nearly black; a grey one has no colour for the colour cues).
+    """
+    if raw.size == 0 or raw.ndim not in (2, 3):
+        raise FrameRejectedError(path, index, f"decoded image has shape {raw.shape}")
+    if raw.dtype != np.uint8:
+        raise FrameRejectedError(path, index, f"expected 8-bit pixels, got {raw.dtype} ({raw.dtype.itemsize * 8}-bit)")
+    channels = 1 if raw.ndim == 2 else raw.shape[2]
+    if channels == 1:
+        if colour:
+            raise FrameRejectedError(path, index, "grey image where the sequence is colour")
+        return np.repeat(raw.reshape(raw.shape[0], raw.shape[1], 1), 3, axis=2)
+    if channels == 4:
+        return np.ascontiguousarray(raw[:, :, :3])
+    if channels != 3:
+        raise FrameRejectedError(path, index, f"expected 3 colour channels, got {channels}")
+    return np.asarray(raw, dtype=np.uint8)
