@@ -47,7 +47,13 @@ from monohazard.grids.rolling import HazardGrid
 from monohazard.io.maps import atomic_output, atomic_write_bytes, write_occupancy_map
 from monohazard.io.sequence import FrameEntry, FrameReadError, Sequence
 from monohazard.io.trajectory import write_tum_trajectory
-from monohazard.io.validate import FrameRejectedError, StampGate, check_camera, check_camera_matches_image
+from monohazard.io.validate import (
+    FrameRejectedError,
+    ImageQualityGate,
+    StampGate,
+    check_camera,
+    check_camera_matches_image,
+)
 
 log = logging.getLogger(__name__)
 
@@ -79,6 +85,8 @@ class RunSummary:
     cue_frames: dict[str, int] = field(default_factory=dict)
     frames_degraded: int = 0
     stamp_gaps: list[dict[str, float]] = field(default_factory=list)
+    dropped_frames: int = 0
+    exposure_jumps: list[int] = field(default_factory=list)
     refused_pose_rows: list[str] = field(default_factory=list)
     faults: list[str] = field(default_factory=list)
     ended: str = "running"
@@ -309,6 +317,8 @@ def run_sequence(
         summary.wall_seconds = time.perf_counter() - t0
         summary.fps = summary.frames / summary.wall_seconds if summary.wall_seconds > 0 else 0.0
         summary.stamp_gaps = [{"frame": i, "seconds": round(dt, 6)} for i, dt in gate.gaps]
+        summary.dropped_frames = gate.dropped
+        summary.exposure_jumps = list(writer.quality.exposure_jumps)
         writer.write_all()
         partial = out / "frames.jsonl.partial"
         if partial.exists():
@@ -347,6 +357,12 @@ def _run_frame(
         reason = f"image is {shape[1]}x{shape[0]}, camera calibration says {camera.width}x{camera.height}"
         summary.skip(entry.index, f"{entry.rgb.name}: {reason}")
         _log_frame(frame_log, {"frame": entry.index, "skipped": reason})
+        return None
+    try:
+        writer.quality.check(entry.index, frame.gray, entry.rgb)
+    except FrameRejectedError as exc:
+        summary.skip(entry.index, f"{entry.rgb.name}: {exc.reason}")
+        _log_frame(frame_log, {"frame": entry.index, "skipped": exc.reason})
         return None
     try:
         res = pipe.process(frame)
@@ -402,6 +418,7 @@ class _Outputs:
         self.stamps: list[float] = []
         self.poses: list[NDArray[np.float64]] = []
         self.size_mismatches = 0
+        self.quality = ImageQualityGate()
         self.enabled_cues = [cue.name for cue, _ in pipe.cues]
 
     def write_all(self) -> None:
@@ -472,6 +489,10 @@ def describe_faults(s: RunSummary) -> list[str]:
     if s.stamp_gaps:
         longest = max(g["seconds"] for g in s.stamp_gaps)
         faults.append(f"{len(s.stamp_gaps)} time-stamp gap(s) (longest {longest:.2f} s)")
+    if s.dropped_frames:
+        faults.append(f"~{s.dropped_frames} dropped frame(s) (stamp steps longer than the frame interval)")
+    if s.exposure_jumps:
+        faults.append(f"{len(s.exposure_jumps)} exposure jump(s) (first at frame {s.exposure_jumps[0]})")
     if s.refused_pose_rows:
         faults.append(f"{len(s.refused_pose_rows)} pose row(s) refused ({s.refused_pose_rows[0]})")
     return faults
@@ -488,6 +509,11 @@ def _reason_kind(reason: str) -> str:
         ("camera calibration says", "wrong size"),
         ("-bit", "wrong bit depth"),
         ("grey image", "grey"),
+        ("too dark", "dark"),
+        ("over-exposed", "over-exposed"),
+        ("without contrast", "uniform"),
+        ("blurred", "blurred"),
+        ("noisy", "noisy"),
         ("pipeline", "pipeline error"),
     ):
         if key in r:

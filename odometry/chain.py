@@ -141,6 +141,7 @@ class OdometryChain:
         self._history: dict[int, tuple[NDArray[np.float64], float]] = {}  # index -> (odom_T_base, stamp)
         self._last_ok: dict[int, int] = {}  # id(source) -> last frame index it returned an estimate for
         self._last_frame = -1
+        self._last_step: tuple[NDArray[np.float64], float] | None = None  # (prev_T_curr, dt) of the last valid step
         for s in self.sources:
             s.reset()
 
@@ -189,6 +190,7 @@ class OdometryChain:
         status = OdometryStatus(index=frame.index)
         result: MotionEstimate | None = None
         fallback: tuple[MotionEstimate, NDArray[np.float64], NDArray[np.float64]] | None = None
+        rejected_jump = False
         for src in self.sources:
             if result is not None and not self.keep_warm:
                 break
@@ -202,6 +204,8 @@ class OdometryChain:
             if result is not None:
                 continue  # kept warm only
             placed = self._place(src, est, frame, ref)
+            if isinstance(placed, str) and placed.startswith("implausible"):
+                rejected_jump = True
             if isinstance(placed, str):
                 if ref is None or ref == frame.index:
                     status.failures.append(f"{src.name}: {placed}")  # a (re)start is not a failure
@@ -231,6 +235,15 @@ class OdometryChain:
         if result is None and fallback is not None:
             result, self.odom_T_base, _ = fallback
             self._started = True
+        if result is None and rejected_jump and self._last_step is not None and self._last_frame in self._history:
+            # The jump frame gets no estimate (no evidence is placed on it), but the robot kept moving: keep the
+            # odom pose on the constant-velocity prediction so the next step, relative to this frame, lines up.
+            step, step_dt = self._last_step
+            dt = frame.stamp - self._history[self._last_frame][1]
+            if np.isfinite(dt) and step_dt > 0 and 0 < dt <= 3 * step_dt:
+                self.odom_T_base = self.odom_T_base @ step
+        elif result is not None and result.valid and result.metric and self._last_frame in self._history:
+            self._last_step = (result.prev_T_curr, frame.stamp - self._history[self._last_frame][1])
         if self._started:
             self._remember(frame.index, frame.stamp)
             self._last_frame = frame.index

@@ -12,6 +12,8 @@ policy each check enforces is documented in docs/SAFETY.md.
 * :class:`StampGate` -- per frame: a time stamp must be finite and strictly after the last
   accepted one (duplicated / backward stamps are rejected, never re-sorted); gaps are reported.
 * :func:`check_frame_image` -- the decoded image is 8-bit colour (or what was expected).
+* :class:`ImageQualityGate` -- per frame: not too dark, not over-exposed, not uniform, not
+  blurred or noisy compared with the recent frames; exposure jumps reported.
 """
 
 from __future__ import annotations
@@ -132,7 +134,9 @@ class StampGate:
     frame's stamp. Duplicated and backward stamps are **rejected** (the frame is skipped and
     named), never re-sorted: re-sorting gives an image the pose of another moment. A forward
     gap larger than ``max_gap`` seconds is accepted but recorded (``gaps``): the odometry's
-    plausibility gate scales with the elapsed time, and the summary names the gap.
+    plausibility gate scales with the elapsed time, and the summary names the gap. A step
+    longer than ``irregular_factor`` x the nominal interval (median of the first intervals)
+    counts the frames that are missing (``dropped``).
 
     Attributes
     ----------
@@ -144,9 +148,12 @@ class StampGate:
 
     max_gap: float = 1.0
     last: float | None = None
+    irregular_factor: float = 1.5
 
     def __post_init__(self) -> None:
         self.gaps: list[tuple[int, float]] = []
+        self.dropped = 0  # frames missing between accepted frames, from the nominal frame interval
+        self._intervals: list[float] = []
 
     def check(self, index: int, stamp: float, source: str | Path) -> None:
         """Accept the stamp or raise :class:`FrameRejectedError`."""
@@ -162,6 +169,12 @@ class StampGate:
                 )
             if dt > self.max_gap:
                 self.gaps.append((index, dt))
+            if len(self._intervals) >= 5:
+                nominal = float(np.median(self._intervals))
+                if dt > self.irregular_factor * nominal:
+                    self.dropped += max(round(dt / nominal) - 1, 1)
+            if len(self._intervals) < 15:
+                self._intervals.append(dt)
         self.last = stamp
 
 
@@ -210,3 +223,70 @@ def check_frame_image(
     if channels != 3:
         raise FrameRejectedError(path, index, f"expected 3 colour channels, got {channels}")
     return np.asarray(raw, dtype=np.uint8)
+
+
+@dataclass
+class ImageQualityGate:
+    """Per-frame image health: frames the cues cannot read reliably are refused.
+
+    Measures on the grey image: mean brightness, standard deviation, and the detail ratio
+    ``r = median |I - G_1 * I| / mean`` (high-frequency content per unit brightness: exposure
+    invariant, low for blur, high for sensor noise). A frame is refused when
+
+    * mean < ``dark_mean`` (lens cap, unlit room) or mean > ``bright_mean`` (over-exposed);
+    * std < ``min_std`` (a uniform frame: a featureless wall, a blocked lens);
+    * after ``warmup`` accepted frames, r < ``blur_ratio`` x or > ``noise_ratio`` x the median r of
+      the last ``history`` accepted frames (blurred / noisy). After ``rebaseline`` consecutive
+      relative refusals the reference is rebuilt (the scene itself changed).
+
+    A brightness step of more than ``exposure_step`` x between accepted frames is not refused
+    but reported (``exposure_jumps``).
+    """
+
+    dark_mean: float = 25.0
+    bright_mean: float = 235.0
+    min_std: float = 3.0
+    blur_ratio: float = 0.4
+    noise_ratio: float = 3.0
+    exposure_step: float = 1.6
+    warmup: int = 5
+    history: int = 30
+    rebaseline: int = 30
+
+    def __post_init__(self) -> None:
+        self._ratios: list[float] = []
+        self._relative_refusals = 0
+        self._last_mean: float | None = None
+        self.exposure_jumps: list[int] = []
+
+    def check(self, index: int, gray: NDArray[np.uint8], source: str | Path) -> None:
+        """Accept the frame (updating the reference) or raise :class:`FrameRejectedError`."""
+        import cv2
+
+        f = gray.astype(np.float32)
+        mean, std = float(f.mean()), float(f.std())
+        if mean < self.dark_mean:
+            raise FrameRejectedError(source, index, f"image too dark (mean grey {mean:.1f} < {self.dark_mean:g})")
+        if mean > self.bright_mean:
+            raise FrameRejectedError(source, index, f"image over-exposed (mean grey {mean:.1f} > {self.bright_mean:g})")
+        if std < self.min_std:
+            raise FrameRejectedError(source, index, f"image without contrast (grey std {std:.2f} < {self.min_std:g})")
+        ratio = float(np.median(np.abs(f - cv2.GaussianBlur(f, (0, 0), 1.0)))) / max(mean, 1.0)
+        if len(self._ratios) >= self.warmup:
+            ref = float(np.median(self._ratios))
+            why = None
+            if ratio < self.blur_ratio * ref:
+                why = f"image blurred (detail {ratio / ref:.2f} x the recent frames')"
+            elif ratio > self.noise_ratio * ref:
+                why = f"image noisy (high-frequency content {ratio / ref:.1f} x the recent frames')"
+            if why is not None:
+                self._relative_refusals += 1
+                if self._relative_refusals < self.rebaseline:
+                    raise FrameRejectedError(source, index, why)
+                self._ratios.clear()  # the scene changed for good: accept and rebuild the reference
+        self._relative_refusals = 0
+        self._ratios.append(ratio)
+        del self._ratios[: -self.history]
+        if self._last_mean is not None and max(mean, self._last_mean) > self.exposure_step * min(mean, self._last_mean):
+            self.exposure_jumps.append(index)
+        self._last_mean = mean
