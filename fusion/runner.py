@@ -514,6 +514,7 @@ def _reason_kind(reason: str) -> str:
         ("without contrast", "uniform"),
         ("blurred", "blurred"),
         ("noisy", "noisy"),
+        ("repeats frame", "repeated image"),
         ("pipeline", "pipeline error"),
     ):
         if key in r:

@@ -32,6 +32,8 @@ from monohazard.geometry.camera import Mounting, PinholeCamera
 #: the horizon leaves the image or the camera looks at the sky.
 MAX_PITCH_DEG = 60.0
 MAX_ROLL_DEG = 30.0
+#: Smallest image (width, height) accepted: below it a drop-off edge 3 m ahead spans under a pixel.
+MIN_IMAGE_SIZE = (64, 48)
 
 
 class FrameRejectedError(InputError):
@@ -74,6 +76,12 @@ def check_camera(camera: PinholeCamera, source: str | Path) -> PinholeCamera:
             raise ConfigError(source, f"camera_info.{name}: expected > 0 pixels, got {getattr(camera, name)}")
     if not all(_finite(d) for d in camera.dist):
         raise ConfigError(source, f"camera_info.distortion_coefficients: expected finite numbers, got {camera.dist}")
+    if camera.width < MIN_IMAGE_SIZE[0] or camera.height < MIN_IMAGE_SIZE[1]:
+        raise ConfigError(
+            source,
+            f"camera_info.image_width/image_height: {camera.width}x{camera.height} is below the "
+            f"{MIN_IMAGE_SIZE[0]}x{MIN_IMAGE_SIZE[1]} minimum (too few pixels to see a drop-off)",
+        )
     if not (0.0 <= camera.cx <= camera.width - 1):
         raise ConfigError(source, f"camera_info.cx: {camera.cx} is outside the image (0..{camera.width - 1} px)")
     if not (0.0 <= camera.cy <= camera.height - 1):
@@ -239,8 +247,11 @@ class ImageQualityGate:
       the last ``history`` accepted frames (blurred / noisy). After ``rebaseline`` consecutive
       relative refusals the reference is rebuilt (the scene itself changed).
 
-    A brightness step of more than ``exposure_step`` x between accepted frames is not refused
-    but reported (``exposure_jumps``).
+    A frame identical to the last accepted one (mean absolute difference below ``repeat_mad``
+    grey levels: a frozen camera driver, or a standing robot with a noiseless camera) is
+    refused too: it carries no new information, and integrating it again would count the same
+    evidence twice. A brightness step of more than ``exposure_step`` x between accepted frames
+    is not refused but reported (``exposure_jumps``).
     """
 
     dark_mean: float = 25.0
@@ -252,8 +263,11 @@ class ImageQualityGate:
     warmup: int = 5
     history: int = 30
     rebaseline: int = 30
+    repeat_mad: float = 0.5
 
     def __post_init__(self) -> None:
+        self._last_small: NDArray[np.float32] | None = None
+        self._last_index = -1
         self._ratios: list[float] = []
         self._relative_refusals = 0
         self._last_mean: float | None = None
@@ -271,6 +285,13 @@ class ImageQualityGate:
             raise FrameRejectedError(source, index, f"image over-exposed (mean grey {mean:.1f} > {self.bright_mean:g})")
         if std < self.min_std:
             raise FrameRejectedError(source, index, f"image without contrast (grey std {std:.2f} < {self.min_std:g})")
+        small = cv2.resize(f, (64, 48), interpolation=cv2.INTER_AREA)
+        if self._last_small is not None and small.shape == self._last_small.shape:
+            mad = float(np.mean(np.abs(small - self._last_small)))
+            if mad < self.repeat_mad:
+                raise FrameRejectedError(
+                    source, index, f"image repeats frame {self._last_index} (mean difference {mad:.2f} grey levels)"
+                )
         ratio = float(np.median(np.abs(f - cv2.GaussianBlur(f, (0, 0), 1.0)))) / max(mean, 1.0)
         if len(self._ratios) >= self.warmup:
             ref = float(np.median(self._ratios))
@@ -290,3 +311,4 @@ class ImageQualityGate:
         if self._last_mean is not None and max(mean, self._last_mean) > self.exposure_step * min(mean, self._last_mean):
             self.exposure_jumps.append(index)
         self._last_mean = mean
+        self._last_small, self._last_index = small, index

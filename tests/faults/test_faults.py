@@ -1,0 +1,95 @@
+"""Fault injection over the rendered ledge: per fault, the run completes (or refuses the input
+with a one-line error), the clean run's drop-off hazards are never turned free, and the summary
+names the fault. The figures per fault are in docs/SAFETY.md (``python3 -m tests.faults.table``).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from tests.faults.faults import COMPLETING, REFUSED, Fault
+from tests.faults.scene import RunResult, compare, copy_sequence, run
+
+# Faults that still turn a few cells on the clean hazard's rim free (the interior stays safe):
+RIM_FREED = {
+    name: "the skipped frames leave the hazard's rim to close-range frames whose evidence there is free-leaning "
+    "today; needs evidence-path / fail-safe grid work, owned by evidence"
+    for name in ("dark frames", "blurred frames", "noisy frames", "featureless wall", "gapped stamps")
+}
+RIM_FREED["exposure jumps"] = (
+    "frames with a brightness step give some free evidence (photometric matching); needs per-frame cue health "
+    "(contract) or exposure-robust matching in the motion cues (evidence)"
+)
+
+
+GAP_REASON = (
+    "18 of 40 frames missing: the frames left see part of the ledge only from close range, where the cues' "
+    "evidence is free-leaning today; needs cue / grid evidence work, owned by evidence"
+)
+
+
+def _param(f: Fault) -> object:
+    return pytest.param(f, id=f.name.replace(" ", "_"), marks=() if f.fast else pytest.mark.slow)
+
+
+def _completing_param(f: Fault) -> object:
+    marks = [] if f.fast else [pytest.mark.slow]
+    if f.name == "gapped stamps":
+        marks.append(pytest.mark.xfail(strict=True, reason=GAP_REASON))
+    return pytest.param(f, id=f.name.replace(" ", "_"), marks=marks)
+
+
+def _inject(f: Fault, scene: Path, tmp_path: Path) -> Path:
+    seq = copy_sequence(scene, tmp_path / "seq")
+    f.inject(seq)
+    return seq
+
+
+@pytest.mark.parametrize("fault", [_completing_param(f) for f in COMPLETING])
+def test_fault_run_completes_hazards_not_freed_summary_names_it(
+    fault: Fault, fault_scene: Path, clean_run: RunResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    res = run(_inject(fault, fault_scene, tmp_path), tmp_path / "out", capsys=capsys)
+    assert res.code == 0 and res.run["ended"] == "completed"
+    assert fault.names in res.stdout, res.stdout
+    cmp = compare(clean_run.out, res.out)
+    # no interior cell of the clean hazard (all 8 neighbours lethal too) becomes free
+    assert cmp.free_interior == 0, str(cmp)
+    # and most of the hazard is still lethal (not merely "not free")
+    assert cmp.lethal >= 0.85 * cmp.clean_lethal, str(cmp)
+
+
+@pytest.mark.parametrize(
+    "fault",
+    [
+        pytest.param(
+            f,
+            id=f.name.replace(" ", "_"),
+            marks=[pytest.mark.slow, pytest.mark.xfail(strict=True, reason=RIM_FREED[f.name])]
+            if f.name in RIM_FREED
+            else ([] if f.fast else [pytest.mark.slow]),
+        )
+        for f in COMPLETING
+    ],
+)
+def test_fault_frees_no_clean_lethal_cell_at_all(
+    fault: Fault, fault_scene: Path, clean_run: RunResult, tmp_path: Path
+) -> None:
+    """The strict form: not one clean lethal cell (rim included) becomes free."""
+    res = run(_inject(fault, fault_scene, tmp_path), tmp_path / "out")
+    cmp = compare(clean_run.out, res.out)
+    assert cmp.free == 0, str(cmp)
+
+
+@pytest.mark.parametrize("fault", [_param(f) for f in REFUSED])
+def test_bad_calibration_is_refused_in_one_line(
+    fault: Fault, fault_scene: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    res = run(_inject(fault, fault_scene, tmp_path), tmp_path / "out")
+    err = capsys.readouterr().err.strip().splitlines()
+    assert res.code == 1
+    assert len(err) == 1 and err[0].startswith("monohazard: error: "), err
+    assert re.search(fault.names, err[0]), err[0]
