@@ -359,7 +359,7 @@ def _run_frame(
         _log_frame(frame_log, {"frame": entry.index, "skipped": reason})
         return None
     try:
-        writer.quality.check(entry.index, frame.gray, entry.rgb)
+        writer.quality.check(entry.index, frame.gray, entry.rgb, frame.depth)
     except FrameRejectedError as exc:
         summary.skip(entry.index, f"{entry.rgb.name}: {exc.reason}")
         _log_frame(frame_log, {"frame": entry.index, "skipped": exc.reason})

@@ -267,14 +267,21 @@ class ImageQualityGate:
 
     def __post_init__(self) -> None:
         self._last_small: NDArray[np.float32] | None = None
+        self._last_depth_sum: float | None = None
         self._last_index = -1
         self._ratios: list[float] = []
         self._relative_refusals = 0
         self._last_mean: float | None = None
         self.exposure_jumps: list[int] = []
 
-    def check(self, index: int, gray: NDArray[np.uint8], source: str | Path) -> None:
-        """Accept the frame (updating the reference) or raise :class:`FrameRejectedError`."""
+    def check(
+        self, index: int, gray: NDArray[np.uint8], source: str | Path, depth: NDArray[np.float32] | None = None
+    ) -> None:
+        """Accept the frame (updating the reference) or raise :class:`FrameRejectedError`.
+
+        ``depth`` (when the frame has one) counts as new information: an RGB-D frame whose
+        image repeats but whose depth changed is not a repeat.
+        """
         import cv2
 
         f = gray.astype(np.float32)
@@ -285,8 +292,11 @@ class ImageQualityGate:
             raise FrameRejectedError(source, index, f"image over-exposed (mean grey {mean:.1f} > {self.bright_mean:g})")
         if std < self.min_std:
             raise FrameRejectedError(source, index, f"image without contrast (grey std {std:.2f} < {self.min_std:g})")
-        small = cv2.resize(f, (64, 48), interpolation=cv2.INTER_AREA)
-        if self._last_small is not None and small.shape == self._last_small.shape:
+        small = np.asarray(cv2.resize(f, (64, 48), interpolation=cv2.INTER_AREA), dtype=np.float32)
+        depth_sum = float(np.nansum(depth)) if depth is not None else None
+        same_depth = depth_sum == self._last_depth_sum
+        self._last_depth_sum = depth_sum
+        if self._last_small is not None and same_depth and small.shape == self._last_small.shape:
             mad = float(np.mean(np.abs(small - self._last_small)))
             if mad < self.repeat_mad:
                 raise FrameRejectedError(

@@ -93,3 +93,32 @@ def test_bad_calibration_is_refused_in_one_line(
     assert res.code == 1
     assert len(err) == 1 and err[0].startswith("monohazard: error: "), err
     assert re.search(fault.names, err[0]), err[0]
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"),
+    [
+        (
+            {"cues": [{"name": "plane_sweep", "weight": {"dropoff": float("inf")}}]},
+            r"bad\.yaml: cues\[0\]\.weight\.dropoff: expected a finite number, got inf",
+        ),
+        ({"grid": {"prior": float("nan")}}, r"bad\.yaml: grid\.prior: expected a finite number, got nan"),
+        (
+            {"odometry": {"sources": [{"kind": "vo", "prior": {"sigma_accel": float("inf")}}]}},
+            r"bad\.yaml: odometry\.sources\[0\]\.prior\.sigma_accel: expected a finite number, got inf",
+        ),
+        ({"mounting": {"auto": False, "pitch_deg": 90}}, r"bad\.yaml: mounting\.pitch_deg: Input should be less"),
+    ],
+    ids=["inf_weight", "nan_prior", "inf_motion_noise", "pitch_90"],
+)
+def test_bad_config_is_refused_in_one_line(
+    edit: dict[str, object], match: str, fault_scene: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import yaml
+
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(yaml.safe_dump({"version": 1, **edit}))
+    res = run(fault_scene, tmp_path / "out", config=cfg)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert res.code == 1 and len(err) == 1 and re.search(match, err[0]), err
+    assert not (tmp_path / "out").exists()  # refused before anything was written

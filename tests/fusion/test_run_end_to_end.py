@@ -90,6 +90,14 @@ def test_cli_reports_bad_input_in_one_line(tmp_path: Path, capsys: pytest.Captur
     assert len(err) == 1 and "nope: input is not a folder" in err[0]
 
 
+def _oracle_config(tmp_path: Path) -> str:
+    """The analytic scene's images are all the same texture (only the depth changes): with the image cues
+    every frame would be refused as a repeat of the first, so the runner tests use the depth oracle."""
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("version: 1\ncues:\n  - name: depth_oracle\n    params: {stride: 2}\n")
+    return str(cfg)
+
+
 def test_corrupt_frame_is_skipped_and_named(synthetic_sequence: Path, tmp_path: Path) -> None:
     import shutil
 
@@ -97,7 +105,7 @@ def test_corrupt_frame_is_skipped_and_named(synthetic_sequence: Path, tmp_path: 
     shutil.copytree(synthetic_sequence, seq)
     victim = sorted((seq / "rgb").iterdir())[5]
     victim.write_bytes(b"not a png")
-    assert main(["run", str(seq), "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    assert main(["run", str(seq), "--out", str(tmp_path / "o"), "--config", _oracle_config(tmp_path), "--quiet"]) == 0
     run = json.loads((tmp_path / "o" / "run.json").read_text())
     assert run["skipped_frames"] == [5] and run["frames"] == 11
 
@@ -111,7 +119,7 @@ def test_frame_of_another_size_is_skipped_and_named(synthetic_sequence: Path, tm
     shutil.copytree(synthetic_sequence, seq)
     victim = sorted((seq / "rgb").iterdir())[7]
     cv2.imwrite(str(victim), np.zeros((10, 10, 3), np.uint8))
-    assert main(["run", str(seq), "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    assert main(["run", str(seq), "--out", str(tmp_path / "o"), "--config", _oracle_config(tmp_path), "--quiet"]) == 0
     run = json.loads((tmp_path / "o" / "run.json").read_text())
     assert run["frames"] == 11 and run["skipped_frames"] == [7]
     assert "image is 10x10, camera calibration says 160x120" in run["skipped"][0]["reason"]
@@ -119,7 +127,7 @@ def test_frame_of_another_size_is_skipped_and_named(synthetic_sequence: Path, tm
 
 
 def test_error_mid_run_keeps_what_was_computed(synthetic_sequence: Path, tmp_path: Path) -> None:
-    from monohazard.config import default_config_path, load_config
+    from monohazard.config import load_config
     from monohazard.fusion.runner import run_sequence
 
     def explode(_pipe: object, res: object) -> None:
@@ -127,7 +135,7 @@ def test_error_mid_run_keeps_what_was_computed(synthetic_sequence: Path, tmp_pat
             raise RuntimeError("disk on fire")
 
     with pytest.raises(RuntimeError, match="disk on fire"):
-        run_sequence(synthetic_sequence, load_config(default_config_path()), tmp_path / "o", on_frame=explode)
+        run_sequence(synthetic_sequence, load_config(_oracle_config(tmp_path)), tmp_path / "o", on_frame=explode)
     run = json.loads((tmp_path / "o" / "run.json").read_text())
     assert run["frames"] == 8 and run["ended"] == "error: RuntimeError: disk on fire"
     assert run["error"] == "RuntimeError: disk on fire"
