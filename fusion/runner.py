@@ -31,22 +31,21 @@ from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from types import FrameType
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 import numpy as np
 from numpy.typing import NDArray
 
-from monohazard.config import LoadedConfig
 from monohazard.costmap import combine_costs, logodds_to_cost, probability_to_occupancy
 from monohazard.cues.base import HAZARD_CLASSES
 from monohazard.errors import ConfigError, MonohazardError, OutputError
 from monohazard.frame import Frame
 from monohazard.fusion.pipeline import FrameResult, HazardPipeline
+from monohazard.geometry.transforms import to_tum
 from monohazard.grids.logodds import sigmoid
 from monohazard.grids.rolling import HazardGrid
 from monohazard.io.maps import atomic_output, atomic_write_bytes, write_occupancy_map
 from monohazard.io.sequence import FrameEntry, FrameReadError, Sequence
-from monohazard.io.trajectory import write_tum_trajectory
 from monohazard.io.validate import (
     FrameRejectedError,
     ImageQualityGate,
@@ -55,10 +54,22 @@ from monohazard.io.validate import (
     check_camera_matches_image,
 )
 
+if TYPE_CHECKING:  # fusion sits below monohazard.config (tests/test_layers.py)
+    from monohazard.config import LoadedConfig
+
 log = logging.getLogger(__name__)
 
 #: What a run writes into its output folder (``--overwrite`` removes exactly these first).
-OUTPUT_NAMES = ("run.json", "final.npz", "trajectory.txt", "frames.jsonl", "frames.jsonl.partial", "maps", "frames")
+OUTPUT_NAMES = (
+    "run.json",
+    "final.npz",
+    "trajectory.txt",
+    "trajectory.txt.partial",
+    "frames.jsonl",
+    "frames.jsonl.partial",
+    "maps",
+    "frames",
+)
 
 SIGNAL_NAMES: dict[int, str] = {int(signal.SIGINT): "SIGINT", int(signal.SIGTERM): "SIGTERM"}
 
@@ -84,6 +95,7 @@ class RunSummary:
     frames_without_valid_odometry: int = 0
     cue_frames: dict[str, int] = field(default_factory=dict)
     frames_degraded: int = 0
+    cue_failures: dict[str, int] = field(default_factory=dict)
     stamp_gaps: list[dict[str, float]] = field(default_factory=list)
     dropped_frames: int = 0
     exposure_jumps: list[int] = field(default_factory=list)
@@ -320,6 +332,7 @@ def run_sequence(
         summary.dropped_frames = gate.dropped
         summary.exposure_jumps = list(writer.quality.exposure_jumps)
         writer.write_all()
+        writer.close()
         partial = out / "frames.jsonl.partial"
         if partial.exists():
             partial.replace(out / "frames.jsonl")
@@ -372,18 +385,16 @@ def _run_frame(
         return None
     if summary.first_stamp is None:
         summary.first_stamp = frame.stamp
-    writer.stamps.append(frame.stamp)
-    writer.poses.append(res.odom_T_base)
+    writer.add_pose(frame.stamp, res.odom_T_base)
     summary.frames += 1
     odo = pipe.odometry.status
-    source = odo.source if odo.source is not None else "none"
+    source = res.odometry_source or "none"
     summary.odometry_sources[source] = summary.odometry_sources.get(source, 0) + 1
     if not odo.valid:
         summary.frames_without_valid_odometry += 1
     for name in res.cues_run:
         summary.cue_frames[name] = summary.cue_frames.get(name, 0) + 1
-    missing = [name for name in writer.enabled_cues if name not in res.cues_run]
-    if not odo.valid:
+    if not res.healthy:
         summary.frames_degraded += 1
     _log_frame(
         frame_log,
@@ -392,9 +403,13 @@ def _run_frame(
             "stamp": frame.stamp,
             "odometry": source,
             "odometry_valid": odo.valid,
+            "pose_vouched": res.pose_vouched,
             "odometry_failures": odo.failures,
             "cues": res.cues_run,
-            "cues_not_run": missing,
+            "cues_gated": res.cues_gated,
+            "cues_failed": res.cues_failed,
+            "cues_silent": res.cues_silent,
+            "healthy": res.healthy,
         },
     )
     return frame, res
@@ -415,11 +430,12 @@ class _Outputs:
         self.out = out
         self.loaded = loaded
         self.camera_source = str(camera_source)
-        self.stamps: list[float] = []
-        self.poses: list[NDArray[np.float64]] = []
+        # the trajectory is streamed to disk (memory stays flat over long runs) and copied into place
+        self._trajectory = (out / "trajectory.txt.partial").open("w")
+        self._trajectory.write("# timestamp tx ty tz qx qy qz qw\n")
+        self._poses = 0
         self.size_mismatches = 0
         self.quality = ImageQualityGate()
-        self.enabled_cues = [cue.name for cue, _ in pipe.cues]
 
     def write_all(self) -> None:
         """Maps first, ``run.json`` last: a reader that finds ``ended`` set finds complete maps."""
@@ -428,12 +444,20 @@ class _Outputs:
             save_npz(out / "final.npz", **grid_arrays(pipe.grid, lp))
             if self.loaded.config.output.maps:
                 write_maps(pipe.grid, out, lp)
-            if self.stamps:
-                tmp = out / f".trajectory.txt.tmp-{id(self)}"
-                write_tum_trajectory(tmp, self.stamps, np.asarray(self.poses))
-                tmp.replace(out / "trajectory.txt")
+            if self._poses:
+                self._trajectory.flush()
+                with atomic_output(out / "trajectory.txt") as fh:
+                    fh.write((out / "trajectory.txt.partial").read_bytes())
         self._update_counts()
         self.write_run_json()
+
+    def add_pose(self, stamp: float, odom_T_base: NDArray[np.float64]) -> None:
+        self._trajectory.write(f"{stamp:.6f} " + " ".join(f"{v:.9f}" for v in to_tum(odom_T_base)) + "\n")
+        self._poses += 1
+
+    def close(self) -> None:
+        self._trajectory.close()
+        (self.out / "trajectory.txt.partial").unlink(missing_ok=True)
 
     def _update_counts(self) -> None:
         s, pipe = self.summary, self.pipe
@@ -446,6 +470,7 @@ class _Outputs:
         for h in HAZARD_CLASSES:
             s.lethal_cells[h.value] = int(np.count_nonzero(pipe.grid.logodds[h] >= thr))
             s.observed_cells[h.value] = int(np.count_nonzero(pipe.grid.observed[h]))
+        s.cue_failures = dict(pipe.health.cue_failures)
         s.faults = describe_faults(s)
 
     def write_run_json(self) -> None:
@@ -463,6 +488,7 @@ class _Outputs:
             "source": self.camera_source,
         }
         doc["mounting"] = asdict(pipe.mounting)
+        doc["health"] = pipe.health_summary()  # per-cue gating / failures, odometry sources, unhealthy frames
         atomic_write_bytes(self.out / "run.json", json.dumps(doc, indent=2).encode())
 
 
@@ -489,6 +515,9 @@ def describe_faults(s: RunSummary) -> list[str]:
     if s.stamp_gaps:
         longest = max(g["seconds"] for g in s.stamp_gaps)
         faults.append(f"{len(s.stamp_gaps)} time-stamp gap(s) (longest {longest:.2f} s)")
+    failed = {k: v for k, v in s.cue_failures.items() if v}
+    if failed:
+        faults.append("cue failures: " + ", ".join(f"{k} {v}" for k, v in failed.items()))
     if s.dropped_frames:
         faults.append(f"~{s.dropped_frames} dropped frame(s) (stamp steps longer than the frame interval)")
     if s.exposure_jumps:

@@ -34,11 +34,16 @@ def _non_negative_int(text: str) -> int:
 
 
 def _cmd_cues(args: argparse.Namespace) -> int:
+    from monohazard.cues.errors import PluginError
     from monohazard.cues.registry import default_registry
 
     reg = default_registry()
     for name in reg.names():
-        cls = reg.get(name)
+        try:
+            cls = reg.get(name)
+        except PluginError as exc:
+            print(f"{name}  (broken plugin: {exc})")
+            continue
         doc = (cls.__doc__ or "").strip().splitlines()
         print(f"{name}  ({cls.__module__}.{cls.__qualname__}){'  [needs motion]' if cls.needs_motion else ''}")
         if doc:
@@ -74,17 +79,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _add_optional(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Sub-commands of the simulator and the benchmark.
+    """Sub-commands of the simulator, the benchmark and the ROS node.
 
-    Their parser modules import nothing heavy (MuJoCo, GTSAM... are imported when a command
-    runs), so an ImportError here is a broken installation and is not hidden: a sub-command
-    must never vanish silently.
+    Their parser modules import nothing heavy (MuJoCo, GTSAM, rospy... are imported when a
+    command runs), so an ImportError here is a broken installation and is not hidden: a
+    sub-command must never vanish silently.
     """
     from monohazard.bench.cli import add_bench_parsers
+    from monohazard.ros.cli import add_ros_parser
     from monohazard.sim.cli import add_render_parser
 
     add_render_parser(sub)
     add_bench_parsers(sub)
+    add_ros_parser(sub)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

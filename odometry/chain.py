@@ -100,7 +100,8 @@ class OdometryChain:
     estimate the source itself marks ``valid=False`` (a prediction after lost tracking) is
     used only when no other source has a valid one, and counts as a failure either way.
     Every failure is counted in :attr:`failures` and logged at WARNING with the frame and
-    the source (the first ``log_first`` per source, then every ``log_every``-th).
+    the source when a source starts failing, then every ``log_every``-th consecutive failure
+    (an outage does not flood the log); its recovery is logged at INFO with the outage length.
 
     Parameters
     ----------
@@ -114,7 +115,6 @@ class OdometryChain:
     limits : PlausibilityLimits, optional
     """
 
-    log_first = 10
     log_every = 100
 
     def __init__(
@@ -132,6 +132,7 @@ class OdometryChain:
         self.limits = limits or PlausibilityLimits()
         self.failures: dict[str, int] = {s.name: 0 for s in sources}
         self.rejected_jumps: dict[str, int] = {s.name: 0 for s in sources}
+        self._failing: dict[str, int] = {}  # source -> consecutive failed frames (for the log)
         self.status = OdometryStatus(index=-1)
         self.reset()
 
@@ -159,8 +160,16 @@ class OdometryChain:
         n = self.failures.get(name, 0) + 1
         self.failures[name] = n
         status.failures.append(f"{name}: {reason}")
-        if n <= self.log_first or n % self.log_every == 0:
-            log.warning("frame %d: odometry source %r failed (%d so far): %s", index, name, n, reason)
+        run = self._failing.get(name, 0) + 1
+        self._failing[name] = run
+        if run == 1 or run % self.log_every == 0:
+            what = "failed" if run == 1 else f"still failing ({run} frames in a row)"
+            log.warning("frame %d: odometry source %r %s (%d failures so far): %s", index, name, what, n, reason)
+
+    def _recovered(self, name: str, index: int) -> None:
+        run = self._failing.pop(name, 0)
+        if run:
+            log.info("frame %d: odometry source %r back after %d failed frame(s)", index, name, run)
 
     def _place(
         self, src: OdometrySource, est: MotionEstimate, frame: Frame, ref: int | None
@@ -232,6 +241,7 @@ class OdometryChain:
             self._started = True
             self.odom_T_base = odom_T_curr
             result = candidate
+            self._recovered(src.name, frame.index)
         if result is None and fallback is not None:
             result, self.odom_T_base, _ = fallback
             self._started = True

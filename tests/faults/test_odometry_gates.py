@@ -59,7 +59,7 @@ def test_pose_jump_is_rejected_and_removed_from_the_odom_frame(caplog: pytest.Lo
     assert results[10] is None  # the jump frame is not vouched for
     assert chain.rejected_jumps["slam"] == 1 and chain.failures["slam"] == 1
     assert (
-        "frame 10: odometry source 'slam' failed (1 so far): implausible motion since frame 9: pose jump of 5.10 m"
+        "frame 10: odometry source 'slam' failed (1 failures so far): implausible motion since frame 9: pose jump"
         in caplog.text
     )
     # the jump is not integrated: the odom pose follows the real 1 m/s drive
@@ -86,7 +86,7 @@ def test_invalid_estimates_count_as_failures_and_fall_back(caplog: pytest.LogCap
         out = [chain.update(f) for f in _frames(10)]
     assert chain.failures["vo"] == 3
     assert [o.source for o in out if o is not None][3:6] == ["slam"] * 3  # the valid fallback is used
-    assert "frame 3: odometry source 'vo' failed (1 so far): estimate marked invalid" in caplog.text
+    assert "frame 3: odometry source 'vo' failed (1 failures so far): estimate marked invalid" in caplog.text
     np.testing.assert_allclose(chain.odom_T_base, _drive(9), atol=1e-9)
 
 
@@ -105,7 +105,8 @@ def test_failure_logging_is_rate_limited(caplog: pytest.LogCaptureFixture) -> No
         for f in _frames(250):
             chain.update(f)
     assert chain.failures["vo"] == 249
-    assert len(caplog.records) == 10 + 2  # the first 10, then the 100th and 200th
+    assert len(caplog.records) == 1 + 2  # the first, then the 100th and 200th in a row
+    assert "still failing (200 frames in a row)" in caplog.records[-1].getMessage()
 
 
 def test_vo_failures_are_visible_in_run_json(fault_scene: Path, tmp_path: Path) -> None:
