@@ -80,7 +80,10 @@ def write_sequence(
         world_T_cam = world_T_base @ mnt.base_T_cam
         depth = render_depth(cam, world_T_cam, SCENE)
         name = f"{t:.6f}.png"
-        cv2.imwrite(str(root / "rgb" / name), texture)
+        # one fixed texture plus a little sensor noise per frame (a camera never repeats an image exactly;
+        # the runner refuses exact repeats as a frozen camera)
+        noisy = np.clip(texture + rng.normal(0.0, 3.0, texture.shape), 0, 255).astype(np.uint8)
+        cv2.imwrite(str(root / "rgb" / name), noisy)
         cv2.imwrite(str(root / "depth" / name), np.rint(depth * 1000).astype(np.uint16))
         stamps.append(t)
         poses.append(world_T_cam)

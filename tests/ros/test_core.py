@@ -240,7 +240,8 @@ def test_camera_rate_warnings_do_not_flood(caplog: pytest.LogCaptureFixture) -> 
     with caplog.at_level("WARNING", logger="monohazard.ros.core"):
         for k in range(12):
             assert len(core.add_image(k + 1, bgr, gray)) == 1
-    msgs = [r.getMessage() for r in caplog.records]
+    # the node's own messages (the odometry chain logs its onset of failures on its own logger)
+    msgs = [r.getMessage() for r in caplog.records if r.name == "monohazard.ros.core"]
     assert core.counters.without_pose == 12 and len(msgs) == 2, msgs
     assert "no odom pose (odom -> base_link)" in msgs[0] and msgs[1].endswith("(10 so far)")
 
