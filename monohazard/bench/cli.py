@@ -9,7 +9,12 @@ from typing import Any
 
 def add_bench_parsers(sub: Any) -> None:
     b = sub.add_parser("bench", help="score configurations on a suite of rendered scenes")
-    b.add_argument("--suite", default="smoke", help="smoke (CI) or standard")
+    b.add_argument(
+        "--suite",
+        default="smoke",
+        help="validation (report), train (tune), smoke (CI), standard / smoke_legacy (legacy look)",
+    )
+    b.add_argument("--jobs", type=int, default=1, help="processes for rendering and scoring (default 1)")
     b.add_argument("--configs", nargs="*", default=None, help="names in configs/bench/ (default: all)")
     b.add_argument("--out", type=Path, default=Path("bench_out"))
     b.add_argument("--cache", type=Path, default=None, help="scene render cache (default ~/.cache/monohazard/scenes)")
@@ -36,7 +41,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from monohazard.bench.run import format_table, run_bench, write_json
 
     args.out.mkdir(parents=True, exist_ok=True)
-    results = run_bench(args.suite, args.configs, args.out, args.cache, args.threads, args.max_scenes)
+    results = run_bench(
+        args.suite, args.configs, args.out, args.cache, args.threads, args.max_scenes, jobs=args.jobs
+    )
     table = format_table(results, threads=args.threads)
     print(table)
     (args.out / "table.md").write_text(table + "\n")

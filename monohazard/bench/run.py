@@ -142,6 +142,44 @@ def available_configs() -> list[str]:
     return sorted(p.stem for p in BENCH_CONFIGS.glob("*.yaml"))
 
 
+def scene_factors(scene_dir: Path) -> dict[str, object]:
+    """Breakdown keys of a rendered scene: ``factors`` of its scene.json (``kind`` for legacy)."""
+    try:
+        doc = json.loads((scene_dir / "ground_truth" / "scene.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    f = dict(doc.get("factors") or {})
+    f.setdefault("hazard", doc.get("kind", "?"))
+    return {k: v for k, v in f.items() if not isinstance(v, (dict, list))}
+
+
+def _config_path(spec: str) -> Path:
+    # a bare name is a file of configs/bench/; a path ending in .yaml is used as given
+    return Path(spec) if spec.endswith(".yaml") else BENCH_CONFIGS / f"{spec}.yaml"
+
+
+def _score_scene(
+    scene_dir: Path, name_of: str, configs: list[tuple[str, str]], out: Path, threads: int | None
+) -> list[tuple[str, SceneScore | str, dict[str, Any]]]:
+    """Every configuration on one scene (runs in a worker process with ``--jobs``)."""
+    if threads is not None:
+        import cv2
+
+        cv2.setNumThreads(threads)
+    factors = scene_factors(scene_dir)
+    rows: list[tuple[str, SceneScore | str, dict[str, Any]]] = []
+    for n, path in configs:
+        try:
+            s, info = score_run(scene_dir, load_config(Path(path)), out / n / name_of)
+        except MonohazardError as exc:
+            rows.append((n, f"{name_of}: {exc}", {}))
+            continue
+        s.scene = name_of
+        s.factors = factors
+        rows.append((n, s, info))
+    return rows
+
+
 def run_bench(
     suite_name: str,
     config_names: list[str] | None,
@@ -149,43 +187,54 @@ def run_bench(
     cache: Path | None = None,
     threads: int | None = None,
     max_scenes: int | None = None,
+    jobs: int = 1,
 ) -> list[ConfigResult]:
-    """Render (or reuse) the suite, run every configuration on every scene, score them."""
-    import cv2
+    """Render (or reuse) the suite, run every configuration on every scene, score them.
 
-    from monohazard.sim.suites import SUITE_RENDER, ensure_scene, suite
+    ``jobs`` > 1 renders the missing scenes and scores the scenes in that many processes
+    (per-stage timings are then measured with the processes sharing the cores).
+    """
+    from monohazard.sim.suites import SUITE_RENDER, ensure_scene, ensure_suite, suite
 
-    if threads is not None:
-        cv2.setNumThreads(threads)
     names = config_names or available_configs()
-    loaded: dict[str, LoadedConfig] = {}
     results: list[ConfigResult] = []
+    ok: list[tuple[str, str]] = []
     for spec in names:
-        # a bare name is a file of configs/bench/; a path ending in .yaml is used as given
-        path = Path(spec) if spec.endswith(".yaml") else BENCH_CONFIGS / f"{spec}.yaml"
+        path = _config_path(spec)
         n = path.stem  # the row name and the output folder name
         try:
-            loaded[n] = load_config(path)
+            load_config(path)
         except ConfigError as exc:
             log.warning("skipping configuration %s: %s", n, exc)
             results.append(ConfigResult(name=n, errors=[str(exc)]))
+            continue
+        ok.append((n, str(path)))
+        results.append(ConfigResult(name=n))
     scenes = suite(suite_name)[:max_scenes]
     cache_dir = cache or default_cache()
     by_name = {r.name: r for r in results}
-    for kind, seed in scenes:
-        t0 = time.perf_counter()
-        scene_dir = ensure_scene(kind, seed, cache_dir, **SUITE_RENDER.get(suite_name, {}))
-        log.info("scene %s_%d ready in %.1f s", kind, seed, time.perf_counter() - t0)
-        for n, lc in loaded.items():
-            r = by_name.setdefault(n, ConfigResult(name=n))
-            if r not in results:
-                results.append(r)
-            try:
-                s, info = score_run(scene_dir, lc, out / n / f"{kind}_{seed}")
-            except MonohazardError as exc:
-                r.errors.append(f"{kind}_{seed}: {exc}")
+    t0 = time.perf_counter()
+    if jobs > 1:
+        dirs = ensure_suite(suite_name, cache_dir, jobs=jobs)[: len(scenes)]
+    else:
+        dirs = [ensure_scene(k, s, cache_dir, **SUITE_RENDER.get(suite_name, {})) for k, s in scenes]
+    log.info("suite %s ready in %.1f s", suite_name, time.perf_counter() - t0)
+    labels = [f"{k}_{s}" for k, s in scenes]
+    if jobs > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+            futs = [pool.submit(_score_scene, d, lab, ok, out, threads) for d, lab in zip(dirs, labels, strict=True)]
+            per_scene = [f.result() for f in futs]
+    else:
+        per_scene = [_score_scene(d, lab, ok, out, threads) for d, lab in zip(dirs, labels, strict=True)]
+    for rows in per_scene:
+        for n, s, info in rows:
+            r = by_name[n]
+            if isinstance(s, str):
+                r.errors.append(s)
                 continue
-            s.scene = f"{kind}_{seed}"
             r.scenes.append(s)
             r.frames += info["frames"]
             for k, v in info["ms_per_frame"].items():

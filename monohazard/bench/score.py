@@ -153,6 +153,7 @@ class SceneScore:
     false_alarm_rate: float | None = None
     free_observed: int = 0
     detection_distance: dict[str, float | None] = field(default_factory=dict)
+    factors: dict[str, object] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, object]:
         return asdict(self)

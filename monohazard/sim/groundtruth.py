@@ -13,7 +13,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from monohazard.sim.scenes import BAND, DROP_Z, FOOTPRINT_ROLES, SUPPORT_ROLES, WALL_T, Box, Scene
+from monohazard.sim.scenes import (
+    BAND,
+    DROP_Z,
+    FOOTPRINT_ROLES,
+    SUPPORT_ROLES,
+    WALL_ROLES,
+    WALL_T,
+    Box,
+    Scene,
+)
 
 FREE, DROPOFF, OVERHANG, OBSTACLE, OUTSIDE = 0, 1, 2, 3, 4
 CODE_NAMES = {
@@ -70,6 +79,8 @@ def floor_height(
 
 
 def _standing(b: Box) -> bool:
+    if b.role in WALL_ROLES:  # walls and what hangs flat on them (posters, doors, skirting)
+        return True
     return b.role not in SUPPORT_ROLES and b.role != "ceiling" and b.lo[2] <= BAND[0]
 
 

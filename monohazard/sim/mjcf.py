@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from monohazard.sim.scenes import Box, Scene
+from monohazard.sim.scenes import Box, Light, Scene
 from monohazard.sim.textures import texture_file
 
 #: Distances to the near and far clipping planes, metres.
@@ -22,9 +22,13 @@ Z_FAR = 60.0
 
 
 def box_mesh(
-    box: Box, tile_m: float
+    box: Box, tile_m: float, uv_rot: float = 0.0
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
-    """Vertices (24, 3) relative to the box centre, UVs (24, 2) and outward triangles (12, 3)."""
+    """Vertices (24, 3) relative to the box centre, UVs (24, 2) and outward triangles (12, 3).
+
+    ``uv_rot`` (radians) turns the texture on horizontal faces (floors laid at an angle).
+    """
+    cr, sr = np.cos(uv_rot), np.sin(uv_rot)
     c = np.asarray(box.center)
     h = np.asarray(box.half)
     verts: list[NDArray[np.float64]] = []
@@ -42,7 +46,10 @@ def box_mesh(
             for p in corners:
                 w = p + c
                 verts.append(p)
-                uvs.append((float(w[u_ax] / tile_m), float(w[v_ax] / tile_m)))
+                a_, b_ = float(w[u_ax] / tile_m), float(w[v_ax] / tile_m)
+                if ax == 2 and uv_rot:
+                    a_, b_ = cr * a_ - sr * b_, sr * a_ + cr * b_
+                uvs.append((a_, b_))
             n = np.cross(corners[1] - corners[0], corners[2] - corners[0])
             if n[ax] * sgn > 0:
                 faces += [(base, base + 1, base + 2), (base, base + 2, base + 3)]
@@ -75,14 +82,16 @@ def scene_xml(
     for name, spec in scene.materials.items():
         png = texture_file(spec, texture_dir)
         assets.append(f'<texture name="tex_{name}" type="2d" file="{png.resolve()}"/>')
+        emission = 0.8 if name in scene.emissive else 0.0
         assets.append(
-            f'<material name="mat_{name}" texture="tex_{name}" rgba="1 1 1 1" specular="0" '
-            f'shininess="0" reflectance="0" emission="0"/>'
+            f'<material name="mat_{name}" texture="tex_{name}" rgba="1 1 1 1" '
+            f'specular="{spec.specular:.4g}" shininess="{spec.shininess:.4g}" reflectance="0" '
+            f'emission="{emission:.3g}"/>'
         )
     geoms: list[str] = []
     for b in scene.boxes:
-        tile = scene.materials[b.material].tile_m
-        v, uv, f = box_mesh(b, tile)
+        mat = scene.materials[b.material]
+        v, uv, f = box_mesh(b, mat.tile_m, mat.param("uv_rot", 0.0))
         assets.append(
             f'<mesh name="mesh_{b.name}" vertex="{_fmt(v)}" texcoord="{_fmt(uv)}" '
             f'face="{_fmt(f)}"/>'
@@ -95,25 +104,50 @@ def scene_xml(
     (x0, y0), (x1, y1) = scene.room_lo, scene.room_hi
     xm, ym, zt = 0.5 * (x0 + x1), 0.5 * (y0 + y1), scene.ceiling_z - 0.05
     nl = "\n    "
+    if scene.lights:
+        lights = nl.join(_light_xml(light) for light in scene.lights)
+        shadowsize = 2048 if scene.shadows else 0
+        amb = f"{scene.ambient:.4g}"
+    else:  # the legacy look (standard suite): two fixed directional lights, no shadows
+        lights = (
+            f'<light name="sun" directional="true" pos="{xm:.4g} {ym:.4g} {zt:.4g}" '
+            'dir="0.3 0.2 -1"\n           diffuse="0.35 0.35 0.35" specular="0 0 0" '
+            f'castshadow="false"/>{nl}'
+            f'<light name="fill" directional="true" pos="{xm:.4g} {ym:.4g} {zt:.4g}" '
+            'dir="-0.4 -0.3 -0.6"\n           diffuse="0.2 0.2 0.2" specular="0 0 0" '
+            'castshadow="false"/>'
+        )
+        shadowsize = 0
+        amb = "0.55"
     return f"""<mujoco model="monohazard_{scene.kind}_{scene.seed}">
   <compiler angle="radian"/>
   <statistic extent="{extent}" center="{xm:.4g} {ym:.4g} 1"/>
   <visual>
     <global offwidth="{width}" offheight="{height}"/>
-    <quality shadowsize="0"/>
+    <quality shadowsize="{shadowsize}"/>
     <map znear="{Z_NEAR / extent:.6g}" zfar="{Z_FAR / extent:.6g}"/>
-    <headlight active="1" ambient="0.55 0.55 0.55" diffuse="0 0 0" specular="0 0 0"/>
+    <headlight active="1" ambient="{amb} {amb} {amb}" diffuse="0 0 0" specular="0 0 0"/>
   </visual>
   <asset>
     {nl.join(assets)}
   </asset>
   <worldbody>
-    <light name="sun" directional="true" pos="{xm:.4g} {ym:.4g} {zt:.4g}" dir="0.3 0.2 -1"
-           diffuse="0.35 0.35 0.35" specular="0 0 0" castshadow="false"/>
-    <light name="fill" directional="true" pos="{xm:.4g} {ym:.4g} {zt:.4g}" dir="-0.4 -0.3 -0.6"
-           diffuse="0.2 0.2 0.2" specular="0 0 0" castshadow="false"/>
+    {lights}
     {nl.join(geoms)}
     <camera name="cam" mode="fixed" pos="0 0 1" quat="1 0 0 0" fovy="{fovy_deg:.9g}"/>
   </worldbody>
 </mujoco>
 """
+
+
+def _light_xml(light: Light) -> str:
+    p, d = light.pos, light.dir
+    a = light.attenuation
+    return (
+        f'<light name="{light.name}" directional="{str(light.directional).lower()}" '
+        f'pos="{p[0]:.4g} {p[1]:.4g} {p[2]:.4g}" dir="{d[0]:.4g} {d[1]:.4g} {d[2]:.4g}" '
+        f'diffuse="{light.diffuse:.4g} {light.diffuse:.4g} {light.diffuse:.4g}" '
+        f'specular="{light.specular:.4g} {light.specular:.4g} {light.specular:.4g}" '
+        f'castshadow="{str(light.castshadow).lower()}" cutoff="{light.cutoff:.4g}" '
+        f'attenuation="{a[0]:.4g} {a[1]:.4g} {a[2]:.4g}"/>'
+    )

@@ -26,6 +26,7 @@ from monohazard.errors import ConfigError
 from monohazard.geometry.camera import Mounting, PinholeCamera, camera_info_dict
 from monohazard.geometry.transforms import to_tum
 from monohazard.sim.check import MAX_RESIDUAL_P95, ResidualAccumulator, SimCheckError
+from monohazard.sim.effects import CameraEffects, frame_flow, margin_px
 from monohazard.sim.groundtruth import (
     DROPOFF,
     FREE,
@@ -37,7 +38,15 @@ from monohazard.sim.groundtruth import (
 )
 from monohazard.sim.mjcf import scene_xml
 from monohazard.sim.path import CameraPath, camera_path
-from monohazard.sim.scenes import BAND, DROP_Z, FOOTPRINT_ROLES, SUPPORT_ROLES, Box, Scene
+from monohazard.sim.scenes import (
+    BAND,
+    DROP_Z,
+    FOOTPRINT_ROLES,
+    SUPPORT_ROLES,
+    WALL_ROLES,
+    Box,
+    Scene,
+)
 from monohazard.sim.textures import default_cache_dir
 
 GENERATOR_VERSION = 1
@@ -64,7 +73,7 @@ def mask_code(box: Box) -> int:
         return DROPOFF
     if box.role == "ceiling":
         return OUTSIDE
-    if box.role in FOOTPRINT_ROLES or box.lo[2] <= BAND[0]:
+    if box.role in FOOTPRINT_ROLES or box.role in WALL_ROLES or box.lo[2] <= BAND[0]:
         return OBSTACLE
     if box.hi[2] > BAND[0] and box.lo[2] < BAND[1]:
         return OVERHANG
@@ -223,6 +232,7 @@ class SceneRenderer:
         geom_id: NDArray[np.int32],
         depth_m: NDArray[np.float64],
         world_T_cam: NDArray[np.float64],
+        camera: PinholeCamera | None = None,
     ) -> NDArray[np.uint8]:
         """Per-pixel ground-truth codes (H, W) of what each pixel shows (grid codes)."""
         lut = np.array(
@@ -236,10 +246,22 @@ class SceneRenderer:
         )
         if floor.any():
             rows, cols = np.nonzero(floor)
-            rays = self.camera.rays(np.column_stack([cols, rows]).astype(np.float64))
+            cam = camera if camera is not None else self.camera
+            rays = cam.rays(np.column_stack([cols, rows]).astype(np.float64))
             z_world = (rays * depth_m[rows, cols][:, None]) @ world_T_cam[2, :3] + world_T_cam[2, 3]
             out[rows[z_world < DROP_Z], cols[z_world < DROP_Z]] = DROPOFF
         return np.asarray(out, dtype=np.uint8)
+
+
+def write_camera_info(path: Path, camera: PinholeCamera, name: str = "monohazard_sim") -> None:
+    """``camera_info.yaml``: ROS camera_calibration fields plus the CameraInfo ``D`` list.
+
+    ``distortion_model`` is ``plumb_bob``; ``D`` = ``distortion_coefficients.data`` =
+    (k1, k2, p1, p2, k3) of OpenCV, zero for an ideal pinhole.
+    """
+    info = camera_info_dict(camera, name)
+    info["D"] = [float(d) for d in (camera.dist or (0.0, 0.0, 0.0, 0.0, 0.0))]
+    path.write_text(yaml.safe_dump(info, sort_keys=False))
 
 
 def _write_lines(path: Path, header: str, lines: list[str]) -> None:
@@ -320,12 +342,43 @@ def render_sequence(
     gt_lines: list[str] = []
     mask_lines: list[str] = []
     t_start = time.perf_counter()
-    with SceneRenderer(scene, camera, texture_dir) as rend:
+    effects: CameraEffects | None = None
+    render_camera = camera
+    margin = 0
+    raw_dist = scene.effects.get("distortion") if scene.effects else None
+    dist = [float(d) for d in raw_dist] if isinstance(raw_dist, list) and raw_dist else None
+    if scene.effects:
+        if dist:
+            margin = margin_px(camera, dist)
+            render_camera = PinholeCamera(
+                fx=camera.fx,
+                fy=camera.fy,
+                cx=camera.cx + margin,
+                cy=camera.cy + margin,
+                width=camera.width + 2 * margin,
+                height=camera.height + 2 * margin,
+            )
+        effects = CameraEffects(dict(scene.effects), camera, fps, margin)
+    crop = (slice(margin, margin + camera.height), slice(margin, margin + camera.width))
+    with SceneRenderer(scene, render_camera, texture_dir) as rend:
         acc = ResidualAccumulator(scene, rend.geom_boxes)
         for k in range(len(path)):
             stamp = f"{path.stamps[k]:.6f}"
             world_T_cam = path.world_T_cam[k]
-            rgb, depth, geom = rend.render(world_T_cam)
+            rgb_big, depth_big, geom_big = rend.render(world_T_cam)
+            depth, geom = depth_big[crop], geom_big[crop]
+            if effects is not None:
+                flow = None
+                if len(path) > 1 and float(scene.effects.get("exposure_ms") or 0.0) > 0:
+                    j0, j1 = (k, k + 1) if k + 1 < len(path) else (k - 1, k)
+                    flow = frame_flow(
+                        render_camera,
+                        depth_big.astype(np.float64),
+                        np.linalg.inv(path.world_T_cam[j0]) @ path.world_T_cam[j1],
+                    )
+                rgb = effects.apply(rgb_big, flow)
+            else:
+                rgb = rgb_big
             depth_mm = np.round(depth.astype(np.float64) * 1000.0)
             depth_mm[(depth_mm > 65535) | ~np.isfinite(depth_mm)] = 0
             depth_u16 = depth_mm.astype(np.uint16)
@@ -335,7 +388,7 @@ def render_sequence(
             acc.add(camera, depth_q, geom, world_T_cam)
             if masks:
                 cv2.imwrite(
-                    str(out / "masks" / f"{stamp}.png"), rend.mask(geom, depth_q, world_T_cam)
+                    str(out / "masks" / f"{stamp}.png"), rend.mask(geom, depth_q, world_T_cam, camera)
                 )
                 mask_lines.append(f"{stamp} masks/{stamp}.png")
             rgb_lines.append(f"{stamp} rgb/{stamp}.png")
@@ -357,9 +410,29 @@ def render_sequence(
             "# per-pixel ground-truth codes (grid codes)\n# timestamp filename\n",
             mask_lines,
         )
-    (out / "camera_info.yaml").write_text(
-        yaml.safe_dump(camera_info_dict(camera, "monohazard_sim"), sort_keys=False)
+    out_camera = PinholeCamera(
+        fx=camera.fx,
+        fy=camera.fy,
+        cx=camera.cx,
+        cy=camera.cy,
+        width=camera.width,
+        height=camera.height,
+        dist=tuple(dist) if dist else (),
     )
+    write_camera_info(out / "camera_info.yaml", out_camera)
+    if effects is not None:
+        (out / "ground_truth" / "effects.json").write_text(
+            json.dumps(
+                {
+                    "params": _finite(scene.effects),
+                    "exposure_gain": [round(g, 5) for g in effects.gains],
+                    "render_margin_px": margin,
+                    "note": "rgb/ is raw (distorted per camera_info.yaml D); depth/, masks/ are "
+                    "rectified to K",
+                },
+                indent=1,
+            )
+        )
     (out / "mounting.yaml").write_text(
         yaml.safe_dump(
             {
@@ -398,6 +471,7 @@ def render_sequence(
     (out / "ground_truth" / "hazards.json").write_text(json.dumps(hazards_dict(scene), indent=1))
     scene_doc = asdict(scene)
     scene_doc["render"] = {
+        "distortion": list(dist) if dist else None,
         "n_frames": len(path),
         "fps": fps,
         "speed": speed,

@@ -26,8 +26,10 @@ DROP_Z = -0.05
 
 #: Walkable surfaces (tops of these boxes are floor).
 SUPPORT_ROLES = frozenset({"floor", "lower_floor", "tread"})
-#: Groups whose whole footprint counts as obstacle (chairs, stools).
-FOOTPRINT_ROLES = frozenset({"chair", "stool"})
+#: Groups whose whole footprint counts as obstacle (chairs, stools, benches).
+FOOTPRINT_ROLES = frozenset({"chair", "stool", "bench"})
+#: Flat things on a wall (posters, doors, skirting boards): standing structure like the wall.
+WALL_ROLES = frozenset({"wall", "decor"})
 
 WALL_T = 0.15
 
@@ -155,6 +157,44 @@ class PathSpec:
     yaw_period: float
     yaw_phase: float
     hazard_distance: float
+    bob_amp: float = 0.0
+    bob_freq: float = 1.5
+    pitch_wobble: float = 0.0
+    stops: tuple[tuple[float, float, float], ...] = ()
+
+
+@dataclass(frozen=True)
+class Light:
+    """A MuJoCo light (see the MJCF ``light`` element).
+
+    Attributes
+    ----------
+    name : str
+    pos : tuple of float
+        World position, metres.
+    dir : tuple of float
+        Direction the light points (need not be normalised).
+    diffuse : float
+        Grey diffuse intensity.
+    specular : float
+        Grey specular intensity (highlights on glossy materials).
+    directional : bool
+    castshadow : bool
+    cutoff : float
+        Spot cone half-angle, degrees (ignored for directional lights).
+    attenuation : tuple of float
+        Constant, linear, quadratic attenuation.
+    """
+
+    name: str
+    pos: XYZ
+    dir: XYZ
+    diffuse: float
+    specular: float = 0.0
+    directional: bool = False
+    castshadow: bool = False
+    cutoff: float = 180.0
+    attenuation: XYZ = (1.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -187,6 +227,13 @@ class Scene:
     overhangs: tuple[Overhang, ...]
     path: PathSpec
     version: int = SCENE_VERSION
+    lights: tuple[Light, ...] = ()
+    ambient: float = 0.55
+    shadows: bool = False
+    emissive: tuple[str, ...] = ()
+    factors: dict[str, object] = field(default_factory=dict)
+    camera: dict[str, object] = field(default_factory=dict)
+    effects: dict[str, object] = field(default_factory=dict)
 
     @property
     def hazard_free(self) -> bool:
@@ -749,8 +796,8 @@ _KINDS: dict[str, Callable[[_Builder], Scene]] = {
     "cafe": _cafe_scene,
 }
 
-#: Scene kinds :func:`make_scene` knows.
-KINDS: tuple[str, ...] = tuple(_KINDS)
+#: Scene kinds :func:`make_scene` knows (``random``: :mod:`monohazard.sim.random_scene`).
+KINDS: tuple[str, ...] = (*_KINDS, "random")
 #: Kinds without drop-offs or overhangs (false-alarm checks).
 HAZARD_FREE_KINDS = frozenset({"open", "cafe"})
 
@@ -771,10 +818,14 @@ def make_scene(kind: str, seed: int) -> Scene:
     ConfigError
         For an unknown kind (the message lists the known ones) or a negative seed.
     """
-    if kind not in _KINDS:
+    if kind not in _KINDS and kind != "random":
         raise ConfigError("scene", f"unknown scene kind {kind!r}; known kinds: {', '.join(KINDS)}")
     if int(seed) < 0:
         raise ConfigError("scene", f"seed: expected a non-negative integer, got {seed}")
+    if kind == "random":
+        from monohazard.sim.random_scene import random_scene
+
+        return random_scene(int(seed))
     salt = sum((i + 1) * ord(c) for i, c in enumerate("mixed" if kind == "demo" else kind))
     rng = np.random.default_rng([int(seed), salt, SCENE_VERSION])
     return _KINDS[kind](_Builder(kind=kind, seed=int(seed), rng=rng))

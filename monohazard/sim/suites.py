@@ -10,13 +10,24 @@ from pathlib import Path
 from typing import Any
 
 from monohazard.errors import ConfigError
+from monohazard.sim.random_scene import RANDOM_VERSION
 from monohazard.sim.scenes import SCENE_VERSION, make_scene
 from monohazard.sim.textures import TEXTURE_VERSION
 
+#: Seeds of the randomized splits (disjoint ranges; kind ``random``, docs/SIM.md).
+TRAIN_SEEDS = range(1000, 1064)
+VALIDATION_SEEDS = range(2000, 2032)
+#: CI: stairs, a table ahead and a hazard-free room with a dark stripe (all 640x480).
+SMOKE_SEEDS = (9008, 9007, 9010)
+
 #: Scenes of each suite as (kind, seed).
 SUITES: dict[str, list[tuple[str, int]]] = {
-    # CI: one drop-off, one overhang, one hazard-free scene; rendered short (SUITE_RENDER).
-    "smoke": [("stairs", 1), ("table", 1), ("cafe", 1)],
+    # Randomized splits: tune on train only, report on validation (never tuned on).
+    "train": [("random", s) for s in TRAIN_SEEDS],
+    "validation": [("random", s) for s in VALIDATION_SEEDS],
+    "smoke": [("random", s) for s in SMOKE_SEEDS],
+    # Legacy: the first generator's look, kept so that old figures stay comparable.
+    "smoke_legacy": [("stairs", 1), ("table", 1), ("cafe", 1)],
     "standard": [
         ("stairs", 1),
         ("stairs", 2),
@@ -37,7 +48,10 @@ SUITES: dict[str, list[tuple[str, int]]] = {
 
 #: Render parameters per suite (passed to :func:`ensure_scene`).
 SUITE_RENDER: dict[str, dict[str, Any]] = {
-    "smoke": {"n_frames": 50},
+    "train": {},
+    "validation": {},
+    "smoke": {"n_frames": 40},
+    "smoke_legacy": {"n_frames": 50},
     "standard": {},
 }
 
@@ -82,7 +96,8 @@ def cache_key(kind: str, seed: int, render_kw: dict[str, Any]) -> str:
         "kind": kind,
         "seed": int(seed),
         "render": {k: render_kw[k] for k in sorted(render_kw)},
-        "versions": [GENERATOR_VERSION, SCENE_VERSION, TEXTURE_VERSION],
+        "versions": [GENERATOR_VERSION, SCENE_VERSION, TEXTURE_VERSION]
+        + ([RANDOM_VERSION] if kind == "random" else []),
     }
     digest = hashlib.sha1(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:12]
     return f"{kind}_{seed}_{digest}"
@@ -110,6 +125,10 @@ def ensure_scene(kind: str, seed: int, cache_dir: str | Path, **render_kw: Any) 
 
     root = Path(cache_dir)
     scene = make_scene(kind, seed)  # validates kind and seed before anything is written
+    if scene.camera:  # randomized scenes carry their own camera; explicit arguments win
+        from monohazard.sim.random_scene import render_kwargs
+
+        render_kw = {**render_kwargs(scene), **render_kw}
     final = root / cache_key(kind, seed, render_kw)
     if (final / ".complete").exists():
         return final

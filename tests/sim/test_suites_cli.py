@@ -28,11 +28,11 @@ def test_suites_content() -> None:
         and std["mixed"] == 2
     )
     assert sum(std[k] for k in HAZARD_FREE_KINDS) >= 3 and std["cafe"] >= 1
-    assert 2 <= len(SUITES["smoke"]) <= 3 and any(
-        k in HAZARD_FREE_KINDS for k, _ in SUITES["smoke"]
+    assert 2 <= len(SUITES["smoke_legacy"]) <= 3 and any(
+        k in HAZARD_FREE_KINDS for k, _ in SUITES["smoke_legacy"]
     )
     assert all(k in KINDS for s in SUITES.values() for k, _ in s)
-    with pytest.raises(ConfigError, match=r"unknown suite 'huge'.*smoke, standard"):
+    with pytest.raises(ConfigError, match=r"unknown suite 'huge'.*train, validation, smoke"):
         suite("huge")
 
 
