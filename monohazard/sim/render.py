@@ -369,7 +369,7 @@ def render_sequence(
             depth, geom = depth_big[crop], geom_big[crop]
             if effects is not None:
                 flow = None
-                if len(path) > 1 and float(scene.effects.get("exposure_ms") or 0.0) > 0:
+                if len(path) > 1 and effects.params.get("exposure_ms"):
                     j0, j1 = (k, k + 1) if k + 1 < len(path) else (k - 1, k)
                     flow = frame_flow(
                         render_camera,
