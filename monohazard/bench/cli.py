@@ -22,6 +22,19 @@ def add_bench_parsers(sub: Any) -> None:
     b.add_argument("--max-scenes", type=int, default=None)
     b.set_defaults(func=_cmd_bench)
 
+    c = sub.add_parser(
+        "calibrate",
+        help="fit each cue's per-class weight on a suite (train) and write a fused configuration",
+    )
+    c.add_argument("--suite", default="train", help="suite to fit on (default train; never validation)")
+    c.add_argument("--base", type=Path, default=None, help="config to re-weight (default configs/bench/fused.yaml)")
+    c.add_argument("--write", type=Path, default=None, help="output (default configs/bench/fused_calibrated.yaml)")
+    c.add_argument("--out", type=Path, default=Path("calibrate_out"), help="bench outputs of the single-cue runs")
+    c.add_argument("--cache", type=Path, default=None)
+    c.add_argument("--jobs", type=int, default=1)
+    c.add_argument("--max-scenes", type=int, default=None)
+    c.set_defaults(func=_cmd_calibrate)
+
     k = sub.add_parser("soak", help="run many frames of a scene and report memory over time")
     k.add_argument("scene", type=Path, help="a sequence folder (e.g. a rendered scene)")
     k.add_argument("--config", type=Path, default=None, help="default: configs/default.yaml")
@@ -44,11 +57,59 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     results = run_bench(
         args.suite, args.configs, args.out, args.cache, args.threads, args.max_scenes, jobs=args.jobs
     )
+    from monohazard.bench.breakdown import breakdown, breakdown_json, format_breakdown, worst_factors
+    from monohazard.bench.calibration import format_ece, write_calibration
+
     table = format_table(results, threads=args.threads)
-    print(table)
-    (args.out / "table.md").write_text(table + "\n")
-    write_json(results, args.out / "results.json")
+    rows = breakdown(results)
+    parts = [table]
+    if any(r.value != r.config for r in rows):
+        parts += ["", f"Per-factor breakdown (suite {args.suite}):", "", format_breakdown(rows)]
+        for r in results:
+            worst = worst_factors(rows, r.name)
+            if worst:
+                parts.append(f"\n{r.name}, worst factors: " + "; ".join(worst))
+    cal = write_calibration(results, args.out, args.suite)
+    if cal["configs"]:
+        parts += ["", f"Calibration (suite {args.suite}; reliability diagrams in {args.out / 'calibration'}):", ""]
+        parts.append(format_ece(cal))
+    text = "\n".join(parts)
+    print(text)
+    (args.out / "table.md").write_text(text + "\n")
+    write_json(results, args.out / "results.json", breakdown_json(rows))
     print(f"\nmonohazard bench: {len(results)} configurations on suite {args.suite!r}; {args.out / 'results.json'}")
+    return 0
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from monohazard.bench.calibration import calibrated_config, fit_weights
+    from monohazard.bench.run import BENCH_CONFIGS, run_bench
+    from monohazard.errors import ConfigError
+
+    if args.suite == "validation":
+        raise ConfigError("--suite", "calibrating on 'validation' would tune on the reported split; use train")
+    base = args.base or BENCH_CONFIGS / "fused.yaml"
+    import yaml
+
+    try:
+        cues = [str(c["name"]) for c in yaml.safe_load(base.read_text())["cues"]]
+    except (OSError, KeyError, TypeError) as exc:
+        raise ConfigError(base, f"cannot read the cue list: {exc}") from exc
+    single = [c for c in cues if (BENCH_CONFIGS / f"{c}.yaml").exists()]
+    if not single:
+        raise ConfigError(base, f"no single-cue configuration in {BENCH_CONFIGS} for cues {cues}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    results = run_bench(args.suite, single, args.out, args.cache, 1, args.max_scenes, jobs=args.jobs)
+    per_cue = {r.name: r for r in results if r.scenes}
+    weights = fit_weights(per_cue)
+    n = len(next(iter(per_cue.values())).scenes) if per_cue else 0
+    header = (
+        f"# {base.stem} with per-class cue weights fitted by `monohazard calibrate --suite {args.suite}`\n"
+        f"# (logistic fit of the single-cue final maps on {n} scenes of split '{args.suite}'; never validation).\n"
+    )
+    target = args.write or BENCH_CONFIGS / f"{base.stem}_calibrated.yaml"
+    target.write_text(calibrated_config(base, weights, header))
+    print(f"monohazard calibrate: weights {weights}; wrote {target}")
     return 0
 
 

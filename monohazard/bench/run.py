@@ -12,8 +12,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from monohazard.bench.score import (
+    DROPOFF,
+    OBSTACLE,
+    OUTSIDE,
+    OVERHANG,
     DetectionTracker,
     GroundTruth,
     SceneScore,
@@ -45,6 +50,8 @@ class ConfigResult:
     fps: float = 0.0
     frames: int = 0
     errors: list[str] = field(default_factory=list)
+    #: per class, per scene: (scene, flat cell indices, log-odds, labels) for calibration
+    cells: dict[str, list[tuple[str, Any, Any, Any]]] = field(default_factory=dict)
 
     def mean(self, cls: str, key: str) -> float | None:
         vals = [getattr(getattr(s, cls), key) for s in self.scenes]
@@ -135,7 +142,32 @@ def score_run(
         ).astype(bool)
     s = score_maps(gt, lethal, views.seen, scene=scene_dir.name)
     s.detection_distance = det.distance
-    return s, {"ms_per_frame": summary.ms_per_frame, "fps": summary.fps, "frames": summary.frames}
+    cells = calibration_cells(gt, final, views.seen, state["world_T_odom"])
+    return s, {"ms_per_frame": summary.ms_per_frame, "fps": summary.fps, "frames": summary.frames, "cells": cells}
+
+
+def calibration_cells(
+    gt: GroundTruth, final: Any, seen: NDArray[np.bool_], world_T_odom: NDArray[np.float64]
+) -> dict[str, tuple[NDArray[np.int64], NDArray[np.float32], NDArray[np.bool_]]]:
+    """Per class: flat indices of the evaluated ground-truth cells, the map's log-odds there, labels.
+
+    Evaluated cells: observed (docs/BENCHMARK.md) and not obstacle / outside. Label: the cell's
+    ground truth is that class (``dropoff``: any floor below the drop threshold).
+    """
+    care = seen & (gt.codes != OBSTACLE) & (gt.codes != OUTSIDE)
+    idx = np.flatnonzero(care)
+    out = {}
+    for name, code in (("dropoff", DROPOFF), ("overhang", OVERHANG)):
+        L = sample_run_grid(
+            gt,
+            np.asarray(final[f"{name}_logodds"], np.float32),
+            float(final["resolution"]),
+            tuple(final["origin_xy"]),
+            world_T_odom,
+            0.0,
+        )
+        out[name] = (idx, np.asarray(L.ravel()[idx], np.float32), (gt.codes.ravel()[idx] == code))
+    return out
 
 
 def available_configs() -> list[str]:
@@ -236,6 +268,8 @@ def run_bench(
                 r.errors.append(s)
                 continue
             r.scenes.append(s)
+            for cls, (idx, L, y) in info.get("cells", {}).items():
+                r.cells.setdefault(cls, []).append((s.scene, idx, L, y))
             r.frames += info["frames"]
             for k, v in info["ms_per_frame"].items():
                 r.ms_per_frame[k] = r.ms_per_frame.get(k, 0.0) + v * info["frames"]
@@ -290,8 +324,9 @@ def format_table(results: list[ConfigResult], oracle: str = "oracle", threads: i
     return "\n".join(lines)
 
 
-def write_json(results: list[ConfigResult], path: Path) -> None:
-    doc = []
+def write_json(results: list[ConfigResult], path: Path, breakdown: list[dict[str, Any]] | None = None) -> None:
+    """``results.json``: per configuration the pooled figures and every scene's figures and factors."""
+    doc: list[dict[str, Any]] = []
     for r in results:
         doc.append(
             {
@@ -304,6 +339,7 @@ def write_json(results: list[ConfigResult], path: Path) -> None:
                 "overhang": dict(zip(("recall", "precision", "f1"), r.micro("overhang"), strict=True)),
                 "false_alarm_rate": r.false_alarm(),
                 "scenes": [s.as_dict() for s in r.scenes],
+                "breakdown": [b for b in breakdown or [] if b["config"] == r.name],
             }
         )
     path.write_text(json.dumps(doc, indent=1))

@@ -28,6 +28,9 @@ def test_bench_prints_table_and_json(tiny_suite: Path, capsys: pytest.CaptureFix
     res = json.loads((out / "results.json").read_text())
     assert res[0]["name"] == "oracle" and res[0]["frames"] == 6
     assert res[0]["scenes"][0]["scene"] == "stairs_1"
+    assert res[0]["scenes"][0]["factors"]["hazard"] == "stairs"
+    assert (out / "calibration.json").exists() and (out / "calibration" / "oracle.png").stat().st_size > 0
+    assert "drop ECE" in text
 
 
 def test_bench_unknown_suite_is_one_line_error(tiny_suite: Path, capsys: pytest.CaptureFixture[str]) -> None:
