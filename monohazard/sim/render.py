@@ -16,15 +16,13 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from monohazard.errors import ConfigError
-from monohazard.geometry.camera import Mounting, PinholeCamera, camera_info_dict
-from monohazard.geometry.transforms import to_tum
+from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.io.writer import SequenceWriter
 from monohazard.sim.check import MAX_RESIDUAL_P95, ResidualAccumulator, SimCheckError
 from monohazard.sim.effects import CameraEffects, frame_flow, margin_px
 from monohazard.sim.groundtruth import (
@@ -253,21 +251,6 @@ class SceneRenderer:
         return np.asarray(out, dtype=np.uint8)
 
 
-def write_camera_info(path: Path, camera: PinholeCamera, name: str = "monohazard_sim") -> None:
-    """``camera_info.yaml``: ROS camera_calibration fields plus the CameraInfo ``D`` list.
-
-    ``distortion_model`` is ``plumb_bob``; ``D`` = ``distortion_coefficients.data`` =
-    (k1, k2, p1, p2, k3) of OpenCV, zero for an ideal pinhole.
-    """
-    info = camera_info_dict(camera, name)
-    info["D"] = [float(d) for d in (camera.dist or (0.0, 0.0, 0.0, 0.0, 0.0))]
-    path.write_text(yaml.safe_dump(info, sort_keys=False))
-
-
-def _write_lines(path: Path, header: str, lines: list[str]) -> None:
-    path.write_text(header + "".join(line + "\n" for line in lines))
-
-
 def render_sequence(
     scene: Scene,
     out_dir: str | Path,
@@ -331,16 +314,9 @@ def render_sequence(
     path: CameraPath = camera_path(
         scene, mounting=mounting, fps=fps, speed=speed, n_frames=n_frames
     )
-    for sub in ("rgb", "depth", "ground_truth") + (("masks",) if masks else ()):
-        (out / sub).mkdir(parents=True, exist_ok=True)
-    for sub in ("rgb", "depth", "masks"):  # no stale frames from an earlier, longer render
-        for old in (out / sub).glob("*.png") if (out / sub).is_dir() else ():
-            old.unlink()
+    writer = SequenceWriter(out, depth_scale=1000.0)
+    (out / "ground_truth").mkdir(parents=True, exist_ok=True)
     acc: ResidualAccumulator
-    rgb_lines: list[str] = []
-    depth_lines: list[str] = []
-    gt_lines: list[str] = []
-    mask_lines: list[str] = []
     t_start = time.perf_counter()
     effects: CameraEffects | None = None
     render_camera = camera
@@ -363,7 +339,6 @@ def render_sequence(
     with SceneRenderer(scene, render_camera, texture_dir) as rend:
         acc = ResidualAccumulator(scene, rend.geom_boxes)
         for k in range(len(path)):
-            stamp = f"{path.stamps[k]:.6f}"
             world_T_cam = path.world_T_cam[k]
             rgb_big, depth_big, geom_big = rend.render(world_T_cam)
             depth, geom = depth_big[crop], geom_big[crop]
@@ -379,37 +354,13 @@ def render_sequence(
                 rgb = effects.apply(rgb_big, flow)
             else:
                 rgb = rgb_big
-            depth_mm = np.round(depth.astype(np.float64) * 1000.0)
-            depth_mm[(depth_mm > 65535) | ~np.isfinite(depth_mm)] = 0
-            depth_u16 = depth_mm.astype(np.uint16)
-            cv2.imwrite(str(out / "rgb" / f"{stamp}.png"), rgb[..., ::-1])
-            cv2.imwrite(str(out / "depth" / f"{stamp}.png"), depth_u16)
-            depth_q = depth_u16.astype(np.float64) / 1000.0
+            t = float(path.stamps[k])
+            depth_q = writer.add(t, rgb, depth, world_T_cam=world_T_cam)
+            assert depth_q is not None
             acc.add(camera, depth_q, geom, world_T_cam)
             if masks:
-                cv2.imwrite(
-                    str(out / "masks" / f"{stamp}.png"), rend.mask(geom, depth_q, world_T_cam, camera)
-                )
-                mask_lines.append(f"{stamp} masks/{stamp}.png")
-            rgb_lines.append(f"{stamp} rgb/{stamp}.png")
-            depth_lines.append(f"{stamp} depth/{stamp}.png")
-            gt_lines.append(stamp + " " + " ".join(f"{v:.9f}" for v in to_tum(world_T_cam)))
+                writer.add_mask(t, rend.mask(geom, depth_q, world_T_cam, camera))
     elapsed = time.perf_counter() - t_start
-    _write_lines(out / "rgb.txt", "# color images\n# timestamp filename\n", rgb_lines)
-    _write_lines(
-        out / "depth.txt", "# depth maps (16-bit PNG, mm)\n# timestamp filename\n", depth_lines
-    )
-    _write_lines(
-        out / "groundtruth.txt",
-        "# world_T_cam (OpenCV optical frame)\n# timestamp tx ty tz qx qy qz qw\n",
-        gt_lines,
-    )
-    if masks:
-        _write_lines(
-            out / "masks.txt",
-            "# per-pixel ground-truth codes (grid codes)\n# timestamp filename\n",
-            mask_lines,
-        )
     out_camera = PinholeCamera(
         fx=camera.fx,
         fy=camera.fy,
@@ -419,7 +370,20 @@ def render_sequence(
         height=camera.height,
         dist=tuple(dist) if dist else (),
     )
-    write_camera_info(out / "camera_info.yaml", out_camera)
+    writer.close(
+        out_camera,
+        mounting,
+        {
+            "fps": float(fps),
+            "frames": len(path),
+            "generator": "monohazard.sim",
+            "generator_version": GENERATOR_VERSION,
+            "scene": {"kind": scene.kind, "seed": scene.seed},
+            "speed": float(speed),
+            "render_seconds": round(elapsed, 3),
+        },
+        camera_name="monohazard_sim",
+    )
     if effects is not None:
         (out / "ground_truth" / "effects.json").write_text(
             json.dumps(
@@ -433,34 +397,6 @@ def render_sequence(
                 indent=1,
             )
         )
-    (out / "mounting.yaml").write_text(
-        yaml.safe_dump(
-            {
-                "height": mounting.height,
-                "pitch": mounting.pitch,
-                "roll": mounting.roll,
-                "yaw": mounting.yaw,
-                "x": mounting.x,
-                "y": mounting.y,
-            },
-            sort_keys=False,
-        )
-    )
-    (out / "sequence.yaml").write_text(
-        yaml.safe_dump(
-            {
-                "depth_scale": 1000,
-                "fps": float(fps),
-                "frames": len(path),
-                "generator": "monohazard.sim",
-                "generator_version": GENERATOR_VERSION,
-                "scene": {"kind": scene.kind, "seed": scene.seed},
-                "speed": float(speed),
-                "render_seconds": round(elapsed, 3),
-            },
-            sort_keys=False,
-        )
-    )
     grid = make_grid(scene)
     np.savez_compressed(
         out / "ground_truth" / "grid.npz",

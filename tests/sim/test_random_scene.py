@@ -12,6 +12,7 @@ import pytest
 import yaml
 
 from monohazard.geometry.camera import Mounting, PinholeCamera, load_camera_info
+from monohazard.io.writer import write_camera_info
 from monohazard.sim.effects import CameraEffects, distort_points, distortion_maps, draw_effects, margin_px
 from monohazard.sim.groundtruth import DROPOFF, OVERHANG, hazards_dict, make_grid, obstacle_footprints
 from monohazard.sim.path import camera_path
@@ -25,7 +26,6 @@ from monohazard.sim.random_scene import (
     random_scene,
     render_kwargs,
 )
-from monohazard.sim.render import write_camera_info
 from monohazard.sim.scenes import make_scene
 from monohazard.sim.suites import SUITES, TRAIN_SEEDS, VALIDATION_SEEDS
 

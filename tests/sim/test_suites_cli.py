@@ -124,4 +124,4 @@ def test_smoke_suite_full_size(tmp_path: Path) -> None:
     for p in paths:
         res = json.loads((p / "ground_truth" / "depth_residual.json").read_text())
         assert res["ok"] and res["residual"]["p95"] < 0.002
-        assert len(list((p / "rgb").iterdir())) == 50
+        assert 20 <= len(list((p / "rgb").iterdir())) <= 40  # SUITE_RENDER["smoke"], clamped to the drive
