@@ -19,6 +19,7 @@ from monohazard.bench.score import (
     OBSTACLE,
     OUTSIDE,
     OVERHANG,
+    ClassScore,
     DetectionTracker,
     GroundTruth,
     SceneScore,
@@ -201,15 +202,65 @@ def _score_scene(
     factors = scene_factors(scene_dir)
     rows: list[tuple[str, SceneScore | str, dict[str, Any]]] = []
     for n, path in configs:
+        run_dir = out / n / name_of
+        key = _score_key(scene_dir, Path(path))
+        cached = _load_score(run_dir, key)
+        if cached is not None:
+            rows.append((n, cached[0], cached[1]))
+            continue
         try:
-            s, info = score_run(scene_dir, load_config(Path(path)), out / n / name_of)
+            s, info = score_run(scene_dir, load_config(Path(path)), run_dir)
         except MonohazardError as exc:
             rows.append((n, f"{name_of}: {exc}", {}))
             continue
         s.scene = name_of
         s.factors = factors
+        _save_score(run_dir, key, s, info)
         rows.append((n, s, info))
     return rows
+
+
+def _score_key(scene_dir: Path, config: Path) -> str:
+    """Identity of a scored run: the rendered scene (its cache name) and the config's text."""
+    import hashlib
+
+    h = hashlib.sha1(config.read_bytes())
+    h.update(scene_dir.resolve().name.encode())
+    return h.hexdigest()[:16]
+
+
+def _save_score(run_dir: Path, key: str, s: SceneScore, info: dict[str, Any]) -> None:
+    """``score.json`` + ``cells.npz`` next to the run: a rerun with the same key reuses them."""
+    cells = info.get("cells", {})
+    arrays = {f"{c}_{k}": v for c, arr in cells.items() for k, v in zip(("idx", "L", "y"), arr, strict=True)}
+    np.savez_compressed(run_dir / "cells.npz", **arrays)
+    doc = {"key": key, "score": s.as_dict(), "info": {k: v for k, v in info.items() if k != "cells"}}
+    tmp = run_dir / ".score.json.tmp"
+    tmp.write_text(json.dumps(doc))
+    tmp.replace(run_dir / "score.json")
+
+
+def _load_score(run_dir: Path, key: str) -> tuple[SceneScore, dict[str, Any]] | None:
+    try:
+        doc = json.loads((run_dir / "score.json").read_text())
+        if doc.get("key") != key:
+            return None
+        z = np.load(run_dir / "cells.npz")
+    except (OSError, ValueError):
+        return None
+    d = doc["score"]
+    s = SceneScore(
+        scene=d["scene"],
+        dropoff=ClassScore(**d["dropoff"]),
+        overhang=ClassScore(**d["overhang"]),
+        false_alarm_rate=d["false_alarm_rate"],
+        free_observed=d["free_observed"],
+        detection_distance=d["detection_distance"],
+        factors=d["factors"],
+    )
+    info = dict(doc["info"])
+    info["cells"] = {c: (z[f"{c}_idx"], z[f"{c}_L"], z[f"{c}_y"]) for c in ("dropoff", "overhang") if f"{c}_idx" in z}
+    return s, info
 
 
 def run_bench(

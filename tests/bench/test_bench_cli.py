@@ -56,3 +56,16 @@ def test_bench_accepts_a_config_path(tiny_suite: Path) -> None:
     assert main(["bench", "--suite", "tiny", "--configs", str(cfg), "--out", str(out)]) == 0
     assert json.loads((out / "results.json").read_text())[0]["name"] == "my_oracle"
     assert (out / "my_oracle" / "stairs_1" / "final.npz").exists()
+
+
+def test_bench_rerun_reuses_stored_scores(tiny_suite: Path) -> None:
+    out = tiny_suite / "bench"
+    assert main(["bench", "--suite", "tiny", "--configs", "oracle", "--out", str(out)]) == 0
+    first = json.loads((out / "results.json").read_text())
+    stored = out / "oracle" / "stairs_1" / "score.json"
+    mtime = stored.stat().st_mtime_ns
+    (out / "oracle" / "stairs_1" / "final.npz").unlink()  # not needed when the score is stored
+    assert main(["bench", "--suite", "tiny", "--configs", "oracle", "--out", str(out)]) == 0
+    assert stored.stat().st_mtime_ns == mtime
+    again = json.loads((out / "results.json").read_text())
+    assert again[0]["dropoff"] == first[0]["dropoff"] and again[0]["scenes"] == first[0]["scenes"]
