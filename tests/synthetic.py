@@ -8,14 +8,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
-from monohazard.geometry.camera import Mounting, PinholeCamera, camera_info_dict
+from monohazard.geometry.camera import Mounting, PinholeCamera
 from monohazard.geometry.transforms import make_transform, rot_z
-from monohazard.io.trajectory import write_tum_trajectory
+from monohazard.io.writer import SequenceWriter
 
 Box = tuple[tuple[float, float, float], tuple[float, float, float]]
 
@@ -68,28 +66,12 @@ def write_sequence(
     """Write a TUM-style folder driving along +x from x=0 toward the drop at DROP_X."""
     cam = camera or PinholeCamera.from_fov(160, 120, 65.0)
     mnt = mounting or Mounting(height=1.0)
-    root.mkdir(parents=True, exist_ok=True)
-    (root / "rgb").mkdir(exist_ok=True)
-    (root / "depth").mkdir(exist_ok=True)
+    writer = SequenceWriter(root)
     rng = np.random.default_rng(0)
     texture = rng.integers(0, 255, (cam.height, cam.width, 3), dtype=np.uint8)
-    stamps, poses, rgb_lines, depth_lines = [], [], [], []
     for k in range(n_frames):
         t = k / fps
         world_T_base = make_transform(rot_z(0.0), [speed * t, 0.0, 0.0])
         world_T_cam = world_T_base @ mnt.base_T_cam
-        depth = render_depth(cam, world_T_cam, SCENE)
-        name = f"{t:.6f}.png"
-        cv2.imwrite(str(root / "rgb" / name), texture)
-        cv2.imwrite(str(root / "depth" / name), np.rint(depth * 1000).astype(np.uint16))
-        stamps.append(t)
-        poses.append(world_T_cam)
-        rgb_lines.append(f"{t:.6f} rgb/{name}")
-        depth_lines.append(f"{t:.6f} depth/{name}")
-    (root / "rgb.txt").write_text("# timestamp filename\n" + "\n".join(rgb_lines) + "\n")
-    (root / "depth.txt").write_text("# timestamp filename\n" + "\n".join(depth_lines) + "\n")
-    write_tum_trajectory(root / "groundtruth.txt", stamps, np.asarray(poses))
-    (root / "camera_info.yaml").write_text(yaml.safe_dump(camera_info_dict(cam)))
-    (root / "mounting.yaml").write_text(yaml.safe_dump({"height": mnt.height, "pitch": mnt.pitch}))
-    (root / "sequence.yaml").write_text(yaml.safe_dump({"depth_scale": 1000.0, "fps": fps}))
-    return root
+        writer.add(t, texture, render_depth(cam, world_T_cam, SCENE), world_T_cam=world_T_cam)
+    return writer.close(cam, mnt, {"fps": fps})

@@ -7,7 +7,7 @@ import pytest
 
 from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera
-from monohazard.odometry.synthetic import FloorScene, default_rig, unicycle_trajectory
+from monohazard.sim.floor_plane import FloorScene, default_rig, unicycle_trajectory
 
 
 @pytest.fixture(scope="session")

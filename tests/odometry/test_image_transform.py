@@ -12,8 +12,8 @@ from monohazard.geometry.camera import PinholeCamera
 from monohazard.odometry.config import OdometryConfig
 from monohazard.odometry.errors import OdometryError
 from monohazard.odometry.image_transform import ImageTransform, ImageTransformConfig, harris_corners, similarity_params
-from monohazard.odometry.synthetic import floor_texture
 from monohazard.odometry.visual import VisualOdometryConfig
+from monohazard.sim.floor_plane import floor_texture
 
 CAM = PinholeCamera.from_fov(640, 480, 70.0)
 

@@ -8,8 +8,8 @@ import pytest
 from monohazard.frame import Frame
 from monohazard.geometry.transforms import se2, se2_from_se3, se2_params
 from monohazard.odometry.errors import OdometryError
-from monohazard.odometry.synthetic import unicycle_trajectory
 from monohazard.odometry.visual import PlanarSmoother, VisualOdometry, VisualOdometryConfig
+from monohazard.sim.floor_plane import unicycle_trajectory
 
 
 def _err(a: np.ndarray, b: np.ndarray) -> np.ndarray:

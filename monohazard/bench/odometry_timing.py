@@ -2,7 +2,7 @@
 
 Usage::
 
-    python -m monohazard.odometry.bench_odometry [--frames 150] [--tum /work/shared/data/tum_fr3_long_office_household]
+    python -m monohazard.bench.odometry_timing [--frames 150] [--tum /work/shared/data/tum_fr3_long_office_household]
 
 Prints markdown tables: median and 90th-percentile ms/frame of every front end as the paper's
 image transform (``image_transform``, with and without the floor metric step) and as visual
@@ -30,8 +30,8 @@ from monohazard.io.trajectory import load_tum_trajectory
 from monohazard.odometry.base import OdometrySource
 from monohazard.odometry.errors import OdometryError
 from monohazard.odometry.image_transform import ImageTransform, ImageTransformConfig, similarity_params
-from monohazard.odometry.synthetic import FloorScene, default_rig, unicycle_trajectory
 from monohazard.odometry.visual import VisualOdometry, VisualOdometryConfig
+from monohazard.sim.floor_plane import FloorScene, default_rig, unicycle_trajectory
 
 DETECTORS = ("sift", "orb", "klt")
 
@@ -95,7 +95,7 @@ def _angle_errors(frames: list[Frame], infos: list[dict[str, float]], fails: lis
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
-        prog="python -m monohazard.odometry.bench_odometry", description="odometry timing table"
+        prog="python -m monohazard.bench.odometry_timing", description="odometry timing table"
     )
     ap.add_argument("--frames", type=int, default=150)
     ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (1 = the single-core target)")

@@ -2,8 +2,8 @@
 
 Usage::
 
-    python -m monohazard.odometry.evaluate SEQ [SEQ ...] [--sources vo,sift,orb,klt,external] [--max-frames N]
-    python -m monohazard.odometry.evaluate --make-synthetic DIR      # write the synthetic floor sequences
+    python -m monohazard.bench.odometry_eval SEQ [SEQ ...] [--sources vo,sift,orb,klt,external] [--max-frames N]
+    python -m monohazard.bench.odometry_eval --make-synthetic DIR      # write the synthetic floor sequences
 
 Each source runs alone (inside an :class:`~monohazard.odometry.chain.OdometryChain`, so a failed frame holds
 the pose). The estimate ``odom_T_base`` is placed in the world by the first ground-truth pose
@@ -175,7 +175,7 @@ def run(seq_dir: Path, source: str, max_frames: int | None) -> Result:
 
 def make_synthetic(root: Path) -> list[Path]:
     """Write the synthetic floor benchmark sequences (600 frames each, 30 Hz) under ``root``."""
-    from monohazard.odometry.synthetic import FloorScene, default_rig, unicycle_trajectory, write_sequence
+    from monohazard.sim.floor_plane import FloorScene, default_rig, unicycle_trajectory, write_sequence
 
     camera, mounting = default_rig()
     scenes = {
@@ -201,7 +201,7 @@ def _fmt(v: float, spec: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m monohazard.odometry.evaluate", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m monohazard.bench.odometry_eval", description=__doc__.split("\n")[0])
     ap.add_argument("sequences", nargs="*", type=Path)
     ap.add_argument("--sources", default=",".join(SOURCES))
     ap.add_argument("--max-frames", type=int, default=None)

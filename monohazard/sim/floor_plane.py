@@ -1,5 +1,7 @@
 """Synthetic textured-floor sequences for testing and benchmarking the odometry sources.
 
+(Moved here from ``odometry/synthetic.py``: ``odometry/`` holds motion sources only.)
+
 A random multi-scale texture is laid on the world floor and rendered through the floor
 homography for each base pose of a non-holonomic (unicycle) trajectory. Nothing is rendered
 above the horizon (uniform grey), so only the floor carries features. Sequences can be written
@@ -13,12 +15,11 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
-from monohazard.geometry.camera import Mounting, PinholeCamera, camera_info_dict, floor_homography, horizon_row
+from monohazard.geometry.camera import Mounting, PinholeCamera, floor_homography, horizon_row
 from monohazard.geometry.transforms import se2, se3_from_se2
-from monohazard.io.trajectory import write_tum_trajectory
+from monohazard.io.writer import SequenceWriter
 
 FloatArray = NDArray[np.float64]
 
@@ -139,31 +140,17 @@ def write_sequence(
     noise_sigma: float = 0.0,
     seed: int = 0,
 ) -> Path:
-    """Render and write a TUM-layout sequence (rgb.txt, rgb/, groundtruth.txt = world_T_cam, yaml files)."""
-    root = Path(folder)
-    (root / "rgb").mkdir(parents=True, exist_ok=True)
+    """Render and write a TUM-layout sequence (through :class:`monohazard.io.writer.SequenceWriter`).
+
+    rgb/ grey images, groundtruth.txt = ``world_T_cam``, camera_info.yaml, mounting.yaml.
+    """
+    writer = SequenceWriter(folder)
     base_T_cam = mounting.base_T_cam
-    lines = ["# timestamp filename"]
-    world_T_cams = []
     rng = np.random.default_rng(seed)
     for t, W in zip(stamps, world_T_bases, strict=True):
-        name = f"rgb/{start_stamp + t:.6f}.png"
-        cv2.imwrite(str(root / name), scene.render(camera, mounting, W, noise_sigma=noise_sigma, rng=rng))
-        lines.append(f"{start_stamp + t:.6f} {name}")
-        world_T_cams.append(se3_from_se2(W) @ base_T_cam)
-    (root / "rgb.txt").write_text("\n".join(lines) + "\n")
-    write_tum_trajectory(root / "groundtruth.txt", start_stamp + np.asarray(stamps), np.asarray(world_T_cams))
-    (root / "camera_info.yaml").write_text(yaml.safe_dump(camera_info_dict(camera, "synthetic")))
-    m = {
-        "height": mounting.height,
-        "pitch": mounting.pitch,
-        "roll": mounting.roll,
-        "yaw": mounting.yaw,
-        "x": mounting.x,
-        "y": mounting.y,
-    }
-    (root / "mounting.yaml").write_text(yaml.safe_dump(m))
-    return root
+        img = scene.render(camera, mounting, W, noise_sigma=noise_sigma, rng=rng)
+        writer.add(start_stamp + float(t), img, world_T_cam=se3_from_se2(W) @ base_T_cam)
+    return writer.close(camera, mounting, {"generator": "monohazard.sim.floor_plane"}, camera_name="synthetic")
 
 
 def default_rig() -> tuple[PinholeCamera, Mounting]:
