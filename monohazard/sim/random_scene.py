@@ -31,7 +31,8 @@ from typing import Any, cast
 
 import numpy as np
 
-from monohazard.sim.effects import draw_effects
+from monohazard.geometry.camera import PinholeCamera
+from monohazard.sim.effects import draw_effects, margin_px
 from monohazard.sim.scenes import (
     XYZ,
     DropEdge,
@@ -625,6 +626,13 @@ def random_scene(seed: int) -> Scene:
         stops=stops,
     )
     effects = draw_effects(factor_rng(seed, "effects"))
+    if effects["distortion"]:
+        # Strong barrel coefficients with a wide field of view fold the plumb_bob model over
+        # inside the image (no inverse at the corners): shrink them until the ideal render's
+        # margin stays under 30 % of the width (a lens a calibration could have produced).
+        pin = PinholeCamera.from_fov(int(cam["width"]), int(cam["height"]), float(cam["hfov_deg"]))
+        while margin_px(pin, effects["distortion"]) > 0.3 * pin.width:
+            effects["distortion"] = [0.8 * d for d in effects["distortion"]]
     factors.update(
         fps=cam["fps"],
         speed=round(cam["speed"], 3),

@@ -77,6 +77,10 @@ def test_ranges_and_coverage(scenes: dict[int, object]) -> None:
         if "threshold_h" in lk:
             assert lk["threshold_h"] < 0.02
         assert sc.path.travel <= 3.5  # type: ignore[attr-defined]
+        if sc.effects["distortion"]:  # type: ignore[attr-defined]
+            # invertible over the image: the ideal render needs a bounded margin
+            pin = PinholeCamera.from_fov(c["width"], c["height"], c["hfov_deg"])
+            assert margin_px(pin, sc.effects["distortion"]) <= 0.3 * c["width"]  # type: ignore[attr-defined]
     for fam in FLOOR_FAMILIES:
         assert seen[f"floor:{fam}"] > 0, fam
     for light in LIGHTINGS:
