@@ -50,17 +50,24 @@ class FrameOutputs:
         self.overlay = overlay
         self.overlay_every = max(1, overlay_every)
         self.mcap: McapHazardWriter | None = None
-        if mcap_path is not None:
-            if mcap_path.suffix == ".mcap":
-                self.mcap = McapHazardWriter(mcap_path)
-            else:
-                if mcap_path.exists():
-                    raise InputError(mcap_path, "MCAP bag folder exists already; not overwriting")
-                self.mcap = McapHazardWriter(mcap_path / f"{mcap_path.name}_0.mcap", bag_metadata=True)
+        self._mcap_path = mcap_path
+        inside_out = mcap_path is not None and mcap_path.resolve().parent == self.out.resolve()
+        if mcap_path is not None and mcap_path.exists() and not inside_out:
+            # inside --out the runner's --overwrite policy applies (it removes or refuses earlier outputs)
+            raise InputError(mcap_path, "MCAP output exists already; not overwriting")
         self.frames = 0
         self._path: list[tuple[float, float]] = []
         self._last: tuple[HazardPipeline, FrameResult] | None = None
-        if overlay:
+
+    def _open(self) -> None:
+        """Created at the first frame, after the runner prepared --out."""
+        p = self._mcap_path
+        if p is not None and self.mcap is None:
+            if p.suffix == ".mcap":
+                self.mcap = McapHazardWriter(p)
+            else:
+                self.mcap = McapHazardWriter(p / f"{p.name}_0.mcap", bag_metadata=True)
+        if self.overlay:
             (self.out / "overlay").mkdir(parents=True, exist_ok=True)
 
     def _pictures(self, pipe: HazardPipeline, res: FrameResult, occ: dict[str, NDArray[np.int8]]) -> NDArray[np.uint8]:
@@ -96,6 +103,8 @@ class FrameOutputs:
         return np.ascontiguousarray(np.hstack([ov, mp]))
 
     def __call__(self, pipe: HazardPipeline, res: FrameResult) -> None:
+        if self.frames == 0:
+            self._open()
         occ = grid_occupancies(pipe)
         self._path.append((float(res.odom_T_base[0, 3]), float(res.odom_T_base[1, 3])))
         panel = None

@@ -61,16 +61,19 @@ class PinholeCamera:
                 f"camera: distortion_model {self.distortion_model!r} is not supported; "
                 f"expected one of {', '.join(DISTORTION_MODELS)}"
             )
+        if not (self.fx > 0 and self.fy > 0):
+            raise GeometryError(f"camera: expected positive focal lengths, got fx={self.fx}, fy={self.fy}")
+        if not (self.width > 0 and self.height > 0):
+            raise GeometryError(f"camera: expected positive image size, got {self.width}x{self.height}")
+
+    def check_distortion(self) -> None:
+        """Raise GeometryError unless ``dist`` has a coefficient count OpenCV takes for the model."""
         if self.distortion_model == "equidistant" and self.dist and len(self.dist) != 4:
             raise GeometryError(f"camera: equidistant distortion needs 4 coefficients, got {len(self.dist)}")
         if self.distortion_model != "equidistant" and self.dist and len(self.dist) not in (4, 5, 8, 12, 14):
             raise GeometryError(
                 f"camera: {self.distortion_model} distortion needs 4, 5, 8, 12 or 14 coefficients, got {len(self.dist)}"
             )
-        if not (self.fx > 0 and self.fy > 0):
-            raise GeometryError(f"camera: expected positive focal lengths, got fx={self.fx}, fy={self.fy}")
-        if not (self.width > 0 and self.height > 0):
-            raise GeometryError(f"camera: expected positive image size, got {self.width}x{self.height}")
 
     @classmethod
     def from_fov(cls, width: int, height: int, hfov_deg: float) -> PinholeCamera:
@@ -181,6 +184,8 @@ class Undistorter:
         self.source_camera = camera
         self.camera = camera.pinhole()
         self.active = camera.has_distortion
+        if self.active:
+            camera.check_distortion()
         self._map1: NDArray[Any] | None = None
         self._map2: NDArray[Any] | None = None
         if self.active:
@@ -221,6 +226,7 @@ def distortion_from_ros(model: str, D: ArrayLike) -> tuple[str, tuple[float, ...
         )
     if not any(abs(c) > 0 for c in coeffs):
         coeffs = ()
+    PinholeCamera(1.0, 1.0, 0.0, 0.0, 1, 1, coeffs, m).check_distortion()
     return m, coeffs
 
 

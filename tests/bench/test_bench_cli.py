@@ -28,6 +28,9 @@ def test_bench_prints_table_and_json(tiny_suite: Path, capsys: pytest.CaptureFix
     res = json.loads((out / "results.json").read_text())
     assert res[0]["name"] == "oracle" and res[0]["frames"] == 6
     assert res[0]["scenes"][0]["scene"] == "stairs_1"
+    assert res[0]["scenes"][0]["factors"]["hazard"] == "stairs"
+    assert (out / "calibration.json").exists() and (out / "calibration" / "oracle.png").stat().st_size > 0
+    assert "drop ECE" in text
 
 
 def test_bench_unknown_suite_is_one_line_error(tiny_suite: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -53,3 +56,16 @@ def test_bench_accepts_a_config_path(tiny_suite: Path) -> None:
     assert main(["bench", "--suite", "tiny", "--configs", str(cfg), "--out", str(out)]) == 0
     assert json.loads((out / "results.json").read_text())[0]["name"] == "my_oracle"
     assert (out / "my_oracle" / "stairs_1" / "final.npz").exists()
+
+
+def test_bench_rerun_reuses_stored_scores(tiny_suite: Path) -> None:
+    out = tiny_suite / "bench"
+    assert main(["bench", "--suite", "tiny", "--configs", "oracle", "--out", str(out)]) == 0
+    first = json.loads((out / "results.json").read_text())
+    stored = out / "oracle" / "stairs_1" / "score.json"
+    mtime = stored.stat().st_mtime_ns
+    (out / "oracle" / "stairs_1" / "final.npz").unlink()  # not needed when the score is stored
+    assert main(["bench", "--suite", "tiny", "--configs", "oracle", "--out", str(out)]) == 0
+    assert stored.stat().st_mtime_ns == mtime
+    again = json.loads((out / "results.json").read_text())
+    assert again[0]["dropoff"] == first[0]["dropoff"] and again[0]["scenes"] == first[0]["scenes"]

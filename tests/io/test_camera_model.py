@@ -82,7 +82,12 @@ def test_distortion_models_and_refusal(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"bad\.yaml: distortion_model: 'fisheye624' is not supported"):
         load_camera_info(tmp_path / "bad.yaml")
     with pytest.raises(GeometryError, match="equidistant distortion needs 4 coefficients, got 5"):
-        PinholeCamera(100, 100, 80, 60, 160, 120, PLUMB_BOB, "equidistant")
+        Undistorter(PinholeCamera(100, 100, 80, 60, 160, 120, PLUMB_BOB, "equidistant"))
+    doc["distortion_model"] = "plumb_bob"
+    doc["distortion_coefficients"]["data"] = [0.1, 0.2]
+    (tmp_path / "short.yaml").write_text(yaml.safe_dump(doc))
+    with pytest.raises(ConfigError, match=r"short\.yaml: camera: plumb_bob distortion needs 4, 5, 8, 12 or 14"):
+        load_camera_info(tmp_path / "short.yaml")
 
 
 def test_undistorter_inverts_distortion() -> None:
