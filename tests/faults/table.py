@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import re
 import shutil
 import sys
 import tempfile
@@ -41,7 +42,7 @@ def main(argv: list[str]) -> int:
             said = "; ".join(res.run["faults"])
         else:
             cells = "refused"
-            said = buf.getvalue().strip().splitlines()[-1].split(": error: ", 1)[-1].split("/")[-1]
+            said = re.sub(r"^\S*/", "", buf.getvalue().strip().splitlines()[-1].split(": error: ", 1)[-1])
         print(f"| {f.name} | {res.code} | {res.run.get('frames', 0)} | {cells} | {said} |")
     return 0
 

@@ -17,7 +17,7 @@ from tests.faults.scene import RunResult, compare, copy_sequence, run
 RIM_FREED = {
     name: "the skipped frames leave the hazard's rim to close-range frames whose evidence there is free-leaning "
     "today; needs evidence-path / fail-safe grid work, owned by evidence"
-    for name in ("dark frames", "blurred frames", "noisy frames", "featureless wall", "gapped stamps")
+    for name in ("dark frames", "blurred frames", "noisy frames", "featureless wall", "gapped stamps", "dropped frames")
 }
 RIM_FREED["exposure jumps"] = (
     "frames with a brightness step give some free evidence (photometric matching); needs per-frame cue health "
