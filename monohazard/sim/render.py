@@ -16,16 +16,15 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from monohazard.errors import ConfigError
-from monohazard.geometry.camera import Mounting, PinholeCamera, camera_info_dict
-from monohazard.geometry.transforms import to_tum
+from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.io.writer import SequenceWriter
 from monohazard.sim.check import MAX_RESIDUAL_P95, ResidualAccumulator, SimCheckError
+from monohazard.sim.effects import CameraEffects, frame_flow, margin_px
 from monohazard.sim.groundtruth import (
     DROPOFF,
     FREE,
@@ -37,7 +36,15 @@ from monohazard.sim.groundtruth import (
 )
 from monohazard.sim.mjcf import scene_xml
 from monohazard.sim.path import CameraPath, camera_path
-from monohazard.sim.scenes import BAND, DROP_Z, FOOTPRINT_ROLES, SUPPORT_ROLES, Box, Scene
+from monohazard.sim.scenes import (
+    BAND,
+    DROP_Z,
+    FOOTPRINT_ROLES,
+    SUPPORT_ROLES,
+    WALL_ROLES,
+    Box,
+    Scene,
+)
 from monohazard.sim.textures import default_cache_dir
 
 GENERATOR_VERSION = 1
@@ -64,7 +71,7 @@ def mask_code(box: Box) -> int:
         return DROPOFF
     if box.role == "ceiling":
         return OUTSIDE
-    if box.role in FOOTPRINT_ROLES or box.lo[2] <= BAND[0]:
+    if box.role in FOOTPRINT_ROLES or box.role in WALL_ROLES or box.lo[2] <= BAND[0]:
         return OBSTACLE
     if box.hi[2] > BAND[0] and box.lo[2] < BAND[1]:
         return OVERHANG
@@ -223,6 +230,7 @@ class SceneRenderer:
         geom_id: NDArray[np.int32],
         depth_m: NDArray[np.float64],
         world_T_cam: NDArray[np.float64],
+        camera: PinholeCamera | None = None,
     ) -> NDArray[np.uint8]:
         """Per-pixel ground-truth codes (H, W) of what each pixel shows (grid codes)."""
         lut = np.array(
@@ -236,14 +244,11 @@ class SceneRenderer:
         )
         if floor.any():
             rows, cols = np.nonzero(floor)
-            rays = self.camera.rays(np.column_stack([cols, rows]).astype(np.float64))
+            cam = camera if camera is not None else self.camera
+            rays = cam.rays(np.column_stack([cols, rows]).astype(np.float64))
             z_world = (rays * depth_m[rows, cols][:, None]) @ world_T_cam[2, :3] + world_T_cam[2, 3]
             out[rows[z_world < DROP_Z], cols[z_world < DROP_Z]] = DROPOFF
         return np.asarray(out, dtype=np.uint8)
-
-
-def _write_lines(path: Path, header: str, lines: list[str]) -> None:
-    path.write_text(header + "".join(line + "\n" for line in lines))
 
 
 def render_sequence(
@@ -309,85 +314,89 @@ def render_sequence(
     path: CameraPath = camera_path(
         scene, mounting=mounting, fps=fps, speed=speed, n_frames=n_frames
     )
-    for sub in ("rgb", "depth", "ground_truth") + (("masks",) if masks else ()):
-        (out / sub).mkdir(parents=True, exist_ok=True)
-    for sub in ("rgb", "depth", "masks"):  # no stale frames from an earlier, longer render
-        for old in (out / sub).glob("*.png") if (out / sub).is_dir() else ():
-            old.unlink()
+    writer = SequenceWriter(out, depth_scale=1000.0)
+    (out / "ground_truth").mkdir(parents=True, exist_ok=True)
     acc: ResidualAccumulator
-    rgb_lines: list[str] = []
-    depth_lines: list[str] = []
-    gt_lines: list[str] = []
-    mask_lines: list[str] = []
     t_start = time.perf_counter()
-    with SceneRenderer(scene, camera, texture_dir) as rend:
+    effects: CameraEffects | None = None
+    render_camera = camera
+    margin = 0
+    raw_dist = scene.effects.get("distortion") if scene.effects else None
+    dist = [float(d) for d in raw_dist] if isinstance(raw_dist, list) and raw_dist else None
+    if scene.effects:
+        if dist:
+            margin = margin_px(camera, dist)
+            render_camera = PinholeCamera(
+                fx=camera.fx,
+                fy=camera.fy,
+                cx=camera.cx + margin,
+                cy=camera.cy + margin,
+                width=camera.width + 2 * margin,
+                height=camera.height + 2 * margin,
+            )
+        effects = CameraEffects(dict(scene.effects), camera, fps, margin)
+    crop = (slice(margin, margin + camera.height), slice(margin, margin + camera.width))
+    with SceneRenderer(scene, render_camera, texture_dir) as rend:
         acc = ResidualAccumulator(scene, rend.geom_boxes)
         for k in range(len(path)):
-            stamp = f"{path.stamps[k]:.6f}"
             world_T_cam = path.world_T_cam[k]
-            rgb, depth, geom = rend.render(world_T_cam)
-            depth_mm = np.round(depth.astype(np.float64) * 1000.0)
-            depth_mm[(depth_mm > 65535) | ~np.isfinite(depth_mm)] = 0
-            depth_u16 = depth_mm.astype(np.uint16)
-            cv2.imwrite(str(out / "rgb" / f"{stamp}.png"), rgb[..., ::-1])
-            cv2.imwrite(str(out / "depth" / f"{stamp}.png"), depth_u16)
-            depth_q = depth_u16.astype(np.float64) / 1000.0
+            rgb_big, depth_big, geom_big = rend.render(world_T_cam)
+            depth, geom = depth_big[crop], geom_big[crop]
+            if effects is not None:
+                flow = None
+                if len(path) > 1 and effects.params.get("exposure_ms"):
+                    j0, j1 = (k, k + 1) if k + 1 < len(path) else (k - 1, k)
+                    flow = frame_flow(
+                        render_camera,
+                        depth_big.astype(np.float64),
+                        np.linalg.inv(path.world_T_cam[j0]) @ path.world_T_cam[j1],
+                    )
+                rgb = effects.apply(rgb_big, flow)
+            else:
+                rgb = rgb_big
+            t = float(path.stamps[k])
+            depth_q = writer.add(t, rgb, depth, world_T_cam=world_T_cam)
+            assert depth_q is not None
             acc.add(camera, depth_q, geom, world_T_cam)
             if masks:
-                cv2.imwrite(
-                    str(out / "masks" / f"{stamp}.png"), rend.mask(geom, depth_q, world_T_cam)
-                )
-                mask_lines.append(f"{stamp} masks/{stamp}.png")
-            rgb_lines.append(f"{stamp} rgb/{stamp}.png")
-            depth_lines.append(f"{stamp} depth/{stamp}.png")
-            gt_lines.append(stamp + " " + " ".join(f"{v:.9f}" for v in to_tum(world_T_cam)))
+                writer.add_mask(t, rend.mask(geom, depth_q, world_T_cam, camera))
     elapsed = time.perf_counter() - t_start
-    _write_lines(out / "rgb.txt", "# color images\n# timestamp filename\n", rgb_lines)
-    _write_lines(
-        out / "depth.txt", "# depth maps (16-bit PNG, mm)\n# timestamp filename\n", depth_lines
+    out_camera = PinholeCamera(
+        fx=camera.fx,
+        fy=camera.fy,
+        cx=camera.cx,
+        cy=camera.cy,
+        width=camera.width,
+        height=camera.height,
+        dist=tuple(dist) if dist else (),
     )
-    _write_lines(
-        out / "groundtruth.txt",
-        "# world_T_cam (OpenCV optical frame)\n# timestamp tx ty tz qx qy qz qw\n",
-        gt_lines,
+    writer.close(
+        out_camera,
+        mounting,
+        {
+            "fps": float(fps),
+            "frames": len(path),
+            "generator": "monohazard.sim",
+            "generator_version": GENERATOR_VERSION,
+            "scene": {"kind": scene.kind, "seed": scene.seed},
+            "speed": float(speed),
+            "render_seconds": round(elapsed, 3),
+        },
+        camera_name="monohazard_sim",
     )
-    if masks:
-        _write_lines(
-            out / "masks.txt",
-            "# per-pixel ground-truth codes (grid codes)\n# timestamp filename\n",
-            mask_lines,
+    if effects is not None:
+        (out / "ground_truth" / "effects.json").write_text(
+            json.dumps(
+                {
+                    "params": _finite(scene.effects),
+                    "exposure_gain": [round(g, 5) for g in effects.gains],
+                    "render_margin_px": margin,
+                    "note": "rgb/ is raw (distorted per camera_info.yaml D); depth/, masks/ are "
+                    "rectified to K",
+                },
+                indent=1,
+            )
         )
-    (out / "camera_info.yaml").write_text(
-        yaml.safe_dump(camera_info_dict(camera, "monohazard_sim"), sort_keys=False)
-    )
-    (out / "mounting.yaml").write_text(
-        yaml.safe_dump(
-            {
-                "height": mounting.height,
-                "pitch": mounting.pitch,
-                "roll": mounting.roll,
-                "yaw": mounting.yaw,
-                "x": mounting.x,
-                "y": mounting.y,
-            },
-            sort_keys=False,
-        )
-    )
-    (out / "sequence.yaml").write_text(
-        yaml.safe_dump(
-            {
-                "depth_scale": 1000,
-                "fps": float(fps),
-                "frames": len(path),
-                "generator": "monohazard.sim",
-                "generator_version": GENERATOR_VERSION,
-                "scene": {"kind": scene.kind, "seed": scene.seed},
-                "speed": float(speed),
-                "render_seconds": round(elapsed, 3),
-            },
-            sort_keys=False,
-        )
-    )
     grid = make_grid(scene)
     np.savez_compressed(
         out / "ground_truth" / "grid.npz",
@@ -398,6 +407,7 @@ def render_sequence(
     (out / "ground_truth" / "hazards.json").write_text(json.dumps(hazards_dict(scene), indent=1))
     scene_doc = asdict(scene)
     scene_doc["render"] = {
+        "distortion": list(dist) if dist else None,
         "n_frames": len(path),
         "fps": fps,
         "speed": speed,
