@@ -42,7 +42,8 @@ class MotionEstimate:
         when the source computes one (the paper's SIFT transform); it warps the paper's
         image-space grid.
     valid : bool
-        False when the source failed for this frame (the estimate is then a prediction).
+        False when the source has no trustworthy motion for this frame (the estimate is then a
+        prediction, or a placeholder); ``reason`` says why.
     info : dict of str to float
         Diagnostics (match counts, residuals...).
     prev_index : int
@@ -51,6 +52,9 @@ class MotionEstimate:
         skipped (a fallback chain did not call it) or failed in between. -1 = unknown
         (taken as the last frame on which the source returned an estimate). Equal to the
         current frame's index when the source (re)started on this frame and has no motion.
+    reason : str
+        Why the estimate is not valid, or not metric (empty otherwise), e.g. ``"no floor in
+        view: ..."`` or ``"3 floor inliers within 0.5 px, need 8"``; for logs and run reports.
     """
 
     odom_T_base: FloatArray
@@ -62,6 +66,7 @@ class MotionEstimate:
     valid: bool = True
     info: dict[str, float] = field(default_factory=dict)
     prev_index: int = -1
+    reason: str = ""
 
 
 @runtime_checkable

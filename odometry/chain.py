@@ -56,6 +56,8 @@ class OdometryChain:
         self.keep_warm = keep_warm
         self.history_size = history
         self.failures: dict[str, int] = {s.name: 0 for s in sources}
+        #: frames on which the used source returned an estimate with ``valid=False`` (a prediction), per source
+        self.invalid: dict[str, int] = {s.name: 0 for s in sources}
         self.reset()
 
     def reset(self) -> None:
@@ -126,7 +128,10 @@ class OdometryChain:
                 valid=est.valid,
                 info=est.info,
                 prev_index=self._last_frame,
+                reason=est.reason,
             )
+            if not est.valid:
+                self.invalid[src.name] = self.invalid.get(src.name, 0) + 1
         if self._started:
             self._remember(frame.index)
             self._last_frame = frame.index

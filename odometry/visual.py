@@ -2,7 +2,8 @@
 
 Front end: floor features (``detector="klt"`` by default: Shi-Tomasi corners below the horizon
 tracked by Lucas-Kanade) give a metric planar motion measurement per frame through the floor
-homography (:func:`monohazard.odometry.image_transform.planar_motion_from_floor`).
+homography (:func:`monohazard.odometry.floor_motion.fit_floor_motion`), taken in the floor band
+derived from the camera and its mounting (:func:`monohazard.odometry.floor_motion.floor_band`).
 
 Back end: a fixed-lag smoother (``gtsam.IncrementalFixedLagSmoother``, window ``lag`` seconds)
 over the per-frame motion increments ``D_k = prev_T_curr`` at frame k (``gtsam.Pose2``, base
@@ -35,6 +36,7 @@ and its next estimate is relative to the failed frame (``prev_index``), so nothi
 from __future__ import annotations
 
 import bisect
+import logging
 from typing import Literal
 
 import gtsam
@@ -43,19 +45,22 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
 from monohazard.frame import Frame
-from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.geometry.camera import Mounting, PinholeCamera, floor_homography
 from monohazard.geometry.transforms import se2, se2_params, se3_from_se2
 from monohazard.odometry.base import MotionEstimate
 from monohazard.odometry.errors import OdometryError
-from monohazard.odometry.image_transform import (
-    FeatureParams,
+from monohazard.odometry.features import FeatureParams, KltFrontEnd, make_front_end
+from monohazard.odometry.floor_motion import (
+    FloorFit,
     FloorParams,
-    floor_mask,
-    make_front_end,
+    fit_floor_motion,
+    floor_band,
+    floor_reprojection_errors,
     planar_covariance_ros,
-    planar_motion_from_floor,
     wheelchair_floor,
 )
+
+log = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
 
@@ -83,10 +88,48 @@ class VisualOdometryConfig(FeatureParams):
     klt_window: int = Field(default=15, ge=5, description="Lucas-Kanade window side, px")
     klt_fb_check: bool = Field(default=False, description="forward-backward LK check (floor RANSAC rejects outliers)")
     klt_grid: tuple[int, int] = Field(default=(4, 3), description="detection buckets (columns, rows), floor band")
+    klt_predict_warp: bool = Field(
+        default=True,
+        description="warp the previous image by the floor homography of the predicted motion before tracking "
+        "(removes the tracking bias of floor patches stretched by a wide baseline or a tilted camera)",
+    )
+    klt_border: float = Field(
+        default=0.0,
+        ge=0,
+        le=1,
+        description="drop tracks whose LK window reaches past the image border (fraction of half the window); off "
+        "by default: the bottom rows are the nearest, most informative floor, and with klt_predict_warp their "
+        "tracks are good",
+    )
     floor: FloorParams = Field(default_factory=wheelchair_floor)
     prior: MotionPriorParams = Field(default_factory=MotionPriorParams)
     lag: float = Field(default=1.0, gt=0, description="fixed-lag smoother window, s")
     gate: bool = Field(default=True, description="reject floor fits outside the motion prior's prediction gate")
+    gate_after: int = Field(
+        default=3,
+        ge=0,
+        description="the gate applies once this many increments were measured since the (re)start: before, "
+        "the prior has not seen the robot's speed (a car at 1 m per frame is far outside a wheelchair's prior)",
+    )
+    gate_memory: float = Field(
+        default=1.0,
+        gt=0,
+        description="the gate lapses when no increment was measured for this long, s (the constant-velocity "
+        "prediction no longer knows the speed); a fit accepted outside the lapsed gate re-seeds the smoother",
+    )
+    gate_release: int = Field(
+        default=2,
+        ge=1,
+        description="after this many consecutive frames whose floor fits lie only outside the gate, the ungated "
+        "fit is taken and re-seeds the smoother: the motion prior is wrong for this platform (a car accelerates "
+        "faster than the wheelchair prior allows) and must not hold the estimate still",
+    )
+    consistency_px: float = Field(
+        default=2.0,
+        gt=0,
+        description="a smoothed increment whose median image residual on the floor inliers exceeds this (px) "
+        "while they moved more is not valid: the motion prior overrode the measurement",
+    )
     track_memory: bool = Field(
         default=True,
         description="weight each KLT track in the floor RANSAC by its history of floor inliers "
@@ -211,6 +254,11 @@ class PlanarSmoother:
             # first increment: D_1 ~ N(identity, diag(sigma_speed0 dt, sigma_speed0 dt, sigma_turn_rate0 dt)^2)
             D_guess = gtsam.Pose2()
             sig0 = np.array([p.sigma_speed0 * dt, p.sigma_speed0 * dt, p.sigma_turn_rate0 * dt])
+            if measurement is not None:
+                # start at the measurement (the Huber weight is computed at the linearisation point) and keep the
+                # vague initial prior from contradicting it: sigma_0 >= 3 |z| per component
+                D_guess = _pose2(measurement[0])
+                sig0 = np.maximum(sig0, 3.0 * np.abs(np.array(se2_params(measurement[0]))))
             g.add(gtsam.PriorFactorPose2(key, gtsam.Pose2(), gtsam.noiseModel.Diagonal.Sigmas(sig0)))
         else:
             r = dt / self._prev_dt
@@ -251,6 +299,11 @@ class PlanarSmoother:
         return _matrix(D), cov
 
     @property
+    def has_increments(self) -> bool:
+        """At least one increment was added since the last reset."""
+        return self._k >= 0
+
+    @property
     def graph_size(self) -> tuple[int, int]:
         """(non-null factors, variables) currently in the smoother; bounded by the lag."""
         fg = self.smoother.getFactors()
@@ -260,6 +313,13 @@ class PlanarSmoother:
 
 class VisualOdometry:
     """Motion source: floor-feature planar VO smoothed by a GTSAM fixed-lag smoother.
+
+    Every estimate says whether it is trustworthy: ``valid=False`` with a ``reason`` when the
+    floor gave no measurement (the increment is then the motion prior's prediction), when the
+    smoothed increment disagrees with the floor matches it was fitted to, or when no floor is in
+    view at all. ``info`` carries the match counts and the median image motion of the floor-band
+    matches (``floor_flow_px``): features that moved while the estimate did not is a failure,
+    never a silent identity.
 
     Parameters
     ----------
@@ -275,7 +335,30 @@ class VisualOdometry:
         self.config = config
         self.camera = camera
         self.base_T_cam = mounting.base_T_cam
-        self.mask = floor_mask(camera, self.base_T_cam, config.floor.horizon_margin, config.floor.max_range)
+        self.band = floor_band(camera, self.base_T_cam, config.floor)
+        self.mask = self.band.mask
+        #: the floor fit with the camera's effective range (see :func:`floor_band`)
+        self.floor_params: FloorParams = config.floor.model_copy(
+            update={"max_range": self.band.max_range, "flow_relative_threshold": 0.0}
+        )
+        #: while bootstrapping (no predicted warp yet) the inlier distance follows the observed motion
+        self.bootstrap_floor_params: FloorParams = config.floor.model_copy(update={"max_range": self.band.max_range})
+        if self.band.rows == 0:
+            log.warning(
+                "vo: no floor in view (camera %.2f m high, pitch %.1f deg, %dx%d): every frame will be invalid",
+                mounting.height,
+                np.degrees(mounting.pitch),
+                camera.width,
+                camera.height,
+            )
+        elif self.band.extended:
+            log.info(
+                "vo: floor band extended to %d rows (floor from %.1f m; configured max_range %.1f m)",
+                self.band.rows,
+                self.band.max_range,
+                config.floor.max_range,
+            )
+        self._floor_H = floor_homography(camera, self.base_T_cam)
         self.front = make_front_end(config)
         self.back = PlanarSmoother(config)
         self._wheel_t: list[float] = []
@@ -290,6 +373,9 @@ class VisualOdometry:
         self._prev_index: int | None = None
         self._prev_stamp = 0.0
         self._odom_T_base: FloatArray = np.eye(4)
+        self._measured = 0  # increments measured since the (re)start
+        self._gated_run = 0  # consecutive frames whose fits lay only outside the gate
+        self._last_measured_stamp = -np.inf
 
     # -- wheel odometry hook -------------------------------------------------------------------
 
@@ -358,6 +444,108 @@ class VisualOdometry:
             prev_index=frame.index,
         )
 
+    def _predicted_floor_warp(self, prediction: FloatArray | None) -> FloatArray | None:
+        """Homography (3, 3) previous -> current pixels of the floor under the predicted increment (3, 3), or None.
+
+        A floor point at ``a`` in the current base is at ``b = P a`` in the previous one, so
+        ``uv_curr = H_f P^-1 H_f^-1 uv_prev`` (``H_f`` = floor homography).
+        """
+        if prediction is None or not self.config.klt_predict_warp or not self.back.has_increments:
+            return None
+        Hf = self._floor_H
+        H = Hf @ np.linalg.inv(prediction) @ np.linalg.inv(Hf)
+        return np.asarray(H / H[2, 2], dtype=np.float64)
+
+    def _matches(self, frame: Frame, prediction: FloatArray | None = None) -> tuple[FloatArray, FloatArray]:
+        """Floor-band matches (N, 2) previous -> current frame, undistorted."""
+        warp = self._predicted_floor_warp(prediction)
+        if isinstance(self.front, KltFrontEnd):
+            prev_uv, curr_uv = self.front.match(frame.gray, self.mask, warp)
+        else:
+            prev_uv, curr_uv = self.front.match(frame.gray, self.mask)
+        if self.camera.has_distortion and len(prev_uv):
+            prev_uv = self.camera.undistort_points(prev_uv)
+            curr_uv = self.camera.undistort_points(curr_uv)
+        return prev_uv, curr_uv
+
+    def _track_weights(self, n: int) -> tuple[NDArray[np.int64] | None, FloatArray | None, FloatArray | None]:
+        """(track ids, floor log-odds scores, RANSAC weights) of the last matches, or Nones without track memory."""
+        ids = getattr(self.front, "last_ids", None) if self.config.track_memory else None
+        if ids is None or len(ids) != n:
+            return None, None, None
+        score = np.array([self._track_score.get(int(i), 0.0) for i in ids])
+        # P(floor | track history) = 1 / (1 + exp(-s)), s = floor log-odds (0 for a new track)
+        return ids, score, 1.0 / (1.0 + np.exp(-score))
+
+    def _gate_is_warm(self, stamp: float) -> bool:
+        """The prediction gate applies: enough increments measured (``gate_after``), the last one recent
+        (``gate_memory``)."""
+        c = self.config
+        return c.gate and self._measured >= c.gate_after and stamp - self._last_measured_stamp <= c.gate_memory
+
+    def _measure(
+        self,
+        stamp: float,
+        prediction: tuple[FloatArray, FloatArray] | None,
+        prev_uv: FloatArray,
+        curr_uv: FloatArray,
+        weights: FloatArray | None,
+    ) -> tuple[FloorFit, bool]:
+        """The floor fit of this frame and whether the smoother must be re-seeded with it.
+
+        With a warm gate the fit is gated by the smoother's prediction. With a lapsed gate (after a
+        restart or a long failure) it is not, and a fit outside the prediction's gate re-seeds the
+        smoother: the constant-velocity prior no longer knows the speed and must not pull the
+        measurement toward it. After ``gate_release`` consecutive frames whose fits lie only
+        outside a warm gate, the ungated fit is taken and re-seeds the smoother too.
+        """
+        cfg = self.config
+        warm = prediction is not None and self._gate_is_warm(stamp)
+        # bootstrapping: the tracks were not warped by a prediction, so floor patches stretched by a wide baseline are
+        # tracked with a bias that grows with the motion; the inlier distance follows the observed motion
+        params = self.floor_params if self._measured >= cfg.gate_after else self.bootstrap_floor_params
+        fit = fit_floor_motion(
+            self.camera, self.base_T_cam, prev_uv, curr_uv, params, self._rng, prediction if warm else None, weights
+        )
+        reseed = False
+        self._gated_run = self._gated_run + 1 if fit.gated_out else 0
+        if fit.gated_out and self._gated_run >= cfg.gate_release:
+            free = fit_floor_motion(self.camera, self.base_T_cam, prev_uv, curr_uv, params, self._rng, None, weights)
+            if free.motion is not None:
+                self._gated_run = 0
+                return free, self.back.has_increments
+        if fit.motion is not None and prediction is not None and not warm and self.back.has_increments:
+            P, C = prediction
+            d = np.subtract(se2_params(fit.motion.prev_T_curr), se2_params(P))
+            d[2] = np.arctan2(np.sin(d[2]), np.cos(d[2]))
+            # outside the lapsed gate: d^T C^-1 d > gate_sigmas^2
+            reseed = bool(d @ np.linalg.solve(C, d) > cfg.floor.gate_sigmas**2)
+        return fit, reseed
+
+    def _disagreement_px(self, D: FloatArray, fit: FloorFit, prev_uv: FloatArray, curr_uv: FloatArray) -> float:
+        """Median image residual (px) of the fit's floor inliers under the smoothed increment ``D`` (3, 3)."""
+        if fit.motion is None:
+            return 0.0
+        inl = fit.motion.inliers
+        err = floor_reprojection_errors(self.camera, self.base_T_cam, D, prev_uv[inl], curr_uv[inl])
+        return float(np.nanmedian(err)) if np.isfinite(err).any() else 0.0
+
+    def _invalid_reason(self, fit: FloorFit | None, n_matches: int, flow_px: float, disagreement_px: float) -> str:
+        """Why this frame's increment is not a measurement ("" when it is one)."""
+        cfg = self.config
+        if self.band.rows == 0:
+            return "no floor in view: the floor band is empty for this camera and mounting"
+        if fit is None or fit.motion is None:
+            why = fit.reason if fit is not None else "no floor fit"
+            moved = f"; floor features moved {flow_px:.1f} px (median)" if n_matches and flow_px > 0 else ""
+            return f"floor tracking failed ({why}){moved}: the increment is the motion prior's prediction"
+        if disagreement_px > cfg.consistency_px and flow_px > cfg.consistency_px:
+            return (
+                f"the smoothed motion disagrees with the floor fit (inliers off by {disagreement_px:.1f} px, "
+                f"features moved {flow_px:.1f} px): the motion prior overrode the measurement"
+            )
+        return ""
+
     def update(self, frame: Frame) -> MotionEstimate:
         """Track floor features into this frame and smooth the motion since the previous frame.
 
@@ -374,23 +562,16 @@ class VisualOdometry:
         if self._prev_index is None or not (0 < frame.stamp - self._prev_stamp <= cfg.max_frame_gap):
             return self._restart(frame)
         dt = frame.stamp - self._prev_stamp
-        prev_uv, curr_uv = self.front.match(frame.gray, self.mask)
-        if self.camera.has_distortion and len(prev_uv):
-            prev_uv = self.camera.undistort_points(prev_uv)
-            curr_uv = self.camera.undistort_points(curr_uv)
-        prediction = self.back.predict(dt) if cfg.gate else None
-        ids = getattr(self.front, "last_ids", None) if cfg.track_memory else None
-        weights = None
-        if ids is not None and len(ids) == len(prev_uv):
-            score = np.array([self._track_score.get(int(i), 0.0) for i in ids])
-            # P(floor | track history) = 1 / (1 + exp(-s)), s = floor log-odds (0 for a new track)
-            weights = 1.0 / (1.0 + np.exp(-score))
-        meas = planar_motion_from_floor(
-            self.camera, self.base_T_cam, prev_uv, curr_uv, cfg.floor, self._rng, prediction, weights
-        )
-        if ids is not None and weights is not None:
+        predicted = self.back.predict(dt)
+        prev_uv, curr_uv = self._matches(frame, predicted[0])
+        ids, score, weights = self._track_weights(len(prev_uv))
+        fit, reseed = self._measure(frame.stamp, predicted if cfg.gate else None, prev_uv, curr_uv, weights)
+        meas = fit.motion
+        if ids is not None and score is not None:
             self._update_track_scores(ids, score, None if meas is None else meas.inliers)
         wheel = self._wheel_increment(self._prev_stamp, frame.stamp)
+        if reseed:
+            self.back.reset()
         try:
             D, cov3 = self.back.add(
                 frame.stamp, dt, None if meas is None else (meas.prev_T_curr, meas.covariance), wheel
@@ -401,26 +582,37 @@ class VisualOdometry:
         prev_index = self._prev_index
         self._prev_index = frame.index
         self._prev_stamp = frame.stamp
+        if meas is not None:
+            self._measured += 1
+            self._last_measured_stamp = frame.stamp
         prev_T_curr = se3_from_se2(D)
         # odom_T_curr = odom_T_prev prev_T_curr
         self._odom_T_base = self._odom_T_base @ prev_T_curr
-        n_inl = 0.0 if meas is None else float(meas.inliers.sum())
-        info = {"floor_matches": float(len(prev_uv)), "floor_inliers": n_inl, "wheel": float(wheel is not None)}
+        flow_px = float(np.median(np.hypot(*(curr_uv - prev_uv).T))) if len(prev_uv) else 0.0
+        disagreement = 0.0 if meas is None else self._disagreement_px(D, fit, prev_uv, curr_uv)
+        reason = self._invalid_reason(fit, len(prev_uv), flow_px, disagreement)
+        info = {
+            "floor_matches": float(len(prev_uv)),
+            "floor_points": float(fit.floor_points),
+            "floor_inliers": 0.0 if meas is None else float(meas.inliers.sum()),
+            "floor_flow_px": flow_px,
+            "smoothed_residual_px": disagreement,
+            "gated_out": float(fit.gated_out),
+            "reseeded": float(reseed),
+            "wheel": float(wheel is not None),
+        }
         if meas is None and cfg.on_failure == "raise":
-            raise OdometryError(
-                self.name,
-                frame.index,
-                f"floor tracking failed ({len(prev_uv)} matches, need {cfg.floor.min_inliers} inliers)",
-            )
+            raise OdometryError(self.name, frame.index, reason)
         return MotionEstimate(
             odom_T_base=self._odom_T_base.copy(),
             prev_T_curr=prev_T_curr,
             covariance=planar_covariance_ros(cov3),
             source=self.name,
             metric=True,
-            valid=meas is not None,
+            valid=not reason,
             info=info,
             prev_index=prev_index,
+            reason=reason,
         )
 
 

@@ -1,0 +1,552 @@
+"""Metric planar motion from floor matches, and the image band where floor matches are taken.
+
+Matches below the horizon are mapped to floor points in the base frame through the floor
+homography (:func:`monohazard.geometry.camera.ground_points`); a 2D rigid transform between the
+two floor point sets (2-point RANSAC + weighted Kabsch) gives ``prev_T_curr`` in metres
+(:func:`fit_floor_motion`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field
+
+from monohazard.errors import GeometryError
+from monohazard.geometry.camera import PinholeCamera, floor_homography, ground_points, horizon_row
+from monohazard.geometry.transforms import se2, se2_params
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+class FloorParams(BaseModel):
+    """Which matches count as floor matches and how the metric planar motion is fitted."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    horizon_margin: float = Field(default=20.0, ge=0, description="floor features start this many px below the horizon")
+    max_range: float = Field(
+        default=6.0,
+        gt=0,
+        description="floor points farther than this (m) are ignored, unless the floor within it covers less "
+        "than min_band_fraction of the image rows (see floor_band)",
+    )
+    min_band_fraction: float = Field(
+        default=0.2,
+        ge=0,
+        le=1,
+        description="the floor band covers at least this fraction of the image rows: when the floor within "
+        "max_range is smaller (or not in view: a high camera, a narrow vertical field of view), the range is "
+        "extended to the floor at the band's first row",
+    )
+    ransac_threshold: float = Field(default=1.5, gt=0, description="floor RANSAC inlier distance in the image, px")
+    ransac_iterations: int = Field(default=200, ge=1, description="floor RANSAC hypotheses (2-point, vectorised)")
+    ransac_points: int = Field(default=100, ge=3, description="hypotheses are scored on at most this many matches")
+    min_inliers: int = Field(default=8, ge=3, description="fewer floor inliers than this: no metric motion")
+    min_inlier_ratio: float = Field(
+        default=0.0,
+        ge=0,
+        lt=1,
+        description="fewer floor inliers than this fraction of the floor-band matches: no "
+        "metric motion (a wall or furniture fills the floor band; its bottom rows mimic a faster floor motion)",
+    )
+    flow_relative_threshold: float = Field(
+        default=0.15,
+        ge=0,
+        description="the inlier distance grows to this fraction of the median image motion of the floor matches "
+        "when that is larger than ransac_threshold: the tracking error of a floor patch stretched by a wide "
+        "baseline grows with the motion. The visual odometry applies it only while bootstrapping (afterwards it "
+        "tracks in an image warped by the predicted floor motion)",
+    )
+    pixel_sigma: float = Field(
+        default=0.5,
+        gt=0,
+        description="feature position noise, px (for the covariance; scaled like the inlier distance)",
+    )
+    parallax_weight: bool = Field(
+        default=True,
+        description="weight each match's RANSAC cost by its floor parallax (d0 / d)^2: near floor "
+        "points move most per metre and are the likeliest to be floor (lower or raised planes, walls and furniture "
+        "bottoms appear farther up the image)",
+    )
+    gate_sigmas: float = Field(
+        default=3.5,
+        gt=0,
+        description="with a motion prediction, hypotheses farther than this many sigmas "
+        "(Mahalanobis, x y yaw) from it are rejected",
+    )
+
+
+#: Floor-fit defaults for the rendered wheelchair scenes (level camera 1 m high, floor from 2.1 m): beyond
+#: ~3.5 m the floor band is dominated by lower levels, walls and furniture bottoms that mimic a floor moving
+#: at another speed; rendered KLT/descriptor positions are good to ~0.1 px.
+def wheelchair_floor() -> FloorParams:
+    """The default floor fit of the motion sources (see above)."""
+    return FloorParams(ransac_threshold=0.5, max_range=3.5, min_inlier_ratio=0.6)
+
+
+@dataclass(frozen=True)
+class PlanarMotion:
+    """A metric planar motion measurement.
+
+    Attributes
+    ----------
+    prev_T_curr : ndarray, shape (3, 3)
+        SE(2) transform: current base frame in the previous base frame (m, rad).
+    covariance : ndarray, shape (3, 3)
+        Covariance of (x, y, yaw) as a right perturbation, i.e. in the current base frame
+        (GTSAM Pose2 tangent ordering), m^2 and rad^2.
+    inliers : ndarray of bool, shape (N,)
+        Floor matches consistent with the motion.
+    rms_px : float
+        RMS image residual of the inliers, px.
+    """
+
+    prev_T_curr: FloatArray
+    covariance: FloatArray
+    inliers: BoolArray
+    rms_px: float
+
+
+def kabsch_2d(src: FloatArray, dst: FloatArray, w: FloatArray | None = None) -> FloatArray:
+    """Least-squares 2D rigid transform ``T`` (3, 3) with ``dst ~ R src + t`` (Kabsch/Umeyama, no scale).
+
+    Parameters
+    ----------
+    src, dst : ndarray, shape (N, 2)
+    w : ndarray, shape (N,), optional
+        Non-negative weights.
+    """
+    ww = np.ones(len(src)) if w is None else w
+    ws = ww / ww.sum()
+    # centroids  mu = sum w_i p_i
+    mu_s = ws @ src
+    mu_d = ws @ dst
+    a = src - mu_s
+    b = dst - mu_d
+    # theta = atan2(sum w (a x b), sum w (a . b))
+    cross = ws @ (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    dot = ws @ (a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1])
+    th = float(np.arctan2(cross, dot))
+    c, s = np.cos(th), np.sin(th)
+    # t = mu_d - R mu_s
+    t = mu_d - np.array([c * mu_s[0] - s * mu_s[1], s * mu_s[0] + c * mu_s[1]])
+    return se2(float(t[0]), float(t[1]), th)
+
+
+def _apply_h(H: FloatArray, xy: FloatArray) -> FloatArray:
+    # [u v w]^T = H [x y 1]^T ; pixel = (u/w, v/w)
+    p = xy @ H[:2, :2].T + H[:2, 2]
+    w = xy @ H[2, :2] + H[2, 2]
+    return np.asarray(p / w[..., None], dtype=np.float64)
+
+
+def _gate_cost(T_xyth: FloatArray, prediction: tuple[FloatArray, FloatArray] | None) -> FloatArray:
+    """Squared Mahalanobis distances (m,) of hypotheses (m, 3) (x, y, yaw) from a prediction (0 without one)."""
+    if prediction is None:
+        return np.zeros(len(T_xyth))
+    P, C = prediction
+    px, py, pth = float(P[0, 2]), float(P[1, 2]), float(np.arctan2(P[1, 0], P[0, 0]))
+    d = T_xyth - np.array([px, py, pth])
+    d[:, 2] = np.arctan2(np.sin(d[:, 2]), np.cos(d[:, 2]))
+    # m_i = d_i^T C^-1 d_i
+    return np.asarray(np.einsum("ij,jk,ik->i", d, np.linalg.inv(C), d), dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class FloorFit:
+    """Outcome of one floor fit: the motion, or why there is none.
+
+    Attributes
+    ----------
+    motion : PlanarMotion or None
+        None when the fit failed.
+    reason : str
+        Why the fit failed (empty when it succeeded), for logs and ``MotionEstimate.reason``.
+    gated_out : bool
+        The fit failed only because of the prediction gate: without the gate, a hypothesis had
+        at least ``min_inliers`` inliers.
+    floor_points : int
+        Matches whose two rays meet the floor within the range.
+    """
+
+    motion: PlanarMotion | None
+    reason: str = ""
+    gated_out: bool = False
+    floor_points: int = 0
+
+
+@dataclass(frozen=True)
+class _Hypotheses:
+    """Two-point rigid hypotheses ``p_prev = R(th) p_curr + (tx, ty)``, each shape (m,)."""
+
+    tx: FloatArray
+    ty: FloatArray
+    th: FloatArray
+
+    def transform(self, k: int) -> FloatArray:
+        return se2(float(self.tx[k]), float(self.ty[k]), float(self.th[k]))
+
+    def params(self) -> FloatArray:
+        return np.column_stack([self.tx, self.ty, self.th])
+
+
+def _floor_correspondences(
+    camera: PinholeCamera, base_T_cam: FloatArray, prev_uv: FloatArray, curr_uv: FloatArray, max_range: float
+) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:
+    """Indices (n,) of matches on the floor within ``max_range`` in both frames, their floor points (n, 2) in the
+    current base (``a``) and in the previous base (``b``), metres."""
+    P_prev, ok_p = ground_points(camera, base_T_cam, prev_uv)
+    P_curr, ok_c = ground_points(camera, base_T_cam, curr_uv)
+    ok = ok_p & ok_c
+    ok[ok] &= (np.hypot(P_prev[ok, 0], P_prev[ok, 1]) < max_range) & (
+        np.hypot(P_curr[ok, 0], P_curr[ok, 1]) < max_range
+    )
+    idx = np.flatnonzero(ok)
+    return idx, P_curr[idx, :2], P_prev[idx, :2]
+
+
+def _two_point_hypotheses(a: FloatArray, b: FloatArray, m: int, rng: np.random.Generator) -> _Hypotheses:
+    """``m`` rigid hypotheses from random pairs (i, j): theta = angle(b_j - b_i) - angle(a_j - a_i); t = b_i - R a_i."""
+    n = len(a)
+    i = rng.integers(0, n, size=m)
+    j = (i + rng.integers(1, n, size=m)) % n
+    da = a[j] - a[i]
+    db = b[j] - b[i]
+    th = np.arctan2(db[:, 1], db[:, 0]) - np.arctan2(da[:, 1], da[:, 0])
+    c, s = np.cos(th), np.sin(th)
+    tx = b[i, 0] - (c * a[i, 0] - s * a[i, 1])
+    ty = b[i, 1] - (s * a[i, 0] + c * a[i, 1])
+    return _Hypotheses(tx, ty, th)
+
+
+def _squared_reprojection_errors(H: FloatArray, hyp: _Hypotheses, a: FloatArray, uv_prev: FloatArray) -> FloatArray:
+    """(m, n) squared image distances between the previous pixels and ``H (R a + t)`` for every hypothesis."""
+    c, s = np.cos(hyp.th), np.sin(hyp.th)
+    # predicted previous floor points (m, n, 2): R a + t
+    px = c[:, None] * a[None, :, 0] - s[:, None] * a[None, :, 1] + hyp.tx[:, None]
+    py = s[:, None] * a[None, :, 0] + c[:, None] * a[None, :, 1] + hyp.ty[:, None]
+    uv_pred = _apply_h(H, np.stack([px, py], axis=-1))
+    return np.asarray(np.sum((uv_pred - uv_prev[None]) ** 2, axis=-1), dtype=np.float64)
+
+
+def _residuals2(H: FloatArray, T: FloatArray, a: FloatArray, uv_prev: FloatArray) -> FloatArray:
+    """(n,) squared image residuals of the floor points ``a`` moved by ``T`` against the previous pixels."""
+    return np.asarray(np.sum((_apply_h(H, a @ T[:2, :2].T + T[:2, 2]) - uv_prev) ** 2, axis=-1), dtype=np.float64)
+
+
+def _refine_kabsch(
+    T: FloatArray,
+    a: FloatArray,
+    b: FloatArray,
+    uv_prev: FloatArray,
+    H: FloatArray,
+    params: FloorParams,
+    prediction: tuple[FloatArray, FloatArray] | None,
+) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """Two rounds of weighted Kabsch on the inliers of ``T``; a round is kept only while it stays in the gate
+    and keeps ``min_inliers``. Returns (T, squared residuals (n,), inliers (n,))."""
+    thr2 = params.ransac_threshold**2
+    gate2 = params.gate_sigmas**2
+    r2 = _residuals2(H, T, a, uv_prev)
+    inl = r2 < thr2
+    # floor position noise grows with range^2: sigma_i ~ sigma_px d_i^2 / (f h)  =>  w_i = 1 / d_i^4
+    rng_m = np.hypot(a[:, 0], a[:, 1])
+    w = 1.0 / (1e-3 + rng_m**2) ** 2
+    for _ in range(2):
+        T_new = kabsch_2d(a[inl], b[inl], w[inl])
+        if _gate_cost(np.array([se2_params(T_new)]), prediction)[0] > gate2:
+            break
+        r2_new = _residuals2(H, T_new, a, uv_prev)
+        new_inl = r2_new < thr2
+        if new_inl.sum() < params.min_inliers:
+            break
+        T, r2, inl = T_new, r2_new, new_inl
+    return T, r2, inl
+
+
+def _motion_scaled(params: FloorParams, median_flow_px: float) -> FloorParams:
+    """``params`` with the inlier distance (and pixel sigma) raised to ``flow_relative_threshold`` x the median
+    image motion when that is larger."""
+    thr = params.flow_relative_threshold * median_flow_px
+    if thr <= params.ransac_threshold:
+        return params
+    k = thr / params.ransac_threshold
+    return params.model_copy(update={"ransac_threshold": thr, "pixel_sigma": params.pixel_sigma * k})
+
+
+def fit_floor_motion(
+    camera: PinholeCamera,
+    base_T_cam: FloatArray,
+    prev_uv: FloatArray,
+    curr_uv: FloatArray,
+    params: FloorParams,
+    rng: np.random.Generator,
+    prediction: tuple[FloatArray, FloatArray] | None = None,
+    weights: FloatArray | None = None,
+    flow_scale_px: float | None = None,
+) -> FloorFit:
+    """Metric planar motion from pixel matches on the floor, or the reason there is none.
+
+    Each pixel is intersected with the floor plane ``z = 0`` of its frame's base; a floor point
+    seen at ``p_curr`` in the current base and ``p_prev`` in the previous one satisfies
+    ``p_prev = prev_T_curr p_curr``. RANSAC over 2-point hypotheses scores each by the image
+    distance between the previous pixels and ``H prev_T_curr p_curr`` (H = floor homography);
+    the winner is refined by weighted Kabsch on its inliers.
+
+    Parameters
+    ----------
+    camera : PinholeCamera
+    base_T_cam : ndarray, shape (4, 4)
+    prev_uv, curr_uv : ndarray, shape (N, 2)
+        Undistorted matched pixels in the previous and current image.
+    params : FloorParams
+        ``max_range`` is used as given (see :func:`floor_band` for the camera's effective range).
+    rng : numpy.random.Generator
+        For the RANSAC samples.
+    prediction : (prev_T_curr (3, 3), covariance (3, 3)), optional
+        Predicted motion (e.g. from a motion model) and its covariance (x, y, yaw): hypotheses
+        and the refined fit farther than ``params.gate_sigmas`` from it are rejected.
+    weights : ndarray, shape (N,), optional
+        Prior weight in [0, 1] of each match being on the floor (e.g. from its track's history);
+        multiplies its RANSAC cost.
+    flow_scale_px : float, optional
+        The floor's expected median image motion (px) for ``flow_relative_threshold``, e.g.
+        predicted from a motion model; default: the observed median motion of the floor matches.
+        A prediction is safer: a wall or furniture filling the floor band moves faster in the
+        image than the floor and would loosen the threshold for itself.
+    """
+    need = params.min_inliers
+    if len(prev_uv) < need:
+        return FloorFit(None, f"{len(prev_uv)} matches in the floor band, need {need}")
+    idx, a, b = _floor_correspondences(camera, base_T_cam, prev_uv, curr_uv, params.max_range)
+    n = idx.size
+    if n < need:
+        return FloorFit(None, f"{n} matches on the floor within {params.max_range:.1f} m, need {need}", floor_points=n)
+    uv_prev = prev_uv[idx]
+    observed = float(np.median(np.hypot(*(curr_uv[idx] - uv_prev).T)))
+    params = _motion_scaled(params, observed if flow_scale_px is None else flow_scale_px)
+    H = floor_homography(camera, base_T_cam)
+    hyp = _two_point_hypotheses(a, b, params.ransac_iterations, rng)
+    # score the hypotheses on a random subset (cost m x ransac_points), refit on all matches
+    sc = rng.choice(n, size=params.ransac_points, replace=False) if n > params.ransac_points else np.arange(n)
+    err2 = _squared_reprojection_errors(H, hyp, a[sc], uv_prev[sc])
+    thr2 = params.ransac_threshold**2
+    if params.parallax_weight:
+        # floor parallax per metre of motion ~ f h / d^2: w_i = (d_min / d_i)^2 (w = 1 for the nearest match)
+        d2 = np.sum(a**2, axis=1)
+        w_sc = d2[sc].min() / d2[sc]
+    else:
+        w_sc = np.ones(sc.size)
+    if weights is not None:
+        w_sc = w_sc * weights[idx[sc]]
+    # weighted MSAC cost: sum_i w_i min(e_i^2, thr^2) + (1 - w_i) thr^2 ; the second term is constant, dropped
+    score = np.minimum(err2, thr2) @ w_sc
+    in_gate = _gate_cost(hyp.params(), prediction) <= params.gate_sigmas**2
+
+    def ungated_support() -> bool:
+        # would the best hypothesis without the gate have had enough inliers?
+        T_free = hyp.transform(int(np.argmin(score)))
+        return bool((_residuals2(H, T_free, a, uv_prev) < thr2).sum() >= need)
+
+    if not in_gate.any():
+        gated = prediction is not None and ungated_support()
+        return FloorFit(None, "no floor hypothesis inside the motion prior's gate", gated_out=gated, floor_points=n)
+    free_score = score.copy()
+    score[~in_gate] = np.inf
+    best = int(np.argmin(score))
+    T = hyp.transform(best)
+    k = int((_residuals2(H, T, a, uv_prev) < thr2).sum())
+    if k < need:
+        gated = bool(prediction is not None and not in_gate[int(np.argmin(free_score))] and ungated_support())
+        reason = f"{k} floor inliers within {params.ransac_threshold:.2g} px, need {need}"
+        if gated:
+            reason += " inside the motion prior's gate (more outside it)"
+        return FloorFit(None, reason, gated_out=gated, floor_points=n)
+    T, r2, inl = _refine_kabsch(T, a, b, uv_prev, H, params, prediction)
+    if inl.sum() < params.min_inlier_ratio * n:
+        return FloorFit(
+            None,
+            f"{int(inl.sum())} of {n} floor matches agree ({inl.mean():.0%}), need {params.min_inlier_ratio:.0%}"
+            " (another plane or an obstacle fills the floor band?)",
+            floor_points=n,
+        )
+    cov = _planar_covariance(T, a[inl], camera, base_T_cam, params.pixel_sigma)
+    rms = float(np.sqrt(np.mean(r2[inl]))) if inl.any() else float("nan")
+    full = np.zeros(len(prev_uv), bool)
+    full[idx[inl]] = True
+    return FloorFit(PlanarMotion(prev_T_curr=T, covariance=cov, inliers=full, rms_px=rms), floor_points=n)
+
+
+def floor_reprojection_errors(
+    camera: PinholeCamera, base_T_cam: FloatArray, prev_T_curr: FloatArray, prev_uv: FloatArray, curr_uv: FloatArray
+) -> FloatArray:
+    """Image distance (N,) px between each previous pixel and its current pixel's floor point moved by
+    ``prev_T_curr`` (3, 3) and projected; NaN where a ray misses the floor."""
+    P_curr, ok = ground_points(camera, base_T_cam, curr_uv)
+    out = np.full(len(curr_uv), np.nan)
+    if ok.any():
+        H = floor_homography(camera, base_T_cam)
+        out[ok] = np.sqrt(_residuals2(H, prev_T_curr, P_curr[ok, :2], prev_uv[ok]))
+    return out
+
+
+def planar_motion_from_floor(
+    camera: PinholeCamera,
+    base_T_cam: FloatArray,
+    prev_uv: FloatArray,
+    curr_uv: FloatArray,
+    params: FloorParams,
+    rng: np.random.Generator,
+    prediction: tuple[FloatArray, FloatArray] | None = None,
+    weights: FloatArray | None = None,
+) -> PlanarMotion | None:
+    """:func:`fit_floor_motion` without the reason: the motion, or None when fewer than
+    ``params.min_inliers`` matches agree (within the gate)."""
+    return fit_floor_motion(camera, base_T_cam, prev_uv, curr_uv, params, rng, prediction, weights).motion
+
+
+def _planar_covariance(
+    prev_T_curr: FloatArray, a: FloatArray, camera: PinholeCamera, base_T_cam: FloatArray, pixel_sigma: float
+) -> FloatArray:
+    """Gauss-Newton covariance of the planar motion (right perturbation, Pose2 ordering x, y, yaw).
+
+    Each floor point's position noise is taken isotropic with sigma_i = sigma_px d_i^2 / (f h)
+    (range d_i, camera height h, focal f): conservative across the line of sight.
+    """
+    h = float(base_T_cam[2, 3])
+    f = 0.5 * (camera.fx + camera.fy)
+    d2 = np.sum((a - base_T_cam[:2, 3]) ** 2, axis=1) + h * h
+    sig2 = (pixel_sigma * d2 / (f * h)) ** 2
+    # residual r_i = R (exp(delta) a_i) + t - b_i ; J_i = [R, R q_i] with q_i = (-a_iy, a_ix), so
+    # J_i^T J_i = [[I, q_i], [q_i^T, |q_i|^2]] (R^T R = I) and info = sum_i J_i^T J_i / sigma_i^2
+    w = 1.0 / sig2
+    q = np.column_stack([-a[:, 1], a[:, 0]])
+    info = np.zeros((3, 3))
+    info[0, 0] = info[1, 1] = w.sum()
+    info[:2, 2] = info[2, :2] = w @ q
+    info[2, 2] = w @ np.sum(q * q, axis=1)
+    # Cov = (J^T W J)^-1
+    return np.asarray(np.linalg.inv(info + 1e-12 * np.eye(3)), dtype=np.float64)
+
+
+def _first_row_within(camera: PinholeCamera, base_T_cam: FloatArray, rows: FloatArray, max_range: float) -> int:
+    """First of ``rows`` (ascending) whose floor point at the left, centre or right column is within ``max_range``
+    of the base origin; ``camera.height`` when none is."""
+    near = np.zeros(rows.size, bool)
+    for u in (0.0, camera.cx, camera.width - 1.0):
+        P, ok = ground_points(camera, base_T_cam, np.column_stack([np.full(rows.size, u), rows]))
+        with np.errstate(invalid="ignore"):
+            near |= ok & (np.hypot(P[:, 0], P[:, 1]) < max_range)
+    return int(rows[np.argmax(near)]) if near.any() else camera.height
+
+
+def floor_mask(
+    camera: PinholeCamera, base_T_cam: FloatArray, margin: float, max_range: float | None = None
+) -> NDArray[np.uint8]:
+    """Mask (H, W), 255 on floor rows: ``margin`` px below the horizon (both image corners) and,
+    with ``max_range``, no row whose floor point (at the left, centre or right column) is farther
+    than ``max_range`` m from the base origin (those rows carry little metric parallax)."""
+    m = np.zeros((camera.height, camera.width), np.uint8)
+    start = _horizon_start(camera, base_T_cam, margin)
+    if max_range is not None and start < camera.height:
+        start = _first_row_within(camera, base_T_cam, np.arange(start, camera.height, dtype=np.float64), max_range)
+    m[start:] = 255
+    return m
+
+
+def _horizon_start(camera: PinholeCamera, base_T_cam: FloatArray, margin: float) -> int:
+    """First row ``margin`` px below the horizon at both image corners; ``camera.height`` for a vertical horizon
+    (camera rolled 90 degrees: no usable floor band)."""
+    try:
+        r0 = horizon_row(camera, base_T_cam, 0.0)
+        r1 = horizon_row(camera, base_T_cam, camera.width - 1.0)
+    except GeometryError:
+        return camera.height
+    return int(np.clip(np.ceil(max(r0, r1) + margin), 0, camera.height))
+
+
+@dataclass(frozen=True)
+class FloorBand:
+    """The image rows where floor features are taken, for one camera and mounting.
+
+    Attributes
+    ----------
+    mask : ndarray, shape (H, W), uint8
+        255 on the band's rows.
+    max_range : float
+        Floor points farther than this (m) are ignored by the fit: the configured range, or the
+        range of the floor at the band's first row (centre column) when the band was extended.
+    extended : bool
+        The configured ``max_range`` left less than ``min_band_fraction`` of the image rows.
+    """
+
+    mask: NDArray[np.uint8]
+    max_range: float
+    extended: bool
+
+    @property
+    def rows(self) -> int:
+        """Number of rows in the band (0: no floor in view)."""
+        return int(self.mask[:, 0].astype(bool).sum()) if self.mask.size else 0
+
+
+def floor_band(camera: PinholeCamera, base_T_cam: FloatArray, params: FloorParams) -> FloorBand:
+    """The floor band of a camera, derived from its intrinsics and mounting.
+
+    Rows start ``horizon_margin`` px below the horizon and where the floor comes within
+    ``max_range``; when that leaves fewer than ``min_band_fraction`` of the image rows (a camera
+    1.65 m high with a 29 degree vertical field of view sees no floor nearer than 6.3 m, so a
+    3.5 m range would leave no row at all), the band grows upward to that fraction (never above
+    the horizon margin) and the range becomes the floor's range at its first row.
+    """
+    h = camera.height
+    top = _horizon_start(camera, base_T_cam, params.horizon_margin)
+    start = (
+        _first_row_within(camera, base_T_cam, np.arange(top, h, dtype=np.float64), params.max_range) if top < h else h
+    )
+    min_rows = int(np.ceil(params.min_band_fraction * h))
+    if h - start >= min_rows or top >= h:
+        mask = np.zeros((h, camera.width), np.uint8)
+        mask[start:] = 255
+        return FloorBand(mask, params.max_range, extended=False)
+    start = max(top, h - min_rows)
+    P, ok = ground_points(camera, base_T_cam, np.array([[camera.cx, float(start)]]))
+    # the centre column's ray at this row can miss the floor (strong roll): then keep the configured range
+    rng_at_start = float(np.hypot(P[0, 0], P[0, 1])) if ok[0] else params.max_range
+    mask = np.zeros((h, camera.width), np.uint8)
+    mask[start:] = 255
+    return FloorBand(mask, max(params.max_range, rng_at_start), extended=True)
+
+
+def planar_covariance_ros(cov_xyyaw: FloatArray, sigma_z: float = 1e-3, sigma_rp: float = 1e-3) -> FloatArray:
+    """Lift a Pose2 covariance (x, y, yaw) to the ROS 6x6 ordering (x, y, z, rx, ry, rz).
+
+    z, roll and pitch, which planar motion does not estimate, get the small variances
+    ``sigma_z**2`` and ``sigma_rp**2`` so the matrix stays positive definite.
+    """
+    C = np.zeros((6, 6))
+    ix = [0, 1, 5]  # Pose2 tangent (x, y, theta) -> ROS (x, y, rz)
+    C[np.ix_(ix, ix)] = 0.5 * (cov_xyyaw + cov_xyyaw.T)
+    C[2, 2] = sigma_z**2
+    C[3, 3] = C[4, 4] = sigma_rp**2
+    return C
+
+
+__all__ = [
+    "FloorBand",
+    "FloorFit",
+    "FloorParams",
+    "PlanarMotion",
+    "fit_floor_motion",
+    "floor_band",
+    "floor_mask",
+    "floor_reprojection_errors",
+    "kabsch_2d",
+    "planar_covariance_ros",
+    "planar_motion_from_floor",
+    "wheelchair_floor",
+]
