@@ -39,6 +39,7 @@ import bisect
 import logging
 from typing import Literal
 
+import cv2
 import gtsam
 import numpy as np
 from numpy.typing import NDArray
@@ -92,6 +93,13 @@ class VisualOdometryConfig(FeatureParams):
         default=True,
         description="warp the previous image by the floor homography of the predicted motion before tracking "
         "(removes the tracking bias of floor patches stretched by a wide baseline or a tilted camera)",
+    )
+    klt_warp_min_deformation: float = Field(
+        default=0.5,
+        ge=0,
+        description="warp only when the predicted motion deforms an LK window by at least this much (px, corner "
+        "displacement relative to the centre): small deformations track well unwarped, and the warp's resampling "
+        "and replicated border cost accuracy",
     )
     klt_border: float = Field(
         default=0.0,
@@ -450,11 +458,29 @@ class VisualOdometry:
         A floor point at ``a`` in the current base is at ``b = P a`` in the previous one, so
         ``uv_curr = H_f P^-1 H_f^-1 uv_prev`` (``H_f`` = floor homography).
         """
-        if prediction is None or not self.config.klt_predict_warp or not self.back.has_increments:
+        cfg = self.config
+        if prediction is None or not cfg.klt_predict_warp or not self.back.has_increments or self.band.rows == 0:
             return None
         Hf = self._floor_H
-        H = Hf @ np.linalg.inv(prediction) @ np.linalg.inv(Hf)
-        return np.asarray(H / H[2, 2], dtype=np.float64)
+        H = np.asarray(Hf @ np.linalg.inv(prediction) @ np.linalg.inv(Hf), dtype=np.float64)
+        H = H / H[2, 2]
+        return H if self._window_deformation_px(H) >= cfg.klt_warp_min_deformation else None
+
+    def _window_deformation_px(self, H: FloatArray) -> float:
+        """Largest displacement (px) of an LK window's corners relative to its centre under ``H`` (3, 3), at the
+        top, middle and bottom of the floor band (centre column): how much a floor patch deforms between frames."""
+        rows = np.flatnonzero(self.mask[:, 0])
+        half = 0.5 * self.config.klt_window
+        corners = np.array([[-half, -half], [half, -half], [-half, half], [half, half]])
+        worst = 0.0
+        for v in (rows[0] + half, 0.5 * (rows[0] + rows[-1]), rows[-1] - half):
+            c = np.array([[self.camera.cx, float(v)]])
+            pts = np.vstack([c, c + corners]).reshape(-1, 1, 2)
+            q = cv2.perspectiveTransform(pts, H).reshape(-1, 2)
+            # corner motion minus the centre's motion = the patch's deformation
+            d = (q[1:] - q[0]) - corners
+            worst = max(worst, float(np.max(np.hypot(d[:, 0], d[:, 1]))))
+        return worst
 
     def _matches(self, frame: Frame, prediction: FloatArray | None = None) -> tuple[FloatArray, FloatArray]:
         """Floor-band matches (N, 2) previous -> current frame, undistorted."""

@@ -293,6 +293,9 @@ def rotation_reference(frames: list[Frame], camera: PinholeCamera, base_T_cam: F
             continue
         p1, st, _ = cv2.calcOpticalFlowPyrLK(f0.gray, f1.gray, p0, None, winSize=(21, 21), maxLevel=3)
         ok = st.ravel() == 1
+        if ok.sum() < 10:
+            out.append(np.nan)
+            continue
         a = np.column_stack([p0.reshape(-1, 2)[ok], np.ones(ok.sum())]) @ K_inv.T
         b = np.column_stack([p1.reshape(-1, 2)[ok], np.ones(ok.sum())]) @ K_inv.T
         a /= np.linalg.norm(a, axis=1, keepdims=True)
@@ -427,6 +430,30 @@ def cmd_tum_floor(a: argparse.Namespace) -> None:
     print(
         f"| {len(rows)} | {floor_z:.2f} | {np.median(heights):.2f} ({min(heights):.2f}-{max(heights):.2f}) "
         f"| {np.median(fr):.1%} | {max(fr):.1%} |"
+    )
+    _tum_sparse_geometry(a.dir, floor_z)
+
+
+def _tum_sparse_geometry(root: Path, floor_z: float) -> None:
+    """Camera height above the floor, optical-axis depression and roll of the 1 Hz frames (from the ground truth)."""
+    seq = Sequence(root)
+    sparse = sorted((root / "sparse_1hz").glob("*.png"))
+    if seq.groundtruth is None or not sparse:
+        return
+    P, ok = seq.groundtruth.at([float(p.stem) for p in sparse])
+    rows = []
+    for T, good in zip(P, ok, strict=True):
+        if not good:
+            continue
+        z_axis, x_axis = T[:3, 2], T[:3, 0]  # optical axis and image-right axis in the world (z up)
+        rows.append((T[2, 3] - floor_z, np.degrees(-np.arcsin(z_axis[2])), np.degrees(np.arcsin(x_axis[2]))))
+    a = np.array(rows)
+    steps = np.linalg.norm(np.diff(P[ok][:, :3, 3], axis=0), axis=1)
+    print("\n| 1 Hz frames | camera above floor m | axis below horizontal deg | roll deg | step m |")
+    print("|---|---|---|---|---|")
+    print(
+        f"| {len(a)} | {a[:, 0].min():.2f}-{a[:, 0].max():.2f} | {a[:, 1].min():.1f}-{a[:, 1].max():.1f} "
+        f"| {a[:, 2].min():.1f}-{a[:, 2].max():.1f} | {steps.min():.2f}-{steps.max():.2f} |"
     )
 
 
