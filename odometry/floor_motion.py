@@ -268,6 +268,33 @@ def _refine_kabsch(
     return T, r2, inl
 
 
+def _msac_scores(
+    H: FloatArray,
+    hyp: _Hypotheses,
+    a: FloatArray,
+    uv_prev: FloatArray,
+    sc: NDArray[np.intp],
+    weights: FloatArray | None,
+    params: FloorParams,
+) -> FloatArray:
+    """Weighted MSAC cost (m,) of every hypothesis on the scoring subset ``sc`` of the floor matches.
+
+    Weights: floor parallax ``(d_min / d_i)^2`` (``parallax_weight``) times the caller's floor prior.
+    """
+    err2 = _squared_reprojection_errors(H, hyp, a[sc], uv_prev[sc])
+    thr2 = params.ransac_threshold**2
+    if params.parallax_weight:
+        # floor parallax per metre of motion ~ f h / d^2: w_i = (d_min / d_i)^2 (w = 1 for the nearest match)
+        d2 = np.sum(a**2, axis=1)
+        w_sc = d2[sc].min() / d2[sc]
+    else:
+        w_sc = np.ones(sc.size)
+    if weights is not None:
+        w_sc = w_sc * weights[sc]
+    # weighted MSAC cost: sum_i w_i min(e_i^2, thr^2) + (1 - w_i) thr^2 ; the second term is constant, dropped
+    return np.asarray(np.minimum(err2, thr2) @ w_sc, dtype=np.float64)
+
+
 def _motion_scaled(params: FloorParams, median_flow_px: float) -> FloorParams:
     """``params`` with the inlier distance (and pixel sigma) raised to ``flow_relative_threshold`` x the median
     image motion when that is larger."""
@@ -333,18 +360,8 @@ def fit_floor_motion(
     hyp = _two_point_hypotheses(a, b, params.ransac_iterations, rng)
     # score the hypotheses on a random subset (cost m x ransac_points), refit on all matches
     sc = rng.choice(n, size=params.ransac_points, replace=False) if n > params.ransac_points else np.arange(n)
-    err2 = _squared_reprojection_errors(H, hyp, a[sc], uv_prev[sc])
+    score = _msac_scores(H, hyp, a, uv_prev, sc, None if weights is None else weights[idx], params)
     thr2 = params.ransac_threshold**2
-    if params.parallax_weight:
-        # floor parallax per metre of motion ~ f h / d^2: w_i = (d_min / d_i)^2 (w = 1 for the nearest match)
-        d2 = np.sum(a**2, axis=1)
-        w_sc = d2[sc].min() / d2[sc]
-    else:
-        w_sc = np.ones(sc.size)
-    if weights is not None:
-        w_sc = w_sc * weights[idx[sc]]
-    # weighted MSAC cost: sum_i w_i min(e_i^2, thr^2) + (1 - w_i) thr^2 ; the second term is constant, dropped
-    score = np.minimum(err2, thr2) @ w_sc
     in_gate = _gate_cost(hyp.params(), prediction) <= params.gate_sigmas**2
 
     def ungated_support() -> bool:
