@@ -1,64 +1,13 @@
 """Expected-flow room-model cue: does each tracked feature move like the floor, a wall, or neither?
 
-Paper 000, sections V-B, VI-B and VII-A: project features onto an empty-room model, move them
-with the known camera motion, and compare the flow they *would* have with the flow they have.
+The expected-flow method of "Inspecting Monocular Depth Perception" (sections V-B, VI-B, VII-A):
+per KLT track, an inverse-depth measurement under the known motion is scored against floor,
+below-floor, object, height-band and room-surface hypotheses.
 
-Sensor model
-------------
-For every track the cue takes the longest available baseline ``a -> b`` (up to
-``baseline_frames`` frames back, camera translation at least ``min_translation``) and works
-in the feature's inverse depth ``rho`` along its ray in camera a (see
-:mod:`monohazard.cues.motion_geometry`). The observed pixel in b gives a measurement of rho: a linear
-(algebraic) triangulation followed by one Gauss-Newton step in the metric of the predicted-
-pixel covariance::
-
-    S = J_m Sigma_motion J_m^T + 2 sigma_px^2 I          (motion covariance propagated to flow)
-    sigma_rho^2 = 1 / (J_rho^T S^-1 J_rho)
-    chi2 = e^T S^-1 e     (e = observed - predicted pixel at rho_hat; epipolar consistency)
-
-Tracks with ``chi2 > epipolar_gate`` (off the epipolar line: bad track, moving object) are
-dropped. With ``rho_hat ~ N(rho, sigma_rho^2)`` each room-model hypothesis is a likelihood;
-heights map to inverse depth by ``rho(z) = d_z / (z - o_z)`` (o = camera centre, d = ray in
-base, both at frame a):
-
-- floor (rays below the horizon): ``rho = rho(0)`` with the floor-height tolerance
-  ``floor_tolerance`` mapped to rho: ``N(rho_hat; rho(0), sigma_rho^2 + (rho'(0) tau)^2)``;
-- below the floor (drop-off): rho uniform on ``[rho(-drop_max), rho(-drop_min)]``;
-- above the floor (objects, low obstacles): rho uniform on ``[rho(tau_3), rho_max]``;
-- in the height band (overhang candidates): rho uniform on the band's interval, limited to
-  the horizontal range ``max_range`` and to depths ``>= min_depth``;
-- room surface (rays above the horizon): rho uniform on ``[0, rho_wall]`` where ``rho_wall``
-  is the first wall/ceiling of ``ctx.shared["room_layout"]`` (``planes_base``: (M, 4) rows
-  ``n . p + d = 0`` in the current base frame) or of the configured corridor prior.
-
-A uniform likelihood with Gaussian noise is ``[Phi((hi - rho_hat)/s) - Phi((lo - rho_hat)/s)] / (hi - lo)``.
-Evidence per feature (each clipped to ``+-llr_clip`` and multiplied by ``evidence_scale``,
-since consecutive frames share most of their baseline):
-
-- drop-off, below the horizon: ``llr = log L_below - log L_floor`` at the cell where the
-  feature's *current* ray meets the floor; not reported when the feature is clearly on an
-  object (``log L_above`` exceeds both by ``dominance``), since then the floor is hidden;
-- overhang: ``llr = log L_band - log mean(L_floor, L_below, L_above_low, L_room)`` at the
-  point's ground footprint, kept only when the structure has free floor under it:
-  ``free_below_count`` floor features lower in the image (within ``free_below_du`` px of its
-  column) whose floor point is farther than the footprint by ``free_below_margin`` (m)
-  (a table top or shelf shows floor under
-  it; a box or wall standing on the floor does not), otherwise multiplied by
-  ``unsupported_factor``;
-- free space: a floor feature's ray only certifies free space at the height it passes each
-  cell; ``free_llr`` goes on the cells where that height is in
-  ``[free_min_height, free_max_height]`` (table-top heights; a ray below the camera cannot
-  clear a shelf above it), stopping two cells short of the floor point.
-
-Without translation ``J_rho = 0``, ``sigma_rho`` is infinite and every likelihood ratio is 1:
-pure rotation gives no evidence. Features with ``sigma_rho > max_rel_sigma * rho_floor``
-(uninformative) are skipped, and a frame with fewer than ``min_features`` usable tracks
-reports nothing, so small motion and textureless views do not invent hazards.
+The method, its equations and its measured behaviour: docs/CUES.md (``expected_flow``).
 """
 
 from __future__ import annotations
-
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -75,7 +24,8 @@ from monohazard.cues.motion_geometry import (
     project_inverse_depth,
     to_odom_xy,
 )
-from monohazard.cues.tracking import FeatureTracker, TrackerConfig, TrackSet, shared_tracks
+from monohazard.cues.products import ProductRequest, TrackRequest
+from monohazard.cues.tracking import TrackerConfig, TrackSet
 from monohazard.geometry.camera import ground_points
 from monohazard.geometry.transforms import invert
 
@@ -85,7 +35,9 @@ LOG_TINY = -700.0
 
 
 class RoomPrior(BaseModel):
-    """Corridor/room prior used when no room layout is shared (base frame, metres)."""
+    """Corridor/room prior for the room-surface hypothesis (base frame, metres).
+
+    The box model's room layout is not used: docs/CUES.md, "expected_flow and the room layout"."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -160,20 +112,9 @@ def _logmeanexp(*terms: FloatArray) -> FloatArray:
     return np.asarray(m + np.log(np.mean(np.exp(A - m), axis=0)), np.float64)
 
 
-def room_planes(shared: dict[str, Any], prior: RoomPrior) -> FloatArray:
-    """Room surfaces as planes ``n . p + d = 0`` in the current base frame, shape (M, 4).
-
-    Uses ``shared["room_layout"]`` when it carries ``planes_base`` (attribute or key), else the
-    corridor prior (side walls, ceiling, end wall).
-    """
-    layout = shared.get("room_layout")
-    planes = None
-    if layout is not None:
-        planes = layout.get("planes_base") if isinstance(layout, dict) else getattr(layout, "planes_base", None)
-    if planes is not None:
-        P = np.asarray(planes, np.float64)
-        if P.ndim == 2 and P.shape[1] == 4 and len(P) > 0 and np.all(np.isfinite(P)):
-            return P
+def room_planes(prior: RoomPrior) -> FloatArray:
+    """Room surfaces of the corridor prior as planes ``n . p + d = 0`` in the current base frame, shape (4, 4):
+    side walls, ceiling, end wall."""
     return np.array(
         [
             [0.0, -1.0, 0.0, prior.half_width],
@@ -207,40 +148,37 @@ def _planes_in_a(planes_b: FloatArray, odom_T_base_a: FloatArray, odom_T_base_b:
     return np.column_stack([n_a, d_a])
 
 
-class ExpectedFlowCue(Cue):
+class ExpectedFlowCue(Cue[ExpectedFlowConfig]):
     """Floor / wall / below / above hypotheses per tracked feature from its flow under known motion."""
 
     name = "expected_flow"
-    Config = ExpectedFlowConfig
     needs_motion = True
 
-    def __init__(self, config: CueConfig, setup: CueSetup) -> None:
+    def __init__(self, config: ExpectedFlowConfig, setup: CueSetup) -> None:
         super().__init__(config, setup)
-        if not isinstance(config, ExpectedFlowConfig):
-            raise TypeError(f"expected_flow: expected ExpectedFlowConfig, got {type(config).__name__}")
-        self.cfg = config
-        self.tracker = FeatureTracker(config.tracker)
         self.poses = PoseHistory(config.tracker.history + 1)
         self.max_range = min(config.max_range, setup.max_range)
         self.last_stats: dict[str, float] = {}
 
+    def requests(self) -> tuple[ProductRequest, ...]:
+        return (TrackRequest(self.config.tracker),)
+
     def reset(self) -> None:
-        self.tracker.reset()
         self.poses.clear()
 
     def observe(self, ctx: FrameContext) -> CueObservation | None:
-        tracks = shared_tracks(ctx.shared, ctx.frame, self.tracker)
+        tracks = ctx.products.tracks(self.config.tracker)
         motion = ctx.motion
         cov = np.zeros((6, 6)) if motion is None else np.asarray(motion.covariance, np.float64)
-        self.poses.add(ctx.frame.index, ctx.odom_T_base, cov * self.cfg.motion_cov_scale)
-        if motion is None or not motion.metric or not motion.valid:
+        self.poses.add(ctx.frame.index, ctx.odom_T_base, cov * self.config.motion_cov_scale)
+        if ctx.gated is not None or motion is None or not motion.metric or not motion.valid:
             return None
         return self.evidence(tracks, ctx)
 
     # ------------------------------------------------------------------ evidence
     def evidence(self, tracks: TrackSet, ctx: FrameContext) -> CueObservation:
         """Evidence from ``tracks`` given the pose history (public for tests with synthetic tracks)."""
-        c = self.cfg
+        c = self.config
         base_T_cam = self.setup.base_T_cam
         idx_b = ctx.frame.index
         odom_T_base_b = ctx.odom_T_base
@@ -257,7 +195,7 @@ class ExpectedFlowCue(Cue):
             if np.linalg.norm(T[:3, 3]) < c.min_translation:
                 continue
             jsel = np.where(valid_hist[:, j], j, jsel)
-        planes_b = room_planes(ctx.shared, c.room)
+        planes_b = room_planes(c.room)
         parts: list[dict[str, FloatArray]] = []
         for j in np.unique(jsel[jsel > 0]):
             sel = np.flatnonzero(jsel == j)
@@ -285,7 +223,7 @@ class ExpectedFlowCue(Cue):
         odom_T_base_b: FloatArray,
         planes_b: FloatArray,
     ) -> dict[str, FloatArray] | None:
-        c = self.cfg
+        c = self.config
         cam = self.setup.camera
         base_T_cam = self.setup.base_T_cam
         odom_T_base_a = self.poses.pose(idx_b - j)
@@ -369,7 +307,7 @@ class ExpectedFlowCue(Cue):
         }
 
     def _to_grid(self, P: dict[str, FloatArray], ctx: FrameContext, origin_b: FloatArray) -> CueObservation:
-        c = self.cfg
+        c = self.config
         cam = self.setup.camera
         base_T_cam = self.setup.base_T_cam
         clip = c.llr_clip

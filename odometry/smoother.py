@@ -10,14 +10,15 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-import gtsam
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
 from monohazard.geometry.transforms import se2, se2_params
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # GTSAM (~70 ms to import) is loaded only when a VO source is built
+    import gtsam
+
     from monohazard.odometry.visual import VisualOdometryConfig
 
 FloatArray = NDArray[np.float64]
@@ -38,6 +39,8 @@ class MotionPriorParams(BaseModel):
 
 
 def _pose2(T: FloatArray) -> gtsam.Pose2:
+    import gtsam
+
     x, y, th = se2_params(T)
     return gtsam.Pose2(x, y, th)
 
@@ -61,6 +64,8 @@ class PlanarSmoother:
 
     def reset(self) -> None:
         """Start a new chain of increments."""
+        import gtsam
+
         self.smoother = gtsam.IncrementalFixedLagSmoother(self.config.lag, gtsam.ISAM2Params())
         self._k = -1
         self._prev_dt = 0.0
@@ -71,6 +76,8 @@ class PlanarSmoother:
 
     def _rebase(self) -> None:
         """Re-seed a fresh smoother with the latest increment and its marginal (bounds iSAM2's slot table)."""
+        import gtsam
+
         key = gtsam.symbol("d", self._k)
         cov = self.smoother.marginalCovariance(key)
         D = self.smoother.calculateEstimatePose2(key)
@@ -91,6 +98,8 @@ class PlanarSmoother:
         ``r^2 P_{k-1} + diag(a dt^2, a dt^2, alpha dt^2)^2`` (P_{k-1} the marginal of ``D_{k-1}``);
         before the first increment: identity with the initial speed / turn-rate sigmas.
         """
+        import gtsam
+
         p = self.config.prior
         if self._k < 0:
             sig0 = np.array([p.sigma_speed0, p.sigma_speed0, p.sigma_turn_rate0]) * dt
@@ -133,6 +142,8 @@ class PlanarSmoother:
         RuntimeError
             From GTSAM when the system is singular (should not happen: the priors constrain every key).
         """
+        import gtsam
+
         cfg = self.config
         p = cfg.prior
         if self._since_rebase >= cfg.rebase_every:

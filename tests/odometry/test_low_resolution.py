@@ -106,7 +106,8 @@ def test_featureless_sequence_reports_invalid_frames_with_a_reason() -> None:
         assert e is not None and not e.valid
         assert "floor tracking failed (0 matches in the floor band, need 8)" in e.reason
         assert "motion prior's prediction" in e.reason
-    assert chain.invalid["vo"] == 7 and chain.failures["vo"] == 0
+    assert chain.failures["vo"] == 7  # counted as failures, each with the VO's reason
+    assert "0 matches in the floor band" in chain.status.failures[0]
 
 
 def test_no_floor_in_view_is_reported(caplog: pytest.LogCaptureFixture) -> None:

@@ -47,8 +47,8 @@ from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera
 from monohazard.geometry.transforms import se2_from_se3, se2_params, se3_from_se2
 from monohazard.io.sequence import Sequence
-from monohazard.odometry.synthetic import FloorScene, unicycle_trajectory
 from monohazard.odometry.visual import VisualOdometry, VisualOdometryConfig
+from monohazard.sim.floor_plane import FloorScene, unicycle_trajectory
 
 FloatArray = NDArray[np.float64]
 
