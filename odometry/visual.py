@@ -5,11 +5,11 @@ tracked by Lucas-Kanade) give a metric planar motion measurement per frame throu
 homography (:func:`monohazard.odometry.floor_motion.fit_floor_motion`), taken in the floor band
 derived from the camera and its mounting (:func:`monohazard.odometry.floor_motion.floor_band`).
 
-Back end (:mod:`monohazard.odometry.smoother`): a fixed-lag smoother (``gtsam.IncrementalFixedLagSmoother``,
-window ``lag`` seconds)
-over the per-frame motion increments ``D_k = prev_T_curr`` at frame k (``gtsam.Pose2``, base
-frame, x forward, y left). The pose chain ``odom_T_k = odom_T_{k-1} D_k`` is composed outside the
-graph, so the graph holds only increments and stays bounded. Factors per frame:
+Back end (:mod:`monohazard.odometry.smoother`): a fixed-lag smoother
+(``gtsam.IncrementalFixedLagSmoother``, window ``lag`` seconds) over the per-frame motion
+increments ``D_k = prev_T_curr`` at frame k (``gtsam.Pose2``, base frame, x forward, y left). The
+pose chain ``odom_T_k = odom_T_{k-1} D_k`` is composed outside the graph, so the graph holds only
+increments and stays bounded. Factors per frame:
 
 - visual measurement: ``PriorFactorPose2(D_k, z_k)`` with a Huber-robust Gaussian of the
   measurement covariance. This is the ``BetweenFactorPose2(X_{k-1}, X_k, z_k)`` of a pose graph
@@ -27,11 +27,22 @@ graph, so the graph holds only increments and stays bounded. Factors per frame:
 ``MotionEstimate.covariance`` is the smoother's marginal covariance of ``D_k`` (Pose2 tangent
 x, y, theta in the current base frame) lifted to the ROS 6x6 ordering.
 
-Tracking failure (fewer than ``floor.min_inliers`` floor matches): the increment is then given by
-the motion prior alone. With ``on_failure="predict"`` (default) the source returns that prediction
-with ``valid=False`` and its (inflated, by construction) marginal covariance; with
-``on_failure="raise"`` it raises :class:`~monohazard.odometry.errors.OdometryError` so the chain falls back,
+Tracking failure (no floor fit: too few matches or inliers, too few of the band agreeing, or no
+fit inside the prediction gate): the increment is then given by the motion prior alone. With
+``on_failure="predict"`` (default) the source returns that prediction with ``valid=False``, a
+``reason`` and its (inflated, by construction) marginal covariance; with ``on_failure="raise"`` it
+raises :class:`~monohazard.odometry.errors.OdometryError` with that reason so the chain falls back,
 and its next estimate is relative to the failed frame (``prev_index``), so nothing is counted twice.
+A measured frame whose smoothed increment disagrees with its own floor inliers by more than
+``consistency_px`` is not valid either.
+
+What keeps it from standing still on cameras other than the rendered wheelchair's (a 416x128
+camera 1.65 m above a road, 1 m per frame): the floor band comes from the camera (``floor_band``);
+the prediction gate applies only once ``gate_after`` increments were measured, lapses after
+``gate_memory`` s without one and is released after ``gate_release`` frames fitted only outside it
+(re-seeding the smoother); tracks are followed in the previous image warped by the predicted floor
+motion when it deforms an LK window by ``klt_warp_min_deformation`` px or more; while
+bootstrapping the inlier distance follows the image motion (``floor.flow_relative_threshold``).
 """
 
 from __future__ import annotations

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -30,3 +32,16 @@ def floor_sequence(rig, floor_scene) -> tuple[list[Frame], np.ndarray]:
         g = floor_scene.render(camera, mounting, W)
         frames.append(Frame(index=k, stamp=float(t), image=np.dstack([g] * 3), gray=g))
     return frames, poses
+
+
+@pytest.fixture(scope="session")
+def realsense_dir() -> Path:
+    """The real RealSense lab-floor recording in ../shared/data beside the repository (skips when absent)."""
+    here = Path(__file__).resolve().parents[2]
+    for cand in (
+        here.parent / "shared" / "data" / "realsense_lab_floor",
+        Path("/work/shared/data/realsense_lab_floor"),
+    ):
+        if (cand / "rgb.txt").exists() and (cand / "mounting.yaml").exists():
+            return cand
+    pytest.skip("shared RealSense data (../shared/data/realsense_lab_floor) not available")
