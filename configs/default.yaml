@@ -2,6 +2,13 @@
 # monohazard/config.py and `monohazard cues` lists each cue's parameters.
 version: 1
 
+input:                       # how INPUT is read; each field is overridden by its `monohazard run` flag
+  format: null               # detected: folder, ros1 (.bag), ros2 (.db3/.mcap), video, euroc, kitti
+  image_topic: null          # bags: null = the only Image/CompressedImage topic
+  odometry: auto             # external poses: auto | topic (nav_msgs/Odometry) | tf (odom_frame -> base_frame) | none
+  base_frame: base_link
+  odom_frame: odom
+
 camera:
   camera_info: auto          # the input folder's camera_info.yaml; or a path; or inline fx/fy/cx/cy/width/height
 
@@ -27,7 +34,8 @@ hazard:
 
 odometry:
   sources:                   # fallback order
-    - kind: external         # poses the robot already has (the input folder's groundtruth.txt)
+    - kind: external         # poses the robot already has (groundtruth.txt, a bag's odometry or tf)
+    - kind: vo               # GTSAM visual odometry when the input has no poses (or they have a gap)
 
 cues:                        # every monocular cue but box_model on (docs/CUES.md); weights per cue and class
   # Overhang weights: only the flow discontinuity's overhang evidence is trustworthy so far

@@ -176,15 +176,34 @@ class CueEntry(_Strict):
         return self
 
 
+class InputSection(_Strict):
+    """How the input is read (bags above all); each field is overridden by the ``monohazard run`` flag of
+    the same name (``--image-topic`` ...). None = detected / chosen automatically (docs/DATASET.md)."""
+
+    format: Literal["folder", "ros1", "ros2", "video", "euroc", "kitti"] | None = None
+    image_topic: str | None = None
+    camera_info_topic: str | None = None
+    depth_topic: str | None = None
+    odom_topic: str | None = None
+    odometry: Literal["auto", "topic", "tf", "none"] = "auto"
+    base_frame: str = "base_link"
+    odom_frame: str = "odom"
+    camera_frame: str | None = None
+
+
 class OutputSection(_Strict):
     frame_every: int = Field(default=0, ge=0, description="write frames/NNNNNN.npz every N frames (0: never)")
     maps: bool = True
+    checkpoint_every: int = Field(
+        default=0, ge=0, description="rewrite the final maps and run.json every N frames (0: only at the end)"
+    )
 
 
 class MonohazardConfig(_Strict):
     """The whole configuration file."""
 
     version: Literal[1]
+    input: InputSection = Field(default_factory=InputSection)
     camera: CameraSection = Field(default_factory=CameraSection)
     mounting: MountingSection = Field(default_factory=MountingSection)
     grid: GridSection = Field(default_factory=GridSection)
@@ -221,6 +240,28 @@ def _format(exc: ValidationError, prefix: str = "") -> str:
     return "; ".join(msgs)
 
 
+def _non_finite(value: object, where: str) -> str | None:
+    """The path of the first NaN / inf float inside a validated model (None when all are finite)."""
+    if isinstance(value, float):
+        return None if math.isfinite(value) else f"{where}: expected a finite number, got {value}"
+    if isinstance(value, BaseModel):
+        for name in type(value).model_fields:
+            bad = _non_finite(getattr(value, name), f"{where}.{name}" if where else name)
+            if bad:
+                return bad
+    elif isinstance(value, list | tuple):
+        for i, item in enumerate(value):
+            bad = _non_finite(item, f"{where}[{i}]")
+            if bad:
+                return bad
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            bad = _non_finite(item, f"{where}.{key}" if where else str(key))
+            if bad:
+                return bad
+    return None
+
+
 def parse_config(doc: object, source: str | Path = "<config>", registry: CueRegistry | None = None) -> LoadedConfig:
     """Validate a parsed YAML document.
 
@@ -240,6 +281,10 @@ def parse_config(doc: object, source: str | Path = "<config>", registry: CueRegi
         cfg = MonohazardConfig.model_validate(doc)
     except ValidationError as exc:
         raise ConfigError(src, _format(exc)) from exc
+    # NaN / inf pass pydantic's bounds (an inf weight turns the grid NaN): refuse them everywhere.
+    bad = _non_finite(cfg, "")
+    if bad:
+        raise ConfigError(src, bad)
     reg = registry or default_registry()
     parsed: list[CueConfig] = []
     entries: list[CueEntry] = []
@@ -269,6 +314,9 @@ def parse_config(doc: object, source: str | Path = "<config>", registry: CueRegi
             params = cls.Config.model_validate(entry.params)
         except ValidationError as exc:
             raise ConfigError(src, _format(exc, f"cues[{i}].params")) from exc
+        bad = _non_finite(params, f"cues[{i}].params")
+        if bad:
+            raise ConfigError(src, bad)
         parsed.append(params)
         effective = params.model_dump(mode="json")
         entries.append(entry.model_copy(update={"params": effective, "name": None}))

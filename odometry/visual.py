@@ -2,12 +2,14 @@
 
 Front end: floor features (``detector="klt"`` by default: Shi-Tomasi corners below the horizon
 tracked by Lucas-Kanade) give a metric planar motion measurement per frame through the floor
-homography (:func:`monohazard.odometry.image_transform.planar_motion_from_floor`).
+homography (:func:`monohazard.odometry.floor_motion.fit_floor_motion`), taken in the floor band
+derived from the camera and its mounting (:func:`monohazard.odometry.floor_motion.floor_band`).
 
-Back end: a fixed-lag smoother (``gtsam.IncrementalFixedLagSmoother``, window ``lag`` seconds)
-over the per-frame motion increments ``D_k = prev_T_curr`` at frame k (``gtsam.Pose2``, base
-frame, x forward, y left). The pose chain ``odom_T_k = odom_T_{k-1} D_k`` is composed outside the
-graph, so the graph holds only increments and stays bounded. Factors per frame:
+Back end (:mod:`monohazard.odometry.smoother`): a fixed-lag smoother
+(``gtsam.IncrementalFixedLagSmoother``, window ``lag`` seconds) over the per-frame motion
+increments ``D_k = prev_T_curr`` at frame k (``gtsam.Pose2``, base frame, x forward, y left). The
+pose chain ``odom_T_k = odom_T_{k-1} D_k`` is composed outside the graph, so the graph holds only
+increments and stays bounded. Factors per frame:
 
 - visual measurement: ``PriorFactorPose2(D_k, z_k)`` with a Huber-robust Gaussian of the
   measurement covariance. This is the ``BetweenFactorPose2(X_{k-1}, X_k, z_k)`` of a pose graph
@@ -25,55 +27,55 @@ graph, so the graph holds only increments and stays bounded. Factors per frame:
 ``MotionEstimate.covariance`` is the smoother's marginal covariance of ``D_k`` (Pose2 tangent
 x, y, theta in the current base frame) lifted to the ROS 6x6 ordering.
 
-Tracking failure (fewer than ``floor.min_inliers`` floor matches): the increment is then given by
-the motion prior alone. With ``on_failure="predict"`` (default) the source returns that prediction
-with ``valid=False`` and its (inflated, by construction) marginal covariance; with
-``on_failure="raise"`` it raises :class:`~monohazard.odometry.errors.OdometryError` so the chain falls back,
+Tracking failure (no floor fit: too few matches or inliers, too few of the band agreeing, or no
+fit inside the prediction gate): the increment is then given by the motion prior alone. With
+``on_failure="predict"`` (default) the source returns that prediction with ``valid=False``, a
+``reason`` and its (inflated, by construction) marginal covariance; with ``on_failure="raise"`` it
+raises :class:`~monohazard.odometry.errors.OdometryError` with that reason so the chain falls back,
 and its next estimate is relative to the failed frame (``prev_index``), so nothing is counted twice.
+A measured frame whose smoothed increment disagrees with its own floor inliers by more than
+``consistency_px`` is not valid either.
+
+What keeps it from standing still on cameras other than the rendered wheelchair's (a 416x128
+camera 1.65 m above a road, 1 m per frame): the floor band comes from the camera (``floor_band``);
+the prediction gate applies only once ``gate_after`` increments were measured, lapses after
+``gate_memory`` s without one and is released after ``gate_release`` frames fitted only outside it
+(re-seeding the smoother); tracks are followed in the previous image warped by the predicted floor
+motion when it deforms an LK window by ``klt_warp_min_deformation`` px or more; while
+bootstrapping the inlier distance follows the image motion (``floor.flow_relative_threshold``).
 """
 
 from __future__ import annotations
 
 import bisect
-from typing import TYPE_CHECKING, Literal
+import logging
+from typing import Literal
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
 from monohazard.frame import Frame
-from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.geometry.camera import Mounting, PinholeCamera, floor_homography
 from monohazard.geometry.transforms import se2, se2_params, se3_from_se2
 from monohazard.odometry.base import MotionEstimate
 from monohazard.odometry.errors import OdometryError
-from monohazard.odometry.image_transform import (
-    FeatureParams,
+from monohazard.odometry.features import FeatureParams, KltFrontEnd, make_front_end
+from monohazard.odometry.floor_motion import (
+    FloorFit,
     FloorParams,
-    floor_mask,
-    make_front_end,
+    fit_floor_motion,
+    floor_band,
+    floor_reprojection_errors,
     planar_covariance_ros,
-    planar_motion_from_floor,
     wheelchair_floor,
 )
+from monohazard.odometry.smoother import MotionPriorParams, PlanarSmoother
 
-if TYPE_CHECKING:  # GTSAM (~70 ms to import) is loaded only when a VO source is built
-    import gtsam
+log = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
-
-_BIG_SIGMA = 1e3  # "unconstrained" component of a partial prior
-
-
-class MotionPriorParams(BaseModel):
-    """Wheelchair motion prior (all sigmas are 1-sigma)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    sigma_lateral: float = Field(default=0.02, gt=0, description="lateral velocity (non-holonomic), m/s")
-    sigma_accel: float = Field(default=0.7, gt=0, description="forward and lateral acceleration, m/s^2")
-    sigma_angular_accel: float = Field(default=4.0, gt=0, description="angular acceleration, rad/s^2")
-    sigma_speed0: float = Field(default=1.5, gt=0, description="initial speed, m/s")
-    sigma_turn_rate0: float = Field(default=1.0, gt=0, description="initial turn rate, rad/s")
 
 
 class VisualOdometryConfig(FeatureParams):
@@ -85,10 +87,55 @@ class VisualOdometryConfig(FeatureParams):
     klt_window: int = Field(default=15, ge=5, description="Lucas-Kanade window side, px")
     klt_fb_check: bool = Field(default=False, description="forward-backward LK check (floor RANSAC rejects outliers)")
     klt_grid: tuple[int, int] = Field(default=(4, 3), description="detection buckets (columns, rows), floor band")
+    klt_predict_warp: bool = Field(
+        default=True,
+        description="warp the previous image by the floor homography of the predicted motion before tracking "
+        "(removes the tracking bias of floor patches stretched by a wide baseline or a tilted camera)",
+    )
+    klt_warp_min_deformation: float = Field(
+        default=0.5,
+        ge=0,
+        description="warp only when the predicted motion deforms an LK window by at least this much (px, corner "
+        "displacement relative to the centre): small deformations track well unwarped, and the warp's resampling "
+        "and replicated border cost accuracy",
+    )
+    klt_border: float = Field(
+        default=0.0,
+        ge=0,
+        le=1,
+        description="drop tracks whose LK window reaches past the image border (fraction of half the window); off "
+        "by default: the bottom rows are the nearest, most informative floor, and with klt_predict_warp their "
+        "tracks are good",
+    )
     floor: FloorParams = Field(default_factory=wheelchair_floor)
     prior: MotionPriorParams = Field(default_factory=MotionPriorParams)
     lag: float = Field(default=1.0, gt=0, description="fixed-lag smoother window, s")
     gate: bool = Field(default=True, description="reject floor fits outside the motion prior's prediction gate")
+    gate_after: int = Field(
+        default=3,
+        ge=0,
+        description="the gate applies once this many increments were measured since the (re)start: before, "
+        "the prior has not seen the robot's speed (a car at 1 m per frame is far outside a wheelchair's prior)",
+    )
+    gate_memory: float = Field(
+        default=1.0,
+        gt=0,
+        description="the gate lapses when no increment was measured for this long, s (the constant-velocity "
+        "prediction no longer knows the speed); a fit accepted outside the lapsed gate re-seeds the smoother",
+    )
+    gate_release: int = Field(
+        default=2,
+        ge=1,
+        description="after this many consecutive frames whose floor fits lie only outside the gate, the ungated "
+        "fit is taken and re-seeds the smoother: the motion prior is wrong for this platform (a car accelerates "
+        "faster than the wheelchair prior allows) and must not hold the estimate still",
+    )
+    consistency_px: float = Field(
+        default=2.0,
+        gt=0,
+        description="a smoothed increment whose median image residual on the floor inliers exceeds this (px) "
+        "while they moved more is not valid: the motion prior overrode the measurement",
+    )
     track_memory: bool = Field(
         default=True,
         description="weight each KLT track in the floor RANSAC by its history of floor inliers "
@@ -105,173 +152,15 @@ class VisualOdometryConfig(FeatureParams):
     rebase_every: int = Field(default=5000, ge=10, description="frames after which the smoother is re-seeded")
 
 
-def _pose2(T: FloatArray) -> gtsam.Pose2:
-    import gtsam
-
-    x, y, th = se2_params(T)
-    return gtsam.Pose2(x, y, th)
-
-
-def _matrix(p: gtsam.Pose2) -> FloatArray:
-    return se2(float(p.x()), float(p.y()), float(p.theta()))
-
-
-class PlanarSmoother:
-    """The GTSAM back end: a fixed-lag smoother over per-frame planar increments ``D_k``.
-
-    Parameters
-    ----------
-    config : VisualOdometryConfig
-        Uses ``prior``, ``lag``, ``huber_k``, ``min_sigma_*``, ``rebase_every``.
-    """
-
-    def __init__(self, config: VisualOdometryConfig) -> None:
-        self.config = config
-        self.reset()
-
-    def reset(self) -> None:
-        """Start a new chain of increments."""
-        import gtsam
-
-        self.smoother = gtsam.IncrementalFixedLagSmoother(self.config.lag, gtsam.ISAM2Params())
-        self._k = -1
-        self._prev_dt = 0.0
-        self._last_stamp = 0.0
-        self._last_D = gtsam.Pose2()
-        self._last_cov = np.zeros((3, 3))
-        self._since_rebase = 0
-
-    def _rebase(self) -> None:
-        """Re-seed a fresh smoother with the latest increment and its marginal (bounds iSAM2's slot table)."""
-        import gtsam
-
-        key = gtsam.symbol("d", self._k)
-        cov = self.smoother.marginalCovariance(key)
-        D = self.smoother.calculateEstimatePose2(key)
-        self.smoother = gtsam.IncrementalFixedLagSmoother(self.config.lag, gtsam.ISAM2Params())
-        g = gtsam.NonlinearFactorGraph()
-        v = gtsam.Values()
-        ts = gtsam.FixedLagSmootherKeyTimestampMap()
-        g.add(gtsam.PriorFactorPose2(key, D, gtsam.noiseModel.Gaussian.Covariance(cov)))
-        v.insert(key, D)
-        ts.insert((key, self._last_stamp))  # type: ignore[no-untyped-call]
-        self.smoother.update(g, v, ts)
-        self._since_rebase = 0
-
-    def predict(self, dt: float) -> tuple[FloatArray, FloatArray]:
-        """The motion prior's prediction of the next increment and its covariance (x, y, yaw).
-
-        Constant twist: ``D_k = Exp(r Log(D_{k-1}))`` (r = dt / dt_{k-1}) with covariance
-        ``r^2 P_{k-1} + diag(a dt^2, a dt^2, alpha dt^2)^2`` (P_{k-1} the marginal of ``D_{k-1}``);
-        before the first increment: identity with the initial speed / turn-rate sigmas.
-        """
-        import gtsam
-
-        p = self.config.prior
-        if self._k < 0:
-            sig0 = np.array([p.sigma_speed0, p.sigma_speed0, p.sigma_turn_rate0]) * dt
-            return np.eye(3), np.diag(sig0**2)
-        r = dt / self._prev_dt
-        D = gtsam.Pose2.Expmap(r * gtsam.Pose2.Logmap(self._last_D))
-        q = np.array([p.sigma_accel, p.sigma_accel, p.sigma_angular_accel]) * dt * dt
-        # C = r^2 P + Q
-        return _matrix(D), r * r * self._last_cov + np.diag(q**2)
-
-    def add(
-        self,
-        stamp: float,
-        dt: float,
-        measurement: tuple[FloatArray, FloatArray] | None,
-        wheel: tuple[FloatArray, FloatArray] | None = None,
-    ) -> tuple[FloatArray, FloatArray]:
-        """Add the increment of one frame and return its smoothed estimate.
-
-        Parameters
-        ----------
-        stamp : float
-            Frame time, s.
-        dt : float
-            Time since the previous frame, s (> 0).
-        measurement : (prev_T_curr (3, 3), covariance (3, 3)) or None
-            Visual planar motion and its covariance (x, y, yaw; m, rad), None when tracking failed.
-        wheel : (prev_T_curr (3, 3), covariance (3, 3)) or None
-            Wheel-odometry increment over the same interval.
-
-        Returns
-        -------
-        prev_T_curr : ndarray, shape (3, 3)
-            Smoothed increment.
-        covariance : ndarray, shape (3, 3)
-            Its marginal covariance (Pose2 tangent x, y, theta, current frame).
-
-        Raises
-        ------
-        RuntimeError
-            From GTSAM when the system is singular (should not happen: the priors constrain every key).
-        """
-        import gtsam
-
-        cfg = self.config
-        p = cfg.prior
-        if self._since_rebase >= cfg.rebase_every:
-            self._rebase()
-        key = gtsam.symbol("d", self._k + 1)
-        g = gtsam.NonlinearFactorGraph()
-        v = gtsam.Values()
-        ts = gtsam.FixedLagSmootherKeyTimestampMap()
-        if self._k < 0:
-            # first increment: D_1 ~ N(identity, diag(sigma_speed0 dt, sigma_speed0 dt, sigma_turn_rate0 dt)^2)
-            D_guess = gtsam.Pose2()
-            sig0 = np.array([p.sigma_speed0 * dt, p.sigma_speed0 * dt, p.sigma_turn_rate0 * dt])
-            g.add(gtsam.PriorFactorPose2(key, gtsam.Pose2(), gtsam.noiseModel.Diagonal.Sigmas(sig0)))
-        else:
-            r = dt / self._prev_dt
-            # constant twist: D_k = Exp(r Log(D_{k-1}))  =>  D_{k-1}^-1 D_k = Exp((r - 1) Log(D_{k-1}))
-            between = gtsam.Pose2.Expmap((r - 1.0) * gtsam.Pose2.Logmap(self._last_D))
-            D_guess = self._last_D.compose(between)
-            # change of an increment under acceleration a over dt: sigma = a dt^2
-            sig_cv = np.array([p.sigma_accel, p.sigma_accel, p.sigma_angular_accel]) * dt * dt
-            g.add(
-                gtsam.BetweenFactorPose2(
-                    gtsam.symbol("d", self._k), key, between, gtsam.noiseModel.Diagonal.Sigmas(sig_cv)
-                )
-            )
-        # non-holonomic: Log(D_k)_y = v_lateral dt ~ N(0, (sigma_lateral dt)^2)
-        sig_nh = np.array([_BIG_SIGMA, p.sigma_lateral * dt, _BIG_SIGMA])
-        g.add(gtsam.PriorFactorPose2(key, gtsam.Pose2(), gtsam.noiseModel.Diagonal.Sigmas(sig_nh)))
-        if measurement is not None:
-            z_T, z_C = measurement
-            C = z_C + np.diag([cfg.min_sigma_xy**2, cfg.min_sigma_xy**2, cfg.min_sigma_yaw**2])
-            noise = gtsam.noiseModel.Robust.Create(
-                gtsam.noiseModel.mEstimator.Huber.Create(cfg.huber_k), gtsam.noiseModel.Gaussian.Covariance(C)
-            )
-            g.add(gtsam.PriorFactorPose2(key, _pose2(z_T), noise))
-        if wheel is not None:
-            w_T, w_C = wheel
-            g.add(gtsam.PriorFactorPose2(key, _pose2(w_T), gtsam.noiseModel.Gaussian.Covariance(w_C)))
-        v.insert(key, D_guess)
-        ts.insert((key, stamp))  # type: ignore[no-untyped-call]
-        self.smoother.update(g, v, ts)
-        D = self.smoother.calculateEstimatePose2(key)
-        cov = np.asarray(self.smoother.marginalCovariance(key), dtype=np.float64)
-        self._k += 1
-        self._since_rebase += 1
-        self._last_D = D
-        self._last_cov = cov
-        self._prev_dt = dt
-        self._last_stamp = stamp
-        return _matrix(D), cov
-
-    @property
-    def graph_size(self) -> tuple[int, int]:
-        """(non-null factors, variables) currently in the smoother; bounded by the lag."""
-        fg = self.smoother.getFactors()
-        n = sum(1 for i in range(fg.size()) if fg.at(i) is not None)
-        return n, int(self.smoother.calculateEstimate().size())
-
-
 class VisualOdometry:
     """Motion source: floor-feature planar VO smoothed by a GTSAM fixed-lag smoother.
+
+    Every estimate says whether it is trustworthy: ``valid=False`` with a ``reason`` when the
+    floor gave no measurement (the increment is then the motion prior's prediction), when the
+    smoothed increment disagrees with the floor matches it was fitted to, or when no floor is in
+    view at all. ``info`` carries the match counts and the median image motion of the floor-band
+    matches (``floor_flow_px``): features that moved while the estimate did not is a failure,
+    never a silent identity.
 
     Parameters
     ----------
@@ -287,7 +176,30 @@ class VisualOdometry:
         self.config = config
         self.camera = camera
         self.base_T_cam = mounting.base_T_cam
-        self.mask = floor_mask(camera, self.base_T_cam, config.floor.horizon_margin, config.floor.max_range)
+        self.band = floor_band(camera, self.base_T_cam, config.floor)
+        self.mask = self.band.mask
+        #: the floor fit with the camera's effective range (see :func:`floor_band`)
+        self.floor_params: FloorParams = config.floor.model_copy(
+            update={"max_range": self.band.max_range, "flow_relative_threshold": 0.0}
+        )
+        #: while bootstrapping (no predicted warp yet) the inlier distance follows the observed motion
+        self.bootstrap_floor_params: FloorParams = config.floor.model_copy(update={"max_range": self.band.max_range})
+        if self.band.rows == 0:
+            log.warning(
+                "vo: no floor in view (camera %.2f m high, pitch %.1f deg, %dx%d): every frame will be invalid",
+                mounting.height,
+                np.degrees(mounting.pitch),
+                camera.width,
+                camera.height,
+            )
+        elif self.band.extended:
+            log.info(
+                "vo: floor band extended to %d rows (floor from %.1f m; configured max_range %.1f m)",
+                self.band.rows,
+                self.band.max_range,
+                config.floor.max_range,
+            )
+        self._floor_H = floor_homography(camera, self.base_T_cam)
         self.front = make_front_end(config)
         self.back = PlanarSmoother(config)
         self._wheel_t: list[float] = []
@@ -302,6 +214,9 @@ class VisualOdometry:
         self._prev_index: int | None = None
         self._prev_stamp = 0.0
         self._odom_T_base: FloatArray = np.eye(4)
+        self._measured = 0  # increments measured since the (re)start
+        self._gated_run = 0  # consecutive frames whose fits lay only outside the gate
+        self._last_measured_stamp = -np.inf
 
     # -- wheel odometry hook -------------------------------------------------------------------
 
@@ -370,6 +285,126 @@ class VisualOdometry:
             prev_index=frame.index,
         )
 
+    def _predicted_floor_warp(self, prediction: FloatArray | None) -> FloatArray | None:
+        """Homography (3, 3) previous -> current pixels of the floor under the predicted increment (3, 3), or None.
+
+        A floor point at ``a`` in the current base is at ``b = P a`` in the previous one, so
+        ``uv_curr = H_f P^-1 H_f^-1 uv_prev`` (``H_f`` = floor homography).
+        """
+        cfg = self.config
+        if prediction is None or not cfg.klt_predict_warp or not self.back.has_increments or self.band.rows == 0:
+            return None
+        Hf = self._floor_H
+        H = np.asarray(Hf @ np.linalg.inv(prediction) @ np.linalg.inv(Hf), dtype=np.float64)
+        H = H / H[2, 2]
+        return H if self._window_deformation_px(H) >= cfg.klt_warp_min_deformation else None
+
+    def _window_deformation_px(self, H: FloatArray) -> float:
+        """Largest displacement (px) of an LK window's corners relative to its centre under ``H`` (3, 3), at the
+        top, middle and bottom of the floor band (centre column): how much a floor patch deforms between frames."""
+        rows = np.flatnonzero(self.mask[:, 0])
+        half = 0.5 * self.config.klt_window
+        corners = np.array([[-half, -half], [half, -half], [-half, half], [half, half]])
+        worst = 0.0
+        for v in (rows[0] + half, 0.5 * (rows[0] + rows[-1]), rows[-1] - half):
+            c = np.array([[self.camera.cx, float(v)]])
+            pts = np.vstack([c, c + corners]).reshape(-1, 1, 2)
+            q = cv2.perspectiveTransform(pts, H).reshape(-1, 2)
+            # corner motion minus the centre's motion = the patch's deformation
+            d = (q[1:] - q[0]) - corners
+            worst = max(worst, float(np.max(np.hypot(d[:, 0], d[:, 1]))))
+        return worst
+
+    def _matches(self, frame: Frame, prediction: FloatArray | None = None) -> tuple[FloatArray, FloatArray]:
+        """Floor-band matches (N, 2) previous -> current frame, undistorted."""
+        warp = self._predicted_floor_warp(prediction)
+        if isinstance(self.front, KltFrontEnd):
+            prev_uv, curr_uv = self.front.match(frame.gray, self.mask, warp)
+        else:
+            prev_uv, curr_uv = self.front.match(frame.gray, self.mask)
+        if self.camera.has_distortion and len(prev_uv):
+            prev_uv = self.camera.undistort_points(prev_uv)
+            curr_uv = self.camera.undistort_points(curr_uv)
+        return prev_uv, curr_uv
+
+    def _track_weights(self, n: int) -> tuple[NDArray[np.int64] | None, FloatArray | None, FloatArray | None]:
+        """(track ids, floor log-odds scores, RANSAC weights) of the last matches, or Nones without track memory."""
+        ids = getattr(self.front, "last_ids", None) if self.config.track_memory else None
+        if ids is None or len(ids) != n:
+            return None, None, None
+        score = np.array([self._track_score.get(int(i), 0.0) for i in ids])
+        # P(floor | track history) = 1 / (1 + exp(-s)), s = floor log-odds (0 for a new track)
+        return ids, score, 1.0 / (1.0 + np.exp(-score))
+
+    def _gate_is_warm(self, stamp: float) -> bool:
+        """The prediction gate applies: enough increments measured (``gate_after``), the last one recent
+        (``gate_memory``)."""
+        c = self.config
+        return c.gate and self._measured >= c.gate_after and stamp - self._last_measured_stamp <= c.gate_memory
+
+    def _measure(
+        self,
+        stamp: float,
+        prediction: tuple[FloatArray, FloatArray] | None,
+        prev_uv: FloatArray,
+        curr_uv: FloatArray,
+        weights: FloatArray | None,
+    ) -> tuple[FloorFit, bool]:
+        """The floor fit of this frame and whether the smoother must be re-seeded with it.
+
+        With a warm gate the fit is gated by the smoother's prediction. With a lapsed gate (after a
+        restart or a long failure) it is not, and a fit outside the prediction's gate re-seeds the
+        smoother: the constant-velocity prior no longer knows the speed and must not pull the
+        measurement toward it. After ``gate_release`` consecutive frames whose fits lie only
+        outside a warm gate, the ungated fit is taken and re-seeds the smoother too.
+        """
+        cfg = self.config
+        warm = prediction is not None and self._gate_is_warm(stamp)
+        # bootstrapping: the tracks were not warped by a prediction, so floor patches stretched by a wide baseline are
+        # tracked with a bias that grows with the motion; the inlier distance follows the observed motion
+        params = self.floor_params if self._measured >= cfg.gate_after else self.bootstrap_floor_params
+        fit = fit_floor_motion(
+            self.camera, self.base_T_cam, prev_uv, curr_uv, params, self._rng, prediction if warm else None, weights
+        )
+        reseed = False
+        self._gated_run = self._gated_run + 1 if fit.gated_out else 0
+        if fit.gated_out and self._gated_run >= cfg.gate_release:
+            free = fit_floor_motion(self.camera, self.base_T_cam, prev_uv, curr_uv, params, self._rng, None, weights)
+            if free.motion is not None:
+                self._gated_run = 0
+                return free, self.back.has_increments
+        if fit.motion is not None and prediction is not None and not warm and self.back.has_increments:
+            P, C = prediction
+            d = np.subtract(se2_params(fit.motion.prev_T_curr), se2_params(P))
+            d[2] = np.arctan2(np.sin(d[2]), np.cos(d[2]))
+            # outside the lapsed gate: d^T C^-1 d > gate_sigmas^2
+            reseed = bool(d @ np.linalg.solve(C, d) > cfg.floor.gate_sigmas**2)
+        return fit, reseed
+
+    def _disagreement_px(self, D: FloatArray, fit: FloorFit, prev_uv: FloatArray, curr_uv: FloatArray) -> float:
+        """Median image residual (px) of the fit's floor inliers under the smoothed increment ``D`` (3, 3)."""
+        if fit.motion is None:
+            return 0.0
+        inl = fit.motion.inliers
+        err = floor_reprojection_errors(self.camera, self.base_T_cam, D, prev_uv[inl], curr_uv[inl])
+        return float(np.nanmedian(err)) if np.isfinite(err).any() else 0.0
+
+    def _invalid_reason(self, fit: FloorFit | None, n_matches: int, flow_px: float, disagreement_px: float) -> str:
+        """Why this frame's increment is not a measurement ("" when it is one)."""
+        cfg = self.config
+        if self.band.rows == 0:
+            return "no floor in view: the floor band is empty for this camera and mounting"
+        if fit is None or fit.motion is None:
+            why = fit.reason if fit is not None else "no floor fit"
+            moved = f"; floor features moved {flow_px:.1f} px (median)" if n_matches and flow_px > 0 else ""
+            return f"floor tracking failed ({why}){moved}: the increment is the motion prior's prediction"
+        if disagreement_px > cfg.consistency_px and flow_px > cfg.consistency_px:
+            return (
+                f"the smoothed motion disagrees with the floor fit (inliers off by {disagreement_px:.1f} px, "
+                f"features moved {flow_px:.1f} px): the motion prior overrode the measurement"
+            )
+        return ""
+
     def update(self, frame: Frame) -> MotionEstimate:
         """Track floor features into this frame and smooth the motion since the previous frame.
 
@@ -386,23 +421,16 @@ class VisualOdometry:
         if self._prev_index is None or not (0 < frame.stamp - self._prev_stamp <= cfg.max_frame_gap):
             return self._restart(frame)
         dt = frame.stamp - self._prev_stamp
-        prev_uv, curr_uv = self.front.match(frame.gray, self.mask)
-        if self.camera.has_distortion and len(prev_uv):
-            prev_uv = self.camera.undistort_points(prev_uv)
-            curr_uv = self.camera.undistort_points(curr_uv)
-        prediction = self.back.predict(dt) if cfg.gate else None
-        ids = getattr(self.front, "last_ids", None) if cfg.track_memory else None
-        weights = None
-        if ids is not None and len(ids) == len(prev_uv):
-            score = np.array([self._track_score.get(int(i), 0.0) for i in ids])
-            # P(floor | track history) = 1 / (1 + exp(-s)), s = floor log-odds (0 for a new track)
-            weights = 1.0 / (1.0 + np.exp(-score))
-        meas = planar_motion_from_floor(
-            self.camera, self.base_T_cam, prev_uv, curr_uv, cfg.floor, self._rng, prediction, weights
-        )
-        if ids is not None and weights is not None:
+        predicted = self.back.predict(dt)
+        prev_uv, curr_uv = self._matches(frame, predicted[0])
+        ids, score, weights = self._track_weights(len(prev_uv))
+        fit, reseed = self._measure(frame.stamp, predicted if cfg.gate else None, prev_uv, curr_uv, weights)
+        meas = fit.motion
+        if ids is not None and score is not None:
             self._update_track_scores(ids, score, None if meas is None else meas.inliers)
         wheel = self._wheel_increment(self._prev_stamp, frame.stamp)
+        if reseed:
+            self.back.reset()
         try:
             D, cov3 = self.back.add(
                 frame.stamp, dt, None if meas is None else (meas.prev_T_curr, meas.covariance), wheel
@@ -413,26 +441,37 @@ class VisualOdometry:
         prev_index = self._prev_index
         self._prev_index = frame.index
         self._prev_stamp = frame.stamp
+        if meas is not None:
+            self._measured += 1
+            self._last_measured_stamp = frame.stamp
         prev_T_curr = se3_from_se2(D)
         # odom_T_curr = odom_T_prev prev_T_curr
         self._odom_T_base = self._odom_T_base @ prev_T_curr
-        n_inl = 0.0 if meas is None else float(meas.inliers.sum())
-        info = {"floor_matches": float(len(prev_uv)), "floor_inliers": n_inl, "wheel": float(wheel is not None)}
+        flow_px = float(np.median(np.hypot(*(curr_uv - prev_uv).T))) if len(prev_uv) else 0.0
+        disagreement = 0.0 if meas is None else self._disagreement_px(D, fit, prev_uv, curr_uv)
+        reason = self._invalid_reason(fit, len(prev_uv), flow_px, disagreement)
+        info = {
+            "floor_matches": float(len(prev_uv)),
+            "floor_points": float(fit.floor_points),
+            "floor_inliers": 0.0 if meas is None else float(meas.inliers.sum()),
+            "floor_flow_px": flow_px,
+            "smoothed_residual_px": disagreement,
+            "gated_out": float(fit.gated_out),
+            "reseeded": float(reseed),
+            "wheel": float(wheel is not None),
+        }
         if meas is None and cfg.on_failure == "raise":
-            raise OdometryError(
-                self.name,
-                frame.index,
-                f"floor tracking failed ({len(prev_uv)} matches, need {cfg.floor.min_inliers} inliers)",
-            )
+            raise OdometryError(self.name, frame.index, reason)
         return MotionEstimate(
             odom_T_base=self._odom_T_base.copy(),
             prev_T_curr=prev_T_curr,
             covariance=planar_covariance_ros(cov3),
             source=self.name,
             metric=True,
-            valid=meas is not None,
+            valid=not reason,
             info=info,
             prev_index=prev_index,
+            reason=reason,
         )
 
 

@@ -158,11 +158,14 @@ def test_load_node_config_names_file_and_field(tmp_path: Path) -> None:
 
 def test_configs_the_node_cannot_run() -> None:
     doc = yaml.safe_load(default_config_path().read_text())
-    with pytest.raises(ConfigError, match=r"cues: depth_oracle needs depth images"):
-        HazardNodeCore.from_parameters({"cues": [{"name": "depth_oracle"}]})
+    with pytest.raises(ConfigError, match=r"cues\[0\] \(gt\): cue depth_oracle needs depth images"):
+        HazardNodeCore.from_parameters({"cues": [{"cue": "depth_oracle", "id": "gt"}]})
+    external_only = parse_config({"version": 1, "odometry": {"sources": [{"kind": "external"}]}})
     with pytest.raises(ConfigError, match=r"odometry.sources: only external poses, but pose_source is 'none'"):
-        HazardNodeCore(load_config(default_config_path()), NodeSettings(pose_source="none"))
-    assert doc["odometry"]["sources"] == [{"kind": "external"}]
+        HazardNodeCore(external_only, NodeSettings(pose_source="none"))
+    # the default chain falls back to the visual odometry, so the node runs without poses too
+    assert doc["odometry"]["sources"] == [{"kind": "external"}, {"kind": "vo"}]
+    HazardNodeCore(load_config(default_config_path()), NodeSettings(pose_source="none"))
 
 
 def test_inline_camera_from_config_needs_no_camera_info() -> None:
@@ -240,7 +243,8 @@ def test_camera_rate_warnings_do_not_flood(caplog: pytest.LogCaptureFixture) -> 
     with caplog.at_level("WARNING", logger="monohazard.ros.core"):
         for k in range(12):
             assert len(core.add_image(k + 1, bgr, gray)) == 1
-    msgs = [r.getMessage() for r in caplog.records]
+    # the node's own messages (the odometry chain logs its onset of failures on its own logger)
+    msgs = [r.getMessage() for r in caplog.records if r.name == "monohazard.ros.core"]
     assert core.counters.without_pose == 12 and len(msgs) == 2, msgs
     assert "no odom pose (odom -> base_link)" in msgs[0] and msgs[1].endswith("(10 so far)")
 
