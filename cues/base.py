@@ -13,7 +13,6 @@ means "did not look" (the cell stays unknown as far as this cue is concerned).
 
 from __future__ import annotations
 
-import enum
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -24,18 +23,10 @@ from pydantic import BaseModel, ConfigDict
 
 from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.grids.hazard import HAZARD_CLASSES as HAZARD_CLASSES  # re-exported from the grids
+from monohazard.grids.hazard import HazardClass as HazardClass
 from monohazard.grids.window import GridWindow
 from monohazard.odometry.base import MotionEstimate
-
-
-class HazardClass(str, enum.Enum):
-    """The two hazard layers."""
-
-    DROPOFF = "dropoff"
-    OVERHANG = "overhang"
-
-
-HAZARD_CLASSES: tuple[HazardClass, ...] = (HazardClass.DROPOFF, HazardClass.OVERHANG)
 
 
 class CueConfig(BaseModel):

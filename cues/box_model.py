@@ -64,8 +64,10 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
 
-from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext, HazardClass
+from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext
 from monohazard.geometry.camera import ground_points, horizon_row
+from monohazard.grids.evidence import Readings, cell_evidence
+from monohazard.grids.hazard import HazardClass
 from monohazard.grids.window import GridWindow
 
 FloatArray = NDArray[np.float64]
@@ -100,6 +102,9 @@ class BoxModelConfig(CueConfig):
     floor_llr: float = Field(default=0.0, le=0, description="drop-off LLR of floor that reaches the wall")
     no_boundary_confidence: float = Field(default=0.2, ge=0, le=1, description="confidence with no visible boundary")
     pixel_stride: int = Field(default=4, ge=1, le=32, description="row/column stride of floor samples")
+    hazard_fraction: float = Field(
+        default=0.2, gt=0, le=1, description="share of hazard readings that wins a cell (the grids' per-cell rule)"
+    )
 
 
 @dataclass(frozen=True)
@@ -480,7 +485,7 @@ class BoxModelCue(Cue):
         if len(cu):
             pix = np.minimum(v_end[cu].astype(int) + 1, h - 1) * w + cu
             P = self._floor_base[pix]
-            ok = self._floor_valid[pix] & (np.hypot(P[:, 0] - o[0], P[:, 1] - o[1]) <= self.setup.max_range)
+            ok = self._floor_valid[pix]
             xy.append(P[ok, :2])
             val.append(np.full(int(ok.sum()), cfg.dropoff_llr * conf))
             hz_.append(np.ones(int(ok.sum()), bool))
@@ -489,17 +494,25 @@ class BoxModelCue(Cue):
         pix = (vv[sel] * w + uu[sel]).ravel()
         if len(pix):
             P = self._floor_base[pix]
-            ok = self._floor_valid[pix] & (np.hypot(P[:, 0] - o[0], P[:, 1] - o[1]) <= self.setup.max_range)
+            ok = self._floor_valid[pix]
             xy.append(P[ok, :2])
             val.append(np.full(int(ok.sum()), cfg.floor_llr * conf))
             hz_.append(np.zeros(int(ok.sum()), bool))
-        drop, seen = _cells(window, odom_T_base, xy, val, hz_)
+        readings = Readings.concat([Readings.of(p, v, hz) for p, v, hz in zip(xy, val, hz_, strict=True)])
+        drop = cell_evidence(
+            window,
+            odom_T_base,
+            readings,
+            origin_xy=o[:2],
+            max_range=self.setup.max_range,
+            hazard_fraction=cfg.hazard_fraction,
+        )
         img = np.zeros((h, w), np.float32)
         if len(cu):
             img[np.minimum(v_end[cu].astype(int), h - 1), cu] = cfg.dropoff_llr * conf
         return CueObservation(
-            llr={HazardClass.DROPOFF: drop},
-            observed={HazardClass.DROPOFF: seen, HazardClass.OVERHANG: np.zeros(window.shape, bool)},
+            llr={HazardClass.DROPOFF: drop.llr},
+            observed={HazardClass.DROPOFF: drop.observed, HazardClass.OVERHANG: np.zeros(window.shape, bool)},
             image_llr={HazardClass.DROPOFF: img},
         )
 
@@ -520,26 +533,3 @@ class BoxModelCue(Cue):
             dtype=np.uint8,
         )
         return self._evidence(small, lay, ctx.window, ctx.odom_T_base)
-
-
-def _cells(
-    window: GridWindow, odom_T_base: FloatArray, xy: list[FloatArray], val: list[FloatArray], hz: list[BoolArray]
-) -> tuple[F32, BoolArray]:
-    """Mean LLR per cell; hazard readings win a cell when present (points in base, m)."""
-    if not xy:
-        return np.zeros(window.shape, np.float32), np.zeros(window.shape, bool)
-    P = np.concatenate(xy)
-    v = np.concatenate(val)
-    h = np.concatenate(hz)
-    # p_odom = odom_R_base p_base + odom_t_base
-    xy_odom = P @ odom_T_base[:2, :2].T + odom_T_base[:2, 3]
-    rows, cols, inside = window.cell_of(xy_odom)
-    flat = rows[inside] * window.cols + cols[inside]
-    v, h = v[inside], h[inside]
-    n = window.rows * window.cols
-    cnt = np.bincount(flat, minlength=n)
-    tot = np.bincount(flat, weights=v, minlength=n)
-    hcnt = np.bincount(flat[h], minlength=n)
-    htot = np.bincount(flat[h], weights=v[h], minlength=n)
-    llr = np.where(hcnt > 0, htot / np.maximum(hcnt, 1), np.where(cnt > 0, tot / np.maximum(cnt, 1), 0.0))
-    return llr.astype(np.float32).reshape(window.shape), (cnt > 0).reshape(window.shape)

@@ -87,7 +87,9 @@ class CnnDepthCue(Cue):
             model = OnnxDepthModel(config.model)
         self.depth_model: DepthModel = model
         self.aligner = FloorAligner(config.alignment, setup.camera, setup.base_T_cam)
-        self.evidence = PointEvidenceModel(config.evidence, setup.band_min, setup.band_max, setup.resolution)
+        self.evidence = PointEvidenceModel(
+            config.evidence, setup.band_min, setup.band_max, setup.resolution, setup.max_range
+        )
         self._cams: dict[tuple[int, int], PinholeCamera] = {}
         self.last_alignment: AlignmentResult | None = None
         self.last_depth: NDArray[np.float32] | None = None

@@ -33,7 +33,9 @@ class DepthOracleCue(Cue):
         if not isinstance(config, DepthOracleConfig):
             raise TypeError(f"depth_oracle: expected DepthOracleConfig, got {type(config).__name__}")
         self.cfg = config
-        self.model = PointEvidenceModel(config.evidence, setup.band_min, setup.band_max, setup.resolution)
+        self.model = PointEvidenceModel(
+            config.evidence, setup.band_min, setup.band_max, setup.resolution, setup.max_range
+        )
 
     def reset(self) -> None:
         self.model.reset()

@@ -94,9 +94,7 @@ class EpipolarDepthConfig(CueConfig):
     min_depth: float = Field(default=0.3, gt=0, description="nearer points are discarded (m)")
     max_depth: float = Field(default=12.0, gt=0, description="farther points are discarded (m)")
     min_points: int = Field(default=5, ge=1, description="fewer converged points -> no evidence")
-    evidence: PointEvidenceConfig = Field(
-        default_factory=_epipolar_evidence, description="point sensor model"
-    )
+    evidence: PointEvidenceConfig = Field(default_factory=_epipolar_evidence, description="point sensor model")
 
     @model_validator(mode="after")
     def _check(self) -> EpipolarDepthConfig:
@@ -222,7 +220,9 @@ class EpipolarDepthCue(Cue):
             raise TypeError(f"epipolar_depth: expected EpipolarDepthConfig, got {type(config).__name__}")
         self.cfg = config
         self.tracker = FeatureTracker(config.tracker)
-        self.model = PointEvidenceModel(config.evidence, setup.band_min, setup.band_max, setup.resolution)
+        self.model = PointEvidenceModel(
+            config.evidence, setup.band_min, setup.band_max, setup.resolution, setup.max_range
+        )
         self.filters = DepthFilters()
         self.reset()
 

@@ -37,8 +37,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from monohazard.geometry.camera import PinholeCamera
-from monohazard.geometry.transforms import invert
-from monohazard.grids.window import GridWindow, hazard_cell_means
+from monohazard.geometry.transforms import base_to_odom_xy, invert
+from monohazard.grids.evidence import Readings, cell_evidence
+from monohazard.grids.window import GridWindow
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -196,33 +197,28 @@ def aggregate_cells(
     hazard: BoolArray,
     hazard_fraction: float,
 ) -> tuple[NDArray[np.float32], BoolArray]:
-    """Per-cell LLR: mean of readings, or mean of hazard readings when they are frequent enough.
+    """Per-cell LLR of readings already in odom, by the grids' rule (:func:`monohazard.grids.evidence.cell_evidence`).
 
-    Same rule as :class:`monohazard.cues.point_evidence.PointEvidenceModel` (readings in a cell are not
-    independent, but a thin hazard must not be averaged away by the floor around it).
-
-    Parameters
-    ----------
-    window : GridWindow
-    xy_odom : ndarray, shape (N, 2)
-        Reading positions in odom (m).
-    values : ndarray, shape (N,)
-        LLR of each reading.
-    hazard : ndarray of bool, shape (N,)
-        Readings that support the hazard.
-    hazard_fraction : float
-        Share of hazard readings in a cell above which only they count.
+    For callers that work in odom coordinates and apply ``hazard.max_range`` themselves
+    (``expected_flow``); new code should pass base-frame :class:`~monohazard.grids.evidence.Readings`
+    to ``cell_evidence`` directly.
 
     Returns
     -------
     llr : ndarray, shape (rows, cols), float32
     observed : ndarray of bool, shape (rows, cols)
     """
-    if len(values) == 0:
-        return np.zeros(window.shape, np.float32), np.zeros(window.shape, bool)
-    return hazard_cell_means(window, xy_odom, values, hazard, hazard_fraction)
+    ev = cell_evidence(
+        window,
+        np.eye(4),
+        Readings.of(xy_odom, values, hazard),
+        origin_xy=(0.0, 0.0),
+        max_range=np.inf,
+        hazard_fraction=hazard_fraction,
+    )
+    return ev.llr, ev.observed
 
 
 def to_odom_xy(odom_T_base: FloatArray, xy_base: FloatArray) -> FloatArray:
-    """Planar points (N, 2) from the base frame into odom."""
-    return np.asarray(xy_base @ odom_T_base[:2, :2].T + odom_T_base[:2, 3], np.float64)
+    """Planar points (N, 2) from the base frame into odom (:func:`monohazard.geometry.transforms.base_to_odom_xy`)."""
+    return base_to_odom_xy(odom_T_base, xy_base)

@@ -63,17 +63,25 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
-from scipy.special import ndtr
+from pydantic import Field, field_validator, model_validator
 
-from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext, HazardClass
-from monohazard.cues.point_evidence import StructureHeights
+from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext
+from monohazard.cues.point_evidence import PixelHeights, PointEvidenceConfig, PointEvidenceModel, next_floor_range
 from monohazard.geometry.camera import PinholeCamera
 from monohazard.geometry.transforms import invert
-from monohazard.grids.window import GridWindow, hazard_cell_means
 
 FloatArray = NDArray[np.float64]
 F32 = NDArray[np.float32]
+
+__all__ = [
+    "PlaneSweepConfig",
+    "PlaneSweepCue",
+    "SweepResult",
+    "next_floor_range",
+    "normalize_image",
+    "plane_homography",
+    "sweep",
+]
 
 DEFAULT_HEIGHTS: tuple[float, ...] = (
     -0.8,
@@ -98,34 +106,19 @@ DEFAULT_HEIGHTS: tuple[float, ...] = (
 _OUTSIDE = 50.0
 
 
-class SweepEvidenceConfig(BaseModel):
-    """Dense sensor model of the plane sweep (LLRs per frame in log-odds units, lengths in m).
-
-    The equations follow :mod:`monohazard.cues.point_evidence`, written for one reading per pixel.
-    """
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    floor_tolerance: float = Field(default=0.08, gt=0, le=0.5, description="|z| below this is floor (m)")
-    height_noise: float = Field(default=0.02, ge=0, le=0.5, description="height std added to the sweep's (m)")
-    floor_llr: float = Field(default=-0.3, ge=-3, le=0, description="drop-off LLR of a floor pixel at its cell")
-    below_llr: float = Field(default=0.8, ge=0, le=3, description="drop-off LLR at a below-floor ray's crossing")
-    band_llr: float = Field(default=0.4, ge=0, le=3, description="overhang LLR of a band point at its footprint")
-    band_free_llr: float = Field(default=-0.15, ge=-3, le=0, description="overhang LLR of free band space")
-    hazard_fraction: float = Field(
-        default=0.3, gt=0, le=1, description="share of hazard readings that keeps a cell's hazard evidence"
+def _sweep_evidence() -> PointEvidenceConfig:
+    """The 3D sensor model's settings for the sweep's dense readings (tuned on the rendered standard suite)."""
+    return PointEvidenceConfig(
+        floor_tolerance=0.08,
+        height_noise=0.02,
+        floor_llr=-0.3,
+        below_llr=0.8,
+        band_llr=0.4,
+        band_free_llr=-0.15,
+        hazard_fraction=0.3,
+        free_ray_stride=4,
+        edge_fill=0.6,
     )
-    max_range: float = Field(default=4.0, gt=0, le=20, description="horizontal range limit (m)")
-    range_scale: float = Field(default=6.0, gt=0, le=100, description="LLR fades as exp(-(d/range_scale)^2)")
-    free_height_tolerance: float = Field(
-        default=0.1, ge=0, le=1, description="free readings clear a cell only within this of its seen heights (m)"
-    )
-    carve_stride: int = Field(default=4, ge=1, le=32, description="carve free band space along every n-th px ray")
-    free_sample_cells: float = Field(default=1.5, gt=0, le=10, description="spacing of free-ray samples (cells)")
-    edge_fill: float = Field(
-        default=0.6, ge=0, le=2, description="widest floor-to-crossing gap in a column filled as missing floor (m)"
-    )
-    edge_fill_margin: float = Field(default=0.05, ge=0, le=1, description="fill starts this far past the floor (m)")
 
 
 class PlaneSweepConfig(CueConfig):
@@ -158,7 +151,7 @@ class PlaneSweepConfig(CueConfig):
         default=0.1, gt=0, le=5, description="band points with a less certain footprint range are dropped (m)"
     )
     camera_clearance: float = Field(default=0.05, gt=0, le=1, description="planes this near the camera are skipped")
-    evidence: SweepEvidenceConfig = Field(default_factory=SweepEvidenceConfig, description="dense sensor model")
+    evidence: PointEvidenceConfig = Field(default_factory=_sweep_evidence, description="the 3D sensor model")
 
     @field_validator("heights")
     @classmethod
@@ -418,29 +411,6 @@ def sweep(
     )
 
 
-def next_floor_range(floor: NDArray[np.bool_], rng: FloatArray) -> FloatArray:
-    """Per pixel, the footprint range of the nearest floor pixel at or below it in its column.
-
-    Parameters
-    ----------
-    floor : ndarray of bool, shape (h, w)
-        Pixels labelled floor.
-    rng : ndarray, shape (h, w)
-        Horizontal range (m) of each pixel's footprint.
-
-    Returns
-    -------
-    ndarray, shape (h, w)
-        NaN where the column has no floor pixel at or below.
-    """
-    h, w = floor.shape
-    idx = np.where(floor, np.arange(h)[:, None], h)
-    # nearest floor row >= v: running minimum from the bottom of the column
-    nxt = np.minimum.accumulate(idx[::-1], axis=0)[::-1]
-    padded = np.vstack([rng, np.full((1, w), np.nan)])
-    return np.asarray(np.take_along_axis(padded, nxt, axis=0), np.float64)
-
-
 class PlaneSweepCue(Cue):
     """Dense drop-off / overhang evidence from horizontal-plane sweep stereo over a known motion."""
 
@@ -457,7 +427,9 @@ class PlaneSweepCue(Cue):
         factor = config.work_width / cam.width
         self.work_camera = cam.scaled(factor)
         self.size = (self.work_camera.width, self.work_camera.height)
-        self.heights = StructureHeights()
+        self.model = PointEvidenceModel(
+            config.evidence, setup.band_min, setup.band_max, setup.resolution, setup.max_range
+        )
         self.buffer: deque[_Reference] = deque(maxlen=config.baseline_frames + 1)
         self.last: SweepResult | None = None
         # per-pixel base-frame ray directions (not normalised) of the work image
@@ -467,7 +439,7 @@ class PlaneSweepCue(Cue):
         self.rays_base = rays @ setup.base_T_cam[:3, :3].T
 
     def reset(self) -> None:
-        self.heights = StructureHeights()
+        self.model.reset()
         self.buffer.clear()
         self.last = None
 
@@ -500,206 +472,12 @@ class PlaneSweepCue(Cue):
         return ref
 
     def _evidence(self, res: SweepResult, ctx: FrameContext) -> CueObservation:
-        """Per-pixel heights -> drop-off and overhang LLRs on the window (see the module docstring)."""
-        cfg = self.cfg
-        ev = cfg.evidence
-        window = ctx.window
-        o = self.setup.base_T_cam[:3, 3]
-        D = self.rays_base
-        z = res.height
-        acc = res.accepted
-        down = D[..., 2] < -1e-9
-        with np.errstate(divide="ignore", invalid="ignore"):
-            # footprint on the ray at height z: s = (z - o_z) / D_z; floor crossing: s0 = -o_z / D_z
-            s_fp = (z - o[2]) / D[..., 2]
-            s0 = np.where(down, -o[2] / D[..., 2], np.nan)
-        Dh = np.hypot(D[..., 0], D[..., 1])
-        r_fp = s_fp * Dh
-        r0 = s0 * Dh
-        # sigma = sqrt(sigma_h^2 + height_noise^2); class probabilities of the height z
-        sig = np.sqrt(np.where(acc, res.sigma_h, 1.0) ** 2 + ev.height_noise**2)
-        tau = ev.floor_tolerance
-        zz = np.where(acc, z, 1e3)
-        p_below = ndtr((-tau - zz) / sig)
-        p_floor = ndtr((tau - zz) / sig) - p_below
-        p_band = ndtr((self.setup.band_max - zz) / sig) - ndtr((self.setup.band_min - zz) / sig)
-        is_floor = acc & down & (p_floor > 0.5)
-        is_below = acc & down & (p_below > 0.5)
-        is_band = acc & (p_band > 0.5) & ~is_floor
-
-        # ---- drop-off: floor pixels at their cell, below-floor pixels at their ray's floor crossing
-        drop_r: list[FloatArray] = []
-        drop_s: list[FloatArray] = []
-        drop_m: list[NDArray[np.bool_]] = []
-        drop_v: list[FloatArray] = []
-        drop_h: list[NDArray[np.bool_]] = []
-        for mask, s_at, r_at, v, hz in (
-            (is_floor, s_fp, r_fp, ev.floor_llr * p_floor, False),
-            (is_below, s0, r0, ev.below_llr * p_below, True),
-        ):
-            m = mask & (r_at <= ev.max_range)
-            drop_s.append(s_at[m])
-            drop_m.append(m)
-            drop_r.append(r_at[m])
-            drop_v.append(v[m])
-            drop_h.append(np.full(int(m.sum()), hz))
-        fill = self._edge_fill(is_floor, is_below, r0, p_below, acc)
-        if fill is not None:
-            fm, fv = fill
-            m = fm & (r0 <= ev.max_range)
-            drop_s.append(s0[m])
-            drop_m.append(m)
-            drop_r.append(r0[m])
-            drop_v.append(fv[m])
-            drop_h.append(np.ones(int(m.sum()), bool))
-        d_xy = np.concatenate(
-            [self._odom_xy(o, D[m], sv, ctx.odom_T_base) for m, sv in zip(drop_m, drop_s, strict=True)]
+        """Per-pixel heights -> drop-off and overhang LLRs through the 3D sensor model."""
+        return self.model.observe_pixels(
+            PixelHeights(res.height, res.sigma_h, res.accepted, self.rays_base),
+            self.setup.base_T_cam[:3, 3],
+            ctx.window,
+            ctx.odom_T_base,
+            standing_margin=self.cfg.standing_margin,
+            max_footprint_sigma=self.cfg.max_footprint_sigma,
         )
-        rr = np.concatenate(drop_r)
-        # range fading: w = exp(-(d / range_scale)^2)
-        d_v = np.concatenate(drop_v) * np.exp(-((rr / ev.range_scale) ** 2))
-        d_h = np.concatenate(drop_h)
-        drop = _cells(window, d_xy, d_v, d_h, np.zeros(len(d_v), bool), ev.hazard_fraction)
-
-        # ---- overhang: band points whose floor below lies beyond them, free floor and free ray stretches
-        r_next = next_floor_range(is_floor, np.where(is_floor, r_fp, np.nan))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            # footprint range r = (c - z) / tan(depression)  =>  sigma_r = r sigma_h / |c - z|
-            sig_r = r_fp * sig / np.abs(o[2] - zz)
-            # a band point overhangs when the floor below it in the image lies beyond its footprint
-            over_pt = (
-                is_band
-                & (sig_r <= cfg.max_footprint_sigma)
-                & (r_next > r_fp + cfg.standing_margin + 2.0 * sig_r)
-                & (r_fp <= ev.max_range)
-            )
-        free_pt = is_floor & (r_fp <= ev.max_range)
-        xy_b = self._odom_xy(o, D[over_pt], s_fp[over_pt], ctx.odom_T_base)
-        xy_f = self._odom_xy(o, D[free_pt], s_fp[free_pt], ctx.odom_T_base)
-        v_b = ev.band_llr * p_band[over_pt] * np.exp(-((r_fp[over_pt] / ev.range_scale) ** 2))
-        v_f = ev.band_free_llr * (1.0 - p_band[free_pt]) * np.exp(-((r_fp[free_pt] / ev.range_scale) ** 2))
-        carve = free_pt.copy()
-        st = ev.carve_stride
-        sub = np.zeros_like(carve)
-        sub[st // 2 :: st, st // 2 :: st] = True
-        carve &= sub
-        c_xy, c_z, c_v = self._carve(o, D[carve], s_fp[carve], r_fp[carve], ctx.odom_T_base)
-        o_xy = np.concatenate([xy_b, xy_f, c_xy])
-        o_v = np.concatenate([v_b, v_f, c_v])
-        o_z = np.concatenate([z[over_pt], z[free_pt], c_z])
-        o_h = np.concatenate([np.ones(len(v_b), bool), np.zeros(len(v_f) + len(c_v), bool)])
-        o_free = np.concatenate([np.zeros(len(v_b) + len(v_f), bool), np.ones(len(c_v), bool)])
-        # free readings only clear a cell at the heights where structure was seen there
-        self.heights.align(window)
-        rows, cols, inside = window.cell_of(o_xy)
-        flat = rows * window.cols + cols
-        self.heights.add(flat[inside & o_h], o_z[inside & o_h])
-        informative = o_h | ~inside | self.heights.contradicts(flat, o_z, ev.free_height_tolerance)
-        over = _cells(
-            window, o_xy[informative], o_v[informative], o_h[informative], o_free[informative], ev.hazard_fraction
-        )
-        return CueObservation(
-            llr={HazardClass.DROPOFF: drop[0], HazardClass.OVERHANG: over[0]},
-            observed={HazardClass.DROPOFF: drop[1], HazardClass.OVERHANG: over[1]},
-        )
-
-    def _edge_fill(
-        self,
-        is_floor: NDArray[np.bool_],
-        is_below: NDArray[np.bool_],
-        r0: FloatArray,
-        p_below: FloatArray,
-        acc: NDArray[np.bool_],
-    ) -> tuple[NDArray[np.bool_], FloatArray] | None:
-        """Missing floor between a floor pixel and the below-floor pixel above it in the same column.
-
-        The cost window straddles a drop edge, so the pixels just past it are rarely accepted.
-        A column whose nearest accepted pixel below is floor (crossing ``r_f``) and nearest
-        accepted pixel above is below-floor (crossing ``r_c``, ``r_c - r_f <= edge_fill``) gets
-        the below pixel's LLR at the crossings of the unaccepted pixels in between that lie at
-        least ``edge_fill_margin`` past ``r_f``.
-
-        Returns
-        -------
-        (mask, values) or None
-            Pixels to fill (h, w) and their LLR (h, w).
-        """
-        ev = self.cfg.evidence
-        if ev.edge_fill <= 0:
-            return None
-        h_img, w_img = is_floor.shape
-        lab = is_floor | is_below
-        rows = np.arange(h_img)[:, None]
-        # nearest labelled row strictly below (larger row) and strictly above (smaller row) of each pixel
-        nb = np.minimum.accumulate(np.where(lab, rows, h_img)[::-1], axis=0)[::-1]
-        nb = np.vstack([nb[1:], np.full((1, w_img), h_img)])
-        na = np.maximum.accumulate(np.where(lab, rows, -1), axis=0)
-        na = np.vstack([np.full((1, w_img), -1), na[:-1]])
-        gap = ~acc & (nb < h_img) & (na >= 0)
-        if not np.any(gap):
-            return None
-        cols = np.broadcast_to(np.arange(w_img), (h_img, w_img))
-        nb_c = np.minimum(nb, h_img - 1)
-        na_c = np.maximum(na, 0)
-        f_ok = is_floor[nb_c, cols]
-        b_ok = is_below[na_c, cols]
-        r_f = r0[nb_c, cols]
-        r_c = r0[na_c, cols]
-        with np.errstate(invalid="ignore"):
-            m = gap & f_ok & b_ok & (r_c - r_f <= ev.edge_fill) & (r0 >= r_f + ev.edge_fill_margin)
-        if not np.any(m):
-            return None
-        return m, ev.below_llr * p_below[na_c, cols]
-
-    def _carve(
-        self, o: FloatArray, D: FloatArray, s_fp: FloatArray, r_fp: FloatArray, odom_T_base: FloatArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Samples of the free in-band stretch of floor-pixel rays: odom xy (M, 2), height (M,), LLR (M,)."""
-        ev = self.cfg.evidence
-        bmin, bmax = self.setup.band_min, self.setup.band_max
-        if len(D) == 0:
-            return np.zeros((0, 2)), np.zeros(0), np.zeros(0)
-        dz = D[:, 2]
-        # ray height o_z + s D_z is in the band for s in [s_a, s_b]; stop 2 cells short of the footprint
-        s_a = np.clip((bmax - o[2]) / dz, 0.0, None)
-        s_b = (bmin - o[2]) / dz
-        Dh = np.maximum(np.hypot(D[:, 0], D[:, 1]), 1e-9)
-        s_b = np.minimum(s_b, s_fp - 2 * self.setup.resolution / Dh)
-        length = np.maximum(s_b - s_a, 0.0) * Dh
-        spacing = self.setup.resolution * ev.free_sample_cells
-        n = np.where(length > 0, np.ceil(length / spacing).astype(np.intp) + 1, 0)
-        if n.sum() == 0:
-            return np.zeros((0, 2)), np.zeros(0), np.zeros(0)
-        idx = np.repeat(np.arange(len(D)), n)
-        k = np.arange(idx.size) - np.repeat(np.cumsum(n) - n, n)
-        s = s_a[idx] + (s_b - s_a)[idx] * k / np.maximum(n[idx] - 1, 1)
-        xy = self._odom_xy(o, D[idx], s, odom_T_base)
-        zs = o[2] + s * dz[idx]
-        # free stretch: band_free_llr exp(-(d / range_scale)^2) at the sample's range d = s |D_xy|
-        v = ev.band_free_llr * np.exp(-(((s * Dh[idx]) / ev.range_scale) ** 2))
-        return xy, zs, v
-
-    @staticmethod
-    def _odom_xy(o: FloatArray, D: FloatArray, s: FloatArray, odom_T_base: FloatArray) -> FloatArray:
-        """Odom xy (N, 2) of base points ``o + s D`` (D shape (N, 3), s shape (N,))."""
-        R = odom_T_base[:2, :2]
-        t = odom_T_base[:2, 3]
-        x = o[0] + s * D[:, 0]
-        y = o[1] + s * D[:, 1]
-        # xy_odom = R xy_base + t
-        return np.column_stack([R[0, 0] * x + R[0, 1] * y + t[0], R[1, 0] * x + R[1, 1] * y + t[1]])
-
-
-def _cells(
-    window: GridWindow,
-    xy: FloatArray,
-    values: FloatArray,
-    hazard: NDArray[np.bool_],
-    free: NDArray[np.bool_],
-    hazard_fraction: float,
-) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
-    """Per-cell LLR (rows, cols) and observed mask.
-
-    The shared rule of :func:`monohazard.grids.window.hazard_cell_means`.
-    """
-    return hazard_cell_means(window, xy, values, hazard, hazard_fraction, surface=~free)

@@ -79,6 +79,7 @@ class HazardPipeline:
                 decay=g.decay,
                 smoothing_sigma=g.smoothing_sigma,
                 motion_blur_threshold=g.motion_blur_threshold,
+                lethal_probability=g.lethal_probability,
             ),
         )
         self.image_grid = (

@@ -14,8 +14,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from monohazard.cues.base import HAZARD_CLASSES, HazardClass
 from monohazard.geometry.camera import PinholeCamera, project_base_points
+from monohazard.grids.hazard import HAZARD_CLASSES, HazardClass
 from monohazard.grids.window import GridWindow
 
 

@@ -45,6 +45,29 @@ def apply(A_T_B: ArrayLike, points_B: ArrayLike) -> FloatArray:
     return P @ T[:3, :3].T + T[:3, 3]
 
 
+def base_to_odom_xy(odom_T_base: ArrayLike, xy_base: ArrayLike) -> FloatArray:
+    """Planar points from the base frame into odom: ``xy_odom = odom_R_base[:2, :2] xy_base + odom_t_base[:2]``.
+
+    Parameters
+    ----------
+    odom_T_base : array-like, shape (4, 4) or (3, 3)
+        Pose of the base in odom (SE(3), or planar SE(2)); only its planar part is used.
+    xy_base : array-like, shape (N, 2)
+        Points in the base frame (m), e.g. footprints on the floor.
+
+    Returns
+    -------
+    ndarray, shape (N, 2)
+        The same points in odom (m).
+    """
+    T = np.asarray(odom_T_base, dtype=np.float64)
+    P = np.asarray(xy_base, dtype=np.float64).reshape(-1, 2)
+    t = T[:2, 3] if T.shape == (4, 4) else T[:2, 2]
+    R = T[:2, :2]
+    # xy_odom = R xy_base + t, written out: much faster than a (N, 2) @ (2, 2) matmul
+    return np.column_stack([R[0, 0] * P[:, 0] + R[0, 1] * P[:, 1] + t[0], R[1, 0] * P[:, 0] + R[1, 1] * P[:, 1] + t[1]])
+
+
 def from_tum(tx: float, ty: float, tz: float, qx: float, qy: float, qz: float, qw: float) -> FloatArray:
     """Transform from a TUM trajectory row (translation in m, unit quaternion x y z w)."""
     q = np.array([qx, qy, qz, qw], dtype=np.float64)

@@ -15,7 +15,6 @@ from monohazard.cues.flow_discontinuity import (
     log_edges,
 )
 from monohazard.cues.registry import CueRegistry
-from monohazard.grids.window import GridWindow
 from tests.cues.synth import HPlane, Scene, VPlane, default_rig, frame_pair_context
 
 DROP = Scene(hplanes=[HPlane(0.0, x1=2.5), HPlane(-0.6, x0=2.5, texture_seed=3)], vplanes=[VPlane(6.0)])
@@ -189,24 +188,3 @@ def test_dropoff_evidence_behind_the_lip_or_before_it() -> None:
     assert xs["far"] > 2.45
     assert xs["near"] < 2.5
     assert xs["far"] > xs["near"] + 0.1
-
-
-def test_cells_matches_a_per_cell_loop() -> None:
-    from monohazard.cues.flow_discontinuity import _cells
-
-    rng = np.random.default_rng(5)
-    win = GridWindow(0.1, 30, 40, -20, -15)
-    xy = rng.uniform([-2.5, -2.0], [2.5, 2.0], size=(3000, 2))
-    vals = rng.normal(0, 1, 3000)
-    hz = rng.random(3000) < 0.1
-    T = np.eye(4)
-    T[:2, 3] = [0.3, -0.2]
-    llr, seen = _cells(win, T, xy, vals, hz, 0.15)
-    rows, cols, inside = win.cell_of(xy + np.array([0.3, -0.2]))
-    for r, c in {(int(a), int(b)) for a, b in zip(rows[inside], cols[inside], strict=True)}:
-        sel = inside & (rows == r) & (cols == c)
-        want = vals[sel & hz].mean() if (sel & hz).sum() >= max(1, 0.15 * sel.sum()) else vals[sel].mean()
-        assert seen[r, c]
-        assert llr[r, c] == pytest.approx(want, abs=1e-5)
-    assert seen.sum() == len({(int(a), int(b)) for a, b in zip(rows[inside], cols[inside], strict=True)})
-    assert np.all(llr[~seen] == 0)

@@ -76,21 +76,27 @@ def test_window_cell_lookup_and_scatter() -> None:
     assert s.sum() == pytest.approx(3.0) and c.sum() == 2
 
 
-def test_decay_returns_unsupported_cells_toward_prior() -> None:
+def test_decay_acts_with_free_evidence_only() -> None:
     g = HazardGrid(0.1, 1.0, GridParams(decay=0.5, smoothing_sigma=0.0))
     obs = np.ones(g.window.shape, bool)
-    g.integrate(D, np.full(g.window.shape, 2.0, np.float32), obs)
+    g.integrate(D, np.full(g.window.shape, 1.0, np.float32), obs)
+    # looked, uninformative: nothing changes
     g.integrate(D, np.zeros(g.window.shape, np.float32), obs)
     assert g.logodds[D].max() == pytest.approx(1.0)
+    # free evidence: l <- (1 - decay)(l + llr)
+    g.integrate(D, np.full(g.window.shape, -0.2, np.float32), obs)
+    assert g.logodds[D].max() == pytest.approx(0.4)
 
 
 def test_motion_uncertainty_blurs_once_threshold_reached() -> None:
     g = HazardGrid(0.1, 2.0, GridParams(motion_blur_threshold=1.0))
-    g.logodds[D][10, 10] = 3.0
+    g.logodds[D][10, 10] = 3.0  # lethal: keeps its value, spreads to its neighbours
+    g.logodds[D][5, 5] = 1.0  # graded: blurred down
     g.observed[D][:] = True
     assert not g.add_motion_uncertainty(0.001, 0.001)  # 0.3 cells
     assert g.add_motion_uncertainty(0.02, 0.02)
-    assert g.logodds[D][10, 10] < 3.0 and g.logodds[D][10, 11] > 0.0
+    assert g.logodds[D][10, 10] == pytest.approx(3.0) and g.logodds[D][10, 11] > 0.0
+    assert 0.0 < g.logodds[D][5, 5] < 1.0
 
 
 def test_integrate_rejects_wrong_shape() -> None:
@@ -140,28 +146,3 @@ def test_image_grid_projection_covers_every_visible_floor_cell() -> None:
     assert near.any() and np.allclose(vals[near], 2.5)
     assert np.allclose(vals[inside & (xb > 3.0)], 1.0)
     assert set(out) == {D, O}
-
-
-def test_hazard_cell_means_sparse_and_dense_paths_agree() -> None:
-    from monohazard.grids.window import hazard_cell_means
-
-    w = GridWindow(0.1, 20, 20, -10, -10)
-    rng = np.random.default_rng(5)
-    xy = rng.uniform(-1.2, 1.2, (5000, 2))  # dense path (more readings than half the cells)
-    v = rng.normal(size=5000)
-    hz = v > 1.0
-    dense = hazard_cell_means(w, xy, v, hz, 0.2)
-    sparse = [hazard_cell_means(w, xy[k : k + 1], v[k : k + 1], hz[k : k + 1], 0.2) for k in range(3)]
-    assert dense[1].sum() == 400
-    # one reading per call: the sparse path puts exactly that value in exactly that cell
-    for k, (llr, seen) in enumerate(sparse):
-        r, c, inside = w.cell_of(xy[k : k + 1])
-        assert seen.sum() == int(inside[0])
-        if inside[0]:
-            assert llr[r[0], c[0]] == pytest.approx(v[k], rel=1e-6)
-    # a cell with 1 hazard reading among 4 surface readings: 1 >= 0.2 * 4 -> the hazard mean wins
-    pts = np.array([[0.05, 0.05]] * 4)
-    llr, _ = hazard_cell_means(w, pts, np.array([2.0, -1.0, -1.0, -1.0]), np.array([True, False, False, False]), 0.2)
-    assert llr[10, 10] == pytest.approx(2.0)
-    llr, _ = hazard_cell_means(w, pts, np.array([2.0, -1.0, -1.0, -1.0]), np.array([True, False, False, False]), 0.3)
-    assert llr[10, 10] == pytest.approx(-0.25)
