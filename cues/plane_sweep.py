@@ -267,6 +267,132 @@ def plane_homography(K: FloatArray, refcam_T_cam: FloatArray, n_cam: FloatArray,
     return np.asarray(H / H[2, 2], np.float64)
 
 
+def _cost_volume(
+    cur_rows: F32,
+    ref: F32,
+    K: FloatArray,
+    refcam_T_cam: FloatArray,
+    n_cam: FloatArray,
+    offsets: FloatArray,
+    r0: int,
+    cost_window: tuple[int, int],
+) -> F32:
+    """Matching cost of every plane for the current-image rows ``r0 .. r0 + len(cur_rows)``.
+
+    Parameters
+    ----------
+    cur_rows : ndarray, shape (r, w), float32
+        Those rows of the normalised current image.
+    ref : ndarray, shape (h, w), float32
+        Normalised reference image.
+    offsets : ndarray, shape (n_k,)
+        Plane offsets ``d = h - camera height`` (m), nonzero.
+
+    Returns
+    -------
+    ndarray, shape (n_k, r * w), float32
+    """
+    n_rows, w_img = cur_rows.shape
+    # warp only the rows that look at this side: dst row v -> full-image row v + r0
+    T_roi = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, float(r0)], [0.0, 0.0, 1.0]])
+    costs = np.empty((len(offsets), n_rows * w_img), np.float32)
+    for j, d in enumerate(offsets):
+        Hk = plane_homography(K, refcam_T_cam, n_cam, float(d)) @ T_roi
+        warped = cv2.warpPerspective(
+            ref,
+            Hk,
+            (w_img, n_rows),
+            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=_OUTSIDE,
+        )
+        # C_k = box(|g_n - warp_k(g_n^ref)|)
+        costs[j] = cv2.boxFilter(cv2.absdiff(cur_rows, warped), -1, cost_window, borderType=cv2.BORDER_REFLECT).reshape(
+            -1
+        )
+    return costs
+
+
+def _best_planes(
+    C: F32, q: F32, config: PlaneSweepConfig
+) -> tuple[NDArray[np.intp], F32, F32, FloatArray, FloatArray, float]:
+    """Best plane per pixel, its rival and the refined inverse depth with its std.
+
+    Parameters
+    ----------
+    C : ndarray, shape (n_k, N), float32
+        Cost of each plane (rows, in height order) at each pixel.
+    q : ndarray, shape (n_k,), float32
+        ``q = 1 / (c - h)`` of each plane (c = camera height).
+
+    Returns
+    -------
+    kb : ndarray of int, shape (N,)
+        Best plane index.
+    c1, c2 : ndarray, shape (N,)
+        Best cost and the best cost at least two planes away (inf without a rival).
+    q_star, sig_h : ndarray, shape (N,)
+        Refined q and the height std ``sigma_h = sigma_q / q*^2`` (m).
+    thr : float
+        This frame's acceptance threshold on c1.
+    """
+    n_k = C.shape[0]
+    cols = np.arange(C.shape[1])
+    # prefix / suffix minima over the planes (row loops: much faster than axis-0 reductions)
+    pre = np.empty_like(C)
+    suf = np.empty_like(C)
+    pre[0] = C[0]
+    suf[-1] = C[-1]
+    for i in range(1, n_k):
+        np.minimum(pre[i - 1], C[i], out=pre[i])
+        np.minimum(suf[n_k - i], C[n_k - 1 - i], out=suf[n_k - 1 - i])
+    c1 = pre[-1]
+    # accept matches relative to this frame's typical match quality (image noise varies by
+    # camera): c1 <= min(max_cost, rel_cost * median(c1)); rel_cost = 0 keeps max_cost alone
+    thr = config.max_cost
+    if config.rel_cost > 0 and c1.size:
+        thr = min(config.max_cost, config.rel_cost * float(np.median(c1)))
+    kb = np.zeros(C.shape[1], np.intp)
+    for i in range(n_k - 1, -1, -1):
+        kb[C[i] == c1] = i
+    km = np.maximum(kb - 1, 0)
+    kp = np.minimum(kb + 1, n_k - 1)
+    cm = C[km, cols]
+    cp = C[kp, cols]
+    # rival: the best plane at least two steps from the best one, min(pre[k* - 2], suf[k* + 2])
+    inf = np.float32(np.inf)
+    c2 = np.minimum(
+        np.where(kb >= 2, pre[np.maximum(kb - 2, 0), cols], inf),
+        np.where(kb <= n_k - 3, suf[np.minimum(kb + 2, n_k - 1), cols], inf),
+    )
+    # parabola through (q_{k-1}, c_{k-1}), (q_k, c_k), (q_{k+1}, c_{k+1}) in q = 1 / (c - h)
+    cb = c1
+    q0, q1, q2 = q[km], q[kb], q[kp]
+    inner = (kb > 0) & (kb < n_k - 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s01 = (cb - cm) / (q1 - q0)
+        s12 = (cp - cb) / (q2 - q1)
+        # a = (s12 - s01) / (q2 - q0): half the second derivative of the parabola
+        a_in = (s12 - s01) / (q2 - q0)
+        # vertex where the derivative (s01 at (q0 + q1)/2, slope 2a) vanishes: q* = (q0 + q1)/2 - s01 / (2a)
+        q_in = 0.5 * (q0 + q1) - s01 / (2.0 * a_in)
+        # one-sided at the ends: a = (c_nb - c_k) / (q_nb - q_k)^2, no shift
+        q_nb = np.where(kb == 0, q2, q0)
+        c_nb = np.where(kb == 0, cp, cm)
+        a_end = (c_nb - cb) / (q_nb - q1) ** 2
+        a = np.where(inner, a_in, a_end)
+        # refine only inside the match basin (both neighbours matched too): across wide plane gaps
+        # the neighbours' costs saturate and a parabola would pull the minimum toward the gap
+        basin = inner & (a_in > 0) & (cm <= thr) & (cp <= thr)
+        q_star = np.where(basin, np.clip(q_in, np.minimum(q0, q2), np.maximum(q0, q2)), q1)
+        # sigma_q = sqrt(cost_noise / a) in the basin, else half the nearer plane gap
+        gap = 0.5 * np.minimum(np.where(kb > 0, q1 - q0, np.inf), np.where(kb < n_k - 1, q2 - q1, np.inf))
+        sig_q = np.where(basin, np.sqrt(config.cost_noise / np.where(a > 0, a, np.nan)), gap)
+        # h = c - 1 / q  =>  sigma_h = sigma_q / q^2
+        sig_h = sig_q / q_star**2
+    return kb, c1, c2, q_star, sig_h, thr
+
+
 def sweep(
     cur: F32,
     ref: F32,
@@ -317,86 +443,16 @@ def sweep(
         if len(rows) == 0:
             continue
         r0, r1 = int(rows[0]), int(rows[-1]) + 1
-        # warp only the rows that look at this side: dst row v -> full-image row v + r0
-        T_roi = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, float(r0)], [0.0, 0.0, 1.0]])
-        cur_roi = cur[r0:r1]
-        n_k = len(sel)
-        costs = np.empty((n_k, (r1 - r0) * w_img), np.float32)
-        for j, k in enumerate(sel):
-            Hk = plane_homography(K, refcam_T_cam, n_cam, float(H[k] - c)) @ T_roi
-            warped = cv2.warpPerspective(
-                ref,
-                Hk,
-                (w_img, r1 - r0),
-                flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                borderMode=cv2.BORDER_CONSTANT,
-                borderValue=_OUTSIDE,
-            )
-            # C_k = box(|g_n - warp_k(g_n^ref)|)
-            costs[j] = cv2.boxFilter(
-                cv2.absdiff(cur_roi, warped), -1, config.cost_window, borderType=cv2.BORDER_REFLECT
-            ).reshape(-1)
+        costs = _cost_volume(cur[r0:r1], ref, K, refcam_T_cam, n_cam, H[sel] - c, r0, config.cost_window)
         flat = r0 * w_img + np.arange((r1 - r0) * w_img)
         use = side[r0:r1].reshape(-1) & ok_tex[flat]
         idx = flat[use]
         C = costs[:, use]
-        cols = np.arange(C.shape[1])
-        # prefix / suffix minima over the planes (row loops: much faster than axis-0 reductions)
-        pre = np.empty_like(C)
-        suf = np.empty_like(C)
-        pre[0] = C[0]
-        suf[-1] = C[-1]
-        for i in range(1, n_k):
-            np.minimum(pre[i - 1], C[i], out=pre[i])
-            np.minimum(suf[n_k - i], C[n_k - 1 - i], out=suf[n_k - 1 - i])
-        c1 = pre[-1]
-        # accept matches relative to this frame's typical match quality (image noise varies by
-        # camera): c1 <= min(max_cost, rel_cost * median(c1)); rel_cost = 0 keeps max_cost alone
-        thr = config.max_cost
-        if config.rel_cost > 0 and c1.size:
-            thr = min(config.max_cost, config.rel_cost * float(np.median(c1)))
-        kb = np.zeros(C.shape[1], np.intp)
-        for i in range(n_k - 1, -1, -1):
-            kb[C[i] == c1] = i
-        km = np.maximum(kb - 1, 0)
-        kp = np.minimum(kb + 1, n_k - 1)
-        cm = C[km, cols]
-        cp = C[kp, cols]
-        # rival: the best plane at least two steps from the best one, min(pre[k* - 2], suf[k* + 2])
-        inf = np.float32(np.inf)
-        c2 = np.minimum(
-            np.where(kb >= 2, pre[np.maximum(kb - 2, 0), cols], inf),
-            np.where(kb <= n_k - 3, suf[np.minimum(kb + 2, n_k - 1), cols], inf),
-        )
+        q = (1.0 / (c - H[sel])).astype(np.float32)
+        kb, c1, c2, q_star, sig_h, thr = _best_planes(C, q, config)
         best[idx] = sel[kb]
         margin[idx] = c2 - c1
-        # parabola through (q_{k-1}, c_{k-1}), (q_k, c_k), (q_{k+1}, c_{k+1}) in q = 1 / (c - h)
-        q = (1.0 / (c - H[sel])).astype(np.float32)
-        cb = c1
-        q0, q1, q2 = q[km], q[kb], q[kp]
-        inner = (kb > 0) & (kb < n_k - 1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s01 = (cb - cm) / (q1 - q0)
-            s12 = (cp - cb) / (q2 - q1)
-            # a = (s12 - s01) / (q2 - q0): half the second derivative of the parabola
-            a_in = (s12 - s01) / (q2 - q0)
-            # vertex where the derivative (s01 at (q0 + q1)/2, slope 2a) vanishes: q* = (q0 + q1)/2 - s01 / (2a)
-            q_in = 0.5 * (q0 + q1) - s01 / (2.0 * a_in)
-            # one-sided at the ends: a = (c_nb - c_k) / (q_nb - q_k)^2, no shift
-            q_nb = np.where(kb == 0, q2, q0)
-            c_nb = np.where(kb == 0, cp, cm)
-            a_end = (c_nb - cb) / (q_nb - q1) ** 2
-            a = np.where(inner, a_in, a_end)
-            # refine only inside the match basin (both neighbours matched too): across wide plane gaps
-            # the neighbours' costs saturate and a parabola would pull the minimum toward the gap
-            basin = inner & (a_in > 0) & (cm <= thr) & (cp <= thr)
-            q_star = np.where(basin, np.clip(q_in, np.minimum(q0, q2), np.maximum(q0, q2)), q1)
-            # sigma_q = sqrt(cost_noise / a) in the basin, else half the nearer plane gap
-            gap = 0.5 * np.minimum(np.where(kb > 0, q1 - q0, np.inf), np.where(kb < n_k - 1, q2 - q1, np.inf))
-            sig_q = np.where(basin, np.sqrt(config.cost_noise / np.where(a > 0, a, np.nan)), gap)
-            # h = c - 1 / q  =>  sigma_h = sigma_q / q^2
-            sig_h = sig_q / q_star**2
-            h_star = c - 1.0 / q_star
+        h_star = c - 1.0 / q_star
         acc = (c1 <= thr) & ((c2 - c1) >= config.min_margin) & np.isfinite(sig_h) & (sig_h <= config.max_sigma_height)
         height[idx[acc]] = h_star[acc]
         sigma_h[idx[acc]] = sig_h[acc]

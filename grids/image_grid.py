@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from monohazard.geometry.camera import PinholeCamera, project_base_points
+from monohazard.geometry.transforms import base_to_odom_xy
 from monohazard.grids.hazard import HAZARD_CLASSES, HazardClass
 from monohazard.grids.window import GridWindow
 
@@ -94,7 +95,7 @@ class ImageHypothesisGrid:
         res = window.resolution
         o = base_T_cam[:3, 3]
         # camera position in odom: c = odom_R_base o + odom_t_base
-        c_odom = odom_T_base[:2, :2] @ o[:2] + odom_T_base[:2, 3]
+        c_odom = base_to_odom_xy(odom_T_base, o[:2])[0]
         ox, oy = window.origin_xy
         c0 = max(0, int(np.floor((c_odom[0] - max_range - ox) / res)))
         c1 = min(window.cols, int(np.ceil((c_odom[0] + max_range - ox) / res)) + 1)
