@@ -229,3 +229,34 @@ def test_grids_import_nothing_from_the_floors_above() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
+
+
+operations = st.one_of(
+    st.tuples(st.just("integrate"), llr_arrays, masks, st.booleans()),
+    st.tuples(st.just("move"), st.floats(-3, 3), st.floats(-3, 3)),
+    st.tuples(st.just("blur"), any_float, any_float),
+)
+
+
+@seed(9)
+@SETTINGS
+@given(st.lists(operations, min_size=1, max_size=12))
+def test_any_sequence_of_operations_keeps_the_grid_finite_and_lethal_cells_lethal(ops: list[tuple]) -> None:  # type: ignore[type-arg]
+    g = HazardGrid(0.1, 1.5, GridParams(motion_blur_threshold=0.5))
+    for op in ops:
+        lethal = g.logodds[D] >= g.params.lethal_logodds
+        if op[0] == "integrate":
+            _, llr, obs, healthy = op
+            free = obs & np.isfinite(llr) & (llr < 0)
+            g.integrate(D, llr, obs, healthy=healthy)
+            if not healthy:
+                assert np.all(g.logodds[D][lethal] >= g.params.lethal_logodds)
+            elif g.params.smoothing_sigma == 0:
+                assert np.all(g.logodds[D][lethal & ~free] >= g.params.lethal_logodds)
+        elif op[0] == "move":
+            g.move_to(op[1], op[2])
+        else:
+            g.add_motion_uncertainty(op[1], op[2])
+            assert np.all(g.logodds[D][lethal] >= g.params.lethal_logodds)
+        assert np.all(np.isfinite(g.logodds[D]))
+        assert g.params.clamp_min <= g.logodds[D].min() and g.logodds[D].max() <= g.params.clamp_max

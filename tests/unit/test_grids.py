@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given, seed, settings
 from hypothesis import strategies as st
 
 from monohazard.cues.base import HazardClass
@@ -16,12 +16,14 @@ D = HazardClass.DROPOFF
 O = HazardClass.OVERHANG
 
 
+@seed(20)
 @settings(max_examples=200, deadline=None)
 @given(st.floats(1e-9, 1 - 1e-9))
 def test_logodds_probability_round_trip(p: float) -> None:
     assert sigmoid(logit(p)) == pytest.approx(p, rel=1e-9, abs=1e-15)
 
 
+@seed(21)
 @settings(max_examples=200, deadline=None)
 @given(st.floats(-700, 700))
 def test_sigmoid_stable(l: float) -> None:
@@ -29,6 +31,7 @@ def test_sigmoid_stable(l: float) -> None:
     assert 0.0 <= p <= 1.0 and np.isfinite(p)
 
 
+@seed(22)
 @settings(max_examples=50, deadline=None)
 @given(st.floats(0.1, 2.0))
 def test_clamping_keeps_saturated_cell_flippable(llr: float) -> None:
@@ -46,6 +49,7 @@ def test_clamping_keeps_saturated_cell_flippable(llr: float) -> None:
     assert g.logodds[D].max() <= 0.0
 
 
+@seed(23)
 @settings(max_examples=40, deadline=None)
 @given(st.integers(-25, 25), st.integers(-25, 25))
 def test_move_by_k_cells_and_back_preserves_cells_inside(di: int, dj: int) -> None:
