@@ -232,19 +232,31 @@ def cell_evidence(
     seen = np.zeros(n_cells, bool)
     xy = readings.xy_base
     v_all = readings.llr
-    finite = np.isfinite(v_all) & np.isfinite(xy).all(axis=1)
-    # horizontal range from the sensor: d = |xy - o|
+    # horizontal range from the sensor: d^2 = |xy - o|^2 (NaN or inf for non-finite positions)
+    dx = xy[:, 0] - o[0]
+    dy = xy[:, 1] - o[1]
+    d2 = dx * dx + dy * dy
+    finite = np.isfinite(v_all) & np.isfinite(d2)
+    if not np.all(finite):  # rare: tell huge-but-finite positions (d^2 overflows) from NaN / inf ones
+        finite = np.isfinite(v_all) & np.isfinite(xy).all(axis=1)
     with np.errstate(invalid="ignore"):
-        in_range = finite & (np.hypot(xy[:, 0] - o[0], xy[:, 1] - o[1]) <= max_range)
+        in_range = finite & (d2 <= max_range * max_range)
     n_nonfinite = int(len(readings) - np.count_nonzero(finite))
     n_far = int(np.count_nonzero(finite) - np.count_nonzero(in_range))
-    flat_all, inside = cells_of_base(window, T, xy[in_range])
-    flat = flat_all[inside]
+    used = np.flatnonzero(in_range)
+    x, y = xy[used, 0], xy[used, 1]
+    R = T[:2, :2]
+    # xy_odom = odom_R_base xy_base + odom_t_base, then the window cell (as GridWindow.cell_of)
+    fi = np.floor((R[0, 0] * x + R[0, 1] * y + T[0, 3]) / window.resolution) - window.origin_i
+    fj = np.floor((R[1, 0] * x + R[1, 1] * y + T[1, 3]) / window.resolution) - window.origin_j
+    inside = (fi >= 0) & (fi < window.cols) & (fj >= 0) & (fj < window.rows)
+    sel = used[inside]
+    flat = (fj[inside] * window.cols + fi[inside]).astype(np.intp)
     if flat.size == 0:
         return CellEvidence(llr.reshape(window.shape), seen.reshape(window.shape), 0, n_nonfinite, n_far)
-    v = np.clip(v_all[in_range][inside], -LLR_LIMIT, LLR_LIMIT)
-    hz = readings.hazard[in_range][inside]
-    surf = readings.surface[in_range][inside]
+    v = np.clip(v_all[sel], -LLR_LIMIT, LLR_LIMIT)
+    hz = readings.hazard[sel]
+    surf = readings.surface[sel]
     # few readings: group over the touched cells only; many: dense counts are cheaper than a sort
     if flat.size < n_cells // 2:
         cells, idx = np.unique(flat, return_inverse=True)
