@@ -200,7 +200,9 @@ class HazardGrid:
             dev = (l - self.params.prior).astype(np.float32)
             blurred = np.where(obs, self.params.prior + _normalized_smooth(dev, obs, sigma_cells), l)
             # lethal cells stay at least where they were: l <- max(blur(l), l) where l >= l_L
-            self.logodds[h] = np.where(l >= l_lethal, np.maximum(blurred, l), blurred).astype(np.float32)
+            out = np.where(l >= l_lethal, np.maximum(blurred, l), blurred).astype(np.float32)
+            # the blur is a weighted mean: it stays inside the clamp range up to float rounding
+            self.logodds[h] = np.clip(out, self.params.clamp_min, self.params.clamp_max)
         self._pos_var = 0.0
         return True
 
