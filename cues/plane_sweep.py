@@ -20,6 +20,7 @@ from pydantic import Field, field_validator, model_validator
 
 from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext
 from monohazard.cues.point_evidence import PixelHeights, PointEvidenceConfig, PointEvidenceModel, next_floor_range
+from monohazard.cues.products import GrayImageRequest, ProductRequest
 from monohazard.geometry.camera import PinholeCamera
 from monohazard.geometry.transforms import invert
 
@@ -420,17 +421,14 @@ def sweep(
     )
 
 
-class PlaneSweepCue(Cue):
+class PlaneSweepCue(Cue[PlaneSweepConfig]):
     """Dense drop-off / overhang evidence from horizontal-plane sweep stereo over a known motion."""
 
     name = "plane_sweep"
-    Config = PlaneSweepConfig
     needs_motion = True
 
-    def __init__(self, config: CueConfig, setup: CueSetup) -> None:
+    def __init__(self, config: PlaneSweepConfig, setup: CueSetup) -> None:
         super().__init__(config, setup)
-        if not isinstance(config, PlaneSweepConfig):
-            raise TypeError(f"plane_sweep: expected PlaneSweepConfig, got {type(config).__name__}")
         self.cfg = config
         cam = setup.camera
         factor = config.work_width / cam.width
@@ -447,6 +445,9 @@ class PlaneSweepCue(Cue):
         rays = np.stack([(us - wc.cx) / wc.fx, (vs - wc.cy) / wc.fy, np.ones_like(us)], axis=-1)
         self.rays_base = rays @ setup.base_T_cam[:3, :3].T
 
+    def requests(self) -> tuple[ProductRequest, ...]:
+        return (GrayImageRequest(*self.size),)
+
     def reset(self) -> None:
         self.model.reset()
         self.buffer.clear()
@@ -454,7 +455,7 @@ class PlaneSweepCue(Cue):
 
     def observe(self, ctx: FrameContext) -> CueObservation | None:
         cfg = self.cfg
-        cur, tex = normalize_image(ctx.frame.gray, self.size, cfg.norm_window, cfg.texture_floor)
+        cur, tex = normalize_image(ctx.products.gray(*self.size), self.size, cfg.norm_window, cfg.texture_floor)
         pose = np.asarray(ctx.odom_T_base, np.float64)
         ref = self._reference(pose)
         self.buffer.append(_Reference(ctx.frame.index, pose.copy(), cur))

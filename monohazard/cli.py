@@ -20,11 +20,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_cues(args: argparse.Namespace) -> int:
+    from monohazard.cues.errors import PluginError
     from monohazard.cues.registry import default_registry
 
     reg = default_registry()
     for name in reg.names():
-        cls = reg.get(name)
+        try:
+            cls = reg.get(name)
+        except PluginError as exc:
+            print(f"{name}  (broken plugin: {exc})")
+            continue
         doc = (cls.__doc__ or "").strip().splitlines()
         print(f"{name}  ({cls.__module__}.{cls.__qualname__}){'  [needs motion]' if cls.needs_motion else ''}")
         if doc:
@@ -57,7 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _add_optional(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Sub-commands that live in optional modules (simulator, benchmark)."""
+    """Sub-commands that live in optional modules (simulator, benchmark) and the ROS node."""
     try:
         from monohazard.sim.cli import add_render_parser
     except ImportError:
@@ -70,6 +75,9 @@ def _add_optional(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
         pass
     else:
         add_bench_parsers(sub)
+    from monohazard.ros.cli import add_ros_parser
+
+    add_ros_parser(sub)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

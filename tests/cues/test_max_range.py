@@ -20,6 +20,7 @@ from monohazard.cues.epipolar_depth import EpipolarDepthConfig, EpipolarDepthCue
 from monohazard.cues.expected_flow import ExpectedFlowConfig, ExpectedFlowCue
 from monohazard.cues.flow_discontinuity import FlowDiscontinuityConfig, FlowDiscontinuityCue
 from monohazard.cues.plane_sweep import PlaneSweepConfig, PlaneSweepCue
+from monohazard.cues.products import ProductBuilder
 from monohazard.frame import Frame
 from monohazard.geometry.transforms import invert, make_transform
 from monohazard.grids.window import GridWindow
@@ -61,6 +62,7 @@ def _run(make: Callable[[CueSetup], Cue], max_range: float) -> dict[HazardClass,
     """Cells each class observed over the drive, and checks every frame's cells against the range."""
     setup = CueSetup(camera=CAMERA, mounting=MOUNTING, resolution=WINDOW.resolution, max_range=max_range)
     cue = make(setup)
+    builder = ProductBuilder.for_cues([cue], CAMERA.width, CAMERA.height)
     seen = {h: np.zeros(WINDOW.shape, bool) for h in HazardClass}
     X, Y = WINDOW.centers()
     frames = _frames()
@@ -72,7 +74,14 @@ def _run(make: Callable[[CueSetup], Cue], max_range: float) -> dict[HazardClass,
         if isinstance(cue, CnnDepthCue) and isinstance(cue.depth_model, _DepthFromFrame):
             assert frame.depth is not None
             cue.depth_model.depth = frame.depth
-        ctx = FrameContext(frame=frame, prev_frame=prev, motion=motion, window=WINDOW, odom_T_base=pose)
+        ctx = FrameContext(
+            frame=frame,
+            prev_frame=prev,
+            motion=motion,
+            window=WINDOW,
+            odom_T_base=pose,
+            products=builder.build(frame),
+        )
         obs = cue.observe(ctx)
         if obs is None:
             continue
