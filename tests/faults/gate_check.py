@@ -34,9 +34,8 @@ def main(kinds: list[str]) -> int:
                 gate.check(k, gray, rel)
             except FrameRejectedError as exc:
                 refused.append((k, exc.reason))
-        print(
-            f"{kind}: {len(listing)} frames, refused {len(refused)} {refused[:3]}, exposure jumps {len(gate.exposure_jumps)}"
-        )
+        jumps = len(gate.exposure_jumps)
+        print(f"{kind}: {len(listing)} frames, refused {len(refused)} {refused[:3]}, exposure jumps {jumps}")
     return 0
 
 
