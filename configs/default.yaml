@@ -52,3 +52,4 @@ cues:                        # every monocular cue but box_model on (docs/CUES.m
 output:
   frame_every: 0
   maps: true
+  checkpoint_every: 0        # rewrite the maps and run.json every N frames (bounds what a kill -9 loses; docs/SAFETY.md)

@@ -216,3 +216,18 @@ def test_cli_does_not_hide_broken_subcommands(monkeypatch: pytest.MonkeyPatch) -
     monkeypatch.setitem(sys.modules, "monohazard.sim.cli", None)  # import now raises ImportError
     with pytest.raises(ImportError, match=r"monohazard\.sim\.cli"):
         main(["cues"])
+
+
+def test_a_run_without_any_usable_frame_is_an_error(
+    synthetic_sequence: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import json
+
+    seq = tmp_path / "seq"
+    shutil.copytree(synthetic_sequence, seq)
+    for p in (seq / "rgb").iterdir():
+        p.write_bytes(b"")
+    assert main(["run", str(seq), "--out", str(tmp_path / "o"), "--quiet"]) == 1
+    assert "no frame could be processed (12 skipped)" in capsys.readouterr().err
+    run = json.loads((tmp_path / "o" / "run.json").read_text())
+    assert run["ended"].startswith("error: ") and len(run["skipped"]) == 12
