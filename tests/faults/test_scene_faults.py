@@ -158,9 +158,9 @@ def test_signal_finishes_the_frame_and_writes_everything(
 def test_kill_9_while_writing_leaves_complete_outputs(fault_scene: Path, tmp_path: Path) -> None:
     """Checkpoints every frame; SIGKILL the moment a temporary output file exists (mid-write)."""
     cfg = tmp_path / "c.yaml"
-    cfg.write_text(
-        (ROOT / "configs" / "default.yaml").read_text().replace("  maps: true", "  maps: true\n  checkpoint_every: 1")
-    )
+    doc = yaml.safe_load((ROOT / "configs" / "default.yaml").read_text())
+    doc.setdefault("output", {})["checkpoint_every"] = 1
+    cfg.write_text(yaml.safe_dump(doc))
     out = tmp_path / "out"
     proc = _start(fault_scene, out, cfg)
     _wait_for_frames(out, 4, proc)
