@@ -36,16 +36,17 @@ from typing import TYPE_CHECKING, Any, TextIO
 import numpy as np
 from numpy.typing import NDArray
 
-from monohazard.costmap import combine_costs, logodds_to_cost, probability_to_occupancy
+from monohazard.costmap import combine_costs, layer_occupancies, logodds_to_cost
 from monohazard.cues.base import HAZARD_CLASSES
 from monohazard.errors import ConfigError, MonohazardError, OutputError
 from monohazard.frame import Frame
 from monohazard.fusion.pipeline import FrameResult, HazardPipeline
 from monohazard.geometry.transforms import to_tum
-from monohazard.grids.logodds import sigmoid
 from monohazard.grids.rolling import HazardGrid
 from monohazard.io.maps import atomic_output, atomic_write_bytes, write_occupancy_map
-from monohazard.io.sequence import FrameEntry, FrameReadError, Sequence
+from monohazard.io.readers.base import ReaderOptions
+from monohazard.io.readers.prepare import RunInput, open_run_input
+from monohazard.io.sequence import FrameReadError
 from monohazard.io.validate import (
     FrameRejectedError,
     ImageQualityGate,
@@ -69,6 +70,8 @@ OUTPUT_NAMES = (
     "frames.jsonl.partial",
     "maps",
     "frames",
+    "hazards",  # --mcap bag folder
+    "overlay",  # --overlay pictures
 )
 
 SIGNAL_NAMES: dict[int, str] = {int(signal.SIGINT): "SIGINT", int(signal.SIGTERM): "SIGTERM"}
@@ -103,6 +106,11 @@ class RunSummary:
     faults: list[str] = field(default_factory=list)
     ended: str = "running"
     exit_signal: int | None = None
+    input_format: str = ""
+    mounting_source: str = ""
+    distortion: str = "none"
+    path_length_m: float = 0.0
+    warnings: list[str] = field(default_factory=list)
     error: str | None = None
 
     def line(self) -> str:
@@ -115,12 +123,34 @@ class RunSummary:
             text += "; DEGRADED: " + "; ".join(self.faults)
         if self.ended != "completed":
             text += f"; run {self.ended}"
-        return text
+        return text + "".join(f"\nWARNING: {w}" for w in self.warnings)
 
     def skip(self, index: int, reason: str) -> None:
         log.warning("frame %d skipped: %s", index, reason)
         self.skipped_frames.append(index)
         self.skipped.append({"frame": index, "reason": reason})
+
+
+def motion_warnings(frames: int, frames_without_motion: int, path_length_m: float) -> list[str]:
+    """Loud notes for a run whose robot never moved or that had no motion on most frames."""
+    out = []
+    if frames >= 2 and frames_without_motion > frames // 2:
+        out.append(
+            f"no motion estimate on {frames_without_motion} of {frames} frames: the motion cues gave no "
+            "evidence there and the grid did not move (input without poses and visual odometry failing?)"
+        )
+    if frames >= 2 and path_length_m < 0.05:
+        out.append(
+            f"the robot never moved (path {path_length_m:.3f} m over {frames} frames): the maps hold "
+            "single-view evidence only; check the odometry sources and the input's poses"
+        )
+    return out
+
+
+def _entry_path(entry: Any) -> Path:
+    """What names a frame in messages: its image file, else ``frame N`` (bags, videos)."""
+    rgb = getattr(entry, "rgb", None)
+    return Path(rgb) if rgb is not None else Path(f"frame {entry.index}")
 
 
 def grid_arrays(grid: HazardGrid, lethal_probability: float) -> dict[str, Any]:
@@ -146,15 +176,11 @@ def write_maps(grid: HazardGrid, out_dir: Path, lethal_probability: float) -> No
     """map_server maps of each class and of the combined costmap (OccupancyGrid convention)."""
     maps = out_dir / "maps"
     res, origin = grid.window.resolution, grid.window.origin_xy
-    costs = []
-    for h in HAZARD_CLASSES:
-        p = sigmoid(grid.logodds[h])
-        write_occupancy_map(maps / h.value, probability_to_occupancy(p, grid.observed[h]), res, origin)
-        costs.append(logodds_to_cost(grid.logodds[h], grid.observed[h], lethal_probability))
+    layers = {h.value: (grid.logodds[h], grid.observed[h]) for h in HAZARD_CLASSES}
+    for name, occ in layer_occupancies(layers, lethal_probability).items():
+        write_occupancy_map(maps / name, occ, res, origin)
+    costs = [logodds_to_cost(grid.logodds[h], grid.observed[h], lethal_probability) for h in HAZARD_CLASSES]
     combined = combine_costs(*costs)
-    # Combined layer as OccupancyGrid: unknown -1, lethal 100, graded cost scaled to 0..99.
-    occ = np.where(combined == 255, -1, np.where(combined == 254, 100, np.rint(combined / 252.0 * 99))).astype(np.int8)
-    write_occupancy_map(maps / "costmap", occ, res, origin)
     buf = io.BytesIO()
     np.save(buf, combined)
     atomic_write_bytes(maps / "costmap_nav2.npy", buf.getvalue())
@@ -223,17 +249,21 @@ class _StopRequest:
                 signal.signal(s, h)
 
 
-def _resolve_camera(seq: Sequence, loaded: LoadedConfig) -> Any:
+def _resolve_camera(seq: RunInput, loaded: LoadedConfig) -> tuple[Any, str | Path]:
+    """The pipeline's camera (checked) and where its calibration came from."""
     cam_cfg = loaded.config.camera
-    camera = cam_cfg.resolve(loaded.source, seq.root)
+    root = seq.source.root
     if cam_cfg.fx is not None:
         source: str | Path = f"{loaded.source} (camera section)"
-    elif cam_cfg.camera_info in (None, "auto"):
-        source = seq.root / "camera_info.yaml"
-    else:
+    elif cam_cfg.camera_info not in (None, "auto"):
         p = Path(cam_cfg.camera_info)
         source = p if p.is_absolute() else loaded.source.parent / p
-    return check_camera(camera, source), source
+    elif root.is_dir() and (root / "camera_info.yaml").exists():
+        source = root / "camera_info.yaml"
+    else:
+        source = f"{root} (its calibration)"
+    check_camera(seq.calibrated_camera, source)
+    return seq.camera, source
 
 
 def run_sequence(
@@ -246,6 +276,8 @@ def run_sequence(
     on_frame: Callable[[HazardPipeline, FrameResult], None] | None = None,
     overwrite: bool = True,
     max_stamp_gap: float = 1.0,
+    input_format: str | None = None,
+    reader_options: ReaderOptions | None = None,
 ) -> RunSummary:
     """Run the pipeline over a sequence folder and write every output into ``out_dir``.
 
@@ -261,22 +293,31 @@ def run_sequence(
         refused (the CLI's default without ``--overwrite``).
     max_stamp_gap : float
         Seconds between accepted frames beyond which the step is recorded as a gap.
+    input_format, reader_options
+        How to read ``input_dir`` (folder, bag, video, EuRoC, KITTI: docs/DATASET.md); None =
+        the config's ``input`` section, the format detected.
     """
     if max_frames is not None and max_frames < 0:
         raise ConfigError("--max-frames", f"expected a number >= 0, got {max_frames}")
-    seq = Sequence(input_dir)
+    seq = open_run_input(input_dir, loaded, input_format, reader_options)
     cfg = loaded.config
+    # the pipeline's camera is the undistorted pinhole: the input layer undistorts every frame
     camera, camera_source = _resolve_camera(seq, loaded)
-    mounting = cfg.mounting.resolve(seq.mounting())
+    mounting = seq.mounting
+    if not seq.has_poses and len(cfg.odometry.sources) == 1 and cfg.odometry.sources[0].kind == "external":
+        log.warning("%s has no poses and odometry.sources is external only: add '- kind: vo'", seq.source.root)
     out = Path(out_dir)
     prepare_output(out, overwrite)
     pipe = HazardPipeline(loaded, camera, mounting)
     frames_dir = out / "frames"
     if cfg.output.frame_every:
         frames_dir.mkdir(exist_ok=True)
-    summary = RunSummary(input=str(seq.root))
-    if seq.groundtruth is not None:
-        summary.refused_pose_rows = list(seq.groundtruth.rejected)
+    summary = RunSummary(input=str(seq.source.root), input_format=seq.format, mounting_source=seq.mounting_source)
+    cal = seq.calibrated_camera
+    if cal.has_distortion:
+        summary.distortion = f"{cal.distortion_model} {list(cal.dist)} (frames undistorted before the pipeline)"
+    if seq.source.groundtruth is not None:
+        summary.refused_pose_rows = list(getattr(seq.source.groundtruth, "rejected", []))
     writer = _Outputs(pipe, summary, out, loaded, camera_source)
     writer.write_run_json()  # ended: "running" until the run ends
     gate = StampGate(max_gap=max_stamp_gap)
@@ -316,7 +357,7 @@ def run_sequence(
             summary.exit_signal = stop.signum
             summary.ended = f"interrupted by {SIGNAL_NAMES[stop.signum]}"
         elif summary.frames == 0 and entries:
-            raise MonohazardError(f"{seq.root}: no frame could be processed ({len(summary.skipped)} skipped)")
+            raise MonohazardError(f"{seq.source.root}: no frame could be processed ({len(summary.skipped)} skipped)")
         else:
             summary.ended = "completed"
     except BaseException as exc:
@@ -324,6 +365,7 @@ def run_sequence(
         summary.ended = f"error: {summary.error}"
         raise
     finally:
+        seq.close()
         if bar is not None:
             bar.close()
         summary.wall_seconds = time.perf_counter() - t0
@@ -340,9 +382,9 @@ def run_sequence(
 
 
 def _run_frame(
-    seq: Sequence,
+    seq: RunInput,
     pipe: HazardPipeline,
-    entry: FrameEntry,
+    entry: Any,
     gate: StampGate,
     summary: RunSummary,
     writer: _Outputs,
@@ -351,12 +393,13 @@ def _run_frame(
     camera_source: str | Path,
 ) -> tuple[Frame, FrameResult] | None:
     """One frame: gate, read, check, process, record. None when the frame was skipped."""
+    name = _entry_path(entry)
     try:
-        gate.check(entry.index, entry.stamp, entry.rgb)
+        gate.check(entry.index, entry.stamp, name)
         frame = seq.read(entry, with_depth=pipe.needs_depth)
     except (FrameReadError, FrameRejectedError) as exc:
         reason = exc.reason if isinstance(exc, FrameRejectedError) else exc.detail.split(": ", 1)[-1]
-        summary.skip(entry.index, f"{entry.rgb.name}: {reason}")
+        summary.skip(entry.index, f"{name.name}: {reason}")
         _log_frame(frame_log, {"frame": entry.index, "skipped": reason})
         return None
     shape = frame.gray.shape
@@ -368,13 +411,13 @@ def _run_frame(
             if writer.size_mismatches >= 3:
                 check_camera_matches_image(camera, shape, camera_source)
         reason = f"image is {shape[1]}x{shape[0]}, camera calibration says {camera.width}x{camera.height}"
-        summary.skip(entry.index, f"{entry.rgb.name}: {reason}")
+        summary.skip(entry.index, f"{name.name}: {reason}")
         _log_frame(frame_log, {"frame": entry.index, "skipped": reason})
         return None
     try:
-        writer.quality.check(entry.index, frame.gray, entry.rgb, frame.depth)
+        writer.quality.check(entry.index, frame.gray, name, frame.depth)
     except FrameRejectedError as exc:
-        summary.skip(entry.index, f"{entry.rgb.name}: {exc.reason}")
+        summary.skip(entry.index, f"{name.name}: {exc.reason}")
         _log_frame(frame_log, {"frame": entry.index, "skipped": exc.reason})
         return None
     try:
@@ -392,8 +435,8 @@ def _run_frame(
     summary.odometry_sources[source] = summary.odometry_sources.get(source, 0) + 1
     if not odo.valid:
         summary.frames_without_valid_odometry += 1
-    for name in res.cues_run:
-        summary.cue_frames[name] = summary.cue_frames.get(name, 0) + 1
+    for cue_name in res.cues_run:
+        summary.cue_frames[cue_name] = summary.cue_frames.get(cue_name, 0) + 1
     if not res.healthy:
         summary.frames_degraded += 1
     _log_frame(
@@ -434,6 +477,8 @@ class _Outputs:
         self._trajectory = (out / "trajectory.txt.partial").open("w")
         self._trajectory.write("# timestamp tx ty tz qx qy qz qw\n")
         self._poses = 0
+        self._path_length = 0.0  # m, summed frame to frame
+        self._last_xyz: NDArray[np.float64] | None = None
         self.size_mismatches = 0
         self.quality = ImageQualityGate()
 
@@ -454,6 +499,10 @@ class _Outputs:
     def add_pose(self, stamp: float, odom_T_base: NDArray[np.float64]) -> None:
         self._trajectory.write(f"{stamp:.6f} " + " ".join(f"{v:.9f}" for v in to_tum(odom_T_base)) + "\n")
         self._poses += 1
+        xyz = odom_T_base[:3, 3].copy()
+        if self._last_xyz is not None:
+            self._path_length += float(np.linalg.norm(xyz - self._last_xyz))
+        self._last_xyz = xyz
 
     def close(self) -> None:
         self._trajectory.close()
@@ -472,6 +521,8 @@ class _Outputs:
             s.observed_cells[h.value] = int(np.count_nonzero(pipe.grid.observed[h]))
         s.cue_failures = dict(pipe.health.cue_failures)
         s.faults = describe_faults(s)
+        s.path_length_m = self._path_length
+        s.warnings = motion_warnings(s.frames, s.frames_without_motion, s.path_length_m)
 
     def write_run_json(self) -> None:
         pipe = self.pipe

@@ -51,9 +51,6 @@ KNOWN_VIOLATIONS: set[tuple[str, str]] = {
     # owned by helper `evidence`: HazardClass moves from cues.base into monohazard.grids (issue 10 item 2)
     ("monohazard.grids.rolling", "monohazard.cues.base"),
     ("monohazard.grids.image_grid", "monohazard.cues.base"),
-    # owned by helper `rosio` (monohazard/costmap.py): the bottom-floor costmap uses grids.logodds.sigmoid;
-    # the logistic function belongs on the bottom floor (or the costmap on the grids' floor)
-    ("monohazard.costmap", "monohazard.grids.logodds"),
 }
 
 
