@@ -1,6 +1,7 @@
 """Bench: the GTSAM visual odometry on real and low-resolution frames (evo ATE / RPE).
 
-Run from the repository root (``-m`` imports this worktree's ``monohazard``)::
+Run from the repository root (``-m`` imports this worktree's ``monohazard``; for the figures of an
+older commit, export it and run this file with ``PYTHONPATH`` at the export)::
 
     python3 -m tests.odometry.vo_bench road [--width 416 --height 128 --cam-height 1.65 --speed 8 --fps 10]
         [--frames 200] [--effects none|mild|strong] [--seed 1] [--set '{"floor": {"ransac_threshold": 1.0}}']
@@ -48,7 +49,11 @@ from monohazard.geometry.camera import Mounting, PinholeCamera
 from monohazard.geometry.transforms import se2_from_se3, se2_params, se3_from_se2
 from monohazard.io.sequence import Sequence
 from monohazard.odometry.visual import VisualOdometry, VisualOdometryConfig
-from monohazard.sim.floor_plane import FloorScene, unicycle_trajectory
+
+try:
+    from monohazard.sim.floor_plane import FloorScene, unicycle_trajectory
+except ImportError:  # an older tree (before the scene generators moved to monohazard.sim), for "before" figures
+    from monohazard.odometry.synthetic import FloorScene, unicycle_trajectory  # type: ignore[no-redef]
 
 FloatArray = NDArray[np.float64]
 
