@@ -118,17 +118,17 @@ def test_kitti_folder(tmp_path: Path) -> None:
 
 def test_video_file_with_stamps(tmp_path: Path) -> None:
     path = tmp_path / "clip.avi"
-    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (32, 24))
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (64, 48))
     assert w.isOpened()
     for k in range(6):
-        w.write(np.full((24, 32, 3), 40 * k, np.uint8))
+        w.write(np.full((48, 64, 3), 40 * k, np.uint8))
     w.release()
     (tmp_path / "camera_info.yaml").write_text(
         yaml.safe_dump(
             {
-                "image_width": 32,
-                "image_height": 24,
-                "camera_matrix": {"data": [30, 0, 15.5, 0, 30, 11.5, 0, 0, 1]},
+                "image_width": 64,
+                "image_height": 48,
+                "camera_matrix": {"data": [60, 0, 31.5, 0, 60, 23.5, 0, 0, 1]},
                 "distortion_model": "plumb_bob",
                 "distortion_coefficients": {"data": [0, 0, 0, 0, 0]},
             }

@@ -12,6 +12,7 @@ read (give it in the config).
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,6 +26,9 @@ from monohazard.geometry.camera import Mounting, PinholeCamera
 from monohazard.geometry.transforms import from_tum
 from monohazard.io.sequence import FrameReadError
 from monohazard.io.trajectory import Trajectory
+from monohazard.io.validate import check_stamp_list
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -65,6 +69,8 @@ class EurocSource:
         self.entries = [EurocEntry(i, t * 1e-9, cam_dir / "data" / name) for i, (t, name) in enumerate(present)]
         if not self.entries:
             raise InputError(csv, "no frames listed (or none of the listed images exist)")
+        for problem in check_stamp_list([e.stamp for e in self.entries], csv):
+            log.warning("%s: %s (those frames will be skipped)", csv, problem)
         self._sensor = self._read_sensor()
         self.groundtruth = self._read_groundtruth()
 

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,8 +23,11 @@ from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera
 from monohazard.io.sequence import FrameReadError
 from monohazard.io.trajectory import Trajectory
+from monohazard.io.validate import check_stamp_list
 
 KITTI_CAMERA_HEIGHT = 1.65
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -53,6 +57,8 @@ class KittiSource:
         self.entries = [KittiEntry(i, s, f) for i, (s, f) in enumerate(present)]
         if not self.entries:
             raise InputError(self.image_dir, f"none of the {len(files)} images listed by times.txt exist")
+        for problem in check_stamp_list([e.stamp for e in self.entries], times):
+            log.warning("%s: %s (those frames will be skipped)", times, problem)
         self._P = self._read_calib()
         self.groundtruth = self._read_poses()
 

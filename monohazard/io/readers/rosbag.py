@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from monohazard.errors import InputError
+from monohazard.errors import GeometryError, InputError
 from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera, distortion_from_ros
 from monohazard.geometry.transforms import invert, make_transform
@@ -42,6 +42,7 @@ from monohazard.io.readers.images import (
 )
 from monohazard.io.sequence import FrameReadError
 from monohazard.io.trajectory import Trajectory
+from monohazard.io.validate import check_camera, check_mounting, check_stamp_list
 
 log = logging.getLogger(__name__)
 
@@ -188,6 +189,11 @@ class RosbagSource:
         self.entries: list[BagEntry] = self._index_images()
         if not self.entries:
             raise InputError(self.root, f"topic {self.image_topic!r}: no messages")
+        problems = check_stamp_list([e.stamp for e in self.entries], f"{self.root}:{self.image_topic}")
+        if problems:
+            log.warning(
+                "%s topic %s: %s (those frames will be skipped)", self.root, self.image_topic, ", ".join(problems)
+            )
         self._depth_index = self._index_depth() if self.depth_topic else None
         self._entry_pos = {(e.bag_ns, e.dup): e.index for e in self.entries}
         self._cursor: Iterator[tuple[Any, int, bytes]] | None = None
@@ -335,15 +341,14 @@ class RosbagSource:
         return np.asarray(self.pose_covariances[k])
 
     def _camera_from_msg(self, msg: Any, topic: str) -> PinholeCamera:
-        from monohazard.errors import GeometryError
-
         try:
             K = np.asarray(_field(msg, "k", "K"), dtype=np.float64)
             D = np.asarray(_field(msg, "d", "D"), dtype=np.float64)
             model, dist = distortion_from_ros(str(msg.distortion_model), D)
-            return PinholeCamera(
+            cam = PinholeCamera(
                 float(K[0]), float(K[4]), float(K[2]), float(K[5]), int(msg.width), int(msg.height), dist, model
             )
+            return check_camera(cam, f"{self.root}: topic {topic}")
         except (GeometryError, AttributeError, IndexError) as exc:
             raise InputError(self.root, f"topic {topic!r}: CameraInfo: {exc}") from exc
 
@@ -400,10 +405,12 @@ class RosbagSource:
                     ", ".join(sorted(self._tf.frames())),
                 )
             return None
+        where = f"{self.root}: tf {self.options.base_frame} -> {self.camera_frame()}"
         try:
-            return Mounting.from_base_T_cam(T, "optical")
-        except Exception as exc:
+            mounting = Mounting.from_base_T_cam(T, "optical")
+        except GeometryError as exc:
             raise InputError(self.root, f"tf {self.options.base_frame} -> {self.camera_frame()}: {exc}") from exc
+        return check_mounting(mounting, where)
 
     def _message(self, topic: str, bag_ns: int, dup: int) -> tuple[Any, bytes]:
         """The ``dup``-th message of ``topic`` at bag time ``bag_ns``; sequential reads reuse one iterator."""

@@ -21,6 +21,7 @@ from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera, load_camera_info, parse_mounting
 from monohazard.io.sequence import FrameReadError
 from monohazard.io.trajectory import Trajectory
+from monohazard.io.validate import check_camera, check_mounting
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov", ".webm", ".mpg", ".mpeg", ".m4v", ".wmv")
 
@@ -70,14 +71,14 @@ class VideoSource:
 
     def camera(self) -> PinholeCamera | None:
         p = self._sidecar(f"{self.root.stem}.yaml", "camera_info.yaml")
-        return load_camera_info(p) if p is not None else None
+        return check_camera(load_camera_info(p), p) if p is not None else None
 
     def mounting(self) -> Mounting | None:
         p = self._sidecar("mounting.yaml")
         if p is None:
             return None
         try:
-            return parse_mounting(yaml.safe_load(p.read_text()), p)
+            return check_mounting(parse_mounting(yaml.safe_load(p.read_text()), p), p)
         except yaml.YAMLError as exc:
             raise ConfigError(p, f"not valid YAML: {exc}") from exc
 
