@@ -115,3 +115,26 @@ def test_truncated_mcap_keeps_finished_frames(tmp_path: Path) -> None:
     except Exception:  # the stream ends mid-file: everything before is intact
         pass
     assert n == 3 * 5  # 3 grids + tf + path per frame
+
+
+def test_run_stopped_half_way_leaves_a_valid_bag(
+    synthetic_sequence: Path, folder_run: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """An unexpected error on frame 5: the MCAP bag is closed with every finished frame."""
+    from monohazard.fusion.pipeline import HazardPipeline
+
+    _, cfg = folder_run
+    real = HazardPipeline.process
+
+    def failing(self: HazardPipeline, frame: Any) -> Any:
+        if frame.index == 5:
+            raise RuntimeError("simulated crash")
+        return real(self, frame)
+
+    monkeypatch.setattr(HazardPipeline, "process", failing)
+    out = tmp_path / "o"
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        main(["run", str(synthetic_sequence), "--out", str(out), "--config", str(cfg), "--quiet", "--mcap"])
+    got = grids(out / "hazards")  # the bag folder opens: metadata.yaml and the MCAP summary were written
+    assert [len(v) for v in got.values()] == [5, 5, 5]
+    assert json.loads((out / "run.json").read_text())["ended"].startswith("error")
