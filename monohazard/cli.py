@@ -37,7 +37,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             reader_options=opts,
             overwrite=args.overwrite,
         )
-    print(f"monohazard run: {summary.line()}; maps in {args.out}")
+    first, _, warnings = summary.line().partition("\n")  # the WARNING lines go after the summary
+    print(f"monohazard run: {first}; maps in {args.out}" + (f"\n{warnings}" if warnings else ""))
     for w in summary.warnings:
         print(f"monohazard: WARNING: {w}", file=sys.stderr)
     if summary.exit_signal is not None:
