@@ -234,9 +234,11 @@ class OdometryChain:
                 valid=est.valid,
                 info=est.info,
                 prev_index=self._last_frame,
+                reason=est.reason,
             )
             if not est.valid:
-                self._fail(status, src.name, frame.index, "estimate marked invalid (prediction only, tracking lost)")
+                why = est.reason or "prediction only, tracking lost"
+                self._fail(status, src.name, frame.index, f"estimate marked invalid ({why})")
                 if fallback is None:
                     fallback = (candidate, odom_T_curr, prev_T_curr)
                 continue
