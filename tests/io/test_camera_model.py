@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import shutil
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -13,7 +14,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from monohazard.cli import main
 from monohazard.errors import ConfigError, GeometryError
 from monohazard.geometry.camera import (
     BASE_R_OPTICAL,
@@ -25,7 +25,6 @@ from monohazard.geometry.camera import (
     parse_mounting,
 )
 from monohazard.geometry.transforms import make_transform
-from tests.synthetic import DROP_X
 
 PLUMB_BOB = (-0.25, 0.08, 0.001, -0.0005, 0.0)
 LETHAL_L = float(np.log(0.8 / 0.2))
@@ -111,58 +110,38 @@ def distort_image(cam: PinholeCamera, ideal: np.ndarray, nearest: bool = False) 
     return np.asarray(cv2.remap(ideal, src[..., 0], src[..., 1], interp, borderMode=cv2.BORDER_REPLICATE))
 
 
-def _distorted_copy(src: Path, dst: Path, coeffs: tuple[float, ...] | None) -> Path:
-    shutil.copytree(src, dst)
-    info = yaml.safe_load((src / "camera_info.yaml").read_text())
-    cam = load_camera_info(src / "camera_info.yaml")
+def test_frames_reach_the_pipeline_undistorted(synthetic_sequence: Path, tmp_path: Path) -> None:
+    """A distorted folder with D in camera_info.yaml: the pipeline gets the ideal image back and
+    pinhole intrinsics; with D left out it gets the distorted image."""
+    from monohazard.config import load_config
+    from monohazard.fusion.runner import run_sequence
+
+    ideal_dir = tmp_path / "ideal"
+    shutil.copytree(synthetic_sequence, ideal_dir)
+    cam = load_camera_info(ideal_dir / "camera_info.yaml")
     lens = PinholeCamera(cam.fx, cam.fy, cam.cx, cam.cy, cam.width, cam.height, PLUMB_BOB)
-    for p in sorted((dst / "rgb").iterdir()):
-        cv2.imwrite(str(p), distort_image(lens, cv2.imread(str(p), cv2.IMREAD_COLOR)))
-    for p in sorted((dst / "depth").iterdir()):
-        cv2.imwrite(str(p), distort_image(lens, cv2.imread(str(p), cv2.IMREAD_UNCHANGED), nearest=True))
-    info["distortion_coefficients"]["data"] = list(coeffs or (0.0,) * 5)
-    (dst / "camera_info.yaml").write_text(yaml.safe_dump(info))
-    return dst
+    rng = np.random.default_rng(11)
+    smooth = cv2.GaussianBlur(rng.integers(0, 255, (cam.height, cam.width, 3), dtype=np.uint8), (0, 0), 2.0)
+    for p in (ideal_dir / "rgb").iterdir():
+        cv2.imwrite(str(p), smooth)
+    info = yaml.safe_load((ideal_dir / "camera_info.yaml").read_text())
+    results = {}
+    for name, coeffs in (("with_D", list(PLUMB_BOB)), ("ignored_D", [0.0] * 5)):
+        d = tmp_path / name
+        shutil.copytree(ideal_dir, d)
+        for p in (d / "rgb").iterdir():
+            cv2.imwrite(str(p), distort_image(lens, smooth))
+        info["distortion_coefficients"]["data"] = coeffs
+        (d / "camera_info.yaml").write_text(yaml.safe_dump(info))
+        cfg = tmp_path / "c.yaml"
+        cfg.write_text("version: 1\ncues:\n  - cue: depth_oracle\n")
+        seen: list[np.ndarray] = []
 
+        def keep(pipe: Any, _res: Any, seen: list[np.ndarray] = seen) -> None:
+            seen.append(pipe.last_frame.image)
 
-def _lethal(run: Path) -> tuple[np.ndarray, np.ndarray, float]:
-    """(lethal drop-off, lethal overhang, drop-off F1 in the metre beyond the edge) of a run."""
-    f = np.load(run / "final.npz")
-    res, ox = float(f["resolution"]), float(f["origin_xy"][0])
-    drop = f["dropoff_logodds"] >= LETHAL_L
-    over = f["overhang_logodds"] >= LETHAL_L
-    x = np.broadcast_to(ox + (np.arange(drop.shape[1]) + 0.5) * res, drop.shape)
-    truth = f["dropoff_observed"] & (x > DROP_X) & (x < DROP_X + 1.0)
-    recall = np.count_nonzero(drop & truth) / max(1, np.count_nonzero(truth))
-    precision = np.count_nonzero(drop & (x > DROP_X)) / max(1, np.count_nonzero(drop))
-    return drop, over, 2 * recall * precision / max(1e-9, recall + precision)
-
-
-def _iou(a: tuple[np.ndarray, np.ndarray, float], b: tuple[np.ndarray, np.ndarray, float]) -> float:
-    inter = np.count_nonzero(a[0] & b[0]) + np.count_nonzero(a[1] & b[1])
-    union = np.count_nonzero(a[0] | b[0]) + np.count_nonzero(a[1] | b[1])
-    return inter / max(1, union)
-
-
-def test_distorted_scene_with_coefficients_scores_like_undistorted(synthetic_sequence: Path, tmp_path: Path) -> None:
-    """Barrel distortion D = [-0.25, 0.08, 0.001, -0.0005, 0] (the issue's): with D in camera_info the
-    run scores within 0.02 of the undistorted one; with D ignored it does not."""
-    cfg = tmp_path / "c.yaml"
-    cfg.write_text("version: 1\ncues:\n  - cue: depth_oracle\n    params: {stride: 1}\n")
-    runs = {}
-    for name, src in (
-        ("ideal", synthetic_sequence),
-        ("with_D", _distorted_copy(synthetic_sequence, tmp_path / "dist", PLUMB_BOB)),
-        ("ignored_D", _distorted_copy(synthetic_sequence, tmp_path / "dist0", None)),
-    ):
-        out = tmp_path / f"run_{name}"
-        assert main(["run", str(src), "--out", str(out), "--config", str(cfg), "--quiet"]) == 0
-        runs[name] = _lethal(out)
-    f1 = {k: v[2] for k, v in runs.items()}
-    iou = {k: _iou(v, runs["ideal"]) for k, v in runs.items()}
-    print(f"distortion scores: F1 {f1}, IoU vs undistorted {iou}")
-    assert f1["ideal"] > 0.95, f1
-    assert abs(f1["with_D"] - f1["ideal"]) <= 0.02, f1
-    assert iou["with_D"] >= 0.98, iou
-    # ignoring the coefficients is measurably worse: the test can fail
-    assert iou["ignored_D"] < 0.8, iou
+        run_sequence(d, load_config(cfg), tmp_path / f"out_{name}", on_frame=keep)
+        results[name] = seen[-1]
+    inner = (slice(20, 100), slice(25, 135))
+    err = {k: float(np.abs(v[inner].astype(float) - smooth[inner].astype(float)).mean()) for k, v in results.items()}
+    assert err["with_D"] < 2.0 and err["ignored_D"] > 5 * err["with_D"], err

@@ -2,9 +2,10 @@
 
 The pipeline always sees an undistorted pinhole image and pinhole intrinsics: frames are
 undistorted here, once, through maps computed once (:class:`Undistorter`), so no cue deals
-with lens distortion. External poses that a reader gives of the robot base (a bag's
-odometry or tf) are turned into the camera poses the odometry expects with the run's
-mounting.
+with lens distortion. Depth images are taken as registered and rectified to the same ``K``
+(ROS ``depth_registered/image_rect``, the simulator's ``depth/``) and are not remapped.
+External poses that a reader gives of the robot base (a bag's odometry or tf) are turned
+into the camera poses the odometry expects with the run's mounting.
 """
 
 from __future__ import annotations
@@ -83,8 +84,7 @@ class RunInput:
                 frame,
                 image=image,
                 gray=np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), np.uint8),
-                depth=None if frame.depth is None else np.asarray(u.image(frame.depth, nearest=True), np.float32),
-            )
+            )  # depth stays as it is: registered depth is rectified to K (ROS image_rect, the generator's depth/)
         if frame.world_T_cam is None and self._base_poses is not None:
             P, ok = self._base_poses.at([frame.stamp])
             if ok[0]:
