@@ -29,6 +29,7 @@ BUILTIN_CUES: dict[str, str] = {
     "flow_discontinuity": "monohazard.cues.flow_discontinuity:FlowDiscontinuityCue",
     "box_model": "monohazard.cues.box_model:BoxModelCue",
     "plane_sweep": "monohazard.cues.plane_sweep:PlaneSweepCue",
+    "multibaseline_sweep": "monohazard.cues.multibaseline_sweep:MultiBaselineSweepCue",
 }
 
 

@@ -1,0 +1,6 @@
+# Multi-baseline keyframe sweep over horizontal planes with per-cell height filters (issue 12),
+# ground-truth (SLAM) poses, the cue alone (both layers).
+version: 1
+odometry: {sources: [{kind: external}]}
+cues:
+  - {name: multibaseline_sweep}

@@ -1,0 +1,603 @@
+"""Multi-baseline plane sweep over horizontal planes, with per-cell height filters.
+
+The current frame is matched against several earlier keyframes chosen by baseline
+(:mod:`monohazard.cues.keyframes`, default targets 0.15 / 0.3 / 0.5 m back along the path),
+over horizontal hypothesis planes ``z = h_k`` of the current base frame below and above the
+floor (a table top at 0.75 m lies below a 1 m camera's horizon, so the image row alone cannot
+tell it from a drop-off: only the plane height can).
+
+Geometry
+--------
+With ``(R, t) = refcam_T_cam`` (current camera into the keyframe's), the plane ``z = h`` is
+``n^T X = d`` in current camera coordinates, ``n = base_R_cam^T e_z``, ``d = h - c`` with the
+camera height ``c``; the plane induces ``H = K (R + t n^T / d) K^-1`` from current to keyframe
+pixels. Along a pixel's ray the plane's inverse distance is proportional to ``q = 1 / (c - h)``
+and the image parallax is close to linear in q: q is the sweep parameter (Okutomi & Kanade's
+inverse distance), so one q means one 3D point on every keyframe's epipolar line and the costs
+of all keyframes can be summed in it: a periodic texture that matches a wrong plane at one
+baseline does not at the others.
+
+Cost
+----
+Images are resized to a work size that keeps more rows than columns (``work_scale``, default
+0.31 x 0.5: forward motion moves floor points mostly vertically, and a 15 cm drop 3 m ahead
+moves by ~1 px per 30 cm of travel at half vertical resolution) and locally normalised,
+``g_n = (g - mean_w(g)) / (std_w(g) + texture_floor)``, which removes local gain and offset
+(exposure changes; the sum of absolute differences of such patches behaves like 1 - ZNCC). The
+cost of plane k is the mean over keyframes j of ``min(|g_n - warp_jk(g_n^j)|, truncation)``,
+box-filtered over ``cost_window`` (images quantised to uint8, :func:`normalize`). Pixels the
+warp takes outside a keyframe get the truncated cost for it.
+
+Only the region that matters is computed: rows whose ray meets the highest plane within
+``max_range``; the rest of the image gives no evidence.
+
+Per pixel
+---------
+Best plane ``k*`` (cost ``c1``), best non-adjacent rival ``c2`` (``|k - k*| >= 2``).
+Accepted when ``c1 <= max_cost``, ``c1 <= rel_cost * median(c1)`` (this frame's noise),
+``c2 - c1 >= min_margin`` and ``c1 <= uniqueness * c2`` (the uniqueness test: a flat or
+double-minimum cost curve says nothing), and the patch has gradient along the epipolar direction: the box mean of
+``|grad g . e|`` (``e`` the unit epipolar direction toward the longest-baseline keyframe's
+epipole) must reach ``min_epipolar_gradient`` grey levels per work pixel. The minimum is
+refined by a parabola in q through ``k* - 1, k*, k* + 1``; its curvature ``a`` gives
+``sigma_q = sqrt(cost_noise / a)``, ``sigma_h = sigma_q / q^2`` (``h = c - 1 / q``).
+
+Evidence (through :class:`~monohazard.grids.height_filter.HeightFilter`)
+-----------------------------------------------------------------------
+Accepted points go to two per-cell height filters: ``low`` (heights below ``band_min``:
+floor and below-floor surfaces) at their footprint, and ``band`` (heights in the overhang
+band) at their footprint. A below-floor point also proves the floor missing where its ray
+passed z = 0: the ray from its floor crossing toward the footprint (at most
+``max_drop_segment``) feeds ``low`` with the point's height. The LLRs come from the filters'
+posteriors, not from the readings::
+
+    p_drop = P(support < -floor_tolerance)                    (low filter)
+    llr_drop = clip(logit(p_drop), drop_llr_min, drop_llr_max) * min(1, n / confirm_count)
+    p_over = P(band_min <= support <= band_max)               (band filter)
+    llr_over = clip(logit(p_over), 0, over_llr_max) * min(1, n / confirm_count)
+    llr_over = over_free_llr  on cells whose low filter says floor and band filter is empty
+
+and the cue sends the grid only the change of each cell's LLR since it last sent one
+(:class:`~monohazard.grids.height_filter.EvidenceLedger`): the grid then holds the cue's
+posterior log-odds, and a wrong pixel repeated every frame cannot sum into certainty.
+The cue runs when a new keyframe is due (every ``keyframes.spacing`` of travel), so the
+evidence per metre of path does not depend on the frame rate either.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext, HazardClass
+from monohazard.cues.keyframes import KeyframeBuffer, KeyframeConfig, Reference
+from monohazard.geometry.camera import PinholeCamera
+from monohazard.geometry.transforms import invert
+from monohazard.grids.height_filter import EvidenceLedger, HeightFilter, HeightFilterConfig
+from monohazard.grids.window import GridWindow
+
+FloatArray = NDArray[np.float64]
+F32 = NDArray[np.float32]
+
+DEFAULT_HEIGHTS: tuple[float, ...] = (
+    -0.6,
+    -0.42,
+    -0.3,
+    -0.2,
+    -0.12,
+    -0.06,
+    0.0,
+    0.06,
+    0.15,
+    0.27,
+    0.4,
+    0.52,
+    0.63,
+    0.72,
+    0.8,
+)
+
+
+class MultiBaselineEvidenceConfig(BaseModel):
+    """How the height filters' posteriors become LLRs (log-odds units, lengths in m)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    floor_tolerance: float = Field(default=0.06, gt=0, le=0.5, description="support below -this is a drop-off (m)")
+    height_noise: float = Field(default=0.02, ge=0, le=0.5, description="std added to each reading's (m)")
+    drop_llr_max: float = Field(default=3.0, ge=0, le=10, description="largest drop-off LLR of a cell")
+    drop_llr_min: float = Field(default=-1.5, ge=-10, le=0, description="most negative drop-off LLR of a cell")
+    over_llr_max: float = Field(default=3.0, ge=0, le=10, description="largest overhang LLR of a cell")
+    over_free_llr: float = Field(default=-0.5, ge=-10, le=0, description="overhang LLR of a floor cell")
+    confirm_count: int = Field(default=3, ge=1, le=100, description="updates before a cell's LLR is at full size")
+    max_drop_segment: float = Field(default=0.6, ge=0, le=5, description="ray stretch past z=0 marked missing (m)")
+    ray_stride: int = Field(default=3, ge=1, le=32, description="missing-floor rays of every n-th below-floor point")
+    filter: HeightFilterConfig = Field(default_factory=HeightFilterConfig, description="per-cell height filters")
+
+
+class MultiBaselineSweepConfig(CueConfig):
+    """Parameters of the multi-baseline sweep (lengths in m, costs in normalised-intensity units)."""
+
+    heights: tuple[float, ...] = Field(
+        default=DEFAULT_HEIGHTS, min_length=4, max_length=48, description="hypothesis plane heights in base (m)"
+    )
+    keyframes: KeyframeConfig = Field(default_factory=KeyframeConfig, description="keyframes by baseline")
+    min_references: int = Field(default=2, ge=1, le=8, description="least keyframes for a sweep")
+    work_scale: tuple[float, float] = Field(
+        default=(0.3125, 0.5), description="work image scale (x, y) against the input image"
+    )
+    norm_window: tuple[int, int] = Field(default=(5, 9), description="local normalisation box (w, h), odd px")
+    cost_window: tuple[int, int] = Field(default=(5, 7), description="cost box (w, h), odd px")
+    texture_floor: float = Field(default=2.0, gt=0, le=50, description="added to the local std (grey levels)")
+    truncation: float = Field(default=2.0, gt=0, le=10, description="per-pixel cost cap (normalised units)")
+    max_cost: float = Field(default=0.7, gt=0, le=5, description="best cost above this = no match")
+    rel_cost: float = Field(default=1.2, ge=0, le=20, description="best cost above this x frame median = no match")
+    min_margin: float = Field(default=0.06, ge=0, le=3, description="least cost gap to non-adjacent planes")
+    uniqueness: float = Field(default=0.85, gt=0, le=1, description="best cost must be <= this x the rival's")
+    min_epipolar_gradient: float = Field(
+        default=3.0, ge=0, le=100, description="least mean |gradient . epipolar direction| (grey/px)"
+    )
+    cost_noise: float = Field(default=0.01, gt=0, le=1, description="cost std for the height uncertainty")
+    max_sigma_height: float = Field(default=0.15, gt=0, le=2, description="less certain readings are dropped (m)")
+    camera_clearance: float = Field(default=0.1, gt=0, le=1, description="planes this near the camera are skipped")
+    evidence: MultiBaselineEvidenceConfig = Field(
+        default_factory=MultiBaselineEvidenceConfig, description="height filters -> LLRs"
+    )
+
+    @field_validator("heights")
+    @classmethod
+    def _sorted(cls, v: tuple[float, ...]) -> tuple[float, ...]:
+        if any(b <= a for a, b in itertools.pairwise(v)):
+            raise ValueError("heights must be strictly increasing")
+        return v
+
+    @field_validator("norm_window", "cost_window")
+    @classmethod
+    def _odd_box(cls, v: tuple[int, int]) -> tuple[int, int]:
+        if any(s < 1 or s > 31 or s % 2 == 0 for s in v):
+            raise ValueError("windows must be two odd sizes in [1, 31]")
+        return v
+
+    @field_validator("work_scale")
+    @classmethod
+    def _scale(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if any(not 0.05 <= s <= 1.0 for s in v):
+            raise ValueError("work_scale factors must lie in [0.05, 1]")
+        return v
+
+    @model_validator(mode="after")
+    def _check(self) -> MultiBaselineSweepConfig:
+        tau = self.evidence.floor_tolerance
+        if not any(h < -tau for h in self.heights):
+            raise ValueError("heights need at least one plane below -evidence.floor_tolerance")
+        if not any(abs(h) <= tau for h in self.heights):
+            raise ValueError("heights need a floor plane (|h| <= evidence.floor_tolerance)")
+        if self.min_references > len(self.keyframes.targets):
+            raise ValueError("min_references exceeds the number of keyframe targets")
+        return self
+
+
+@dataclass(frozen=True)
+class SweepVolume:
+    """Per-pixel outcome of one multi-baseline sweep on the work region of interest.
+
+    Attributes
+    ----------
+    row0 : int
+        Work-image row of the region's first row.
+    height, sigma_h : ndarray, shape (rows, w), float64
+        Refined height in base (m) and its std (m); NaN where not accepted.
+    best : ndarray of int, shape (rows, w)
+        Index of the best plane into the plane list used (-1: none).
+    cost : ndarray, shape (k, rows, w), uint16
+        Box-summed cost per plane; times ``unit`` = mean cost in normalised units.
+    unit : float
+    accepted : ndarray of bool, shape (rows, w)
+    """
+
+    row0: int
+    height: FloatArray
+    sigma_h: FloatArray
+    best: NDArray[np.intp]
+    cost: NDArray[np.uint16]
+    unit: float
+    accepted: NDArray[np.bool_]
+
+
+def work_camera(camera: PinholeCamera, scale: tuple[float, float]) -> PinholeCamera:
+    """Intrinsics of the image resized by (sx, sy) (pixel-centre convention)."""
+    sx, sy = scale
+    w = max(8, round(camera.width * sx))
+    h = max(8, round(camera.height * sy))
+    sx, sy = w / camera.width, h / camera.height
+    return PinholeCamera(
+        fx=camera.fx * sx,
+        fy=camera.fy * sy,
+        cx=(camera.cx + 0.5) * sx - 0.5,
+        cy=(camera.cy + 0.5) * sy - 0.5,
+        width=w,
+        height=h,
+    )
+
+
+#: grey levels of the quantised normalised image per normalised unit (``u8 = 128 + QUANT g_n``)
+QUANT = 40.0
+
+
+def normalize(
+    gray: NDArray[np.uint8], size: tuple[int, int], window: tuple[int, int], floor: float
+) -> tuple[F32, NDArray[np.uint8]]:
+    """Resized grey image (float32, grey levels) and its quantised local normalisation.
+
+    ``g_n = (g - mean) / (std + floor)`` over a ``window`` box; returned as
+    ``u8 = clip(128 + QUANT g_n, 0, 255)`` (uint8 warps and differences are several times
+    faster than float ones; one grey level is 1/QUANT = 0.025 normalised units).
+    """
+    g = cv2.resize(gray, size, interpolation=cv2.INTER_AREA).astype(np.float32)
+    mu = cv2.boxFilter(g, -1, window, borderType=cv2.BORDER_REFLECT)
+    sq = cv2.boxFilter(g * g, -1, window, borderType=cv2.BORDER_REFLECT)
+    # std = sqrt(E[g^2] - E[g]^2);  g_n = (g - mean) / (std + floor)
+    std = np.sqrt(np.maximum(sq - mu * mu, 0.0))
+    gn = (g - mu) / (std + floor)
+    return g, np.clip(128.0 + QUANT * gn + 0.5, 0, 255).astype(np.uint8)
+
+
+def plane_homography(K: FloatArray, refcam_T_cam: FloatArray, n_cam: FloatArray, d: float) -> FloatArray:
+    """Homography (3, 3) from current to keyframe pixels for the plane ``n^T X = d`` (current camera)."""
+    R = refcam_T_cam[:3, :3]
+    t = refcam_T_cam[:3, 3]
+    # X_ref = R X + t = (R + t n^T / d) X on the plane  =>  H = K (R + t n^T / d) K^-1
+    K_inv = np.array([[1.0 / K[0, 0], 0.0, -K[0, 2] / K[0, 0]], [0.0, 1.0 / K[1, 1], -K[1, 2] / K[1, 1]], [0, 0, 1.0]])
+    H = K @ (R + np.outer(t, n_cam) / d) @ K_inv
+    return np.asarray(H / H[2, 2], np.float64)
+
+
+def epipolar_gradient(gray: F32, camera: PinholeCamera, refcam_T_cam: FloatArray, window: tuple[int, int]) -> F32:
+    """Box mean of ``|grad g . e|`` (grey levels per px), e = unit direction from the epipole.
+
+    The epipole is the keyframe's camera centre seen from the current camera,
+    ``C = -R^T t`` for ``(R, t) = refcam_T_cam``, ``e = K C``; at infinity (sideways motion)
+    the direction is the same everywhere.
+    """
+    gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+    gy = cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    R = refcam_T_cam[:3, :3]
+    t = refcam_T_cam[:3, 3]
+    C = -R.T @ t
+    e = camera.K @ C
+    h, w = gray.shape
+    vs, us = np.mgrid[0:h, 0:w].astype(np.float32)
+    if abs(e[2]) > 1e-9 * max(1.0, float(np.linalg.norm(e))):
+        ex, ey = float(e[0] / e[2]), float(e[1] / e[2])
+        dx, dy = us - ex, vs - ey
+    else:
+        dx = np.full((h, w), float(e[0]), np.float32)
+        dy = np.full((h, w), float(e[1]), np.float32)
+    norm = np.sqrt(dx * dx + dy * dy) + 1e-6
+    g = np.abs(gx * dx + gy * dy) / norm
+    return np.asarray(cv2.boxFilter(g.astype(np.float32), -1, window), np.float32)
+
+
+def multibaseline_sweep(
+    cur: NDArray[np.uint8],
+    grad_ok: NDArray[np.bool_],
+    refs: list[tuple[NDArray[np.uint8], FloatArray]],
+    camera: PinholeCamera,
+    base_T_cam: FloatArray,
+    heights: tuple[float, ...],
+    row0: int,
+    config: MultiBaselineSweepConfig,
+) -> SweepVolume:
+    """Best plane per pixel of the work region ``rows >= row0`` from several keyframes.
+
+    Parameters
+    ----------
+    cur : ndarray, shape (h, w), uint8
+        Quantised normalised current work image (:func:`normalize`).
+    grad_ok : ndarray of bool, shape (h, w)
+        Pixels with enough gradient along the epipolar direction.
+    refs : list of (image, refcam_T_cam)
+        Quantised normalised keyframe work images (h, w) and current camera into keyframe camera (4, 4).
+    camera : PinholeCamera
+        Work intrinsics.
+    base_T_cam : ndarray, shape (4, 4)
+    heights : tuple of float
+        Plane heights (m), increasing, all below the camera.
+    row0 : int
+        First work row of the region of interest.
+    config : MultiBaselineSweepConfig
+
+    Pixels a plane's warp takes outside a keyframe get the truncated (largest) cost for that
+    keyframe: with forward motion current pixels map inward in earlier keyframes, so this
+    happens only when turning, at the image sides.
+    """
+    h_img, w_img = cur.shape
+    n_rows = h_img - row0
+    K = camera.K
+    c = float(base_T_cam[2, 3])
+    n_cam = base_T_cam[2, :3].copy()
+    shift = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, float(row0)], [0.0, 0.0, 1.0]])
+    cur_roi = np.ascontiguousarray(cur[row0:])
+    n_k = len(heights)
+    n_refs = len(refs)
+    trunc = min(255 // n_refs, round(config.truncation * QUANT))
+    cw, ch = config.cost_window
+    # cost in normalised units = box sum / (n_refs * box area * QUANT)
+    unit = 1.0 / (n_refs * cw * ch * QUANT)
+    vol = np.empty((n_k, n_rows, w_img), np.uint16)
+    acc = np.empty((n_rows, w_img), np.uint8)
+    d = np.empty((n_rows, w_img), np.uint8)
+    for k, hk in enumerate(heights):
+        acc[:] = 0
+        for img, refcam_T_cam in refs:
+            H = plane_homography(K, refcam_T_cam, n_cam, hk - c) @ shift
+            warped = cv2.warpPerspective(
+                img,
+                H,
+                (w_img, n_rows),
+                flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                borderMode=cv2.BORDER_CONSTANT,
+                borderValue=0,
+            )
+            # truncated absolute difference, summed over keyframes (Okutomi & Kanade)
+            cv2.absdiff(cur_roi, warped, dst=d)
+            cv2.min(d, trunc, dst=d)
+            cv2.add(acc, d, dst=acc)
+        vol[k] = cv2.boxFilter(acc, cv2.CV_16U, (cw, ch), normalize=False, borderType=cv2.BORDER_REFLECT)
+    n_px = n_rows * w_img
+    flat_vol = vol.reshape(n_k, n_px)
+    kb = np.argmin(flat_vol, axis=0)
+    px = np.arange(n_px)
+    c1_raw = flat_vol[kb, px]
+    # best rival |k - k*| >= 2: blank k* - 1, k*, k* + 1, take the minimum, restore
+    top = np.iinfo(np.uint16).max
+    saved = [(kk, flat_vol[kk, px]) for kk in (np.maximum(kb - 1, 0), kb, np.minimum(kb + 1, n_k - 1))]
+    for kk, _ in saved:
+        flat_vol[kk, px] = top
+    c2_raw = flat_vol.min(axis=0)
+    for kk, vals in saved[::-1]:
+        flat_vol[kk, px] = vals
+    c1 = c1_raw.astype(np.float64) * unit
+    c2 = np.where(c2_raw == top, np.inf, c2_raw.astype(np.float64) * unit)
+    tex = grad_ok[row0:].reshape(-1)
+    thr = float(config.max_cost)
+    if config.rel_cost > 0 and np.any(tex):
+        # the frame's median best cost follows its noise level
+        thr = min(thr, config.rel_cost * float(np.median(c1[tex])))
+    # cheap tests first; the parabola only where they pass
+    cand = np.flatnonzero(
+        tex
+        & (c1 <= thr)
+        & ((c2 - c1) >= config.min_margin)
+        & (c1 <= config.uniqueness * c2)
+        & (kb > 0)
+        & (kb < n_k - 1)
+    )
+    q = 1.0 / (c - np.asarray(heights, np.float64))
+    kc = kb[cand]
+    cb = c1[cand]
+    cm = flat_vol[kc - 1, cand].astype(np.float64) * unit
+    cp = flat_vol[kc + 1, cand].astype(np.float64) * unit
+    q0, q1, q2 = q[kc - 1], q[kc], q[kc + 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # parabola through (q0, cm), (q1, cb), (q2, cp): slopes s01, s12, curvature a = (s12 - s01) / (q2 - q0)
+        s01 = (cb - cm) / (q1 - q0)
+        s12 = (cp - cb) / (q2 - q1)
+        a = (s12 - s01) / (q2 - q0)
+        # vertex: derivative s01 + a (2 q - q0 - q1) = 0  =>  q* = (q0 + q1) / 2 - s01 / (2 a)
+        q_in = 0.5 * (q0 + q1) - s01 / (2.0 * a)
+        q_star = np.clip(q_in, q0, q2)
+        # sigma_q = sqrt(cost_noise / a);  h = c - 1/q  =>  sigma_h = sigma_q / q^2
+        sig_h = np.sqrt(config.cost_noise / np.where(a > 0, a, np.nan)) / q_star**2
+        h_star = c - 1.0 / q_star
+        ok = np.isfinite(sig_h) & (sig_h <= config.max_sigma_height)
+    height = np.full(n_px, np.nan)
+    sigma_h = np.full(n_px, np.nan)
+    height[cand[ok]] = h_star[ok]
+    sigma_h[cand[ok]] = sig_h[ok]
+    shape = (n_rows, w_img)
+    return SweepVolume(
+        row0=row0,
+        height=height.reshape(shape),
+        sigma_h=sigma_h.reshape(shape),
+        best=kb.reshape(shape).astype(np.intp),
+        cost=vol,
+        unit=unit,
+        accepted=np.isfinite(height).reshape(shape),
+    )
+
+
+@dataclass(frozen=True)
+class _KeyImage:
+    """A keyframe's normalised work image."""
+
+    normalized: NDArray[np.uint8]
+
+
+class MultiBaselineSweepCue(Cue):
+    """Drop-off and overhang evidence from a multi-baseline horizontal-plane sweep and per-cell height filters."""
+
+    name = "multibaseline_sweep"
+    Config = MultiBaselineSweepConfig
+    needs_motion = True
+
+    def __init__(self, config: CueConfig, setup: CueSetup) -> None:
+        super().__init__(config, setup)
+        if not isinstance(config, MultiBaselineSweepConfig):
+            raise TypeError(f"multibaseline_sweep: expected MultiBaselineSweepConfig, got {type(config).__name__}")
+        self.cfg = config
+        self.work = work_camera(setup.camera, config.work_scale)
+        self.size = (self.work.width, self.work.height)
+        btc = setup.base_T_cam
+        c = float(btc[2, 3])
+        self.planes = tuple(h for h in config.heights if h < c - config.camera_clearance)
+        if len(self.planes) < 4:
+            raise ValueError(
+                f"multibaseline_sweep: only {len(self.planes)} planes lie below the camera at {c:.2f} m "
+                f"(camera_clearance {config.camera_clearance}); need at least 4"
+            )
+        self.keyframes: KeyframeBuffer[_KeyImage] = KeyframeBuffer(config.keyframes, btc)
+        wc = self.work
+        vs, us = np.mgrid[0 : wc.height, 0 : wc.width].astype(np.float64)
+        rays = np.stack([(us - wc.cx) / wc.fx, (vs - wc.cy) / wc.fy, np.ones_like(us)], axis=-1)
+        self.rays_base = rays @ btc[:3, :3].T
+        Dz = self.rays_base[..., 2]
+        Dh = np.hypot(self.rays_base[..., 0], self.rays_base[..., 1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # horizontal range of the top plane's hit: r = (c - h_top) / (-D_z) |D_xy|
+            r_top = np.where(Dz < -1e-9, (c - self.planes[-1]) / -Dz * Dh, np.inf)
+        rows = np.flatnonzero((r_top <= setup.max_range).any(axis=1))
+        self.row0 = int(rows[0]) if rows.size else wc.height
+        self.low = HeightFilter(config.evidence.filter)
+        self.band = HeightFilter(config.evidence.filter)
+        self.ledger = {HazardClass.DROPOFF: EvidenceLedger(), HazardClass.OVERHANG: EvidenceLedger()}
+        self.last: SweepVolume | None = None
+        self.stage_ms: dict[str, float] = {}
+
+    def reset(self) -> None:
+        self.keyframes.reset()
+        self.low.reset()
+        self.band.reset()
+        for led in self.ledger.values():
+            led.reset()
+        self.last = None
+
+    def observe(self, ctx: FrameContext) -> CueObservation | None:
+        cfg = self.cfg
+        pose = np.asarray(ctx.odom_T_base, np.float64)
+        cov = None if ctx.motion is None else ctx.motion.covariance
+        self.keyframes.advance(pose, cov)
+        self.last = None
+        if not self.keyframes.due(pose) or self.row0 >= self.work.height:
+            return None
+        t0 = time.perf_counter()
+        gray, cur = normalize(ctx.frame.gray, self.size, cfg.norm_window, cfg.texture_floor)
+        refs = self.keyframes.references(pose)
+        self.keyframes.insert(ctx.frame.index, pose, lambda: _KeyImage(cur))
+        self.stage_ms = {"normalize": 1e3 * (time.perf_counter() - t0)}
+        if len(refs) < cfg.min_references:
+            return None
+        t1 = time.perf_counter()
+        btc = self.setup.base_T_cam
+        cam_T_base = invert(btc)
+        pairs: list[tuple[NDArray[np.uint8], FloatArray]] = []
+        for r in refs:
+            # refcam_T_cam = cam_T_base inv(odom_T_refbase) odom_T_base base_T_cam
+            pairs.append((r.keyframe.data.normalized, cam_T_base @ invert(r.keyframe.odom_T_base) @ pose @ btc))
+        longest = pairs[-1][1]
+        grad = epipolar_gradient(gray, self.work, longest, cfg.cost_window)
+        grad_ok = grad >= cfg.min_epipolar_gradient
+        t2 = time.perf_counter()
+        vol = multibaseline_sweep(cur, grad_ok, pairs, self.work, btc, self.planes, self.row0, cfg)
+        self.last = vol
+        t3 = time.perf_counter()
+        obs = self._evidence(vol, ctx.window, pose)
+        t4 = time.perf_counter()
+        self.stage_ms.update(
+            {"epipolar_gradient": 1e3 * (t2 - t1), "sweep": 1e3 * (t3 - t2), "evidence": 1e3 * (t4 - t3)}
+        )
+        return obs
+
+    def references(self, pose: FloatArray) -> list[Reference[_KeyImage]]:
+        """The keyframes the current pose would be matched against (diagnostics)."""
+        return self.keyframes.references(pose)
+
+    # ------------------------------------------------------------------ evidence
+    def _evidence(self, vol: SweepVolume, window: GridWindow, odom_T_base: FloatArray) -> CueObservation:
+        ev = self.cfg.evidence
+        o = self.setup.base_T_cam[:3, 3]
+        D = self.rays_base[vol.row0 :]
+        acc = vol.accepted
+        z = vol.height[acc]
+        sig = vol.sigma_h[acc]
+        Da = D[acc]
+        # footprint on the ray at height z: s = (z - o_z) / D_z
+        s_fp = (z - o[2]) / Da[:, 2]
+        Dh = np.hypot(Da[:, 0], Da[:, 1])
+        r_fp = s_fp * Dh
+        rvar = sig**2 + ev.height_noise**2
+        bmin, bmax = self.setup.band_min, self.setup.band_max
+        rng = self.setup.max_range
+        # a below-floor point's evidence starts where its ray crosses z = 0: r0 = -o_z / D_z |D_xy|
+        r_cross = np.where(z < 0, -o[2] / Da[:, 2] * Dh, r_fp)
+        is_low = (z < bmin) & (r_cross <= rng) & (r_fp <= 1.5 * rng)
+        is_band = (z >= bmin) & (z <= bmax) & (r_fp <= rng)
+        xy_fp = _odom_xy(o, Da, s_fp, odom_T_base)
+        # below-floor rays: the floor is missing from the crossing s0 = -o_z / D_z toward the footprint
+        below = is_low & (z < -ev.floor_tolerance)
+        low_xy = [xy_fp[is_low]]
+        low_z = [z[is_low]]
+        low_r = [rvar[is_low]]
+        if ev.ray_stride > 1:
+            # the rays of neighbouring pixels cross the same cells: sample every ray_stride-th below point
+            below &= (np.cumsum(below) % ev.ray_stride) == 0
+        if np.any(below) and ev.max_drop_segment > 0:
+            Db = Da[below]
+            s0 = -o[2] / Db[:, 2]
+            seg = np.minimum((s_fp[below] - s0) * Dh[below], ev.max_drop_segment)
+            seg = np.minimum(seg, np.maximum(rng - s0 * Dh[below], 0.0))
+            step = window.resolution
+            n = np.where(seg > 0, np.ceil(seg / step).astype(np.intp) + 1, 0)
+            idx = np.repeat(np.arange(len(Db)), n)
+            k = np.arange(idx.size) - np.repeat(np.cumsum(n) - n, n)
+            # sample s = s0 + (k / (n - 1)) seg / |D_xy|
+            s = s0[idx] + (k / np.maximum(n[idx] - 1, 1)) * seg[idx] / np.maximum(Dh[below][idx], 1e-9)
+            low_xy.append(_odom_xy(o, Db[idx], s, odom_T_base))
+            low_z.append(z[below][idx])
+            low_r.append(rvar[below][idx])
+        self.low.align(window)
+        self.band.align(window)
+        for filt, xy, zz, rr in (
+            (self.low, np.concatenate(low_xy), np.concatenate(low_z), np.concatenate(low_r)),
+            (self.band, xy_fp[is_band], z[is_band], rvar[is_band]),
+        ):
+            rows, cols, inside = window.cell_of(xy)
+            filt.update((rows * window.cols + cols)[inside], zz[inside], rr[inside])
+        return self._llr(window)
+
+    def _llr(self, window: GridWindow) -> CueObservation:
+        """Posterior LLR per cell from the filters, sent as changes (module docstring)."""
+        ev = self.cfg.evidence
+        eps = 1e-6
+        # drop-off: p = P(support < -tau); llr = clip(logit p) * min(1, n / confirm_count)
+        p = np.clip(np.nan_to_num(self.low.probability_below(-ev.floor_tolerance), nan=0.5), eps, 1 - eps)
+        conf_low = np.minimum(1.0, self.low.n / ev.confirm_count).astype(np.float32)
+        drop = np.clip(np.log(p) - np.log1p(-p), ev.drop_llr_min, ev.drop_llr_max) * conf_low
+        has_low = self.low.n > 0
+        # overhang: p = P(band_min <= support <= band_max) of the band filter
+        pb = np.clip(
+            np.nan_to_num(self.band.probability_between(self.setup.band_min, self.setup.band_max), nan=0.5),
+            eps,
+            1 - eps,
+        )
+        conf_band = np.minimum(1.0, self.band.n / ev.confirm_count).astype(np.float32)
+        over = np.clip(np.log(pb) - np.log1p(-pb), 0.0, ev.over_llr_max) * conf_band
+        has_band = self.band.n > 0
+        floorish = has_low & (np.abs(np.nan_to_num(self.low.mu, nan=1.0)) <= ev.floor_tolerance)
+        over = np.where(has_band, over, np.where(floorish, ev.over_free_llr * conf_low, 0.0)).astype(np.float32)
+        led_d = self.ledger[HazardClass.DROPOFF]
+        led_o = self.ledger[HazardClass.OVERHANG]
+        led_d.align(window)
+        led_o.align(window)
+        d_delta, d_obs = led_d.changes(drop.astype(np.float32), has_low)
+        o_delta, o_obs = led_o.changes(over, has_band | floorish)
+        return CueObservation(
+            llr={HazardClass.DROPOFF: d_delta, HazardClass.OVERHANG: o_delta},
+            observed={HazardClass.DROPOFF: d_obs, HazardClass.OVERHANG: o_obs},
+        )
+
+
+def _odom_xy(o: FloatArray, D: FloatArray, s: FloatArray, odom_T_base: FloatArray) -> FloatArray:
+    """Odom xy (N, 2) of base points ``o + s D`` (D shape (N, 3), s shape (N,))."""
+    R = odom_T_base[:2, :2]
+    t = odom_T_base[:2, 3]
+    x = o[0] + s * D[:, 0]
+    y = o[1] + s * D[:, 1]
+    # xy_odom = R xy_base + t
+    return np.column_stack([R[0, 0] * x + R[0, 1] * y + t[0], R[1, 0] * x + R[1, 1] * y + t[1]])
