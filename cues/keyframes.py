@@ -123,6 +123,7 @@ class KeyframeBuffer(Generic[T]):
         self.frames: deque[Keyframe[T]] = deque(maxlen=config.capacity)
         self.path = 0.0
         self.var_acc = 0.0
+        self.last_step = 0.0
         self._last_p: FloatArray | None = None
 
     def reset(self) -> None:
@@ -130,6 +131,7 @@ class KeyframeBuffer(Generic[T]):
         self.frames.clear()
         self.path = 0.0
         self.var_acc = 0.0
+        self.last_step = 0.0
         self._last_p = None
 
     def camera_position(self, odom_T_base: FloatArray) -> FloatArray:
@@ -148,7 +150,8 @@ class KeyframeBuffer(Generic[T]):
         """
         p = self.camera_position(odom_T_base)
         if self._last_p is not None:
-            self.path += float(np.linalg.norm(p - self._last_p))
+            self.last_step = float(np.linalg.norm(p - self._last_p))
+            self.path += self.last_step
         self._last_p = p
         if step_covariance is not None:
             cov = np.asarray(step_covariance, np.float64)
@@ -156,11 +159,17 @@ class KeyframeBuffer(Generic[T]):
             self.var_acc += float(max(np.trace(cov[:3, :3]), 0.0))
 
     def due(self, odom_T_base: FloatArray) -> bool:
-        """Whether the camera moved at least ``spacing`` from the newest keyframe (or there is none)."""
+        """Whether this frame is the one nearest to ``spacing`` of travel from the newest keyframe.
+
+        True when ``d + last_step / 2 >= spacing`` (d: camera distance from the newest
+        keyframe, last_step: the latest frame's travel), so keyframes lie ``spacing`` apart to
+        within half a frame's travel at any frame rate (a plain ``d >= spacing`` would space
+        them up to a whole frame's travel too far: 14 cm instead of 8 at 10 fps and 0.7 m/s).
+        """
         if not self.frames:
             return True
         d = float(np.linalg.norm(self.camera_position(odom_T_base) - self.frames[-1].odom_p_cam))
-        return d >= self.config.spacing
+        return d > 1e-6 and d + 0.5 * self.last_step >= self.config.spacing
 
     def references(self, odom_T_base: FloatArray) -> list[Reference[T]]:
         """Keyframes nearest to each target baseline (each used once), shortest baseline first."""

@@ -48,7 +48,11 @@ Accepted points go to two per-cell height filters: ``low`` (heights below ``band
 floor and below-floor surfaces) at their footprint, and ``band`` (heights in the overhang
 band) at their footprint. A below-floor point also proves the floor missing where its ray
 passed z = 0: the ray from its floor crossing toward the footprint (at most
-``max_drop_segment``) feeds ``low`` with the point's height. The LLRs come from the filters'
+``max_drop_segment``) feeds ``low`` with the point's height; unaccepted pixels between a
+floor pixel and a below-floor pixel above it in one column get the below-floor height at
+their floor crossing (``edge_fill``: the cost window straddling a lip rejects them). Band
+readings whose footprint range is uncertain by more than ``max_footprint_sigma``
+(``sigma_r = r sigma_h / |c - z|``: surfaces near the camera's height) are dropped. The LLRs come from the filters'
 posteriors, not from the readings::
 
     p_drop = P(support < -floor_tolerance)                    (low filter)
@@ -117,6 +121,13 @@ class MultiBaselineEvidenceConfig(BaseModel):
     over_free_llr: float = Field(default=-0.5, ge=-10, le=0, description="overhang LLR of a floor cell")
     confirm_count: int = Field(default=3, ge=1, le=100, description="updates before a cell's LLR is at full size")
     max_drop_segment: float = Field(default=0.6, ge=0, le=5, description="ray stretch past z=0 marked missing (m)")
+    max_footprint_sigma: float = Field(
+        default=0.2, gt=0, le=5, description="band readings with a less certain footprint range are dropped (m)"
+    )
+    edge_fill: float = Field(
+        default=0.3, ge=0, le=2, description="widest floor-to-crossing gap in a column filled as missing floor (m)"
+    )
+    edge_fill_margin: float = Field(default=0.05, ge=0, le=1, description="fill starts this far past the floor (m)")
     ray_stride: int = Field(default=3, ge=1, le=32, description="missing-floor rays of every n-th below-floor point")
     filter: HeightFilterConfig = Field(default_factory=HeightFilterConfig, description="per-cell height filters")
 
@@ -454,6 +465,9 @@ class MultiBaselineSweepCue(Cue):
             r_top = np.where(Dz < -1e-9, (c - self.planes[-1]) / -Dz * Dh, np.inf)
         rows = np.flatnonzero((r_top <= setup.max_range).any(axis=1))
         self.row0 = int(rows[0]) if rows.size else wc.height
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # floor-crossing range of each down-looking pixel: r0 = c / (-D_z) |D_xy|
+            self.r_cross = np.where(Dz < -1e-9, c / -Dz * Dh, np.nan)
         self.low = HeightFilter(config.evidence.filter)
         self.band = HeightFilter(config.evidence.filter)
         self.ledger = {HazardClass.DROPOFF: EvidenceLedger(), HazardClass.OVERHANG: EvidenceLedger()}
@@ -527,7 +541,10 @@ class MultiBaselineSweepCue(Cue):
         # a below-floor point's evidence starts where its ray crosses z = 0: r0 = -o_z / D_z |D_xy|
         r_cross = np.where(z < 0, -o[2] / Da[:, 2] * Dh, r_fp)
         is_low = (z < bmin) & (r_cross <= rng) & (r_fp <= 1.5 * rng)
-        is_band = (z >= bmin) & (z <= bmax) & (r_fp <= rng)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # footprint range r = (c - z) / tan(depression)  =>  sigma_r = r sigma_h / |c - z|
+            sig_r = r_fp * np.sqrt(rvar) / np.abs(o[2] - z)
+        is_band = (z >= bmin) & (z <= bmax) & (r_fp <= rng) & (sig_r <= ev.max_footprint_sigma)
         xy_fp = _odom_xy(o, Da, s_fp, odom_T_base)
         # below-floor rays: the floor is missing from the crossing s0 = -o_z / D_z toward the footprint
         below = is_low & (z < -ev.floor_tolerance)
@@ -551,6 +568,15 @@ class MultiBaselineSweepCue(Cue):
             low_xy.append(_odom_xy(o, Db[idx], s, odom_T_base))
             low_z.append(z[below][idx])
             low_r.append(rvar[below][idx])
+        fill = self._edge_fill(vol)
+        if fill is not None:
+            f_mask, f_z, f_r = fill
+            Df = D[f_mask]
+            s0f = -o[2] / Df[:, 2]
+            ok = s0f * np.hypot(Df[:, 0], Df[:, 1]) <= rng
+            low_xy.append(_odom_xy(o, Df[ok], s0f[ok], odom_T_base))
+            low_z.append(f_z[ok])
+            low_r.append(f_r[ok])
         self.low.align(window)
         self.band.align(window)
         for filt, xy, zz, rr in (
@@ -560,6 +586,59 @@ class MultiBaselineSweepCue(Cue):
             rows, cols, inside = window.cell_of(xy)
             filt.update((rows * window.cols + cols)[inside], zz[inside], rr[inside])
         return self._llr(window)
+
+    def _edge_fill(self, vol: SweepVolume) -> tuple[NDArray[np.bool_], FloatArray, FloatArray] | None:
+        """Missing floor between a floor pixel and the below-floor pixel above it in the same column.
+
+        The cost window straddles a drop's lip, so the pixels just past it are rarely accepted.
+        A pixel without a floor/below label whose nearest labelled pixel below it (nearer) is
+        floor, at floor-crossing range ``r_f``, and whose nearest labelled pixel above it is
+        below-floor, at crossing ``r_c`` with ``r_c - r_f <= edge_fill``, gets that below-floor
+        pixel's height (and variance) at its own floor crossing, if that lies at least
+        ``edge_fill_margin`` past ``r_f``.
+
+        Returns
+        -------
+        (mask, z, r) or None
+            Pixels of the region (rows, w), and per filled pixel the height (m) and variance (m^2).
+        """
+        ev = self.cfg.evidence
+        if ev.edge_fill <= 0:
+            return None
+        z = vol.height
+        r0 = self.r_cross[vol.row0 :]
+        tau = ev.floor_tolerance
+        with np.errstate(invalid="ignore"):
+            is_floor = np.abs(z) <= tau
+            is_below = z < -tau
+        lab = is_floor | is_below
+        h_img, w_img = z.shape
+        rows = np.arange(h_img)[:, None]
+        # nearest labelled row strictly below (larger row) and strictly above (smaller row)
+        nb = np.minimum.accumulate(np.where(lab, rows, h_img)[::-1], axis=0)[::-1]
+        nb = np.vstack([nb[1:], np.full((1, w_img), h_img)])
+        na = np.maximum.accumulate(np.where(lab, rows, -1), axis=0)
+        na = np.vstack([np.full((1, w_img), -1), na[:-1]])
+        gap = ~lab & (nb < h_img) & (na >= 0) & np.isfinite(r0)
+        if not np.any(gap):
+            return None
+        cols = np.broadcast_to(np.arange(w_img), (h_img, w_img))
+        nb_c = np.minimum(nb, h_img - 1)
+        na_c = np.maximum(na, 0)
+        r_f = r0[nb_c, cols]
+        r_c = r0[na_c, cols]
+        with np.errstate(invalid="ignore"):
+            m = (
+                gap
+                & is_floor[nb_c, cols]
+                & is_below[na_c, cols]
+                & (r_c - r_f <= ev.edge_fill)
+                & (r0 >= r_f + ev.edge_fill_margin)
+            )
+        if not np.any(m):
+            return None
+        src = (na_c[m], cols[m])
+        return m, z[src], vol.sigma_h[src] ** 2 + ev.height_noise**2
 
     def _llr(self, window: GridWindow) -> CueObservation:
         """Posterior LLR per cell from the filters, sent as changes (module docstring)."""

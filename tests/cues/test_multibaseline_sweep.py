@@ -1,0 +1,263 @@
+"""Multi-baseline sweep: plane heights recovered, periodic textures rejected, frame-rate independence."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+from pydantic import ValidationError
+
+from monohazard.cues.base import CueObservation, CueSetup, FrameContext, HazardClass
+from monohazard.cues.multibaseline_sweep import (
+    QUANT,
+    MultiBaselineSweepConfig,
+    MultiBaselineSweepCue,
+    epipolar_gradient,
+    multibaseline_sweep,
+    normalize,
+    work_camera,
+)
+from monohazard.cues.registry import default_registry
+from monohazard.frame import Frame
+from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.geometry.transforms import invert, make_transform
+from monohazard.grids.window import GridWindow
+from monohazard.odometry.base import MotionEstimate
+from tests.cues.synth import HPlane, Scene, render
+
+CAMERA = PinholeCamera.from_fov(640, 480, 65.0)
+MOUNTING = Mounting(height=1.0)
+SETUP = CueSetup(camera=CAMERA, mounting=MOUNTING, resolution=0.05)
+WINDOW = GridWindow(resolution=0.05, rows=160, cols=160, origin_i=-20, origin_j=-80)
+EDGE_X = 4.0
+DROP = 0.3
+TABLE = (2.4, 3.2, 0.4, 1.2, 0.75)  # x0, x1, y0, y1, top height (a thin top, no legs), left of the path
+
+
+def _scene() -> Scene:
+    x0, x1, y0, y1, zt = TABLE
+    return Scene(
+        hplanes=[
+            HPlane(zt, x0, x1, y0, y1, texture_seed=3),
+            HPlane(0.0, -1e3, EDGE_X, texture_seed=1),
+            HPlane(-DROP, EDGE_X, 1e3, texture_seed=2),
+        ]
+    )
+
+
+def _pose(x: float, axis: int = 0) -> NDArray[np.float64]:
+    t = [0.0, 0.0, 0.0]
+    t[axis] = x
+    return make_transform(np.eye(3), t)
+
+
+def _true_heights(depth: NDArray[np.float32], wc: PinholeCamera, row0: int) -> NDArray[np.float64]:
+    d = cv2.resize(depth, (wc.width, wc.height), interpolation=cv2.INTER_NEAREST).astype(np.float64)
+    vs, us = np.mgrid[0 : wc.height, 0 : wc.width].astype(np.float64)
+    rays = np.stack([(us - wc.cx) / wc.fx, (vs - wc.cy) / wc.fy, np.ones_like(us)], axis=-1)
+    P = rays * d[..., None] @ MOUNTING.base_T_cam[:3, :3].T + MOUNTING.base_T_cam[:3, 3]
+    return np.where(d > 0, P[..., 2], np.nan)[row0:]
+
+
+def _sweep_at(
+    images: dict[float, NDArray[np.uint8]],
+    x_cur: float,
+    baselines: tuple[float, ...],
+    cfg: MultiBaselineSweepConfig,
+    axis: int = 0,
+) -> tuple[NDArray[np.float64], int, PinholeCamera]:
+    cue = MultiBaselineSweepCue(cfg, SETUP)
+    wc = cue.work
+    size = (wc.width, wc.height)
+    gray, cur = normalize(images[x_cur], size, cfg.norm_window, cfg.texture_floor)
+    btc = MOUNTING.base_T_cam
+    pairs = []
+    for b in baselines:
+        _, ref = normalize(images[round(x_cur - b, 3)], size, cfg.norm_window, cfg.texture_floor)
+        pairs.append((ref, invert(btc) @ invert(_pose(x_cur - b, axis)) @ _pose(x_cur, axis) @ btc))
+    grad_ok = epipolar_gradient(gray, wc, pairs[-1][1], cfg.cost_window) >= cfg.min_epipolar_gradient
+    vol = multibaseline_sweep(cur, grad_ok, pairs, wc, btc, cue.planes, cue.row0, cfg)
+    return vol.height, cue.row0, wc
+
+
+@pytest.fixture(scope="module")
+def drive_images() -> tuple[dict[float, NDArray[np.uint8]], NDArray[np.float32]]:
+    scene = _scene()
+    x_cur = 0.6
+    imgs: dict[float, NDArray[np.uint8]] = {}
+    depth = np.zeros((1, 1), np.float32)
+    for b in (0.0, 0.15, 0.3, 0.5):
+        x = round(x_cur - b, 3)
+        imgs[x], d = render(scene, CAMERA, MOUNTING, _pose(x), noise_seed=int(100 * b))
+        if b == 0.0:
+            depth = d
+    return imgs, depth
+
+
+def test_recovers_plane_heights(drive_images: tuple[dict[float, NDArray[np.uint8]], NDArray[np.float32]]) -> None:
+    imgs, depth = drive_images
+    cfg = MultiBaselineSweepConfig()
+    h, row0, wc = _sweep_at(imgs, 0.6, (0.15, 0.3, 0.5), cfg)
+    truth = _true_heights(depth, wc, row0)
+    for z, min_share, tol in ((0.0, 0.8, 0.02), (-DROP, 0.2, 0.03), (TABLE[4], 0.05, 0.04)):
+        m = cv2.erode((np.abs(truth - z) < 0.03).astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+        vals = h[m]
+        ok = np.isfinite(vals)
+        assert m.sum() > 30
+        assert ok.mean() >= min_share, (z, ok.mean())
+        # the median height is within tol of the plane; 90 % of readings within 3 tol
+        assert abs(float(np.median(vals[ok])) - z) <= tol
+        assert np.percentile(np.abs(vals[ok] - z), 90) <= 3 * tol
+
+
+def _stripe_images(period: float, ys: list[float]) -> dict[float, NDArray[np.uint8]]:
+    """Floor stripes along the x axis, intensity 128 + 70 sin(2 pi y / period) (+ noise), camera at lateral y."""
+    out = {}
+    rng = np.random.default_rng(7)
+    h, w = CAMERA.height, CAMERA.width
+    vs, us = np.mgrid[0:h, 0:w]
+    uv = np.column_stack([us.ravel(), vs.ravel()]).astype(np.float64)
+    for y in ys:
+        odom_T_cam = _pose(y, axis=1) @ MOUNTING.base_T_cam
+        d = CAMERA.rays(uv) @ odom_T_cam[:3, :3].T
+        o = odom_T_cam[:3, 3]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = -o[2] / d[:, 2]
+        Y = o[1] + s * d[:, 1]
+        img = np.where(s > 0, 128 + 70 * np.sin(2 * np.pi * Y / period), 128.0)
+        img = img + rng.normal(0, 1.0, img.shape)
+        out[round(y, 3)] = np.clip(img, 0, 255).astype(np.uint8).reshape(h, w)
+    return out
+
+
+def test_uniqueness_rejects_a_periodic_texture_that_several_baselines_resolve() -> None:
+    """Stripes of period P across a sideways motion b: the plane h = P c / (b + P) matches as well as the floor.
+
+    (The keyframe sees the plane-h point of a pixel on the floor at the same distance, shifted
+    sideways by b c / (c - h) instead of b: one period more.) With one keyframe the cost curve
+    has two equal minima and the uniqueness test must reject the pixels; with three baselines
+    the aliases differ and the summed cost picks the floor.
+    """
+    period, c = 0.25, 1.0
+    alias = period * c / (0.3 + period)  # 0.4545 m for b = 0.3
+    heights = (-0.6, -0.3, -0.15, -0.06, 0.0, 0.06, 0.15, 0.3, alias, 0.6, 0.7, 0.8)
+    cfg = MultiBaselineSweepConfig(heights=heights, rel_cost=0.0)
+    imgs = _stripe_images(period, [0.0, -0.15, -0.3, -0.5])
+    cue = MultiBaselineSweepCue(cfg, SETUP)
+    wc = cue.work
+    # rows whose floor point is 2.2 - 3.5 m ahead, the middle half of the columns
+    v = np.arange(cue.row0, wc.height)
+    r_floor = wc.fy * c / np.maximum(v - wc.cy, 1e-9)
+    rows = (r_floor >= 2.2) & (r_floor <= 3.5)
+    cols = slice(wc.width // 4, 3 * wc.width // 4)
+    one, _, _ = _sweep_at(imgs, 0.0, (0.3,), cfg, axis=1)
+    three, _, _ = _sweep_at(imgs, 0.0, (0.15, 0.3, 0.5), cfg, axis=1)
+    one_acc = np.isfinite(one[rows, cols])
+    three_acc = np.isfinite(three[rows, cols])
+    assert one_acc.mean() < 0.1, one_acc.mean()
+    assert three_acc.mean() > 0.5, three_acc.mean()
+    assert abs(float(np.median(three[rows, cols][three_acc]))) < 0.02
+
+
+def test_no_evidence_without_gradient_along_the_epipolar_direction() -> None:
+    """A pattern constant along the epipolar lines (rays from the epipole) has no usable gradient."""
+    cfg = MultiBaselineSweepConfig()
+    cue = MultiBaselineSweepCue(cfg, SETUP)
+    wc = cue.work
+    T = invert(MOUNTING.base_T_cam) @ invert(_pose(0.0)) @ _pose(0.3) @ MOUNTING.base_T_cam
+    # forward motion: the epipole is the principal point
+    vs, us = np.mgrid[0 : wc.height, 0 : wc.width].astype(np.float64)
+    ang = np.arctan2(vs - wc.cy, us - wc.cx)
+    rad = np.hypot(vs - wc.cy, us - wc.cx)
+    across = (128 + 70 * np.sin(12 * ang)).astype(np.float32)  # constant along each epipolar line
+    along = (128 + 70 * np.sin(rad / 2.0)).astype(np.float32)  # varies along them
+    far = rad[cue.row0 :] > 40  # away from the epipole, where the angular pattern is resolved
+    g_across = epipolar_gradient(across, wc, T, cfg.cost_window)[cue.row0 :][far]
+    g_along = epipolar_gradient(along, wc, T, cfg.cost_window)[cue.row0 :][far]
+    assert float(np.median(g_across)) < cfg.min_epipolar_gradient
+    assert float(np.median(g_along)) > 5 * cfg.min_epipolar_gradient
+    # and the sweep accepts nothing on the first pattern
+    btc = MOUNTING.base_T_cam
+    q = np.clip(128 + QUANT * (across - 128) / 72.0, 0, 255).astype(np.uint8)
+    grad_ok = epipolar_gradient(across, wc, T, cfg.cost_window) >= cfg.min_epipolar_gradient
+    vol = multibaseline_sweep(q, grad_ok, [(q, T), (q, T)], wc, btc, cue.planes, cue.row0, cfg)
+    assert not vol.accepted[far].any()
+
+
+def _drive(cue: MultiBaselineSweepCue, fps: float, until: float, speed: float = 0.7) -> dict[HazardClass, NDArray]:
+    scene = _scene()
+    total = {h: np.zeros(WINDOW.shape, np.float32) for h in (HazardClass.DROPOFF, HazardClass.OVERHANG)}
+    prev = _pose(0.0)
+    n = round(until * fps / speed)
+    for i in range(n + 1):
+        pose = _pose(speed * i / fps)
+        g, _ = render(scene, CAMERA, MOUNTING, pose, noise_seed=i)
+        frame = Frame(index=i, stamp=i / fps, image=cv2.cvtColor(g, cv2.COLOR_GRAY2BGR), gray=g)
+        motion = MotionEstimate(pose, invert(prev) @ pose, np.eye(6) * 1e-8, "test")
+        obs: CueObservation | None = cue.observe(FrameContext(frame, frame, motion, WINDOW, pose))
+        prev = pose
+        if obs is not None:
+            for h in total:
+                total[h] += np.where(obs.observed[h], obs.llr[h], 0.0)
+    return total
+
+
+def _drop_recall(total: dict[HazardClass, NDArray]) -> tuple[float, int]:
+    xs, ys = WINDOW.centers()
+    lethal = total[HazardClass.DROPOFF] > np.log(4.0)
+    band = (xs > EDGE_X) & (xs < EDGE_X + 0.3) & (np.abs(ys) < 0.8)
+    false = lethal & (xs < EDGE_X - 0.1)
+    return float(lethal[band].mean()), int(false.sum())
+
+
+def test_drive_marks_the_drop_and_the_table_top() -> None:
+    cue = MultiBaselineSweepCue(MultiBaselineSweepConfig(), SETUP)
+    total = _drive(cue, 10.0, 1.2)
+    recall, false = _drop_recall(total)
+    assert recall >= 0.5, recall
+    assert false == 0
+    xs, ys = WINDOW.centers()
+    x0, x1, y0, y1, _ = TABLE
+    over = total[HazardClass.OVERHANG] > np.log(4.0)
+    in_table = (xs >= x0 - 0.05) & (xs <= x1 + 0.05) & (ys >= y0 - 0.05) & (ys <= y1 + 0.05)
+    assert over[in_table].sum() >= 10
+    assert over[~in_table].sum() <= 0.1 * over[in_table].sum()
+    # the ledger: what the grid summed equals the cue's posterior LLR of each cell
+    assert np.allclose(total[HazardClass.DROPOFF], cue.ledger[HazardClass.DROPOFF].sent, atol=1e-4)
+
+
+def test_standstill_and_too_few_keyframes_give_no_evidence() -> None:
+    cue = MultiBaselineSweepCue(MultiBaselineSweepConfig(), SETUP)
+    g, _ = render(_scene(), CAMERA, MOUNTING, _pose(0.0))
+    frame = Frame(index=0, stamp=0.0, image=cv2.cvtColor(g, cv2.COLOR_GRAY2BGR), gray=g)
+    motion = MotionEstimate(_pose(0.0), np.eye(4), np.eye(6) * 1e-8, "test")
+    for _ in range(5):
+        assert cue.observe(FrameContext(frame, frame, motion, WINDOW, _pose(0.0))) is None
+
+
+@pytest.mark.slow
+def test_recall_does_not_depend_on_the_frame_rate() -> None:
+    """The same drive at 10, 15 and 30 fps: drop-edge recall within 0.05 (issue 12 target)."""
+    rec = {}
+    for fps in (10.0, 15.0, 30.0):
+        cue = MultiBaselineSweepCue(MultiBaselineSweepConfig(), SETUP)
+        rec[fps], false = _drop_recall(_drive(cue, fps, 1.2))
+        assert false == 0
+    assert max(rec.values()) - min(rec.values()) <= 0.05, rec
+
+
+def test_registered_and_config_errors() -> None:
+    assert default_registry().get("multibaseline_sweep") is MultiBaselineSweepCue
+    with pytest.raises(ValidationError, match="strictly increasing"):
+        MultiBaselineSweepConfig(heights=(0.0, -0.3, 0.5, 0.7))
+    with pytest.raises(ValidationError, match=r"below -evidence\.floor_tolerance"):
+        MultiBaselineSweepConfig(heights=(0.0, 0.2, 0.5, 0.7))
+    with pytest.raises(ValidationError, match="odd sizes"):
+        MultiBaselineSweepConfig(cost_window=(4, 5))
+    with pytest.raises(ValidationError, match="min_references exceeds"):
+        MultiBaselineSweepConfig(min_references=4)
+    low = CueSetup(camera=CAMERA, mounting=Mounting(height=0.3), resolution=0.05)
+    with pytest.raises(ValueError, match="planes lie below the camera"):
+        MultiBaselineSweepCue(MultiBaselineSweepConfig(heights=(-0.3, -0.1, 0.0, 0.25, 0.5, 0.7)), low)
+    assert work_camera(CAMERA, (0.5, 0.5)).width == 320

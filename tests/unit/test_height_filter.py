@@ -1,0 +1,105 @@
+"""Per-cell support-height filters: Kalman update, outlier gating, bounded certainty, window moves."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.special import ndtr
+
+from monohazard.grids.height_filter import EvidenceLedger, HeightFilter, HeightFilterConfig
+from monohazard.grids.window import GridWindow
+
+WIN = GridWindow(resolution=0.05, rows=20, cols=30, origin_i=-10, origin_j=-10)
+
+
+def _filter(**kw: float) -> HeightFilter:
+    f = HeightFilter(HeightFilterConfig(**kw))
+    f.align(WIN)
+    return f
+
+
+def test_converges_to_the_mean_with_shrinking_variance() -> None:
+    rng = np.random.default_rng(3)
+    f = _filter(min_std=0.001)
+    cell = np.array([45])
+    for _ in range(200):
+        f.update(cell, np.array([-0.2 + rng.normal(0, 0.05)]), np.array([0.05**2]))
+    assert abs(float(f.mu.reshape(-1)[45]) + 0.2) < 0.02
+    # var ~ r / n for n independent readings
+    assert float(f.var.reshape(-1)[45]) == pytest.approx(0.05**2 / 200, rel=0.3)
+    assert int(f.n.reshape(-1)[45]) >= 195  # a few 3-sigma readings are gated
+
+
+def test_readings_of_one_frame_count_once() -> None:
+    f = _filter()
+    f.update(np.full(50, 7), np.zeros(50), np.full(50, 0.04**2))
+    assert int(f.n.reshape(-1)[7]) == 1
+    assert float(f.var.reshape(-1)[7]) == pytest.approx(0.04**2, rel=1e-5)
+
+
+def test_single_outlier_is_gated_and_a_real_change_takes_over() -> None:
+    f = _filter()
+    cell = np.array([3])
+    r = np.array([0.02**2])
+    for _ in range(10):
+        f.update(cell, np.array([0.0]), r)
+    f.update(cell, np.array([-0.4]), r)
+    assert abs(float(f.mu.reshape(-1)[3])) < 1e-6  # not fused
+    assert float(f.var.reshape(-1)[3]) > 0.02**2  # but the estimate is in doubt
+    for _ in range(6):
+        f.update(cell, np.array([-0.4]), r)
+    assert float(f.mu.reshape(-1)[3]) < -0.3  # the surface really changed
+
+
+def test_repeated_error_stays_uncertain() -> None:
+    """1000 identical readings 3 cm below the drop threshold do not make a cell certain."""
+    f = _filter(systematic_std=0.03)
+    for _ in range(1000):
+        f.update(np.array([0]), np.array([-0.03]), np.array([0.02**2]))
+    p = float(f.probability_below(-0.06).reshape(-1)[0])
+    # P(support < -0.06) with std >= systematic_std: Phi((-0.06 + 0.03) / 0.03) ~ 0.16 at most
+    assert p <= float(ndtr(-0.03 / np.hypot(0.03, 0.01))) + 1e-6
+    assert p > 0.05
+
+
+def test_moves_with_the_window_by_whole_cells() -> None:
+    f = _filter()
+    f.update(np.array([5 * WIN.cols + 7]), np.array([-0.3]), np.array([1e-4]))
+    moved = GridWindow(WIN.resolution, WIN.rows, WIN.cols, WIN.origin_i + 2, WIN.origin_j - 1)
+    f.align(moved)
+    # tiling cell (origin_i + 7, origin_j + 5) is now at column 5, row 6
+    assert float(f.mu[6, 5]) == pytest.approx(-0.3)
+    assert int(np.isfinite(f.mu).sum()) == 1
+    assert int(f.n[6, 5]) == 1
+    far = GridWindow(WIN.resolution, WIN.rows, WIN.cols, WIN.origin_i + 100, WIN.origin_j)
+    f.align(far)
+    assert not np.isfinite(f.mu).any()
+
+
+def test_ledger_sends_only_changes_and_sums_to_the_target() -> None:
+    led = EvidenceLedger()
+    led.align(WIN)
+    total = np.zeros(WIN.shape, np.float32)
+    rng = np.random.default_rng(0)
+    defined = np.zeros(WIN.shape, bool)
+    defined[2:8, 3:9] = True
+    target = np.zeros(WIN.shape, np.float32)
+    for _ in range(5):
+        target = rng.normal(0, 1, WIN.shape).astype(np.float32)
+        delta, changed = led.changes(target, defined)
+        total += delta
+        assert not changed[~defined].any()
+    assert np.allclose(total[defined], target[defined], atol=1e-5)
+    delta, changed = led.changes(target, defined)
+    assert not changed.any() and not delta.any()
+
+
+def test_errors_name_the_problem() -> None:
+    f = HeightFilter()
+    with pytest.raises(ValueError, match="call align"):
+        f.update(np.array([0]), np.array([0.0]), np.array([1.0]))
+    f.align(WIN)
+    with pytest.raises(ValueError, match="differ in shape"):
+        f.update(np.array([0, 1]), np.array([0.0]), np.array([1.0]))
+    with pytest.raises(ValueError, match="outside the window"):
+        f.update(np.array([WIN.rows * WIN.cols]), np.array([0.0]), np.array([1.0]))
