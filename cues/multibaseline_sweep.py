@@ -128,6 +128,7 @@ class MultiBaselineEvidenceConfig(BaseModel):
         default=0.3, ge=0, le=2, description="widest floor-to-crossing gap in a column filled as missing floor (m)"
     )
     edge_fill_margin: float = Field(default=0.05, ge=0, le=1, description="fill starts this far past the floor (m)")
+    point_stride: int = Field(default=1, ge=1, le=8, description="readings from every n-th column of accepted pixels")
     ray_stride: int = Field(default=3, ge=1, le=32, description="missing-floor rays of every n-th below-floor point")
     filter: HeightFilterConfig = Field(default_factory=HeightFilterConfig, description="per-cell height filters")
 
@@ -468,6 +469,7 @@ class MultiBaselineSweepCue(Cue):
         with np.errstate(divide="ignore", invalid="ignore"):
             # floor-crossing range of each down-looking pixel: r0 = c / (-D_z) |D_xy|
             self.r_cross = np.where(Dz < -1e-9, c / -Dz * Dh, np.nan)
+        self._column_mask = (np.arange(wc.width) % config.evidence.point_stride) == 0
         self.low = HeightFilter(config.evidence.filter)
         self.band = HeightFilter(config.evidence.filter)
         self.ledger = {HazardClass.DROPOFF: EvidenceLedger(), HazardClass.OVERHANG: EvidenceLedger()}
@@ -528,6 +530,9 @@ class MultiBaselineSweepCue(Cue):
         o = self.setup.base_T_cam[:3, 3]
         D = self.rays_base[vol.row0 :]
         acc = vol.accepted
+        if ev.point_stride > 1:
+            # neighbouring pixels fall into the same 5 cm cell (merged there anyway): every n-th column
+            acc = acc & self._column_mask[None, :]
         z = vol.height[acc]
         sig = vol.sigma_h[acc]
         Da = D[acc]
@@ -579,13 +584,14 @@ class MultiBaselineSweepCue(Cue):
             low_r.append(f_r[ok])
         self.low.align(window)
         self.band.align(window)
+        updated: list[NDArray[np.intp]] = []
         for filt, xy, zz, rr in (
             (self.low, np.concatenate(low_xy), np.concatenate(low_z), np.concatenate(low_r)),
             (self.band, xy_fp[is_band], z[is_band], rvar[is_band]),
         ):
             rows, cols, inside = window.cell_of(xy)
-            filt.update((rows * window.cols + cols)[inside], zz[inside], rr[inside])
-        return self._llr(window)
+            updated.append(filt.update((rows * window.cols + cols)[inside], zz[inside], rr[inside]))
+        return self._llr(window, np.union1d(updated[0], updated[1]))
 
     def _edge_fill(self, vol: SweepVolume) -> tuple[NDArray[np.bool_], FloatArray, FloatArray] | None:
         """Missing floor between a floor pixel and the below-floor pixel above it in the same column.
@@ -640,32 +646,36 @@ class MultiBaselineSweepCue(Cue):
         src = (na_c[m], cols[m])
         return m, z[src], vol.sigma_h[src] ** 2 + ev.height_noise**2
 
-    def _llr(self, window: GridWindow) -> CueObservation:
-        """Posterior LLR per cell from the filters, sent as changes (module docstring)."""
+    def _llr(self, window: GridWindow, cells: NDArray[np.intp]) -> CueObservation:
+        """Posterior LLR of the cells whose filters changed, sent as changes (module docstring).
+
+        A cell's LLR depends only on its filters, so only the cells updated this run can change.
+        """
         ev = self.cfg.evidence
         eps = 1e-6
+        n_low = self.low.n.reshape(-1)[cells]
+        n_band = self.band.n.reshape(-1)[cells]
         # drop-off: p = P(support < -tau); llr = clip(logit p) * min(1, n / confirm_count)
-        p = np.clip(np.nan_to_num(self.low.probability_below(-ev.floor_tolerance), nan=0.5), eps, 1 - eps)
-        conf_low = np.minimum(1.0, self.low.n / ev.confirm_count).astype(np.float32)
+        p = np.clip(np.nan_to_num(self.low.probability_below_at(cells, -ev.floor_tolerance), nan=0.5), eps, 1 - eps)
+        conf_low = np.minimum(1.0, n_low / ev.confirm_count)
         drop = np.clip(np.log(p) - np.log1p(-p), ev.drop_llr_min, ev.drop_llr_max) * conf_low
-        has_low = self.low.n > 0
+        has_low = n_low > 0
         # overhang: p = P(band_min <= support <= band_max) of the band filter
-        pb = np.clip(
-            np.nan_to_num(self.band.probability_between(self.setup.band_min, self.setup.band_max), nan=0.5),
-            eps,
-            1 - eps,
-        )
-        conf_band = np.minimum(1.0, self.band.n / ev.confirm_count).astype(np.float32)
+        pb = self.band.probability_between_at(cells, self.setup.band_min, self.setup.band_max)
+        pb = np.clip(np.nan_to_num(pb, nan=0.5), eps, 1 - eps)
+        conf_band = np.minimum(1.0, n_band / ev.confirm_count)
         over = np.clip(np.log(pb) - np.log1p(-pb), 0.0, ev.over_llr_max) * conf_band
-        has_band = self.band.n > 0
-        floorish = has_low & (np.abs(np.nan_to_num(self.low.mu, nan=1.0)) <= ev.floor_tolerance)
-        over = np.where(has_band, over, np.where(floorish, ev.over_free_llr * conf_low, 0.0)).astype(np.float32)
+        has_band = n_band > 0
+        mu_low = self.low.mu.reshape(-1)[cells]
+        floorish = has_low & (np.abs(np.nan_to_num(mu_low, nan=1.0)) <= ev.floor_tolerance)
+        over = np.where(has_band, over, np.where(floorish, ev.over_free_llr * conf_low, 0.0))
         led_d = self.ledger[HazardClass.DROPOFF]
         led_o = self.ledger[HazardClass.OVERHANG]
         led_d.align(window)
         led_o.align(window)
-        d_delta, d_obs = led_d.changes(drop.astype(np.float32), has_low)
-        o_delta, o_obs = led_o.changes(over, has_band | floorish)
+        d_delta, d_obs = led_d.changes_at(cells[has_low], drop[has_low])
+        sel = has_band | floorish
+        o_delta, o_obs = led_o.changes_at(cells[sel], over[sel])
         return CueObservation(
             llr={HazardClass.DROPOFF: d_delta, HazardClass.OVERHANG: o_delta},
             observed={HazardClass.DROPOFF: d_obs, HazardClass.OVERHANG: o_obs},

@@ -173,6 +173,20 @@ class HeightFilter:
             p = ndtr((height - self.mu.astype(np.float64)) / self.std().astype(np.float64))
         return np.asarray(np.where(np.isfinite(self.mu), p, np.nan), np.float32)
 
+    def probability_below_at(self, flat: NDArray[np.intp], height: float) -> FloatArray:
+        """:meth:`probability_below` of the cells ``flat`` only (N,)."""
+        mu = self.mu.reshape(-1)[flat].astype(np.float64)
+        s = np.sqrt(self.var.reshape(-1)[flat].astype(np.float64) + self.config.systematic_std**2)
+        with np.errstate(invalid="ignore"):
+            return np.asarray(ndtr((height - mu) / s), np.float64)
+
+    def probability_between_at(self, flat: NDArray[np.intp], lo: float, hi: float) -> FloatArray:
+        """:meth:`probability_between` of the cells ``flat`` only (N,)."""
+        mu = self.mu.reshape(-1)[flat].astype(np.float64)
+        s = np.sqrt(self.var.reshape(-1)[flat].astype(np.float64) + self.config.systematic_std**2)
+        with np.errstate(invalid="ignore"):
+            return np.asarray(ndtr((hi - mu) / s) - ndtr((lo - mu) / s), np.float64)
+
     def probability_between(self, lo: float, hi: float) -> F32:
         """``P(lo <= support <= hi)`` per cell; NaN where empty."""
         with np.errstate(invalid="ignore"):
@@ -207,6 +221,21 @@ class EvidenceLedger:
             di, dj = window.origin_i - w.origin_i, window.origin_j - w.origin_j
             self.sent = np.asarray(shift_window_array(self.sent, di, dj, np.float32(0.0)), np.float32)
         self.window = window
+
+    def changes_at(
+        self, flat: NDArray[np.intp], target: FloatArray, eps: float = 1e-3
+    ) -> tuple[F32, NDArray[np.bool_]]:
+        """As :meth:`changes` for the cells ``flat`` (unique) with targets ``target`` (N,)."""
+        sent = self.sent.reshape(-1)
+        delta = np.asarray(target, np.float32) - sent[flat]
+        moved = np.abs(delta) > eps
+        flat, delta = flat[moved], delta[moved]
+        sent[flat] += delta
+        out = np.zeros(self.sent.shape, np.float32)
+        changed = np.zeros(self.sent.shape, bool)
+        out.reshape(-1)[flat] = delta
+        changed.reshape(-1)[flat] = True
+        return out, changed
 
     def changes(self, target: F32, defined: NDArray[np.bool_], eps: float = 1e-3) -> tuple[F32, NDArray[np.bool_]]:
         """LLR increments (rows, cols) toward ``target`` on ``defined`` cells and the cells that changed."""
