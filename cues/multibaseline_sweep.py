@@ -52,7 +52,11 @@ passed z = 0: the ray from its floor crossing toward the footprint (at most
 floor pixel and a below-floor pixel above it in one column get the below-floor height at
 their floor crossing (``edge_fill``: the cost window straddling a lip rejects them). Band
 readings whose footprint range is uncertain by more than ``max_footprint_sigma``
-(``sigma_r = r sigma_h / |c - z|``: surfaces near the camera's height) are dropped. The LLRs come from the filters'
+(``sigma_r = r sigma_h / |c - z|``: surfaces near the camera's height) are dropped, and so
+are band readings of structure that stands on the floor: the nearest floor pixel below one in
+its image column must lie at least ``standing_margin + 2 sigma_r`` beyond its footprint
+(a table top has the floor under it far behind; a wall, a box or a chair meets the floor at
+its own footprint). The LLRs come from the filters'
 posteriors, not from the readings::
 
     p_drop = P(support < -floor_tolerance)                    (low filter)
@@ -124,8 +128,14 @@ class MultiBaselineEvidenceConfig(BaseModel):
     max_footprint_sigma: float = Field(
         default=0.2, gt=0, le=5, description="band readings with a less certain footprint range are dropped (m)"
     )
+    standing_margin: float = Field(
+        default=0.12, ge=0, le=2, description="band reading counts if the floor below it is farther by this (m)"
+    )
     edge_fill: float = Field(
-        default=0.3, ge=0, le=2, description="widest floor-to-crossing gap in a column filled as missing floor (m)"
+        default=0.6, ge=0, le=2, description="widest floor-to-crossing gap in a column filled as missing floor (m)"
+    )
+    lip_guard_rows: int = Field(
+        default=5, ge=0, le=30, description="a floor reading needs a floor reading this many work rows above it"
     )
     edge_fill_margin: float = Field(default=0.05, ge=0, le=1, description="fill starts this far past the floor (m)")
     point_stride: int = Field(default=1, ge=1, le=8, description="readings from every n-th column of accepted pixels")
@@ -146,6 +156,9 @@ class MultiBaselineSweepConfig(CueConfig):
     )
     norm_window: tuple[int, int] = Field(default=(5, 9), description="local normalisation box (w, h), odd px")
     cost_window: tuple[int, int] = Field(default=(5, 7), description="cost box (w, h), odd px")
+    shiftable_window: tuple[int, int] = Field(
+        default=(3, 5), description="min of the box costs over this neighbourhood (w, h), odd px; (1, 1): off"
+    )
     texture_floor: float = Field(default=2.0, gt=0, le=50, description="added to the local std (grey levels)")
     truncation: float = Field(default=2.0, gt=0, le=10, description="per-pixel cost cap (normalised units)")
     max_cost: float = Field(default=0.7, gt=0, le=5, description="best cost above this = no match")
@@ -169,7 +182,7 @@ class MultiBaselineSweepConfig(CueConfig):
             raise ValueError("heights must be strictly increasing")
         return v
 
-    @field_validator("norm_window", "cost_window")
+    @field_validator("norm_window", "cost_window", "shiftable_window")
     @classmethod
     def _odd_box(cls, v: tuple[int, int]) -> tuple[int, int]:
         if any(s < 1 or s > 31 or s % 2 == 0 for s in v):
@@ -343,6 +356,8 @@ def multibaseline_sweep(
     # cost in normalised units = box sum / (n_refs * box area * QUANT)
     unit = 1.0 / (n_refs * cw * ch * QUANT)
     vol = np.empty((n_k, n_rows, w_img), np.uint16)
+    sw, sh = config.shiftable_window
+    shiftable = np.ones((sh, sw), np.uint8) if sw * sh > 1 else None
     acc = np.empty((n_rows, w_img), np.uint8)
     d = np.empty((n_rows, w_img), np.uint8)
     for k, hk in enumerate(heights):
@@ -361,7 +376,10 @@ def multibaseline_sweep(
             cv2.absdiff(cur_roi, warped, dst=d)
             cv2.min(d, trunc, dst=d)
             cv2.add(acc, d, dst=acc)
-        vol[k] = cv2.boxFilter(acc, cv2.CV_16U, (cw, ch), normalize=False, borderType=cv2.BORDER_REFLECT)
+        box = cv2.boxFilter(acc, cv2.CV_16U, (cw, ch), normalize=False, borderType=cv2.BORDER_REFLECT)
+        # shiftable windows: the best of the windows that contain the pixel (keeps a window from
+        # straddling a depth edge, so foreground heights do not spread onto the background)
+        vol[k] = cv2.erode(box, shiftable) if shiftable is not None else box
     n_px = n_rows * w_img
     flat_vol = vol.reshape(n_k, n_px)
     kb = np.argmin(flat_vol, axis=0)
@@ -383,14 +401,11 @@ def multibaseline_sweep(
         # the frame's median best cost follows its noise level
         thr = min(thr, config.rel_cost * float(np.median(c1[tex])))
     # cheap tests first; the parabola only where they pass
-    cand = np.flatnonzero(
-        tex
-        & (c1 <= thr)
-        & ((c2 - c1) >= config.min_margin)
-        & (c1 <= config.uniqueness * c2)
-        & (kb > 0)
-        & (kb < n_k - 1)
-    )
+    passed = tex & (c1 <= thr) & ((c2 - c1) >= config.min_margin) & (c1 <= config.uniqueness * c2)
+    cand = np.flatnonzero(passed & (kb > 0) & (kb < n_k - 1))
+    # best at the lowest plane, rising toward the next: a surface at or below it (a deep stairwell).
+    # It is reported at the lowest plane's height with the half gap to the next plane as its std.
+    deep = np.flatnonzero(passed & (kb == 0) & (flat_vol[min(1, n_k - 1)] > c1_raw))
     q = 1.0 / (c - np.asarray(heights, np.float64))
     kc = kb[cand]
     cb = c1[cand]
@@ -413,6 +428,8 @@ def multibaseline_sweep(
     sigma_h = np.full(n_px, np.nan)
     height[cand[ok]] = h_star[ok]
     sigma_h[cand[ok]] = sig_h[ok]
+    height[deep] = heights[0]
+    sigma_h[deep] = 0.5 * (heights[1] - heights[0])
     shape = (n_rows, w_img)
     return SweepVolume(
         row0=row0,
@@ -423,6 +440,20 @@ def multibaseline_sweep(
         unit=unit,
         accepted=np.isfinite(height).reshape(shape),
     )
+
+
+def next_floor_range(floor: NDArray[np.bool_], rng: FloatArray) -> FloatArray:
+    """Per pixel, the footprint range (m) of the nearest floor pixel at or below it in its column.
+
+    ``floor`` (h, w) marks floor pixels, ``rng`` (h, w) their footprint ranges; NaN where the
+    column has no floor pixel at or below.
+    """
+    h, w = floor.shape
+    idx = np.where(floor, np.arange(h)[:, None], h)
+    # nearest floor row >= v: running minimum from the bottom of the column
+    nxt = np.minimum.accumulate(idx[::-1], axis=0)[::-1]
+    padded = np.vstack([np.where(floor, rng, np.nan), np.full((1, w), np.nan)])
+    return np.asarray(np.take_along_axis(padded, nxt, axis=0), np.float64)
 
 
 @dataclass(frozen=True)
@@ -525,8 +556,35 @@ class MultiBaselineSweepCue(Cue):
         return self.keyframes.references(pose)
 
     # ------------------------------------------------------------------ evidence
+    def _guard_lips(self, vol: SweepVolume) -> SweepVolume:
+        """Drop floor readings whose column is not floor ``lip_guard_rows`` rows above them.
+
+        At a drop's lip the cost window of a pixel that sees the lower level still covers the
+        lip's floor, and the floor wins: in the image the upper floor "fattens" past the edge by
+        about half the window, and those pixels would put floor readings behind the edge, where
+        the floor is missing. A floor reading therefore counts only if the pixel ``g`` rows above
+        it (farther along the floor) is a floor reading too. The edge fill is computed before
+        this guard.
+        """
+        g = self.cfg.evidence.lip_guard_rows
+        if g <= 0:
+            return vol
+        tau = self.cfg.evidence.floor_tolerance
+        z = vol.height
+        with np.errstate(invalid="ignore"):
+            floor = np.abs(z) <= tau
+        above = np.zeros_like(floor)
+        above[g:] = floor[:-g]
+        drop = floor & ~above
+        if not np.any(drop):
+            return vol
+        h = np.where(drop, np.nan, z)
+        return SweepVolume(vol.row0, h, np.where(drop, np.nan, vol.sigma_h), vol.best, vol.cost, vol.unit, ~np.isnan(h))
+
     def _evidence(self, vol: SweepVolume, window: GridWindow, odom_T_base: FloatArray) -> CueObservation:
         ev = self.cfg.evidence
+        fill = self._edge_fill(vol)
+        vol = self._guard_lips(vol)
         o = self.setup.base_T_cam[:3, 3]
         D = self.rays_base[vol.row0 :]
         acc = vol.accepted
@@ -550,6 +608,18 @@ class MultiBaselineSweepCue(Cue):
             # footprint range r = (c - z) / tan(depression)  =>  sigma_r = r sigma_h / |c - z|
             sig_r = r_fp * np.sqrt(rvar) / np.abs(o[2] - z)
         is_band = (z >= bmin) & (z <= bmax) & (r_fp <= rng) & (sig_r <= ev.max_footprint_sigma)
+        if ev.standing_margin > 0 and np.any(is_band):
+            # a band surface overhangs only if the floor seen below it in its image column lies beyond
+            # its footprint (a table top); structure that reaches the floor at its own footprint
+            # (a wall, a box, a chair) stands on it: an obstacle, not overhang evidence
+            tau = ev.floor_tolerance
+            floor_img = np.zeros(acc.shape, bool)
+            r_img = np.full(acc.shape, np.nan)
+            floor_img[acc] = np.abs(z) <= tau
+            r_img[acc] = r_fp
+            r_next = next_floor_range(floor_img, r_img)[acc]
+            with np.errstate(invalid="ignore"):
+                is_band &= ~(r_next <= r_fp + ev.standing_margin + 2.0 * sig_r)
         xy_fp = _odom_xy(o, Da, s_fp, odom_T_base)
         # below-floor rays: the floor is missing from the crossing s0 = -o_z / D_z toward the footprint
         below = is_low & (z < -ev.floor_tolerance)
@@ -573,7 +643,6 @@ class MultiBaselineSweepCue(Cue):
             low_xy.append(_odom_xy(o, Db[idx], s, odom_T_base))
             low_z.append(z[below][idx])
             low_r.append(rvar[below][idx])
-        fill = self._edge_fill(vol)
         if fill is not None:
             f_mask, f_z, f_r = fill
             Df = D[f_mask]
@@ -664,10 +733,10 @@ class MultiBaselineSweepCue(Cue):
         pb = self.band.probability_between_at(cells, self.setup.band_min, self.setup.band_max)
         pb = np.clip(np.nan_to_num(pb, nan=0.5), eps, 1 - eps)
         conf_band = np.minimum(1.0, n_band / ev.confirm_count)
-        over = np.clip(np.log(pb) - np.log1p(-pb), 0.0, ev.over_llr_max) * conf_band
-        has_band = n_band > 0
         mu_low = self.low.mu.reshape(-1)[cells]
         floorish = has_low & (np.abs(np.nan_to_num(mu_low, nan=1.0)) <= ev.floor_tolerance)
+        over = np.clip(np.log(pb) - np.log1p(-pb), 0.0, ev.over_llr_max) * conf_band
+        has_band = n_band > 0
         over = np.where(has_band, over, np.where(floorish, ev.over_free_llr * conf_low, 0.0))
         led_d = self.ledger[HazardClass.DROPOFF]
         led_o = self.ledger[HazardClass.OVERHANG]
