@@ -485,6 +485,7 @@ class MultiBaselineSweepCue(Cue):
                 f"multibaseline_sweep: only {len(self.planes)} planes lie below the camera at {c:.2f} m "
                 f"(camera_clearance {config.camera_clearance}); need at least 4"
             )
+        self._plane_heights = np.asarray(self.planes, np.float64)
         self.keyframes: KeyframeBuffer[_KeyImage] = KeyframeBuffer(config.keyframes, btc)
         wc = self.work
         vs, us = np.mgrid[0 : wc.height, 0 : wc.width].astype(np.float64)
@@ -670,7 +671,8 @@ class MultiBaselineSweepCue(Cue):
         floor, at floor-crossing range ``r_f``, and whose nearest labelled pixel above it is
         below-floor, at crossing ``r_c`` with ``r_c - r_f <= edge_fill``, gets that below-floor
         pixel's height (and variance) at its own floor crossing, if that lies at least
-        ``edge_fill_margin`` past ``r_f``.
+        ``edge_fill_margin`` past ``r_f`` and the pixel's own best (unaccepted) plane is below
+        the floor as well.
 
         Returns
         -------
@@ -709,6 +711,8 @@ class MultiBaselineSweepCue(Cue):
                 & is_below[na_c, cols]
                 & (r_c - r_f <= ev.edge_fill)
                 & (r0 >= r_f + ev.edge_fill_margin)
+                # the pixel's own (unaccepted) best plane is below the floor too
+                & (self._plane_heights[vol.best] < -tau)
             )
         if not np.any(m):
             return None
