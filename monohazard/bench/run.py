@@ -12,8 +12,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from monohazard.bench.score import (
+    DROPOFF,
+    OBSTACLE,
+    OUTSIDE,
+    OVERHANG,
+    ClassScore,
     DetectionTracker,
     GroundTruth,
     SceneScore,
@@ -45,6 +51,8 @@ class ConfigResult:
     fps: float = 0.0
     frames: int = 0
     errors: list[str] = field(default_factory=list)
+    #: per class, per scene: (scene, flat cell indices, log-odds, labels) for calibration
+    cells: dict[str, list[tuple[str, Any, Any, Any]]] = field(default_factory=dict)
 
     def mean(self, cls: str, key: str) -> float | None:
         vals = [getattr(getattr(s, cls), key) for s in self.scenes]
@@ -135,11 +143,124 @@ def score_run(
         ).astype(bool)
     s = score_maps(gt, lethal, views.seen, scene=scene_dir.name)
     s.detection_distance = det.distance
-    return s, {"ms_per_frame": summary.ms_per_frame, "fps": summary.fps, "frames": summary.frames}
+    cells = calibration_cells(gt, final, views.seen, state["world_T_odom"])
+    return s, {"ms_per_frame": summary.ms_per_frame, "fps": summary.fps, "frames": summary.frames, "cells": cells}
+
+
+def calibration_cells(
+    gt: GroundTruth, final: Any, seen: NDArray[np.bool_], world_T_odom: NDArray[np.float64]
+) -> dict[str, tuple[NDArray[np.int64], NDArray[np.float32], NDArray[np.bool_]]]:
+    """Per class: flat indices of the evaluated ground-truth cells, the map's log-odds there, labels.
+
+    Evaluated cells: observed (docs/BENCHMARK.md) and not obstacle / outside. Label: the cell's
+    ground truth is that class (``dropoff``: any floor below the drop threshold).
+    """
+    care = seen & (gt.codes != OBSTACLE) & (gt.codes != OUTSIDE)
+    idx = np.flatnonzero(care)
+    out = {}
+    for name, code in (("dropoff", DROPOFF), ("overhang", OVERHANG)):
+        L = sample_run_grid(
+            gt,
+            np.asarray(final[f"{name}_logodds"], np.float32),
+            float(final["resolution"]),
+            tuple(final["origin_xy"]),
+            world_T_odom,
+            0.0,
+        )
+        out[name] = (idx, np.asarray(L.ravel()[idx], np.float32), (gt.codes.ravel()[idx] == code))
+    return out
 
 
 def available_configs() -> list[str]:
     return sorted(p.stem for p in BENCH_CONFIGS.glob("*.yaml"))
+
+
+def scene_factors(scene_dir: Path) -> dict[str, object]:
+    """Breakdown keys of a rendered scene: ``factors`` of its scene.json (``kind`` for legacy)."""
+    try:
+        doc = json.loads((scene_dir / "ground_truth" / "scene.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    f = dict(doc.get("factors") or {})
+    f.setdefault("hazard", doc.get("kind", "?"))
+    return {k: v for k, v in f.items() if not isinstance(v, (dict, list))}
+
+
+def _config_path(spec: str) -> Path:
+    # a bare name is a file of configs/bench/; a path ending in .yaml is used as given
+    return Path(spec) if spec.endswith(".yaml") else BENCH_CONFIGS / f"{spec}.yaml"
+
+
+def _score_scene(
+    scene_dir: Path, name_of: str, configs: list[tuple[str, str]], out: Path, threads: int | None
+) -> list[tuple[str, SceneScore | str, dict[str, Any]]]:
+    """Every configuration on one scene (runs in a worker process with ``--jobs``)."""
+    if threads is not None:
+        import cv2
+
+        cv2.setNumThreads(threads)
+    factors = scene_factors(scene_dir)
+    rows: list[tuple[str, SceneScore | str, dict[str, Any]]] = []
+    for n, path in configs:
+        run_dir = out / n / name_of
+        key = _score_key(scene_dir, Path(path))
+        cached = _load_score(run_dir, key)
+        if cached is not None:
+            rows.append((n, cached[0], cached[1]))
+            continue
+        try:
+            s, info = score_run(scene_dir, load_config(Path(path)), run_dir)
+        except MonohazardError as exc:
+            rows.append((n, f"{name_of}: {exc}", {}))
+            continue
+        s.scene = name_of
+        s.factors = factors
+        _save_score(run_dir, key, s, info)
+        rows.append((n, s, info))
+    return rows
+
+
+def _score_key(scene_dir: Path, config: Path) -> str:
+    """Identity of a scored run: the rendered scene (its cache name) and the config's text."""
+    import hashlib
+
+    h = hashlib.sha1(config.read_bytes())
+    h.update(scene_dir.resolve().name.encode())
+    return h.hexdigest()[:16]
+
+
+def _save_score(run_dir: Path, key: str, s: SceneScore, info: dict[str, Any]) -> None:
+    """``score.json`` + ``cells.npz`` next to the run: a rerun with the same key reuses them."""
+    cells = info.get("cells", {})
+    arrays = {f"{c}_{k}": v for c, arr in cells.items() for k, v in zip(("idx", "L", "y"), arr, strict=True)}
+    np.savez_compressed(run_dir / "cells.npz", **arrays)
+    doc = {"key": key, "score": s.as_dict(), "info": {k: v for k, v in info.items() if k != "cells"}}
+    tmp = run_dir / ".score.json.tmp"
+    tmp.write_text(json.dumps(doc))
+    tmp.replace(run_dir / "score.json")
+
+
+def _load_score(run_dir: Path, key: str) -> tuple[SceneScore, dict[str, Any]] | None:
+    try:
+        doc = json.loads((run_dir / "score.json").read_text())
+        if doc.get("key") != key:
+            return None
+        z = np.load(run_dir / "cells.npz")
+    except (OSError, ValueError):
+        return None
+    d = doc["score"]
+    s = SceneScore(
+        scene=d["scene"],
+        dropoff=ClassScore(**d["dropoff"]),
+        overhang=ClassScore(**d["overhang"]),
+        false_alarm_rate=d["false_alarm_rate"],
+        free_observed=d["free_observed"],
+        detection_distance=d["detection_distance"],
+        factors=d["factors"],
+    )
+    info = dict(doc["info"])
+    info["cells"] = {c: (z[f"{c}_idx"], z[f"{c}_L"], z[f"{c}_y"]) for c in ("dropoff", "overhang") if f"{c}_idx" in z}
+    return s, info
 
 
 def run_bench(
@@ -149,44 +270,57 @@ def run_bench(
     cache: Path | None = None,
     threads: int | None = None,
     max_scenes: int | None = None,
+    jobs: int = 1,
 ) -> list[ConfigResult]:
-    """Render (or reuse) the suite, run every configuration on every scene, score them."""
-    import cv2
+    """Render (or reuse) the suite, run every configuration on every scene, score them.
 
-    from monohazard.sim.suites import SUITE_RENDER, ensure_scene, suite
+    ``jobs`` > 1 renders the missing scenes and scores the scenes in that many processes
+    (per-stage timings are then measured with the processes sharing the cores).
+    """
+    from monohazard.sim.suites import SUITE_RENDER, ensure_scene, ensure_suite, suite
 
-    if threads is not None:
-        cv2.setNumThreads(threads)
     names = config_names or available_configs()
-    loaded: dict[str, LoadedConfig] = {}
     results: list[ConfigResult] = []
+    ok: list[tuple[str, str]] = []
     for spec in names:
-        # a bare name is a file of configs/bench/; a path ending in .yaml is used as given
-        path = Path(spec) if spec.endswith(".yaml") else BENCH_CONFIGS / f"{spec}.yaml"
+        path = _config_path(spec)
         n = path.stem  # the row name and the output folder name
         try:
-            loaded[n] = load_config(path)
+            load_config(path)
         except ConfigError as exc:
             log.warning("skipping configuration %s: %s", n, exc)
             results.append(ConfigResult(name=n, errors=[str(exc)]))
+            continue
+        ok.append((n, str(path)))
+        results.append(ConfigResult(name=n))
     scenes = suite(suite_name)[:max_scenes]
     cache_dir = cache or default_cache()
     by_name = {r.name: r for r in results}
-    for kind, seed in scenes:
-        t0 = time.perf_counter()
-        scene_dir = ensure_scene(kind, seed, cache_dir, **SUITE_RENDER.get(suite_name, {}))
-        log.info("scene %s_%d ready in %.1f s", kind, seed, time.perf_counter() - t0)
-        for n, lc in loaded.items():
-            r = by_name.setdefault(n, ConfigResult(name=n))
-            if r not in results:
-                results.append(r)
-            try:
-                s, info = score_run(scene_dir, lc, out / n / f"{kind}_{seed}")
-            except MonohazardError as exc:
-                r.errors.append(f"{kind}_{seed}: {exc}")
+    t0 = time.perf_counter()
+    if jobs > 1:
+        dirs = ensure_suite(suite_name, cache_dir, jobs=jobs)[: len(scenes)]
+    else:
+        dirs = [ensure_scene(k, s, cache_dir, **SUITE_RENDER.get(suite_name, {})) for k, s in scenes]
+    log.info("suite %s ready in %.1f s", suite_name, time.perf_counter() - t0)
+    labels = [f"{k}_{s}" for k, s in scenes]
+    if jobs > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+            futs = [pool.submit(_score_scene, d, lab, ok, out, threads) for d, lab in zip(dirs, labels, strict=True)]
+            per_scene = [f.result() for f in futs]
+    else:
+        per_scene = [_score_scene(d, lab, ok, out, threads) for d, lab in zip(dirs, labels, strict=True)]
+    for rows in per_scene:
+        for n, s, info in rows:
+            r = by_name[n]
+            if isinstance(s, str):
+                r.errors.append(s)
                 continue
-            s.scene = f"{kind}_{seed}"
             r.scenes.append(s)
+            for cls, (idx, L, y) in info.get("cells", {}).items():
+                r.cells.setdefault(cls, []).append((s.scene, idx, L, y))
             r.frames += info["frames"]
             for k, v in info["ms_per_frame"].items():
                 r.ms_per_frame[k] = r.ms_per_frame.get(k, 0.0) + v * info["frames"]
@@ -241,8 +375,9 @@ def format_table(results: list[ConfigResult], oracle: str = "oracle", threads: i
     return "\n".join(lines)
 
 
-def write_json(results: list[ConfigResult], path: Path) -> None:
-    doc = []
+def write_json(results: list[ConfigResult], path: Path, breakdown: list[dict[str, Any]] | None = None) -> None:
+    """``results.json``: per configuration the pooled figures and every scene's figures and factors."""
+    doc: list[dict[str, Any]] = []
     for r in results:
         doc.append(
             {
@@ -255,6 +390,7 @@ def write_json(results: list[ConfigResult], path: Path) -> None:
                 "overhang": dict(zip(("recall", "precision", "f1"), r.micro("overhang"), strict=True)),
                 "false_alarm_rate": r.false_alarm(),
                 "scenes": [s.as_dict() for s in r.scenes],
+                "breakdown": [b for b in breakdown or [] if b["config"] == r.name],
             }
         )
     path.write_text(json.dumps(doc, indent=1))

@@ -28,11 +28,11 @@ def test_suites_content() -> None:
         and std["mixed"] == 2
     )
     assert sum(std[k] for k in HAZARD_FREE_KINDS) >= 3 and std["cafe"] >= 1
-    assert 2 <= len(SUITES["smoke"]) <= 3 and any(
-        k in HAZARD_FREE_KINDS for k, _ in SUITES["smoke"]
+    assert 2 <= len(SUITES["smoke_legacy"]) <= 3 and any(
+        k in HAZARD_FREE_KINDS for k, _ in SUITES["smoke_legacy"]
     )
     assert all(k in KINDS for s in SUITES.values() for k, _ in s)
-    with pytest.raises(ConfigError, match=r"unknown suite 'huge'.*smoke, standard"):
+    with pytest.raises(ConfigError, match=r"unknown suite 'huge'.*train, validation, smoke"):
         suite("huge")
 
 
@@ -124,4 +124,4 @@ def test_smoke_suite_full_size(tmp_path: Path) -> None:
     for p in paths:
         res = json.loads((p / "ground_truth" / "depth_residual.json").read_text())
         assert res["ok"] and res["residual"]["p95"] < 0.002
-        assert len(list((p / "rgb").iterdir())) == 50
+        assert 20 <= len(list((p / "rgb").iterdir())) <= 40  # SUITE_RENDER["smoke"], clamped to the drive
