@@ -19,9 +19,9 @@ baseline does not at the others.
 
 Cost
 ----
-Images are resized to a work size that keeps more rows than columns (``work_scale``, default
-0.31 x 0.5: forward motion moves floor points mostly vertically, and a 15 cm drop 3 m ahead
-moves by ~1 px per 30 cm of travel at half vertical resolution) and locally normalised,
+Images are resized to a work size that keeps more rows than columns (``work_size``, default
+200 x 240 px, i.e. 0.31 x 0.5 of 640 x 480: forward motion moves floor points mostly
+vertically, and a 15 cm drop 3 m ahead moves by ~1 px per 30 cm of travel at half vertical resolution) and locally normalised,
 ``g_n = (g - mean_w(g)) / (std_w(g) + texture_floor)``, which removes local gain and offset
 (exposure changes; the sum of absolute differences of such patches behaves like 1 - ZNCC). The
 cost of plane k is the mean over keyframes j of ``min(|g_n - warp_jk(g_n^j)|, truncation)``,
@@ -85,6 +85,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext, HazardClass
 from monohazard.cues.keyframes import KeyframeBuffer, KeyframeConfig, Reference
+from monohazard.cues.products import GrayImageRequest, ProductRequest
 from monohazard.geometry.camera import PinholeCamera
 from monohazard.geometry.transforms import invert
 from monohazard.grids.height_filter import EvidenceLedger, HeightFilter, HeightFilterConfig
@@ -151,8 +152,8 @@ class MultiBaselineSweepConfig(CueConfig):
     )
     keyframes: KeyframeConfig = Field(default_factory=KeyframeConfig, description="keyframes by baseline")
     min_references: int = Field(default=2, ge=1, le=8, description="least keyframes for a sweep")
-    work_scale: tuple[float, float] = Field(
-        default=(0.3125, 0.5), description="work image scale (x, y) against the input image"
+    work_size: tuple[int, int] = Field(
+        default=(200, 240), description="work image size (w, h) px, at most the input's (fixed cost at any input)"
     )
     norm_window: tuple[int, int] = Field(default=(5, 9), description="local normalisation box (w, h), odd px")
     cost_window: tuple[int, int] = Field(default=(5, 7), description="cost box (w, h), odd px")
@@ -189,11 +190,11 @@ class MultiBaselineSweepConfig(CueConfig):
             raise ValueError("windows must be two odd sizes in [1, 31]")
         return v
 
-    @field_validator("work_scale")
+    @field_validator("work_size")
     @classmethod
-    def _scale(cls, v: tuple[float, float]) -> tuple[float, float]:
-        if any(not 0.05 <= s <= 1.0 for s in v):
-            raise ValueError("work_scale factors must lie in [0.05, 1]")
+    def _size(cls, v: tuple[int, int]) -> tuple[int, int]:
+        if any(not 32 <= n <= 2000 for n in v):
+            raise ValueError("work_size must be two sizes in [32, 2000] px")
         return v
 
     @model_validator(mode="after")
@@ -264,7 +265,9 @@ def normalize(
     ``u8 = clip(128 + QUANT g_n, 0, 255)`` (uint8 warps and differences are several times
     faster than float ones; one grey level is 1/QUANT = 0.025 normalised units).
     """
-    g = cv2.resize(gray, size, interpolation=cv2.INTER_AREA).astype(np.float32)
+    if (gray.shape[1], gray.shape[0]) != size:
+        gray = np.asarray(cv2.resize(gray, size, interpolation=cv2.INTER_AREA), np.uint8)
+    g = gray.astype(np.float32)
     mu = cv2.boxFilter(g, -1, window, borderType=cv2.BORDER_REFLECT)
     sq = cv2.boxFilter(g * g, -1, window, borderType=cv2.BORDER_REFLECT)
     # std = sqrt(E[g^2] - E[g]^2);  g_n = (g - mean) / (std + floor)
@@ -463,19 +466,19 @@ class _KeyImage:
     normalized: NDArray[np.uint8]
 
 
-class MultiBaselineSweepCue(Cue):
+class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
     """Drop-off and overhang evidence from a multi-baseline horizontal-plane sweep and per-cell height filters."""
 
     name = "multibaseline_sweep"
-    Config = MultiBaselineSweepConfig
     needs_motion = True
 
-    def __init__(self, config: CueConfig, setup: CueSetup) -> None:
+    def __init__(self, config: MultiBaselineSweepConfig, setup: CueSetup) -> None:
         super().__init__(config, setup)
-        if not isinstance(config, MultiBaselineSweepConfig):
-            raise TypeError(f"multibaseline_sweep: expected MultiBaselineSweepConfig, got {type(config).__name__}")
         self.cfg = config
-        self.work = work_camera(setup.camera, config.work_scale)
+        cam = setup.camera
+        self.work = work_camera(
+            cam, (min(1.0, config.work_size[0] / cam.width), min(1.0, config.work_size[1] / cam.height))
+        )
         self.size = (self.work.width, self.work.height)
         btc = setup.base_T_cam
         c = float(btc[2, 3])
@@ -508,6 +511,9 @@ class MultiBaselineSweepCue(Cue):
         self.last: SweepVolume | None = None
         self.stage_ms: dict[str, float] = {}
 
+    def requests(self) -> tuple[ProductRequest, ...]:
+        return (GrayImageRequest(*self.size),)
+
     def reset(self) -> None:
         self.keyframes.reset()
         self.low.reset()
@@ -518,14 +524,17 @@ class MultiBaselineSweepCue(Cue):
 
     def observe(self, ctx: FrameContext) -> CueObservation | None:
         cfg = self.cfg
+        self.last = None
+        if not ctx.pose_vouched:
+            # a held guess of the pose: no keyframe may be anchored at it, nothing is matched
+            return None
         pose = np.asarray(ctx.odom_T_base, np.float64)
         cov = None if ctx.motion is None else ctx.motion.covariance
         self.keyframes.advance(pose, cov)
-        self.last = None
-        if not self.keyframes.due(pose) or self.row0 >= self.work.height:
+        if ctx.gated is not None or not self.keyframes.due(pose) or self.row0 >= self.work.height:
             return None
         t0 = time.perf_counter()
-        gray, cur = normalize(ctx.frame.gray, self.size, cfg.norm_window, cfg.texture_floor)
+        gray, cur = normalize(ctx.products.gray(*self.size), self.size, cfg.norm_window, cfg.texture_floor)
         refs = self.keyframes.references(pose)
         self.keyframes.insert(ctx.frame.index, pose, lambda: _KeyImage(cur))
         self.stage_ms = {"normalize": 1e3 * (time.perf_counter() - t0)}

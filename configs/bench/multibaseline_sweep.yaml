@@ -3,4 +3,4 @@
 version: 1
 odometry: {sources: [{kind: external}]}
 cues:
-  - {name: multibaseline_sweep}
+  - {cue: multibaseline_sweep}

@@ -64,7 +64,8 @@ def main(seq_dir: Path, n_frames: int) -> None:
         print(f"| {k} | {np.median(v):.2f} |")
     ran = [t for t in total if t > 0.5] or [0.0]
     print(
-        f"\nCPU ms per frame, mean over all frames: {np.mean(total):.2f}; median over the frames it ran: {np.median(ran):.2f}"
+        f"\nCPU ms per frame, mean over all frames: {np.mean(total):.2f}; "
+        f"median over the frames it ran: {np.median(ran):.2f}"
     )
 
 
