@@ -1,75 +1,13 @@
-"""Multi-baseline plane sweep over horizontal planes, with per-cell height filters.
+"""Multi-baseline plane sweep over horizontal planes with per-cell height filters: drop-offs and overhangs.
 
 The current frame is matched against several earlier keyframes chosen by baseline
-(:mod:`monohazard.cues.keyframes`, default targets 0.15 / 0.3 / 0.5 m back along the path),
-over horizontal hypothesis planes ``z = h_k`` of the current base frame below and above the
-floor (a table top at 0.75 m lies below a 1 m camera's horizon, so the image row alone cannot
-tell it from a drop-off: only the plane height can).
+(:mod:`monohazard.cues.keyframes`) over horizontal planes below and above the floor; the
+costs of all keyframes are summed in the planes' inverse distance (Okutomi & Kanade), a
+uniqueness test and an epipolar-gradient test keep only unambiguous heights, and the heights
+feed per-cell support-height filters (:mod:`monohazard.grids.height_filter`) whose posteriors,
+sent as changes, are the cue's drop-off and overhang evidence.
 
-Geometry
---------
-With ``(R, t) = refcam_T_cam`` (current camera into the keyframe's), the plane ``z = h`` is
-``n^T X = d`` in current camera coordinates, ``n = base_R_cam^T e_z``, ``d = h - c`` with the
-camera height ``c``; the plane induces ``H = K (R + t n^T / d) K^-1`` from current to keyframe
-pixels. Along a pixel's ray the plane's inverse distance is proportional to ``q = 1 / (c - h)``
-and the image parallax is close to linear in q: q is the sweep parameter (Okutomi & Kanade's
-inverse distance), so one q means one 3D point on every keyframe's epipolar line and the costs
-of all keyframes can be summed in it: a periodic texture that matches a wrong plane at one
-baseline does not at the others.
-
-Cost
-----
-Images are resized to a work size that keeps more rows than columns (``work_size``, default
-200 x 240 px, i.e. 0.31 x 0.5 of 640 x 480: forward motion moves floor points mostly
-vertically, and a 15 cm drop 3 m ahead moves by ~1 px per 30 cm of travel at half vertical resolution) and locally normalised,
-``g_n = (g - mean_w(g)) / (std_w(g) + texture_floor)``, which removes local gain and offset
-(exposure changes; the sum of absolute differences of such patches behaves like 1 - ZNCC). The
-cost of plane k is the mean over keyframes j of ``min(|g_n - warp_jk(g_n^j)|, truncation)``,
-box-filtered over ``cost_window`` (images quantised to uint8, :func:`normalize`). Pixels the
-warp takes outside a keyframe get the truncated cost for it.
-
-Only the region that matters is computed: rows whose ray meets the highest plane within
-``max_range``; the rest of the image gives no evidence.
-
-Per pixel
----------
-Best plane ``k*`` (cost ``c1``), best non-adjacent rival ``c2`` (``|k - k*| >= 2``).
-Accepted when ``c1 <= max_cost``, ``c1 <= rel_cost * median(c1)`` (this frame's noise),
-``c2 - c1 >= min_margin`` and ``c1 <= uniqueness * c2`` (the uniqueness test: a flat or
-double-minimum cost curve says nothing), and the patch has gradient along the epipolar direction: the box mean of
-``|grad g . e|`` (``e`` the unit epipolar direction toward the longest-baseline keyframe's
-epipole) must reach ``min_epipolar_gradient`` grey levels per work pixel. The minimum is
-refined by a parabola in q through ``k* - 1, k*, k* + 1``; its curvature ``a`` gives
-``sigma_q = sqrt(cost_noise / a)``, ``sigma_h = sigma_q / q^2`` (``h = c - 1 / q``).
-
-Evidence (through :class:`~monohazard.grids.height_filter.HeightFilter`)
------------------------------------------------------------------------
-Accepted points go to two per-cell height filters: ``low`` (heights below ``band_min``:
-floor and below-floor surfaces) at their footprint, and ``band`` (heights in the overhang
-band) at their footprint. A below-floor point also proves the floor missing where its ray
-passed z = 0: the ray from its floor crossing toward the footprint (at most
-``max_drop_segment``) feeds ``low`` with the point's height; unaccepted pixels between a
-floor pixel and a below-floor pixel above it in one column get the below-floor height at
-their floor crossing (``edge_fill``: the cost window straddling a lip rejects them). Band
-readings whose footprint range is uncertain by more than ``max_footprint_sigma``
-(``sigma_r = r sigma_h / |c - z|``: surfaces near the camera's height) are dropped, and so
-are band readings of structure that stands on the floor: the nearest floor pixel below one in
-its image column must lie at least ``standing_margin + 2 sigma_r`` beyond its footprint
-(a table top has the floor under it far behind; a wall, a box or a chair meets the floor at
-its own footprint). The LLRs come from the filters'
-posteriors, not from the readings::
-
-    p_drop = P(support < -floor_tolerance)                    (low filter)
-    llr_drop = clip(logit(p_drop), drop_llr_min, drop_llr_max) * min(1, n / confirm_count)
-    p_over = P(band_min <= support <= band_max)               (band filter)
-    llr_over = clip(logit(p_over), 0, over_llr_max) * min(1, n / confirm_count)
-    llr_over = over_free_llr  on cells whose low filter says floor and band filter is empty
-
-and the cue sends the grid only the change of each cell's LLR since it last sent one
-(:class:`~monohazard.grids.height_filter.EvidenceLedger`): the grid then holds the cue's
-posterior log-odds, and a wrong pixel repeated every frame cannot sum into certainty.
-The cue runs when a new keyframe is due (every ``keyframes.spacing`` of travel), so the
-evidence per metre of path does not depend on the frame rate either.
+The method, its equations and its measured behaviour: docs/CUES.md (``multibaseline_sweep``).
 """
 
 from __future__ import annotations
