@@ -447,7 +447,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         self.band = HeightFilter(config.evidence.filter)
         self.ledger = {HazardClass.DROPOFF: EvidenceLedger(), HazardClass.OVERHANG: EvidenceLedger()}
         self.last: SweepVolume | None = None
-        self.stage_ms: dict[str, float] = {}
+        self.stage_ms: dict[str, float] = {}  # wall ms of the stages of the last run
 
     def requests(self) -> tuple[ProductRequest, ...]:
         return (GrayImageRequest(*self.size),)

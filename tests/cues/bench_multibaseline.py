@@ -58,7 +58,7 @@ def main(seq_dir: Path, n_frames: int) -> None:
             stages.setdefault(k, []).append(v)
     runs = len(next(iter(stages.values()), []))
     print(f"{seq_dir.name}: {len(frames)} frames, {camera.width}x{camera.height}, cue ran on {runs} frames")
-    print("| stage | median ms per run (wall) |")
+    print("| stage | median CPU ms per run |")
     print("|---|---|")
     for k, v in stages.items():
         print(f"| {k} | {np.median(v):.2f} |")
