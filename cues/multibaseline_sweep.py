@@ -427,6 +427,16 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
                 f"(camera_clearance {config.camera_clearance}); need at least 4"
             )
         self._plane_heights = np.asarray(self.planes, np.float64)
+        # lens distortion: the work image is undistorted onto the work pinhole (same K, no dist);
+        # distortion acts on normalised coordinates, so the work-size K with the same coefficients
+        # describes the downsized distorted image
+        self._undistort: tuple[NDArray[np.int16], NDArray[np.uint16]] | None = None
+        if cam.has_distortion:
+            Kw = self.work.K
+            m1, m2 = cv2.initUndistortRectifyMap(
+                Kw, np.asarray(cam.dist, np.float64), None, Kw, self.size, cv2.CV_16SC2
+            )
+            self._undistort = (np.asarray(m1, np.int16), np.asarray(m2, np.uint16))
         self.keyframes: KeyframeBuffer[_KeyImage] = KeyframeBuffer(config.keyframes, btc)
         wc = self.work
         vs, us = np.mgrid[0 : wc.height, 0 : wc.width].astype(np.float64)
@@ -472,7 +482,10 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         if ctx.gated is not None or not self.keyframes.due(pose) or self.row0 >= self.work.height:
             return None
         t0 = time.perf_counter()
-        gray, cur = normalize(ctx.products.gray(*self.size), self.size, cfg.norm_window, cfg.texture_floor)
+        small = ctx.products.gray(*self.size)
+        if self._undistort is not None:
+            small = np.asarray(cv2.remap(small, *self._undistort, interpolation=cv2.INTER_LINEAR), np.uint8)
+        gray, cur = normalize(small, self.size, cfg.norm_window, cfg.texture_floor)
         refs = self.keyframes.references(pose)
         self.keyframes.insert(ctx.frame.index, pose, lambda: _KeyImage(cur))
         self.stage_ms = {"normalize": 1e3 * (time.perf_counter() - t0)}

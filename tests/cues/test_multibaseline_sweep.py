@@ -261,3 +261,22 @@ def test_registered_and_config_errors() -> None:
     with pytest.raises(ValueError, match="planes lie below the camera"):
         MultiBaselineSweepCue(MultiBaselineSweepConfig(heights=(-0.3, -0.1, 0.0, 0.25, 0.5, 0.7)), low)
     assert work_camera(CAMERA, (0.5, 0.5)).width == 320
+
+
+def test_lens_distortion_is_removed_on_the_work_image() -> None:
+    """The work image is resampled onto the undistorted work pinhole: map(p_u) = distort(p_u)."""
+    dist = (-0.25, 0.08, 0.001, -0.001, 0.0)
+    cam = PinholeCamera(fx=CAMERA.fx, fy=CAMERA.fy, cx=CAMERA.cx, cy=CAMERA.cy, width=640, height=480, dist=dist)
+    cue = MultiBaselineSweepCue(MultiBaselineSweepConfig(), CueSetup(camera=cam, mounting=MOUNTING, resolution=0.05))
+    assert cue._undistort is not None
+    wc = cue.work
+    m1, m2 = cue._undistort
+    fx, fy = cv2.convertMaps(m1, m2, cv2.CV_32FC1)
+    rng = np.random.default_rng(1)
+    for u, v in rng.uniform([10, 10], [wc.width - 10, wc.height - 10], (20, 2)):
+        iu, iv = round(u), round(v)
+        x = np.array([[(iu - wc.cx) / wc.fx, (iv - wc.cy) / wc.fy, 1.0]])
+        d, _ = cv2.projectPoints(x, np.zeros(3), np.zeros(3), wc.K, np.asarray(dist))
+        assert abs(fx[iv, iu] - d[0, 0, 0]) < 0.05 and abs(fy[iv, iu] - d[0, 0, 1]) < 0.05
+    plain = MultiBaselineSweepCue(MultiBaselineSweepConfig(), SETUP)
+    assert plain._undistort is None
