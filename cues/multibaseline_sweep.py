@@ -105,7 +105,7 @@ class MultiBaselineSweepConfig(CueConfig):
     min_margin: float = Field(default=0.06, ge=0, le=3, description="least cost gap to non-adjacent planes")
     uniqueness: float = Field(default=0.85, gt=0, le=1, description="best cost must be <= this x the rival's")
     min_epipolar_gradient: float = Field(
-        default=3.0, ge=0, le=100, description="least mean |gradient . epipolar direction| (grey/px)"
+        default=1.0, ge=0, le=100, description="least mean |gradient . epipolar direction| (grey/px)"
     )
     cost_noise: float = Field(default=0.01, gt=0, le=1, description="cost std for the height uncertainty")
     max_sigma_height: float = Field(default=0.15, gt=0, le=2, description="less certain readings are dropped (m)")
