@@ -32,10 +32,7 @@ odometry:
 cues:                        # every monocular cue but box_model on (docs/CUES.md); weights per cue and class
   # Overhang weights: only the flow discontinuity's overhang evidence is trustworthy so far
   # (BENCHMARKS.md); the 3D cues' overhang evidence is off until it is.
-  - cue: multibaseline_sweep # keyframes by baseline, multi-baseline sweep, per-cell height filters: carries the drop-off layer
-    weight: {dropoff: 1.0, overhang: 0.0}  # its overhang evidence: precision 0.26 on standard (BENCHMARKS.md), off
-  - cue: plane_sweep        # the single-pair sweep it replaces (BENCHMARKS.md, issue 12 section)
-    enabled: false
+  - cue: plane_sweep        # dense sweep over horizontal planes with the known motion: carries the drop-off layer
     weight: {dropoff: 1.0, overhang: 0.0}
   - cue: epipolar_depth     # per-feature inverse-depth Kalman filters -> point sensor model
     weight: {dropoff: 0.3, overhang: 0.0}
