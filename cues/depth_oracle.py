@@ -30,7 +30,9 @@ class DepthOracleCue(Cue[DepthOracleConfig]):
     def __init__(self, config: DepthOracleConfig, setup: CueSetup) -> None:
         super().__init__(config, setup)
         self.cfg = config
-        self.model = PointEvidenceModel(config.evidence, setup.band_min, setup.band_max, setup.resolution)
+        self.model = PointEvidenceModel(
+            config.evidence, setup.band_min, setup.band_max, setup.resolution, setup.max_range
+        )
 
     def reset(self) -> None:
         self.model.reset()
