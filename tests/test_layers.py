@@ -47,11 +47,7 @@ FLOORS: list[tuple[str, ...]] = [
 
 #: Known violations, each owned by the helper who is removing it: (importer prefix, imported prefix).
 #: Empty when every floor is clean. Do not add entries to silence a new violation: fix the import.
-KNOWN_VIOLATIONS: set[tuple[str, str]] = {
-    # owned by helper `evidence`: HazardClass moves from cues.base into monohazard.grids (issue 10 item 2)
-    ("monohazard.grids.rolling", "monohazard.cues.base"),
-    ("monohazard.grids.image_grid", "monohazard.cues.base"),
-}
+KNOWN_VIOLATIONS: set[tuple[str, str]] = set()
 
 
 def floor_of(module: str) -> int | None:
