@@ -130,6 +130,14 @@ class VisualOdometryConfig(FeatureParams):
         "fit is taken and re-seeds the smoother: the motion prior is wrong for this platform (a car accelerates "
         "faster than the wheelchair prior allows) and must not hold the estimate still",
     )
+    min_parallax_px: float = Field(
+        default=1.0,
+        ge=0,
+        description="a floor fit whose inliers moved less than this (median, px) but more than the inlier "
+        "distance is not valid: so little floor parallax cannot tell the floor from a wall or another plane "
+        "(a 1.65 m camera whose nearest floor is 6 m away, at 5 cm per frame); below the inlier distance the "
+        "robot is taken as standing still",
+    )
     consistency_px: float = Field(
         default=2.0,
         gt=0,
@@ -389,15 +397,29 @@ class VisualOdometry:
         err = floor_reprojection_errors(self.camera, self.base_T_cam, D, prev_uv[inl], curr_uv[inl])
         return float(np.nanmedian(err)) if np.isfinite(err).any() else 0.0
 
-    def _invalid_reason(self, fit: FloorFit | None, n_matches: int, flow_px: float, disagreement_px: float) -> str:
+    def _invalid_reason(
+        self,
+        fit: FloorFit | None,
+        prev_uv: FloatArray,
+        curr_uv: FloatArray,
+        flow_px: float,
+        disagreement_px: float,
+    ) -> str:
         """Why this frame's increment is not a measurement ("" when it is one)."""
         cfg = self.config
         if self.band.rows == 0:
             return "no floor in view: the floor band is empty for this camera and mounting"
         if fit is None or fit.motion is None:
             why = fit.reason if fit is not None else "no floor fit"
-            moved = f"; floor features moved {flow_px:.1f} px (median)" if n_matches and flow_px > 0 else ""
-            return f"floor tracking failed ({why}){moved}: the increment is the motion prior's prediction"
+            flow = f"; floor features moved {flow_px:.1f} px (median)" if len(prev_uv) and flow_px > 0 else ""
+            return f"floor tracking failed ({why}){flow}: the increment is the motion prior's prediction"
+        inl = fit.motion.inliers
+        moved = float(np.median(np.hypot(*(curr_uv[inl] - prev_uv[inl]).T))) if inl.any() else 0.0
+        if self.floor_params.ransac_threshold < moved < cfg.min_parallax_px:
+            return (
+                f"too little floor parallax: the floor inliers moved {moved:.2f} px (median), need "
+                f"{cfg.min_parallax_px:g} px to tell the floor from other planes"
+            )
         if disagreement_px > cfg.consistency_px and flow_px > cfg.consistency_px:
             return (
                 f"the smoothed motion disagrees with the floor fit (inliers off by {disagreement_px:.1f} px, "
@@ -449,7 +471,7 @@ class VisualOdometry:
         self._odom_T_base = self._odom_T_base @ prev_T_curr
         flow_px = float(np.median(np.hypot(*(curr_uv - prev_uv).T))) if len(prev_uv) else 0.0
         disagreement = 0.0 if meas is None else self._disagreement_px(D, fit, prev_uv, curr_uv)
-        reason = self._invalid_reason(fit, len(prev_uv), flow_px, disagreement)
+        reason = self._invalid_reason(fit, prev_uv, curr_uv, flow_px, disagreement)
         info = {
             "floor_matches": float(len(prev_uv)),
             "floor_points": float(fit.floor_points),

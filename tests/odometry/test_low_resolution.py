@@ -153,3 +153,18 @@ def test_camera_effects_are_seeded() -> None:
     np.testing.assert_array_equal(a, b)
     # noise variance ~ shot_gain * I + read^2 on the flat direction (rows are equal before the noise)
     assert 2.0 < float(np.std(a[:, 128].astype(float))) < 12.0
+
+
+def test_too_little_parallax_is_invalid_but_standing_still_is_not() -> None:
+    from monohazard.odometry.floor_motion import FloorFit, PlanarMotion
+
+    vo = VisualOdometry(VisualOdometryConfig(), ROAD_CAMERA, ROAD_MOUNTING)
+    prev = np.column_stack([np.linspace(50, 350, 20), np.full(20, 110.0)])
+    motion = PlanarMotion(np.eye(3), np.eye(3) * 1e-6, np.ones(20, bool), 0.1)
+    fit = FloorFit(motion, floor_points=20)
+    small = vo._invalid_reason(fit, prev, prev + np.array([0.0, 0.8]), 0.8, 0.0)
+    assert small.startswith("too little floor parallax: the floor inliers moved 0.80 px")
+    assert vo._invalid_reason(fit, prev, prev + np.array([0.0, 0.2]), 0.2, 0.0) == ""  # standing still
+    assert vo._invalid_reason(fit, prev, prev + np.array([0.0, 3.0]), 3.0, 0.0) == ""  # enough parallax
+    off = vo._invalid_reason(fit, prev, prev + np.array([0.0, 3.0]), 3.0, 2.5)
+    assert off.startswith("the smoothed motion disagrees with the floor fit (inliers off by 2.5 px")
