@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
@@ -265,10 +267,33 @@ class OdometryChain:
         return result
 
 
+class LazySource:
+    """A fallback source built on its first use, so its cost (the VO's GTSAM import and set-up) is only
+    paid when the sources before it fail (e.g. the default chain external -> vo on an input with poses)."""
+
+    def __init__(self, name: str, factory: Callable[[], OdometrySource]) -> None:
+        self.name = name
+        self._factory = factory
+        self.source: OdometrySource | None = None
+
+    def update(self, frame: Frame) -> MotionEstimate:
+        if self.source is None:
+            self.source = self._factory()
+        return self.source.update(frame)
+
+    def reset(self) -> None:
+        if self.source is not None:
+            self.source.reset()
+
+
 def build_odometry(config: OdometryConfig, camera: PinholeCamera, mounting: Mounting) -> OdometryChain:
-    """Instantiate the configured sources (in fallback order)."""
+    """Instantiate the configured sources (in fallback order); a visual odometry behind another source is
+    built lazily unless ``keep_warm`` runs it every frame anyway."""
     sources: list[OdometrySource] = []
     for sc in config.sources:
+        if isinstance(sc, VisualOdometryConfig) and sources and not config.keep_warm:
+            sources.append(LazySource(VisualOdometry.name, partial(VisualOdometry, sc, camera, mounting)))
+            continue
         if isinstance(sc, ExternalPosesConfig):
             sources.append(ExternalPoses(sc, mounting))
         elif isinstance(sc, ImageTransformConfig):

@@ -49,27 +49,52 @@ def write_pgm(path: Path, image: NDArray[np.uint8]) -> None:
 
 
 def read_pgm(path: Path) -> NDArray[np.uint8]:
-    """Read a binary PGM (P5, maxval 255) written by :func:`write_pgm`."""
+    """Read a binary PGM (P5, maxval 255) written by :func:`write_pgm`.
+
+    The header is ``P5``, width, height, maxval separated by whitespace (``#`` comments allowed),
+    then exactly one whitespace byte: pixel bytes that happen to be whitespace (9..13, 32) are
+    data, not separators.
+    """
     data = path.read_bytes()
-    parts = data.split(maxsplit=4)
-    if len(parts) < 5 or parts[0] != b"P5" or parts[3] != b"255":
+    tokens: list[bytes] = []
+    i = 0
+    while len(tokens) < 4 and i < len(data):
+        c = data[i : i + 1]
+        if c == b"#":
+            while i < len(data) and data[i : i + 1] not in (b"\n", b"\r"):
+                i += 1
+        elif c.isspace():
+            i += 1
+        else:
+            j = i
+            while j < len(data) and not data[j : j + 1].isspace():
+                j += 1
+            tokens.append(data[i:j])
+            i = j
+    if len(tokens) < 4 or tokens[0] != b"P5" or tokens[3] != b"255":
         raise InputError(path, "expected a binary PGM (P5) with maxval 255")
-    w, h = int(parts[1]), int(parts[2])
-    pix = np.frombuffer(parts[4][: w * h], np.uint8)
+    w, h = int(tokens[1]), int(tokens[2])
+    pix = np.frombuffer(data[i + 1 : i + 1 + w * h], np.uint8)  # one whitespace byte after maxval
     if pix.size != w * h:
         raise InputError(path, f"truncated PGM: expected {w * h} pixels, got {pix.size}")
     return pix.reshape(h, w)
 
 
 def write_occupancy_map(
-    stem: Path, occupancy: NDArray[np.int8], resolution: float, origin_xy: tuple[float, float]
+    stem: Path,
+    occupancy: NDArray[np.int8],
+    resolution: float,
+    origin_xy: tuple[float, float],
+    frame_id: str = "odom",
 ) -> Path:
     """Write an OccupancyGrid as a map_server map in ``mode: raw``.
 
     Raw mode stores the OccupancyGrid value itself in each pixel (0..100, 255 = -1 unknown),
-    so ``nav2_map_server`` reloads exactly the published grid. Grid row 0 (lowest y) becomes
-    the bottom PGM row; ``origin`` is the lower-left corner in the odom frame.
-    Returns the YAML path.
+    so ``nav2_map_server`` and ROS 1 ``map_server`` reload exactly the published grid
+    (docs/COSTMAP.md). Grid row 0 (lowest y) becomes the bottom PGM row; ``origin`` is the
+    lower-left corner in ``frame_id``'s frame. Neither map_server reads a frame from the YAML
+    (both publish in their ``frame_id`` parameter, default "map"), so the frame is written as a
+    comment that says which parameter to set. Returns the YAML path.
     """
     stem.parent.mkdir(parents=True, exist_ok=True)
     pix = np.where(occupancy < 0, 255, occupancy).astype(np.uint8)
@@ -83,10 +108,14 @@ def write_occupancy_map(
         "negate": 0,
         "occupied_thresh": 0.65,
         "free_thresh": 0.25,
-        "frame_id": "odom",
     }
+    header = (
+        f"# monohazard hazard map, frame {frame_id!r}: map_server ignores frames in this file; start it\n"
+        f"# with the parameter frame_id:={frame_id} (ROS 1: _frame_id:={frame_id}). mode: raw keeps the\n"
+        "# OccupancyGrid values (-1 unknown, 0 free, 1..99 graded, 100 lethal); see docs/COSTMAP.md.\n"
+    )
     out = stem.with_suffix(".yaml")
-    atomic_write_bytes(out, yaml.safe_dump(meta, sort_keys=False).encode())
+    atomic_write_bytes(out, (header + yaml.safe_dump(meta, sort_keys=False)).encode())
     return out
 
 
