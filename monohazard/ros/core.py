@@ -13,6 +13,16 @@ pipeline's odom frame is the base at the first processed frame; the core places 
 robot's own odom frame (:class:`AnchoredOdometry`), so the published grids are
 axis-aligned in the ``odom_frame`` the planner uses. The core is not thread-safe: a front
 end calls it under one lock.
+
+Input safeguards are the offline runner's (``monohazard run``), the same functions: the
+camera is refused unless :func:`~monohazard.io.validate.check_camera` accepts it; images of
+another size than calibrated (:func:`~monohazard.io.validate.check_camera_matches_image`),
+with a non-finite, duplicated or backward stamp (:class:`~monohazard.io.validate.StampGate`)
+or that the cues cannot read (:class:`~monohazard.io.validate.ImageQualityGate`: dark,
+over-exposed, uniform, blurred, noisy, repeated) are skipped, counted in
+:class:`NodeCounters` and logged at WARNING (1st, 10th, 100th... time); frames of a
+distorted camera are undistorted (:func:`~monohazard.io.readers.prepare.undistort_frame`)
+and the pipeline gets the pinhole camera.
 """
 
 from __future__ import annotations
@@ -32,12 +42,20 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from monohazard.config import LoadedConfig, MonohazardConfig, default_config_path, parse_config
 from monohazard.cues.registry import default_registry
-from monohazard.errors import ConfigError
+from monohazard.errors import ConfigError, GeometryError
 from monohazard.frame import Frame
 from monohazard.fusion.pipeline import FrameResult, HazardPipeline
 from monohazard.fusion.runner import grid_arrays, write_maps
-from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.geometry.camera import Mounting, PinholeCamera, Undistorter
 from monohazard.geometry.transforms import interpolate, invert, se2_from_se3, se3_from_se2
+from monohazard.io.readers.prepare import undistort_frame
+from monohazard.io.validate import (
+    FrameRejectedError,
+    ImageQualityGate,
+    StampGate,
+    check_camera,
+    check_camera_matches_image,
+)
 from monohazard.odometry.base import MotionEstimate
 from monohazard.odometry.chain import OdometryChain
 from monohazard.odometry.external import ExternalPosesConfig
@@ -244,7 +262,9 @@ class NodeCounters:
     images: int = 0
     processed: int = 0
     before_camera_info: int = 0
-    stamp_not_increasing: int = 0
+    stamp_rejected: int = 0  # non-finite, duplicated or backward stamp (StampGate)
+    wrong_size: int = 0  # image size is not the calibration's
+    quality_rejected: int = 0  # dark, over-exposed, uniform, blurred, noisy, repeated (ImageQualityGate)
     without_pose: int = 0
 
 
@@ -257,18 +277,27 @@ class HazardNodeCore:
         The node's configuration (file + ROS parameter overrides).
     settings : NodeSettings
     camera : PinholeCamera, optional
-        The intrinsics when they do not come from ``camera_info`` (the config names a
-        file or inline values); otherwise call :meth:`set_camera` with the first
-        ``camera_info`` before images are processed.
+        The calibrated intrinsics (with their distortion) when they do not come from
+        ``camera_info`` (the config names a file or inline values); otherwise call
+        :meth:`set_camera` with the first ``camera_info`` before images are processed.
+    camera_source : str
+        Where ``camera`` came from, named in its errors.
 
     Raises
     ------
     ConfigError
         When the configuration cannot run live (a cue needs depth images; ``pose_source:
-        none`` with only external poses in the odometry chain).
+        none`` with only external poses in the odometry chain), or for a camera that
+        :func:`check_camera` refuses.
     """
 
-    def __init__(self, loaded: LoadedConfig, settings: NodeSettings, camera: PinholeCamera | None = None) -> None:
+    def __init__(
+        self,
+        loaded: LoadedConfig,
+        settings: NodeSettings,
+        camera: PinholeCamera | None = None,
+        camera_source: str = "camera",
+    ) -> None:
         cfg = loaded.config
         self.loaded = loaded
         self.settings = settings
@@ -296,9 +325,12 @@ class HazardNodeCore:
         self.pending: deque[tuple[int, NDArray[np.uint8], NDArray[np.uint8], str]] = deque()
         self.counters = NodeCounters()
         self.pipeline: HazardPipeline | None = None
-        self._last_stamp_ns: int | None = None
+        self.calibrated_camera: PinholeCamera | None = None
+        self.undistorter: Undistorter | None = None
+        self.stamp_gate = StampGate()
+        self.quality_gate = ImageQualityGate()
         if camera is not None:
-            self.set_camera(camera)
+            self.set_camera(camera, camera_source)
 
     @classmethod
     def from_parameters(cls, params: dict[str, Any], source: str = "~") -> HazardNodeCore:
@@ -308,25 +340,41 @@ class HazardNodeCore:
         camera = None
         if loaded.config.camera.camera_info not in (None, "auto") or loaded.config.camera.fx is not None:
             camera = loaded.config.camera.resolve(loaded.source, None)
-        return cls(loaded, settings, camera)
+        return cls(loaded, settings, camera, f"{loaded.source} (camera section)")
 
     @property
     def camera(self) -> PinholeCamera | None:
+        """The pipeline's camera: the calibration's intrinsics without distortion (frames are undistorted)."""
         return self.pipeline.camera if self.pipeline is not None else None
 
-    def set_camera(self, camera: PinholeCamera) -> bool:
-        """Set the intrinsics (the first ``camera_info``); returns True when they changed.
+    def set_camera(self, camera: PinholeCamera, source: str = "camera_info") -> bool:
+        """Set the calibrated intrinsics (the first ``camera_info``); returns True when they changed.
 
-        A later, different calibration restarts the pipeline (grids cleared) and is logged.
+        A later, different calibration restarts the pipeline (grids cleared, gates reset) and
+        is logged.
+
+        Raises
+        ------
+        ConfigError
+            ``<source>: camera_info.<field>: ...`` for intrinsics :func:`check_camera` refuses
+            or distortion coefficients the model does not take; the node keeps its previous
+            camera.
         """
-        if self.pipeline is not None and self.pipeline.camera == camera:
+        if self.calibrated_camera == camera:
             return False
+        check_camera(camera, source)
+        try:
+            undistorter = Undistorter(camera)
+        except GeometryError as exc:
+            raise ConfigError(source, f"camera_info.distortion_coefficients: {exc}") from exc
         if self.pipeline is not None:
             log.warning("camera_info changed to %s: the hazard grids restart", camera)
-        pipe = HazardPipeline(self.loaded, camera, self.mounting)
+        pipe = HazardPipeline(self.loaded, undistorter.camera, self.mounting)
         pipe.odometry = AnchoredOdometry(pipe.odometry, self.mounting)
         self.pipeline = pipe
-        self._last_stamp_ns = None
+        self.calibrated_camera, self.undistorter = camera, undistorter
+        self.stamp_gate = StampGate(last=self.stamp_gate.last)  # stamps must still increase
+        self.quality_gate = ImageQualityGate()
         return True
 
     def write_outputs(self, out_dir: Path) -> bool:
@@ -346,24 +394,31 @@ class HazardNodeCore:
         return self._drain()
 
     def add_image(
-        self, stamp_ns: int, bgr: NDArray[np.uint8], gray: NDArray[np.uint8], source: str = "image"
+        self, stamp_ns: float, bgr: NDArray[np.uint8], gray: NDArray[np.uint8], source: str = "image"
     ) -> list[FrameOutput]:
-        """Add a decoded image; returns the outputs of every image processed now (in stamp order)."""
+        """Add a decoded image (stamp in ns); returns the outputs of every image processed now (in stamp order).
+
+        Images before the camera is known, of another size than calibrated, or with a stamp
+        :class:`StampGate` refuses (non-finite, not after the previous image's) are dropped
+        here; the image-quality gate runs when the image is processed.
+        """
+        index = self.counters.images
         self.counters.images += 1
-        if self.pipeline is None:
+        if self.pipeline is None or self.calibrated_camera is None:
             self.counters.before_camera_info += 1
             _log_counted(self.counters.before_camera_info, "%s: image before the first camera_info: dropped", source)
             return []
-        newest = self.pending[-1][0] if self.pending else self._last_stamp_ns
-        if newest is not None and stamp_ns <= newest:
-            self.counters.stamp_not_increasing += 1
-            _log_counted(
-                self.counters.stamp_not_increasing,
-                "%s: image stamp %d ns not after the previous image's %d ns: dropped",
-                source,
-                stamp_ns,
-                newest,
-            )
+        try:
+            check_camera_matches_image(self.calibrated_camera, gray.shape, source)
+        except ConfigError as exc:
+            self.counters.wrong_size += 1
+            _log_counted(self.counters.wrong_size, "image %d: %s: dropped", index, exc)
+            return []
+        try:
+            self.stamp_gate.check(index, float(stamp_ns) / 1e9, source)
+        except FrameRejectedError as exc:
+            self.counters.stamp_rejected += 1
+            _log_counted(self.counters.stamp_rejected, "%s: dropped", exc)
             return []
         self.pending.append((int(stamp_ns), bgr, gray, source))
         return self._drain()
@@ -378,15 +433,28 @@ class HazardNodeCore:
                 if state == "wait" and len(self.pending) <= self.settings.max_pending:
                     break
             self.pending.popleft()
-            out.append(self._process(stamp_ns, bgr, gray, source, pose))
+            done = self._process(stamp_ns, bgr, gray, source, pose)
+            if done is not None:
+                out.append(done)
         return out
 
     def _process(
         self, stamp_ns: int, bgr: NDArray[np.uint8], gray: NDArray[np.uint8], source: str, pose: FloatArray | None
-    ) -> FrameOutput:
-        pipe = self.pipeline
-        if pipe is None:  # pragma: no cover - add_image keeps images out until the camera is known
+    ) -> FrameOutput | None:
+        """Undistort, gate the image quality, process; None when the quality gate refused the image."""
+        pipe, undistorter = self.pipeline, self.undistorter
+        if pipe is None or undistorter is None:  # pragma: no cover - add_image keeps images out until then
             raise RuntimeError("no camera")
+        index = self.counters.processed + self.counters.quality_rejected
+        frame = undistort_frame(
+            Frame(index=index, stamp=stamp_seconds(stamp_ns), image=bgr, gray=gray, source=source), undistorter
+        )
+        try:
+            self.quality_gate.check(index, frame.gray, source)
+        except FrameRejectedError as exc:
+            self.counters.quality_rejected += 1
+            _log_counted(self.counters.quality_rejected, "%s (stamp %.6f s): dropped", exc, stamp_ns / 1e9)
+            return None
         if pose is None and self.settings.pose_source != "none":
             self.counters.without_pose += 1
             _log_counted(
@@ -399,17 +467,9 @@ class HazardNodeCore:
                 stamp_ns / 1e9,
             )
         world_T_cam = None if pose is None else pose @ self.mounting.base_T_cam
-        frame = Frame(
-            index=self.counters.processed,
-            stamp=stamp_seconds(stamp_ns),
-            image=bgr,
-            gray=gray,
-            world_T_cam=world_T_cam,
-            source=source,
-        )
+        frame = replace(frame, index=self.counters.processed, world_T_cam=world_T_cam)
         result = pipe.process(frame)
         self.counters.processed += 1
-        self._last_stamp_ns = stamp_ns
         self.poses.prune(stamp_ns)
         grids = grid_fields(pipe.grid, self.loaded.config.grid.lethal_probability, stamp_ns, self.settings.odom_frame)
         return FrameOutput(stamp_ns, pose is not None, result, grids)

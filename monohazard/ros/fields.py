@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from monohazard.costmap import layer_occupancies
 from monohazard.cues.base import HAZARD_CLASSES
 from monohazard.errors import GeometryError, InputError
-from monohazard.geometry.camera import PinholeCamera
+from monohazard.geometry.camera import PinholeCamera, distortion_from_ros
 from monohazard.geometry.transforms import from_tum
 from monohazard.grids.rolling import HazardGrid
 
@@ -35,9 +35,6 @@ _ENCODINGS: dict[str, tuple[int, int | None]] = {
     "bgra8": (4, cv2.COLOR_BGRA2BGR),
     "rgba8": (4, cv2.COLOR_RGBA2BGR),
 }
-
-# Distortion models whose coefficients OpenCV reads as (k1, k2, p1, p2[, k3, ...]).
-OPENCV_DISTORTION_MODELS = ("plumb_bob", "rational_polynomial")
 
 
 def stamp_seconds(stamp_ns: int) -> float:
@@ -104,26 +101,30 @@ def camera_from_info(
     distortion_model: str,
     source: str = "camera_info",
 ) -> PinholeCamera:
-    """The camera of ``sensor_msgs/CameraInfo`` fields (``K`` row-major 3x3, ``D``).
+    """The calibrated camera of ``sensor_msgs/CameraInfo`` fields (``K`` row-major 3x3, ``D``).
+
+    The distortion is read as the bag reader reads it (:func:`distortion_from_ros`): plumb_bob,
+    rational_polynomial or equidistant; the node undistorts every frame with it. The intrinsics
+    are checked (:func:`~monohazard.io.validate.check_camera`) when the core takes the camera.
 
     Raises
     ------
     InputError
         Naming ``source`` for a zero focal length or size (an uncalibrated camera publishes
-        all-zero ``K``) or a distortion model other than plumb_bob / rational_polynomial
-        with non-zero coefficients.
+        all-zero ``K``), an unsupported distortion model, or a coefficient count the model
+        does not take.
     """
     k = [float(v) for v in K]
     if len(k) != 9:
         raise InputError(source, f"K: expected 9 numbers, got {len(k)}")
-    dist = tuple(float(v) for v in D)
-    if any(d != 0.0 for d in dist) and distortion_model not in OPENCV_DISTORTION_MODELS:
-        raise InputError(
-            source,
-            f"distortion_model {distortion_model!r} not supported; expected one of {list(OPENCV_DISTORTION_MODELS)}",
-        )
     try:
-        return PinholeCamera(fx=k[0], fy=k[4], cx=k[2], cy=k[5], width=int(width), height=int(height), dist=dist)
+        model, dist = distortion_from_ros(distortion_model, [float(v) for v in D])
+    except GeometryError as exc:
+        raise InputError(source, str(exc)) from exc
+    try:
+        return PinholeCamera(
+            fx=k[0], fy=k[4], cx=k[2], cy=k[5], width=int(width), height=int(height), dist=dist, distortion_model=model
+        )
     except GeometryError as exc:
         raise InputError(source, f"{exc} (is the camera calibrated?)") from exc
 

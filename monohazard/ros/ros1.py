@@ -134,16 +134,23 @@ class Ros1HazardNode:
 
     # ------------------------------------------------------------------ callbacks
     def on_camera_info(self, msg: Any) -> None:
+        topic = self._topic("camera_info")
         try:
-            camera = camera_from_info(
-                msg.width, msg.height, msg.K, msg.D, msg.distortion_model, self._topic("camera_info")
-            )
+            camera = camera_from_info(msg.width, msg.height, msg.K, msg.D, msg.distortion_model, topic)
+            with self.lock:
+                changed = self.core.set_camera(camera, topic)
         except MonohazardError as exc:
+            # refused intrinsics: images stay dropped (counted) until a valid camera_info comes
             self.rospy.logerr_throttle(10.0, str(exc))
             return
-        with self.lock:
-            if self.core.set_camera(camera):
-                self.rospy.loginfo("monohazard: camera %dx%d fx=%.2f", camera.width, camera.height, camera.fx)
+        if changed:
+            self.rospy.loginfo(
+                "monohazard: camera %dx%d fx=%.2f distortion %s",
+                camera.width,
+                camera.height,
+                camera.fx,
+                f"{camera.distortion_model} (frames undistorted)" if camera.has_distortion else "none",
+            )
 
     def on_odom(self, msg: Any) -> None:
         s = self.core.settings
@@ -228,7 +235,8 @@ class Ros1HazardNode:
         c = self.core.counters
         return (
             f"monohazard: {c.processed} of {c.images} images processed; dropped {c.before_camera_info} before "
-            f"camera_info, {c.stamp_not_increasing} with non-increasing stamps; {c.without_pose} without a pose; "
+            f"camera_info, {c.stamp_rejected} with a bad stamp (non-finite, duplicated, backward), {c.wrong_size} "
+            f"of the wrong size, {c.quality_rejected} by the image-quality gate; {c.without_pose} without a pose; "
             f"{len(self.core.pending)} still waiting for a pose"
         )
 

@@ -15,8 +15,9 @@ from monohazard.cli import main
 from monohazard.config import default_config_path, load_config, parse_config
 from monohazard.cues.base import HazardClass
 from monohazard.errors import ConfigError, InputError
+from monohazard.frame import Frame
 from monohazard.fusion.runner import write_maps
-from monohazard.geometry.camera import PinholeCamera
+from monohazard.geometry.camera import PinholeCamera, Undistorter
 from monohazard.geometry.transforms import invert, se2, se3_from_se2, to_tum
 from monohazard.grids.rolling import HazardGrid
 from monohazard.io.maps import read_pgm
@@ -37,7 +38,7 @@ from monohazard.ros.fields import (
     transform_from_pose,
 )
 
-CAM = PinholeCamera.from_fov(32, 24, 60.0)
+CAM = PinholeCamera.from_fov(64, 48, 60.0)  # the smallest size check_camera accepts
 
 
 def _no_cue_config() -> object:
@@ -97,10 +98,18 @@ def test_camera_from_info() -> None:
     K = [100.0, 0, 15.5, 0, 101.0, 11.5, 0, 0, 1]
     cam = camera_from_info(32, 24, K, [0.1, 0, 0, 0, 0], "plumb_bob")
     assert (cam.fx, cam.fy, cam.cx, cam.cy, cam.width, cam.height) == (100.0, 101.0, 15.5, 11.5, 32, 24)
-    assert cam.dist == (0.1, 0, 0, 0, 0)
-    assert camera_from_info(32, 24, K, [0.0] * 4, "equidistant").dist == (0.0,) * 4  # no distortion: any model
-    with pytest.raises(InputError, match=r"ci: distortion_model 'equidistant' not supported"):
-        camera_from_info(32, 24, K, [0.1, 0, 0, 0], "equidistant", "ci")
+    assert cam.dist == (0.1, 0, 0, 0, 0) and cam.distortion_model == "plumb_bob"
+    assert camera_from_info(32, 24, K, [0.0] * 4, "equidistant").dist == ()  # all-zero coefficients: no distortion
+    fisheye = camera_from_info(32, 24, K, [0.1, 0, 0, 0], "equidistant", "ci")
+    assert fisheye.distortion_model == "equidistant" and fisheye.dist == (0.1, 0, 0, 0)
+    rational = camera_from_info(32, 24, K, [0.1] + [0.0] * 7, "rational_polynomial")
+    assert rational.distortion_model == "rational_polynomial" and len(rational.dist) == 8
+    with pytest.raises(InputError, match=r"ci: distortion_model: 'kannala' is not supported"):
+        camera_from_info(32, 24, K, [0.1, 0, 0, 0], "kannala", "ci")
+    with pytest.raises(InputError, match=r"ci: camera: equidistant distortion needs 4 coefficients, got 5"):
+        camera_from_info(32, 24, K, [0.1, 0, 0, 0, 0], "equidistant", "ci")
+    with pytest.raises(InputError, match=r"ci: distortion_model: empty but distortion coefficients are given"):
+        camera_from_info(32, 24, K, [0.1, 0, 0, 0, 0], "", "ci")
     with pytest.raises(InputError, match=r"ci: camera: expected positive focal lengths.*is the camera calibrated"):
         camera_from_info(32, 24, [0.0] * 9, [], "", "ci")
     with pytest.raises(InputError, match=r"ci: K: expected 9 numbers, got 4"):
@@ -169,9 +178,12 @@ def test_configs_the_node_cannot_run() -> None:
 
 
 def test_inline_camera_from_config_needs_no_camera_info() -> None:
-    cam = {"camera_info": None, "fx": 20.0, "fy": 20.0, "cx": 15.5, "cy": 11.5, "width": 32, "height": 24}
+    cam = {"camera_info": None, "fx": 40.0, "fy": 40.0, "cx": 31.5, "cy": 23.5, "width": 64, "height": 48}
     core = HazardNodeCore.from_parameters({"camera": cam, "cues": []})
-    assert core.camera is not None and core.camera.fx == 20.0
+    assert core.camera is not None and core.camera.fx == 40.0
+    # the config's camera is checked as the offline runner checks it, naming the config
+    with pytest.raises(ConfigError, match=r"default\.yaml \(camera section\): camera_info\.cx: 70\.0 is outside"):
+        HazardNodeCore.from_parameters({"camera": {**cam, "cx": 70.0}, "cues": []})
 
 
 # ---------------------------------------------------------------- poses
@@ -222,10 +234,10 @@ def test_dropped_images_are_counted() -> None:
     core.set_camera(CAM)
     assert not core.set_camera(CAM)  # same calibration: nothing restarts
     assert core.add_image(20, bgr, gray) == []
-    assert core.add_image(20, bgr, gray) == [] and core.counters.stamp_not_increasing == 1
-    out = core.add_image(30, bgr, gray)  # two waiting, max_pending 1: the oldest goes on without a pose
+    assert core.add_image(20, *_img(1)) == [] and core.counters.stamp_rejected == 1
+    out = core.add_image(30, *_img(2))  # two waiting, max_pending 1: the oldest goes on without a pose
     assert [o.stamp_ns for o in out] == [20] and not out[0].had_pose and core.counters.without_pose == 1
-    assert core.add_image(25, bgr, gray) == [] and core.counters.stamp_not_increasing == 2
+    assert core.add_image(25, *_img(3)) == [] and core.counters.stamp_rejected == 2
 
 
 def test_write_outputs(tmp_path: Path) -> None:
@@ -239,14 +251,126 @@ def test_write_outputs(tmp_path: Path) -> None:
 
 def test_camera_rate_warnings_do_not_flood(caplog: pytest.LogCaptureFixture) -> None:
     core = _core(max_pending=0)
-    bgr, gray = _img()
     with caplog.at_level("WARNING", logger="monohazard.ros.core"):
         for k in range(12):
-            assert len(core.add_image(k + 1, bgr, gray)) == 1
+            assert len(core.add_image(k + 1, *_img(k))) == 1
     # the node's own messages (the odometry chain logs its onset of failures on its own logger)
     msgs = [r.getMessage() for r in caplog.records if r.name == "monohazard.ros.core"]
     assert core.counters.without_pose == 12 and len(msgs) == 2, msgs
     assert "no odom pose (odom -> base_link)" in msgs[0] and msgs[1].endswith("(10 so far)")
+
+
+# ---------------------------------------------------------------- input safeguards (the offline runner's)
+def _core_messages(caplog: pytest.LogCaptureFixture) -> list[str]:
+    return [r.getMessage() for r in caplog.records if r.name == "monohazard.ros.core" and r.levelname == "WARNING"]
+
+
+def test_bad_stamps_are_skipped_and_counted(caplog: pytest.LogCaptureFixture) -> None:
+    core = _core(max_pending=0)
+    with caplog.at_level("WARNING", logger="monohazard.ros.core"):
+        assert len(core.add_image(1_000_000_000, *_img(0))) == 1
+        assert core.add_image(1_000_000_000, *_img(1)) == []  # duplicated
+        assert core.add_image(900_000_000, *_img(2)) == []  # backward
+        assert core.add_image(float("nan"), *_img(3)) == []  # non-finite
+        assert len(core.add_image(1_100_000_000, *_img(4))) == 1  # later again: processed
+    c = core.counters
+    assert (c.images, c.processed, c.stamp_rejected) == (5, 2, 3)
+    msgs = _core_messages(caplog)
+    assert any("frame 1: time stamp 1.000000 duplicates the previous frame's: dropped" in m for m in msgs), msgs
+
+
+def test_stamp_gate_logs_at_1st_10th_100th(caplog: pytest.LogCaptureFixture) -> None:
+    core = _core(max_pending=0)
+    core.add_image(1_000_000_000, *_img(0))
+    with caplog.at_level("WARNING", logger="monohazard.ros.core"):
+        for k in range(12):
+            assert core.add_image(500_000_000, *_img(k + 1)) == []
+    msgs = [m for m in _core_messages(caplog) if "time stamp" in m]
+    assert core.counters.stamp_rejected == 12 and len(msgs) == 2 and msgs[1].endswith("(10 so far)"), msgs
+
+
+@pytest.mark.parametrize("kind", ["too dark", "over-exposed", "without contrast", "blurred", "repeats frame 5"])
+def test_unreadable_images_are_skipped_by_the_quality_gate(kind: str, caplog: pytest.LogCaptureFixture) -> None:
+    core = _core(max_pending=0)
+    for k in range(6):  # the gate's warm-up: its blur reference is the recent frames' detail
+        assert len(core.add_image(k + 1, *_img(k))) == 1
+    bgr, gray = _img(10)
+    bad = {
+        "too dark": (bgr // 12, gray // 12),
+        "over-exposed": (255 - bgr // 12, 255 - gray // 12),
+        "without contrast": (np.full_like(bgr, 128), np.full_like(gray, 128)),
+        "blurred": (cv2.GaussianBlur(bgr, (0, 0), 3.0), cv2.GaussianBlur(gray, (0, 0), 3.0)),
+        "repeats frame 5": _img(5),
+    }[kind]
+    with caplog.at_level("WARNING", logger="monohazard.ros.core"):
+        assert core.add_image(7_000_000, *bad) == []
+    assert core.counters.quality_rejected == 1 and core.counters.processed == 6
+    msgs = [m for m in _core_messages(caplog) if "dropped" in m]
+    assert len(msgs) == 1 and f"frame 6: image {kind}" in msgs[0] and "(stamp 0.007000 s)" in msgs[0], msgs
+    assert len(core.add_image(8_000_000, bgr, gray)) == 1  # a good image after it is processed
+    assert core.counters.processed == 7
+
+
+def test_camera_info_is_checked_as_offline() -> None:
+    core = _core()
+    good = CAM
+    with pytest.raises(ConfigError, match=r"/cam/info: camera_info\.cx: 64\.5 is outside the image \(0\.\.63 px\)"):
+        core.set_camera(PinholeCamera(50.0, 50.0, 64.5, 23.5, 64, 48), "/cam/info")
+    with pytest.raises(ConfigError, match=r"/cam/info: camera_info\.cy: -1\.0 is outside the image"):
+        core.set_camera(PinholeCamera(50.0, 50.0, 31.5, -1.0, 64, 48), "/cam/info")
+    with pytest.raises(ConfigError, match=r"/cam/info: camera_info\.fx: expected a finite number, got inf"):
+        core.set_camera(PinholeCamera(float("inf"), 50.0, 31.5, 23.5, 64, 48), "/cam/info")
+    with pytest.raises(ConfigError, match=r"/cam/info: camera_info\.image_width/image_height: 32x24 is below"):
+        core.set_camera(PinholeCamera(50.0, 50.0, 15.5, 11.5, 32, 24), "/cam/info")
+    with pytest.raises(ConfigError, match=r"camera_info\.distortion_coefficients: expected finite numbers"):
+        core.set_camera(PinholeCamera(50.0, 50.0, 31.5, 23.5, 64, 48, (float("nan"), 0.0, 0.0, 0.0, 0.0)), "/c")
+    with pytest.raises(ConfigError, match=r"/c: camera_info\.distortion_coefficients: camera: plumb_bob distortion"):
+        core.set_camera(PinholeCamera(50.0, 50.0, 31.5, 23.5, 64, 48, (0.1, 0.0, 0.0)), "/c")
+    assert core.camera == good  # the refused calibrations changed nothing
+    with pytest.raises(InputError, match=r"/cam/info: camera: expected positive focal lengths"):
+        camera_from_info(64, 48, [float("nan")] * 9, [], "", "/cam/info")  # non-finite K: refused when decoded
+
+
+def test_images_of_another_size_are_skipped(caplog: pytest.LogCaptureFixture) -> None:
+    core = _core(max_pending=0)
+    big = np.zeros((96, 128, 3), np.uint8)
+    with caplog.at_level("WARNING", logger="monohazard.ros.core"):
+        assert core.add_image(1, big, big[:, :, 0], "/cam/image") == []
+        assert len(core.add_image(2, *_img(0))) == 1
+    assert core.counters.wrong_size == 1 and core.counters.processed == 1
+    msgs = _core_messages(caplog)
+    assert any("calibration is 64x48, the sequence's first image is 128x96: dropped" in m for m in msgs), msgs
+
+
+@pytest.mark.parametrize(
+    ("model", "D"),
+    [
+        ("plumb_bob", [0.12, -0.03, 0.001, 0.002, 0.0]),
+        ("rational_polynomial", [0.12, -0.03, 0.001, 0.002, 0.0, 0.01, 0.0, 0.0]),
+        ("equidistant", [0.05, 0.01, 0.0, 0.0]),
+    ],
+)
+def test_distorted_frames_are_undistorted_before_the_pipeline(model: str, D: list[float]) -> None:
+    K = [CAM.fx, 0, CAM.cx, 0, CAM.fy, CAM.cy, 0, 0, 1]
+    calibrated = camera_from_info(CAM.width, CAM.height, K, D, model)
+    core = _core(max_pending=0)
+    core.set_camera(calibrated)
+    assert core.camera == calibrated.pinhole() and not core.camera.has_distortion
+    assert core.pipeline is not None
+    seen: list[Frame] = []
+    process = core.pipeline.process
+
+    def capture(frame: Frame) -> object:
+        seen.append(frame)
+        return process(frame)
+
+    core.pipeline.process = capture  # type: ignore[method-assign]
+    bgr = cv2.GaussianBlur(np.kron(_img(7)[0][:12, :16], np.ones((4, 4, 1), np.uint8)), (0, 0), 1.0)  # smooth texture
+    gray = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+    assert len(core.add_image(1, bgr, gray)) == 1
+    expected = Undistorter(calibrated).image(bgr)
+    assert np.array_equal(seen[0].image, expected) and not np.array_equal(expected, bgr)
+    assert np.array_equal(seen[0].gray, cv2.cvtColor(expected, cv2.COLOR_BGR2GRAY))
 
 
 def test_pose_source_none_processes_at_once() -> None:

@@ -31,6 +31,18 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 
+def undistort_frame(frame: Frame, undistorter: Undistorter) -> Frame:
+    """The frame with its colour image undistorted and its grey image recomputed from it.
+
+    The one place frames are undistorted (offline readers and the ROS node). Depth stays as it
+    is: registered depth is rectified to K (ROS ``image_rect``, the generator's ``depth/``).
+    """
+    if not undistorter.active:
+        return frame
+    image = np.asarray(undistorter.image(frame.image), np.uint8)
+    return dataclasses.replace(frame, image=image, gray=np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), np.uint8))
+
+
 class RunInput:
     """An opened input with the resolved camera and mounting.
 
@@ -76,15 +88,7 @@ class RunInput:
 
     def read(self, entry: Entry, with_depth: bool = False) -> Frame:
         """One frame, undistorted, with its external camera pose when the input has one."""
-        frame = self.source.read(entry, with_depth)
-        if self.undistorter.active:
-            u = self.undistorter
-            image = np.asarray(u.image(frame.image), np.uint8)
-            frame = dataclasses.replace(
-                frame,
-                image=image,
-                gray=np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), np.uint8),
-            )  # depth stays as it is: registered depth is rectified to K (ROS image_rect, the generator's depth/)
+        frame = undistort_frame(self.source.read(entry, with_depth), self.undistorter)
         if frame.world_T_cam is None and self._base_poses is not None:
             P, ok = self._base_poses.at([frame.stamp])
             if ok[0]:
