@@ -13,6 +13,7 @@ import os
 import re
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -185,13 +186,44 @@ def test_bad_parameter_is_one_line_error(roscore: RosCore) -> None:
     assert len(err) == 1 and "unknown parameter(s) ['grid_resolution']" in err[0], proc.stderr.decode()
 
 
+def _subscriptions(env: dict[str, str], node: str) -> set[str]:
+    """The topics ``node`` has registered subscriptions for on the master (``rosnode info``)."""
+    proc = subprocess.run(["rosnode", "info", "-q", node], env=env, capture_output=True, timeout=30)
+    topics: set[str] = set()
+    section = False
+    for line in proc.stdout.decode().splitlines():
+        if line.startswith("Subscriptions:"):
+            section = True
+        elif section and line.startswith(" * "):
+            topics.add(line[3:].split(" ")[0])
+        elif section:
+            break
+    return topics
+
+
+def _wait_for_subscriptions(env: dict[str, str], node: str, topics: set[str], timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not topics <= (got := _subscriptions(env, node)):
+        assert time.monotonic() < deadline, f"{node} subscribed only to {sorted(got)} within {timeout} s"
+        time.sleep(0.5)
+
+
 def test_rosbag_play_at_camera_rate(roscore: RosCore, scene: Path, config_file: Path, tmp_path: Path) -> None:
-    """``rosbag play`` of the scene at its recorded rate (15 fps), the node's default queue.
+    """``rosbag play`` of the scene (15 fps recorded, played at half rate), the node's default queue.
 
     Free-running, the subscriber queue may drop images when the node is slower than the
     camera (the machine is shared), and the first image may come before the first
     camera_info, so the reference is the node's core run in-process on exactly the frames the
     node published grids for: equal cell for cell.
+
+    What depended on timing, and how it is held fixed (the test failed in some loaded
+    full-suite runs): ``rosbag play`` starts only after the node has registered all three
+    subscriptions on the master, and waits 3 s after advertising (``-d 3``) so the node's
+    TCP connections exist before the first message (a late odom connection gave images no
+    pose, which the in-process reference cannot reproduce); it plays at half rate (``-r 0.5``)
+    so fewer images are dropped by the queue; the lower bound on processed images is the
+    subscriber queue (5): the newest ``queue_size`` images are never dropped, however slow
+    the node is.
     """
     bag = tmp_path / "scene.bag"
     made = _player(roscore, "bag", "--seq", str(scene), "--out", str(bag))
@@ -224,8 +256,14 @@ def test_rosbag_play_at_camera_rate(roscore: RosCore, scene: Path, config_file: 
             assert listener.stdout.readline().strip() == b"ready", (
                 listener.stderr.read().decode()[-2000:] if listener.stderr else ""
             )
+            _wait_for_subscriptions(
+                roscore.env, "/monohazard_bag", {"/camera/image_raw", "/camera/camera_info", "/odom"}
+            )
             play = subprocess.run(
-                ["rosbag", "play", "-q", "-d", "1", str(bag)], env=roscore.env, capture_output=True, timeout=60
+                ["rosbag", "play", "-q", "-d", "3", "-r", "0.5", str(bag)],
+                env=roscore.env,
+                capture_output=True,
+                timeout=120,
             )
             assert play.returncode == 0, play.stderr.decode()[-2000:]
             assert listener.wait(90) == 0, listener.stderr.read().decode()[-2000:] if listener.stderr else ""
@@ -239,7 +277,8 @@ def test_rosbag_play_at_camera_rate(roscore: RosCore, scene: Path, config_file: 
     processed, received = int(m.group(1)), int(m.group(2))
     assert "0 without a pose; 0 still waiting for a pose" in text, text[-3000:]
     print(f"rosbag play: node received {received} of {N_FRAMES} images, processed {processed}, published {len(stamps)}")
-    assert len(stamps) == processed >= N_FRAMES // 3 and received <= N_FRAMES
+    # every processed image's grids arrived; at least the subscriber queue's worth (5) was processed
+    assert len(stamps) == processed >= 5 and received <= N_FRAMES
     # the node's core, in this process, on exactly the frames the node processed (with every pose, as the
     # node had them): the ROS transport loses and changes nothing. The core itself equals the offline
     # pipeline (the lockstep tests above); starting on a later frame keeps the odom of the first pose.
