@@ -47,7 +47,7 @@ FLOORS: list[tuple[str, ...]] = [
 
 #: Known violations, each owned by the helper who is removing it: (importer prefix, imported prefix).
 #: Empty when every floor is clean. Do not add entries to silence a new violation: fix the import.
-KNOWN_VIOLATIONS: set[tuple[str, str]] = set()
+KNOWN_VIOLATIONS: set[tuple[str, str]] = set()  # (importer prefix, imported prefix) pairs tolerated for now
 
 
 def floor_of(module: str) -> int | None:
