@@ -53,7 +53,7 @@ class CnnDepthConfig(CueConfig):
     evidence: PointEvidenceConfig = Field(default_factory=PointEvidenceConfig)
 
 
-class CnnDepthCue(Cue):
+class CnnDepthCue(Cue[CnnDepthConfig]):
     """Monocular depth network -> floor-aligned metric depth -> drop-off / overhang evidence.
 
     Parameters
@@ -71,12 +71,9 @@ class CnnDepthCue(Cue):
     """
 
     name = "cnn_depth"
-    Config = CnnDepthConfig
 
-    def __init__(self, config: CueConfig, setup: CueSetup, model: DepthModel | None = None) -> None:
+    def __init__(self, config: CnnDepthConfig, setup: CueSetup, model: DepthModel | None = None) -> None:
         super().__init__(config, setup)
-        if not isinstance(config, CnnDepthConfig):
-            raise TypeError(f"cnn_depth: expected CnnDepthConfig, got {type(config).__name__}")
         self.cfg = config
         if model is None:
             if config.model.path is None:
@@ -87,7 +84,9 @@ class CnnDepthCue(Cue):
             model = OnnxDepthModel(config.model)
         self.depth_model: DepthModel = model
         self.aligner = FloorAligner(config.alignment, setup.camera, setup.base_T_cam)
-        self.evidence = PointEvidenceModel(config.evidence, setup.band_min, setup.band_max, setup.resolution)
+        self.evidence = PointEvidenceModel(
+            config.evidence, setup.band_min, setup.band_max, setup.resolution, setup.max_range
+        )
         self._cams: dict[tuple[int, int], PinholeCamera] = {}
         self.last_alignment: AlignmentResult | None = None
         self.last_depth: NDArray[np.float32] | None = None

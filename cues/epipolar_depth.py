@@ -1,49 +1,10 @@
 """Epipolar depth cue: per-feature inverse-depth filters over KLT tracks, with known motion.
 
-Paper 000, sections V-C and VII-B ("depth from motion"): with the motion known, the depth of
-a tracked feature follows from the epipolar geometry, and refining it over many frames makes
-it accurate enough to tell the floor from a step down or a table top.
+Depth from motion as in "Inspecting Monocular Depth Perception" (sections V-C, VII-B): one scalar
+EKF per track (vectorised, equal to filterpy update by update); converged features go through
+the point sensor model.
 
-Filter (one scalar state per feature, anchored in the frame where the track started)
-------------------------------------------------------------------------------------
-State ``rho`` = inverse depth (1/m) along the anchor ray ``r_a`` (z = 1), variance ``P``.
-Measurement: the track's pixel ``z`` (2,) in the current frame b; ``h(rho) = pi(R r_a + rho t)``
-with ``(R, t) = camb_T_cama`` from the motion source (:mod:`monohazard.cues.motion_geometry`).
-
-- Initialisation: once the anchor->current baseline makes rho observable, the linear
-  triangulation ``rho0 = -(x_b x R r_a) . (x_b x t) / |x_b x t|^2`` with
-  ``P0 = 1 / (H^T R^-1 H)``; accepted when ``sqrt(P0) < init_rel_sigma * rho0``.
-- Predict (static world): ``rho- = rho``, ``P- = P + Q``, ``Q = (process_noise * rho)^2``.
-- Update (EKF, linearised at rho-), exactly filterpy's ``KalmanFilter.update`` with the
-  linearised measurement ``z_lin = z - h(rho-) + H rho-``::
-
-      H = d h / d rho                                   (2 x 1)
-      R = J_m Sigma_motion J_m^T + sigma_px^2 I         (motion covariance anchor->b, current pixel)
-      y = z - h(rho-)
-      S = H P- H^T + R
-      K = P- H^T S^-1
-      rho = rho- + K y
-      P = (1 - K H) P- (1 - K H)^T + K R K^T           (Joseph form)
-      P = max(P, sigma_px^2 / (H^T H))                  (anchor-pixel error: a bias, not noise)
-
-- Outliers: an update is rejected when the innovation ``y^T S^-1 y > innovation_gate`` or its
-  component off the epipolar line (what no depth can explain,
-  ``y^T S^-1 y - (H^T S^-1 y)^2 / (H^T S^-1 H)``) exceeds ``epipolar_gate``; a feature with more
-  than ``max_outliers`` rejections and more rejections than updates is dropped for good.
-- Converged: at least ``min_updates`` updates and ``sqrt(P) / rho < converge_rel_sigma``.
-
-The filters are a vectorised equivalent of one filterpy ``KalmanFilter(dim_x=1, dim_z=2)``
-per feature (the tests check update-by-update agreement): a Python loop over 400 filterpy
-objects costs several ms per frame, the vectorised form well under one.
-
-Evidence
---------
-Converged features become 3D points in the current base frame with range std
-``sigma_range = range * sqrt(P) / rho`` and go through the shared point sensor model
-(:class:`monohazard.cues.point_evidence.PointEvidenceModel`): points below the floor -> drop-off where
-their rays cross it; points in the height band -> overhang at their footprint; floor points
-and free rays -> evidence against. No evidence without a metric motion source. State is
-kept only for live tracks (dead tracks are dropped every frame).
+The method, its equations and its measured behaviour: docs/CUES.md (``epipolar_depth``).
 """
 
 from __future__ import annotations
@@ -55,7 +16,8 @@ from pydantic import Field, model_validator
 from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext
 from monohazard.cues.motion_geometry import inv2, pixel_covariance, project_inverse_depth
 from monohazard.cues.point_evidence import PointEvidenceConfig, PointEvidenceModel
-from monohazard.cues.tracking import FeatureTracker, TrackerConfig, TrackSet, shared_tracks
+from monohazard.cues.products import ProductRequest, TrackRequest
+from monohazard.cues.tracking import TrackerConfig, TrackSet
 from monohazard.geometry.transforms import invert
 
 FloatArray = NDArray[np.float64]
@@ -94,9 +56,7 @@ class EpipolarDepthConfig(CueConfig):
     min_depth: float = Field(default=0.3, gt=0, description="nearer points are discarded (m)")
     max_depth: float = Field(default=12.0, gt=0, description="farther points are discarded (m)")
     min_points: int = Field(default=5, ge=1, description="fewer converged points -> no evidence")
-    evidence: PointEvidenceConfig = Field(
-        default_factory=_epipolar_evidence, description="point sensor model"
-    )
+    evidence: PointEvidenceConfig = Field(default_factory=_epipolar_evidence, description="point sensor model")
 
     @model_validator(mode="after")
     def _check(self) -> EpipolarDepthConfig:
@@ -209,25 +169,25 @@ def ekf_update(
     return rho_post, P_post, d2, d2_perp
 
 
-class EpipolarDepthCue(Cue):
+class EpipolarDepthCue(Cue[EpipolarDepthConfig]):
     """KLT tracks + known motion -> per-feature inverse-depth filters -> 3D points -> evidence."""
 
     name = "epipolar_depth"
-    Config = EpipolarDepthConfig
     needs_motion = True
 
-    def __init__(self, config: CueConfig, setup: CueSetup) -> None:
+    def __init__(self, config: EpipolarDepthConfig, setup: CueSetup) -> None:
         super().__init__(config, setup)
-        if not isinstance(config, EpipolarDepthConfig):
-            raise TypeError(f"epipolar_depth: expected EpipolarDepthConfig, got {type(config).__name__}")
         self.cfg = config
-        self.tracker = FeatureTracker(config.tracker)
-        self.model = PointEvidenceModel(config.evidence, setup.band_min, setup.band_max, setup.resolution)
+        self.model = PointEvidenceModel(
+            config.evidence, setup.band_min, setup.band_max, setup.resolution, setup.max_range
+        )
         self.filters = DepthFilters()
         self.reset()
 
+    def requests(self) -> tuple[ProductRequest, ...]:
+        return (TrackRequest(self.config.tracker),)
+
     def reset(self) -> None:
-        self.tracker.reset()
         self.filters.clear()
         self._dead = np.zeros(0, np.int64)
         self._source: int | None = None
@@ -236,15 +196,17 @@ class EpipolarDepthCue(Cue):
         self.last_stats: dict[str, float] = {}
 
     def observe(self, ctx: FrameContext) -> CueObservation | None:
-        tracks = shared_tracks(ctx.shared, ctx.frame, self.tracker)
+        tracks = ctx.products.tracks(self.config.tracker)
         motion = ctx.motion
-        usable = motion is not None and motion.metric and motion.valid
+        usable = motion is not None and motion.metric and motion.valid and ctx.gated is None
         gap = self._last_index is None or ctx.frame.index != self._last_index + 1
         if tracks.source != self._source or gap:
             self.filters.clear()
             self._dead = np.zeros(0, np.int64)
             self._source = tracks.source
         self._last_index = ctx.frame.index
+        if not ctx.pose_vouched:
+            return None  # keep the filters; anchor nothing at a pose the odometry did not vouch for
         if motion is not None:
             self._cum_cov = self._cum_cov + np.asarray(motion.covariance, np.float64) * self.cfg.motion_cov_scale
         self.step(tracks, ctx.frame.index, ctx.odom_T_base, update=usable)

@@ -1,31 +1,9 @@
 """Geometry shared by the motion cues (expected flow, epipolar depth).
 
-Inverse-depth parametrisation
------------------------------
-A feature first seen at pixel ``x_a`` in camera ``a`` lies on the ray ``r_a = K^-1 [x_a, 1]``
-(so ``r_a`` has z = 1). With inverse depth ``rho = 1 / z_a`` (z_a = depth along the optical
-axis of camera a, metres) the point is ``X_a = r_a / rho``. Mapped into camera ``b`` by
-``b_T_a = (R, t)`` and scaled by ``rho``::
+Inverse-depth parametrisation of a feature along its anchor ray, the pixel it predicts under
+``b_T_a``, and the predicted-pixel covariance from the motion covariance.
 
-    X~_b = rho * X_b = R r_a + rho t            (homogeneous, same pixel as X_b)
-    x_b(rho) = pi(X~_b) = (fx X~_x / X~_z + cx, fy X~_y / X~_z + cy)
-
-``rho = 0`` is the point at infinity (rotation-only flow); ``d x_b / d rho = dpi/dX~ . t``
-is zero without translation, which is why pure rotation carries no depth evidence.
-
-Motion uncertainty
-------------------
-``MotionEstimate.covariance`` is the covariance of ``prevbase_T_base`` in the current base
-frame (ROS order x, y, z, rx, ry, rz). We model the true motion as ``T Exp(delta)``,
-``delta ~ N(0, Sigma)``. Then ``base_T_prevbase`` becomes ``Exp(-delta) base_T_prevbase`` and
-for ``Y = base_T_cam_a`` applied to ``(r_a, rho)`` (the scaled point in the current base)::
-
-    X~_b(delta) = cam_R_base (Y - rho delta_t + Y x delta_r) + rho cam_t_base
-    dX~/d delta_t = -rho cam_R_base,   dX~/d delta_r = cam_R_base [Y]_x
-
-and the predicted-pixel covariance is ``J Sigma J^T`` with ``J = dpi/dX~ . dX~/d delta``.
-Over several frames the per-frame covariances are summed (random walk, small-motion
-approximation).
+The method, its equations and its measured behaviour: docs/CUES.md (``motion_geometry``).
 """
 
 from __future__ import annotations
@@ -37,8 +15,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from monohazard.geometry.camera import PinholeCamera
-from monohazard.geometry.transforms import invert
-from monohazard.grids.window import GridWindow, hazard_cell_means
+from monohazard.geometry.transforms import base_to_odom_xy, invert
+from monohazard.grids.evidence import Readings, cell_evidence
+from monohazard.grids.window import GridWindow
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -196,33 +175,28 @@ def aggregate_cells(
     hazard: BoolArray,
     hazard_fraction: float,
 ) -> tuple[NDArray[np.float32], BoolArray]:
-    """Per-cell LLR: mean of readings, or mean of hazard readings when they are frequent enough.
+    """Per-cell LLR of readings already in odom, by the grids' rule (:func:`monohazard.grids.evidence.cell_evidence`).
 
-    Same rule as :class:`monohazard.cues.point_evidence.PointEvidenceModel` (readings in a cell are not
-    independent, but a thin hazard must not be averaged away by the floor around it).
-
-    Parameters
-    ----------
-    window : GridWindow
-    xy_odom : ndarray, shape (N, 2)
-        Reading positions in odom (m).
-    values : ndarray, shape (N,)
-        LLR of each reading.
-    hazard : ndarray of bool, shape (N,)
-        Readings that support the hazard.
-    hazard_fraction : float
-        Share of hazard readings in a cell above which only they count.
+    For callers that work in odom coordinates and apply ``hazard.max_range`` themselves
+    (``expected_flow``); new code should pass base-frame :class:`~monohazard.grids.evidence.Readings`
+    to ``cell_evidence`` directly.
 
     Returns
     -------
     llr : ndarray, shape (rows, cols), float32
     observed : ndarray of bool, shape (rows, cols)
     """
-    if len(values) == 0:
-        return np.zeros(window.shape, np.float32), np.zeros(window.shape, bool)
-    return hazard_cell_means(window, xy_odom, values, hazard, hazard_fraction)
+    ev = cell_evidence(
+        window,
+        np.eye(4),
+        Readings.of(xy_odom, values, hazard),
+        origin_xy=(0.0, 0.0),
+        max_range=np.inf,
+        hazard_fraction=hazard_fraction,
+    )
+    return ev.llr, ev.observed
 
 
 def to_odom_xy(odom_T_base: FloatArray, xy_base: FloatArray) -> FloatArray:
-    """Planar points (N, 2) from the base frame into odom."""
-    return np.asarray(xy_base @ odom_T_base[:2, :2].T + odom_T_base[:2, 3], np.float64)
+    """Planar points (N, 2) from the base frame into odom (:func:`monohazard.geometry.transforms.base_to_odom_xy`)."""
+    return base_to_odom_xy(odom_T_base, xy_base)

@@ -73,5 +73,8 @@ def write_sequence(
         t = k / fps
         world_T_base = make_transform(rot_z(0.0), [speed * t, 0.0, 0.0])
         world_T_cam = world_T_base @ mnt.base_T_cam
-        writer.add(t, texture, render_depth(cam, world_T_cam, SCENE), world_T_cam=world_T_cam)
+        # one fixed texture plus a little sensor noise per frame (a camera never repeats an image exactly;
+        # the runner refuses exact repeats as a frozen camera)
+        noisy = np.clip(texture + rng.normal(0.0, 3.0, texture.shape), 0, 255).astype(np.uint8)
+        writer.add(t, noisy, render_depth(cam, world_T_cam, SCENE), world_T_cam=world_T_cam)
     return writer.close(cam, mnt, {"fps": fps})

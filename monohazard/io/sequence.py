@@ -12,10 +12,12 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from monohazard.errors import ConfigError, GeometryError, InputError
+from monohazard.errors import ConfigError, InputError
 from monohazard.frame import Frame
-from monohazard.geometry.camera import Mounting, PinholeCamera, load_camera_info
+from monohazard.geometry.camera import Mounting, PinholeCamera, load_camera_info, parse_mounting
+from monohazard.io.readers.naming import natural_sorted
 from monohazard.io.trajectory import Trajectory, load_tum_trajectory
+from monohazard.io.validate import check_camera, check_frame_image, check_mounting, check_stamp_list
 
 log = logging.getLogger(__name__)
 
@@ -65,7 +67,8 @@ class Sequence:
     """A camera sequence on disk.
 
     A folder with ``rgb.txt`` is read TUM-style; otherwise every image file in the folder
-    (sorted by name) is a frame, at ``fps`` from ``sequence.yaml`` (default 30).
+    (in natural order of the names: ``frame_2`` before ``frame_10``) is a frame, at ``fps``
+    from ``sequence.yaml`` (default 30).
 
     Attributes
     ----------
@@ -84,12 +87,14 @@ class Sequence:
         meta = self._read_meta()
         self.depth_scale = float(meta.get("depth_scale", 5000.0))
         self.missing = 0
+        self.colour: bool | None = None  # set by the first frame read: grey frames in a colour sequence are refused
         fps = float(meta.get("fps", 30.0))
         rgb_list = self.root / "rgb.txt"
         if rgb_list.exists():
             self.entries = self._tum_entries(rgb_list)
         else:
-            files = sorted(p for p in self.root.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+            # natural order: frame_2 before frame_10
+            files = natural_sorted([p for p in self.root.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES])
             if not files:
                 raise InputError(self.root, "no rgb.txt and no image files (.png, .jpg, ...) in folder")
             self.entries = [FrameEntry(i, i / fps, f, None) for i, f in enumerate(files)]
@@ -127,7 +132,11 @@ class Sequence:
             depth_rows = _read_list(dl)
         dstamps = np.array([s for s, _ in depth_rows])
         entries = []
-        rgb.sort(key=lambda r: r[0])
+        # File order is kept: duplicated / backward stamps are gated frame by frame by the runner
+        # (monohazard.io.validate.StampGate), never silently re-sorted.
+        problems = check_stamp_list([s for s, _ in rgb], rgb_list)
+        if problems:
+            log.warning("%s: %s (those frames will be skipped)", rgb_list, ", ".join(problems))
         present = [(s, n) for s, n in rgb if (self.root / n).exists()]
         self.missing = len(rgb) - len(present)
         if self.missing:
@@ -152,7 +161,7 @@ class Sequence:
     def camera(self) -> PinholeCamera | None:
         """Intrinsics from ``camera_info.yaml`` in the folder, if present."""
         p = self.root / "camera_info.yaml"
-        return load_camera_info(p) if p.exists() else None
+        return check_camera(load_camera_info(p), p) if p.exists() else None
 
     def mounting(self) -> Mounting | None:
         """Mounting from ``mounting.yaml`` in the folder, if present."""
@@ -163,16 +172,7 @@ class Sequence:
             doc = yaml.safe_load(p.read_text())
         except yaml.YAMLError as exc:
             raise ConfigError(p, f"not valid YAML: {exc}") from exc
-        if not isinstance(doc, dict):
-            raise ConfigError(p, "expected a mapping of height, pitch, roll, yaw, x, y")
-        allowed = {"height", "pitch", "roll", "yaw", "x", "y"}
-        extra = set(doc) - allowed
-        if extra:
-            raise ConfigError(p, f"unknown field(s) {sorted(extra)}; expected {sorted(allowed)}")
-        try:
-            return Mounting(**{k: float(v) for k, v in doc.items()})
-        except (TypeError, ValueError, GeometryError) as exc:
-            raise ConfigError(p, str(exc)) from exc
+        return check_mounting(parse_mounting(doc, p), p)
 
     def read(self, entry: FrameEntry, with_depth: bool = False) -> Frame:
         """Load one frame.
@@ -184,9 +184,13 @@ class Sequence:
         """
         if not entry.rgb.exists():
             raise FrameReadError(entry.rgb, entry.index, "file missing")
-        img = cv2.imread(str(entry.rgb), cv2.IMREAD_COLOR)
-        if img is None:
+        raw = cv2.imread(str(entry.rgb), cv2.IMREAD_UNCHANGED)
+        if raw is None:
             raise FrameReadError(entry.rgb, entry.index, "cannot decode image")
+        # 8-bit only; the first decoded frame says whether the sequence is colour (then grey frames are refused)
+        if self.colour is None:
+            self.colour = raw.ndim == 3 and raw.shape[2] >= 3
+        img = check_frame_image(raw, entry.rgb, entry.index, colour=self.colour)
         gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
         depth: NDArray[np.float32] | None = None
         if with_depth and entry.depth is not None:
@@ -208,6 +212,17 @@ class Sequence:
             world_T_cam=pose,
             source=str(entry.rgb),
         )
+
+    def describe(self) -> list[str]:
+        """Lines for ``monohazard inspect``."""
+        e = self.entries
+        kind = "TUM RGB-D folder (rgb.txt)" if (self.root / "rgb.txt").exists() else "image folder (natural order)"
+        return [
+            f"format: {kind}",
+            f"frames: {len(e)}, {e[0].stamp:.3f} .. {e[-1].stamp:.3f} s; first {e[0].rgb.name}, last {e[-1].rgb.name}",
+            f"depth: {'depth.txt' if any(x.depth for x in e) else 'none'}",
+            f"external poses: {'groundtruth.txt' if self.groundtruth is not None else 'none'}",
+        ]
 
     def frames(self, with_depth: bool = False, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
         """Iterate frames in order (loading lazily)."""
