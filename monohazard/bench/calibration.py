@@ -204,7 +204,7 @@ def calibrated_config(base: Path, weights: dict[str, dict[str, float]], header: 
 
     doc = yaml.safe_load(base.read_text())
     for entry in doc.get("cues", []):
-        w = weights.get(str(entry.get("name")))
+        w = weights.get(str(entry.get("id", entry.get("cue", entry.get("name")))))
         if w:
             old = entry.get("weight")
             new = dict(old) if isinstance(old, dict) else ({} if old is None else {"dropoff": old, "overhang": old})

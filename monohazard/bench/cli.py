@@ -92,7 +92,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     import yaml
 
     try:
-        cues = [str(c["name"]) for c in yaml.safe_load(base.read_text())["cues"]]
+        cues = [str(c.get("cue", c.get("name"))) for c in yaml.safe_load(base.read_text())["cues"]]
     except (OSError, KeyError, TypeError) as exc:
         raise ConfigError(base, f"cannot read the cue list: {exc}") from exc
     single = [c for c in cues if (BENCH_CONFIGS / f"{c}.yaml").exists()]

@@ -76,7 +76,7 @@ def test_calibrated_config_keeps_params(tmp_path: Path) -> None:
     base = tmp_path / "fused.yaml"
     base.write_text(
         "version: 1\nodometry: {sources: [{kind: external}]}\ncues:\n"
-        "  - {name: plane_sweep, weight: {dropoff: 1.0, overhang: 0.0}}\n"
+        "  - {cue: plane_sweep, weight: {dropoff: 1.0, overhang: 0.0}}\n"
         "  - {name: box_model, params: {every_n_frames: 15}}\n"
     )
     text = calibrated_config(base, {"plane_sweep": {"dropoff": 0.7}}, "# fitted on train\n")
@@ -85,7 +85,7 @@ def test_calibrated_config_keeps_params(tmp_path: Path) -> None:
     doc = yaml.safe_load(text)
     assert text.startswith("# fitted on train")
     assert doc["cues"][0]["weight"] == {"dropoff": 0.7, "overhang": 0.0}
-    assert doc["cues"][1] == {"name": "box_model", "params": {"every_n_frames": 15}}
+    assert doc["cues"][1] == {"name": "box_model", "params": {"every_n_frames": 15}}  # old key still read
 
 
 def test_calibrate_refuses_the_validation_split(capsys: pytest.CaptureFixture[str]) -> None:
