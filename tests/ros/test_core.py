@@ -21,6 +21,7 @@ from monohazard.geometry.camera import PinholeCamera, Undistorter
 from monohazard.geometry.transforms import invert, se2, se3_from_se2, to_tum
 from monohazard.grids.rolling import HazardGrid
 from monohazard.io.maps import read_pgm
+from monohazard.io.readers.prepare import undistort_frame
 from monohazard.io.sequence import Sequence
 from monohazard.ros.core import (
     HazardNodeCore,
@@ -371,6 +372,13 @@ def test_distorted_frames_are_undistorted_before_the_pipeline(model: str, D: lis
     expected = Undistorter(calibrated).image(bgr)
     assert np.array_equal(seen[0].image, expected) and not np.array_equal(expected, bgr)
     assert np.array_equal(seen[0].gray, cv2.cvtColor(expected, cv2.COLOR_BGR2GRAY))
+
+
+def test_undistort_frame_keeps_a_wrongly_sized_frame_for_the_size_check() -> None:
+    calibrated = PinholeCamera(CAM.fx, CAM.fy, CAM.cx, CAM.cy, CAM.width, CAM.height, (0.1, 0.0, 0.0, 0.0, 0.0))
+    big = np.full((96, 128, 3), 100, np.uint8)
+    frame = Frame(index=0, stamp=0.0, image=big, gray=big[:, :, 0])
+    assert undistort_frame(frame, Undistorter(calibrated)).image.shape == (96, 128, 3)  # remap would give 48x64
 
 
 def test_pose_source_none_processes_at_once() -> None:

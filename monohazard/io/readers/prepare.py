@@ -36,8 +36,11 @@ def undistort_frame(frame: Frame, undistorter: Undistorter) -> Frame:
 
     The one place frames are undistorted (offline readers and the ROS node). Depth stays as it
     is: registered depth is rectified to K (ROS ``image_rect``, the generator's ``depth/``).
+    A frame of another size than calibrated is returned as it is, so the size check after
+    reading still sees its size (``cv2.remap`` would silently give it the calibration's).
     """
-    if not undistorter.active:
+    cam = undistorter.source_camera
+    if not undistorter.active or frame.gray.shape != (cam.height, cam.width):
         return frame
     image = np.asarray(undistorter.image(frame.image), np.uint8)
     return dataclasses.replace(frame, image=image, gray=np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), np.uint8))
