@@ -40,7 +40,10 @@ odometry:
 cues:                        # every monocular cue but box_model on (docs/CUES.md); weights per cue and class
   # Overhang weights: only the flow discontinuity's overhang evidence is trustworthy so far
   # (BENCHMARKS.md); the 3D cues' overhang evidence is off until it is.
-  - cue: plane_sweep        # dense sweep over horizontal planes with the known motion: carries the drop-off layer
+  - cue: multibaseline_sweep  # keyframes by baseline, multi-baseline plane sweep, per-cell height filters: carries
+    weight: {dropoff: 1.0, overhang: 0.0}  # the drop-off layer (chosen on train + standard, BENCHMARKS.md)
+  - cue: plane_sweep        # the single-pair dense sweep it replaced (train: worse on every drop-off figure)
+    enabled: false
     weight: {dropoff: 1.0, overhang: 0.0}
   - cue: epipolar_depth     # per-feature inverse-depth Kalman filters -> point sensor model
     weight: {dropoff: 0.3, overhang: 0.0}

@@ -4,6 +4,7 @@ import os
 from pathlib import Path
 
 import pytest
+import yaml
 
 N_FRAMES = 30
 HEIGHT, PITCH_DEG = 1.0, 5.0  # the default cues map 39 lethal drop-off cells of this drive
@@ -28,3 +29,19 @@ def scene(tmp_path_factory: pytest.TempPathFactory) -> Path:
         masks=False,
         texture_dir=root / "textures",
     )
+
+
+def tiny_drive_cues() -> list[dict[str, object]]:
+    """The default cue list with the single-pair ``plane_sweep`` in place of ``multibaseline_sweep``.
+
+    These tests compare the live node with the offline run and need lethal cells to compare:
+    the default ``multibaseline_sweep`` matches against keyframes 15-50 cm back and marks no drop on
+    this 30-frame 160x120 drive (a known low-resolution weakness, BENCHMARKS.md), the plane sweep does.
+    """
+    from monohazard.config import default_config_path
+
+    cues: list[dict[str, object]] = yaml.safe_load(default_config_path().read_text())["cues"]
+    for c in cues:
+        if c["cue"] in ("multibaseline_sweep", "plane_sweep"):
+            c["enabled"] = c["cue"] == "plane_sweep"
+    return cues

@@ -38,6 +38,7 @@ from monohazard.ros.fields import (
     stamp_seconds,
     transform_from_pose,
 )
+from tests.ros.conftest import tiny_drive_cues
 
 CAM = PinholeCamera.from_fov(64, 48, 60.0)  # the smallest size check_camera accepts
 
@@ -419,7 +420,7 @@ def _lethal_xy(g: object) -> set[tuple[int, int]]:
 
 @pytest.fixture(scope="module")
 def start_run(scene: Path) -> dict[str, object]:
-    params = {"mounting": {"auto": False, "height": 1.0, "pitch_deg": 5.0}}
+    params = {"mounting": {"auto": False, "height": 1.0, "pitch_deg": 5.0}, "cues": tiny_drive_cues()}
     core = HazardNodeCore.from_parameters(params)
     core.set_camera(Sequence(scene).camera())  # type: ignore[arg-type]
     return _run_core(core, Sequence(scene), np.eye(4))
@@ -429,7 +430,7 @@ def test_grids_are_in_the_robots_odom_frame(scene: Path, start_run: dict[str, ob
     """A robot that starts away from its odom origin: the same hazards, where odom says they are."""
     base = _lethal_xy(start_run["costmap"])
     assert len(base) > 5
-    params = {"mounting": {"auto": False, "height": 1.0, "pitch_deg": 5.0}}
+    params = {"mounting": {"auto": False, "height": 1.0, "pitch_deg": 5.0}, "cues": tiny_drive_cues()}
     for x, y, yaw in [(-2.0, 3.0, np.pi / 2)]:  # (1.0, -0.5, 0.0) gave IoU 1.000 too
         core = HazardNodeCore.from_parameters(params)
         core.set_camera(Sequence(scene).camera())  # type: ignore[arg-type]

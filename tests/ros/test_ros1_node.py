@@ -29,7 +29,7 @@ from monohazard.grids.logodds import sigmoid
 from monohazard.io.maps import read_pgm
 from monohazard.io.sequence import Sequence
 from monohazard.ros.core import HazardNodeCore
-from tests.ros.conftest import HEIGHT, N_FRAMES, PITCH_DEG
+from tests.ros.conftest import HEIGHT, N_FRAMES, PITCH_DEG, tiny_drive_cues
 from tests.ros.rosmaster import RosCore, stop_process
 
 pytestmark = pytest.mark.ros
@@ -52,8 +52,9 @@ def roscore(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosCore]:
 
 @pytest.fixture(scope="module")
 def config_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The default config (every default cue), writing every frame's grid in the offline run."""
+    """The default config with ``tiny_drive_cues``, writing every frame's grid in the offline run."""
     doc = yaml.safe_load(default_config_path().read_text())
+    doc["cues"] = tiny_drive_cues()
     doc["output"] = {"frame_every": 1, "maps": True}
     p = tmp_path_factory.mktemp("ros_cfg") / "live.yaml"
     p.write_text(yaml.safe_dump(doc))
