@@ -1,4 +1,5 @@
-# Every monocular cue, ground-truth (SLAM) poses: the same cue set and weights as configs/default.yaml.
+# Every monocular cue, ground-truth (SLAM) poses: configs/default.yaml before 2026-12-15 (plane_sweep; the default now
+# runs multibaseline_sweep in its place = configs/bench/fused_multibaseline.yaml). Kept so earlier figures stay comparable.
 # The dense plane sweep carries the drop-off layer; the sparse motion cues and the flow
 # discontinuity add weight-reduced evidence (their per-feature errors repeat frame after frame);
 # the box model is off, as in configs/default.yaml (its calibrated grid evidence is zero).

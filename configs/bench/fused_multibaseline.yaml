@@ -1,5 +1,6 @@
-# configs/default.yaml's cue set (box_model off, as there) with multibaseline_sweep in place of plane_sweep, ground-truth
-# (SLAM) poses; same weights (the sweep carries the drop-off layer, overhang from the flow
+# configs/default.yaml (box_model off), ground-truth (SLAM) poses: multibaseline_sweep carries the drop-off layer (it replaced
+# plane_sweep in the default, chosen on train; configs/bench/fused.yaml keeps the plane_sweep version).
+# Same weights as fused.yaml (the sweep carries the drop-off layer, overhang from the flow
 # discontinuity only).
 version: 1
 odometry: {sources: [{kind: external}]}

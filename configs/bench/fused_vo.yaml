@@ -1,4 +1,5 @@
-# Every monocular cue, visual odometry (GTSAM-smoothed, kind: vo) instead of ground-truth poses; the same cue set and weights as configs/default.yaml.
+# Every monocular cue, visual odometry (GTSAM-smoothed, kind: vo) instead of ground-truth poses; the cue set and weights of
+# configs/bench/fused.yaml (plane_sweep: the default before 2026-12-15; no VO run of the multibaseline default yet).
 # The dense plane sweep carries the drop-off layer; the sparse motion cues and the flow
 # discontinuity add weight-reduced evidence (their per-feature errors repeat frame after frame);
 # the box model is off, as in configs/default.yaml (its calibrated grid evidence is zero).
