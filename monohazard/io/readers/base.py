@@ -89,3 +89,43 @@ class ReaderOptions:
     base_frame: str = "base_link"
     odom_frame: str = "odom"
     camera_frame: str | None = None
+
+
+def read_colour_frame(path: Path, index: int, stamp: float, groundtruth: Trajectory | None) -> Frame:
+    """One colour image file as a :class:`Frame`, with the ground-truth pose at its stamp if any.
+
+    Parameters
+    ----------
+    path : Path
+        Image file (any format OpenCV decodes); read as 8-bit BGR.
+    index, stamp : int, float
+        Frame index and capture time (s).
+    groundtruth : Trajectory or None
+        ``world_T_cam`` poses; the frame gets the pose interpolated at ``stamp`` when it is covered.
+
+    Raises
+    ------
+    FrameReadError
+        When the file cannot be decoded (names the file and the frame).
+    """
+    import cv2
+    import numpy as np
+
+    from monohazard.io.sequence import FrameReadError
+
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        raise FrameReadError(path, index, "cannot decode image")
+    gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    pose = None
+    if groundtruth is not None:
+        P, ok = groundtruth.at([stamp])
+        pose = P[0] if ok[0] else None
+    return Frame(
+        index=index,
+        stamp=stamp,
+        image=np.asarray(img, np.uint8),
+        gray=np.asarray(gray, np.uint8),
+        world_T_cam=pose,
+        source=str(path),
+    )

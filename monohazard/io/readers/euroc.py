@@ -16,7 +16,6 @@ import logging
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 import yaml
 
@@ -24,7 +23,7 @@ from monohazard.errors import ConfigError, GeometryError, InputError
 from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera
 from monohazard.geometry.transforms import from_tum
-from monohazard.io.sequence import FrameReadError
+from monohazard.io.readers.base import read_colour_frame
 from monohazard.io.trajectory import Trajectory
 from monohazard.io.validate import check_stamp_list
 
@@ -133,22 +132,7 @@ class EurocSource:
         return None
 
     def read(self, entry: EurocEntry, with_depth: bool = False) -> Frame:
-        img = cv2.imread(str(entry.rgb), cv2.IMREAD_COLOR)
-        if img is None:
-            raise FrameReadError(entry.rgb, entry.index, "cannot decode image")
-        gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-        pose = None
-        if self.groundtruth is not None:
-            P, ok = self.groundtruth.at([entry.stamp])
-            pose = P[0] if ok[0] else None
-        return Frame(
-            index=entry.index,
-            stamp=entry.stamp,
-            image=np.asarray(img, np.uint8),
-            gray=np.asarray(gray, np.uint8),
-            world_T_cam=pose,
-            source=str(entry.rgb),
-        )
+        return read_colour_frame(entry.rgb, entry.index, entry.stamp, self.groundtruth)
 
     def describe(self) -> list[str]:
         e = self.entries

@@ -21,7 +21,7 @@ import numpy as np
 from monohazard.errors import InputError
 from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera
-from monohazard.io.sequence import FrameReadError
+from monohazard.io.readers.base import read_colour_frame
 from monohazard.io.trajectory import Trajectory
 from monohazard.io.validate import check_stamp_list
 
@@ -114,22 +114,7 @@ class KittiSource:
         return Mounting(height=KITTI_CAMERA_HEIGHT)
 
     def read(self, entry: KittiEntry, with_depth: bool = False) -> Frame:
-        img = cv2.imread(str(entry.rgb), cv2.IMREAD_COLOR)
-        if img is None:
-            raise FrameReadError(entry.rgb, entry.index, "cannot decode image")
-        gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-        pose = None
-        if self.groundtruth is not None:
-            P, ok = self.groundtruth.at([entry.stamp])
-            pose = P[0] if ok[0] else None
-        return Frame(
-            index=entry.index,
-            stamp=entry.stamp,
-            image=np.asarray(img, np.uint8),
-            gray=np.asarray(gray, np.uint8),
-            world_T_cam=pose,
-            source=str(entry.rgb),
-        )
+        return read_colour_frame(entry.rgb, entry.index, entry.stamp, self.groundtruth)
 
     def describe(self) -> list[str]:
         e = self.entries
