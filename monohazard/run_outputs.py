@@ -87,7 +87,14 @@ class FrameOutputs:
             frame=res.index,
             max_range=mr,
         )
-        mp = map_picture(
+        return np.ascontiguousarray(np.hstack([ov, self._map_picture(pipe, res, occ, size=ov.shape[0])]))
+
+    def _map_picture(
+        self, pipe: HazardPipeline, res: FrameResult, occ: dict[str, NDArray[np.int8]], size: int
+    ) -> NDArray[np.uint8]:
+        """The map picture (size x size px) at frame ``res``, with the path so far."""
+        w = pipe.grid.window
+        return map_picture(
             occ,
             w.resolution,
             w.origin_xy,
@@ -97,10 +104,9 @@ class FrameOutputs:
             res.stamp,
             path_xy=self._path,
             frame=res.index,
-            max_range=mr,
-            size=ov.shape[0],
+            max_range=pipe.config.hazard.max_range,
+            size=size,
         )
-        return np.ascontiguousarray(np.hstack([ov, mp]))
 
     def __call__(self, pipe: HazardPipeline, res: FrameResult) -> None:
         if self.frames == 0:
@@ -122,20 +128,7 @@ class FrameOutputs:
         try:
             if self.overlay and self._last is not None:
                 pipe, res = self._last
-                w = pipe.grid.window
-                pic = map_picture(
-                    grid_occupancies(pipe),
-                    w.resolution,
-                    w.origin_xy,
-                    res.odom_T_base,
-                    pipe.mounting,
-                    pipe.camera,
-                    res.stamp,
-                    path_xy=self._path,
-                    frame=res.index,
-                    max_range=pipe.config.hazard.max_range,
-                    size=800,
-                )
+                pic = self._map_picture(pipe, res, grid_occupancies(pipe), size=800)
                 (self.out / "maps").mkdir(parents=True, exist_ok=True)
                 cv2.imwrite(str(self.out / "maps" / "hazards.png"), pic)
         finally:
