@@ -11,7 +11,7 @@
 
 from __future__ import annotations
 
-from typing import Literal, Protocol
+from typing import Any, Literal, Protocol
 
 import cv2
 import numpy as np
@@ -171,12 +171,19 @@ class HarrisSiftFrontEnd:
     def match(self, gray: NDArray[np.uint8], mask: NDArray[np.uint8] | None) -> tuple[FloatArray, FloatArray]:
         uv, desc = self._features(gray, mask)
         prev, self._prev = self._prev, (uv, desc)
-        if prev is None or len(prev[0]) == 0 or len(uv) == 0:
-            return np.zeros((0, 2)), np.zeros((0, 2))
-        ms = _mutual_matches(prev[1], desc, cv2.NORM_L2)
-        qi = np.array([m.queryIdx for m in ms], dtype=np.intp)
-        ti = np.array([m.trainIdx for m in ms], dtype=np.intp)
-        return prev[0][qi], uv[ti]
+        return _matched_pixels(prev, uv, desc, cv2.NORM_L2)
+
+
+def _matched_pixels(
+    prev: tuple[FloatArray, NDArray[Any]] | None, uv: FloatArray, desc: NDArray[Any], norm: int
+) -> tuple[FloatArray, FloatArray]:
+    """Pixels (N, 2) in the previous and the current image of the mutual nearest-neighbour matches."""
+    if prev is None or len(prev[0]) == 0 or len(uv) == 0:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    ms = _mutual_matches(prev[1], desc, norm)
+    qi = np.array([m.queryIdx for m in ms], dtype=np.intp)
+    ti = np.array([m.trainIdx for m in ms], dtype=np.intp)
+    return prev[0][qi], uv[ti]
 
 
 class OrbFrontEnd:
@@ -195,12 +202,7 @@ class OrbFrontEnd:
         uv = np.array([k.pt for k in kps], dtype=np.float64).reshape(-1, 2)
         d = np.zeros((0, 32), np.uint8) if desc is None else np.asarray(desc, np.uint8)
         prev, self._prev = self._prev, (uv, d)
-        if prev is None or len(prev[0]) == 0 or len(uv) == 0:
-            return np.zeros((0, 2)), np.zeros((0, 2))
-        ms = _mutual_matches(prev[1], d, cv2.NORM_HAMMING)
-        qi = np.array([m.queryIdx for m in ms], dtype=np.intp)
-        ti = np.array([m.trainIdx for m in ms], dtype=np.intp)
-        return prev[0][qi], uv[ti]
+        return _matched_pixels(prev, uv, d, cv2.NORM_HAMMING)
 
 
 class KltFrontEnd:
