@@ -23,7 +23,6 @@ into the odom grid on frames with a vouched pose.
 
 from __future__ import annotations
 
-import inspect
 import logging
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -252,7 +251,6 @@ class HazardPipeline:
         self.odom_T_base: NDArray[np.float64] = np.eye(4)
         self.frames_without_motion = 0
         self.health = HealthCounts()
-        self._integrate_healthy = "healthy" in inspect.signature(self.grid.integrate).parameters
 
     @property
     def cues(self) -> list[tuple[Cue[Any], Weights]]:
@@ -371,10 +369,9 @@ class HazardPipeline:
                     image_ev[h] = ev if h not in image_ev else image_ev[h] + cv_resize_like(ev, image_ev[h])
         with t.stage("grid_update"):
             if self.image_grid is None:
-                # only a healthy frame may take a cell out of lethal (grids that know the flag)
-                health: dict[str, Any] = {"healthy": res.healthy} if self._integrate_healthy else {}
+                # only a healthy frame may take a cell out of lethal
                 for h in HAZARD_CLASSES:
-                    self.grid.integrate(h, fused[h], seen[h], **health)
+                    self.grid.integrate(h, fused[h], seen[h], healthy=res.healthy)
             else:
                 self._update_image_grid(motion, image_ev, project=res.pose_vouched)
         self._prev = frame

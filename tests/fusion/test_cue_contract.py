@@ -299,13 +299,9 @@ def test_the_grid_is_told_which_frames_are_healthy(synthetic_sequence: Path) -> 
 
     def recording(h: HazardClass, llr: Any, observed: Any, healthy: bool = True) -> Any:
         flags.append((len(flags) // 2, healthy))
-        return integrate(h, llr, observed, **({"healthy": healthy} if grid_takes_flag else {}))
+        return integrate(h, llr, observed, healthy=healthy)
 
-    import inspect
-
-    grid_takes_flag = "healthy" in inspect.signature(integrate).parameters
     pipe.grid.integrate = recording  # type: ignore[method-assign]
-    pipe._integrate_healthy = True  # the grids' signature is checked once, at construction
     for f in frames(synthetic_sequence, 4):
         pipe.process(f)
     assert [ok for _, ok in flags] == [True, True, True, True, False, False, True, True]
