@@ -25,7 +25,7 @@ from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, Frame
 from monohazard.cues.keyframes import KeyframeBuffer, KeyframeConfig, Reference
 from monohazard.cues.products import GrayImageRequest, ProductRequest
 from monohazard.geometry.camera import PinholeCamera
-from monohazard.geometry.transforms import invert
+from monohazard.geometry.transforms import base_to_odom_xy, invert
 from monohazard.grids.height_filter import EvidenceLedger, HeightFilter, HeightFilterConfig
 from monohazard.grids.window import GridWindow
 
@@ -717,9 +717,5 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
 
 def _odom_xy(o: FloatArray, D: FloatArray, s: FloatArray, odom_T_base: FloatArray) -> FloatArray:
     """Odom xy (N, 2) of base points ``o + s D`` (D shape (N, 3), s shape (N,))."""
-    R = odom_T_base[:2, :2]
-    t = odom_T_base[:2, 3]
-    x = o[0] + s * D[:, 0]
-    y = o[1] + s * D[:, 1]
-    # xy_odom = R xy_base + t
-    return np.column_stack([R[0, 0] * x + R[0, 1] * y + t[0], R[1, 0] * x + R[1, 1] * y + t[1]])
+    xy_base = np.column_stack([o[0] + s * D[:, 0], o[1] + s * D[:, 1]])
+    return base_to_odom_xy(odom_T_base, xy_base)
