@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import itertools
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext, HazardClass
+from monohazard.cues.floor_plane import FloorPlane, FloorPlaneConfig
 from monohazard.cues.keyframes import KeyframeBuffer, KeyframeConfig, Reference
 from monohazard.cues.products import GrayImageRequest, ProductRequest
 from monohazard.geometry.camera import PinholeCamera
@@ -112,6 +113,9 @@ class MultiBaselineSweepConfig(CueConfig):
     camera_clearance: float = Field(default=0.1, gt=0, le=1, description="planes this near the camera are skipped")
     evidence: MultiBaselineEvidenceConfig = Field(
         default_factory=MultiBaselineEvidenceConfig, description="height filters -> LLRs"
+    )
+    floor_plane: FloorPlaneConfig = Field(
+        default_factory=FloorPlaneConfig, description="heights above the floor of the averaged base attitude"
     )
 
     @field_validator("heights")
@@ -456,6 +460,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         self.low = HeightFilter(config.evidence.filter)
         self.band = HeightFilter(config.evidence.filter)
         self.ledger = {HazardClass.DROPOFF: EvidenceLedger(), HazardClass.OVERHANG: EvidenceLedger()}
+        self.floor = FloorPlane(config.floor_plane)
         self.last: SweepVolume | None = None
         self.stage_ms: dict[str, float] = {}  # wall ms of the stages of the last run
 
@@ -468,6 +473,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         self.band.reset()
         for led in self.ledger.values():
             led.reset()
+        self.floor.reset()
         self.last = None
 
     def observe(self, ctx: FrameContext) -> CueObservation | None:
@@ -477,6 +483,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             # a held guess of the pose: no keyframe may be anchored at it, nothing is matched
             return None
         pose = np.asarray(ctx.odom_T_base, np.float64)
+        self.floor.track(pose, ctx.frame.stamp)
         cov = None if ctx.motion is None else ctx.motion.covariance
         self.keyframes.advance(pose, cov)
         if ctx.gated is not None or not self.keyframes.due(pose) or self.row0 >= self.work.height:
@@ -542,8 +549,34 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         h = np.where(drop, np.nan, z)
         return SweepVolume(vol.row0, h, np.where(drop, np.nan, vol.sigma_h), vol.best, vol.cost, vol.unit, ~np.isnan(h))
 
+    def level(self, vol: SweepVolume, odom_T_base: FloatArray) -> tuple[SweepVolume, FloatArray, float]:
+        """Heights above the floor plane (:mod:`monohazard.cues.floor_plane`) in place of base z.
+
+        The sweep's heights are base-frame z of the matched points ``X = o + s D`` with
+        ``s = (z - o_z) / D_z``; each becomes the signed distance ``m . X - d`` to the floor.
+
+        Returns
+        -------
+        (SweepVolume, m, d)
+            The volume with levelled heights (footprints unchanged), the floor's unit normal (3,)
+            and offset (m) in the base frame.
+        """
+        m, d = self.floor.in_base(odom_T_base)
+        if not self.cfg.floor_plane.enabled:
+            return vol, m, d
+        o = self.setup.base_T_cam[:3, 3]
+        acc = vol.accepted
+        Da = self.rays_base[vol.row0 :][acc]
+        # X = o + s D with s = (z - o_z) / D_z;  h = m . X - d
+        X = o[None, :] + ((vol.height[acc] - o[2]) / Da[:, 2])[:, None] * Da
+        height = np.full(vol.height.shape, np.nan)
+        height[acc] = X @ m - d
+        return replace(vol, height=height), m, d
+
     def _evidence(self, vol: SweepVolume, window: GridWindow, odom_T_base: FloatArray) -> CueObservation:
         ev = self.cfg.evidence
+        raw = vol.height
+        vol, m_floor, d_floor = self.level(vol, odom_T_base)
         fill = self._edge_fill(vol)
         vol = self._guard_lips(vol)
         o = self.setup.base_T_cam[:3, 3]
@@ -555,19 +588,23 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         z = vol.height[acc]
         sig = vol.sigma_h[acc]
         Da = D[acc]
-        # footprint on the ray at height z: s = (z - o_z) / D_z
-        s_fp = (z - o[2]) / Da[:, 2]
+        # footprint on the ray at the matched base height z_b: s = (z_b - o_z) / D_z
+        z_b = raw[acc]
+        s_fp = (z_b - o[2]) / Da[:, 2]
         Dh = np.hypot(Da[:, 0], Da[:, 1])
         r_fp = s_fp * Dh
         rvar = sig**2 + ev.height_noise**2
         bmin, bmax = self.setup.band_min, self.setup.band_max
         rng = self.setup.max_range
-        # a below-floor point's evidence starts where its ray crosses z = 0: r0 = -o_z / D_z |D_xy|
-        r_cross = np.where(z < 0, -o[2] / Da[:, 2] * Dh, r_fp)
+        # where a ray meets the floor plane m . (o + s D) = d:  s0 = (d - m . o) / (m . D)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_floor = (d_floor - m_floor @ o) / (Da @ m_floor)
+        # a below-floor point's evidence starts where its ray crosses the floor: r0 = s0 |D_xy|
+        r_cross = np.where(z < 0, s_floor * Dh, r_fp)
         is_low = (z < bmin) & (r_cross <= rng) & (r_fp <= 1.5 * rng)
         with np.errstate(divide="ignore", invalid="ignore"):
             # footprint range r = (c - z) / tan(depression)  =>  sigma_r = r sigma_h / |c - z|
-            sig_r = r_fp * np.sqrt(rvar) / np.abs(o[2] - z)
+            sig_r = r_fp * np.sqrt(rvar) / np.abs(o[2] - z_b)
         is_band = (z >= bmin) & (z <= bmax) & (r_fp <= rng) & (sig_r <= ev.max_footprint_sigma)
         if ev.standing_margin > 0 and np.any(is_band):
             # a band surface overhangs only if the floor seen below it in its image column lies beyond
@@ -582,7 +619,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             with np.errstate(invalid="ignore"):
                 is_band &= ~(r_next <= r_fp + ev.standing_margin + 2.0 * sig_r)
         xy_fp = _odom_xy(o, Da, s_fp, odom_T_base)
-        # below-floor rays: the floor is missing from the crossing s0 = -o_z / D_z toward the footprint
+        # below-floor rays: the floor is missing from the floor crossing s0 toward the footprint
         below = is_low & (z < -ev.floor_tolerance)
         low_xy = [xy_fp[is_low]]
         low_z = [z[is_low]]
@@ -592,7 +629,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             below &= (np.cumsum(below) % ev.ray_stride) == 0
         if np.any(below) and ev.max_drop_segment > 0:
             Db = Da[below]
-            s0 = -o[2] / Db[:, 2]
+            s0 = s_floor[below]
             seg = np.minimum((s_fp[below] - s0) * Dh[below], ev.max_drop_segment)
             seg = np.minimum(seg, np.maximum(rng - s0 * Dh[below], 0.0))
             step = window.resolution
@@ -607,7 +644,8 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         if fill is not None:
             f_mask, f_z, f_r = fill
             Df = D[f_mask]
-            s0f = -o[2] / Df[:, 2]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                s0f = (d_floor - m_floor @ o) / (Df @ m_floor)
             ok = s0f * np.hypot(Df[:, 0], Df[:, 1]) <= rng
             low_xy.append(_odom_xy(o, Df[ok], s0f[ok], odom_T_base))
             low_z.append(f_z[ok])

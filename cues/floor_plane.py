@@ -1,0 +1,83 @@
+"""The floor plane in odom, from the base's own smoothed attitude: heights above the real floor.
+
+A camera on a moving wheelchair pitches and bobs (a degree and a centimetre are ordinary), and
+the odometry reports it: ``odom_T_base`` is tilted against the floor from frame to frame, and the
+odom frame itself is the first base pose, tilted by whatever that frame's pitch was. Heights
+measured along the current base's z axis are then off by ``r sin(tilt)``: 5 cm at 3 m for one
+degree, which is the drop-off tolerance.
+
+The base stands on the floor (the mounting's height is the camera's above it) and its wobble
+has no mean, so the floor is the plane through the base origin with the base's *average* up
+axis as normal. :class:`FloorPlane` keeps both as exponential averages over time (time
+constant ``tau``), in odom::
+
+    alpha = 1 - exp(-dt / tau)
+    n <- normalise((1 - alpha) n + alpha z_base)         z_base = odom_R_base e_z
+    d <- (1 - alpha) d + alpha n . p_base                 p_base = odom_t_base
+
+and the floor is ``{X_odom : n . X_odom = d}``. A per-frame height is the signed distance of a
+point to it. Vision plays no part: the plane cannot follow a sweep's own errors (a fit to the
+sweep's floor readings was tried first and learnt their range-dependent bias, train split,
+BENCHMARKS.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field
+
+FloatArray = NDArray[np.float64]
+
+
+class FloorPlaneConfig(BaseModel):
+    """Parameters of :class:`FloorPlane`."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    enabled: bool = Field(default=True, description="level heights by the averaged floor (False: base z is height)")
+    tau: float = Field(default=1.5, gt=0, le=60, description="time constant of the attitude average (s)")
+    max_gap: float = Field(default=1.0, gt=0, le=60, description="a longer pause between frames restarts it (s)")
+
+
+class FloorPlane:
+    """The floor ``n . X = d`` in odom (see the module docstring)."""
+
+    def __init__(self, config: FloorPlaneConfig | None = None) -> None:
+        self.config = config or FloorPlaneConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the average: the next pose defines the floor alone."""
+        self.n: FloatArray | None = None
+        self.d = 0.0
+        self.stamp: float | None = None
+
+    def track(self, odom_T_base: FloatArray, stamp: float) -> None:
+        """Fold one frame's base pose (4, 4) at ``stamp`` (s) into the average."""
+        P = np.asarray(odom_T_base, np.float64)
+        z_base = P[:3, 2]
+        p = P[:3, 3]
+        gap = None if self.stamp is None else stamp - self.stamp
+        if self.n is None or gap is None or not 0.0 <= gap <= self.config.max_gap:
+            self.n = z_base / np.linalg.norm(z_base)
+            self.d = float(self.n @ p)
+        else:
+            # alpha = 1 - exp(-dt / tau); n <- normalise((1 - alpha) n + alpha z_base); d <- (1 - alpha) d + alpha n . p
+            alpha = 1.0 - float(np.exp(-gap / self.config.tau))
+            n = (1.0 - alpha) * self.n + alpha * z_base
+            self.n = n / np.linalg.norm(n)
+            self.d = (1.0 - alpha) * self.d + alpha * float(self.n @ p)
+        self.stamp = stamp
+
+    def in_base(self, odom_T_base: FloatArray) -> tuple[FloatArray, float]:
+        """The floor in the base frame: unit normal ``m`` (3,) and offset ``d_b``, ``m . X_base = d_b``.
+
+        ``X_o = R X_b + t`` in ``n . X_o = d`` gives ``(R^T n) . X_b = d - n . t``. Before any
+        pose, or when disabled, the base's own ``z = 0`` plane.
+        """
+        if not self.config.enabled or self.n is None:
+            return np.array([0.0, 0.0, 1.0]), 0.0
+        P = np.asarray(odom_T_base, np.float64)
+        R, t = P[:3, :3], P[:3, 3]
+        return R.T @ self.n, float(self.d - self.n @ t)
