@@ -45,8 +45,9 @@ cues:                        # every monocular cue but box_model on (docs/CUES.m
   - cue: plane_sweep        # the single-pair dense sweep it replaced (train: worse on every drop-off figure)
     enabled: false
     weight: {dropoff: 1.0, overhang: 0.0}
-  - cue: epipolar_depth     # per-feature inverse-depth Kalman filters -> point sensor model
-    weight: {dropoff: 0.3, overhang: 0.0}
+  - cue: epipolar_depth     # per-feature inverse-depth Kalman filters -> point sensor model: off, it made the
+    enabled: false           # default's drop-off false alarms (train, 14 scenes: 2.25 % with it at 0.3, 0.22 % at 0.1,
+    weight: {dropoff: 0.0, overhang: 0.0}  # 0.06 % without; recall 0.39 / 0.33 / 0.31; BENCHMARKS.md session 3)
   - cue: expected_flow      # KLT flow vs. floor / room-model hypotheses under the known motion
     weight: {dropoff: 0.3, overhang: 0.0}
   - cue: flow_discontinuity # the first paper's cue, with its weaknesses fixed
