@@ -446,6 +446,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         vs, us = np.mgrid[0 : wc.height, 0 : wc.width].astype(np.float64)
         rays = np.stack([(us - wc.cx) / wc.fx, (vs - wc.cy) / wc.fy, np.ones_like(us)], axis=-1)
         self.rays_base = rays @ btc[:3, :3].T
+        self._rays_z = np.ascontiguousarray(self.rays_base[..., 2])
         Dz = self.rays_base[..., 2]
         Dh = np.hypot(self.rays_base[..., 0], self.rays_base[..., 1])
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -565,12 +566,11 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         if not self.cfg.floor_plane.enabled:
             return vol, m, d
         o = self.setup.base_T_cam[:3, 3]
-        acc = vol.accepted
-        Da = self.rays_base[vol.row0 :][acc]
-        # X = o + s D with s = (z - o_z) / D_z;  h = m . X - d
-        X = o[None, :] + ((vol.height[acc] - o[2]) / Da[:, 2])[:, None] * Da
-        height = np.full(vol.height.shape, np.nan)
-        height[acc] = X @ m - d
+        D = self.rays_base[vol.row0 :]
+        # X = o + s D with s = (z - o_z) / D_z;  h = m . X - d = (m . o - d) + s (m . D)
+        # (whole region at once: NaN heights stay NaN, no gather of the accepted rays)
+        with np.errstate(invalid="ignore"):
+            height = (float(m @ o) - d) + (vol.height - o[2]) / self._rays_z[vol.row0 :] * (D @ m)
         return replace(vol, height=height), m, d
 
     def _evidence(self, vol: SweepVolume, window: GridWindow, odom_T_base: FloatArray) -> CueObservation:
