@@ -26,6 +26,9 @@ grid:
   decay: 0.02
   smoothing_sigma: 0.7       # cells
   lethal_probability: 0.8
+  free_probability: 0.45     # free only at p <= 0.45 (log-odds -0.2); observed cells in (0.45, 0.5] are unknown
+  min_viewpoint_change: 0.01 # m; a frame that moved less (and turned < min_viewpoint_turn_deg) adds no evidence
+  min_viewpoint_turn_deg: 0.5
 
 hazard:
   band_min: 0.05             # m above the floor: overhang height band
@@ -36,6 +39,7 @@ odometry:
   sources:                   # fallback order
     - kind: external         # poses the robot already has (groundtruth.txt, a bag's odometry or tf)
     - kind: vo               # GTSAM visual odometry when the input has no poses (or they have a gap)
+  max_speed: 3.0             # m/s; faster steps are rejected as pose jumps, 10 in a row stop the run (car: 15)
 
 cues:                        # every monocular cue but box_model on (docs/CUES.md); weights per cue and class
   # Overhang weights: only the flow discontinuity's overhang evidence is trustworthy so far

@@ -54,6 +54,7 @@ GATE_NO_MOTION = "no_motion"  # no motion source gave an estimate: the pose is h
 GATE_ODOMETRY_INVALID = "odometry_invalid"  # the source marked its estimate invalid (a prediction)
 GATE_NOT_METRIC = "not_metric"  # the motion has no metric scale: the pose is held
 GATE_FIRST_FRAME = "first_frame"  # needs_motion cue, no motion since a previous frame yet
+GATE_REPEATED_VIEWPOINT = "repeated_viewpoint"  # the pose has not moved since the last frame that added evidence
 POSE_GATES = (GATE_NO_MOTION, GATE_ODOMETRY_INVALID, GATE_NOT_METRIC)
 
 
@@ -113,13 +114,22 @@ class CueInstance:
     weight: Weights
 
 
+#: ``HealthCounts.unhealthy_ranges`` keeps the latest this many stretches (memory stays flat).
+MAX_UNHEALTHY_RANGES = 100
+
+
 @dataclass
 class HealthCounts:
-    """Run totals of the per-frame health (written to ``run.json`` as ``health``)."""
+    """Run totals of the per-frame health (written to ``run.json`` as ``health``).
+
+    ``unhealthy_ranges`` holds the latest ``MAX_UNHEALTHY_RANGES`` stretches of consecutive
+    unhealthy frames ([first, last] frame index); ``unhealthy_stretches`` counts them all.
+    """
 
     frames: int = 0
     unhealthy_frames: int = 0
     pose_not_vouched: int = 0
+    unhealthy_stretches: int = 0
     unhealthy_ranges: list[list[int]] = field(default_factory=list)
     cue_failures: dict[str, int] = field(default_factory=dict)
     cue_gated: dict[str, dict[str, int]] = field(default_factory=dict)
@@ -140,6 +150,9 @@ class HealthCounts:
                 r[-1][1] = res.index
             else:
                 r.append([res.index, res.index])
+                self.unhealthy_stretches += 1
+                if len(r) > MAX_UNHEALTHY_RANGES:
+                    del r[0]
         for cid in res.cues_run:
             self.cue_evidence_frames[cid] = self.cue_evidence_frames.get(cid, 0) + 1
         for cid, why in res.cues_gated.items():
@@ -222,6 +235,7 @@ class HazardPipeline:
                 smoothing_sigma=g.smoothing_sigma,
                 motion_blur_threshold=g.motion_blur_threshold,
                 lethal_probability=g.lethal_probability,
+                free_probability=g.free_probability,
             ),
         )
         self.image_grid = (
@@ -251,6 +265,7 @@ class HazardPipeline:
         self.odom_T_base: NDArray[np.float64] = np.eye(4)
         self.frames_without_motion = 0
         self.health = HealthCounts()
+        self._evidence_pose: NDArray[np.float64] | None = None  # odom_T_base of the last frame that added evidence
 
     @property
     def cues(self) -> list[tuple[Cue[Any], Weights]]:
@@ -268,6 +283,23 @@ class HazardPipeline:
         for inst in self.instances:
             inst.cue.reset()
         self._prev = None
+        self._evidence_pose = None
+
+    def _repeats_viewpoint(self) -> bool:
+        """The pose moved less than ``grid.min_viewpoint_change`` m and turned less than
+        ``grid.min_viewpoint_turn_deg`` since the last frame whose evidence went into the grids.
+
+        Evidence from an unchanged viewpoint is not independent of the evidence already added
+        (a standing robot's frames differ only by sensor noise), so such a frame adds none
+        (docs/SAFETY.md, "Repeated viewpoints")."""
+        g, ref = self.config.grid, self._evidence_pose
+        if ref is None or (g.min_viewpoint_change <= 0 and g.min_viewpoint_turn_deg <= 0):
+            return False
+        # ref_T_curr = odom_T_ref^-1 odom_T_curr: its translation and rotation angle
+        ref_T_curr = np.linalg.solve(ref, self.odom_T_base)
+        moved = float(np.linalg.norm(ref_T_curr[:3, 3]))
+        turned = float(np.degrees(np.arccos(np.clip((np.trace(ref_T_curr[:3, :3]) - 1.0) / 2.0, -1.0, 1.0))))
+        return moved < g.min_viewpoint_change and turned < g.min_viewpoint_turn_deg
 
     def health_summary(self) -> dict[str, Any]:
         """Run totals of the per-frame health (for ``run.json``)."""
@@ -311,6 +343,7 @@ class HazardPipeline:
         else:
             self.frames_without_motion += 1
         pose_gate, no_motion_yet = self._pose_gate(motion, frame)
+        view_gate = GATE_REPEATED_VIEWPOINT if pose_gate is None and self._repeats_viewpoint() else None
         with t.stage("grid_move"):
             self.grid.move_to(float(self.odom_T_base[0, 3]), float(self.odom_T_base[1, 3]))
             if motion is not None and self._prev is not None:
@@ -347,7 +380,7 @@ class HazardPipeline:
         image_ev: dict[HazardClass, NDArray[np.float32]] = {}
         for inst in self.instances:
             cue = inst.cue
-            gate = pose_gate or (GATE_FIRST_FRAME if cue.needs_motion and no_motion_yet else None)
+            gate = pose_gate or view_gate or (GATE_FIRST_FRAME if cue.needs_motion and no_motion_yet else None)
             obs = self._observe(inst, replace(ctx, gated=gate), res, product_error)
             if gate is not None:
                 res.cues_gated[inst.id] = gate
@@ -374,6 +407,8 @@ class HazardPipeline:
                     self.grid.integrate(h, fused[h], seen[h], healthy=res.healthy)
             else:
                 self._update_image_grid(motion, image_ev, project=res.pose_vouched)
+        if res.cues_run and res.pose_vouched:
+            self._evidence_pose = self.odom_T_base.copy()
         self._prev = frame
         t.frames += 1
         self.health.add(res)

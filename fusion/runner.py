@@ -40,7 +40,7 @@ from monohazard.costmap import combine_costs, layer_occupancies, logodds_to_cost
 from monohazard.cues.base import HAZARD_CLASSES
 from monohazard.errors import ConfigError, MonohazardError, OutputError
 from monohazard.frame import Frame
-from monohazard.fusion.pipeline import FrameResult, HazardPipeline
+from monohazard.fusion.pipeline import GATE_REPEATED_VIEWPOINT, FrameResult, HazardPipeline
 from monohazard.geometry.transforms import to_tum
 from monohazard.grids.rolling import HazardGrid
 from monohazard.io.maps import atomic_output, atomic_write_bytes, write_occupancy_map
@@ -54,6 +54,7 @@ from monohazard.io.validate import (
     check_camera,
     check_camera_matches_image,
 )
+from monohazard.odometry.chain import SpeedLimitError
 
 if TYPE_CHECKING:  # fusion sits below monohazard.config (tests/test_layers.py)
     from monohazard.config import LoadedConfig
@@ -102,6 +103,7 @@ class RunSummary:
     stamp_gaps: list[dict[str, float]] = field(default_factory=list)
     dropped_frames: int = 0
     exposure_jumps: list[int] = field(default_factory=list)
+    repeated_viewpoint_frames: int = 0
     refused_pose_rows: list[str] = field(default_factory=list)
     faults: list[str] = field(default_factory=list)
     ended: str = "running"
@@ -163,6 +165,7 @@ def grid_arrays(grid: HazardGrid, lethal_probability: float) -> dict[str, Any]:
     out["origin_xy"] = np.array(grid.window.origin_xy)
     out["frame_id"] = "odom"
     out["lethal_probability"] = lethal_probability
+    out["free_probability"] = grid.params.free_probability
     return out
 
 
@@ -177,9 +180,10 @@ def write_maps(grid: HazardGrid, out_dir: Path, lethal_probability: float) -> No
     maps = out_dir / "maps"
     res, origin = grid.window.resolution, grid.window.origin_xy
     layers = {h.value: (grid.logodds[h], grid.observed[h]) for h in HAZARD_CLASSES}
-    for name, occ in layer_occupancies(layers, lethal_probability).items():
+    pf = grid.params.free_probability
+    for name, occ in layer_occupancies(layers, lethal_probability, pf).items():
         write_occupancy_map(maps / name, occ, res, origin)
-    costs = [logodds_to_cost(grid.logodds[h], grid.observed[h], lethal_probability) for h in HAZARD_CLASSES]
+    costs = [logodds_to_cost(grid.logodds[h], grid.observed[h], lethal_probability, pf) for h in HAZARD_CLASSES]
     combined = combine_costs(*costs)
     buf = io.BytesIO()
     np.save(buf, combined)
@@ -422,6 +426,9 @@ def _run_frame(
         return None
     try:
         res = pipe.process(frame)
+    except SpeedLimitError as exc:
+        # not a bad frame: the configured limit does not fit the vehicle; stop with the setting named
+        raise ConfigError(writer.loaded.source, f"frame {entry.index}: {exc}") from exc
     except MonohazardError as exc:
         summary.skip(entry.index, f"pipeline: {exc}")
         _log_frame(frame_log, {"frame": entry.index, "skipped": f"pipeline: {exc}"})
@@ -439,6 +446,8 @@ def _run_frame(
         summary.cue_frames[cue_name] = summary.cue_frames.get(cue_name, 0) + 1
     if not res.healthy:
         summary.frames_degraded += 1
+    if GATE_REPEATED_VIEWPOINT in res.cues_gated.values():
+        summary.repeated_viewpoint_frames += 1
     _log_frame(
         frame_log,
         {
@@ -573,6 +582,11 @@ def describe_faults(s: RunSummary) -> list[str]:
         faults.append(f"~{s.dropped_frames} dropped frame(s) (stamp steps longer than the frame interval)")
     if s.exposure_jumps:
         faults.append(f"{len(s.exposure_jumps)} exposure jump(s) (first at frame {s.exposure_jumps[0]})")
+    if s.repeated_viewpoint_frames:
+        faults.append(
+            f"{s.repeated_viewpoint_frames} frame(s) at a repeated viewpoint (the robot did not move: "
+            "no evidence added)"
+        )
     if s.refused_pose_rows:
         faults.append(f"{len(s.refused_pose_rows)} pose row(s) refused ({s.refused_pose_rows[0]})")
     return faults

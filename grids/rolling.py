@@ -51,12 +51,16 @@ class GridParams:
     lethal_probability : float
         p at or above which a cell is lethal (``grid.lethal_probability``, the costmap's): a
         lethal cell leaves lethal only through free evidence of a healthy frame.
+    free_probability : float
+        p at or below which an observed cell is free (``grid.free_probability``): a cell is
+        free only through free evidence; (free_probability, 0.5] is published as unknown.
 
     Raises
     ------
     GridError
         A non-finite value, ``clamp_min >= clamp_max``, a prior outside the clamp range, a
-        decay outside [0, 1], a negative sigma or threshold, or a lethal probability outside (0.5, 1).
+        decay outside [0, 1], a negative sigma or threshold, a lethal probability outside
+        (0.5, 1) or a free probability outside (0, 0.5].
     """
 
     clamp_min: float = -2.0
@@ -66,6 +70,7 @@ class GridParams:
     smoothing_sigma: float = 0.7
     motion_blur_threshold: float = 0.75
     lethal_probability: float = 0.8
+    free_probability: float = 0.45
 
     def __post_init__(self) -> None:
         for name in (
@@ -76,6 +81,7 @@ class GridParams:
             "smoothing_sigma",
             "motion_blur_threshold",
             "lethal_probability",
+            "free_probability",
         ):
             value = getattr(self, name)
             if not np.isfinite(value):
@@ -90,6 +96,8 @@ class GridParams:
             raise GridError("grid parameters smoothing_sigma and motion_blur_threshold must be >= 0")
         if not 0.5 < self.lethal_probability < 1.0:
             raise GridError(f"grid parameter lethal_probability must be in (0.5, 1), got {self.lethal_probability}")
+        if not 0.0 < self.free_probability <= 0.5:
+            raise GridError(f"grid parameter free_probability must be in (0, 0.5], got {self.free_probability}")
 
     @property
     def lethal_logodds(self) -> float:

@@ -25,7 +25,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     loaded = load_config(args.config or default_config_path())
     fmt, opts = reader_options(loaded, **_reader_flags(args))
     mcap = None if args.mcap is None else (args.mcap if args.mcap != Path("-") else args.out / "hazards")
-    with FrameOutputs(args.out, mcap_path=mcap, overlay=args.overlay, overlay_every=args.overlay_every) as outputs:
+    with FrameOutputs(
+        args.out,
+        mcap_path=mcap,
+        overlay=args.overlay,
+        overlay_every=args.overlay_every,
+        path_every=args.path_every,
+        path_max_poses=args.path_max_poses,
+    ) as outputs:
         summary = run_sequence(
             args.input,
             loaded,
@@ -107,6 +114,16 @@ def _non_negative_int(text: str) -> int:
     return value
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {value}")
+    return value
+
+
 def _cmd_cues(args: argparse.Namespace) -> int:
     from monohazard.cues.errors import PluginError
     from monohazard.cues.registry import default_registry
@@ -155,7 +172,16 @@ def build_parser() -> argparse.ArgumentParser:
         "becomes a ROS 2 bag (no value: OUT/hazards/, i.e. hazards_0.mcap + metadata.yaml)",
     )
     r.add_argument("--overlay", action="store_true", help="write overlay/NNNNNN.jpg pictures and maps/hazards.png")
-    r.add_argument("--overlay-every", type=int, default=1, help="overlay picture every N frames")
+    r.add_argument("--overlay-every", type=_positive_int, default=1, help="overlay picture every N frames")
+    r.add_argument(
+        "--path-every", type=_positive_int, default=1, help="--mcap: write /hazards/path every N frames (default 1)"
+    )
+    r.add_argument(
+        "--path-max-poses",
+        type=_positive_int,
+        default=1000,
+        help="--mcap: /hazards/path holds the last N poses (default 1000; the message stays bounded)",
+    )
     _add_reader_flags(r)
     r.set_defaults(func=_cmd_run)
 

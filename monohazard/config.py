@@ -119,7 +119,21 @@ class GridSection(_Strict):
     smoothing_sigma: float = Field(default=0.7, ge=0, le=10, description="cells")
     motion_blur_threshold: float = Field(default=0.75, ge=0, description="cells; 0 disables")
     lethal_probability: float = Field(default=0.8, gt=0.5, lt=1, description="p at or above which a cell is lethal")
+    free_probability: float = Field(
+        default=0.45,
+        gt=0,
+        le=0.5,
+        description="p at or below which an observed cell is free; (free_probability, 0.5] is unknown (docs/SAFETY.md)",
+    )
     image_grid_shape: tuple[int, int] = (60, 80)
+    min_viewpoint_change: float = Field(
+        default=0.01,
+        ge=0,
+        le=1.0,
+        description="m; a frame whose pose moved less than this (and turned less than min_viewpoint_turn_deg) since "
+        "the last frame whose evidence went into the grids adds no evidence: it is not independent (0: off)",
+    )
+    min_viewpoint_turn_deg: float = Field(default=0.5, ge=0, le=45, description="deg; see min_viewpoint_change")
 
 
 class HazardSection(_Strict):

@@ -9,12 +9,19 @@ Nav2 / costmap_2d cost values (``nav2_costmap_2d/cost_values.hpp``)::
     255     NO_INFORMATION
 
 Mapping used here, for a hazard probability p of an observed cell, with the lethal
-threshold p_L (default 0.8) and the free threshold p_F = 0.5 (the prior):
+threshold p_L (``grid.lethal_probability``, default 0.8) and the free threshold p_F
+(``grid.free_probability``, default 0.45, below the prior 0.5):
 
 - never observed -> 255 (unknown is never free)
 - p >= p_L -> 254
-- p <= p_F -> 0
-- otherwise -> 1 + round(251 (p - p_F) / (p_L - p_F)) clipped to 1..252
+- p <= p_F -> 0 (free: the cell has free evidence, at least logit(p_F) = -0.2 in log-odds)
+- p_F < p <= 0.5 -> 255 (observed, but with too little free evidence to call it free: a
+  cell looked at once or twice from far, l ~ -0.03, is unknown, not free)
+- otherwise -> 1 + round(251 (p - 0.5) / (p_L - 0.5)) clipped to 1..252
+
+The band (p_F, 0.5] is map_server's ``free_thresh`` idea (between the thresholds is
+unknown): a cell is free only through positive free evidence, never for lack of hazard
+evidence (docs/SAFETY.md, "Free needs free evidence").
 
 253 is never produced by this layer: inscribed inflation is the planner's inflation
 layer's job.
@@ -25,9 +32,9 @@ layer's job.
 ``value / lethal_cost_threshold * 254``; -1 is unknown only with ``track_unknown_space:
 true``)::
 
-    -1        never observed
+    -1        never observed, or p_F < p <= 0.5 (too little free evidence)
     100       p >= p_L (lethal)
-    0         p <= 0.5
+    0         p <= p_F
     1..99     round(100 (p - 0.5) / (p_L - 0.5)) in between
 
 so a lethal cell is lethal under the default StaticLayer settings, and the graded band
@@ -54,19 +61,25 @@ OCC_UNKNOWN = -1
 OCC_FREE = 0
 OCC_LETHAL = 100
 
+#: Default free threshold p_F (``grid.free_probability``): p <= p_F is free, (p_F, 0.5] unknown.
+FREE_PROBABILITY = 0.45
+
 
 def _known(P: NDArray[np.float64], observed: ArrayLike) -> NDArray[np.bool_]:
     """Observed cells whose value is usable: NaN and -inf count as never observed."""
     return np.asarray(observed, dtype=bool) & ~np.isnan(P) & ~np.isneginf(P)
 
 
-def probability_to_cost(p: ArrayLike, observed: ArrayLike, lethal_probability: float = 0.8) -> NDArray[np.uint8]:
+def probability_to_cost(
+    p: ArrayLike, observed: ArrayLike, lethal_probability: float = 0.8, free_probability: float = FREE_PROBABILITY
+) -> NDArray[np.uint8]:
     """Nav2 cost values (uint8) of probabilities; unobserved cells are NO_INFORMATION.
 
-    NaN and -inf are NO_INFORMATION, +inf (and anything >= ``lethal_probability``) LETHAL.
+    NaN and -inf are NO_INFORMATION, +inf (and anything >= ``lethal_probability``) LETHAL;
+    FREE_SPACE only at p <= ``free_probability``, NO_INFORMATION in (``free_probability``, 0.5].
     """
     P = np.asarray(p, dtype=np.float64)
-    known = _known(P, observed)
+    known = _known(P, observed) & ~_weakly_free(P, free_probability)
     span = lethal_probability - 0.5
     Pf = np.where(known & np.isfinite(P), P, 0.5)
     # cost = 1 + round(251 (p - 0.5) / (p_L - 0.5)) in the graded band
@@ -77,30 +90,41 @@ def probability_to_cost(p: ArrayLike, observed: ArrayLike, lethal_probability: f
     return cost.astype(np.uint8)
 
 
+def _weakly_free(P: NDArray[np.float64], free_probability: float) -> NDArray[np.bool_]:
+    """Cells in (p_F, 0.5]: observed, but without enough free evidence to be called free."""
+    if not 0.0 < free_probability <= 0.5:
+        raise ValueError(f"free_probability must be in (0, 0.5], got {free_probability}")
+    with np.errstate(invalid="ignore"):
+        return np.asarray((free_probability < P) & (P <= 0.5), dtype=bool)
+
+
 def cost_to_probability(
-    cost: ArrayLike, lethal_probability: float = 0.8
+    cost: ArrayLike, lethal_probability: float = 0.8, free_probability: float = FREE_PROBABILITY
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Inverse of :func:`probability_to_cost` up to quantisation: (p, observed).
 
-    FREE_SPACE maps to 0.5 (the free threshold), LETHAL to ``lethal_probability``.
+    FREE_SPACE maps to ``free_probability`` (the free threshold), LETHAL to ``lethal_probability``.
     """
     c = np.asarray(cost, dtype=np.float64)
     span = lethal_probability - 0.5
     # p = 0.5 + (c - 1) span / 251, nudged inside the band so that 1 and 252 map back exactly
-    p = np.where(c == FREE_SPACE, 0.5, 0.5 + np.clip(c - 1, 0.3, 250.7) * span / 251.0)
+    p = np.where(c == FREE_SPACE, free_probability, 0.5 + np.clip(c - 1, 0.3, 250.7) * span / 251.0)
     p = np.where(c >= LETHAL, lethal_probability, p)
     observed = c != NO_INFORMATION
     return np.where(observed, p, np.nan), observed
 
 
-def probability_to_occupancy(p: ArrayLike, observed: ArrayLike, lethal_probability: float = 0.8) -> NDArray[np.int8]:
+def probability_to_occupancy(
+    p: ArrayLike, observed: ArrayLike, lethal_probability: float = 0.8, free_probability: float = FREE_PROBABILITY
+) -> NDArray[np.int8]:
     """``nav_msgs/OccupancyGrid`` data values (int8) of probabilities (see the module docstring).
 
-    -1 unknown (also NaN, -inf), 100 lethal (p >= p_L, +inf), 0 for p <= 0.5, else
-    ``round(100 (p - 0.5) / (p_L - 0.5))`` clipped to 1..99.
+    -1 unknown (also NaN, -inf, and p in (``free_probability``, 0.5]), 100 lethal (p >= p_L,
+    +inf), 0 for p <= ``free_probability``, else ``round(100 (p - 0.5) / (p_L - 0.5))``
+    clipped to 1..99.
     """
     P = np.asarray(p, dtype=np.float64)
-    known = _known(P, observed)
+    known = _known(P, observed) & ~_weakly_free(P, free_probability)
     Pf = np.where(known & np.isfinite(P), P, 0.5)
     graded = np.clip(np.rint(100.0 * (Pf - 0.5) / (lethal_probability - 0.5)), 1, 99)
     occ = np.where(Pf <= 0.5, OCC_FREE, graded)
@@ -137,16 +161,20 @@ def combine_costs(*costs: NDArray[np.uint8]) -> NDArray[np.uint8]:
     return out.astype(np.uint8)
 
 
-def logodds_to_cost(l: ArrayLike, observed: ArrayLike, lethal_probability: float = 0.8) -> NDArray[np.uint8]:
-    """Nav2 cost of log-odds: NaN and -inf unknown, +inf lethal."""
+def logodds_to_cost(
+    l: ArrayLike, observed: ArrayLike, lethal_probability: float = 0.8, free_probability: float = FREE_PROBABILITY
+) -> NDArray[np.uint8]:
+    """Nav2 cost of log-odds: NaN and -inf unknown, +inf lethal, free only at l <= logit(p_F)."""
     L = np.asarray(l, dtype=np.float64)
-    return probability_to_cost(_logodds_probability(L), observed, lethal_probability)
+    return probability_to_cost(_logodds_probability(L), observed, lethal_probability, free_probability)
 
 
-def logodds_to_occupancy(l: ArrayLike, observed: ArrayLike, lethal_probability: float = 0.8) -> NDArray[np.int8]:
-    """OccupancyGrid values of log-odds: NaN and -inf unknown, +inf lethal."""
+def logodds_to_occupancy(
+    l: ArrayLike, observed: ArrayLike, lethal_probability: float = 0.8, free_probability: float = FREE_PROBABILITY
+) -> NDArray[np.int8]:
+    """OccupancyGrid values of log-odds: NaN and -inf unknown, +inf lethal, free only at l <= logit(p_F)."""
     L = np.asarray(l, dtype=np.float64)
-    return probability_to_occupancy(_logodds_probability(L), observed, lethal_probability)
+    return probability_to_occupancy(_logodds_probability(L), observed, lethal_probability, free_probability)
 
 
 def _logodds_probability(L: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -162,7 +190,9 @@ def _logodds_probability(L: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def layer_occupancies(
-    layers: Mapping[str, tuple[ArrayLike, ArrayLike]], lethal_probability: float = 0.8
+    layers: Mapping[str, tuple[ArrayLike, ArrayLike]],
+    lethal_probability: float = 0.8,
+    free_probability: float = FREE_PROBABILITY,
 ) -> dict[str, NDArray[np.int8]]:
     """OccupancyGrid values of every hazard layer plus the combined ``costmap``.
 
@@ -180,7 +210,7 @@ def layer_occupancies(
     out: dict[str, NDArray[np.int8]] = {}
     costs = []
     for name, (l, observed) in layers.items():
-        out[name] = logodds_to_occupancy(l, observed, lethal_probability)
-        costs.append(logodds_to_cost(l, observed, lethal_probability))
+        out[name] = logodds_to_occupancy(l, observed, lethal_probability, free_probability)
+        costs.append(logodds_to_cost(l, observed, lethal_probability, free_probability))
     out["costmap"] = cost_to_occupancy(combine_costs(*costs))
     return out

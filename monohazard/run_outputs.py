@@ -25,7 +25,7 @@ def grid_occupancies(pipe: HazardPipeline) -> dict[str, NDArray[np.int8]]:
     """The pipeline grid's OccupancyGrid values: ``dropoff``, ``overhang``, ``costmap``."""
     g = pipe.grid
     layers = {h.value: (g.logodds[h], g.observed[h]) for h in HAZARD_CLASSES}
-    return layer_occupancies(layers, pipe.config.grid.lethal_probability)
+    return layer_occupancies(layers, pipe.config.grid.lethal_probability, pipe.config.grid.free_probability)
 
 
 class FrameOutputs:
@@ -41,10 +41,18 @@ class FrameOutputs:
     overlay : bool
         Write ``overlay/NNNNNN.jpg`` (camera overlay beside the map) every ``overlay_every``
         frames and ``maps/hazards.png`` at the end.
+    path_every, path_max_poses : int
+        ``/hazards/path`` every this many frames, holding the last this many poses (MCAP).
     """
 
     def __init__(
-        self, out_dir: str | Path, mcap_path: Path | None = None, overlay: bool = False, overlay_every: int = 1
+        self,
+        out_dir: str | Path,
+        mcap_path: Path | None = None,
+        overlay: bool = False,
+        overlay_every: int = 1,
+        path_every: int = 1,
+        path_max_poses: int = 1000,
     ):
         self.out = Path(out_dir)
         self.overlay = overlay
@@ -56,6 +64,7 @@ class FrameOutputs:
             # inside --out the runner's --overwrite policy applies (it removes or refuses earlier outputs)
             raise InputError(mcap_path, "MCAP output exists already; not overwriting")
         self.frames = 0
+        self.path_every, self.path_max_poses = path_every, path_max_poses
         self._path: list[tuple[float, float]] = []
         self._last: tuple[HazardPipeline, FrameResult] | None = None
 
@@ -63,10 +72,13 @@ class FrameOutputs:
         """Created at the first frame, after the runner prepared --out."""
         p = self._mcap_path
         if p is not None and self.mcap is None:
+            every, keep = self.path_every, self.path_max_poses
             if p.suffix == ".mcap":
-                self.mcap = McapHazardWriter(p)
+                self.mcap = McapHazardWriter(p, path_every=every, path_max_poses=keep)
             else:
-                self.mcap = McapHazardWriter(p / f"{p.name}_0.mcap", bag_metadata=True)
+                self.mcap = McapHazardWriter(
+                    p / f"{p.name}_0.mcap", path_every=every, bag_metadata=True, path_max_poses=keep
+                )
         if self.overlay:
             (self.out / "overlay").mkdir(parents=True, exist_ok=True)
 

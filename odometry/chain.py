@@ -10,6 +10,7 @@ from functools import partial
 import numpy as np
 from numpy.typing import NDArray
 
+from monohazard.errors import ConfigError
 from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera
 from monohazard.geometry.transforms import invert
@@ -30,7 +31,12 @@ class PlausibilityLimits:
     A step from frame ``ref`` to the current frame is plausible when its translation is at
     most ``max_speed * dt + slack_translation`` and its rotation angle at most
     ``max_turn_rate * dt + slack_rotation`` (``dt`` = stamp difference, at least
-    ``min_dt``). Defaults fit a powered wheelchair (top speed ~ 2 m/s, on-the-spot turns).
+    ``min_dt``). Defaults fit a powered wheelchair (top speed ~ 2 m/s, on-the-spot turns);
+    ``max_speed`` and ``max_turn_rate`` are the config's ``odometry.max_speed`` (m/s) and
+    ``odometry.max_turn_rate_deg`` (deg/s). A vehicle that is really faster (a car: 10 m/s)
+    trips the limit on every step: after ``max_consecutive_jumps`` steps in a row over the
+    speed limit the chain raises :class:`SpeedLimitError` naming ``odometry.max_speed``
+    instead of holding the pose for the rest of the run.
     """
 
     max_speed: float = 3.0
@@ -38,6 +44,7 @@ class PlausibilityLimits:
     slack_translation: float = 0.05
     slack_rotation: float = 0.05
     min_dt: float = 1.0 / 60.0
+    max_consecutive_jumps: int = 10
 
     def violation(self, ref_T_curr: NDArray[np.float64], dt: float) -> str | None:
         """Why the step is implausible (None when it is plausible)."""
@@ -46,13 +53,39 @@ class PlausibilityLimits:
         dt = max(float(dt), self.min_dt) if np.isfinite(dt) else self.min_dt
         dist = float(np.linalg.norm(ref_T_curr[:3, 3]))
         if dist > self.max_speed * dt + self.slack_translation:
-            return f"pose jump of {dist:.2f} m in {dt:.3f} s (limit {self.max_speed:g} m/s)"
+            return (
+                f"pose jump of {dist:.2f} m in {dt:.3f} s ({dist / dt:.1f} m/s; odometry.max_speed is "
+                f"{self.max_speed:g} m/s)"
+            )
         cos_angle = (float(np.trace(ref_T_curr[:3, :3])) - 1.0) / 2.0
         angle = float(np.arccos(np.clip(cos_angle, -1.0, 1.0)))
         if angle > self.max_turn_rate * dt + self.slack_rotation:
             limit = np.degrees(self.max_turn_rate)
-            return f"rotation jump of {np.degrees(angle):.1f} deg in {dt:.3f} s (limit {limit:.0f} deg/s)"
+            return (
+                f"rotation jump of {np.degrees(angle):.1f} deg in {dt:.3f} s (odometry.max_turn_rate_deg is "
+                f"{limit:.0f} deg/s)"
+            )
         return None
+
+    def speed(self, ref_T_curr: NDArray[np.float64], dt: float) -> float:
+        """Translation speed (m/s) of a step, with ``dt`` floored at ``min_dt`` as in :meth:`violation`."""
+        dt = max(float(dt), self.min_dt) if np.isfinite(dt) else self.min_dt
+        return float(np.linalg.norm(ref_T_curr[:3, 3])) / dt
+
+
+class SpeedLimitError(ConfigError):
+    """Every recent step of a source was faster than ``odometry.max_speed``: the limit does not fit the vehicle."""
+
+    def __init__(self, source_name: str, steps: int, speeds: list[float], limit: float) -> None:
+        self.source_name = source_name
+        self.speeds = speeds
+        median = float(np.median(speeds))
+        super().__init__(
+            "odometry.max_speed",
+            f"{steps} consecutive steps of odometry source {source_name!r} were faster than the limit of "
+            f"{limit:g} m/s (median {median:.1f} m/s): the vehicle moves faster than the configured limit; "
+            f"raise odometry.max_speed in the config (e.g. to {np.ceil(1.5 * max(speeds)):g})",
+        )
 
 
 @dataclass
@@ -145,6 +178,7 @@ class OdometryChain:
         self._last_ok: dict[int, int] = {}  # id(source) -> last frame index it returned an estimate for
         self._last_frame = -1
         self._last_step: tuple[NDArray[np.float64], float] | None = None  # (prev_T_curr, dt) of the last valid step
+        self._speeding: dict[str, list[float]] = {}  # source -> speeds of its consecutive over-limit steps
         for s in self.sources:
             s.reset()
 
@@ -189,10 +223,19 @@ class OdometryChain:
             # older reference would rewind the motion other sources integrated since then.
             return self.odom_T_base.copy(), np.eye(4), image_T_previmage
         odom_T_ref, ref_stamp = self._history[ref]
-        why = self.limits.violation(est.prev_T_curr, frame.stamp - ref_stamp)
+        dt = frame.stamp - ref_stamp
+        why = self.limits.violation(est.prev_T_curr, dt)
         if why is not None:
             self.rejected_jumps[src.name] = self.rejected_jumps.get(src.name, 0) + 1
+            if why.startswith("pose jump"):
+                fast = self._speeding.setdefault(src.name, [])
+                fast.append(self.limits.speed(est.prev_T_curr, dt))
+                if len(fast) >= self.limits.max_consecutive_jumps:
+                    raise SpeedLimitError(src.name, len(fast), fast, self.limits.max_speed)
+            else:
+                self._speeding.pop(src.name, None)
             return f"implausible motion since frame {ref}: {why}"
+        self._speeding.pop(src.name, None)
         # odom_T_curr = odom_T_ref @ ref_T_curr ;  prev_T_curr = odom_T_prev^-1 @ odom_T_curr
         odom_T_curr = odom_T_ref @ est.prev_T_curr
         return odom_T_curr, invert(self.odom_T_base) @ odom_T_curr, image_T_previmage

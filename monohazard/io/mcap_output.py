@@ -4,7 +4,8 @@ Topics (all stamped with the frame's capture time):
 
 - ``/hazards/dropoff``, ``/hazards/overhang``, ``/hazards/costmap``: ``nav_msgs/OccupancyGrid``
   in ``odom`` (values: docs/COSTMAP.md);
-- ``/hazards/path``: ``nav_msgs/Path`` of ``odom_T_base`` so far;
+- ``/hazards/path``: ``nav_msgs/Path`` of the last ``path_max_poses`` (default 1000) ``odom_T_base``
+  poses, every ``path_every``-th frame (bounded: the message does not grow with the run);
 - ``/tf``: odom -> base_link;
 - ``/hazards/overlay/compressed``: ``sensor_msgs/CompressedImage`` (JPEG) of the overlay,
   when pictures are on.
@@ -18,6 +19,7 @@ an error or Ctrl-C closes the file with its summary, complete up to its last fra
 
 from __future__ import annotations
 
+from collections import deque
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -25,7 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from monohazard.errors import InputError
+from monohazard.errors import ConfigError, InputError
 from monohazard.io.ros_messages import (
     COMPRESSED_IMAGE,
     HAZARD_TOPICS,
@@ -83,7 +85,10 @@ class McapHazardWriter:
     frame_id, base_frame : str
         Frames of the grids / path and of the robot.
     path_every : int
-        Write ``/hazards/path`` every this many frames (it holds every pose so far).
+        Write ``/hazards/path`` every this many frames (>= 1).
+    path_max_poses : int
+        The path holds the last this many poses (>= 1): its message size and the writer's memory
+        stay bounded over a long run.
     bag_metadata : bool
         Also write a rosbag2 ``metadata.yaml`` beside the file when it closes, making its folder
         a ROS 2 bag (``ros2 bag info/play FOLDER`` on every distro); use a folder of its own.
@@ -96,23 +101,27 @@ class McapHazardWriter:
         base_frame: str = "base_link",
         path_every: int = 1,
         bag_metadata: bool = False,
+        path_max_poses: int = 1000,
     ):
         from mcap.writer import CompressionType, Writer
         from rosbags.typesys import Stores, get_typestore
 
         self.path = Path(path)
+        for name, value in (("path_every", path_every), ("path_max_poses", path_max_poses)):
+            if not (isinstance(value, int) and value >= 1):
+                raise ConfigError("--mcap", f"{name}: expected an integer >= 1, got {value!r}")
         if self.path.exists():
             raise InputError(self.path, "MCAP output exists already; not overwriting")
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.frame_id, self.base_frame, self.path_every = frame_id, base_frame, max(1, path_every)
+        self.frame_id, self.base_frame, self.path_every = frame_id, base_frame, path_every
         self.typestore = get_typestore(Stores.ROS2_HUMBLE)
         self._fh = self.path.open("xb")
         self._writer = Writer(self._fh, chunk_size=1, compression=CompressionType.NONE)
         self._writer.start(profile="ros2", library="monohazard")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
-        self._stamps: list[float] = []
-        self._poses: list[NDArray[np.float64]] = []
+        self._stamps: deque[float] = deque(maxlen=path_max_poses)
+        self._poses: deque[NDArray[np.float64]] = deque(maxlen=path_max_poses)
         self.frames = 0
         self._closed = False
         self.bag_metadata = bag_metadata

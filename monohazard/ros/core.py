@@ -84,6 +84,12 @@ class NodeSettings(BaseModel):
     max_pending: int = Field(default=10, ge=0, description="images kept waiting for a later pose")
     queue_size: int = Field(default=5, ge=1, description="subscriber queue of the image topic")
     out: Path | None = Field(default=None, description="folder for final.npz and maps/ at shutdown (None: none)")
+    time_jump_reset: float = Field(
+        default=1.0,
+        gt=0,
+        description="s; an image or pose stamp this far before the newest one (a bag that loops, a clock reset) "
+        "restarts the grids, the odometry and the stamp gate; a smaller backward step is dropped",
+    )
 
 
 def split_parameters(params: dict[str, Any], source: str = "~") -> tuple[NodeSettings, dict[str, Any]]:
@@ -198,6 +204,14 @@ class PoseBuffer:
         pose = interpolate([0.0, (t1 - t0) / 1e9], [self._poses[i - 1], self._poses[i]], [(stamp_ns - t0) / 1e9])[0]
         return "ok", pose
 
+    def drop_after(self, stamp_ns: int) -> int:
+        """Forget the poses later than ``stamp_ns`` (those of a recording before a time jump); returns how many."""
+        i = bisect.bisect_right(self._stamps, stamp_ns)
+        n = len(self._stamps) - i
+        del self._stamps[i:]
+        del self._poses[i:]
+        return n
+
     def prune(self, before_ns: int) -> None:
         """Drop poses older than ``keep`` seconds before ``before_ns`` (keeping one before it)."""
         cut = bisect.bisect_left(self._stamps, before_ns - int(self.keep * 1e9)) - 1
@@ -266,6 +280,7 @@ class NodeCounters:
     wrong_size: int = 0  # image size is not the calibration's
     quality_rejected: int = 0  # dark, over-exposed, uniform, blurred, noisy, repeated (ImageQualityGate)
     without_pose: int = 0
+    time_jumps: int = 0  # stamps jumped back by more than ``time_jump_reset``: the grids restarted
 
 
 class HazardNodeCore:
@@ -389,9 +404,40 @@ class HazardNodeCore:
         return True
 
     def add_pose(self, stamp_ns: int, odom_T_base: FloatArray) -> list[FrameOutput]:
-        """Add an ``odom_T_base`` pose (4, 4); returns the outputs of images it released."""
+        """Add an ``odom_T_base`` pose (4, 4); returns the outputs of images it released.
+
+        A pose more than ``time_jump_reset`` s before the newest one held starts a new recording
+        (a bag that loops): the poses after it are forgotten (the grids restart with the first
+        image of the new recording, :meth:`add_image`).
+        """
+        newest = self.poses.newest_ns
+        if newest is not None and stamp_ns < newest - self.settings.time_jump_reset * 1e9:
+            n = self.poses.drop_after(int(stamp_ns) + round(self.settings.time_jump_reset * 1e9))
+            log.warning(
+                "pose stamp jumped back %.3f s (bag loop or clock reset?): %d later poses forgotten",
+                (newest - stamp_ns) / 1e9,
+                n,
+            )
         self.poses.add(int(stamp_ns), odom_T_base)
         return self._drain()
+
+    def _restart_after_time_jump(self, stamp_ns: int, back_s: float) -> None:
+        """A new recording (a looped bag, a clock reset): fresh grids, odometry and gates; pending images dropped."""
+        self.counters.time_jumps += 1
+        log.warning(
+            "image stamp jumped back %.3f s (bag loop or clock reset?): the hazard grids, the odometry and the "
+            "stamp gate restart (%d restart(s) so far)",
+            back_s,
+            self.counters.time_jumps,
+        )
+        self.pending.clear()
+        self.poses.drop_after(stamp_ns + round(self.settings.time_jump_reset * 1e9))
+        self.stamp_gate = StampGate()
+        self.quality_gate = ImageQualityGate()
+        if self.pipeline is not None and self.undistorter is not None:
+            pipe = HazardPipeline(self.loaded, self.undistorter.camera, self.mounting)
+            pipe.odometry = AnchoredOdometry(pipe.odometry, self.mounting)
+            self.pipeline = pipe
 
     def add_image(
         self, stamp_ns: float, bgr: NDArray[np.uint8], gray: NDArray[np.uint8], source: str = "image"
@@ -414,8 +460,11 @@ class HazardNodeCore:
             self.counters.wrong_size += 1
             _log_counted(self.counters.wrong_size, "image %d: %s: dropped", index, exc)
             return []
+        last, t = self.stamp_gate.last, float(stamp_ns) / 1e9
+        if last is not None and np.isfinite(t) and t < last - self.settings.time_jump_reset:
+            self._restart_after_time_jump(int(stamp_ns), last - t)
         try:
-            self.stamp_gate.check(index, float(stamp_ns) / 1e9, source)
+            self.stamp_gate.check(index, t, source)
         except FrameRejectedError as exc:
             self.counters.stamp_rejected += 1
             _log_counted(self.counters.stamp_rejected, "%s: dropped", exc)

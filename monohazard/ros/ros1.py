@@ -237,7 +237,7 @@ class Ros1HazardNode:
             f"monohazard: {c.processed} of {c.images} images processed; dropped {c.before_camera_info} before "
             f"camera_info, {c.stamp_rejected} with a bad stamp (non-finite, duplicated, backward), {c.wrong_size} "
             f"of the wrong size, {c.quality_rejected} by the image-quality gate; {c.without_pose} without a pose; "
-            f"{len(self.core.pending)} still waiting for a pose"
+            f"{len(self.core.pending)} still waiting for a pose; {c.time_jumps} restart(s) after the time jumped back"
         )
 
 

@@ -135,7 +135,12 @@ def compare(clean_out: Path, fault_out: Path) -> Comparison:
     else:  # no common stamp (e.g. a re-timed sequence): same first frame, same odom frame
         faultodom_T_cleanodom = np.eye(4)
     q = pts @ faultodom_T_cleanodom.T
-    cost = logodds_to_cost(fault["dropoff_logodds"], fault["dropoff_observed"], float(fault["lethal_probability"]))
+    cost = logodds_to_cost(
+        fault["dropoff_logodds"],
+        fault["dropoff_observed"],
+        float(fault["lethal_probability"]),
+        float(fault["free_probability"]),
+    )
     fres = float(fault["resolution"])
     fx, fy = fault["origin_xy"]
     col = np.floor((q[:, 0] - fx) / fres).astype(int)

@@ -13,21 +13,10 @@ import pytest
 from tests.faults.faults import COMPLETING, REFUSED, Fault
 from tests.faults.scene import RunResult, compare, copy_sequence, run
 
-# Faults that still turn a few cells on the clean hazard's rim free (the interior stays safe):
-RIM_FREED = {
-    name: "the skipped frames leave the hazard's rim to close-range frames whose evidence there is free-leaning "
-    "today; needs evidence-path / fail-safe grid work, owned by evidence"
-    for name in ("dark frames", "blurred frames", "noisy frames", "featureless wall", "gapped stamps", "dropped frames")
-}
-RIM_FREED["exposure jumps"] = (
-    "frames with a brightness step give some free evidence (photometric matching); needs per-frame cue health "
-    "(contract) or exposure-robust matching in the motion cues (evidence)"
-)
-
-
 GAP_REASON = (
-    "18 of 40 frames missing: the frames left see part of the ledge only from close range, where the cues' "
-    "evidence is free-leaning today; needs cue / grid evidence work, owned by evidence"
+    "18 of 40 frames missing: no clean lethal cell becomes free (strict test below), but only ~71 % stay lethal "
+    "(the rest graded or unknown) against the 85 % this test asks: the 22 frames left see part of the ledge "
+    "from fewer viewpoints; more evidence per frame is cue work (#12)"
 )
 
 
@@ -68,9 +57,7 @@ def test_fault_run_completes_hazards_not_freed_summary_names_it(
         pytest.param(
             f,
             id=f.name.replace(" ", "_"),
-            marks=[pytest.mark.slow, pytest.mark.xfail(strict=True, reason=RIM_FREED[f.name])]
-            if f.name in RIM_FREED
-            else ([] if f.fast else [pytest.mark.slow]),
+            marks=[] if f.fast else [pytest.mark.slow],
         )
         for f in COMPLETING
     ],

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 from pathlib import Path
 
 import numpy as np
@@ -126,3 +127,68 @@ def test_vo_failures_are_visible_in_run_json(fault_scene: Path, tmp_path: Path) 
     assert all(r["odometry"] == "vo" for r in per_frame if "skipped" not in r)
     if not_valid:
         assert f"{len(not_valid)} frame(s) without valid odometry" in run["faults"]
+
+
+def _car(k: int) -> np.ndarray:
+    return make_transform(rot_z(0.0), [1.0 * k, 0.0, 0.0])  # 10 m/s at 10 fps
+
+
+def test_rejections_name_the_setting() -> None:
+    chain = OdometryChain([Scripted("slam", {k: _car(k) for k in range(3)})])
+    for f in _frames(3):
+        chain.update(f)
+    assert chain.status.failures == [
+        "slam: implausible motion since frame 1: pose jump of 1.00 m in 0.100 s (10.0 m/s; odometry.max_speed is 3 m/s)"
+    ]
+
+
+def test_a_vehicle_faster_than_max_speed_is_a_clear_error() -> None:
+    """A car at 10 m/s: every step is over the 3 m/s limit; the 10th in a row stops with the setting named."""
+    from monohazard.odometry.chain import SpeedLimitError
+
+    chain = OdometryChain([Scripted("slam", {k: _car(k) for k in range(20)})])
+    frames = _frames(20)
+    for f in frames[:10]:
+        chain.update(f)  # frame 0 starts odom, frames 1-9: 9 rejections
+    with pytest.raises(
+        SpeedLimitError,
+        match=r"odometry\.max_speed: 10 consecutive steps of odometry source 'slam' "
+        r"were faster than the limit of 3 m/s \(median 10\.0 m/s\).*raise odometry\.max_speed",
+    ):
+        chain.update(frames[10])
+
+
+def test_raised_max_speed_takes_car_speed() -> None:
+    chain = OdometryChain([Scripted("slam", {k: _car(k) for k in range(20)})], limits=PlausibilityLimits(max_speed=15))
+    results = [chain.update(f) for f in _frames(20)]
+    assert all(r is not None for r in results) and chain.rejected_jumps["slam"] == 0
+    np.testing.assert_allclose(chain.odom_T_base[0, 3], 19.0)
+
+
+def test_isolated_jumps_do_not_add_up_to_the_speed_error() -> None:
+    """A relocalisation jump every 5th frame (each rejected once) never makes 10 in a row."""
+    poses = {k: make_transform(np.eye(3), [0.1 * k + 5.0 * (k // 5), 0, 0]) for k in range(60)}
+    chain = OdometryChain([Scripted("slam", poses)])
+    for f in _frames(60):
+        chain.update(f)
+    assert chain.rejected_jumps["slam"] == 11
+
+
+def test_car_speed_run_stops_with_a_one_line_error(
+    fault_scene: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The ledge drive's poses scaled x20 (14 m/s): the CLI names the setting and the config file; maps written."""
+    from tests.faults.scene import copy_sequence, rows, run, write_rows
+
+    seq = copy_sequence(fault_scene, tmp_path / "seq")
+    gt = rows(seq / "groundtruth.txt")
+    write_rows(seq / "groundtruth.txt", [[r[0], *(str(20 * float(v)) for v in r[1:3]), *r[3:]] for r in gt])
+    res = run(seq, tmp_path / "out")
+    err = capsys.readouterr().err.strip().splitlines()
+    assert res.code == 1 and len(err) == 1, err
+    assert re.search(
+        r"default\.yaml: frame \d+: odometry\.max_speed: 10 consecutive steps of odometry source "
+        r"'external' were faster than the limit of 3 m/s",
+        err[0],
+    ), err[0]
+    assert res.run["ended"].startswith("error: ") and (tmp_path / "out" / "final.npz").exists()

@@ -55,12 +55,10 @@ def test_standing_robot_identical_frames_add_no_evidence(
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="a standing robot's noisy frames are not independent evidence; needs a repeated-viewpoint guard in the "
-    "evidence path (grids, owned by evidence; or per-frame gating in the pipeline, owned by contract)",
-)
-def test_standing_robot_with_sensor_noise_does_not_grow_the_hazard(fault_scene: Path, tmp_path: Path) -> None:
+def test_standing_robot_with_sensor_noise_does_not_grow_the_hazard(
+    fault_scene: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """60 noisy frames at one pose are not independent evidence: the repeated-viewpoint guard adds none."""
     short = copy_sequence(fault_scene, tmp_path / "short")
     _first(short, 21)
     standing = copy_sequence(fault_scene, tmp_path / "standing")
@@ -75,8 +73,10 @@ def test_standing_robot_with_sensor_noise_does_not_grow_the_hazard(fault_scene: 
         row[1] = name
     write_rows(standing / "rgb.txt", data)
     a = run(short, tmp_path / "a")
-    b = run(standing, tmp_path / "b")
+    b = run(standing, tmp_path / "b", capsys=capsys)
     assert b.run["frames"] == 81
+    assert b.run["repeated_viewpoint_frames"] == 60
+    assert "60 frame(s) at a repeated viewpoint" in b.stdout
     assert b.run["lethal_cells"]["dropoff"] <= a.run["lethal_cells"]["dropoff"] * 1.01 + 5
 
 

@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from monohazard.costmap import (
+    FREE_PROBABILITY,
     LETHAL,
     NO_INFORMATION,
     combine_costs,
@@ -25,9 +26,35 @@ from monohazard.io.maps import read_occupancy_map, write_occupancy_map
 def test_cost_mapping_monotone_and_never_inscribed() -> None:
     p = np.linspace(0, 1, 10001)
     c = probability_to_cost(p, np.ones_like(p, bool))
-    assert np.all(np.diff(c.astype(int)) >= 0)
+    band = (p > FREE_PROBABILITY) & (p <= 0.5)
+    assert np.all(c[band] == NO_INFORMATION)  # too little free evidence: unknown
+    assert np.all(np.diff(c[~band].astype(int)) >= 0)
     assert c[0] == 0 and c[-1] == LETHAL
     assert 253 not in c
+
+
+@pytest.mark.parametrize(
+    ("l", "cost", "occ"),
+    [(-0.03, NO_INFORMATION, -1), (0.0, NO_INFORMATION, -1), (-0.19, NO_INFORMATION, -1), (-0.21, 0, 0), (-2.0, 0, 0)],
+)
+def test_free_needs_free_evidence(l: float, cost: int, occ: int) -> None:
+    """A cell seen once or twice from far (l ~ -0.03) is unknown; free from logit(0.45) = -0.2 down."""
+    obs = np.array([True])
+    assert int(logodds_to_cost(np.array([l]), obs)[0]) == cost
+    assert int(logodds_to_occupancy(np.array([l]), obs)[0]) == occ
+    layers = layer_occupancies({"dropoff": (np.array([l]), obs), "overhang": (np.array([-2.0]), obs)})
+    assert int(layers["costmap"][0]) == occ
+
+
+def test_free_probability_half_is_the_old_trinary_split() -> None:
+    p = np.array([0.3, 0.5, 0.6])
+    assert probability_to_cost(p, np.ones(3, bool), 0.8, 0.5).tolist() == [0, 0, 85]
+
+
+@pytest.mark.parametrize("pf", [0.0, 0.6, float("nan")])
+def test_free_probability_outside_range_is_refused(pf: float) -> None:
+    with pytest.raises(ValueError, match=r"free_probability must be in \(0, 0\.5\]"):
+        probability_to_cost(np.array([0.3]), np.array([True]), 0.8, pf)
 
 
 def test_special_values_lossless() -> None:
@@ -60,10 +87,10 @@ def test_unknown_is_never_free() -> None:
 def test_occupancy_values_lethal_graded_free() -> None:
     p = np.array([0.0, 0.5, 0.51, 0.65, 0.79, 0.8, 0.97, 1.0])
     occ = probability_to_occupancy(p, np.ones(p.shape, bool), lethal_probability=0.8)
-    assert occ.tolist() == [0, 0, 3, 50, 97, 100, 100, 100]
+    assert occ.tolist() == [0, -1, 3, 50, 97, 100, 100, 100]  # p = 0.5: no free evidence, unknown
     cost = occupancy_to_cost(occ)
     np.testing.assert_array_equal(cost == LETHAL, p >= 0.8)
-    assert np.all(np.diff(cost.astype(int)) >= 0)
+    assert np.all(np.diff(cost[occ >= 0].astype(int)) >= 0)
 
 
 @pytest.mark.parametrize(
