@@ -80,11 +80,12 @@ class SpeedLimitError(ConfigError):
         self.source_name = source_name
         self.speeds = speeds
         median = float(np.median(speeds))
+        suggest = min(float(np.ceil(1.5 * max(speeds))), 50.0)
         super().__init__(
             "odometry.max_speed",
             f"{steps} consecutive steps of odometry source {source_name!r} were faster than the limit of "
             f"{limit:g} m/s (median {median:.1f} m/s): the vehicle moves faster than the configured limit; "
-            f"raise odometry.max_speed in the config (e.g. to {np.ceil(1.5 * max(speeds)):g})",
+            f"raise odometry.max_speed in the config (e.g. to {suggest:g}; at most 50)",
         )
 
 
