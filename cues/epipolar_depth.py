@@ -182,6 +182,8 @@ class EpipolarDepthCue(Cue[EpipolarDepthConfig]):
             config.evidence, setup.band_min, setup.band_max, setup.resolution, setup.max_range
         )
         self.filters = DepthFilters()
+        self._base_T_cam = setup.base_T_cam  # the mounting is fixed: computed once
+        self._base_T_cam.setflags(write=False)
         self.reset()
 
     def requests(self) -> tuple[ProductRequest, ...]:
@@ -231,7 +233,7 @@ class EpipolarDepthCue(Cue[EpipolarDepthConfig]):
         c = self.cfg
         F = self.filters
         cam = self.setup.camera
-        base_T_cam = self.setup.base_T_cam
+        base_T_cam = self._base_T_cam
         # drop dead tracks and forget dead ids that left the tracker
         alive = np.isin(F.ids, tracks.ids)
         F.keep(alive)
@@ -265,7 +267,7 @@ class EpipolarDepthCue(Cue[EpipolarDepthConfig]):
         c = self.cfg
         F = self.filters
         cam = self.setup.camera
-        base_T_cam = self.setup.base_T_cam
+        base_T_cam = self._base_T_cam
         ray = F.ray_a[g]
         rho = F.rho[g].copy()
         P = F.P[g].copy()
@@ -347,7 +349,7 @@ class EpipolarDepthCue(Cue[EpipolarDepthConfig]):
         X_odom, rel = self.points_odom(conv)
         base_T_odom = invert(ctx.odom_T_base)
         X_base = X_odom @ base_T_odom[:3, :3].T + base_T_odom[:3, 3]
-        origin = self.setup.base_T_cam[:3, 3]
+        origin = self._base_T_cam[:3, 3]
         # sigma_range = range * std(rho) / rho
         sigma = np.linalg.norm(X_base - origin, axis=1) * rel
         return self.model.observe(X_base, sigma, origin, ctx.window, ctx.odom_T_base)

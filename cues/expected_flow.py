@@ -158,6 +158,8 @@ class ExpectedFlowCue(Cue[ExpectedFlowConfig]):
         super().__init__(config, setup)
         self.poses = PoseHistory(config.tracker.history + 1)
         self.max_range = min(config.max_range, setup.max_range)
+        self._base_T_cam = setup.base_T_cam  # the mounting is fixed: computed once
+        self._base_T_cam.setflags(write=False)
         self.last_stats: dict[str, float] = {}
 
     def requests(self) -> tuple[ProductRequest, ...]:
@@ -179,7 +181,7 @@ class ExpectedFlowCue(Cue[ExpectedFlowConfig]):
     def evidence(self, tracks: TrackSet, ctx: FrameContext) -> CueObservation:
         """Evidence from ``tracks`` given the pose history (public for tests with synthetic tracks)."""
         c = self.config
-        base_T_cam = self.setup.base_T_cam
+        base_T_cam = self._base_T_cam
         idx_b = ctx.frame.index
         odom_T_base_b = ctx.odom_T_base
         N = len(tracks)
@@ -187,6 +189,7 @@ class ExpectedFlowCue(Cue[ExpectedFlowConfig]):
         # longest baseline j per track with a known pose and enough camera translation
         jsel = np.zeros(N, np.intp)
         origin_b = base_T_cam[:3, 3]
+        T_of: dict[int, FloatArray] = {}  # camb_T_cama per baseline j
         for j in range(c.min_baseline_frames, min(c.baseline_frames, tracks.history.shape[1] - 1) + 1):
             pose_a = self.poses.pose(idx_b - j)
             if pose_a is None:
@@ -194,12 +197,13 @@ class ExpectedFlowCue(Cue[ExpectedFlowConfig]):
             T = camb_T_cama(pose_a, odom_T_base_b, base_T_cam)
             if np.linalg.norm(T[:3, 3]) < c.min_translation:
                 continue
+            T_of[j] = T
             jsel = np.where(valid_hist[:, j], j, jsel)
         planes_b = room_planes(c.room)
         parts: list[dict[str, FloatArray]] = []
         for j in np.unique(jsel[jsel > 0]):
             sel = np.flatnonzero(jsel == j)
-            part = self._hypotheses(tracks, sel, int(j), idx_b, odom_T_base_b, planes_b)
+            part = self._hypotheses(tracks, sel, int(j), idx_b, odom_T_base_b, planes_b, T_of[int(j)])
             if part is not None:
                 parts.append(part)
         self.last_stats = {"tracks": float(N), "usable": 0.0}
@@ -222,15 +226,18 @@ class ExpectedFlowCue(Cue[ExpectedFlowConfig]):
         idx_b: int,
         odom_T_base_b: FloatArray,
         planes_b: FloatArray,
+        T_ba: FloatArray | None = None,
     ) -> dict[str, FloatArray] | None:
+        """Hypothesis log-likelihoods of the tracks ``sel`` over baseline ``j`` (``T_ba``: camb_T_cama, if known)."""
         c = self.config
         cam = self.setup.camera
-        base_T_cam = self.setup.base_T_cam
+        base_T_cam = self._base_T_cam
         odom_T_base_a = self.poses.pose(idx_b - j)
         cov = self.poses.covariance_between(idx_b - j, idx_b)
         if odom_T_base_a is None or cov is None:
             return None
-        T_ba = camb_T_cama(odom_T_base_a, odom_T_base_b, base_T_cam)
+        if T_ba is None:
+            T_ba = camb_T_cama(odom_T_base_a, odom_T_base_b, base_T_cam)
         uv_a = tracks.history[sel, j]
         uv_b = tracks.history[sel, 0]
         r_a = cam.rays(uv_a)
@@ -309,7 +316,7 @@ class ExpectedFlowCue(Cue[ExpectedFlowConfig]):
     def _to_grid(self, P: dict[str, FloatArray], ctx: FrameContext, origin_b: FloatArray) -> CueObservation:
         c = self.config
         cam = self.setup.camera
-        base_T_cam = self.setup.base_T_cam
+        base_T_cam = self._base_T_cam
         clip = c.llr_clip
         below_h = P["below_h"] > 0
         uv = np.column_stack([P["u"], P["v"]])

@@ -162,15 +162,17 @@ def grid_flow(
     c = config
     gh, gw = geom.grid_shape
     step = c.grid_step
-    texture = 255.0 * np.sqrt(np.maximum(cv2.cornerMinEigenVal(curr, 5, ksize=3), 0.0))
+    # texture: 255 sqrt(min eigenvalue of the 5 x 5 structure tensor), only when it gates anything
+    texture = 255.0 * np.sqrt(np.maximum(cv2.cornerMinEigenVal(curr, 5, ksize=3), 0.0)) if c.min_texture > 0 else None
     if c.flow_method == "dis":
         engine = dis if dis is not None else DisFlow()
         dense = engine.calc(curr, prev)
         crop = dense[: gh * step, : gw * step]
         flow = cv2.resize(crop, (gw, gh), interpolation=cv2.INTER_AREA).astype(np.float64)
+        if texture is None:
+            return flow, np.ones((gh, gw))
         tex = cv2.resize(texture[: gh * step, : gw * step], (gw, gh), interpolation=cv2.INTER_AREA)
-        conf = (tex >= c.min_texture).astype(np.float64) if c.min_texture > 0 else np.ones((gh, gw))
-        return flow, conf
+        return flow, (tex >= c.min_texture).astype(np.float64)
     if c.features == "grid":
         pts = geom.grid_uv.astype(np.float32)
     else:
@@ -178,20 +180,26 @@ def grid_flow(
         if corners is None:
             return np.zeros((gh, gw, 2)), np.zeros((gh, gw))
         pts = corners.reshape(-1, 2).astype(np.float32)
-    nxt, ok = track_lk(
+    # points below the texture threshold are rejected whatever LK returns: track only the others
+    # (LK treats every point independently, so the tracked ones come out the same)
+    textured = np.ones(len(pts), bool)
+    if texture is not None:
+        ui = np.clip(np.round(pts[:, 0]).astype(int), 0, curr.shape[1] - 1)
+        vi = np.clip(np.round(pts[:, 1]).astype(int), 0, curr.shape[0] - 1)
+        textured = texture[vi, ui] >= c.min_texture
+    nxt = pts.copy()  # untracked points: zero flow, confidence 0
+    ok = np.zeros(len(pts), bool)
+    ti = np.flatnonzero(textured)
+    nxt[ti], ok[ti] = track_lk(
         curr,
         prev,
-        pts,
+        pts[ti],
         win_size=c.lk_window,
         max_level=c.lk_levels,
         iterations=10,
         min_eig=c.lk_min_eig,
         fb_max_error=c.fb_max_error if c.forward_backward else None,
     )
-    if c.min_texture > 0:
-        ui = np.clip(np.round(pts[:, 0]).astype(int), 0, curr.shape[1] - 1)
-        vi = np.clip(np.round(pts[:, 1]).astype(int), 0, curr.shape[0] - 1)
-        ok &= texture[vi, ui] >= c.min_texture
     d = (nxt - pts).astype(np.float64)
     if c.features == "grid":
         return d.reshape(gh, gw, 2), ok.reshape(gh, gw).astype(np.float64)

@@ -361,8 +361,9 @@ class HazardPipeline:
             for h in HAZARD_CLASSES:
                 w = inst.weight.of(h)
                 if h in obs.llr and w > 0:
-                    # fused_h = sum_k w_k,h llr_k,h
-                    fused[h] += w * np.where(obs.observed[h], obs.llr[h], 0.0).astype(np.float32)
+                    # fused_h = sum_k w_k,h llr_k,h  (over the cue's observed cells only)
+                    llr = np.asarray(obs.llr[h], np.float32)
+                    np.add(fused[h], np.float32(w) * llr, out=fused[h], where=obs.observed[h])
                     seen[h] |= obs.observed[h]
                 if h in obs.image_llr and w > 0:
                     ev = w * obs.image_llr[h]
