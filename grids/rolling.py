@@ -12,9 +12,9 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import gaussian_filter
 
 from monohazard.grids.evidence import LLR_LIMIT, MIN_INFORMATIVE_LLR
 from monohazard.grids.hazard import HAZARD_CLASSES, HazardClass
@@ -97,11 +97,31 @@ class GridParams:
         return float(logit(self.lethal_probability))
 
 
+def gaussian_kernel(sigma: float, truncate: float = 2.5) -> NDArray[np.float64]:
+    """1-D Gaussian taps ``exp(-x^2 / (2 sigma^2))``, normalised, x in [-r, r], r = int(truncate sigma + 0.5)."""
+    radius = int(truncate * float(sigma) + 0.5)
+    x = np.arange(-radius, radius + 1)
+    phi = np.exp(-0.5 / (float(sigma) * float(sigma)) * x**2)
+    return np.asarray(phi / phi.sum(), np.float64)
+
+
+def gaussian_smooth(a: NDArray[np.float32], sigma: float, truncate: float = 2.5) -> NDArray[np.float32]:
+    """Gaussian filter of a float32 array, zero outside: ``scipy.ndimage.gaussian_filter(a, sigma,
+    mode="constant", truncate=truncate)``, computed the same way (one axis after the other, each pass in
+    float64, rounded to float32 in between) with OpenCV's separable filter, about twice as fast."""
+    k = gaussian_kernel(sigma, truncate)
+    one = np.ones(1)
+    # rows (axis 0) first, then columns (axis 1), as scipy's axis order
+    t = cv2.sepFilter2D(a.astype(np.float64), cv2.CV_64F, one, k, borderType=cv2.BORDER_CONSTANT).astype(np.float32)
+    out = cv2.sepFilter2D(t.astype(np.float64), cv2.CV_64F, k, one, borderType=cv2.BORDER_CONSTANT)
+    return np.asarray(out, np.float32).reshape(a.shape)
+
+
 def _normalized_smooth(values: NDArray[np.float32], mask: NDArray[np.bool_], sigma: float) -> NDArray[np.float32]:
     """Gaussian smoothing restricted to ``mask``: G*(v m) / G*(m) on masked cells, 0 elsewhere."""
     m = mask.astype(np.float32)
-    num = gaussian_filter(values * m, sigma, mode="constant", truncate=2.5)
-    den = gaussian_filter(m, sigma, mode="constant", truncate=2.5)
+    num = gaussian_smooth(values * m, sigma)
+    den = gaussian_smooth(m, sigma)
     with np.errstate(divide="ignore", invalid="ignore"):
         out = np.where(mask & (den > 1e-6), num / np.maximum(den, 1e-6), 0.0)
     return out.astype(np.float32)

@@ -150,3 +150,19 @@ def test_image_grid_projection_covers_every_visible_floor_cell() -> None:
     assert near.any() and np.allclose(vals[near], 2.5)
     assert np.allclose(vals[inside & (xb > 3.0)], 1.0)
     assert set(out) == {D, O}
+
+
+@pytest.mark.parametrize("sigma", [0.5, 0.7, 1.3, 4.0])
+def test_gaussian_smooth_matches_scipy(sigma: float) -> None:
+    """The grid's OpenCV Gaussian is scipy's gaussian_filter(mode="constant", truncate=2.5)."""
+    from scipy.ndimage import gaussian_filter
+
+    from monohazard.grids.rolling import gaussian_smooth
+
+    rng = np.random.default_rng(7)
+    for shape in [(60, 80), (5, 3), (1, 30)]:
+        a = (rng.standard_normal(shape) * (rng.random(shape) > 0.5)).astype(np.float32)
+        ref = gaussian_filter(a, sigma, mode="constant", truncate=2.5)
+        out = gaussian_smooth(a, sigma)
+        assert out.dtype == np.float32 and out.shape == a.shape
+        np.testing.assert_allclose(out, ref, rtol=0, atol=1e-6)
