@@ -52,10 +52,13 @@ def track_lk(
     ok = np.asarray(st).reshape(-1) == 1
     p1 = np.asarray(p1, dtype=np.float32)
     if fb_max_error is not None:
-        p0r, st2, _ = cv2.calcOpticalFlowPyrLK(
-            dst, src, p1, None, winSize=win, maxLevel=max_level, criteria=crit, minEigThreshold=min_eig
-        )
-        # forward-backward error |u - LK^-1(LK(u))|
-        fb = np.linalg.norm((p0 - np.asarray(p0r, np.float32)).reshape(-1, 2), axis=1)
-        ok &= (np.asarray(st2).reshape(-1) == 1) & (fb < fb_max_error)
+        # back-track only the points the forward pass kept (LK treats every point on its own)
+        fwd = np.flatnonzero(ok)
+        if len(fwd):
+            p0r, st2, _ = cv2.calcOpticalFlowPyrLK(
+                dst, src, p1[fwd], None, winSize=win, maxLevel=max_level, criteria=crit, minEigThreshold=min_eig
+            )
+            # forward-backward error |u - LK^-1(LK(u))|
+            fb = np.linalg.norm((p0[fwd] - np.asarray(p0r, np.float32)).reshape(-1, 2), axis=1)
+            ok[fwd] = (np.asarray(st2).reshape(-1) == 1) & (fb < fb_max_error)
     return np.asarray(p1, np.float32).reshape(-1, 2), np.asarray(ok, dtype=bool)
