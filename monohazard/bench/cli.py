@@ -12,7 +12,8 @@ def add_bench_parsers(sub: Any) -> None:
     b.add_argument(
         "--suite",
         default="smoke",
-        help="validation (report), train (tune), smoke (CI), standard / smoke_legacy (legacy look)",
+        help="validation (report; stratified), train (tune), smoke (CI), "
+        "validation_v1 / standard / smoke_legacy (legacy)",
     )
     b.add_argument("--jobs", type=int, default=1, help="processes for rendering and scoring (default 1)")
     b.add_argument("--configs", nargs="*", default=None, help="names in configs/bench/ (default: all)")
@@ -27,7 +28,7 @@ def add_bench_parsers(sub: Any) -> None:
         help="fit each cue's per-class weight on a suite (train) and write a fused configuration",
     )
     c.add_argument("--suite", default="train", help="suite to fit on (default train; never validation)")
-    c.add_argument("--base", type=Path, default=None, help="config to re-weight (default configs/bench/fused.yaml)")
+    c.add_argument("--base", type=Path, default=None, help="config to re-weight (default configs/default.yaml)")
     c.add_argument("--write", type=Path, default=None, help="output (default configs/bench/fused_calibrated.yaml)")
     c.add_argument("--out", type=Path, default=Path("calibrate_out"), help="bench outputs of the single-cue runs")
     c.add_argument("--cache", type=Path, default=None)
@@ -86,14 +87,20 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from monohazard.bench.run import BENCH_CONFIGS, run_bench
     from monohazard.errors import ConfigError
 
-    if args.suite == "validation":
-        raise ConfigError("--suite", "calibrating on 'validation' would tune on the reported split; use train")
-    base = args.base or BENCH_CONFIGS / "fused.yaml"
+    if args.suite in ("validation", "validation_v1"):
+        raise ConfigError("--suite", f"calibrating on {args.suite!r} would tune on a reported split; use train")
+    from monohazard.config import default_config_path
+
+    base = args.base or default_config_path()
     import yaml
 
-    try:
-        cues = [str(c.get("cue", c.get("name"))) for c in yaml.safe_load(base.read_text())["cues"]]
-    except (OSError, KeyError, TypeError) as exc:
+    try:  # the enabled cues (a disabled entry of the base stays as it is)
+        cues = [
+            str(c.get("cue", c.get("name")))
+            for c in yaml.safe_load(base.read_text())["cues"]
+            if c.get("enabled", True)
+        ]
+    except (OSError, KeyError, TypeError, AttributeError) as exc:
         raise ConfigError(base, f"cannot read the cue list: {exc}") from exc
     single = [c for c in cues if (BENCH_CONFIGS / f"{c}.yaml").exists()]
     if not single:
@@ -107,7 +114,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         f"# {base.stem} with per-class cue weights fitted by `monohazard calibrate --suite {args.suite}`\n"
         f"# (logistic fit of the single-cue final maps on {n} scenes of split '{args.suite}'; never validation).\n"
     )
-    target = args.write or BENCH_CONFIGS / f"{base.stem}_calibrated.yaml"
+    target = args.write or BENCH_CONFIGS / "fused_calibrated.yaml"
     target.write_text(calibrated_config(base, weights, header))
     print(f"monohazard calibrate: weights {weights}; wrote {target}")
     return 0

@@ -28,14 +28,23 @@ FloatArray = NDArray[np.float64]
 NOISE_LEVELS = ("none", "mild", "strong")
 
 
-def draw_effects(rng: np.random.Generator) -> dict[str, Any]:
-    """Sensor effect parameters (JSON-safe) drawn from ``rng``."""
+def draw_effects(rng: np.random.Generator, noise_level: str | None = None) -> dict[str, Any]:
+    """Sensor effect parameters (JSON-safe) drawn from ``rng``.
+
+    ``noise_level`` (one of :data:`NOISE_LEVELS`) replaces the drawn level (a stratified
+    design); the generator's draws are the same either way, so every other effect is unchanged.
+    """
     level = str(NOISE_LEVELS[int(rng.choice(3, p=[0.25, 0.45, 0.3]))])
-    read, gain = {
+    by_level = {  # every level's values are drawn, whichever is used
         "none": (0.0, 0.0),
         "mild": (float(rng.uniform(1.0, 2.5)), float(rng.uniform(8.0, 20.0))),
         "strong": (float(rng.uniform(3.0, 6.0)), float(rng.uniform(2.0, 6.0))),
-    }[level]
+    }
+    if noise_level is not None:
+        if noise_level not in by_level:
+            raise ValueError(f"noise_level: expected one of {NOISE_LEVELS}, got {noise_level!r}")
+        level = noise_level
+    read, gain = by_level[level]
     dist = None
     if rng.random() < 0.5:
         dist = [

@@ -93,11 +93,17 @@ def _packed(rgb: tuple[float, float, float]) -> float:
 # --------------------------------------------------------------------------- factor draws
 
 
-def draw_camera(seed: int) -> dict[str, Any]:
-    """Render parameters and drive dynamics of scene ``seed``."""
+def draw_camera(seed: int, stratum: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Render parameters and drive dynamics of scene ``seed``.
+
+    ``stratum`` (:mod:`monohazard.sim.strata`) replaces the drawn image size and fps; the
+    draws are the same, so the other camera factors do not change.
+    """
     rng = factor_rng(seed, "camera")
     width, height = (640, 480) if rng.random() < 0.7 else (1280, 720)
     fps = float(rng.choice([10.0, 15.0, 20.0, 25.0, 30.0]))
+    if stratum is not None:
+        width, height, fps = int(stratum["width"]), int(stratum["height"]), float(stratum["fps"])
     speed = _u(rng, 0.2, 1.2)
     stop = rng.random() < 0.4
     stop_dur = _u(rng, 0.5, 2.0) if stop else 0.0
@@ -228,12 +234,20 @@ def _split_x(
     return before, after
 
 
-def random_scene(seed: int) -> Scene:
-    """The randomized scene ``seed`` (deterministic)."""
-    cam = draw_camera(seed)
+def random_scene(seed: int, stratum: dict[str, Any] | None = None, kind: str = "random") -> Scene:
+    """The randomized scene ``seed`` (deterministic).
+
+    ``stratum`` (:func:`monohazard.sim.strata.stratum`) fixes the hazard kind, look-alike, cafe,
+    floor family, lighting, shadows, noise level, fps and image size; every other factor is drawn
+    from the seed as without it. ``kind`` is the scene kind recorded (``stratified`` then).
+    """
+    st = stratum or {}
+    cam = draw_camera(seed, stratum)
     rng_path = factor_rng(seed, "path")
-    b = _Builder(kind="random", seed=seed, rng=factor_rng(seed, "hazard"))
+    b = _Builder(kind=kind, seed=seed, rng=factor_rng(seed, "hazard"))
     factors: dict[str, Any] = {}
+    if stratum is not None:
+        factors["stratum"] = dict(stratum)
 
     # --- drive length and where the hazard (or look-alike) is
     hazard_x = _u(rng_path, 3.6, 4.8)
@@ -247,8 +261,14 @@ def random_scene(seed: int) -> Scene:
     # --- hazard
     rng = b.rng
     hazard = _choice(rng, HAZARDS, HAZARD_P)
+    hazard = str(st.get("hazard", hazard))  # a stratum replaces the draw (all draws are made either way)
     factors["hazard"] = hazard
     lookalike = _choice(rng, LOOKALIKES) if hazard == "none" else None
+    if st.get("lookalike"):
+        lookalike = str(st["lookalike"])
+    cafe = bool(st.get("cafe", False))
+    if stratum is not None:
+        factors["cafe"] = cafe
     factors["lookalike"] = lookalike or "-"
     room_y0 = start_y - _u(rng, 1.4, 2.8)
     room_y1 = start_y + _u(rng, 1.4, 2.8)
@@ -287,6 +307,7 @@ def random_scene(seed: int) -> Scene:
     # --- floor
     rng_floor = factor_rng(seed, "floor")
     family = _choice(rng_floor, FLOOR_FAMILIES)
+    family = str(st.get("floor", family))
     b.rng = rng_floor
     floor_mat, floor_info = _floor_material(b, "floor", family, rng_floor)
     factors["floor"] = family
@@ -499,7 +520,9 @@ def random_scene(seed: int) -> Scene:
     rng_l = factor_rng(seed, "lighting")
     b.rng = rng_l
     lighting = _choice(rng_l, LIGHTINGS)
-    shadows = bool(rng_l.random() < 0.5) or lookalike == "shadow"
+    shadows = bool(rng_l.random() < 0.5)
+    lighting, shadows = str(st.get("lighting", lighting)), bool(st.get("shadows", shadows))
+    shadows = shadows or lookalike == "shadow"
     factors["lighting"] = lighting
     factors["shadows"] = shadows
     lights: list[Light] = []
@@ -601,8 +624,11 @@ def random_scene(seed: int) -> Scene:
     no_overhang = hazard == "none"  # false-alarm rooms: nothing in the overhang band
     counts: dict[str, int] = {}
     fx1 = x1 - 0.05 if hazard not in ("curb", "ledge", "stairs") else hazard_x - 0.3
-    for _ in range(int(rng_f.integers(2, 8))):
+    n_items = int(rng_f.integers(2, 8)) + (4 if cafe else 0)
+    for _ in range(n_items):
         item = _choice(rng_f, FURNITURE)
+        if cafe:  # a cafe of chairs and stools
+            item = "chair" if rng_f.random() < 0.5 else "stool"
         if _place(b, item, (x0 + 0.05, y0 + 0.05, fx1, y1 - 0.05), avoid, no_overhang, counts):
             counts[item] = counts.get(item, 0) + 1
     factors["furniture"] = counts
@@ -625,7 +651,7 @@ def random_scene(seed: int) -> Scene:
         pitch_wobble=float(np.radians(cam["pitch_wobble_deg"])),
         stops=stops,
     )
-    effects = draw_effects(factor_rng(seed, "effects"))
+    effects = draw_effects(factor_rng(seed, "effects"), st.get("noise"))
     if effects["distortion"]:
         # Strong barrel coefficients with a wide field of view fold the plumb_bob model over
         # inside the image (no inverse at the corners): shrink them until the ideal render's
@@ -648,7 +674,7 @@ def random_scene(seed: int) -> Scene:
         travel=round(travel, 3),
     )
     return Scene(
-        kind="random",
+        kind=kind,
         seed=int(seed),
         room_lo=(x0, y0),
         room_hi=(x1, y1),

@@ -796,8 +796,9 @@ _KINDS: dict[str, Callable[[_Builder], Scene]] = {
     "cafe": _cafe_scene,
 }
 
-#: Scene kinds :func:`make_scene` knows (``random``: :mod:`monohazard.sim.random_scene`).
-KINDS: tuple[str, ...] = (*_KINDS, "random")
+#: Scene kinds :func:`make_scene` knows (``random``: :mod:`monohazard.sim.random_scene`;
+#: ``stratified``: the same with the design of :mod:`monohazard.sim.strata`).
+KINDS: tuple[str, ...] = (*_KINDS, "random", "stratified")
 #: Kinds without drop-offs or overhangs (false-alarm checks).
 HAZARD_FREE_KINDS = frozenset({"open", "cafe"})
 
@@ -818,7 +819,7 @@ def make_scene(kind: str, seed: int) -> Scene:
     ConfigError
         For an unknown kind (the message lists the known ones) or a negative seed.
     """
-    if kind not in _KINDS and kind != "random":
+    if kind not in KINDS:
         raise ConfigError("scene", f"unknown scene kind {kind!r}; known kinds: {', '.join(KINDS)}")
     if int(seed) < 0:
         raise ConfigError("scene", f"seed: expected a non-negative integer, got {seed}")
@@ -826,6 +827,11 @@ def make_scene(kind: str, seed: int) -> Scene:
         from monohazard.sim.random_scene import random_scene
 
         return random_scene(int(seed))
+    if kind == "stratified":
+        from monohazard.sim.random_scene import random_scene
+        from monohazard.sim.strata import stratum_of_seed
+
+        return random_scene(int(seed), stratum_of_seed(int(seed)), kind="stratified")
     salt = sum((i + 1) * ord(c) for i, c in enumerate("mixed" if kind == "demo" else kind))
     rng = np.random.default_rng([int(seed), salt, SCENE_VERSION])
     return _KINDS[kind](_Builder(kind=kind, seed=int(seed), rng=rng))

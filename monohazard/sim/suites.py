@@ -12,11 +12,17 @@ from typing import Any
 from monohazard.errors import ConfigError
 from monohazard.sim.random_scene import RANDOM_VERSION
 from monohazard.sim.scenes import SCENE_VERSION, make_scene
+from monohazard.sim.strata import N_STRATA, STRATA_VERSION, STRATIFIED_BASE
 from monohazard.sim.textures import TEXTURE_VERSION
 
-#: Seeds of the randomized splits (disjoint ranges; kind ``random``, docs/SIM.md).
+#: Seeds of the randomized splits (disjoint ranges; docs/SIM.md). Train: kind ``random``, every
+#: factor drawn. Validation: kind ``stratified`` (hazard kind x floor family full cross, lighting,
+#: noise, fps, size and shadows cycled evenly: :mod:`monohazard.sim.strata`).
 TRAIN_SEEDS = range(1000, 1064)
-VALIDATION_SEEDS = range(2000, 2032)
+VALIDATION_SEEDS = range(STRATIFIED_BASE, STRATIFIED_BASE + N_STRATA)
+#: The first validation split (kind ``random``, drawn unbalanced: 17 of 32 rooms hazard-free),
+#: kept as ``validation_v1`` so that its figures stay comparable.
+VALIDATION_V1_SEEDS = range(2000, 2032)
 #: CI: stairs, a table ahead and a hazard-free room with a dark stripe (all 640x480).
 SMOKE_SEEDS = (9008, 9007, 9010)
 
@@ -24,8 +30,9 @@ SMOKE_SEEDS = (9008, 9007, 9010)
 SUITES: dict[str, list[tuple[str, int]]] = {
     # Randomized splits: tune on train only, report on validation (never tuned on).
     "train": [("random", s) for s in TRAIN_SEEDS],
-    "validation": [("random", s) for s in VALIDATION_SEEDS],
+    "validation": [("stratified", s) for s in VALIDATION_SEEDS],
     "smoke": [("random", s) for s in SMOKE_SEEDS],
+    "validation_v1": [("random", s) for s in VALIDATION_V1_SEEDS],
     # Legacy: the first generator's look, kept so that old figures stay comparable.
     "smoke_legacy": [("stairs", 1), ("table", 1), ("cafe", 1)],
     "standard": [
@@ -50,6 +57,7 @@ SUITES: dict[str, list[tuple[str, int]]] = {
 SUITE_RENDER: dict[str, dict[str, Any]] = {
     "train": {},
     "validation": {},
+    "validation_v1": {},
     "smoke": {"n_frames": 40},
     "smoke_legacy": {"n_frames": 50},
     "standard": {},
@@ -97,7 +105,8 @@ def cache_key(kind: str, seed: int, render_kw: dict[str, Any]) -> str:
         "seed": int(seed),
         "render": {k: render_kw[k] for k in sorted(render_kw)},
         "versions": [GENERATOR_VERSION, SCENE_VERSION, TEXTURE_VERSION]
-        + ([RANDOM_VERSION] if kind == "random" else []),
+        + ([RANDOM_VERSION] if kind == "random" else [])
+        + ([RANDOM_VERSION, STRATA_VERSION] if kind == "stratified" else []),
     }
     digest = hashlib.sha1(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:12]
     return f"{kind}_{seed}_{digest}"

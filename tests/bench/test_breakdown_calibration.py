@@ -88,6 +88,7 @@ def test_calibrated_config_keeps_params(tmp_path: Path) -> None:
     assert doc["cues"][1] == {"name": "box_model", "params": {"every_n_frames": 15}}  # old key still read
 
 
-def test_calibrate_refuses_the_validation_split(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["calibrate", "--suite", "validation"]) == 1
-    assert "would tune on the reported split" in capsys.readouterr().err
+@pytest.mark.parametrize("split", ["validation", "validation_v1"])
+def test_calibrate_refuses_the_validation_split(capsys: pytest.CaptureFixture[str], split: str) -> None:
+    assert main(["calibrate", "--suite", split]) == 1
+    assert f"calibrating on '{split}' would tune on a reported split" in capsys.readouterr().err

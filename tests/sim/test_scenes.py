@@ -66,7 +66,7 @@ def _rect_distance(
     return np.asarray(np.hypot(dx, dy))
 
 
-@pytest.mark.parametrize("kind", [k for k in KINDS if k != "random"])
+@pytest.mark.parametrize("kind", [k for k in KINDS if k not in ("random", "stratified")])
 @pytest.mark.parametrize("seed", range(6))
 def test_path_starts_far_and_never_reaches_a_hazard(kind: str, seed: int) -> None:
     s = make_scene(kind, seed)
