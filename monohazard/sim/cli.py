@@ -23,7 +23,14 @@ def add_render_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="render a procedural ground-truth scene as a TUM RGB-D style folder",
         description="Render a procedural indoor scene (MuJoCo) with depth, poses and ground truth.",
     )
-    p.add_argument("kind", help=f"scene kind: {', '.join(KINDS)}")
+    p.add_argument("kind", nargs="?", default=None, help=f"scene kind: {', '.join(KINDS)}")
+    p.add_argument(
+        "--suite",
+        default=None,
+        help="render (or reuse) every scene of a suite into the cache instead (train, validation, ...)",
+    )
+    p.add_argument("--jobs", type=int, default=1, help="with --suite: render processes (default 1)")
+    p.add_argument("--cache", type=Path, default=None, help="with --suite: cache (default ~/.cache/monohazard/scenes)")
     p.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default ./KIND_SEED)")
     p.add_argument(
@@ -54,6 +61,10 @@ def run_render(args: argparse.Namespace) -> int:
     from monohazard.sim.render import render_sequence
     from monohazard.sim.scenes import make_scene
 
+    if args.suite is not None:
+        return _render_suite(args.suite, args.cache, args.jobs)
+    if args.kind is None:
+        raise ConfigError("render", "give a scene kind (e.g. stairs) or --suite NAME")
     scene = make_scene(args.kind, args.seed)
     try:
         w_s, h_s = str(args.size).lower().split("x")
@@ -84,3 +95,44 @@ def run_render(args: argparse.Namespace) -> int:
         f"in {dt:.1f} s ({n / max(dt, 1e-9):.1f} frames/s)"
     )
     return 0
+
+
+def _render_suite(name: str, cache: Path | None, jobs: int) -> int:
+    """Render suite ``name`` into the cache; print wall time, summed per-scene CPU time and the
+    depth-residual verdicts. Returns 1 if a scene fails the residual check."""
+    import json
+    import resource
+    import time
+
+    import yaml
+
+    from monohazard.bench.run import default_cache
+    from monohazard.sim.suites import ensure_suite, suite
+
+    root = cache or default_cache()
+    n_scenes = len(suite(name))  # validates the name
+    t0 = time.perf_counter()
+    dirs = ensure_suite(name, root, jobs=jobs)
+    wall = time.perf_counter() - t0
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    cpu_now = children.ru_utime + children.ru_stime + own.ru_utime + own.ru_stime
+    cpu_scenes, frames, bad = 0.0, 0, []
+    for d in dirs:
+        meta = yaml.safe_load((d / "sequence.yaml").read_text())
+        cpu_scenes += float(meta.get("render_cpu_seconds") or 0.0)
+        frames += int(meta.get("frames", 0))
+        res = json.loads((d / "ground_truth" / "depth_residual.json").read_text())
+        if not res.get("ok"):
+            bad.append(f"{d.name} (p95 {res['residual']['p95']})")
+    print(
+        f"suite {name}: {n_scenes} scenes, {frames} frames in {root}; this run: wall {wall:.0f} s, "
+        f"CPU {cpu_now:.0f} s (this process and its workers; 0 for scenes already cached)"
+    )
+    print(
+        f"summed per-scene render CPU time (sequence.yaml render_cpu_seconds, as recorded when rendered): "
+        f"{cpu_scenes:.0f} s = {cpu_scenes / max(frames, 1):.2f} s/frame; "
+        f"on 2 idle cores ~{cpu_scenes / 2 / 60:.1f} min"
+    )
+    print("depth-residual check: " + ("every scene ok (p95 <= 1 cm)" if not bad else "FAILED: " + ", ".join(bad)))
+    return 1 if bad else 0

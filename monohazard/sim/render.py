@@ -317,7 +317,7 @@ def render_sequence(
     writer = SequenceWriter(out, depth_scale=1000.0)
     (out / "ground_truth").mkdir(parents=True, exist_ok=True)
     acc: ResidualAccumulator
-    t_start = time.perf_counter()
+    t_start, cpu_start = time.perf_counter(), time.process_time()
     effects: CameraEffects | None = None
     render_camera = camera
     margin = 0
@@ -360,7 +360,7 @@ def render_sequence(
             acc.add(camera, depth_q, geom, world_T_cam)
             if masks:
                 writer.add_mask(t, rend.mask(geom, depth_q, world_T_cam, camera))
-    elapsed = time.perf_counter() - t_start
+    elapsed, cpu = time.perf_counter() - t_start, time.process_time() - cpu_start
     out_camera = PinholeCamera(
         fx=camera.fx,
         fy=camera.fy,
@@ -381,6 +381,7 @@ def render_sequence(
             "scene": {"kind": scene.kind, "seed": scene.seed},
             "speed": float(speed),
             "render_seconds": round(elapsed, 3),
+            "render_cpu_seconds": round(cpu, 3),  # this process, all threads (wall time under load misleads)
         },
         camera_name="monohazard_sim",
     )

@@ -125,3 +125,31 @@ def test_smoke_suite_full_size(tmp_path: Path) -> None:
         res = json.loads((p / "ground_truth" / "depth_residual.json").read_text())
         assert res["ok"] and res["residual"]["p95"] < 0.002
         assert 20 <= len(list((p / "rgb").iterdir())) <= 40  # SUITE_RENDER["smoke"], clamped to the drive
+
+
+def test_cli_needs_a_kind_or_a_suite() -> None:
+    args = _parser().parse_args(["render"])
+    with pytest.raises(ConfigError, match="give a scene kind"):
+        args.func(args)
+    args = _parser().parse_args(["render", "--suite", "huge"])
+    with pytest.raises(ConfigError, match="unknown suite 'huge'"):
+        args.func(args)
+
+
+@needs_mujoco
+def test_cli_render_suite_reports_cpu_time_and_residuals(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import yaml
+
+    from monohazard.sim import suites
+
+    monkeypatch.setitem(suites.SUITES, "tiny", [("open", 1), ("table", 2)])
+    monkeypatch.setitem(suites.SUITE_RENDER, "tiny", {"n_frames": 2, "width": 64, "height": 48})
+    args = _parser().parse_args(["render", "--suite", "tiny", "--cache", str(tmp_path)])
+    assert args.func(args) == 0
+    out = capsys.readouterr().out
+    assert "suite tiny: 2 scenes, 4 frames" in out and "every scene ok" in out
+    for p in tmp_path.glob("*_*_*"):
+        meta = yaml.safe_load((p / "sequence.yaml").read_text())
+        assert meta["render_cpu_seconds"] > 0.0
