@@ -298,7 +298,7 @@ def run_bench(
     by_name = {r.name: r for r in results}
     t0 = time.perf_counter()
     if jobs > 1:
-        dirs = ensure_suite(suite_name, cache_dir, jobs=jobs)[: len(scenes)]
+        dirs = ensure_suite(suite_name, cache_dir, jobs=jobs, max_scenes=max_scenes)
     else:
         dirs = [ensure_scene(k, s, cache_dir, **SUITE_RENDER.get(suite_name, {})) for k, s in scenes]
     log.info("suite %s ready in %.1f s", suite_name, time.perf_counter() - t0)

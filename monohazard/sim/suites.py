@@ -74,12 +74,13 @@ def suite(name: str) -> list[tuple[str, int]]:
     return list(SUITES[name])
 
 
-def ensure_suite(name: str, cache_dir: str | Path, jobs: int = 1) -> list[Path]:
-    """Render (or reuse) every scene of suite ``name``; ``jobs`` > 1 renders in processes.
+def ensure_suite(name: str, cache_dir: str | Path, jobs: int = 1, max_scenes: int | None = None) -> list[Path]:
+    """Render (or reuse) every scene of suite ``name`` (the first ``max_scenes`` only, if given);
+    ``jobs`` > 1 renders in processes.
 
     Returns the sequence folders in suite order. Render parameters are ``SUITE_RENDER[name]``.
     """
-    scenes = suite(name)
+    scenes = suite(name)[:max_scenes]
     kw = SUITE_RENDER.get(name, {})
     if jobs <= 1:
         return [ensure_scene(k, s, cache_dir, **kw) for k, s in scenes]

@@ -153,3 +153,14 @@ def test_cli_render_suite_reports_cpu_time_and_residuals(
     for p in tmp_path.glob("*_*_*"):
         meta = yaml.safe_load((p / "sequence.yaml").read_text())
         assert meta["render_cpu_seconds"] > 0.0
+
+
+@needs_mujoco
+def test_ensure_suite_renders_only_the_first_scenes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from monohazard.sim import suites
+
+    monkeypatch.setitem(suites.SUITES, "tiny", [("open", 1), ("table", 2)])
+    monkeypatch.setitem(suites.SUITE_RENDER, "tiny", {"n_frames": 2, "width": 64, "height": 48})
+    dirs = suites.ensure_suite("tiny", tmp_path, max_scenes=1)
+    assert [d.name.split("_")[0] for d in dirs] == ["open"]
+    assert sorted(p.name.split("_")[0] for p in tmp_path.glob("*_*_*")) == ["open"]
