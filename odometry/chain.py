@@ -232,6 +232,7 @@ class OdometryChain:
                 fast = self._speeding.setdefault(src.name, [])
                 fast.append(self.limits.speed(est.prev_T_curr, dt))
                 if len(fast) >= self.limits.max_consecutive_jumps:
+                    del self._speeding[src.name]  # a caller that goes on (the ROS node) starts counting again
                     raise SpeedLimitError(src.name, len(fast), fast, self.limits.max_speed)
             else:
                 self._speeding.pop(src.name, None)

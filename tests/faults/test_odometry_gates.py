@@ -146,8 +146,8 @@ def test_a_vehicle_faster_than_max_speed_is_a_clear_error() -> None:
     """A car at 10 m/s: every step is over the 3 m/s limit; the 10th in a row stops with the setting named."""
     from monohazard.odometry.chain import SpeedLimitError
 
-    chain = OdometryChain([Scripted("slam", {k: _car(k) for k in range(20)})])
-    frames = _frames(20)
+    chain = OdometryChain([Scripted("slam", {k: _car(k) for k in range(22)})])
+    frames = _frames(22)
     for f in frames[:10]:
         chain.update(f)  # frame 0 starts odom, frames 1-9: 9 rejections
     with pytest.raises(
@@ -156,6 +156,12 @@ def test_a_vehicle_faster_than_max_speed_is_a_clear_error() -> None:
         r"were faster than the limit of 3 m/s \(median 10\.0 m/s\).*raise odometry\.max_speed",
     ):
         chain.update(frames[10])
+    # a caller that goes on (the ROS node logs the error) gets it again after 10 more over-limit steps, no
+    # sooner (frame 11's step is relative to the interrupted frame 10, which is not in the history: a failure)
+    for f in frames[11:21]:
+        assert chain.update(f) is None
+    with pytest.raises(SpeedLimitError, match=r"10 consecutive steps"):
+        chain.update(frames[21])
 
 
 def test_raised_max_speed_takes_car_speed() -> None:
