@@ -87,7 +87,8 @@ class FrameContext:
     gated : str or None
         None when the pipeline will use this cue's evidence for this frame; otherwise why it
         will drop it (``"no_motion"``, ``"odometry_invalid"``, ``"not_metric"``,
-        ``"first_frame"``). The cue is called anyway so it can keep its state; it may skip
+        ``"first_frame"``, ``"repeated_viewpoint"``: the pose has not moved since the last frame
+        that added evidence). The cue is called anyway so it can keep its state; it may skip
         computing evidence.
     pose_vouched : bool
         The odometry vouched for ``odom_T_base`` at this frame (a valid metric estimate, or the
