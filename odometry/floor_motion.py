@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from monohazard.errors import GeometryError
 from monohazard.geometry.camera import PinholeCamera, floor_homography, ground_points, horizon_row
-from monohazard.geometry.transforms import se2, se2_params
+from monohazard.geometry.transforms import make_transform, rot_y, se2, se2_params
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -72,6 +72,24 @@ class FloorParams(BaseModel):
         "points move most per metre and are the likeliest to be floor (lower or raised planes, walls and furniture "
         "bottoms appear farther up the image)",
     )
+    estimate_pitch: bool = Field(
+        default=False,
+        description="also estimate the camera's pitch about the base's y axis in each frame (suspension nod, a "
+        "tilting seat): a 4-DOF Gauss-Newton refinement (x, y, yaw, pitch) after a RANSAC whose inlier distance "
+        "allows for pitch_step_max; without it a nod of 0.2 deg between frames (1.4 px at f = 400 px) reads as a "
+        "forward motion that differs from row to row and most floor matches fail the inlier distance",
+    )
+    pitch_step_max: float = Field(
+        default=0.004,
+        ge=0,
+        description="largest pitch change between frames the RANSAC allows for, rad (with estimate_pitch)",
+    )
+    pitch_step_sigma: float = Field(
+        default=0.01,
+        gt=0,
+        description="prior sigma of the pitch change between frames, rad (regularises a band that cannot tell "
+        "pitch from forward motion)",
+    )
     gate_sigmas: float = Field(
         default=3.5,
         gt=0,
@@ -103,12 +121,16 @@ class PlanarMotion:
         Floor matches consistent with the motion.
     rms_px : float
         RMS image residual of the inliers, px.
+    pitch : float
+        The current camera's pitch about the base's y axis relative to the mounting, rad (0 unless
+        ``FloorParams.estimate_pitch``); see :func:`pitched_base_T_cam`.
     """
 
     prev_T_curr: FloatArray
     covariance: FloatArray
     inliers: BoolArray
     rms_px: float
+    pitch: float = 0.0
 
 
 def kabsch_2d(src: FloatArray, dst: FloatArray, w: FloatArray | None = None) -> FloatArray:
@@ -268,6 +290,126 @@ def _refine_kabsch(
     return T, r2, inl
 
 
+def pitched_base_T_cam(base_T_cam: FloatArray, pitch: float) -> FloatArray:
+    """The camera pose (4, 4) in the base when the camera (with its mount) pitches by ``pitch`` rad about the
+    base's y axis: ``base_T_cam(p) = [R_y(p) | 0] base_T_cam`` (a nodding seat or suspension)."""
+    if pitch == 0.0:
+        return base_T_cam
+    return np.asarray(make_transform(rot_y(pitch), np.zeros(3)) @ base_T_cam, dtype=np.float64)
+
+
+class _PitchedFloorModel:
+    """Image residuals of floor matches under a planar motion and the current camera's pitch.
+
+    theta = (x, y, yaw, p): ``prev_T_curr = se2(x, y, yaw)`` and the current camera pitched by ``p``
+    (:func:`pitched_base_T_cam`); the previous camera's pitch is fixed. A current pixel's ray meets the floor
+    at ``a(p)`` (current base), moves to ``b = R(yaw) a + t`` (previous base) and is projected into the
+    previous image; the residual is that projection minus the previous pixel.
+    """
+
+    def __init__(
+        self, camera: PinholeCamera, base_T_cam: FloatArray, pitch_prev: float, prev_uv: FloatArray, curr_uv: FloatArray
+    ) -> None:
+        self.K = camera.K
+        self.rays = camera.rays(curr_uv)  # (n, 3), z = 1
+        self.R0 = base_T_cam[:3, :3]
+        self.t0 = base_T_cam[:3, 3]
+        prev = pitched_base_T_cam(base_T_cam, pitch_prev)
+        self.Rp, self.tp = prev[:3, :3], prev[:3, 3]
+        self.prev_uv = prev_uv
+
+    def residuals(self, theta: FloatArray) -> FloatArray:
+        """(n, 2) residuals, px (NaN where a ray misses the floor)."""
+        x, y, yaw, p = (float(v) for v in theta)
+        Ry = rot_y(p)
+        d = self.rays @ (Ry @ self.R0).T
+        o = Ry @ self.t0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # o_z + s d_z = 0 ; floor point a = o + s d (current base)
+            s = np.where(d[:, 2] < -1e-12, -o[2] / d[:, 2], np.nan)
+            a = o[:2] + s[:, None] * d[:, :2]
+            c, sn = np.cos(yaw), np.sin(yaw)
+            # b = R(yaw) a + t, z = 0 (previous base); X_cam = R_prev^T (b - t_prev)
+            b = np.column_stack([c * a[:, 0] - sn * a[:, 1] + x, sn * a[:, 0] + c * a[:, 1] + y, np.zeros(len(a))])
+            X = (b - self.tp) @ self.Rp
+            q = X @ self.K.T
+            return np.asarray(q[:, :2] / q[:, 2:3] - self.prev_uv, dtype=np.float64)
+
+    def jacobian(self, theta: FloatArray, r0: FloatArray) -> FloatArray:
+        """(n, 2, 4) forward-difference Jacobian of :meth:`residuals` at ``theta``."""
+        eps = (1e-5, 1e-5, 1e-6, 1e-6)
+        J = np.empty((*r0.shape, 4))
+        for k in range(4):
+            t = theta.copy()
+            t[k] += eps[k]
+            J[..., k] = (self.residuals(t) - r0) / eps[k]
+        return J
+
+
+def _refine_pitched(
+    camera: PinholeCamera,
+    base_T_cam: FloatArray,
+    T0: FloatArray,
+    pitch_prev: float,
+    uv_prev: FloatArray,
+    uv_curr: FloatArray,
+    params: FloorParams,
+    loose_threshold: float,
+) -> tuple[FloatArray, float, FloatArray, BoolArray, FloatArray] | None:
+    """4-DOF Gauss-Newton (x, y, yaw, pitch) from the RANSAC winner ``T0`` (3, 3) and ``pitch_prev``.
+
+    The first rounds use the matches within ``loose_threshold`` px of ``T0`` (which allowed for the pitch
+    step), the later ones the matches within ``params.ransac_threshold`` of the current estimate. Whitened
+    least squares: image residuals / pixel_sigma and the pitch-step prior (p - p_prev) / pitch_step_sigma.
+
+    Returns (T (3, 3), pitch, squared residuals (n,), inliers (n,), covariance (3, 3) of (x, y, yaw) as a
+    right perturbation), or None when fewer than ``min_inliers`` matches support it.
+    """
+    model = _PitchedFloorModel(camera, base_T_cam, pitch_prev, uv_prev, uv_curr)
+    theta = np.array([*se2_params(T0), pitch_prev], dtype=np.float64)
+    r = model.residuals(theta)
+    e2 = np.sum(r * r, axis=1)
+    active = np.nan_to_num(e2, nan=np.inf) < loose_threshold**2
+    thr2 = params.ransac_threshold**2
+    sig = params.pixel_sigma
+    info = np.eye(4)
+    for it in range(5):
+        if active.sum() < params.min_inliers:
+            return None
+        J = model.jacobian(theta, r)
+        Ja = J[active].reshape(-1, 4) / sig
+        ra = r[active].reshape(-1) / sig
+        # prior row on the pitch step: (p - p_prev) / sigma_step
+        jp = np.array([0.0, 0.0, 0.0, 1.0 / params.pitch_step_sigma])
+        rp = (theta[3] - pitch_prev) / params.pitch_step_sigma
+        # normal equations: (J^T J + jp jp^T) delta = -(J^T r + jp rp)
+        info = Ja.T @ Ja + np.outer(jp, jp)
+        g = Ja.T @ ra + jp * rp
+        try:
+            delta = -np.linalg.solve(info, g)
+        except np.linalg.LinAlgError:
+            return None
+        theta = theta + delta
+        r = model.residuals(theta)
+        e2 = np.nan_to_num(np.sum(r * r, axis=1), nan=np.inf)
+        if it >= 1:
+            active = e2 < thr2
+    inl = e2 < thr2
+    if inl.sum() < params.min_inliers or not np.all(np.isfinite(theta)):
+        return None
+    J = model.jacobian(theta, r)
+    Ja = J[inl].reshape(-1, 4) / sig
+    jp = np.array([0.0, 0.0, 0.0, 1.0 / params.pitch_step_sigma])
+    info = Ja.T @ Ja + np.outer(jp, jp)
+    cov4 = np.linalg.inv(info + 1e-12 * np.eye(4))
+    T = se2(float(theta[0]), float(theta[1]), float(theta[2]))
+    # global (x, y, yaw) perturbation -> right perturbation: xi = (R^T dt, dyaw)
+    A = np.eye(3)
+    A[:2, :2] = T[:2, :2].T
+    cov = A @ cov4[:3, :3] @ A.T
+    return T, float(theta[3]), e2, inl, np.asarray(0.5 * (cov + cov.T), dtype=np.float64)
+
+
 def _msac_scores(
     H: FloatArray,
     hyp: _Hypotheses,
@@ -315,6 +457,7 @@ def fit_floor_motion(
     prediction: tuple[FloatArray, FloatArray] | None = None,
     weights: FloatArray | None = None,
     flow_scale_px: float | None = None,
+    pitch_prev: float = 0.0,
 ) -> FloorFit:
     """Metric planar motion from pixel matches on the floor, or the reason there is none.
 
@@ -345,18 +488,31 @@ def fit_floor_motion(
         predicted from a motion model; default: the observed median motion of the floor matches.
         A prediction is safer: a wall or furniture filling the floor band moves faster in the
         image than the floor and would loosen the threshold for itself.
+    pitch_prev : float
+        The previous camera's pitch relative to the mounting, rad (:func:`pitched_base_T_cam`); with
+        ``params.estimate_pitch`` the fit also estimates the current camera's (``PlanarMotion.pitch``).
     """
     need = params.min_inliers
     if len(prev_uv) < need:
         return FloorFit(None, f"{len(prev_uv)} matches in the floor band, need {need}")
-    idx, a, b = _floor_correspondences(camera, base_T_cam, prev_uv, curr_uv, params.max_range)
+    # without pitch estimation both cameras sit at the mounting; with it, the RANSAC takes the current camera at
+    # the previous one's pitch and allows the pitch step in its inlier distance (the refinement estimates it)
+    pitch_prev = pitch_prev if params.estimate_pitch else 0.0
+    bTc = pitched_base_T_cam(np.asarray(base_T_cam, dtype=np.float64), pitch_prev)
+    idx, a, b = _floor_correspondences(camera, bTc, prev_uv, curr_uv, params.max_range)
     n = idx.size
     if n < need:
         return FloorFit(None, f"{n} matches on the floor within {params.max_range:.1f} m, need {need}", floor_points=n)
     uv_prev = prev_uv[idx]
     observed = float(np.median(np.hypot(*(curr_uv[idx] - uv_prev).T)))
     params = _motion_scaled(params, observed if flow_scale_px is None else flow_scale_px)
-    H = floor_homography(camera, base_T_cam)
+    strict = params
+    if params.estimate_pitch:
+        # a pitch step dp moves every pixel by about f dp: the hypotheses' inlier distance allows for it
+        params = params.model_copy(
+            update={"ransac_threshold": params.ransac_threshold + camera.fy * params.pitch_step_max}
+        )
+    H = floor_homography(camera, bTc)
     hyp = _two_point_hypotheses(a, b, params.ransac_iterations, rng)
     # score the hypotheses on a random subset (cost m x ransac_points), refit on all matches
     sc = rng.choice(n, size=params.ransac_points, replace=False) if n > params.ransac_points else np.arange(n)
@@ -383,7 +539,33 @@ def fit_floor_motion(
         if gated:
             reason += " inside the motion prior's gate (more outside it)"
         return FloorFit(None, reason, gated_out=gated, floor_points=n)
-    T, r2, inl = _refine_kabsch(T, a, b, uv_prev, H, params, prediction)
+    T0 = T
+    T, r2, inl = _refine_kabsch(T0, a, b, uv_prev, H, strict, prediction)
+    pitch = pitch_prev
+    cov: FloatArray | None = None
+    if params.estimate_pitch:
+        pitched = _refine_pitched(
+            camera,
+            np.asarray(base_T_cam, dtype=np.float64),
+            T0,
+            pitch_prev,
+            uv_prev,
+            curr_uv[idx],
+            strict,
+            params.ransac_threshold,
+        )
+        # the 4-DOF fit replaces the planar one when it explains at least as many matches and stays in the gate
+        if (
+            pitched is not None
+            and pitched[3].sum() >= inl.sum()
+            and _gate_cost(np.array([se2_params(pitched[0])]), prediction)[0] <= params.gate_sigmas**2
+        ):
+            T, pitch, r2, inl, cov = pitched
+    params = strict
+    if inl.sum() < params.min_inliers:
+        return FloorFit(
+            None, f"{int(inl.sum())} floor inliers within {params.ransac_threshold:.2g} px, need {need}", floor_points=n
+        )
     if inl.sum() < params.min_inlier_ratio * n:
         return FloorFit(
             None,
@@ -391,22 +573,30 @@ def fit_floor_motion(
             " (another plane or an obstacle fills the floor band?)",
             floor_points=n,
         )
-    cov = _planar_covariance(T, a[inl], camera, base_T_cam, params.pixel_sigma)
+    if cov is None:
+        cov = _planar_covariance(T, a[inl], camera, bTc, params.pixel_sigma)
     rms = float(np.sqrt(np.mean(r2[inl]))) if inl.any() else float("nan")
     full = np.zeros(len(prev_uv), bool)
     full[idx[inl]] = True
-    return FloorFit(PlanarMotion(prev_T_curr=T, covariance=cov, inliers=full, rms_px=rms), floor_points=n)
+    return FloorFit(PlanarMotion(prev_T_curr=T, covariance=cov, inliers=full, rms_px=rms, pitch=pitch), floor_points=n)
 
 
 def floor_reprojection_errors(
-    camera: PinholeCamera, base_T_cam: FloatArray, prev_T_curr: FloatArray, prev_uv: FloatArray, curr_uv: FloatArray
+    camera: PinholeCamera,
+    base_T_cam: FloatArray,
+    prev_T_curr: FloatArray,
+    prev_uv: FloatArray,
+    curr_uv: FloatArray,
+    pitch_prev: float = 0.0,
+    pitch_curr: float = 0.0,
 ) -> FloatArray:
     """Image distance (N,) px between each previous pixel and its current pixel's floor point moved by
-    ``prev_T_curr`` (3, 3) and projected; NaN where a ray misses the floor."""
-    P_curr, ok = ground_points(camera, base_T_cam, curr_uv)
+    ``prev_T_curr`` (3, 3) and projected; NaN where a ray misses the floor. The cameras may be pitched
+    (rad, :func:`pitched_base_T_cam`)."""
+    P_curr, ok = ground_points(camera, pitched_base_T_cam(base_T_cam, pitch_curr), curr_uv)
     out = np.full(len(curr_uv), np.nan)
     if ok.any():
-        H = floor_homography(camera, base_T_cam)
+        H = floor_homography(camera, pitched_base_T_cam(base_T_cam, pitch_prev))
         out[ok] = np.sqrt(_residuals2(H, prev_T_curr, P_curr[ok, :2], prev_uv[ok]))
     return out
 
@@ -563,6 +753,7 @@ __all__ = [
     "floor_mask",
     "floor_reprojection_errors",
     "kabsch_2d",
+    "pitched_base_T_cam",
     "planar_covariance_ros",
     "planar_motion_from_floor",
     "wheelchair_floor",

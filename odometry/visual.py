@@ -58,7 +58,7 @@ from pydantic import Field
 
 from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera, floor_homography
-from monohazard.geometry.transforms import se2, se2_params, se3_from_se2
+from monohazard.geometry.transforms import make_transform, rot_y, se2, se2_params, se3_from_se2
 from monohazard.odometry.base import MotionEstimate
 from monohazard.odometry.errors import OdometryError
 from monohazard.odometry.features import FeatureParams, KltFrontEnd, make_front_end
@@ -68,6 +68,7 @@ from monohazard.odometry.floor_motion import (
     fit_floor_motion,
     floor_band,
     floor_reprojection_errors,
+    pitched_base_T_cam,
     planar_covariance_ros,
     wheelchair_floor,
 )
@@ -78,13 +79,20 @@ log = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
 
 
+def _pitch_transform(pitch: float) -> FloatArray:
+    """(4, 4) rotation about the base's y axis by ``pitch`` rad (the camera's nod on the base)."""
+    return np.asarray(make_transform(rot_y(pitch), np.zeros(3)), dtype=np.float64)
+
+
 class VisualOdometryConfig(FeatureParams):
     """GTSAM-smoothed planar visual odometry from floor features."""
 
     kind: Literal["vo"] = "vo"
     detector: Literal["sift", "orb", "klt"] = Field(default="klt", description="front end (klt is the fast one)")
     max_corners: int = Field(default=150, ge=8, description="floor features tracked")
-    klt_window: int = Field(default=15, ge=5, description="Lucas-Kanade window side, px")
+    klt_window: int = Field(
+        default=25, ge=5, description="Lucas-Kanade window side, px (25: chosen on train; tracks on noisy floors)"
+    )
     klt_fb_check: bool = Field(default=False, description="forward-backward LK check (floor RANSAC rejects outliers)")
     klt_grid: tuple[int, int] = Field(default=(4, 3), description="detection buckets (columns, rows), floor band")
     klt_predict_warp: bool = Field(
@@ -108,6 +116,44 @@ class VisualOdometryConfig(FeatureParams):
         "tracks are good",
     )
     floor: FloorParams = Field(default_factory=wheelchair_floor)
+    noise_thresholds: tuple[float, ...] = Field(
+        default=(1.0, 2.0),
+        description="inlier distances (px) tried in turn when the floor fit at floor.ransac_threshold finds too few "
+        "agreeing matches: tracks on noisy, compressed or faint floors scatter by 1-2 px; the measurement's pixel "
+        "sigma grows in proportion, so its covariance says how good it is",
+    )
+    noise_max_flow_px: float = Field(
+        default=8.0,
+        gt=0,
+        description="the noise_thresholds are tried only when the floor features moved less than this (median, "
+        "px): tracking noise does not grow with the image motion, so an error that appears at larger motions is "
+        "a model error (intrinsics, mounting, reflections; the real RealSense floor at 10-46 px per frame)",
+    )
+    noise_inlier_ratio: float = Field(
+        default=0.6,
+        ge=0,
+        lt=1,
+        description="agreement a fit at a noise_thresholds distance needs (fraction of the floor matches): noise "
+        "keeps most floor tracks within 2 sigma, while reflections on a polished floor or another plane agree "
+        "with a wrong motion only in part",
+    )
+    estimate_pitch: bool = Field(
+        default=True,
+        description="estimate the camera's pitch in every frame (suspension nod, bumps) with the planar motion "
+        "(FloorParams.estimate_pitch); the pitch is relative to mounting.yaml and decays to it with pitch_memory",
+    )
+    pitch_max: float = Field(
+        default=0.026,
+        gt=0,
+        description="a fit whose camera pitch is farther than this from the mounting's (rad; 1.5 deg) is not valid: "
+        "a seat nods by up to ~1 deg, more means the floor model is absorbing another error",
+    )
+    pitch_memory: float = Field(
+        default=0.7,
+        gt=0,
+        description="time constant, s, with which the pitch estimate returns to the mounting's (its frame-to-frame "
+        "steps are well measured, its absolute value only weakly: the decay bounds its drift)",
+    )
     prior: MotionPriorParams = Field(default_factory=MotionPriorParams)
     lag: float = Field(default=1.0, gt=0, description="fixed-lag smoother window, s")
     gate: bool = Field(default=True, description="reject floor fits outside the motion prior's prediction gate")
@@ -188,10 +234,16 @@ class VisualOdometry:
         self.mask = self.band.mask
         #: the floor fit with the camera's effective range (see :func:`floor_band`)
         self.floor_params: FloorParams = config.floor.model_copy(
-            update={"max_range": self.band.max_range, "flow_relative_threshold": 0.0}
+            update={
+                "max_range": self.band.max_range,
+                "flow_relative_threshold": 0.0,
+                "estimate_pitch": config.estimate_pitch,
+            }
         )
         #: while bootstrapping (no predicted warp yet) the inlier distance follows the observed motion
-        self.bootstrap_floor_params: FloorParams = config.floor.model_copy(update={"max_range": self.band.max_range})
+        self.bootstrap_floor_params: FloorParams = config.floor.model_copy(
+            update={"max_range": self.band.max_range, "estimate_pitch": config.estimate_pitch}
+        )
         if self.band.rows == 0:
             log.warning(
                 "vo: no floor in view (camera %.2f m high, pitch %.1f deg, %dx%d): every frame will be invalid",
@@ -222,9 +274,12 @@ class VisualOdometry:
         self._prev_index: int | None = None
         self._prev_stamp = 0.0
         self._odom_T_base: FloatArray = np.eye(4)
+        self._odom_T_planar: FloatArray = np.eye(4)  # odom_T_base without the camera's pitch
         self._measured = 0  # increments measured since the (re)start
         self._gated_run = 0  # consecutive frames whose fits lay only outside the gate
+        self._inlier_px = float("nan")  # the inlier distance of the last fit, px (nan: bootstrap, motion-relative)
         self._last_measured_stamp = -np.inf
+        self._pitch = 0.0  # rad, the last frame's camera pitch relative to the mounting
 
     # -- wheel odometry hook -------------------------------------------------------------------
 
@@ -302,7 +357,7 @@ class VisualOdometry:
         cfg = self.config
         if prediction is None or not cfg.klt_predict_warp or not self.back.has_increments or self.band.rows == 0:
             return None
-        Hf = self._floor_H
+        Hf = floor_homography(self.camera, pitched_base_T_cam(self.base_T_cam, self._pitch))
         H = np.asarray(Hf @ np.linalg.inv(prediction) @ np.linalg.inv(Hf), dtype=np.float64)
         H = H / H[2, 2]
         return H if self._window_deformation_px(H) >= cfg.klt_warp_min_deformation else None
@@ -353,6 +408,7 @@ class VisualOdometry:
     def _measure(
         self,
         stamp: float,
+        flow_px: float,
         prediction: tuple[FloatArray, FloatArray] | None,
         prev_uv: FloatArray,
         curr_uv: FloatArray,
@@ -368,16 +424,56 @@ class VisualOdometry:
         """
         cfg = self.config
         warm = prediction is not None and self._gate_is_warm(stamp)
+        self._inlier_px = self.floor_params.ransac_threshold if self._measured >= cfg.gate_after else float("nan")
         # bootstrapping: the tracks were not warped by a prediction, so floor patches stretched by a wide baseline are
         # tracked with a bias that grows with the motion; the inlier distance follows the observed motion
         params = self.floor_params if self._measured >= cfg.gate_after else self.bootstrap_floor_params
         fit = fit_floor_motion(
-            self.camera, self.base_T_cam, prev_uv, curr_uv, params, self._rng, prediction if warm else None, weights
+            self.camera,
+            self.base_T_cam,
+            prev_uv,
+            curr_uv,
+            params,
+            self._rng,
+            prediction if warm else None,
+            weights,
+            pitch_prev=self._pitch,
         )
+        # image noise (sensor noise, JPEG, a dark or faint floor) spreads the tracks of a correct motion beyond the
+        # inlier distance: wider ones are tried in turn, each with a proportionally larger pixel sigma (covariance)
+        for thr in cfg.noise_thresholds:
+            if fit.motion is not None or fit.gated_out or thr <= params.ransac_threshold or not warm:
+                break
+            if flow_px > cfg.noise_max_flow_px:
+                break
+            k = thr / params.ransac_threshold
+            wide = params.model_copy(
+                update={
+                    "ransac_threshold": thr,
+                    "pixel_sigma": params.pixel_sigma * k,
+                    "min_inlier_ratio": max(params.min_inlier_ratio, cfg.noise_inlier_ratio),
+                }
+            )
+            retry = fit_floor_motion(
+                self.camera,
+                self.base_T_cam,
+                prev_uv,
+                curr_uv,
+                wide,
+                self._rng,
+                prediction if warm else None,
+                weights,
+                pitch_prev=self._pitch,
+            )
+            if retry.motion is not None or retry.gated_out:
+                fit = retry
+                self._inlier_px = thr
         reseed = False
         self._gated_run = self._gated_run + 1 if fit.gated_out else 0
         if fit.gated_out and self._gated_run >= cfg.gate_release:
-            free = fit_floor_motion(self.camera, self.base_T_cam, prev_uv, curr_uv, params, self._rng, None, weights)
+            free = fit_floor_motion(
+                self.camera, self.base_T_cam, prev_uv, curr_uv, params, self._rng, None, weights, pitch_prev=self._pitch
+            )
             if free.motion is not None:
                 self._gated_run = 0
                 return free, self.back.has_increments
@@ -394,7 +490,9 @@ class VisualOdometry:
         if fit.motion is None:
             return 0.0
         inl = fit.motion.inliers
-        err = floor_reprojection_errors(self.camera, self.base_T_cam, D, prev_uv[inl], curr_uv[inl])
+        err = floor_reprojection_errors(
+            self.camera, self.base_T_cam, D, prev_uv[inl], curr_uv[inl], self._pitch, fit.motion.pitch
+        )
         return float(np.nanmedian(err)) if np.isfinite(err).any() else 0.0
 
     def _invalid_reason(
@@ -413,6 +511,12 @@ class VisualOdometry:
             why = fit.reason if fit is not None else "no floor fit"
             flow = f"; floor features moved {flow_px:.1f} px (median)" if len(prev_uv) and flow_px > 0 else ""
             return f"floor tracking failed ({why}){flow}: the increment is the motion prior's prediction"
+        if abs(fit.motion.pitch) > cfg.pitch_max:
+            return (
+                f"the floor fit needs the camera pitched {np.degrees(fit.motion.pitch):+.2f} deg off the mounting "
+                f"(limit {np.degrees(cfg.pitch_max):.2f} deg): the floor model does not fit these tracks (wrong "
+                "intrinsics or mounting, reflections, another plane)"
+            )
         inl = fit.motion.inliers
         moved = float(np.median(np.hypot(*(curr_uv[inl] - prev_uv[inl]).T))) if inl.any() else 0.0
         if self.floor_params.ransac_threshold < moved < cfg.min_parallax_px:
@@ -446,7 +550,8 @@ class VisualOdometry:
         predicted = self.back.predict(dt)
         prev_uv, curr_uv = self._matches(frame, predicted[0])
         ids, score, weights = self._track_weights(len(prev_uv))
-        fit, reseed = self._measure(frame.stamp, predicted if cfg.gate else None, prev_uv, curr_uv, weights)
+        flow_px = float(np.median(np.hypot(*(curr_uv - prev_uv).T))) if len(prev_uv) else 0.0
+        fit, reseed = self._measure(frame.stamp, flow_px, predicted if cfg.gate else None, prev_uv, curr_uv, weights)
         meas = fit.motion
         if ids is not None and score is not None:
             self._update_track_scores(ids, score, None if meas is None else meas.inliers)
@@ -466,11 +571,15 @@ class VisualOdometry:
         if meas is not None:
             self._measured += 1
             self._last_measured_stamp = frame.stamp
-        prev_T_curr = se3_from_se2(D)
-        # odom_T_curr = odom_T_prev prev_T_curr
-        self._odom_T_base = self._odom_T_base @ prev_T_curr
-        flow_px = float(np.median(np.hypot(*(curr_uv - prev_uv).T))) if len(prev_uv) else 0.0
         disagreement = 0.0 if meas is None else self._disagreement_px(D, fit, prev_uv, curr_uv)
+        # the pitch estimate decays to the mounting's: p <- p_meas exp(-dt / tau) (or the old p without a fit)
+        pitch_prev = self._pitch
+        self._pitch = (self._pitch if meas is None else meas.pitch) * float(np.exp(-dt / cfg.pitch_memory))
+        # the base pose carries the camera's pitch, as a 6-DOF ground truth does (odom_T_cam = odom_T_base base_T_cam):
+        # prev_T_curr = R_y(p_prev)^-1 D R_y(p_curr) ; odom_T_curr = odom_T_prev prev_T_curr
+        self._odom_T_planar = self._odom_T_planar @ se3_from_se2(D)
+        prev_T_curr = _pitch_transform(-pitch_prev) @ se3_from_se2(D) @ _pitch_transform(self._pitch)
+        self._odom_T_base = self._odom_T_planar @ _pitch_transform(self._pitch)
         reason = self._invalid_reason(fit, prev_uv, curr_uv, flow_px, disagreement)
         info = {
             "floor_matches": float(len(prev_uv)),
@@ -481,6 +590,8 @@ class VisualOdometry:
             "gated_out": float(fit.gated_out),
             "reseeded": float(reseed),
             "wheel": float(wheel is not None),
+            "pitch_deg": float(np.degrees(self._pitch)),
+            "inlier_distance_px": self._inlier_px,
         }
         if meas is None and cfg.on_failure == "raise":
             raise OdometryError(self.name, frame.index, reason)
