@@ -318,8 +318,9 @@ class _PitchedFloorModel:
         self.Rp, self.tp = prev[:3, :3], prev[:3, 3]
         self.prev_uv = prev_uv
 
-    def residuals(self, theta: FloatArray) -> FloatArray:
-        """(n, 2) residuals, px (NaN where a ray misses the floor)."""
+    def _project(self, theta: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(residuals (n, 2) px, floor points a (n, 2) in the current base, camera points X (n, 3) in the previous
+        camera) at ``theta``; NaN where a ray misses the floor."""
         x, y, yaw, p = (float(v) for v in theta)
         Ry = rot_y(p)
         d = self.rays @ (Ry @ self.R0).T
@@ -333,17 +334,42 @@ class _PitchedFloorModel:
             b = np.column_stack([c * a[:, 0] - sn * a[:, 1] + x, sn * a[:, 0] + c * a[:, 1] + y, np.zeros(len(a))])
             X = (b - self.tp) @ self.Rp
             q = X @ self.K.T
-            return np.asarray(q[:, :2] / q[:, 2:3] - self.prev_uv, dtype=np.float64)
+            r = np.asarray(q[:, :2] / q[:, 2:3] - self.prev_uv, dtype=np.float64)
+        return r, a, X
 
-    def jacobian(self, theta: FloatArray, r0: FloatArray) -> FloatArray:
-        """(n, 2, 4) forward-difference Jacobian of :meth:`residuals` at ``theta``."""
-        eps = (1e-5, 1e-5, 1e-6, 1e-6)
-        J = np.empty((*r0.shape, 4))
-        for k in range(4):
-            t = theta.copy()
-            t[k] += eps[k]
-            J[..., k] = (self.residuals(t) - r0) / eps[k]
-        return J
+    def residuals(self, theta: FloatArray) -> FloatArray:
+        """(n, 2) residuals, px (NaN where a ray misses the floor)."""
+        return self._project(theta)[0]
+
+    def linearise(self, theta: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(residuals (n, 2), Jacobian (n, 2, 4)) at ``theta``: analytic in x, y, yaw, a forward difference in p.
+
+        uv = (fx X0 / X2 + cx, fy X1 / X2 + cy), X = R_prev^T (b - t_prev), db/dx = e1, db/dy = e2,
+        db/dyaw = (-sin(yaw) a0 - cos(yaw) a1, cos(yaw) a0 - sin(yaw) a1, 0).
+        """
+        r, a, X = self._project(theta)
+        fx, fy = self.K[0, 0], self.K[1, 1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            iz = 1.0 / X[:, 2]
+            # d uv / d X (n, 2, 3)
+            P = np.zeros((len(X), 2, 3))
+            P[:, 0, 0] = fx * iz
+            P[:, 0, 2] = -fx * X[:, 0] * iz * iz
+            P[:, 1, 1] = fy * iz
+            P[:, 1, 2] = -fy * X[:, 1] * iz * iz
+        c, sn = np.cos(theta[2]), np.sin(theta[2])
+        db = np.zeros((len(X), 3, 3))  # columns: d b / d (x, y, yaw)
+        db[:, 0, 0] = 1.0
+        db[:, 1, 1] = 1.0
+        db[:, 0, 2] = -sn * a[:, 0] - c * a[:, 1]
+        db[:, 1, 2] = c * a[:, 0] - sn * a[:, 1]
+        # dX/db = R_prev^T
+        J = np.empty((len(X), 2, 4))
+        J[..., :3] = P @ (self.Rp.T @ db)
+        t = theta.copy()
+        t[3] += 1e-6
+        J[..., 3] = (self.residuals(t) - r) / 1e-6
+        return r, J
 
 
 def _refine_pitched(
@@ -373,10 +399,10 @@ def _refine_pitched(
     thr2 = params.ransac_threshold**2
     sig = params.pixel_sigma
     info = np.eye(4)
-    for it in range(5):
+    for it in range(3):
         if active.sum() < params.min_inliers:
             return None
-        J = model.jacobian(theta, r)
+        r, J = model.linearise(theta)
         Ja = J[active].reshape(-1, 4) / sig
         ra = r[active].reshape(-1) / sig
         # prior row on the pitch step: (p - p_prev) / sigma_step
@@ -397,7 +423,7 @@ def _refine_pitched(
     inl = e2 < thr2
     if inl.sum() < params.min_inliers or not np.all(np.isfinite(theta)):
         return None
-    J = model.jacobian(theta, r)
+    r, J = model.linearise(theta)
     Ja = J[inl].reshape(-1, 4) / sig
     jp = np.array([0.0, 0.0, 0.0, 1.0 / params.pitch_step_sigma])
     info = Ja.T @ Ja + np.outer(jp, jp)

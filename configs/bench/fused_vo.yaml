@@ -1,10 +1,17 @@
-# The default cues (configs/default.yaml = configs/bench/fused_multibaseline.yaml: multibaseline_sweep carries
-# the drop-off layer) with the GTSAM-smoothed visual odometry (kind: vo) forced instead of ground-truth poses:
-# the difference to `fused_multibaseline` is the odometry's effect on the default pipeline.
+# configs/default.yaml's cues (the same list, weights and parameters: multibaseline_sweep carries the drop-off
+# layer since 2026-12-15) with the GTSAM-smoothed visual odometry (kind: vo) forced instead of ground-truth poses.
+# The difference to the default's row isolates the odometry's effect. tests/bench/test_bench_configs.py keeps the
+# cue list equal to the default's. (The odometry block belongs to the VO work, the cue list mirrors the default.)
 version: 1
 odometry: {sources: [{kind: vo}]}
 cues:
   - {cue: multibaseline_sweep, weight: {dropoff: 1.0, overhang: 0.0}}
+  - {cue: plane_sweep, enabled: false, weight: {dropoff: 1.0, overhang: 0.0}}
   - {cue: epipolar_depth, weight: {dropoff: 0.3, overhang: 0.0}}
   - {cue: expected_flow, weight: {dropoff: 0.3, overhang: 0.0}}
   - {cue: flow_discontinuity, weight: {dropoff: 0.5, overhang: 1.0}}
+  - {cue: box_model, enabled: false, params: {every_n_frames: 15}}
+  - {cue: depth_oracle, enabled: false}
+  - cue: cnn_depth
+    enabled: false
+    params: {every_n_frames: 6, stride: 4, model: {path: null, kind: inverse_relative, input_size: [256, 256]}}
