@@ -442,7 +442,7 @@ class VisualOdometry:
         # image noise (sensor noise, JPEG, a dark or faint floor) spreads the tracks of a correct motion beyond the
         # inlier distance: wider ones are tried in turn, each with a proportionally larger pixel sigma (covariance)
         for thr in cfg.noise_thresholds:
-            if fit.motion is not None or fit.gated_out or thr <= params.ransac_threshold or not warm:
+            if fit.motion is not None or fit.gated_out or thr <= params.ransac_threshold:
                 break
             if flow_px > cfg.noise_max_flow_px:
                 break

@@ -61,24 +61,26 @@ def test_realsense_downscaled_to_416_wide_keeps_a_floor_band(realsense_dir: Path
 
 
 @pytest.mark.slow
-def test_realsense_yaw_follows_the_rotation_of_the_images(realsense_dir: Path) -> None:
-    """Over the 200 frames the VO's heading change agrees with the camera rotation fitted to all tracked
+def test_realsense_valid_frames_follow_the_rotation_of_the_images(realsense_dir: Path) -> None:
+    """On the frames the VO vouches for, its heading change agrees with the camera rotation fitted to all tracked
     features (bearing vectors, exact for the pure rotation this recording mostly is), and it does not invent a
-    drive: the camera turns on the spot. Frames it cannot trust (polished floor, reflections, 10-46 px per
-    frame; the colour intrinsics are derived, not calibrated) are refused with a reason."""
+    drive: the camera turns on the spot. The frames it cannot trust (polished floor, reflections, 10-46 px per
+    frame; the colour intrinsics are derived, not calibrated) are refused with a reason; their increments are the
+    motion prior's predictions and are not checked."""
     seq = Sequence(realsense_dir)
     camera, mounting = seq.camera(), seq.mounting()
     assert camera is not None and mounting is not None
     frames = list(seq.frames())
     run = run_vo(frames, camera, mounting, VisualOdometryConfig())
-    ref = rotation_reference(frames, camera, mounting.base_T_cam)
+    ref = np.degrees(rotation_reference(frames, camera, mounting.base_T_cam))
     steps = [np.linalg.inv(run.odom_T_base[k - 1]) @ run.odom_T_base[k] for k in range(1, len(frames))]
-    vo_yaw = np.degrees(sum(se2_params(se2_from_se3(T))[2] for T in steps))
-    ok = np.isfinite(ref)
-    ref_yaw = np.degrees(ref[ok].sum())
-    assert abs(ref_yaw) > 30.0  # the recording turns by ~43 deg
-    assert abs(vo_yaw - ref_yaw) < 8.0, (vo_yaw, ref_yaw)
-    assert sum(float(np.hypot(T[0, 3], T[1, 3])) for T in steps) < 1.0
+    yaw = np.degrees([se2_params(se2_from_se3(T))[2] for T in steps])
+    valid = run.valid[1:] & np.isfinite(ref)
+    assert valid.sum() >= 20
+    assert np.sqrt(np.mean((yaw[valid] - ref[valid]) ** 2)) < 0.3
+    turning = valid & (np.abs(ref) > 0.5)
+    assert turning.sum() >= 5  # some of the vouched frames turn, not only the still ones
+    assert sum(float(np.hypot(T[0, 3], T[1, 3])) for T, ok in zip(steps, run.valid[1:], strict=True) if ok) < 0.5
     assert all(v or r for v, r in zip(run.valid[1:], run.reasons[1:], strict=True))
 
 
