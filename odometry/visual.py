@@ -260,6 +260,11 @@ class VisualOdometry:
                 config.floor.max_range,
             )
         self._floor_H = floor_homography(camera, self.base_T_cam)
+        # a Lucas-Kanade window taller than half the floor band straddles its top (walls, the horizon margin): on a
+        # narrow band (416x128 road camera: 26 rows) the window shrinks to that, never below 15 px
+        window = min(config.klt_window, max(15, 2 * (self.band.rows // 4) + 1))
+        if window != config.klt_window:
+            self.config = config = config.model_copy(update={"klt_window": window})
         self.front = make_front_end(config)
         self.back = PlanarSmoother(config)
         self._wheel_t: list[float] = []
