@@ -2,14 +2,33 @@
 
 It is the benchmark's upper bound: the best this grid and sensor model can do with
 perfect per-pixel depth. It reads ``Frame.depth`` (from the input folder's ``depth/``).
+Before the point model the strided depth grid is levelled on the floor plane fitted in it,
+gentle ramps continuous with the floor are made floor, and horizontal band surfaces seen at
+grazing angles are filled between samples (:mod:`monohazard.cues.depth_surfaces`).
 """
 
 from __future__ import annotations
 
+import numpy as np
 from pydantic import Field
 
 from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext
-from monohazard.cues.point_evidence import PointEvidenceConfig, PointEvidenceModel, backproject_depth
+from monohazard.cues.depth_surfaces import (
+    SupportMemory,
+    backproject_depth_grid,
+    fit_floor_plane,
+    heights_above_plane,
+    horizontal_fill,
+    plane_from_odom,
+    plane_to_odom,
+    ramp_support,
+)
+from monohazard.cues.point_evidence import PointEvidenceConfig, PointEvidenceModel
+
+
+def _oracle_evidence() -> PointEvidenceConfig:
+    # exact depth: a free ray clears seen structure only within 3 cm of its height (default 10 cm)
+    return PointEvidenceConfig(free_height_tolerance=0.03)
 
 
 class DepthOracleConfig(CueConfig):
@@ -18,7 +37,23 @@ class DepthOracleConfig(CueConfig):
     stride: int = Field(default=6, ge=1, le=64, description="sample every stride-th pixel")
     sigma_depth_abs: float = Field(default=0.01, ge=0, description="depth std at 0 m (m)")
     sigma_depth_rel: float = Field(default=0.005, ge=0, description="depth std per metre of depth")
-    evidence: PointEvidenceConfig = Field(default_factory=PointEvidenceConfig)
+    level_floor: bool = Field(default=True, description="measure heights from the floor plane fitted per frame")
+    floor_fit_range: float = Field(default=3.0, gt=0, le=20, description="floor-plane fit: points within (m)")
+    floor_fit_max_tilt_deg: float = Field(default=1.5, ge=0, le=10, description="largest fitted floor tilt (deg)")
+    floor_fit_max_offset: float = Field(default=0.03, ge=0, le=0.5, description="largest fitted floor offset (m)")
+    ramp_max_slope_deg: float = Field(
+        default=8.0, ge=0, le=30, description="a surface continuous with the floor below this slope is floor (0 = off)"
+    )
+    ramp_max_step: float = Field(default=0.04, gt=0, le=0.5, description="largest height step between ramp samples (m)")
+    ramp_memory_tolerance: float = Field(
+        default=0.02, ge=0, le=0.2, description="a sample within this of its cell's remembered ramp height is ramp (m)"
+    )
+    ramp_roughness: float = Field(default=0.01, ge=0, le=0.1, description="height tolerance of the ramp slope test (m)")
+    fill_max_gap: float = Field(
+        default=1.0, ge=0, le=5, description="fill horizontal band surfaces between samples up to this gap (m, 0 = off)"
+    )
+    fill_height_tolerance: float = Field(default=0.02, gt=0, le=0.2, description="height difference on one surface (m)")
+    evidence: PointEvidenceConfig = Field(default_factory=_oracle_evidence)
 
 
 class DepthOracleCue(Cue[DepthOracleConfig]):
@@ -33,20 +68,99 @@ class DepthOracleCue(Cue[DepthOracleConfig]):
         self.model = PointEvidenceModel(
             config.evidence, setup.band_min, setup.band_max, setup.resolution, setup.max_range
         )
+        self.support_memory = SupportMemory()
+        self.floor_odom: tuple[np.ndarray, np.ndarray] | None = None
 
     def reset(self) -> None:
         self.model.reset()
+        self.support_memory = SupportMemory()
+        self.floor_odom = None
+
+    def _floor_plane(self, points_base: np.ndarray, odom_T_base: np.ndarray) -> np.ndarray | None:
+        """The floor plane of this frame (a, b, c) in base, or None (heights from z = 0 of base).
+
+        Fitted on the frame's points; when the floor is not in view (a ramp or a lower floor
+        fills the image), the last fitted plane moved through the odometry (the camera's nod
+        and bob since that frame are in ``odom_T_base``).
+        """
+        cfg = self.cfg
+        plane = fit_floor_plane(
+            points_base,
+            max_range=cfg.floor_fit_range,
+            max_tilt_deg=cfg.floor_fit_max_tilt_deg,
+            max_offset=cfg.floor_fit_max_offset,
+        )
+        if plane is not None:
+            self.floor_odom = plane_to_odom(plane, odom_T_base)
+            return plane
+        if self.floor_odom is None:
+            return None
+        held = plane_from_odom(*self.floor_odom, odom_T_base)
+        if held is None or np.degrees(np.arctan(np.hypot(held[0], held[1]))) > 2 * cfg.floor_fit_max_tilt_deg:
+            return None
+        return held if abs(held[2]) <= 2 * cfg.floor_fit_max_offset else None
 
     def observe(self, ctx: FrameContext) -> CueObservation | None:
         depth = ctx.frame.depth
         if depth is None:
             return None
+        cfg = self.cfg
         cam = self.setup.camera
-        pts_cam, _ = backproject_depth(depth, cam.fx, cam.fy, cam.cx, cam.cy, self.cfg.stride)
-        if len(pts_cam) == 0:
-            return CueObservation.empty(ctx.window)
+        grid_cam = backproject_depth_grid(depth, cam.fx, cam.fy, cam.cx, cam.cy, cfg.stride)
         base_T_cam = self.setup.base_T_cam
-        pts_base = pts_cam @ base_T_cam[:3, :3].T + base_T_cam[:3, 3]
+        grid = grid_cam @ base_T_cam[:3, :3].T + base_T_cam[:3, 3]
+        o = np.array(base_T_cam[:3, 3], dtype=np.float64)
+        valid = np.all(np.isfinite(grid), axis=-1)
+        if not np.any(valid):
+            return CueObservation.empty(ctx.window)
+        # heights from the floor plane seen in this frame (the camera nods and bobs on its base)
+        T = np.asarray(ctx.odom_T_base, dtype=np.float64)
+        plane = self._floor_plane(grid[valid], T) if cfg.level_floor else None
+        if plane is not None:
+            height = heights_above_plane(grid, plane)
+            o[2] -= plane[0] * o[0] + plane[1] * o[1] + plane[2]
+        else:
+            height = grid[..., 2].copy()
+        tol = cfg.evidence.floor_tolerance
+        if cfg.ramp_max_slope_deg > 0:
+            # cells where earlier frames followed a ramp up from the floor seed this frame's ramp
+            xy = np.where(valid[..., None], grid[..., :2], 0.0).reshape(-1, 2)
+            flat, remembered = self.support_memory.lookup(ctx.window, T, xy)
+            flat = np.where(valid.reshape(-1), flat, -1)
+            with np.errstate(invalid="ignore"):
+                seed = (np.abs(height.reshape(-1) - remembered) < cfg.ramp_memory_tolerance).reshape(height.shape)
+            support = ramp_support(
+                grid,
+                height,
+                o,
+                floor_tolerance=tol,
+                max_slope_deg=cfg.ramp_max_slope_deg,
+                max_step=cfg.ramp_max_step,
+                roughness=cfg.ramp_roughness,
+                seed=seed,
+            )
+            self.support_memory.store(np.where(support.reshape(-1), flat, -1), height.reshape(-1))
+            height = np.where(support, 0.0, height)  # ramps are floor: height 0
+        else:
+            support = np.zeros(height.shape, bool)
+        levelled = np.concatenate([grid[..., :2], height[..., None]], axis=-1)
+        sigma = cfg.sigma_depth_abs + cfg.sigma_depth_rel * grid_cam[..., 2]
+        pts = levelled[valid]
+        sig = sigma[valid]
+        if cfg.fill_max_gap > 0:
+            with np.errstate(invalid="ignore"):
+                band = valid & ~support & (height >= self.setup.band_min) & (height <= self.setup.band_max)
+            filled, src = horizontal_fill(
+                levelled,
+                height,
+                band,
+                o,
+                height_tolerance=cfg.fill_height_tolerance,
+                max_gap=cfg.fill_max_gap,
+                spacing=0.5 * self.setup.resolution,
+            )
+            if len(filled):
+                pts = np.concatenate([pts, filled])
+                sig = np.concatenate([sig, sigma.reshape(-1)[src]])
         # sigma_d = a + b d
-        sigma = self.cfg.sigma_depth_abs + self.cfg.sigma_depth_rel * pts_cam[:, 2]
-        return self.model.observe(pts_base, sigma, base_T_cam[:3, 3], ctx.window, ctx.odom_T_base)
+        return self.model.observe(pts, sig, o, ctx.window, ctx.odom_T_base)
