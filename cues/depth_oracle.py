@@ -23,7 +23,7 @@ from monohazard.cues.depth_surfaces import (
     plane_to_odom,
     ramp_support,
 )
-from monohazard.cues.point_evidence import PointEvidenceConfig, PointEvidenceModel
+from monohazard.cues.point_evidence import PointEvidenceConfig, PointEvidenceModel, next_floor_range
 
 
 def _oracle_evidence() -> PointEvidenceConfig:
@@ -51,6 +51,12 @@ class DepthOracleConfig(CueConfig):
     ramp_roughness: float = Field(default=0.01, ge=0, le=0.1, description="height tolerance of the ramp slope test (m)")
     fill_max_gap: float = Field(
         default=1.0, ge=0, le=5, description="fill horizontal band surfaces between samples up to this gap (m, 0 = off)"
+    )
+    standing_margin: float = Field(
+        default=0.1,
+        ge=0,
+        le=2,
+        description="band samples whose column reaches the floor within this of their footprint stand on it (m)",
     )
     fill_height_tolerance: float = Field(default=0.02, gt=0, le=0.2, description="height difference on one surface (m)")
     evidence: PointEvidenceConfig = Field(default_factory=_oracle_evidence)
@@ -145,11 +151,25 @@ class DepthOracleCue(Cue[DepthOracleConfig]):
             support = np.zeros(height.shape, bool)
         levelled = np.concatenate([grid[..., :2], height[..., None]], axis=-1)
         sigma = cfg.sigma_depth_abs + cfg.sigma_depth_rel * grid_cam[..., 2]
+        with np.errstate(invalid="ignore"):
+            band = valid & ~support & (height >= self.setup.band_min) & (height <= self.setup.band_max)
+            # structure standing on the floor at its own footprint (walls, box faces, legs) is an
+            # obstacle: the floor seen below it in its image column comes up to it, and nothing
+            # between them is nearer (a shelf board's top has its nearer front edge below it)
+            r = np.hypot(grid[..., 0] - o[0], grid[..., 1] - o[1])
+            floor = valid & (np.abs(height) < tol)
+            standing = (
+                band
+                & (next_floor_range(floor, np.where(floor, r, np.nan)) <= r + cfg.standing_margin)
+                & (_nearest_below(floor, np.where(valid, r, np.inf)) >= r - cfg.standing_margin)
+            )
+        if cfg.standing_margin <= 0:
+            standing[:] = False
+        band &= ~standing
         pts = levelled[valid]
         sig = sigma[valid]
+        stand = standing[valid]
         if cfg.fill_max_gap > 0:
-            with np.errstate(invalid="ignore"):
-                band = valid & ~support & (height >= self.setup.band_min) & (height <= self.setup.band_max)
             filled, src = horizontal_fill(
                 levelled,
                 height,
@@ -162,5 +182,21 @@ class DepthOracleCue(Cue[DepthOracleConfig]):
             if len(filled):
                 pts = np.concatenate([pts, filled])
                 sig = np.concatenate([sig, sigma.reshape(-1)[src]])
+                stand = np.concatenate([stand, np.zeros(len(filled), bool)])
         # sigma_d = a + b d
-        return self.model.observe(pts, sig, o, ctx.window, ctx.odom_T_base)
+        return self.model.observe(pts, sig, o, ctx.window, ctx.odom_T_base, standing=stand)
+
+
+def _nearest_below(floor: np.ndarray, rng: np.ndarray) -> np.ndarray:
+    """Per sample, the smallest range (m) of the samples strictly below it in its column, down to the next floor sample.
+
+    ``floor`` (h, w) bool, ``rng`` (h, w) horizontal ranges (inf where no reading); inf where there is
+    nothing between a sample and the floor below it.
+    """
+    h = floor.shape[0]
+    out = np.full(rng.shape, np.inf)
+    run = np.full(rng.shape[1], np.inf)  # min range since the last floor sample, going up the column
+    for v in range(h - 1, -1, -1):
+        out[v] = run
+        run = np.where(floor[v], np.inf, np.minimum(run, rng[v]))
+    return out

@@ -226,6 +226,7 @@ class PointEvidenceModel:
         origin_base: FloatArray,
         window: GridWindow,
         odom_T_base: FloatArray,
+        standing: BoolArray | None = None,
     ) -> CueObservation:
         """Evidence from points.
 
@@ -239,9 +240,14 @@ class PointEvidenceModel:
             Camera centre in the base frame (m).
         window : GridWindow
         odom_T_base : ndarray, shape (4, 4)
+        standing : ndarray of bool, shape (N,), optional
+            Points on structure that stands on the floor at its own footprint (a wall, a box face:
+            the floor seen below it in its image column reaches it). They are obstacles, not
+            overhangs: no overhang evidence, as if outside the band.
         """
         c = self.config
         P = np.asarray(points_base, dtype=np.float64).reshape(-1, 3)
+        stand = np.zeros(len(P), bool) if standing is None else np.asarray(standing, bool).reshape(-1)
         o = np.asarray(origin_base, dtype=np.float64).reshape(3)
         sd_all = np.asarray(sigma_depth, dtype=np.float64).reshape(-1)
         ok = np.all(np.isfinite(P), axis=1) & np.isfinite(sd_all)
@@ -251,6 +257,7 @@ class PointEvidenceModel:
             cross = np.where(P[:, 2] < 0, horiz * o[2] / (o[2] - P[:, 2]), horiz)
             ok &= np.minimum(horiz, cross) <= self.max_range
         P = P[ok]
+        stand = stand[ok]
         sd = sd_all[ok]
         horiz = horiz[ok]
         D = P - o
@@ -262,6 +269,7 @@ class PointEvidenceModel:
         z = P[:, 2]
         w = range_weight(horiz, c.range_scale)
         p_below, p_floor, p_band = height_classes(z, sigma_h, c.floor_tolerance, self.band_min, self.band_max)
+        p_band = np.where(stand, 0.0, p_band)
         drop = self._point_dropoff(P, D, o, horiz, w, p_below, p_floor)
         over, over_z = self._point_overhang(P, D, o, horiz, w, p_band)
         keep = self.heights.informative(window, odom_T_base, over, over_z, c.free_height_tolerance)

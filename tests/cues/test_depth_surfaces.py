@@ -18,7 +18,7 @@ from monohazard.cues.depth_surfaces import (
 )
 from monohazard.geometry.transforms import make_transform, rot_y, rot_z
 from monohazard.grids.window import GridWindow
-from tests.cues.synth import HPlane, Scene, frame_pair_context
+from tests.cues.synth import HPlane, Scene, VPlane, frame_pair_context
 
 O = HazardClass.OVERHANG
 D = HazardClass.DROPOFF
@@ -163,5 +163,18 @@ def test_oracle_treats_a_gentle_ramp_as_floor() -> None:
     llr_o, llr_d, win = _oracle_overhang(Scene(hplanes=steps))
     rows, cols = _cells(win, 2.0, 2.95, -1.0, 1.0)
     assert not np.any(llr_o[rows, cols] > 0) and not np.any(llr_d[rows, cols] > 0)
-    llr_off, _, _ = _oracle_overhang(Scene(hplanes=steps), ramp_max_slope_deg=0.0)
+    # the slope test alone keeps it off the overhang layer: without it (and without the standing test,
+    # which also sees the ramp rise from the floor at its own footprint) the ramp is overhang
+    llr_ramp_only, _, _ = _oracle_overhang(Scene(hplanes=steps), standing_margin=0.0)
+    assert not np.any(llr_ramp_only[rows, cols] > 0)
+    llr_off, _, _ = _oracle_overhang(Scene(hplanes=steps), ramp_max_slope_deg=0.0, standing_margin=0.0)
     assert np.count_nonzero(llr_off[rows, cols] > 0) > 50
+
+
+def test_oracle_gives_no_overhang_to_a_wall_standing_on_the_floor() -> None:
+    wall = Scene(hplanes=[HPlane(0.0)], vplanes=[VPlane(2.5)])
+    llr, _, win = _oracle_overhang(wall)
+    rows, cols = _cells(win, 2.3, 2.6, -1.0, 1.0)
+    assert not np.any(llr[rows, cols] > 0)
+    llr_off, _, _ = _oracle_overhang(wall, standing_margin=0.0)
+    assert np.count_nonzero(llr_off[rows, cols] > 0) > 10
