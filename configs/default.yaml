@@ -26,6 +26,9 @@ grid:
   decay: 0.02
   smoothing_sigma: 0.7       # cells
   lethal_probability: 0.8
+  free_probability: 0.45     # free only at p <= 0.45 (log-odds -0.2); observed cells in (0.45, 0.5] are unknown
+  min_viewpoint_change: 0.01 # m; a frame that moved less (and turned < min_viewpoint_turn_deg) adds no evidence
+  min_viewpoint_turn_deg: 0.5
 
 hazard:
   band_min: 0.05             # m above the floor: overhang height band
@@ -36,6 +39,7 @@ odometry:
   sources:                   # fallback order
     - kind: external         # poses the robot already has (groundtruth.txt, a bag's odometry or tf)
     - kind: vo               # GTSAM visual odometry when the input has no poses (or they have a gap)
+  max_speed: 3.0             # m/s; faster steps are rejected as pose jumps, 10 in a row stop the run (car: 15)
 
 cues:                        # every monocular cue but box_model on (docs/CUES.md); weights per cue and class
   # Overhang weights: only the flow discontinuity's overhang evidence is trustworthy so far
@@ -45,8 +49,9 @@ cues:                        # every monocular cue but box_model on (docs/CUES.m
   - cue: plane_sweep        # the single-pair dense sweep it replaced (train: worse on every drop-off figure)
     enabled: false
     weight: {dropoff: 1.0, overhang: 0.0}
-  - cue: epipolar_depth     # per-feature inverse-depth Kalman filters -> point sensor model
-    weight: {dropoff: 0.3, overhang: 0.0}
+  - cue: epipolar_depth     # per-feature inverse-depth Kalman filters -> point sensor model: off, it made the
+    enabled: false           # default's drop-off false alarms (train, 14 scenes: 2.25 % with it at 0.3, 0.22 % at 0.1,
+    weight: {dropoff: 0.0, overhang: 0.0}  # 0.06 % without; recall 0.39 / 0.33 / 0.31; BENCHMARKS.md session 3)
   - cue: expected_flow      # KLT flow vs. floor / room-model hypotheses under the known motion
     weight: {dropoff: 0.3, overhang: 0.0}
   - cue: flow_discontinuity # the first paper's cue, with its weaknesses fixed
