@@ -82,6 +82,10 @@ class ConfigResult:
         return (float(np.median(found)) if found else None), len(found), len(d)
 
 
+class BenchInterruptedError(RuntimeError):
+    """A scored run ended on SIGINT / SIGTERM: the bench stops and stores no score for it."""
+
+
 def score_run(
     scene_dir: Path,
     loaded: LoadedConfig,
@@ -128,6 +132,9 @@ def score_run(
             det.update(world_T_base, vis, lethal.astype(bool))
 
     summary = run_sequence(scene_dir, loaded, out_dir, on_frame=track)
+    if summary.exit_signal is not None:
+        # the run wrote its partial maps; a score of them must not be stored as the scene's
+        raise BenchInterruptedError(f"{scene_dir.name}: run interrupted by signal {summary.exit_signal} (not scored)")
     final = np.load(out_dir / "final.npz")
     if "world_T_odom" not in state:
         raise ConfigError(scene_dir, "no frame had a ground-truth pose")

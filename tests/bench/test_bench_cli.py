@@ -69,3 +69,26 @@ def test_bench_rerun_reuses_stored_scores(tiny_suite: Path) -> None:
     assert stored.stat().st_mtime_ns == mtime
     again = json.loads((out / "results.json").read_text())
     assert again[0]["dropoff"] == first[0]["dropoff"] and again[0]["scenes"] == first[0]["scenes"]
+
+
+def test_interrupted_run_is_not_stored_as_a_score(tiny_suite: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A run ended by SIGTERM writes partial maps; the bench must not score and cache them."""
+    import signal
+
+    import monohazard.bench.run as bench_run
+    from monohazard.sim.suites import ensure_suite
+
+    real = bench_run.run_sequence
+
+    def interrupted(*args: object, **kw: object) -> object:
+        summary = real(*args, **kw)  # type: ignore[arg-type]
+        summary.exit_signal = int(signal.SIGTERM)
+        return summary
+
+    monkeypatch.setattr(bench_run, "run_sequence", interrupted)
+    scene = ensure_suite("tiny", tiny_suite / "cache")[0]
+    out = tiny_suite / "bench"
+    cfg = str(bench_run.BENCH_CONFIGS / "oracle.yaml")
+    with pytest.raises(bench_run.BenchInterruptedError, match=r"stairs_1_\w+: run interrupted by signal 15"):
+        bench_run._score_scene(scene, "stairs_1", [("oracle", cfg)], out, 1)
+    assert not (out / "oracle" / "stairs_1" / "score.json").exists()
