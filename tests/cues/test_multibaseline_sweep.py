@@ -13,6 +13,7 @@ from monohazard.cues.multibaseline_sweep import (
     QUANT,
     MultiBaselineSweepConfig,
     MultiBaselineSweepCue,
+    SweepVolume,
     epipolar_gradient,
     multibaseline_sweep,
     normalize,
@@ -67,6 +68,18 @@ def _sweep_at(
     cfg: MultiBaselineSweepConfig,
     axis: int = 0,
 ) -> tuple[NDArray[np.float64], int, PinholeCamera]:
+    vol, cue = _sweep_volume_at(images, x_cur, baselines, cfg, axis)
+    return vol.height, cue.row0, cue.work
+
+
+def _sweep_volume_at(
+    images: dict[float, NDArray[np.uint8]],
+    x_cur: float,
+    baselines: tuple[float, ...],
+    cfg: MultiBaselineSweepConfig,
+    axis: int = 0,
+) -> tuple[SweepVolume, MultiBaselineSweepCue]:
+    """The raw sweep volume of the current image against the keyframes ``baselines`` back, and its cue."""
     cue = MultiBaselineSweepCue(cfg, SETUP)
     wc = cue.work
     size = (wc.width, wc.height)
@@ -78,7 +91,7 @@ def _sweep_at(
         pairs.append((ref, invert(btc) @ invert(_pose(x_cur - b, axis)) @ _pose(x_cur, axis) @ btc))
     grad_ok = epipolar_gradient(gray, wc, pairs[-1][1], cfg.cost_window) >= cfg.min_epipolar_gradient
     vol = multibaseline_sweep(cur, grad_ok, pairs, wc, btc, cue.planes, cue.row0, cfg)
-    return vol.height, cue.row0, wc
+    return vol, cue
 
 
 @pytest.fixture(scope="module")
@@ -109,6 +122,35 @@ def test_recovers_plane_heights(drive_images: tuple[dict[float, NDArray[np.uint8
         # the median height is within tol of the plane; 90 % of readings within 3 tol
         assert abs(float(np.median(vals[ok])) - z) <= tol
         assert np.percentile(np.abs(vals[ok] - z), 90) <= 3 * tol
+
+
+def test_lip_guard_drops_the_floor_that_the_cost_window_fattens_past_the_edge(
+    drive_images: tuple[dict[float, NDArray[np.uint8]], NDArray[np.float32]],
+) -> None:
+    """Pixels just past a lip that see the lower level read as floor (the window covers the lip): the guard drops them.
+
+    This is what a comparison of the raw sweep with rendered depth sees on train random_1008
+    (85 % of its lower-level readings at floor height, all in a band of rows above the lip): a
+    diagnosis must look at the readings after the guard, which are what reach the height filters.
+    """
+    imgs, depth = drive_images
+    cfg = MultiBaselineSweepConfig()
+    vol, cue = _sweep_volume_at(imgs, 0.6, (0.15, 0.3, 0.5), cfg)
+    truth = _true_heights(depth, cue.work, cue.row0)
+    low = truth < -DROP + 0.05
+    on_floor = np.abs(truth) < 0.02
+    tau = cfg.evidence.floor_tolerance
+    with np.errstate(invalid="ignore"):
+        raw_wrong = int((low & (np.abs(vol.height) <= tau)).sum())
+        raw_floor = int((on_floor & (np.abs(vol.height) <= tau)).sum())
+        guarded = cue._guard_lips(vol)
+        kept_wrong = int((low & (np.abs(guarded.height) <= tau)).sum())
+        kept_floor = int((on_floor & (np.abs(guarded.height) <= tau)).sum())
+    assert raw_wrong >= 5  # the fattening is there before the guard
+    assert kept_wrong <= raw_wrong // 5
+    # the true floor keeps most of its readings, and the lower level keeps its below-floor ones
+    assert kept_floor >= 0.8 * raw_floor
+    assert np.array_equal(guarded.height[low & (vol.height < -tau)], vol.height[low & (vol.height < -tau)])
 
 
 def _stripe_images(period: float, ys: list[float]) -> dict[float, NDArray[np.uint8]]:

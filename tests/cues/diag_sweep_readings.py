@@ -1,0 +1,92 @@
+"""Compare the multibaseline sweep's readings with a cached scene's rendered depth (diagnostics, not a test).
+
+For every sweep of a run of ``configs/bench/multibaseline_sweep.yaml`` (or ``--config``) on one
+cached train scene, each accepted pixel's height is compared with the rendered depth's world
+height, at two stages: ``raw`` (levelled, before the lip guard) and ``filters`` (after the lip
+guard: what reaches the height filters). Run (from the repository root)::
+
+    PYTHONPATH=. python3 tests/cues/diag_sweep_readings.py --seed 1008
+
+Prints, per true-height band (true floor, 0.1-0.4 m / 0.4-0.8 m / deeper below it), how many
+readings there are and how many read as floor (|h| <= floor_tolerance) or below it. The raw stage
+alone overstates the lower levels read as floor: the cost window's fattening of the floor past a
+lip (the guard drops it; tests/cues/test_multibaseline_sweep.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+import monohazard.cues.multibaseline_sweep as mbs
+from monohazard.bench.run import default_cache
+from monohazard.config import load_config
+from monohazard.fusion.runner import run_sequence
+from monohazard.io.sequence import Sequence
+
+BANDS = (
+    ("true floor", -0.02, 0.02),
+    ("0.1-0.4 m below", -0.4, -0.1),
+    ("0.4-0.8 m below", -0.8, -0.4),
+    ("deeper", -9.0, -0.8),
+)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seed", type=int, required=True)
+    ap.add_argument("--config", type=Path, default=Path("configs/bench/multibaseline_sweep.yaml"))
+    ap.add_argument("--out", type=Path, default=Path("/tmp/diag_sweep_readings"))
+    a = ap.parse_args()
+    found = sorted(default_cache().glob(f"random_{a.seed}_*"))
+    if not found:
+        raise SystemExit(f"diag_sweep_readings: no rendered scene for seed {a.seed} in {default_cache()}")
+    scene = found[0]
+    seq = Sequence(scene)
+    orig = mbs.multibaseline_sweep
+    captured: dict[str, Any] = {}
+
+    def wrapped(*args: Any, **kw: Any) -> mbs.SweepVolume:
+        vol = orig(*args, **kw)
+        captured["vol"], captured["camera"] = vol, args[3]
+        return vol
+
+    mbs.multibaseline_sweep = wrapped  # type: ignore[assignment]
+    stats = {stage: np.zeros((len(BANDS), 3), np.int64) for stage in ("raw", "filters")}
+
+    def on_frame(pipe: Any, res: Any) -> None:
+        if "vol" not in captured or seq.groundtruth is None:
+            return
+        vol, wc = captured.pop("vol"), captured.pop("camera")
+        cue = next(c for c, _ in pipe.cues if c.name == "multibaseline_sweep")
+        tau = cue.cfg.evidence.floor_tolerance
+        p = scene / "depth" / f"{res.stamp:.6f}.png"
+        if not p.exists():
+            return
+        world_T_cam, _ok = seq.groundtruth.at([res.stamp])
+        d = cv2.imread(str(p), cv2.IMREAD_UNCHANGED).astype(np.float32) / seq.depth_scale
+        d = cv2.resize(d, (wc.width, wc.height), interpolation=cv2.INTER_NEAREST)[vol.row0 :]
+        vs, us = np.mgrid[vol.row0 : wc.height, 0 : wc.width].astype(np.float64)
+        rays = np.stack([(us - wc.cx) / wc.fx, (vs - wc.cy) / wc.fy, np.ones_like(us)], -1)
+        zt = np.where(d > 0, (rays * d[..., None] @ world_T_cam[0][:3, :3].T)[..., 2] + world_T_cam[0][2, 3], np.nan)
+        levelled, _, _ = cue.level(vol, res.odom_T_base)
+        for stage, v in (("raw", levelled), ("filters", cue._guard_lips(levelled))):
+            h = v.height
+            with np.errstate(invalid="ignore"):
+                for b, (_n, lo, hi) in enumerate(BANDS):
+                    m = (zt >= lo) & (zt < hi) & np.isfinite(h)
+                    stats[stage][b] += [m.sum(), (m & (np.abs(h) <= tau)).sum(), (m & (h < -tau)).sum()]
+
+    run_sequence(scene, load_config(a.config), a.out, on_frame=on_frame)
+    print(scene.name)
+    for stage, t in stats.items():
+        for (n, _lo, _hi), (tot, fl, below) in zip(BANDS, t, strict=True):
+            print(f"{stage:8s} {n:16s} readings {tot:7d}  as floor {fl:7d} ({fl / max(tot, 1):.2f})  below {below:7d}")
+
+
+if __name__ == "__main__":
+    main()
