@@ -34,8 +34,9 @@ FloatArray = NDArray[np.float64]
 F32 = NDArray[np.float32]
 
 DEFAULT_HEIGHTS: tuple[float, ...] = (
+    -1.3,
+    -0.9,
     -0.6,
-    -0.42,
     -0.3,
     -0.2,
     -0.12,
@@ -45,7 +46,6 @@ DEFAULT_HEIGHTS: tuple[float, ...] = (
     0.15,
     0.27,
     0.4,
-    0.52,
     0.63,
     0.72,
     0.8,

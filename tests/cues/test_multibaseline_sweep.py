@@ -153,6 +153,33 @@ def test_lip_guard_drops_the_floor_that_the_cost_window_fattens_past_the_edge(
     assert np.array_equal(guarded.height[low & (vol.height < -tau)], vol.height[low & (vol.height < -tau)])
 
 
+def test_a_stairwell_deeper_than_the_drop_planes_is_read_below_the_floor() -> None:
+    """A lower level 1.2 m down lies past the old lowest plane (-0.6 m): its cost had no minimum in range.
+
+    Train random_1008 (stairs 1.21 m deep): of the stairwell floor's readings that reached the
+    filters, about half read above the floor. With planes down to -1.3 m its cost has a minimum
+    in range: most of its pixels are accepted, all below the floor (the old list accepted 8 %).
+    """
+    scene = Scene(hplanes=[HPlane(0.0, -1e3, 3.0, texture_seed=1), HPlane(-1.2, 3.0, 1e3, texture_seed=2)])
+    imgs: dict[float, NDArray[np.uint8]] = {}
+    depth = np.zeros((1, 1), np.float32)
+    for b in (0.0, 0.15, 0.3, 0.5):
+        x = round(0.6 - b, 3)
+        imgs[x], d = render(scene, CAMERA, MOUNTING, _pose(x), noise_seed=int(100 * b))
+        if b == 0.0:
+            depth = d
+    cfg = MultiBaselineSweepConfig()
+    assert min(cfg.heights) <= -1.2
+    vol, cue = _sweep_volume_at(imgs, 0.6, (0.15, 0.3, 0.5), cfg)
+    h = cue._guard_lips(vol).height
+    low = np.abs(_true_heights(depth, cue.work, cue.row0) + 1.2) < 0.03
+    acc = low & np.isfinite(h)
+    assert low.sum() > 1000
+    assert acc.sum() >= 0.3 * low.sum()
+    with np.errstate(invalid="ignore"):
+        assert (h[acc] < -0.8).mean() >= 0.95
+
+
 def _stripe_images(period: float, ys: list[float]) -> dict[float, NDArray[np.uint8]]:
     """Floor stripes along the x axis, intensity 128 + 70 sin(2 pi y / period) (+ noise), camera at lateral y."""
     out = {}
