@@ -99,14 +99,14 @@ class MultiBaselineSweepConfig(CueConfig):
     shiftable_window: tuple[int, int] = Field(
         default=(3, 5), description="min of the box costs over this neighbourhood (w, h), odd px; (1, 1): off"
     )
-    texture_floor: float = Field(default=2.0, gt=0, le=50, description="added to the local std (grey levels)")
+    texture_floor: float = Field(default=1.0, gt=0, le=50, description="added to the local std (grey levels)")
     truncation: float = Field(default=2.0, gt=0, le=10, description="per-pixel cost cap (normalised units)")
     max_cost: float = Field(default=0.7, gt=0, le=5, description="best cost above this = no match")
     rel_cost: float = Field(default=1.2, ge=0, le=20, description="best cost above this x frame median = no match")
     min_margin: float = Field(default=0.06, ge=0, le=3, description="least cost gap to non-adjacent planes")
     uniqueness: float = Field(default=0.85, gt=0, le=1, description="best cost must be <= this x the rival's")
     min_epipolar_gradient: float = Field(
-        default=1.0, ge=0, le=100, description="least mean |gradient . epipolar direction| (grey/px)"
+        default=0.5, ge=0, le=100, description="least mean |gradient . epipolar direction| (grey/px)"
     )
     cost_noise: float = Field(default=0.01, gt=0, le=1, description="cost std for the height uncertainty")
     max_sigma_height: float = Field(default=0.15, gt=0, le=2, description="less certain readings are dropped (m)")
