@@ -180,6 +180,40 @@ def test_a_stairwell_deeper_than_the_drop_planes_is_read_below_the_floor() -> No
         assert (h[acc] < -0.8).mean() >= 0.95
 
 
+def test_a_dim_floor_is_still_matched(drive_images: tuple[dict[float, NDArray[np.uint8]], NDArray[np.float32]]) -> None:
+    """The drive at 8 % contrast around grey 20 (spot-lit or dusk floors: local std ~0.5 grey levels).
+
+    ``texture_floor`` 1 and ``min_epipolar_gradient`` 0.5 (chosen on train) keep such floors:
+    the old 2 / 1 accepted 6 % of the floor and 14 lower-level pixels here, the defaults most of
+    both, still at the right heights.
+    """
+    imgs, depth = drive_images
+    rng = np.random.default_rng(5)
+    dim = {
+        k: np.clip(20 + 0.08 * (v.astype(np.float64) - 128) + rng.normal(0, 0.5, v.shape), 0, 255)
+        .round()
+        .astype(np.uint8)
+        for k, v in imgs.items()
+    }
+    shares = {}
+    for name, cfg in (
+        ("old", MultiBaselineSweepConfig(texture_floor=2.0, min_epipolar_gradient=1.0)),
+        ("default", MultiBaselineSweepConfig()),
+    ):
+        vol, cue = _sweep_volume_at(dim, 0.6, (0.15, 0.3, 0.5), cfg)
+        truth = _true_heights(depth, cue.work, cue.row0)
+        floor, low = np.abs(truth) < 0.02, truth < -DROP + 0.05
+        h = vol.height
+        with np.errstate(invalid="ignore"):
+            acc = floor & np.isfinite(h)
+            shares[name] = (acc.sum() / floor.sum(), int((low & (h < -0.1)).sum()))
+            if name == "default":
+                assert (np.abs(h[acc]) < 0.03).mean() >= 0.95
+                assert (h[low & np.isfinite(h)] < -0.1).mean() >= 0.95
+    assert shares["default"][0] >= 0.4 > 0.2 >= shares["old"][0]
+    assert shares["default"][1] >= max(20 * shares["old"][1], 1000)
+
+
 def _stripe_images(period: float, ys: list[float]) -> dict[float, NDArray[np.uint8]]:
     """Floor stripes along the x axis, intensity 128 + 70 sin(2 pi y / period) (+ noise), camera at lateral y."""
     out = {}
