@@ -45,7 +45,8 @@ cues:                        # every monocular cue but box_model on (docs/CUES.m
   # Overhang weights: only the flow discontinuity's overhang evidence is trustworthy so far
   # (BENCHMARKS.md); the 3D cues' overhang evidence is off until it is.
   - cue: multibaseline_sweep  # keyframes by baseline, multi-baseline plane sweep, per-cell height filters: carries
-    weight: {dropoff: 1.0, overhang: 0.0}  # the drop-off layer (chosen on train + standard, BENCHMARKS.md)
+    weight: {dropoff: 1.0, overhang: 0.0}  # the drop-off layer (chosen on train + standard, BENCHMARKS.md; planes to
+    # -1.3 m and dim-texture thresholds are the cue's code defaults since session 3 round 2, chosen on train)
   - cue: plane_sweep        # the single-pair dense sweep it replaced (train: worse on every drop-off figure)
     enabled: false
     weight: {dropoff: 1.0, overhang: 0.0}
