@@ -13,6 +13,7 @@ from monohazard.cues.multibaseline_sweep import (
     QUANT,
     MultiBaselineSweepConfig,
     MultiBaselineSweepCue,
+    SweepVolume,
     epipolar_gradient,
     multibaseline_sweep,
     normalize,
@@ -67,6 +68,18 @@ def _sweep_at(
     cfg: MultiBaselineSweepConfig,
     axis: int = 0,
 ) -> tuple[NDArray[np.float64], int, PinholeCamera]:
+    vol, cue = _sweep_volume_at(images, x_cur, baselines, cfg, axis)
+    return vol.height, cue.row0, cue.work
+
+
+def _sweep_volume_at(
+    images: dict[float, NDArray[np.uint8]],
+    x_cur: float,
+    baselines: tuple[float, ...],
+    cfg: MultiBaselineSweepConfig,
+    axis: int = 0,
+) -> tuple[SweepVolume, MultiBaselineSweepCue]:
+    """The raw sweep volume of the current image against the keyframes ``baselines`` back, and its cue."""
     cue = MultiBaselineSweepCue(cfg, SETUP)
     wc = cue.work
     size = (wc.width, wc.height)
@@ -78,7 +91,7 @@ def _sweep_at(
         pairs.append((ref, invert(btc) @ invert(_pose(x_cur - b, axis)) @ _pose(x_cur, axis) @ btc))
     grad_ok = epipolar_gradient(gray, wc, pairs[-1][1], cfg.cost_window) >= cfg.min_epipolar_gradient
     vol = multibaseline_sweep(cur, grad_ok, pairs, wc, btc, cue.planes, cue.row0, cfg)
-    return vol.height, cue.row0, wc
+    return vol, cue
 
 
 @pytest.fixture(scope="module")
@@ -109,6 +122,96 @@ def test_recovers_plane_heights(drive_images: tuple[dict[float, NDArray[np.uint8
         # the median height is within tol of the plane; 90 % of readings within 3 tol
         assert abs(float(np.median(vals[ok])) - z) <= tol
         assert np.percentile(np.abs(vals[ok] - z), 90) <= 3 * tol
+
+
+def test_lip_guard_drops_the_floor_that_the_cost_window_fattens_past_the_edge(
+    drive_images: tuple[dict[float, NDArray[np.uint8]], NDArray[np.float32]],
+) -> None:
+    """Pixels just past a lip that see the lower level read as floor (the window covers the lip): the guard drops them.
+
+    This is what a comparison of the raw sweep with rendered depth sees on train random_1008
+    (85 % of its lower-level readings at floor height, all in a band of rows above the lip): a
+    diagnosis must look at the readings after the guard, which are what reach the height filters.
+    """
+    imgs, depth = drive_images
+    cfg = MultiBaselineSweepConfig()
+    vol, cue = _sweep_volume_at(imgs, 0.6, (0.15, 0.3, 0.5), cfg)
+    truth = _true_heights(depth, cue.work, cue.row0)
+    low = truth < -DROP + 0.05
+    on_floor = np.abs(truth) < 0.02
+    tau = cfg.evidence.floor_tolerance
+    with np.errstate(invalid="ignore"):
+        raw_wrong = int((low & (np.abs(vol.height) <= tau)).sum())
+        raw_floor = int((on_floor & (np.abs(vol.height) <= tau)).sum())
+        guarded = cue._guard_lips(vol)
+        kept_wrong = int((low & (np.abs(guarded.height) <= tau)).sum())
+        kept_floor = int((on_floor & (np.abs(guarded.height) <= tau)).sum())
+    assert raw_wrong >= 5  # the fattening is there before the guard
+    assert kept_wrong <= raw_wrong // 5
+    # the true floor keeps most of its readings, and the lower level keeps its below-floor ones
+    assert kept_floor >= 0.8 * raw_floor
+    assert np.array_equal(guarded.height[low & (vol.height < -tau)], vol.height[low & (vol.height < -tau)])
+
+
+def test_a_stairwell_deeper_than_the_drop_planes_is_read_below_the_floor() -> None:
+    """A lower level 1.2 m down lies past the old lowest plane (-0.6 m): its cost had no minimum in range.
+
+    Train random_1008 (stairs 1.21 m deep): of the stairwell floor's readings that reached the
+    filters, about half read above the floor. With planes down to -1.3 m its cost has a minimum
+    in range: most of its pixels are accepted, all below the floor (the old list accepted 8 %).
+    """
+    scene = Scene(hplanes=[HPlane(0.0, -1e3, 3.0, texture_seed=1), HPlane(-1.2, 3.0, 1e3, texture_seed=2)])
+    imgs: dict[float, NDArray[np.uint8]] = {}
+    depth = np.zeros((1, 1), np.float32)
+    for b in (0.0, 0.15, 0.3, 0.5):
+        x = round(0.6 - b, 3)
+        imgs[x], d = render(scene, CAMERA, MOUNTING, _pose(x), noise_seed=int(100 * b))
+        if b == 0.0:
+            depth = d
+    cfg = MultiBaselineSweepConfig()
+    assert min(cfg.heights) <= -1.2
+    vol, cue = _sweep_volume_at(imgs, 0.6, (0.15, 0.3, 0.5), cfg)
+    h = cue._guard_lips(vol).height
+    low = np.abs(_true_heights(depth, cue.work, cue.row0) + 1.2) < 0.03
+    acc = low & np.isfinite(h)
+    assert low.sum() > 1000
+    assert acc.sum() >= 0.3 * low.sum()
+    with np.errstate(invalid="ignore"):
+        assert (h[acc] < -0.8).mean() >= 0.95
+
+
+def test_a_dim_floor_is_still_matched(drive_images: tuple[dict[float, NDArray[np.uint8]], NDArray[np.float32]]) -> None:
+    """The drive at 8 % contrast around grey 20 (spot-lit or dusk floors: local std ~0.5 grey levels).
+
+    ``texture_floor`` 1 and ``min_epipolar_gradient`` 0.5 (chosen on train) keep such floors:
+    the old 2 / 1 accepted 6 % of the floor and 14 lower-level pixels here, the defaults most of
+    both, still at the right heights.
+    """
+    imgs, depth = drive_images
+    rng = np.random.default_rng(5)
+    dim = {
+        k: np.clip(20 + 0.08 * (v.astype(np.float64) - 128) + rng.normal(0, 0.5, v.shape), 0, 255)
+        .round()
+        .astype(np.uint8)
+        for k, v in imgs.items()
+    }
+    shares = {}
+    for name, cfg in (
+        ("old", MultiBaselineSweepConfig(texture_floor=2.0, min_epipolar_gradient=1.0)),
+        ("default", MultiBaselineSweepConfig()),
+    ):
+        vol, cue = _sweep_volume_at(dim, 0.6, (0.15, 0.3, 0.5), cfg)
+        truth = _true_heights(depth, cue.work, cue.row0)
+        floor, low = np.abs(truth) < 0.02, truth < -DROP + 0.05
+        h = vol.height
+        with np.errstate(invalid="ignore"):
+            acc = floor & np.isfinite(h)
+            shares[name] = (acc.sum() / floor.sum(), int((low & (h < -0.1)).sum()))
+            if name == "default":
+                assert (np.abs(h[acc]) < 0.03).mean() >= 0.95
+                assert (h[low & np.isfinite(h)] < -0.1).mean() >= 0.95
+    assert shares["default"][0] >= 0.4 > 0.2 >= shares["old"][0]
+    assert shares["default"][1] >= max(20 * shares["old"][1], 1000)
 
 
 def _stripe_images(period: float, ys: list[float]) -> dict[float, NDArray[np.uint8]]:
