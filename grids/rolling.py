@@ -323,14 +323,19 @@ class HazardGrid:
 
 
 def shift_window_array(a: NDArray[np.generic], di: int, dj: int, fill: np.generic) -> NDArray[np.generic]:
-    """Array of the window moved by (di, dj) cells: new[r, c] = old[r + dj, c + di]."""
-    out = np.full_like(a, fill)
+    """Array of the window moved by (di, dj) cells: new[r, c] = old[r + dj, c + di], ``fill`` where old has no cell."""
     rows, cols = a.shape
     if abs(di) >= cols or abs(dj) >= rows:
-        return out
+        return np.full_like(a, fill)
+    out = np.empty_like(a)
     src_r = slice(max(dj, 0), rows + min(dj, 0))
     dst_r = slice(max(-dj, 0), rows + min(-dj, 0))
     src_c = slice(max(di, 0), cols + min(di, 0))
     dst_c = slice(max(-di, 0), cols + min(-di, 0))
     out[dst_r, dst_c] = a[src_r, src_c]
+    # the cells that entered the window: strips of |dj| rows and |di| columns
+    out[: dst_r.start] = fill
+    out[dst_r.stop :] = fill
+    out[:, : dst_c.start] = fill
+    out[:, dst_c.stop :] = fill
     return out

@@ -166,3 +166,20 @@ def test_gaussian_smooth_matches_scipy(sigma: float) -> None:
         out = gaussian_smooth(a, sigma)
         assert out.dtype == np.float32 and out.shape == a.shape
         np.testing.assert_allclose(out, ref, rtol=0, atol=1e-6)
+
+
+def test_shift_window_array_moves_cells_and_fills_the_entering_strips() -> None:
+    """new[r, c] = old[r + dj, c + di] where that cell exists, the fill value elsewhere (seeded random shifts)."""
+    from monohazard.grids.rolling import shift_window_array
+
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        rows, cols = (int(v) for v in rng.integers(1, 10, 2))
+        di, dj = (int(v) for v in rng.integers(-11, 12, 2))
+        a = rng.random((rows, cols)).astype(np.float32)
+        out = shift_window_array(a, di, dj, np.float32(-1.0))
+        for r in range(rows):
+            for c in range(cols):
+                rr, cc = r + dj, c + di
+                want = a[rr, cc] if 0 <= rr < rows and 0 <= cc < cols else -1.0
+                assert out[r, c] == want
