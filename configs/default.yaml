@@ -53,8 +53,9 @@ cues:                        # every monocular cue but box_model on (docs/CUES.m
   - cue: epipolar_depth     # per-feature inverse-depth Kalman filters -> point sensor model: off, it made the
     enabled: false           # default's drop-off false alarms (train, 14 scenes: 2.25 % with it at 0.3, 0.22 % at 0.1,
     weight: {dropoff: 0.0, overhang: 0.0}  # 0.06 % without; recall 0.39 / 0.33 / 0.31; BENCHMARKS.md session 3)
-  - cue: expected_flow      # KLT flow vs. floor / room-model hypotheses under the known motion
-    weight: {dropoff: 0.3, overhang: 0.0}
+  - cue: expected_flow      # KLT flow vs. floor / room-model hypotheses under the known motion: off, the
+    enabled: false           # fusion is as good or better without it and it cost ~10 ms/frame with its tracker
+    weight: {dropoff: 0.3, overhang: 0.0}  # (train, 35 scenes: drop R 0.48/0.67 vs 0.47/0.64; BENCHMARKS.md session 3 top)
   - cue: flow_discontinuity # the first paper's cue, with its weaknesses fixed
     weight: {dropoff: 0.5, overhang: 1.0}
   - cue: box_model          # IDE-3D box model: its grid evidence is calibrated to 0 and nothing reads its layout

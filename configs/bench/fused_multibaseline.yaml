@@ -7,5 +7,5 @@ version: 1
 odometry: {sources: [{kind: external}]}
 cues:
   - {cue: multibaseline_sweep, weight: {dropoff: 1.0, overhang: 0.0}}
-  - {cue: expected_flow, weight: {dropoff: 0.3, overhang: 0.0}}
+  - {cue: expected_flow, enabled: false, weight: {dropoff: 0.3, overhang: 0.0}}
   - {cue: flow_discontinuity, weight: {dropoff: 0.5, overhang: 1.0}}

@@ -8,7 +8,7 @@ cues:
   - {cue: multibaseline_sweep, weight: {dropoff: 1.0, overhang: 0.0}}
   - {cue: plane_sweep, enabled: false, weight: {dropoff: 1.0, overhang: 0.0}}
   - {cue: epipolar_depth, enabled: false, weight: {dropoff: 0.0, overhang: 0.0}}
-  - {cue: expected_flow, weight: {dropoff: 0.3, overhang: 0.0}}
+  - {cue: expected_flow, enabled: false, weight: {dropoff: 0.3, overhang: 0.0}}
   - {cue: flow_discontinuity, weight: {dropoff: 0.5, overhang: 1.0}}
   - {cue: box_model, enabled: false, params: {every_n_frames: 15}}
   - {cue: depth_oracle, enabled: false}
