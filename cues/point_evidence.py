@@ -16,6 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from scipy.special import ndtr
 
 from monohazard.cues.base import CueObservation
+from monohazard.cues.depth_surfaces import backproject_depth_grid
 from monohazard.grids.evidence import CellEvidence, Readings, cell_evidence, cells_of_base
 from monohazard.grids.hazard import HazardClass
 from monohazard.grids.rolling import shift_window_array
@@ -615,11 +616,7 @@ def backproject_depth(
     uv : ndarray, shape (N, 2)
         The pixels they came from.
     """
-    d = np.asarray(depth, dtype=np.float64)[stride // 2 :: stride, stride // 2 :: stride]
+    grid = backproject_depth_grid(depth, fx, fy, cx, cy, stride)
     vs, us = np.mgrid[stride // 2 : depth.shape[0] : stride, stride // 2 : depth.shape[1] : stride]
-    ok = np.isfinite(d) & (d > 0)
-    z = d[ok]
-    u = us[ok].astype(np.float64)
-    v = vs[ok].astype(np.float64)
-    pts = np.column_stack([(u - cx) / fx * z, (v - cy) / fy * z, z])
-    return pts, np.column_stack([u, v])
+    ok = np.isfinite(grid[..., 2])
+    return grid[ok], np.column_stack([us[ok], vs[ok]]).astype(np.float64)
