@@ -78,6 +78,10 @@ OUTPUT_NAMES = (
 SIGNAL_NAMES: dict[int, str] = {int(signal.SIGINT): "SIGINT", int(signal.SIGTERM): "SIGTERM"}
 
 
+class NoFrameProcessedError(MonohazardError):
+    """Every frame of the input was refused (the reasons are in ``run.json``'s ``skipped``)."""
+
+
 @dataclass
 class RunSummary:
     """What a run did (also written to ``run.json``)."""
@@ -361,7 +365,9 @@ def run_sequence(
             summary.exit_signal = stop.signum
             summary.ended = f"interrupted by {SIGNAL_NAMES[stop.signum]}"
         elif summary.frames == 0 and entries:
-            raise MonohazardError(f"{seq.source.root}: no frame could be processed ({len(summary.skipped)} skipped)")
+            raise NoFrameProcessedError(
+                f"{seq.source.root}: no frame could be processed ({len(summary.skipped)} skipped)"
+            )
         else:
             summary.ended = "completed"
     except BaseException as exc:

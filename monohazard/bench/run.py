@@ -19,6 +19,7 @@ from monohazard.bench.score import (
     OBSTACLE,
     OUTSIDE,
     OVERHANG,
+    SCORER_VERSION,
     ClassScore,
     DetectionTracker,
     GroundTruth,
@@ -30,7 +31,7 @@ from monohazard.bench.score import (
 from monohazard.config import LoadedConfig, load_config
 from monohazard.errors import ConfigError, MonohazardError
 from monohazard.fusion.pipeline import FrameResult, HazardPipeline
-from monohazard.fusion.runner import run_sequence
+from monohazard.fusion.runner import NoFrameProcessedError, run_sequence
 from monohazard.io.sequence import Sequence
 
 log = logging.getLogger(__name__)
@@ -93,7 +94,12 @@ def score_run(
     track_every: int = 1,
     on_frame: Callable[[HazardPipeline, FrameResult], None] | None = None,
 ) -> tuple[SceneScore, dict[str, Any]]:
-    """Run one configuration on one rendered scene and score it (``on_frame`` is called after scoring hooks)."""
+    """Run one configuration on one rendered scene and score it (``on_frame`` is called after scoring hooks).
+
+    Observed cells come from every frame of the scene with a ground-truth pose, whether the run
+    processed it or refused it (docs/BENCHMARK.md): a refused frame's hazards count as missed.
+    A run that refused every frame is scored with empty maps (every positive a miss).
+    """
     gt = GroundTruth.load(scene_dir)
     seq = Sequence(scene_dir)
     if seq.groundtruth is None:
@@ -102,6 +108,7 @@ def score_run(
     mounting = loaded.config.mounting.resolve(seq.mounting())
     views = ViewAccumulator(gt, camera, mounting)
     det = DetectionTracker(gt)
+    processed: set[int] = set()
     cam_T_base = mounting.cam_T_base
     state: dict[str, Any] = {}
     lp = loaded.config.grid.lethal_probability
@@ -110,13 +117,13 @@ def score_run(
     def track(pipe: HazardPipeline, res: FrameResult) -> None:
         if on_frame is not None:
             on_frame(pipe, res)
+        processed.add(res.index)
         P, ok = seq.groundtruth.at([res.stamp])  # type: ignore[union-attr]
         if not ok[0]:
             return
         world_T_base = P[0] @ cam_T_base
         if "world_T_odom" not in state:
             state["world_T_odom"] = world_T_base @ np.linalg.inv(res.odom_T_base)
-        vis = views.add(world_T_base)
         if gt.drop_edges and res.index % track_every == 0:
             from monohazard.cues.base import HazardClass
 
@@ -129,15 +136,27 @@ def score_run(
                 state["world_T_odom"],
                 False,
             )
-            det.update(world_T_base, vis, lethal.astype(bool))
+            det.update(world_T_base, views.visible(world_T_base), lethal.astype(bool))
 
-    summary = run_sequence(scene_dir, loaded, out_dir, on_frame=track)
-    if summary.exit_signal is not None:
+    try:
+        summary = run_sequence(scene_dir, loaded, out_dir, on_frame=track)
+    except NoFrameProcessedError:
+        summary = None  # every frame refused: scored below with empty maps
+    if summary is not None and summary.exit_signal is not None:
         # the run wrote its partial maps; a score of them must not be stored as the scene's
         raise BenchInterruptedError(f"{scene_dir.name}: run interrupted by signal {summary.exit_signal} (not scored)")
-    final = np.load(out_dir / "final.npz")
-    if "world_T_odom" not in state:
+    stamps = [e.stamp for e in seq.entries]
+    P_all, ok_all = seq.groundtruth.at(stamps)
+    if not ok_all.any():
         raise ConfigError(scene_dir, "no frame had a ground-truth pose")
+    for world_T_cam in P_all[ok_all]:
+        views.add(world_T_cam @ cam_T_base)
+    seen, seen_overhang = views.seen, views.seen_overhang
+    if "world_T_odom" in state:
+        final = dict(np.load(out_dir / "final.npz"))
+        world_T_odom = state["world_T_odom"]
+    else:  # nothing processed (or no processed frame had a pose): nothing lethal, nothing known
+        final, world_T_odom = _empty_final(gt), np.eye(4)
     lethal = {}
     for name in ("dropoff", "overhang"):
         lethal[name] = sample_run_grid(
@@ -145,27 +164,48 @@ def score_run(
             final[f"{name}_logodds"] >= thr,
             float(final["resolution"]),
             tuple(final["origin_xy"]),
-            state["world_T_odom"],
+            world_T_odom,
             False,
         ).astype(bool)
-    s = score_maps(gt, lethal, views.seen, scene=scene_dir.name)
+    s = score_maps(gt, lethal, seen, scene=scene_dir.name, seen_overhang=seen_overhang)
     s.detection_distance = det.distance
-    cells = calibration_cells(gt, final, views.seen, state["world_T_odom"])
-    return s, {"ms_per_frame": summary.ms_per_frame, "fps": summary.fps, "frames": summary.frames, "cells": cells}
+    s.frames_processed = len(processed)
+    s.frames_refused = int(sum(1 for e, ok in zip(seq.entries, ok_all, strict=True) if ok and e.index not in processed))
+    cells = calibration_cells(gt, final, seen, world_T_odom, seen_overhang)
+    ms = summary.ms_per_frame if summary is not None else {}
+    frames = summary.frames if summary is not None else 0
+    fps = summary.fps if summary is not None else 0.0
+    return s, {"ms_per_frame": ms, "fps": fps, "frames": frames, "cells": cells}
+
+
+def _empty_final(gt: GroundTruth) -> dict[str, Any]:
+    """``final.npz``-shaped maps of a run that processed nothing: all log-odds 0 (unknown)."""
+    z = np.zeros(gt.codes.shape, np.float32)
+    return {
+        "dropoff_logodds": z,
+        "overhang_logodds": z,
+        "resolution": np.float64(gt.resolution),
+        "origin_xy": np.asarray(gt.origin_xy, np.float64),
+    }
 
 
 def calibration_cells(
-    gt: GroundTruth, final: Any, seen: NDArray[np.bool_], world_T_odom: NDArray[np.float64]
+    gt: GroundTruth,
+    final: Any,
+    seen: NDArray[np.bool_],
+    world_T_odom: NDArray[np.float64],
+    seen_overhang: NDArray[np.bool_] | None = None,
 ) -> dict[str, tuple[NDArray[np.int64], NDArray[np.float32], NDArray[np.bool_]]]:
     """Per class: flat indices of the evaluated ground-truth cells, the map's log-odds there, labels.
 
-    Evaluated cells: observed (docs/BENCHMARK.md) and not obstacle / outside. Label: the cell's
-    ground truth is that class (``dropoff``: any floor below the drop threshold).
+    Evaluated cells: observed (docs/BENCHMARK.md; for the overhang class ``seen_overhang``, which
+    differs from ``seen`` on the footprint cells only) and not obstacle / outside. Label: the
+    cell's ground truth is that class (``dropoff``: any floor below the drop threshold).
     """
-    care = seen & (gt.codes != OBSTACLE) & (gt.codes != OUTSIDE)
-    idx = np.flatnonzero(care)
     out = {}
     for name, code in (("dropoff", DROPOFF), ("overhang", OVERHANG)):
+        observed = seen if name == "dropoff" or seen_overhang is None else seen_overhang
+        idx = np.flatnonzero(observed & (gt.codes != OBSTACLE) & (gt.codes != OUTSIDE))
         L = sample_run_grid(
             gt,
             np.asarray(final[f"{name}_logodds"], np.float32),
@@ -228,10 +268,11 @@ def _score_scene(
 
 
 def _score_key(scene_dir: Path, config: Path) -> str:
-    """Identity of a scored run: the rendered scene (its cache name) and the config's text."""
+    """Identity of a scored run: the scorer's version, the rendered scene (its cache name) and the config's text."""
     import hashlib
 
-    h = hashlib.sha1(config.read_bytes())
+    h = hashlib.sha1(f"scorer {SCORER_VERSION}\n".encode())
+    h.update(config.read_bytes())
     h.update(scene_dir.resolve().name.encode())
     return h.hexdigest()[:16]
 
@@ -264,6 +305,8 @@ def _load_score(run_dir: Path, key: str) -> tuple[SceneScore, dict[str, Any]] | 
         free_observed=d["free_observed"],
         detection_distance=d["detection_distance"],
         factors=d["factors"],
+        frames_processed=d.get("frames_processed", 0),
+        frames_refused=d.get("frames_refused", 0),
     )
     info = dict(doc["info"])
     info["cells"] = {c: (z[f"{c}_idx"], z[f"{c}_L"], z[f"{c}_y"]) for c in ("dropoff", "overhang") if f"{c}_idx" in z}

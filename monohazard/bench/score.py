@@ -22,6 +22,11 @@ from monohazard.geometry.transforms import invert
 FREE, DROPOFF, OVERHANG, OBSTACLE, OUTSIDE = 0, 1, 2, 3, 4
 EDGE_BAND = 0.3  # m behind a drop edge
 VIEW_RANGE = 4.0  # m: "observed" = in the camera's view within this range at some frame
+#: Version of the scoring rules, part of every stored score's key (``bench.run._score_key``):
+#: raise it whenever a change to this module can change a score, so no stale score is reused.
+#: 2: observed from every ground-truth pose of the drive (frames the run refused included);
+#: an overhang footprint cell is observed when the overhang's surface above it was in view.
+SCORER_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -33,6 +38,8 @@ class GroundTruth:
     origin_xy: tuple[float, float]
     drop_edges: list[tuple[str, NDArray[np.float64], NDArray[np.float64]]]
     band: tuple[float, float]
+    #: (id, min corner, max corner) of every overhanging structure (world, m; ``hazards.json``)
+    overhangs: list[tuple[str, NDArray[np.float64], NDArray[np.float64]]] = field(default_factory=list)
 
     @classmethod
     def load(cls, scene_dir: Path) -> GroundTruth:
@@ -46,12 +53,16 @@ class GroundTruth:
             (str(e["id"]), np.asarray(e["p0"], float), np.asarray(e["p1"], float)) for e in hz.get("drop_edges", [])
         ]
         band = tuple(hz.get("band", (0.05, 1.6)))
+        overhangs = [
+            (str(o["id"]), np.asarray(o["min"], float), np.asarray(o["max"], float)) for o in hz.get("overhangs", [])
+        ]
         return cls(
             np.asarray(g["codes"], np.uint8),
             float(g["resolution"]),
             tuple(map(float, g["origin_xy"])),  # type: ignore[arg-type]
             edges,
             (float(band[0]), float(band[1])),
+            overhangs,
         )
 
     def centers(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -60,6 +71,38 @@ class GroundTruth:
         x = self.origin_xy[0] + (np.arange(cols) + 0.5) * self.resolution
         y = self.origin_xy[1] + (np.arange(rows) + 0.5) * self.resolution
         return np.meshgrid(x, y)
+
+    def overhang_surface_points(self) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """Points of the overhanging surfaces above the overhang footprint cells.
+
+        For every ``OVERHANG`` cell under an overhang box of ``hazards.json``: the box's lowest
+        and highest height inside the band, at the cell centre (a table top's underside and
+        top, a shelf's brackets and board).
+
+        Returns
+        -------
+        cells : ndarray of int64, shape (N,)
+            Flat index of the footprint cell each point belongs to.
+        points : ndarray of float64, shape (N, 3)
+            World x, y, z (m).
+        """
+        X, Y = self.centers()
+        foot = self.codes == OVERHANG
+        cells: list[NDArray[np.int64]] = []
+        pts: list[NDArray[np.float64]] = []
+        for _, lo, hi in self.overhangs:
+            inside = (lo[0] <= X) & (hi[0] > X) & (lo[1] <= Y) & (hi[1] > Y)
+            under = foot & inside
+            idx = np.flatnonzero(under)
+            z0, z1 = max(float(lo[2]), self.band[0]), min(float(hi[2]), self.band[1])
+            if not len(idx) or z1 < z0:
+                continue
+            for z in sorted({z0, z1}):
+                cells.append(idx)
+                pts.append(np.column_stack([X.ravel()[idx], Y.ravel()[idx], np.full(len(idx), z)]))
+        if not cells:
+            return np.zeros(0, np.int64), np.zeros((0, 3))
+        return np.concatenate(cells), np.concatenate(pts)
 
     def edge_distance(self, edge: int) -> NDArray[np.float64]:
         """Distance (m) of every cell centre to drop edge ``edge`` (a segment)."""
@@ -108,7 +151,14 @@ def sample_run_grid(
 
 
 class ViewAccumulator:
-    """Marks ground-truth cells that were in the camera's view within VIEW_RANGE at some frame."""
+    """Marks ground-truth cells that were in the camera's view within VIEW_RANGE at some pose.
+
+    ``seen``: the cell centre at floor height was inside the image within range.
+    ``seen_overhang``: for an overhang footprint cell, the overhang's surface above it (its
+    lowest or highest height inside the band, :meth:`GroundTruth.overhang_surface_points`) was;
+    a footprint cell under no listed overhang box falls back to ``seen``. Every other cell: ``seen``.
+    Feed it every ground-truth pose of the drive (:meth:`add`), not only the frames a run accepted.
+    """
 
     def __init__(self, gt: GroundTruth, camera: PinholeCamera, mounting: Mounting) -> None:
         self.gt = gt
@@ -117,23 +167,40 @@ class ViewAccumulator:
         X, Y = gt.centers()
         self.pts = np.column_stack([X.ravel(), Y.ravel(), np.zeros(X.size)])
         self.seen = np.zeros(gt.codes.shape, bool)
+        self._oh_cells, self._oh_pts = gt.overhang_surface_points()
+        self._oh_seen = np.zeros(gt.codes.size, bool)
+        self._oh_listed = np.zeros(gt.codes.size, bool)
+        self._oh_listed[self._oh_cells] = True
 
-    def visible(self, world_T_base: NDArray[np.float64]) -> NDArray[np.bool_]:
-        """Cells (at floor height) inside the image and within range at this pose."""
+    def _visible_points(self, world_T_base: NDArray[np.float64], pts: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """(N,) world points inside the image and within VIEW_RANGE (horizontal) of the camera."""
         base_T_world = invert(world_T_base)
-        P = self.pts @ base_T_world[:3, :3].T + base_T_world[:3, 3]
+        P = pts @ base_T_world[:3, :3].T + base_T_world[:3, 3]
         near = np.hypot(P[:, 0] - self.base_T_cam[0, 3], P[:, 1] - self.base_T_cam[1, 3]) <= VIEW_RANGE
         vis = np.zeros(len(P), bool)
         idx = np.nonzero(near & (P[:, 0] > 0))[0]
         if len(idx):
             uv, front = project_base_points(self.camera, self.base_T_cam, P[idx])
             vis[idx] = front & self.camera.in_image(uv)
-        return vis.reshape(self.gt.codes.shape)
+        return vis
+
+    def visible(self, world_T_base: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Cells (at floor height) inside the image and within range at this pose."""
+        return self._visible_points(world_T_base, self.pts).reshape(self.gt.codes.shape)
 
     def add(self, world_T_base: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Accumulate one ground-truth pose; returns the floor-height visibility at it."""
         v = self.visible(world_T_base)
         self.seen |= v
+        if len(self._oh_cells):
+            self._oh_seen[self._oh_cells[self._visible_points(world_T_base, self._oh_pts)]] = True
         return v
+
+    @property
+    def seen_overhang(self) -> NDArray[np.bool_]:
+        """Observed cells for the overhang class (see the class docstring)."""
+        flat = np.where(self._oh_listed, self._oh_seen, self.seen.ravel())
+        return flat.reshape(self.gt.codes.shape)
 
 
 @dataclass
@@ -154,6 +221,9 @@ class SceneScore:
     free_observed: int = 0
     detection_distance: dict[str, float | None] = field(default_factory=dict)
     factors: dict[str, object] = field(default_factory=dict)
+    #: frames the run processed / frames with a ground-truth pose that it refused (still observed)
+    frames_processed: int = 0
+    frames_refused: int = 0
 
     def as_dict(self) -> dict[str, object]:
         return asdict(self)
@@ -166,7 +236,11 @@ def _f1(p: float | None, r: float | None) -> float | None:
 
 
 def score_maps(
-    gt: GroundTruth, lethal: dict[str, NDArray[np.bool_]], seen: NDArray[np.bool_], scene: str = ""
+    gt: GroundTruth,
+    lethal: dict[str, NDArray[np.bool_]],
+    seen: NDArray[np.bool_],
+    scene: str = "",
+    seen_overhang: NDArray[np.bool_] | None = None,
 ) -> SceneScore:
     """Score final lethal masks (already sampled on the ground-truth grid).
 
@@ -176,15 +250,23 @@ def score_maps(
     lethal : {"dropoff": mask, "overhang": mask}
         Cells marked lethal for each class, on the ground-truth grid.
     seen : ndarray of bool
-        Observed cells (in view within 4 m at some frame).
+        Observed cells (in view within 4 m at some ground-truth pose). A cell observed but
+        not lethal is a miss, whether the map holds it free or unknown.
+    seen_overhang : ndarray of bool, optional
+        Observed cells for the overhang class (``ViewAccumulator.seen_overhang``); ``seen``
+        when not given.
     """
     s = SceneScore(scene=scene)
     band, _ = gt.edge_band()
     care = (gt.codes != OBSTACLE) & (gt.codes != OUTSIDE)
     one_cell = np.ones((3, 3), bool)
-    for name, code, positives in (("dropoff", DROPOFF, band), ("overhang", OVERHANG, gt.codes == OVERHANG)):
+    classes = (
+        ("dropoff", DROPOFF, band, seen),
+        ("overhang", OVERHANG, gt.codes == OVERHANG, seen if seen_overhang is None else seen_overhang),
+    )
+    for name, code, positives, observed in classes:
         cs = ClassScore()
-        pos = positives & seen
+        pos = positives & observed
         L = lethal[name]
         cs.positives = int(pos.sum())
         if cs.positives:

@@ -92,3 +92,56 @@ def test_interrupted_run_is_not_stored_as_a_score(tiny_suite: Path, monkeypatch:
     with pytest.raises(bench_run.BenchInterruptedError, match=r"stairs_1_\w+: run interrupted by signal 15"):
         bench_run._score_scene(scene, "stairs_1", [("oracle", cfg)], out, 1)
     assert not (out / "oracle" / "stairs_1" / "score.json").exists()
+
+
+def _refusing_gate(first_refused: int) -> type:
+    """An input gate that refuses every frame from ``first_refused`` on (like a dark room)."""
+    from monohazard.io.validate import FrameRejectedError, ImageQualityGate
+
+    class Refusing(ImageQualityGate):
+        def check(self, index: int, gray: object, source: object, depth: object = None) -> None:  # type: ignore[override]
+            if index >= first_refused:
+                raise FrameRejectedError(str(source), index, "image too dark (test)")
+            super().check(index, gray, source, depth)  # type: ignore[arg-type]
+
+    return Refusing
+
+
+def test_refused_frames_still_count_as_observed(tiny_suite: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Frames the run refused shrink nothing: their cells are observed, their hazards missed.
+
+    A run that refused every frame is scored (every positive a miss), not dropped as an error.
+    """
+    import monohazard.bench.run as bench_run
+    import monohazard.fusion.runner as runner
+    import monohazard.sim.suites as suites
+
+    # 8 frames 0.35 m apart: the drive comes within 4 m of the stairs
+    monkeypatch.setitem(suites.SUITE_RENDER, "tiny", {"n_frames": 8, "fps": 2.0, "width": 160, "height": 120})
+    scene = suites.ensure_suite("tiny", tiny_suite / "cache")[0]
+    cfg = str(bench_run.BENCH_CONFIGS / "oracle.yaml")
+    full = bench_run._score_scene(scene, "stairs_1", [("oracle", cfg)], tiny_suite / "full", 1)[0][1]
+    assert not isinstance(full, str) and full.dropoff.positives > 0 and full.frames_refused == 0
+    monkeypatch.setattr(runner, "ImageQualityGate", _refusing_gate(2))
+    part = bench_run._score_scene(scene, "stairs_1", [("oracle", cfg)], tiny_suite / "part", 1)[0][1]
+    assert not isinstance(part, str)
+    assert (part.frames_processed, part.frames_refused) == (2, 6)
+    assert part.dropoff.positives == full.dropoff.positives
+    assert part.free_observed == full.free_observed
+    monkeypatch.setattr(runner, "ImageQualityGate", _refusing_gate(0))
+    none = bench_run._score_scene(scene, "stairs_1", [("oracle", cfg)], tiny_suite / "none", 1)[0][1]
+    assert not isinstance(none, str), none
+    assert (none.frames_processed, none.frames_refused) == (0, 8)
+    assert none.dropoff.positives == full.dropoff.positives and none.dropoff.recall == 0.0
+    assert none.dropoff.lethal == 0
+
+
+def test_stored_score_key_names_the_scorer_version(tiny_suite: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A score stored by another scorer version is not reused."""
+    import monohazard.bench.run as bench_run
+
+    cfg = bench_run.BENCH_CONFIGS / "oracle.yaml"
+    scene = tiny_suite / "scene_abc"
+    key = bench_run._score_key(scene, cfg)
+    monkeypatch.setattr(bench_run, "SCORER_VERSION", bench_run.SCORER_VERSION + 1)
+    assert bench_run._score_key(scene, cfg) != key

@@ -91,3 +91,49 @@ def test_detection_distance_at_half_of_visible_band() -> None:
     lethal[10:20, 40:46] = True  # half
     det.update(make_transform(np.eye(3), [0.5, 1.0, 0.0]), vis, lethal)
     assert det.distance["edge"] == pytest.approx(1.5)
+
+
+def _table_gt(top: tuple[float, float]) -> GroundTruth:
+    """Floor 0..4 m x -1..1 m; a table whose top spans ``top`` (z lo, hi) over x 1.5..2.5 m."""
+    codes = np.zeros((40, 80), np.uint8)
+    gt0 = GroundTruth(codes, 0.05, (0.0, -1.0), [], (0.05, 1.6))
+    X, Y = gt0.centers()
+    foot = (X >= 1.5) & (X < 2.5) & (Y >= -0.5) & (Y < 0.5)
+    codes[foot] = OVERHANG
+    box = ("table0", np.array([1.5, -0.5, top[0]]), np.array([2.5, 0.5, top[1]]))
+    return GroundTruth(codes, 0.05, (0.0, -1.0), [], (0.05, 1.6), [box])
+
+
+def test_overhang_footprint_observed_only_when_the_overhang_is_in_view() -> None:
+    """Train 1056: a table top above a low camera pitched down is never in the image while the
+    floor under it is; its footprint must not count as observed (a miss nobody could avoid)."""
+    from monohazard.bench.score import ViewAccumulator
+    from monohazard.geometry.camera import Mounting, PinholeCamera
+
+    camera = PinholeCamera(300.0, 300.0, 159.5, 119.5, 320, 240)  # vertical half-FOV 21.8 deg
+    mounting = Mounting(height=0.75, pitch=np.radians(22.0))  # top image row 0.2 deg above horizon
+    poses = [make_transform(np.eye(3), [x, 0.0, 0.0]) for x in np.linspace(-1.5, 0.0, 6)]
+    for top, expect_seen in (((1.06, 1.10), False), ((0.70, 0.74), True)):
+        gt = _table_gt(top)
+        views = ViewAccumulator(gt, camera, mounting)
+        for world_T_base in poses:
+            views.add(world_T_base)
+        foot = gt.codes == OVERHANG
+        assert views.seen[foot].all()  # the floor under the table is in view either way
+        assert views.seen_overhang[foot].any() == expect_seen
+        assert (views.seen_overhang[~foot] == views.seen[~foot]).all()
+        none = np.zeros(gt.codes.shape, bool)
+        s = score_maps(gt, {"dropoff": none, "overhang": none}, views.seen, seen_overhang=views.seen_overhang)
+        assert (s.overhang.positives > 0) == expect_seen
+        assert (s.overhang.recall == 0.0) if expect_seen else (s.overhang.recall is None)
+
+
+def test_overhang_footprint_without_a_listed_box_falls_back_to_floor_view() -> None:
+    from monohazard.bench.score import ViewAccumulator
+    from monohazard.geometry.camera import Mounting, PinholeCamera
+
+    gt = _table_gt((1.06, 1.10))
+    gt = GroundTruth(gt.codes, gt.resolution, gt.origin_xy, [], gt.band, [])  # no hazards.json entry
+    views = ViewAccumulator(gt, PinholeCamera(300.0, 300.0, 159.5, 119.5, 320, 240), Mounting(0.75, np.radians(22.0)))
+    views.add(np.eye(4))
+    assert (views.seen_overhang == views.seen).all()
