@@ -609,6 +609,7 @@ def _reason_kind(reason: str) -> str:
         ("camera calibration says", "wrong size"),
         ("-bit", "wrong bit depth"),
         ("grey image", "grey"),
+        ("no texture", "dark without texture"),
         ("too dark", "dark"),
         ("over-exposed", "over-exposed"),
         ("without contrast", "uniform"),

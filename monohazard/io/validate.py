@@ -233,28 +233,53 @@ def check_frame_image(
     return np.asarray(raw, dtype=np.uint8)
 
 
+def textured_fraction(gray: NDArray[np.floating], window: int, min_std: float) -> float:
+    """Fraction of pixels whose grey-level std over a ``window`` x ``window`` box is >= ``min_std``.
+
+    ``gray`` (H, W) in grey levels. The box statistics use reflected borders.
+    """
+    import cv2
+
+    f = np.asarray(gray, np.float32)
+    m = cv2.boxFilter(f, -1, (window, window))
+    m2 = cv2.boxFilter(f * f, -1, (window, window))
+    var = m2 - m * m  # E[x^2] - E[x]^2, clipped below at 0 against rounding
+    return float(np.count_nonzero(var >= min_std * min_std)) / var.size
+
+
 @dataclass
 class ImageQualityGate:
     """Per-frame image health: frames the cues cannot read reliably are refused.
 
-    Measures on the grey image: mean brightness, standard deviation, and the detail ratio
-    ``r = median |I - G_1 * I| / mean`` (high-frequency content per unit brightness: exposure
-    invariant, low for blur, high for sensor noise). A frame is refused when
+    Measures on the grey image: mean brightness, standard deviation, the textured fraction
+    (pixels whose local std over a ``texture_window`` x ``texture_window`` box is at least
+    ``texture_std`` grey levels) and the detail ratio ``r = mean |I - G_1 * I| / mean``
+    (high-frequency content per unit brightness: exposure invariant, low for blur, high for
+    sensor noise). A frame is refused when
 
     * mean < ``dark_mean`` (lens cap, unlit room) or mean > ``bright_mean`` (over-exposed);
-    * std < ``min_std`` (a uniform frame: a featureless wall, a blocked lens);
+    * it is dim (mean below ``dim_mean``) and less than ``min_textured`` of its pixels are
+      textured ("no texture": too dark to read). A dim frame with texture is processed: a dim
+      room is not a fault;
+    * it is not dim and std < ``min_std`` (a uniform frame: a featureless wall, a blocked lens);
     * after ``warmup`` accepted frames, r < ``blur_ratio`` x or > ``noise_ratio`` x the median r of
       the last ``history`` accepted frames (blurred / noisy). After ``rebaseline`` consecutive
       relative refusals the reference is rebuilt (the scene itself changed).
 
     A frame identical to the last accepted one (mean absolute difference below ``repeat_mad``
-    grey levels: a frozen camera driver, or a standing robot with a noiseless camera) is
-    refused too: it carries no new information, and integrating it again would count the same
-    evidence twice. A brightness step of more than ``exposure_step`` x between accepted frames
-    is not refused but reported (``exposure_jumps``).
+    grey levels, scaled down with the image's contrast for frames of grey std below
+    ``repeat_ref_std``: in a dim room a moving camera changes few grey levels; a frozen camera
+    driver, or a standing robot with a noiseless camera) is refused too: it carries no new
+    information, and integrating it again would count the same evidence twice. A brightness
+    step of more than ``exposure_step`` x between accepted frames is not refused but reported
+    (``exposure_jumps``).
     """
 
-    dark_mean: float = 25.0
+    dark_mean: float = 10.0
+    dim_mean: float = 25.0
+    texture_std: float = 1.0
+    texture_window: int = 5
+    min_textured: float = 0.05
     bright_mean: float = 235.0
     min_std: float = 3.0
     blur_ratio: float = 0.4
@@ -264,6 +289,7 @@ class ImageQualityGate:
     history: int = 30
     rebaseline: int = 30
     repeat_mad: float = 0.5
+    repeat_ref_std: float = 16.0
 
     def __post_init__(self) -> None:
         self._last_small: NDArray[np.float32] | None = None
@@ -290,7 +316,16 @@ class ImageQualityGate:
             raise FrameRejectedError(source, index, f"image too dark (mean grey {mean:.1f} < {self.dark_mean:g})")
         if mean > self.bright_mean:
             raise FrameRejectedError(source, index, f"image over-exposed (mean grey {mean:.1f} > {self.bright_mean:g})")
-        if std < self.min_std:
+        if mean < self.dim_mean:
+            textured = textured_fraction(f, self.texture_window, self.texture_std)
+            if textured < self.min_textured:
+                raise FrameRejectedError(
+                    source,
+                    index,
+                    f"image too dark to read: no texture (mean grey {mean:.1f}, {100 * textured:.1f} % of pixels "
+                    f"with local std >= {self.texture_std:g} grey level < {100 * self.min_textured:g} %)",
+                )
+        elif std < self.min_std:
             raise FrameRejectedError(source, index, f"image without contrast (grey std {std:.2f} < {self.min_std:g})")
         small = np.asarray(cv2.resize(f, (64, 48), interpolation=cv2.INTER_AREA), dtype=np.float32)
         depth_sum = float(np.nansum(depth)) if depth is not None else None
@@ -298,11 +333,13 @@ class ImageQualityGate:
         self._last_depth_sum = depth_sum
         if self._last_small is not None and same_depth and small.shape == self._last_small.shape:
             mad = float(np.mean(np.abs(small - self._last_small)))
-            if mad < self.repeat_mad:
+            if mad < self.repeat_mad * min(1.0, std / self.repeat_ref_std):
                 raise FrameRejectedError(
                     source, index, f"image repeats frame {self._last_index} (mean difference {mad:.2f} grey levels)"
                 )
-        ratio = float(np.median(np.abs(f - cv2.GaussianBlur(f, (0, 0), 1.0)))) / max(mean, 1.0)
+        # mean, not median: in a dim or flat-shaded frame most pixels differ from their blur by
+        # under a grey level and the median of the quantized residual jumps between 0 and 1
+        ratio = float(np.mean(np.abs(f - cv2.GaussianBlur(f, (0, 0), 1.0)))) / max(mean, 1.0)
         if len(self._ratios) >= self.warmup:
             ref = float(np.median(self._ratios))
             why = None

@@ -298,7 +298,7 @@ def test_unreadable_images_are_skipped_by_the_quality_gate(kind: str, caplog: py
         assert len(core.add_image(k + 1, *_img(k))) == 1
     bgr, gray = _img(10)
     bad = {
-        "too dark": (bgr // 12, gray // 12),
+        "too dark": (bgr // 30, gray // 30),  # mean grey ~4: lens cap / unlit (dim but textured is processed)
         "over-exposed": (255 - bgr // 12, 255 - gray // 12),
         "without contrast": (np.full_like(bgr, 128), np.full_like(gray, 128)),
         "blurred": (cv2.GaussianBlur(bgr, (0, 0), 3.0), cv2.GaussianBlur(gray, (0, 0), 3.0)),
