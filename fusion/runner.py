@@ -94,7 +94,8 @@ class RunSummary:
     first_stamp: float | None = None
     wall_seconds: float = 0.0
     fps: float = 0.0
-    ms_per_frame: dict[str, float] = field(default_factory=dict)
+    ms_per_frame: dict[str, float] = field(default_factory=dict)  # wall clock per stage
+    cpu_ms_per_frame: dict[str, float] = field(default_factory=dict)  # the pipeline thread's CPU time per stage
     lethal_cells: dict[str, int] = field(default_factory=dict)
     observed_cells: dict[str, int] = field(default_factory=dict)
     odometry_failures: dict[str, int] = field(default_factory=dict)
@@ -527,6 +528,7 @@ class _Outputs:
         s, pipe = self.summary, self.pipe
         lp = self.loaded.config.grid.lethal_probability
         s.ms_per_frame = pipe.timer.ms_per_frame()
+        s.cpu_ms_per_frame = pipe.timer.cpu_ms_per_frame()
         s.frames_without_motion = pipe.frames_without_motion
         s.odometry_failures = dict(pipe.odometry.failures)
         s.odometry_rejected_jumps = dict(pipe.odometry.rejected_jumps)

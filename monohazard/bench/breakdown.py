@@ -131,3 +131,57 @@ def worst_factors(rows: list[Row], config: str, min_scenes: int = 3, n: int = 3)
 
 def breakdown_json(rows: list[Row]) -> list[dict[str, Any]]:
     return [{"config": r.config, "factor": r.factor, "value": r.value, **row_figures(r)} for r in rows]
+
+
+def variant_table(results: list[ConfigResult], key: str = "fps") -> str:
+    """Drop-off recall of the same scenes at each value of a rendered variant (``key``).
+
+    Scenes are paired by their factor ``scene`` (the label without the variant,
+    :class:`monohazard.sim.suites.SceneRun`); only scenes scored at every value count in the
+    pooled rows, so the columns differ by ``key`` alone. Empty when no configuration has
+    scenes at two or more values.
+    """
+    lines: list[str] = []
+    for r in results:
+        by: dict[str, dict[str, Any]] = {}
+        for s in r.scenes:
+            val, base = factor_value(s.factors, key), s.factors.get("scene")
+            if val is not None and base is not None:
+                by.setdefault(str(base), {})[val] = s
+        values = sorted({v for d in by.values() for v in d}, key=_num_or_text)
+        if len(values) < 2:
+            continue
+        paired = sorted(b for b, d in by.items() if all(v in d for v in values))
+        if not lines:
+            lines += [
+                "| configuration | scene | " + " | ".join(f"drop R at {key} {v}" for v in values) + " | spread |",
+                "|" + "---|" * (len(values) + 3),
+            ]
+        for b in paired:
+            rec = [by[b][v].dropoff.recall for v in values]
+            lines.append(f"| {r.name} | {b} | " + " | ".join(_f(x) for x in rec) + f" | {_f(_spread(rec))} |")
+        pooled: list[float | None] = []
+        prec: list[float | None] = []
+        for v in values:
+            group = ConfigResult(name=r.name, scenes=[by[b][v] for b in paired])
+            dr, dp, _ = group.micro("dropoff")
+            pooled.append(dr)
+            prec.append(dp)
+        lines.append(
+            f"| {r.name} | **pooled, {len(paired)} scenes** | "
+            + " | ".join(f"**{_f(x)}** (P {_f(p)})" for x, p in zip(pooled, prec, strict=True))
+            + f" | **{_f(_spread(pooled))}** |"
+        )
+    return "\n".join(lines)
+
+
+def _spread(values: list[float | None]) -> float | None:
+    got = [v for v in values if v is not None]
+    return max(got) - min(got) if len(got) >= 2 else None
+
+
+def _num_or_text(v: str) -> tuple[int, float, str]:
+    try:
+        return (0, float(v), v)
+    except ValueError:
+        return (1, 0.0, v)

@@ -21,6 +21,14 @@ def add_bench_parsers(sub: Any) -> None:
     b.add_argument("--cache", type=Path, default=None, help="scene render cache (default ~/.cache/monohazard/scenes)")
     b.add_argument("--threads", type=int, default=1, help="OpenCV threads (default 1: single core; -1: OpenCV default)")
     b.add_argument("--max-scenes", type=int, default=None)
+    b.add_argument(
+        "--fps",
+        type=float,
+        nargs="+",
+        default=None,
+        help="render and score every scene at each of these frame rates (same room, path and look; "
+        "suite train_fps does 10 15 30 by itself) and print recall per frame rate",
+    )
     b.set_defaults(func=_cmd_bench)
 
     c = sub.add_parser(
@@ -55,15 +63,23 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from monohazard.bench.run import format_table, run_bench, write_json
 
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.fps is not None and not all(f > 0 for f in args.fps):
+        from monohazard.errors import ConfigError
+
+        raise ConfigError("--fps", f"expected frame rates > 0 Hz, got {args.fps}")
+    variants = [{"fps": float(f)} for f in args.fps] if args.fps else None
     results = run_bench(
-        args.suite, args.configs, args.out, args.cache, args.threads, args.max_scenes, jobs=args.jobs
+        args.suite, args.configs, args.out, args.cache, args.threads, args.max_scenes, jobs=args.jobs, variants=variants
     )
-    from monohazard.bench.breakdown import breakdown, breakdown_json, format_breakdown, worst_factors
+    from monohazard.bench.breakdown import breakdown, breakdown_json, format_breakdown, variant_table, worst_factors
     from monohazard.bench.calibration import format_ece, write_calibration
 
     table = format_table(results, threads=args.threads)
     rows = breakdown(results)
     parts = [table]
+    per_fps = variant_table(results, "fps")
+    if per_fps:
+        parts += ["", f"Drop-off recall per frame rate, same scenes (suite {args.suite}):", "", per_fps]
     if any(r.value != r.config for r in rows):
         parts += ["", f"Per-factor breakdown (suite {args.suite}):", "", format_breakdown(rows)]
         for r in results:

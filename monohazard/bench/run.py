@@ -48,8 +48,13 @@ def default_cache() -> Path:
 class ConfigResult:
     name: str
     scenes: list[SceneScore] = field(default_factory=list)
+    #: mean wall-clock ms per frame of each stage, and fps = 1000 / their sum (output excluded)
     ms_per_frame: dict[str, float] = field(default_factory=dict)
     fps: float = 0.0
+    #: the same from the pipeline thread's CPU time (``StageTimer.cpu``): what a core spends,
+    #: whatever else the machine runs (the bench table's fps column)
+    cpu_ms_per_frame: dict[str, float] = field(default_factory=dict)
+    cpu_fps: float = 0.0
     frames: int = 0
     errors: list[str] = field(default_factory=list)
     #: per class, per scene: (scene, flat cell indices, log-odds, labels) for calibration
@@ -173,9 +178,10 @@ def score_run(
     s.frames_refused = int(sum(1 for e, ok in zip(seq.entries, ok_all, strict=True) if ok and e.index not in processed))
     cells = calibration_cells(gt, final, seen, world_T_odom, seen_overhang)
     ms = summary.ms_per_frame if summary is not None else {}
+    cpu_ms = summary.cpu_ms_per_frame if summary is not None else {}
     frames = summary.frames if summary is not None else 0
     fps = summary.fps if summary is not None else 0.0
-    return s, {"ms_per_frame": ms, "fps": fps, "frames": frames, "cells": cells}
+    return s, {"ms_per_frame": ms, "cpu_ms_per_frame": cpu_ms, "fps": fps, "frames": frames, "cells": cells}
 
 
 def _empty_final(gt: GroundTruth) -> dict[str, Any]:
@@ -239,14 +245,28 @@ def _config_path(spec: str) -> Path:
 
 
 def _score_scene(
-    scene_dir: Path, name_of: str, configs: list[tuple[str, str]], out: Path, threads: int | None
+    scene_dir: Path,
+    name_of: str,
+    configs: list[tuple[str, str]],
+    out: Path,
+    threads: int | None,
+    variant: dict[str, Any] | None = None,
+    base: str | None = None,
 ) -> list[tuple[str, SceneScore | str, dict[str, Any]]]:
-    """Every configuration on one scene (runs in a worker process with ``--jobs``)."""
+    """Every configuration on one scene (runs in a worker process with ``--jobs``).
+
+    ``variant``: render parameters this render overrides (``{"fps": 10.0}``); they replace the
+    scene's recorded factors of the same name. ``base``: the scene's label without the variant
+    (factor ``scene``, so that variants of one scene can be paired).
+    """
     if threads is not None:
         import cv2
 
         cv2.setNumThreads(threads)
     factors = scene_factors(scene_dir)
+    factors.update(variant or {})
+    if base is not None:
+        factors["scene"] = base
     rows: list[tuple[str, SceneScore | str, dict[str, Any]]] = []
     for n, path in configs:
         run_dir = out / n / name_of
@@ -321,13 +341,16 @@ def run_bench(
     threads: int | None = None,
     max_scenes: int | None = None,
     jobs: int = 1,
+    variants: list[dict[str, Any]] | None = None,
 ) -> list[ConfigResult]:
     """Render (or reuse) the suite, run every configuration on every scene, score them.
 
     ``jobs`` > 1 renders the missing scenes and scores the scenes in that many processes
-    (per-stage timings are then measured with the processes sharing the cores).
+    (per-stage timings are then measured with the processes sharing the cores). ``variants``
+    (e.g. one ``{"fps": f}`` per frame rate) renders and scores every scene once per variant
+    instead of the suite's own variants (:func:`monohazard.sim.suites.suite_runs`).
     """
-    from monohazard.sim.suites import SUITE_RENDER, ensure_scene, ensure_suite, suite
+    from monohazard.sim.suites import ensure_scene, ensure_suite, suite_runs
 
     names = config_names or available_configs()
     results: list[ConfigResult] = []
@@ -343,25 +366,25 @@ def run_bench(
             continue
         ok.append((n, str(path)))
         results.append(ConfigResult(name=n))
-    scenes = suite(suite_name)[:max_scenes]
+    runs = suite_runs(suite_name, max_scenes, variants)
     cache_dir = cache or default_cache()
     by_name = {r.name: r for r in results}
     t0 = time.perf_counter()
     if jobs > 1:
-        dirs = ensure_suite(suite_name, cache_dir, jobs=jobs, max_scenes=max_scenes)
+        dirs = ensure_suite(suite_name, cache_dir, jobs=jobs, max_scenes=max_scenes, variants=variants)
     else:
-        dirs = [ensure_scene(k, s, cache_dir, **SUITE_RENDER.get(suite_name, {})) for k, s in scenes]
+        dirs = [ensure_scene(r.kind, r.seed, cache_dir, **r.render) for r in runs]
     log.info("suite %s ready in %.1f s", suite_name, time.perf_counter() - t0)
-    labels = [f"{k}_{s}" for k, s in scenes]
+    args = [(d, r.label, ok, out, threads, r.variant, r.base) for d, r in zip(dirs, runs, strict=True)]
     if jobs > 1:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
-            futs = [pool.submit(_score_scene, d, lab, ok, out, threads) for d, lab in zip(dirs, labels, strict=True)]
+            futs = [pool.submit(_score_scene, *a) for a in args]
             per_scene = [f.result() for f in futs]
     else:
-        per_scene = [_score_scene(d, lab, ok, out, threads) for d, lab in zip(dirs, labels, strict=True)]
+        per_scene = [_score_scene(*a) for a in args]
     for rows in per_scene:
         for n, s, info in rows:
             r = by_name[n]
@@ -374,12 +397,21 @@ def run_bench(
             r.frames += info["frames"]
             for k, v in info["ms_per_frame"].items():
                 r.ms_per_frame[k] = r.ms_per_frame.get(k, 0.0) + v * info["frames"]
+            for k, v in info.get("cpu_ms_per_frame", {}).items():
+                r.cpu_ms_per_frame[k] = r.cpu_ms_per_frame.get(k, 0.0) + v * info["frames"]
     for r in results:
         if r.frames:
             r.ms_per_frame = {k: v / r.frames for k, v in r.ms_per_frame.items()}
-            total = sum(v for k, v in r.ms_per_frame.items() if k != "output")
-            r.fps = 1000.0 / total if total > 0 else 0.0
+            r.cpu_ms_per_frame = {k: v / r.frames for k, v in r.cpu_ms_per_frame.items()}
+            r.fps = _fps(r.ms_per_frame)
+            r.cpu_fps = _fps(r.cpu_ms_per_frame)
     return results
+
+
+def _fps(ms_per_frame: dict[str, float]) -> float:
+    """1000 / the summed per-frame ms of the pipeline's stages (writing outputs excluded)."""
+    total = sum(v for k, v in ms_per_frame.items() if k != "output")
+    return 1000.0 / total if total > 0 else 0.0
 
 
 def _f(v: float | None, pct: bool = False, nd: int = 2) -> str:
@@ -402,12 +434,13 @@ def format_table(results: list[ConfigResult], oracle: str = "oracle", threads: i
     )
     head = (
         "| configuration | drop R | drop P | drop F1 | over R | over P | over F1 | false alarms | "
-        f"detect dist (m) | edges found | F1 / oracle | fps ({fps_label}) | ms/frame by stage |"
+        f"detect dist (m) | edges found | F1 / oracle | fps from CPU time ({fps_label}) | fps wall clock | "
+        "CPU ms/frame by stage |"
     )
-    lines = [head, "|" + "---|" * 13]
+    lines = [head, "|" + "---|" * 14]
     for r in results:
         if not r.scenes:
-            lines.append(f"| {r.name} | not run: {'; '.join(r.errors)[:120]} |" + " |" * 11)
+            lines.append(f"| {r.name} | not run: {'; '.join(r.errors)[:120]} |" + " |" * 12)
             continue
         dr, dp, df = r.micro("dropoff")
         orr, op, of = r.micro("overhang")
@@ -416,11 +449,12 @@ def format_table(results: list[ConfigResult], oracle: str = "oracle", threads: i
         fs = [f for f in (df, of) if f is not None]
         rel = (float(np.mean(fs)) / ref_f1) if fs and ref_f1 else None
         stages = ", ".join(
-            f"{k} {v:.1f}" for k, v in sorted(r.ms_per_frame.items(), key=lambda kv: -kv[1]) if v >= 0.05
+            f"{k} {v:.1f}" for k, v in sorted(r.cpu_ms_per_frame.items(), key=lambda kv: -kv[1]) if v >= 0.05
         )
         lines.append(
             f"| {r.name} | {_f(dr)} | {_f(dp)} | {_f(df)} | {_f(orr)} | {_f(op)} | {_f(of)} | "
-            f"{_f(fa, pct=True, nd=3)} | {_f(dd, nd=1)} | {nf}/{ne} | {_f(rel)} | {r.fps:.1f} | {stages} |"
+            f"{_f(fa, pct=True, nd=3)} | {_f(dd, nd=1)} | {nf}/{ne} | {_f(rel)} | {r.cpu_fps:.1f} | {r.fps:.1f} | "
+            f"{stages} |"
         )
     return "\n".join(lines)
 
@@ -435,6 +469,8 @@ def write_json(results: list[ConfigResult], path: Path, breakdown: list[dict[str
                 "frames": r.frames,
                 "fps": r.fps,
                 "ms_per_frame": r.ms_per_frame,
+                "cpu_fps": r.cpu_fps,
+                "cpu_ms_per_frame": r.cpu_ms_per_frame,
                 "errors": r.errors,
                 "dropoff": dict(zip(("recall", "precision", "f1"), r.micro("dropoff"), strict=True)),
                 "overhang": dict(zip(("recall", "precision", "f1"), r.micro("overhang"), strict=True)),

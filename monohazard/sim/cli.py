@@ -107,10 +107,10 @@ def _render_suite(name: str, cache: Path | None, jobs: int) -> int:
     import yaml
 
     from monohazard.bench.run import default_cache
-    from monohazard.sim.suites import ensure_suite, suite
+    from monohazard.sim.suites import ensure_suite, suite_runs
 
     root = cache or default_cache()
-    n_scenes = len(suite(name))  # validates the name
+    n_scenes = len(suite_runs(name))  # validates the name; one render per scene and variant
     t0 = time.perf_counter()
     dirs = ensure_suite(name, root, jobs=jobs)
     wall = time.perf_counter() - t0

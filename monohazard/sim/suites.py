@@ -6,12 +6,13 @@ import hashlib
 import json
 import os
 import shutil
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from monohazard.errors import ConfigError
 from monohazard.sim.random_scene import RANDOM_VERSION
-from monohazard.sim.scenes import SCENE_VERSION, make_scene
+from monohazard.sim.scenes import SCENE_VERSION, Scene, make_scene
 from monohazard.sim.strata import N_STRATA, STRATA_VERSION, STRATIFIED_BASE
 from monohazard.sim.textures import TEXTURE_VERSION
 
@@ -25,6 +26,11 @@ VALIDATION_SEEDS = range(STRATIFIED_BASE, STRATIFIED_BASE + N_STRATA)
 VALIDATION_V1_SEEDS = range(2000, 2032)
 #: CI: stairs, a table ahead and a hazard-free room with a dark stripe (all 640x480).
 SMOKE_SEEDS = (9008, 9007, 9010)
+#: Train drop-off scenes rendered at 10, 15 and 30 fps (suite ``train_fps``): two curbs (1000,
+#: 1002), two ledges (1027, 1039), two stairs (1042, 1063); all 640x480 at 15 fps natively,
+#: 39-70 frames, chosen on train for cost (a 30 fps render has twice the frames).
+FPS_SEEDS = (1000, 1002, 1027, 1039, 1042, 1063)
+FPS_VARIANTS = (10.0, 15.0, 30.0)
 
 #: Scenes of each suite as (kind, seed).
 SUITES: dict[str, list[tuple[str, int]]] = {
@@ -33,6 +39,8 @@ SUITES: dict[str, list[tuple[str, int]]] = {
     "validation": [("stratified", s) for s in VALIDATION_SEEDS],
     "smoke": [("random", s) for s in SMOKE_SEEDS],
     "validation_v1": [("random", s) for s in VALIDATION_V1_SEEDS],
+    # The same train scenes at several frame rates (SUITE_VARIANTS): is recall independent of fps?
+    "train_fps": [("random", s) for s in FPS_SEEDS],
     # Legacy: the first generator's look, kept so that old figures stay comparable.
     "smoke_legacy": [("stairs", 1), ("table", 1), ("cafe", 1)],
     "standard": [
@@ -63,6 +71,61 @@ SUITE_RENDER: dict[str, dict[str, Any]] = {
     "standard": {},
 }
 
+#: Suites whose every scene is rendered once per entry (same scene, same path and look; only
+#: these render parameters change): name -> render overrides, applied over ``SUITE_RENDER``.
+SUITE_VARIANTS: dict[str, list[dict[str, Any]]] = {
+    "train_fps": [{"fps": f} for f in FPS_VARIANTS],
+}
+
+
+@dataclass(frozen=True)
+class SceneRun:
+    """One render of a suite: a scene and its render parameters.
+
+    ``label`` names it in tables and output folders (``random_1000``; with a variant
+    ``random_1000_fps10``); ``base`` is the scene's label without the variant;
+    ``variant`` holds the overridden parameters (empty without variants).
+    """
+
+    kind: str
+    seed: int
+    render: dict[str, Any]
+    variant: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def base(self) -> str:
+        return f"{self.kind}_{self.seed}"
+
+    @property
+    def label(self) -> str:
+        return self.base + "".join(f"_{k}{_short(v)}" for k, v in sorted(self.variant.items()))
+
+
+def _short(v: Any) -> str:
+    return f"{int(v)}" if isinstance(v, float) and v.is_integer() else str(v)
+
+
+def suite_runs(
+    name: str, max_scenes: int | None = None, variants: list[dict[str, Any]] | None = None
+) -> list[SceneRun]:
+    """The renders of suite ``name``: its first ``max_scenes`` scenes, each once per variant.
+
+    ``variants`` (e.g. ``[{"fps": 10.0}, {"fps": 30.0}]``, the bench's ``--fps``) replaces the
+    suite's own ``SUITE_VARIANTS``; every variant's parameters override the suite's render
+    parameters and the scene's own camera (its frame rate, ...), nothing else: same room, same
+    path, same look. Scenes come first, variants within a scene.
+    """
+    kw = SUITE_RENDER.get(name, {})
+    chosen = variants if variants is not None else SUITE_VARIANTS.get(name, [])
+    out: list[SceneRun] = []
+    for kind, seed in suite(name)[:max_scenes]:
+        if not chosen:
+            out.append(SceneRun(kind, seed, dict(kw)))
+        for v in chosen:
+            out.append(SceneRun(kind, seed, {**kw, **v}, dict(v)))
+    return out
+
+
 #: Bump when the renderer's output changes for the same parameters.
 GENERATOR_VERSION = 1
 
@@ -74,16 +137,22 @@ def suite(name: str) -> list[tuple[str, int]]:
     return list(SUITES[name])
 
 
-def ensure_suite(name: str, cache_dir: str | Path, jobs: int = 1, max_scenes: int | None = None) -> list[Path]:
+def ensure_suite(
+    name: str,
+    cache_dir: str | Path,
+    jobs: int = 1,
+    max_scenes: int | None = None,
+    variants: list[dict[str, Any]] | None = None,
+) -> list[Path]:
     """Render (or reuse) every scene of suite ``name`` (the first ``max_scenes`` only, if given);
     ``jobs`` > 1 renders in processes.
 
-    Returns the sequence folders in suite order. Render parameters are ``SUITE_RENDER[name]``.
+    Returns the sequence folders in the order of :func:`suite_runs` (one per scene and variant).
+    Render parameters are ``SUITE_RENDER[name]`` with each variant's overrides.
     """
-    scenes = suite(name)[:max_scenes]
-    kw = SUITE_RENDER.get(name, {})
+    runs = suite_runs(name, max_scenes, variants)
     if jobs <= 1:
-        return [ensure_scene(k, s, cache_dir, **kw) for k, s in scenes]
+        return [ensure_scene(r.kind, r.seed, cache_dir, **r.render) for r in runs]
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
@@ -91,7 +160,7 @@ def ensure_suite(name: str, cache_dir: str | Path, jobs: int = 1, max_scenes: in
 
     choose_gl_backend()  # probe once here; the workers inherit $MUJOCO_GL
     with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
-        futures = [pool.submit(_ensure_kw, k, s, str(cache_dir), kw) for k, s in scenes]
+        futures = [pool.submit(_ensure_kw, r.kind, r.seed, str(cache_dir), r.render) for r in runs]
         return [f.result() for f in futures]
 
 
@@ -111,6 +180,16 @@ def cache_key(kind: str, seed: int, render_kw: dict[str, Any]) -> str:
     }
     digest = hashlib.sha1(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:12]
     return f"{kind}_{seed}_{digest}"
+
+
+def resolved_render(scene: Scene, render_kw: dict[str, Any]) -> dict[str, Any]:
+    """The render parameters of ``scene``: a randomized scene's own camera (fps, speed, size,
+    ...), overridden by the explicit ``render_kw`` (a suite's or a variant's)."""
+    if scene.camera:
+        from monohazard.sim.random_scene import render_kwargs
+
+        return {**render_kwargs(scene), **render_kw}
+    return dict(render_kw)
 
 
 def ensure_scene(kind: str, seed: int, cache_dir: str | Path, **render_kw: Any) -> Path:
@@ -135,10 +214,7 @@ def ensure_scene(kind: str, seed: int, cache_dir: str | Path, **render_kw: Any) 
 
     root = Path(cache_dir)
     scene = make_scene(kind, seed)  # validates kind and seed before anything is written
-    if scene.camera:  # randomized scenes carry their own camera; explicit arguments win
-        from monohazard.sim.random_scene import render_kwargs
-
-        render_kw = {**render_kwargs(scene), **render_kw}
+    render_kw = resolved_render(scene, render_kw)
     final = root / cache_key(kind, seed, render_kw)
     if (final / ".complete").exists():
         return final

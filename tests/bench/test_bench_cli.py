@@ -27,6 +27,8 @@ def test_bench_prints_table_and_json(tiny_suite: Path, capsys: pytest.CaptureFix
     assert "| configuration |" in text and "| oracle |" in text
     res = json.loads((out / "results.json").read_text())
     assert res[0]["name"] == "oracle" and res[0]["frames"] == 6
+    assert res[0]["cpu_fps"] > 0 and set(res[0]["cpu_ms_per_frame"]) == set(res[0]["ms_per_frame"])
+    assert "| fps from CPU time (1 core) | fps wall clock | CPU ms/frame by stage |" in text
     assert res[0]["scenes"][0]["scene"] == "stairs_1"
     assert res[0]["scenes"][0]["factors"]["hazard"] == "stairs"
     assert (out / "calibration.json").exists() and (out / "calibration" / "oracle.png").stat().st_size > 0
@@ -145,3 +147,34 @@ def test_stored_score_key_names_the_scorer_version(tiny_suite: Path, monkeypatch
     key = bench_run._score_key(scene, cfg)
     monkeypatch.setattr(bench_run, "SCORER_VERSION", bench_run.SCORER_VERSION + 1)
     assert bench_run._score_key(scene, cfg) != key
+
+
+def test_bench_fps_variants_score_the_same_scene_per_frame_rate(
+    tiny_suite: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tiny_suite / "bench"
+    assert main(["bench", "--suite", "tiny", "--configs", "oracle", "--fps", "2", "4", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "Drop-off recall per frame rate, same scenes (suite tiny):" in text
+    assert "| configuration | scene | drop R at fps 2 | drop R at fps 4 | spread |" in text
+    assert "| oracle | stairs_1 |" in text and "| oracle | **pooled, 1 scenes** |" in text
+    scenes = json.loads((out / "results.json").read_text())[0]["scenes"]
+    assert [(s["scene"], s["factors"]["fps"], s["factors"]["scene"]) for s in scenes] == [
+        ("stairs_1_fps2", 2.0, "stairs_1"),
+        ("stairs_1_fps4", 4.0, "stairs_1"),
+    ]
+    assert main(["bench", "--suite", "tiny", "--configs", "oracle", "--fps", "0", "--out", str(out)]) == 1
+    assert "--fps: expected frame rates > 0 Hz, got [0.0]" in capsys.readouterr().err
+
+
+def test_bench_table_fps_comes_from_cpu_time_and_wall_clock_is_labelled() -> None:
+    """Under load the wall clock counts time spent waiting for a core; the fps column must not."""
+    from monohazard.bench.run import ConfigResult, _fps, format_table
+    from monohazard.bench.score import SceneScore
+
+    r = ConfigResult(name="cfg", scenes=[SceneScore(scene="s")], frames=10)
+    r.ms_per_frame = {"cue:a": 30.0, "grid": 10.0, "output": 100.0}  # waited for a core
+    r.cpu_ms_per_frame = {"cue:a": 7.5, "grid": 2.5, "output": 5.0}
+    r.fps, r.cpu_fps = _fps(r.ms_per_frame), _fps(r.cpu_ms_per_frame)
+    row = format_table([r]).splitlines()[2]
+    assert "| 100.0 | 25.0 | cue:a 7.5, output 5.0, grid 2.5 |" in row
