@@ -53,6 +53,7 @@ from monohazard.io.validate import (
     StampGate,
     check_camera,
     check_camera_matches_image,
+    keep_ends,
 )
 from monohazard.odometry.chain import SpeedLimitError
 
@@ -78,6 +79,13 @@ OUTPUT_NAMES = (
 SIGNAL_NAMES: dict[int, str] = {int(signal.SIGINT): "SIGINT", int(signal.SIGTERM): "SIGTERM"}
 
 
+#: Odometry sources that measure the pose (SLAM / motion capture / ground truth). A speed-limit
+#: stop from one of them means the configured limit does not fit the vehicle: the run stops with
+#: the setting named. Every other source estimates motion from the images (VO, image transform):
+#: a stretch of over-limit steps there is the estimate going wrong, and the run goes on.
+MEASURED_SOURCES = frozenset({"external"})
+
+
 class NoFrameProcessedError(MonohazardError):
     """Every frame of the input was refused (the reasons are in ``run.json``'s ``skipped``)."""
 
@@ -88,8 +96,13 @@ class RunSummary:
 
     input: str
     frames: int = 0
+    #: per-frame lists keep their first and last MAX_LISTED_EACH_END (50) entries
+    #: (monohazard.io.validate.keep_ends): memory and run.json stay flat however many frames are
+    #: faulty; the ``*_count`` fields count them all
     skipped_frames: list[int] = field(default_factory=list)
     skipped: list[dict[str, Any]] = field(default_factory=list)
+    skipped_count: int = 0
+    skipped_kinds: dict[str, int] = field(default_factory=dict)
     frames_without_motion: int = 0
     first_stamp: float | None = None
     wall_seconds: float = 0.0
@@ -106,8 +119,14 @@ class RunSummary:
     frames_degraded: int = 0
     cue_failures: dict[str, int] = field(default_factory=dict)
     stamp_gaps: list[dict[str, float]] = field(default_factory=list)
+    stamp_gap_count: int = 0
+    longest_stamp_gap: float = 0.0
     dropped_frames: int = 0
     exposure_jumps: list[int] = field(default_factory=list)
+    exposure_jump_count: int = 0
+    #: stretches of over-limit steps of an estimated odometry source (the run went on; MEASURED_SOURCES)
+    speed_limit_stretches: list[str] = field(default_factory=list)
+    speed_limit_stretch_count: int = 0
     repeated_viewpoint_frames: int = 0
     refused_pose_rows: list[str] = field(default_factory=list)
     faults: list[str] = field(default_factory=list)
@@ -124,7 +143,7 @@ class RunSummary:
         lethal = ", ".join(f"{k} {v}" for k, v in self.lethal_cells.items())
         text = (
             f"{self.frames} frames at {self.fps:.1f} fps; lethal cells: {lethal}; "
-            f"skipped {len(self.skipped_frames)}; no motion on {self.frames_without_motion}"
+            f"skipped {self.skipped_count}; no motion on {self.frames_without_motion}"
         )
         if self.faults:
             text += "; DEGRADED: " + "; ".join(self.faults)
@@ -134,8 +153,13 @@ class RunSummary:
 
     def skip(self, index: int, reason: str) -> None:
         log.warning("frame %d skipped: %s", index, reason)
+        self.skipped_count += 1
+        kind = _reason_kind(reason)
+        self.skipped_kinds[kind] = self.skipped_kinds.get(kind, 0) + 1
         self.skipped_frames.append(index)
         self.skipped.append({"frame": index, "reason": reason})
+        keep_ends(self.skipped_frames)
+        keep_ends(self.skipped)
 
 
 def motion_warnings(frames: int, frames_without_motion: int, path_length_m: float) -> list[str]:
@@ -382,8 +406,10 @@ def run_sequence(
         summary.wall_seconds = time.perf_counter() - t0
         summary.fps = summary.frames / summary.wall_seconds if summary.wall_seconds > 0 else 0.0
         summary.stamp_gaps = [{"frame": i, "seconds": round(dt, 6)} for i, dt in gate.gaps]
+        summary.stamp_gap_count, summary.longest_stamp_gap = gate.gap_count, round(gate.longest_gap, 6)
         summary.dropped_frames = gate.dropped
         summary.exposure_jumps = list(writer.quality.exposure_jumps)
+        summary.exposure_jump_count = writer.quality.exposure_jump_count
         writer.write_all()
         writer.close()
         partial = out / "frames.jsonl.partial"
@@ -434,8 +460,21 @@ def _run_frame(
     try:
         res = pipe.process(frame)
     except SpeedLimitError as exc:
-        # not a bad frame: the configured limit does not fit the vehicle; stop with the setting named
-        raise ConfigError(writer.loaded.source, f"frame {entry.index}: {exc}") from exc
+        if exc.source_name in MEASURED_SOURCES:
+            # not a bad frame: the configured limit does not fit the vehicle; stop with the setting named
+            raise ConfigError(writer.loaded.source, f"frame {entry.index}: {exc}") from exc
+        # an estimated motion that read too fast 10 times in a row is the estimate going wrong: each of
+        # those motions was refused (no evidence placed); restart the cues' keyframes and trackers
+        # (their baselines span the wrong stretch) and go on with the next frame
+        for cue, _weight in pipe.cues:
+            cue.reset()
+        pipe.products.reset()
+        summary.speed_limit_stretch_count += 1
+        summary.speed_limit_stretches.append(f"frame {entry.index}: {exc.detail}")
+        keep_ends(summary.speed_limit_stretches)
+        summary.skip(entry.index, f"odometry: {exc.source_name} over odometry.max_speed for 10 steps (cues restarted)")
+        _log_frame(frame_log, {"frame": entry.index, "skipped": f"odometry: {exc.detail}"})
+        return None
     except MonohazardError as exc:
         summary.skip(entry.index, f"pipeline: {exc}")
         _log_frame(frame_log, {"frame": entry.index, "skipped": f"pipeline: {exc}"})
@@ -568,10 +607,10 @@ def describe_faults(s: RunSummary) -> list[str]:
     per-cue frame counts in ``cue_frames``.
     """
     faults: list[str] = []
-    if s.skipped:
-        kinds = Counter(_reason_kind(str(item["reason"])) for item in s.skipped)
+    if s.skipped_count:
+        kinds = Counter(s.skipped_kinds)
         detail = ", ".join(f"{n} {k}" for k, n in kinds.most_common())
-        faults.append(f"{len(s.skipped)} frame(s) skipped ({detail})")
+        faults.append(f"{s.skipped_count} frame(s) skipped ({detail})")
     bad_odo = {k: v for k, v in s.odometry_failures.items() if v}
     if bad_odo:
         faults.append("odometry failures: " + ", ".join(f"{k} {v}" for k, v in bad_odo.items()))
@@ -580,16 +619,20 @@ def describe_faults(s: RunSummary) -> list[str]:
         faults.append("pose jumps rejected: " + ", ".join(f"{k} {v}" for k, v in jumps.items()))
     if s.frames_without_valid_odometry:
         faults.append(f"{s.frames_without_valid_odometry} frame(s) without valid odometry")
-    if s.stamp_gaps:
-        longest = max(g["seconds"] for g in s.stamp_gaps)
-        faults.append(f"{len(s.stamp_gaps)} time-stamp gap(s) (longest {longest:.2f} s)")
+    if s.stamp_gap_count:
+        faults.append(f"{s.stamp_gap_count} time-stamp gap(s) (longest {s.longest_stamp_gap:.2f} s)")
     failed = {k: v for k, v in s.cue_failures.items() if v}
     if failed:
         faults.append("cue failures: " + ", ".join(f"{k} {v}" for k, v in failed.items()))
     if s.dropped_frames:
         faults.append(f"~{s.dropped_frames} dropped frame(s) (stamp steps longer than the frame interval)")
-    if s.exposure_jumps:
-        faults.append(f"{len(s.exposure_jumps)} exposure jump(s) (first at frame {s.exposure_jumps[0]})")
+    if s.exposure_jump_count:
+        faults.append(f"{s.exposure_jump_count} exposure jump(s) (first at frame {s.exposure_jumps[0]})")
+    if s.speed_limit_stretch_count:
+        faults.append(
+            f"{s.speed_limit_stretch_count} stretch(es) of estimated motion over odometry.max_speed "
+            f"(motions refused, cues restarted; first: {s.speed_limit_stretches[0]})"
+        )
     if s.repeated_viewpoint_frames:
         faults.append(
             f"{s.repeated_viewpoint_frames} frame(s) at a repeated viewpoint (the robot did not move: "
@@ -618,6 +661,7 @@ def _reason_kind(reason: str) -> str:
         ("blurred", "blurred"),
         ("noisy", "noisy"),
         ("repeats frame", "repeated image"),
+        ("odometry.max_speed", "odometry over the speed limit"),
         ("pipeline", "pipeline error"),
     ):
         if key in r:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -34,6 +35,17 @@ MAX_PITCH_DEG = 60.0
 MAX_ROLL_DEG = 30.0
 #: Smallest image (width, height) accepted: below it a drop-off edge 3 m ahead spans under a pixel.
 MIN_IMAGE_SIZE = (64, 48)
+
+
+#: Per-frame event lists (stamp gaps, exposure jumps) keep their first and last this many entries;
+#: the counts are exact. A run with many faulty frames keeps flat memory.
+MAX_LISTED_EACH_END = 50
+
+
+def keep_ends(items: list[Any], n: int = MAX_LISTED_EACH_END) -> None:
+    """Drop the middle of ``items`` in place, keeping its first ``n`` and last ``n`` entries."""
+    if len(items) > 2 * n:
+        del items[n : len(items) - n]
 
 
 class FrameRejectedError(InputError):
@@ -159,7 +171,9 @@ class StampGate:
     irregular_factor: float = 1.5
 
     def __post_init__(self) -> None:
-        self.gaps: list[tuple[int, float]] = []
+        self.gaps: list[tuple[int, float]] = []  # the first and last MAX_LISTED_EACH_END
+        self.gap_count = 0
+        self.longest_gap = 0.0
         self.dropped = 0  # frames missing between accepted frames, from the nominal frame interval
         self._intervals: list[float] = []
 
@@ -176,7 +190,10 @@ class StampGate:
                     source, index, f"time stamp {stamp:.6f} is {-dt:.3f} s before the previous frame's"
                 )
             if dt > self.max_gap:
+                self.gap_count += 1
+                self.longest_gap = max(self.longest_gap, dt)
                 self.gaps.append((index, dt))
+                keep_ends(self.gaps)
             if len(self._intervals) >= 5:
                 nominal = float(np.median(self._intervals))
                 if dt > self.irregular_factor * nominal:
@@ -298,7 +315,8 @@ class ImageQualityGate:
         self._ratios: list[float] = []
         self._relative_refusals = 0
         self._last_mean: float | None = None
-        self.exposure_jumps: list[int] = []
+        self.exposure_jumps: list[int] = []  # the first and last MAX_LISTED_EACH_END
+        self.exposure_jump_count = 0
 
     def check(
         self, index: int, gray: NDArray[np.uint8], source: str | Path, depth: NDArray[np.float32] | None = None
@@ -356,6 +374,8 @@ class ImageQualityGate:
         self._ratios.append(ratio)
         del self._ratios[: -self.history]
         if self._last_mean is not None and max(mean, self._last_mean) > self.exposure_step * min(mean, self._last_mean):
+            self.exposure_jump_count += 1
             self.exposure_jumps.append(index)
+            keep_ends(self.exposure_jumps)
         self._last_mean = mean
         self._last_small, self._last_index = small, index

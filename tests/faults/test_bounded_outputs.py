@@ -76,3 +76,81 @@ def test_unhealthy_ranges_merge_consecutive_frames() -> None:
     for k in range(20):
         h.add(_res(k, healthy=k not in (3, 4, 5, 9)))
     assert h.unhealthy_ranges == [[3, 5], [9, 9]] and h.unhealthy_stretches == 2
+
+
+def test_run_json_lists_of_faulty_frames_stay_bounded() -> None:
+    """10,000 skipped frames: run.json keeps the first and last 50 of each list and exact counts."""
+    from monohazard.fusion.runner import RunSummary, describe_faults
+    from monohazard.io.validate import MAX_LISTED_EACH_END
+
+    s = RunSummary(input="x")
+    for k in range(10_000):
+        s.skip(k, f"{k}.png: image too dark (mean grey 3.0 < 10)" if k % 2 else f"{k}.png: cannot decode")
+    n = MAX_LISTED_EACH_END
+    assert s.skipped_count == 10_000 and len(s.skipped) == len(s.skipped_frames) == 2 * n
+    assert s.skipped_frames == list(range(n)) + list(range(10_000 - n, 10_000))
+    assert s.skipped_kinds == {"undecodable": 5000, "dark": 5000}
+    assert "10000 frame(s) skipped (5000 undecodable, 5000 dark)" in describe_faults(s)[0]
+
+
+def test_gate_event_lists_stay_bounded() -> None:
+    from monohazard.io.validate import MAX_LISTED_EACH_END, ImageQualityGate, StampGate
+
+    n = MAX_LISTED_EACH_END
+    gate = ImageQualityGate()
+    rng = np.random.default_rng(0)
+    base = rng.integers(40, 200, (48, 64)).astype(np.uint8)
+    for k in range(400):  # brightness alternating x2: an exposure jump on every accepted frame
+        gate.check(k, (base // 2 if k % 2 else base).astype(np.uint8), f"{k}.png")
+    assert gate.exposure_jump_count == 399 and len(gate.exposure_jumps) == 2 * n
+    assert gate.exposure_jumps[:2] == [1, 2] and gate.exposure_jumps[-1] == 399
+    stamps = StampGate(max_gap=1.0)
+    for k in range(300):
+        stamps.check(k, 2.0 * k + (0.5 if k == 150 else 0.0), "rgb.txt")
+    assert stamps.gap_count == 299 and len(stamps.gaps) == 2 * n
+    assert stamps.longest_gap == pytest.approx(2.5)
+
+
+def _speeding_pipeline(source: str, frames: set[int]) -> type:
+    """A pipeline whose odometry chain stops with SpeedLimitError from ``source`` at ``frames``."""
+    from monohazard.fusion.pipeline import HazardPipeline
+    from monohazard.odometry.chain import SpeedLimitError
+
+    class Speeding(HazardPipeline):
+        def process(self, frame: Any) -> FrameResult:
+            if frame.index in frames:
+                raise SpeedLimitError(source, 10, [7.0] * 10, 3.0)
+            return super().process(frame)
+
+    return Speeding
+
+
+def test_estimated_motion_over_the_speed_limit_does_not_stop_the_run(
+    synthetic_sequence: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A VO that reads 10 steps in a row as too fast is wrong, not the vehicle: the run goes on."""
+    import json
+
+    import monohazard.fusion.runner as runner
+    from monohazard.config import default_config_path, load_config
+
+    monkeypatch.setattr(runner, "HazardPipeline", _speeding_pipeline("vo", {4}))
+    summary = runner.run_sequence(synthetic_sequence, load_config(default_config_path()), tmp_path / "o")
+    assert summary.ended == "completed" and summary.frames == 11 and summary.skipped_frames == [4]
+    assert summary.speed_limit_stretch_count == 1
+    assert "odometry over the speed limit" in summary.skipped_kinds
+    doc = json.loads((tmp_path / "o" / "run.json").read_text())
+    assert doc["speed_limit_stretches"][0].startswith("frame 4: 10 consecutive steps of odometry source 'vo'")
+    assert any("stretch(es) of estimated motion over odometry.max_speed" in f for f in doc["faults"])
+
+
+def test_measured_poses_over_the_speed_limit_stop_the_run_naming_the_setting(
+    synthetic_sequence: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import monohazard.fusion.runner as runner
+    from monohazard.config import default_config_path, load_config
+
+    monkeypatch.setattr(runner, "HazardPipeline", _speeding_pipeline("external", {4}))
+    match = r"frame 4: odometry\.max_speed: 10 consecutive steps of odometry source 'external'"
+    with pytest.raises(ConfigError, match=match):
+        runner.run_sequence(synthetic_sequence, load_config(default_config_path()), tmp_path / "o")
