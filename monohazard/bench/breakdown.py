@@ -138,8 +138,8 @@ def variant_table(results: list[ConfigResult], key: str = "fps") -> str:
 
     Scenes are paired by their factor ``scene`` (the label without the variant,
     :class:`monohazard.sim.suites.SceneRun`); only scenes scored at every value count in the
-    pooled rows, so the columns differ by ``key`` alone. Empty when no configuration has
-    scenes at two or more values.
+    pooled rows, so the columns differ by ``key`` alone. Empty when no scene was scored at
+    every value (a suite without variants).
     """
     lines: list[str] = []
     for r in results:
@@ -152,6 +152,8 @@ def variant_table(results: list[ConfigResult], key: str = "fps") -> str:
         if len(values) < 2:
             continue
         paired = sorted(b for b, d in by.items() if all(v in d for v in values))
+        if not paired:  # e.g. validation: every scene at its own frame rate, nothing to pair
+            continue
         if not lines:
             lines += [
                 "| configuration | scene | " + " | ".join(f"drop R at {key} {v}" for v in values) + " | spread |",

@@ -92,3 +92,25 @@ def test_calibrated_config_keeps_params(tmp_path: Path) -> None:
 def test_calibrate_refuses_the_validation_split(capsys: pytest.CaptureFixture[str], split: str) -> None:
     assert main(["calibrate", "--suite", split]) == 1
     assert f"calibrating on '{split}' would tune on a reported split" in capsys.readouterr().err
+
+
+def test_variant_table_pairs_the_same_scenes_and_is_empty_without_variants() -> None:
+    from monohazard.bench.breakdown import variant_table
+    from monohazard.bench.run import ConfigResult
+    from monohazard.bench.score import ClassScore, SceneScore
+
+    def sc(base: str, fps: float, hit: int) -> SceneScore:
+        s = SceneScore(
+            scene=f"{base}_fps{fps:g}", dropoff=ClassScore(recall=hit / 10, precision=1.0, positives=10, lethal=hit)
+        )
+        s.factors = {"fps": fps, "scene": base}
+        return s
+
+    paired = ConfigResult(
+        name="c", scenes=[sc("a", 10.0, 8), sc("a", 30.0, 2), sc("b", 10.0, 6), sc("b", 30.0, 4), sc("x", 10.0, 10)]
+    )
+    text = variant_table([paired])
+    assert "| c | a | 0.80 | 0.20 | 0.60 |" in text and "| c | x |" not in text  # x has no 30 fps run
+    assert "| c | **pooled, 2 scenes** | **0.70** (P 1.00) | **0.30** (P 1.00) | **0.40** |" in text
+    unpaired = ConfigResult(name="c", scenes=[sc("a", 10.0, 8), sc("b", 30.0, 2)])
+    assert variant_table([unpaired]) == ""
