@@ -250,6 +250,15 @@ def check_frame_image(
     return np.asarray(raw, dtype=np.uint8)
 
 
+#: Parameters that make :class:`ImageQualityGate` the gate of session 3 (for A/B comparisons).
+SESSION3_GATE: dict[str, Any] = {
+    "dark_mean": 25.0,
+    "dim_mean": 25.0,
+    "repeat_ref_std": 0.0,
+    "detail_statistic": "median",
+}
+
+
 def textured_fraction(gray: NDArray[np.floating], window: int, min_std: float) -> float:
     """Fraction of pixels whose grey-level std over a ``window`` x ``window`` box is >= ``min_std``.
 
@@ -290,6 +299,9 @@ class ImageQualityGate:
     information, and integrating it again would count the same evidence twice. A brightness
     step of more than ``exposure_step`` x between accepted frames is not refused but reported
     (``exposure_jumps``).
+
+    ``ImageQualityGate(**SESSION3_GATE)`` is the gate as it was until session 3 (mean grey < 25
+    refused as dark, repeat threshold not scaled, median detail ratio), kept for comparisons.
     """
 
     dark_mean: float = 10.0
@@ -306,7 +318,8 @@ class ImageQualityGate:
     history: int = 30
     rebaseline: int = 30
     repeat_mad: float = 0.5
-    repeat_ref_std: float = 16.0
+    repeat_ref_std: float = 16.0  # <= 0: no scaling (the session-3 gate)
+    detail_statistic: str = "mean"  # or "median" (the session-3 gate)
 
     def __post_init__(self) -> None:
         self._last_small: NDArray[np.float32] | None = None
@@ -351,13 +364,16 @@ class ImageQualityGate:
         self._last_depth_sum = depth_sum
         if self._last_small is not None and same_depth and small.shape == self._last_small.shape:
             mad = float(np.mean(np.abs(small - self._last_small)))
-            if mad < self.repeat_mad * min(1.0, std / self.repeat_ref_std):
+            scale = min(1.0, std / self.repeat_ref_std) if self.repeat_ref_std > 0 else 1.0
+            if mad < self.repeat_mad * scale:
                 raise FrameRejectedError(
                     source, index, f"image repeats frame {self._last_index} (mean difference {mad:.2f} grey levels)"
                 )
         # mean, not median: in a dim or flat-shaded frame most pixels differ from their blur by
         # under a grey level and the median of the quantized residual jumps between 0 and 1
-        ratio = float(np.mean(np.abs(f - cv2.GaussianBlur(f, (0, 0), 1.0)))) / max(mean, 1.0)
+        residual = np.abs(f - cv2.GaussianBlur(f, (0, 0), 1.0))
+        detail = float(np.median(residual)) if self.detail_statistic == "median" else float(np.mean(residual))
+        ratio = detail / max(mean, 1.0)
         if len(self._ratios) >= self.warmup:
             ref = float(np.median(self._ratios))
             why = None

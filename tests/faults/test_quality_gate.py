@@ -108,3 +108,17 @@ def test_dim_blur_reference_is_stable_on_quantized_frames() -> None:
     blurred = cv2.GaussianBlur(_low_contrast(np.roll(smooth, 63, axis=0), 0.15, 24.0), (0, 0), 3.0)
     with pytest.raises(FrameRejectedError, match=r"blur\.png: frame 21: image (blurred|too dark to read: no texture)"):
         gate.check(21, blurred, "blur.png")
+
+
+def test_session3_parameters_reproduce_the_old_refusals() -> None:
+    """``SESSION3_GATE`` is the comparison baseline of BENCHMARKS.md: it refuses what the old gate did."""
+    from monohazard.io.validate import SESSION3_GATE
+
+    dim = _dim(_scene(1), 0.2)
+    with pytest.raises(FrameRejectedError, match=r"image too dark \(mean grey \d+\.\d < 25\)"):
+        ImageQualityGate(**SESSION3_GATE).check(0, dim, "dim.png")
+    old = ImageQualityGate(**SESSION3_GATE)
+    base = _scene(3)
+    old.check(0, _low_contrast(base, 0.1, 26.0), "a.png")
+    with pytest.raises(FrameRejectedError, match=r"image repeats frame 0"):
+        old.check(1, _low_contrast(np.roll(base, 1, axis=1), 0.1, 26.0), "b.png")
