@@ -34,7 +34,7 @@ def main(kinds: list[str]) -> int:
                 gate.check(k, gray, rel)
             except FrameRejectedError as exc:
                 refused.append((k, exc.reason))
-        jumps = len(gate.exposure_jumps)
+        jumps = gate.exposure_jump_count
         print(f"{kind}: {len(listing)} frames, refused {len(refused)} {refused[:3]}, exposure jumps {jumps}")
     return 0
 
