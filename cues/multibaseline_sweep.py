@@ -25,6 +25,7 @@ from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, Frame
 from monohazard.cues.floor_plane import FloorPlane, FloorPlaneConfig
 from monohazard.cues.keyframes import KeyframeBuffer, KeyframeConfig, Reference
 from monohazard.cues.products import GrayImageRequest, ProductRequest
+from monohazard.cues.sweep_surfaces import SlopeTest, SweepSurfacesConfig, carve_band, overhang_readings
 from monohazard.geometry.camera import PinholeCamera
 from monohazard.geometry.transforms import base_to_odom_xy, invert
 from monohazard.grids.height_filter import EvidenceLedger, HeightFilter, HeightFilterConfig
@@ -81,6 +82,9 @@ class MultiBaselineEvidenceConfig(BaseModel):
     point_stride: int = Field(default=1, ge=1, le=8, description="readings from every n-th column of accepted pixels")
     ray_stride: int = Field(default=3, ge=1, le=32, description="missing-floor rays of every n-th below-floor point")
     filter: HeightFilterConfig = Field(default_factory=HeightFilterConfig, description="per-cell height filters")
+    surfaces: SweepSurfacesConfig = Field(
+        default_factory=SweepSurfacesConfig, description="slope (ramp) and overhang tests (cues/sweep_surfaces.py)"
+    )
 
 
 class MultiBaselineSweepConfig(CueConfig):
@@ -462,6 +466,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         self.band = HeightFilter(config.evidence.filter)
         self.ledger = {HazardClass.DROPOFF: EvidenceLedger(), HazardClass.OVERHANG: EvidenceLedger()}
         self.floor = FloorPlane(config.floor_plane)
+        self.slope = SlopeTest(config.evidence.surfaces)
         self.last: SweepVolume | None = None
         self.stage_ms: dict[str, float] = {}  # wall ms of the stages of the last run
 
@@ -475,6 +480,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         for led in self.ledger.values():
             led.reset()
         self.floor.reset()
+        self.slope.reset()
         self.last = None
 
     def observe(self, ctx: FrameContext) -> CueObservation | None:
@@ -577,6 +583,17 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         ev = self.cfg.evidence
         raw = vol.height
         vol, m_floor, d_floor = self.level(vol, odom_T_base)
+        # slope test (cues/sweep_surfaces.py): readings of a ramp continuous with the floor are no hazard
+        h_sup = self.slope.without_ramps(
+            vol.height,
+            raw,
+            self.rays_base[vol.row0 :],
+            self.setup.base_T_cam[:3, 3],
+            window,
+            odom_T_base,
+            floor_tolerance=ev.floor_tolerance,
+        )
+        vol = replace(vol, height=h_sup, accepted=vol.accepted & np.isfinite(h_sup))
         fill = self._edge_fill(vol)
         vol = self._guard_lips(vol)
         o = self.setup.base_T_cam[:3, 3]
@@ -605,19 +622,19 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         with np.errstate(divide="ignore", invalid="ignore"):
             # footprint range r = (c - z) / tan(depression)  =>  sigma_r = r sigma_h / |c - z|
             sig_r = r_fp * np.sqrt(rvar) / np.abs(o[2] - z_b)
-        is_band = (z >= bmin) & (z <= bmax) & (r_fp <= rng) & (sig_r <= ev.max_footprint_sigma)
-        if ev.standing_margin > 0 and np.any(is_band):
-            # a band surface overhangs only if the floor seen below it in its image column lies beyond
-            # its footprint (a table top); structure that reaches the floor at its own footprint
-            # (a wall, a box, a chair) stands on it: an obstacle, not overhang evidence
-            tau = ev.floor_tolerance
-            floor_img = np.zeros(acc.shape, bool)
-            r_img = np.full(acc.shape, np.nan)
-            floor_img[acc] = np.abs(z) <= tau
-            r_img[acc] = r_fp
-            r_next = next_floor_range(floor_img, r_img)[acc]
-            with np.errstate(invalid="ignore"):
-                is_band &= ~(r_next <= r_fp + ev.standing_margin + 2.0 * sig_r)
+        # overhang readings: in the band above min_height, not standing on the floor (cues/sweep_surfaces.py)
+        is_band = overhang_readings(
+            acc,
+            z,
+            r_fp,
+            sig_r,
+            floor_tolerance=ev.floor_tolerance,
+            standing_margin=ev.standing_margin,
+            band_max=bmax,
+            max_range=rng,
+            max_footprint_sigma=ev.max_footprint_sigma,
+            config=ev.surfaces,
+        )
         xy_fp = _odom_xy(o, Da, s_fp, odom_T_base)
         # below-floor rays: the floor is missing from the floor crossing s0 toward the footprint
         below = is_low & (z < -ev.floor_tolerance)
@@ -659,7 +676,21 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         ):
             rows, cols, inside = window.cell_of(xy)
             updated.append(filt.update((rows * window.cols + cols)[inside], zz[inside], rr[inside]))
-        return self._llr(window, np.union1d(updated[0], updated[1]))
+        # band cells this frame sees through lose their estimate (cues/sweep_surfaces.py)
+        carved = carve_band(
+            self.band,
+            window,
+            odom_T_base,
+            self.setup.base_T_cam,
+            self.work,
+            acc,
+            r_fp,
+            sig_r,
+            vol.row0,
+            max_range=rng,
+            config=ev.surfaces,
+        )
+        return self._llr(window, np.union1d(np.union1d(updated[0], updated[1]), carved))
 
     def _edge_fill(self, vol: SweepVolume) -> tuple[NDArray[np.bool_], FloatArray, FloatArray] | None:
         """Missing floor between a floor pixel and the below-floor pixel above it in the same column.

@@ -29,6 +29,7 @@ class HPlane:
     y1: float = 1e3
     texture_seed: int = 0
     flat: bool = False  # featureless (uniform grey + sensor noise)
+    slope_x: float = 0.0  # a ramp: z = height + slope_x (x - x0) (rise per metre of x; 0 = horizontal)
 
 
 @dataclass(frozen=True)
@@ -89,7 +90,8 @@ def render(
     rng = np.random.default_rng(noise_seed)
     for p in scene.hplanes:
         with np.errstate(divide="ignore", invalid="ignore"):
-            s = (p.height - o[2]) / d[:, 2]
+            # o_z + s d_z = height + slope_x (o_x + s d_x - x0)
+            s = (p.height + p.slope_x * (o[0] - p.x0) - o[2]) / (d[:, 2] - p.slope_x * d[:, 0])
         P = o + s[:, None] * d
         hit = (s > 1e-6) & (P[:, 0] >= p.x0) & (P[:, 0] < p.x1) & (P[:, 1] >= p.y0) & (P[:, 1] < p.y1) & (s < best)
         if not np.any(hit):

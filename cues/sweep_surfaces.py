@@ -1,0 +1,450 @@
+"""Surface tests on the multi-baseline sweep's per-pixel heights: ramps are support, table tops overhang.
+
+The sweep (:mod:`monohazard.cues.multibaseline_sweep`) reads one height per accepted work
+pixel; its evidence stage files them into a below-band (``low``) and a band height filter.
+Two readings need the shape of the surface around them, not their height alone:
+
+- **Slope test** (:func:`slope_support`). A ramp reads as a sequence of horizontal planes: a
+  down-ramp below the floor tolerance looks like missing floor, an up-ramp in the overhang
+  band like a low overhang. A reading whose height stays within the cone of gentle slopes
+  (``max_slope_deg``, up or down) from the floor seen nearer in its image column lies on a
+  support surface continuous with the floor: floor-like, neither drop-off nor overhang. A
+  drop's lower level lies outside the cone just past the lip.
+- **Overhang test** (:func:`overhang_readings`). A reading counts as overhang evidence when it
+  lies in ``[min_height, max_height]`` above the floor, its footprint is certain enough, it is
+  not support, and it does not stand on the floor: the nearest floor reading below it in its
+  image column lies beyond its footprint (a table top hides the floor beneath it, so the floor
+  seen next lies under or behind it), not at it (a wall, a box, a chair's front, any vertical
+  face rising from the floor: an obstacle the 2D LIDAR sees).
+
+What the sweep can and cannot observe of a horizontal surface: its planes stop
+``camera_clearance`` below the camera (a surface near the camera's height is seen edge-on:
+its parallax against the neighbouring planes vanishes and its footprint range is uncertain by
+``sigma_r = r sigma_h / (c - h)``); a surface above the camera is seen only from below (its
+underside), which the sweep's planes do not cover. Table tops from ``min_height`` up to about
+``c - 0.15`` m are read from above.
+
+All arrays keep the sweep's work-region layout (rows, w): row 0 is the region's top (the
+farthest floor); heights are levelled heights above the floor plane (m), ranges horizontal
+footprint ranges in the base frame (m), NaN where there is no reading.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from monohazard.cues.depth_surfaces import SupportMemory
+from monohazard.geometry.camera import PinholeCamera
+from monohazard.geometry.transforms import invert
+from monohazard.grids.height_filter import HeightFilter
+from monohazard.grids.window import GridWindow
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+class SweepSurfacesConfig(BaseModel):
+    """Parameters of the sweep's slope and overhang tests (lengths in m, angles in degrees)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    max_slope_deg: float = Field(
+        default=8.0, ge=0, le=30, description="a surface rising or falling less from the floor is support (0: off)"
+    )
+    anchor_noise: float = Field(
+        default=0.015, ge=0, le=0.3, description="height tolerance of the slope test at its floor anchor (m)"
+    )
+    max_ramp_height: float = Field(
+        default=0.3, ge=0, le=1, description="readings farther from the floor than this are never support (m)"
+    )
+    solid_rows: int = Field(default=7, ge=1, le=31, description="odd rows of the window of a solid floor anchor")
+    solid_fraction: float = Field(
+        default=0.6, ge=0, le=1, description="least share of floor among the readings of an anchor's window"
+    )
+    ramp_as_floor: bool = Field(
+        default=True, description="support readings off the floor tolerance read as floor (else they are dropped)"
+    )
+    min_height: float = Field(default=0.3, ge=0, le=2, description="lowest overhang reading above the floor (m)")
+    max_height: float = Field(
+        default=1.6, ge=0, le=3, description="highest overhang reading above the floor (m; at most hazard.band_max)"
+    )
+    carve_margin: float = Field(
+        default=0.3, ge=0, le=5, description="a band cell seen through by a reading this much farther is emptied (m)"
+    )
+    carve: bool = Field(default=True, description="empty band cells the current frame sees through")
+
+    @field_validator("solid_rows")
+    @classmethod
+    def _odd(cls, v: int) -> int:
+        if v % 2 == 0:
+            raise ValueError("solid_rows must be odd")
+        return v
+
+
+def footprint_range(height_base: FloatArray, rays_z: FloatArray, rays_h: FloatArray, cam_z: float) -> FloatArray:
+    """Horizontal range (m) of each reading's footprint on its ray.
+
+    ``X = o + s D`` meets base height ``z`` at ``s = (z - o_z) / D_z``; the range is ``s |D_xy|``.
+
+    Parameters
+    ----------
+    height_base : ndarray, shape (rows, w)
+        The sweep's matched base-frame heights (m, before levelling); NaN where not accepted.
+    rays_z, rays_h : ndarray, shape (rows, w)
+        Each pixel's ray in base: vertical component ``D_z`` and horizontal length ``|D_xy|``.
+    cam_z : float
+        Camera centre height in base (m).
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.asarray((height_base - cam_z) / rays_z * rays_h, np.float64)
+
+
+def slope_support(
+    height: FloatArray,
+    rng: FloatArray,
+    *,
+    floor_tolerance: float,
+    config: SweepSurfacesConfig,
+    remembered: FloatArray | None = None,
+) -> BoolArray:
+    """Readings on a support surface continuous with the floor: the floor and gentle ramps from it.
+
+    A reading is support when it is floor (``|h| <= floor_tolerance``), or when it lies within
+    the cone of gentle slopes from its column's floor: with ``r_a`` the footprint range of the
+    nearest *solid* floor reading at or below it in its image column (nearer to the camera) and
+    ``h_a`` the mean height of the floor readings in that anchor's window,
+
+        |h - h_a| <= max(r - r_a, 0) tan(max_slope) + anchor_noise   and   |h| <= max_ramp_height
+
+    A solid floor reading is a floor reading whose ``solid_rows`` window in its column holds at
+    least ``solid_fraction`` floor among its readings: one noisy lower-level reading read as
+    floor does not anchor the cone. A ramp under ``max_slope_deg`` (going up or down) stays in
+    the cone everywhere; a drop's lower level lies outside it for ``(d - anchor_noise) /
+    tan(max_slope)`` past the lip (0.6 m for a 10 cm curb at 8 deg), which covers the lip's
+    band and its missing-floor rays; readings farther past it may fall inside (the lip is what
+    the drop-off layer must mark). The noise of single readings (2-4 cm) makes a link test
+    between neighbouring readings (the depth oracle's ``ramp_support``) break on every ramp.
+
+    A frame that sees only a ramp's lower part (the floor it starts from is already out of view)
+    has no floor to anchor on: a reading within ``anchor_noise + 1 cm`` of the support height
+    remembered for its cell (``remembered``, from earlier frames: :class:`SlopeTest`) anchors
+    the cone too, at that height.
+
+    Parameters
+    ----------
+    height, rng : ndarray, shape (rows, w)
+        Levelled heights (m) and footprint ranges (m); NaN where there is no reading.
+    remembered : ndarray, shape (rows, w), optional
+        Support height (m) remembered for each reading's cell; NaN where none.
+
+    Returns
+    -------
+    ndarray of bool, shape (rows, w)
+    """
+    valid = np.isfinite(height) & np.isfinite(rng)
+    with np.errstate(invalid="ignore"):
+        dh = np.abs(height)
+        floor = valid & (dh <= floor_tolerance)
+        # only readings off the floor and within max_ramp_height can be ramp
+        cand = valid & ~floor & (dh <= config.max_ramp_height)
+    if config.max_slope_deg <= 0 or not np.any(cand):
+        return floor
+    k = (1, config.solid_rows)
+    n_floor = cv2.boxFilter(floor.astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
+    n_valid = cv2.boxFilter(valid.astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
+    h0 = np.where(floor, height, 0.0).astype(np.float32)
+    sum_h = cv2.boxFilter(h0, -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
+    anchor = floor & (n_floor >= config.solid_fraction * np.maximum(n_valid, 1.0))
+    h_anchor = sum_h / np.maximum(n_floor, 1.0)
+    if remembered is not None:
+        with np.errstate(invalid="ignore"):
+            seen = cand & (np.abs(height - remembered) <= config.anchor_noise + 0.01)
+        anchor |= seen
+        h_anchor = np.where(seen, remembered, h_anchor)
+    # the anchor of each candidate: nearest solid floor (or remembered support) reading at or below it
+    a = nearest_at_or_below(anchor)
+    vi, ui = np.nonzero(cand)
+    av = a[vi, ui]
+    ok = av < height.shape[0]
+    vi, ui, av = vi[ok], ui[ok], av[ok]
+    r_a = rng[av, ui]
+    h_a = h_anchor[av, ui]
+    hc, rc = height[vi, ui], rng[vi, ui]
+    tan_max = float(np.tan(np.radians(config.max_slope_deg)))
+    # |h - h_a| <= max(r - r_a, 0) tan(max_slope) + anchor_noise
+    cone = np.abs(hc - h_a) <= np.maximum(rc - r_a, 0.0) * tan_max + config.anchor_noise
+    support = floor.copy()
+    support[vi[cone], ui[cone]] = True
+    return support
+
+
+def nearest_at_or_below(mask: BoolArray) -> NDArray[np.intp]:
+    """Per pixel of (rows, w), the row of the nearest ``mask`` pixel at or below it in its column (rows: none)."""
+    n = mask.shape[0]
+    idx = np.where(mask, np.arange(n)[:, None], n)
+    return np.asarray(np.minimum.accumulate(idx[::-1], axis=0)[::-1], np.intp)
+
+
+def ramp_readings(height: FloatArray, support: BoolArray, floor_tolerance: float, as_floor: bool) -> FloatArray:
+    """Heights with the support readings off the floor tolerance put on the floor (0 m) or removed (NaN).
+
+    As floor (the depth oracle's rule): a ramp is floor for both layers, and its readings count
+    against the drop-off evidence of its cells. Removed: they are neither, so a misjudged drop's
+    lower level is never reported as free floor, but a few readings outside the cone of a ramp
+    are then the only evidence of its cells.
+    """
+    with np.errstate(invalid="ignore"):
+        off = support & (np.abs(height) > floor_tolerance)
+    return np.asarray(np.where(off, 0.0 if as_floor else np.nan, height), np.float64)
+
+
+def next_floor_range(floor: BoolArray, rng: FloatArray) -> FloatArray:
+    """Per pixel, the footprint range (m) of the nearest floor reading at or below it in its column (NaN: none).
+
+    ``floor`` (rows, w) marks floor readings, ``rng`` (rows, w) their footprint ranges.
+    """
+    n, w = floor.shape
+    idx = np.where(floor, np.arange(n)[:, None], n)
+    nxt = np.minimum.accumulate(idx[::-1], axis=0)[::-1]
+    padded = np.vstack([np.where(floor, rng, np.nan), np.full((1, w), np.nan)])
+    return np.asarray(np.take_along_axis(padded, nxt, axis=0), np.float64)
+
+
+def overhang_readings(
+    accepted: BoolArray,
+    z: FloatArray,
+    r_fp: FloatArray,
+    sig_r: FloatArray,
+    *,
+    floor_tolerance: float,
+    standing_margin: float,
+    band_max: float,
+    max_range: float,
+    max_footprint_sigma: float,
+    config: SweepSurfacesConfig,
+) -> BoolArray:
+    """Which accepted readings are overhang evidence (the band filter's readings).
+
+    A reading counts when ``min_height <= z <= min(max_height, band_max)``, its footprint lies within
+    ``max_range`` with ``sigma_r <= max_footprint_sigma``, and it does not stand on the floor:
+    the nearest floor reading below it in its image column must lie at least
+    ``standing_margin + 2 sigma_r`` beyond its footprint (a table top or shelf board: the floor
+    seen next to it in the image lies under or behind it). A column with no floor reading below
+    does not disprove an overhang (the surface may fill the view down to the region's bottom).
+
+    Parameters
+    ----------
+    accepted : ndarray of bool, shape (rows, w)
+        The readings ``z``, ``r_fp``, ``sig_r`` come from, in row-major order.
+    z : ndarray, shape (N,)
+        Levelled heights (m), N = ``accepted.sum()``; support readings already at 0.
+    r_fp, sig_r : ndarray, shape (N,)
+        Footprint range (m) and its std (m).
+
+    Returns
+    -------
+    ndarray of bool, shape (N,)
+    """
+    with np.errstate(invalid="ignore"):
+        cand = (
+            (z >= config.min_height)
+            & (z <= min(config.max_height, band_max))
+            & (r_fp <= max_range)
+            & (sig_r <= max_footprint_sigma)
+        )
+    if standing_margin <= 0 or not np.any(cand):
+        return np.asarray(cand, bool)
+    floor_img = np.zeros(accepted.shape, bool)
+    r_img = np.full(accepted.shape, np.nan)
+    with np.errstate(invalid="ignore"):
+        floor_img[accepted] = np.abs(z) <= floor_tolerance
+    r_img[accepted] = r_fp
+    r_next = next_floor_range(floor_img, r_img)[accepted]
+    with np.errstate(invalid="ignore"):
+        standing = r_next <= r_fp + standing_margin + 2.0 * sig_r
+    return np.asarray(cand & ~standing, bool)
+
+
+class SlopeTest:
+    """The slope test of the sweep's readings, with a per-cell memory of the support heights seen.
+
+    Call :meth:`without_ramps` once per sweep; :meth:`reset` forgets the memory (a
+    :class:`~monohazard.cues.depth_surfaces.SupportMemory`, moved with the grid window).
+    """
+
+    def __init__(self, config: SweepSurfacesConfig) -> None:
+        self.config = config
+        self.memory = SupportMemory()
+
+    def reset(self) -> None:
+        self.memory = SupportMemory()
+
+    def without_ramps(
+        self,
+        height: FloatArray,
+        height_base: FloatArray,
+        rays_base: FloatArray,
+        cam_origin: FloatArray,
+        window: GridWindow,
+        odom_T_base: FloatArray,
+        *,
+        floor_tolerance: float,
+    ) -> FloatArray:
+        """The sweep's levelled heights without the readings of ramps continuous with the floor.
+
+        Parameters
+        ----------
+        height : ndarray, shape (rows, w)
+            Levelled heights (m) of the work region; NaN where not accepted.
+        height_base : ndarray, shape (rows, w)
+            The same readings' base-frame heights before levelling (m): their footprints.
+        rays_base : ndarray, shape (rows, w, 3)
+            Each region pixel's ray in the base frame.
+        cam_origin : ndarray, shape (3,)
+            Camera centre in base (m).
+        window : GridWindow
+            The grid window (cells of the memory).
+        odom_T_base : ndarray, shape (4, 4)
+
+        Returns
+        -------
+        ndarray, shape (rows, w)
+            Heights (m); support readings (:func:`slope_support`) off the floor tolerance at 0 (or NaN,
+            ``ramp_as_floor`` false).
+        """
+        cfg = self.config
+        if cfg.max_slope_deg <= 0:
+            return height
+        Dh = np.hypot(rays_base[..., 0], rays_base[..., 1])
+        o = np.asarray(cam_origin, np.float64)
+        rng = footprint_range(height_base, rays_base[..., 2], Dh, float(o[2]))
+        with np.errstate(invalid="ignore"):
+            dh = np.abs(height)
+            # the readings that can be ramp (off the floor, within max_ramp_height): the memory's only users
+            cand = np.isfinite(rng) & (dh > floor_tolerance) & (dh <= cfg.max_ramp_height)
+        # footprint of each candidate in base: o_xy + s D_xy with s = r / |D_xy|
+        s = rng[cand] / np.maximum(Dh[cand], 1e-9)
+        xy = np.column_stack([o[0] + s * rays_base[..., 0][cand], o[1] + s * rays_base[..., 1][cand]])
+        flat, h_mem = self.memory.lookup(window, odom_T_base, xy)
+        remembered = np.full(height.shape, np.nan)
+        remembered[cand] = h_mem
+        support = slope_support(height, rng, floor_tolerance=floor_tolerance, config=cfg, remembered=remembered)
+        keep = support[cand]
+        self.memory.store(flat[keep], height[cand][keep])
+        return ramp_readings(height, support, floor_tolerance, cfg.ramp_as_floor)
+
+
+def seen_through(
+    band: HeightFilter,
+    window: GridWindow,
+    odom_T_base: FloatArray,
+    base_T_cam: FloatArray,
+    camera: PinholeCamera,
+    row0: int,
+    r_img: FloatArray,
+    sig_r_img: FloatArray,
+    *,
+    max_range: float,
+    margin: float,
+) -> NDArray[np.intp]:
+    """Band cells whose surface the current frame sees through (free-space carving).
+
+    The band filter's estimate of a cell says "a surface at height mu over this cell". The
+    current camera's ray through that point ``(x, y, mu)`` (projected into the work image, row
+    ``v >= row0``) meets the surface itself if it is there; if instead that pixel's reading lies
+    farther than the cell, ``r_pix > r_cell + margin + 2 sigma_r``, the ray passed through the
+    point: the estimate is wrong (a far floor read high, a footprint thrown past an obstacle's
+    edge). A real table top is seen as itself along every ray through it.
+
+    Parameters
+    ----------
+    band : HeightFilter
+        The band filter, aligned with ``window``.
+    r_img, sig_r_img : ndarray, shape (rows, w)
+        The frame's reading per region pixel: footprint range (m) and its std (m); NaN where none.
+    camera : PinholeCamera
+        Work-image intrinsics.
+
+    Returns
+    -------
+    ndarray of int
+        Flat indices of the cells seen through (unique).
+    """
+    mu = band.mu.reshape(-1)
+    cells = np.flatnonzero(np.isfinite(mu))
+    if cells.size == 0:
+        return cells
+    xs, ys = window.centers()
+    X = np.column_stack([xs.reshape(-1)[cells], ys.reshape(-1)[cells]])
+    base_T_odom = invert(odom_T_base)
+    xb = base_T_odom[0, 0] * X[:, 0] + base_T_odom[0, 1] * X[:, 1] + base_T_odom[0, 3]
+    yb = base_T_odom[1, 0] * X[:, 0] + base_T_odom[1, 1] * X[:, 1] + base_T_odom[1, 3]
+    o = base_T_cam[:3, 3]
+    r_cell = np.hypot(xb - o[0], yb - o[1])
+    near = r_cell <= max_range
+    cells, xb, yb, r_cell = cells[near], xb[near], yb[near], r_cell[near]
+    # point in the camera: cam_T_base (x_b, y_b, mu); pixel u = fx X / Z + cx, v = fy Y / Z + cy
+    cam_T_base = invert(base_T_cam)
+    P = np.column_stack([xb, yb, mu[cells].astype(np.float64)]) @ cam_T_base[:3, :3].T + cam_T_base[:3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.rint(camera.fx * P[:, 0] / P[:, 2] + camera.cx)
+        v = np.rint(camera.fy * P[:, 1] / P[:, 2] + camera.cy)
+    n_rows, w = r_img.shape
+    inside = (P[:, 2] > 0.1) & (u >= 0) & (u < w) & (v >= row0) & (v < row0 + n_rows)
+    cells, r_cell = cells[inside], r_cell[inside]
+    vi, ui = v[inside].astype(np.intp) - row0, u[inside].astype(np.intp)
+    r_pix, s_pix = r_img[vi, ui], sig_r_img[vi, ui]
+    with np.errstate(invalid="ignore"):
+        through = r_pix > r_cell + margin + 2.0 * s_pix
+    return np.unique(cells[through])
+
+
+def forget(band: HeightFilter, cells: NDArray[np.intp]) -> None:
+    """Empty the estimates of ``cells`` (flat indices) of a height filter."""
+    band.mu.reshape(-1)[cells] = np.nan
+    band.var.reshape(-1)[cells] = np.nan
+    band.n.reshape(-1)[cells] = 0
+
+
+def carve_band(
+    band: HeightFilter,
+    window: GridWindow,
+    odom_T_base: FloatArray,
+    base_T_cam: FloatArray,
+    camera: PinholeCamera,
+    accepted: BoolArray,
+    r_fp: FloatArray,
+    sig_r: FloatArray,
+    row0: int,
+    *,
+    max_range: float,
+    config: SweepSurfacesConfig,
+) -> NDArray[np.intp]:
+    """Empty the band cells this frame sees through (:func:`seen_through`); returns their flat indices.
+
+    ``accepted`` (rows, w) marks the region pixels whose footprint ranges ``r_fp`` and stds
+    ``sig_r`` (N,) are given, in row-major order.
+    """
+    if not config.carve:
+        return np.zeros(0, np.intp)
+    r_img = np.full(accepted.shape, np.nan)
+    s_img = np.full(accepted.shape, np.nan)
+    r_img[accepted] = r_fp
+    s_img[accepted] = sig_r
+    cells = seen_through(
+        band,
+        window,
+        odom_T_base,
+        base_T_cam,
+        camera,
+        row0,
+        r_img,
+        s_img,
+        max_range=max_range,
+        margin=config.carve_margin,
+    )
+    forget(band, cells)
+    return cells

@@ -1,0 +1,234 @@
+"""The sweep's slope and overhang tests: ramps are support, a table top is overhang, a box is not."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+from pydantic import ValidationError
+
+from monohazard.cues.base import CueObservation, CueSetup, FrameContext, HazardClass
+from monohazard.cues.multibaseline_sweep import MultiBaselineSweepConfig, MultiBaselineSweepCue
+from monohazard.cues.sweep_surfaces import (
+    SweepSurfacesConfig,
+    footprint_range,
+    overhang_readings,
+    slope_support,
+)
+from monohazard.frame import Frame
+from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.geometry.transforms import invert, make_transform
+from monohazard.grids.window import GridWindow
+from monohazard.odometry.base import MotionEstimate
+from tests.cues.synth import HPlane, Scene, render
+
+FloatArray = NDArray[np.float64]
+CAM_H = 1.0
+TAU = 0.06
+CFG = SweepSurfacesConfig()
+
+
+def _column(kind: str, n_rows: int = 160, n_cols: int = 40, seed: int = 0) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Heights (m), stds (m) and footprint ranges (m) of a 2D ray cast per image row (row 0 = farthest).
+
+    Rays from a camera ``CAM_H`` above the floor at depression angles spread so that the floor
+    footprints span 1.5-4.5 m; every column is the same scene with its own seeded noise (2 cm).
+    """
+    rng = np.random.default_rng(seed)
+    r_floor = np.linspace(4.5, 1.5, n_rows)
+    tan_a = CAM_H / r_floor  # ray: z = CAM_H - r tan_a
+    h = np.zeros(n_rows)
+    r = r_floor.copy()
+    if kind in ("ramp_down", "ramp_up"):
+        # ramp from r = 2 m at +-5 deg: z = k (r - 2); the ray meets it at CAM_H - r t = k (r - 2)
+        k = np.tan(np.radians(5.0)) * (1.0 if kind == "ramp_up" else -1.0)
+        rr = (CAM_H + 2.0 * k) / (tan_a + k)
+        on = rr > 2.0
+        r = np.where(on, rr, r_floor)
+        h = np.where(on, k * (rr - 2.0), 0.0)
+    elif kind.startswith("drop"):
+        depth = float(kind.split("_")[1])
+        # floor up to the lip at 3 m, the lower level beyond (the stretch behind the lip is occluded)
+        rr = (CAM_H + depth) / tan_a
+        lower = r_floor > 3.0
+        r = np.where(lower, rr, r_floor)
+        h = np.where(lower, -depth, 0.0)
+    h_cols = h[:, None] + rng.normal(0.0, 0.02, (n_rows, n_cols))
+    r_cols = np.repeat(r[:, None], n_cols, axis=1)
+    return h_cols, np.full((n_rows, n_cols), 0.02), r_cols
+
+
+@pytest.mark.parametrize("kind", ["ramp_down", "ramp_up"])
+def test_a_gentle_ramp_from_the_floor_is_support(kind: str) -> None:
+    h, _s, r = _column(kind)
+    sup = slope_support(h, r, floor_tolerance=TAU, config=CFG)
+    off_floor = np.abs(h) > TAU
+    assert off_floor.sum() > 500
+    # most readings off the floor tolerance are found to be on the ramp (noise: 2 cm per reading)
+    assert sup[off_floor].mean() >= 0.75, sup[off_floor].mean()
+
+
+@pytest.mark.parametrize(("depth", "most"), [(0.1, 0.2), (0.15, 0.05), (0.3, 0.0)])
+def test_a_drop_edge_is_outside_the_slope_cone_behind_its_lip(depth: float, most: float) -> None:
+    h, _s, r = _column(f"drop_{depth}")
+    sup = slope_support(h, r, floor_tolerance=TAU, config=CFG)
+    # the lower level is seen from r_lip (c + d) / c on; the drop-off band is the first 0.3 m behind the lip
+    r_vis = 3.0 * (CAM_H + depth) / CAM_H
+    lower = r > r_vis - 1e-9
+    near_lip = lower & (r < r_vis + 0.2)
+    assert near_lip.sum() > 200
+    # (a 10 cm drop is within 2 cm noise of 8 deg over the occluded stretch: some readings pass)
+    assert sup[near_lip].mean() <= most, sup[near_lip].mean()
+    # the floor before the lip stays support
+    assert sup[~lower & (np.abs(h) <= TAU)].all()
+
+
+def test_slope_test_off_and_empty_inputs() -> None:
+    h, _s, r = _column("ramp_down")
+    off = SweepSurfacesConfig(max_slope_deg=0.0)
+    # off: the floor readings only
+    assert np.array_equal(slope_support(h, r, floor_tolerance=TAU, config=off), np.abs(h) <= TAU)
+    nan = np.full((5, 3), np.nan)
+    assert not slope_support(nan, nan, floor_tolerance=TAU, config=CFG).any()
+
+
+def test_footprint_range_of_a_ray() -> None:
+    # a ray 45 deg down from 1 m meets z = 0.25 at 0.75 m, whatever its horizontal direction
+    D = np.array([[[0.6, 0.8, -1.0]]]) / np.sqrt(2.0)
+    r = footprint_range(np.array([[0.25]]), D[..., 2], np.hypot(D[..., 0], D[..., 1]), 1.0)
+    assert r[0, 0] == pytest.approx(0.75)
+
+
+def _cast(
+    surfaces: list[tuple[float, float, float]], faces: list[tuple[float, float]]
+) -> tuple[FloatArray, FloatArray]:
+    """One image column of exact readings: heights and ranges per row (row 0 = farthest).
+
+    ``surfaces`` are horizontal (z, r0, r1); ``faces`` vertical (r, top) rising from the floor.
+    """
+    r_floor = np.linspace(15.0, 1.5, 300)
+    tan_a = CAM_H / r_floor
+    best_r = r_floor.copy()
+    best_h = np.zeros_like(r_floor)
+    for z, r0, r1 in surfaces:
+        rr = (CAM_H - z) / tan_a
+        hit = (rr >= r0) & (rr <= r1) & (rr < best_r)
+        best_r, best_h = np.where(hit, rr, best_r), np.where(hit, z, best_h)
+    for rf, top in faces:
+        zz = CAM_H - rf * tan_a
+        hit = (zz >= 0) & (zz <= top) & (rf < best_r)
+        best_r, best_h = np.where(hit, rf, best_r), np.where(hit, zz, best_h)
+    return best_h[:, None], best_r[:, None]
+
+
+def _overhang(h: FloatArray, r: FloatArray) -> NDArray[np.bool_]:
+    acc = np.isfinite(h)
+    return overhang_readings(
+        acc,
+        h[acc],
+        r[acc],
+        np.full(int(acc.sum()), 0.02),
+        floor_tolerance=TAU,
+        standing_margin=0.12,
+        band_max=1.6,
+        max_range=4.0,
+        max_footprint_sigma=0.2,
+        config=CFG,
+    )
+
+
+def test_a_table_top_is_overhang_and_a_box_is_not() -> None:
+    # a thin table top at 0.7 m over 2.6-3.4 m: the floor seen below it in the image lies under it
+    h, r = _cast([(0.7, 2.6, 3.4)], [])
+    over = _overhang(h, r)
+    top = np.abs(h[:, 0] - 0.7) < 1e-9
+    assert top.sum() >= 5
+    assert over[top].all()
+    assert not over[~top].any()
+    # a box 0.5 m high at 2.6-3.0 m: its front face meets the floor at its own footprint
+    h, r = _cast([(0.5, 2.6, 3.0)], [(2.6, 0.5)])
+    assert not _overhang(h, r).any()
+    # a shelf board at 0.25 m (below min_height) is not an overhang reading of the sweep
+    h, r = _cast([(0.25, 2.6, 3.4)], [])
+    assert not _overhang(h, r).any()
+
+
+def test_config_errors() -> None:
+    with pytest.raises(ValidationError, match="max_slope_deg"):
+        SweepSurfacesConfig(max_slope_deg=45.0)
+    with pytest.raises(ValidationError, match="extra"):
+        MultiBaselineSweepConfig.model_validate({"evidence": {"surfaces": {"slope": 3}}})
+
+
+# ---------------------------------------------------------------- the cue on rendered drives
+CAMERA = PinholeCamera.from_fov(640, 480, 65.0)
+MOUNTING = Mounting(height=1.0)
+SETUP = CueSetup(camera=CAMERA, mounting=MOUNTING, resolution=0.05)
+WINDOW = GridWindow(resolution=0.05, rows=160, cols=160, origin_i=-20, origin_j=-80)
+RAMP_X = (2.6, 3.6)  # a ramp from the floor to a landing 1 m farther (5 deg: 8.7 cm)
+TABLE = (2.4, 3.2, 0.4, 1.2, 0.75)  # x0, x1, y0, y1, top height (thin top), left of the path
+
+
+def _pose(x: float) -> FloatArray:
+    return make_transform(np.eye(3), [x, 0.0, 0.0])
+
+
+def _drive(cue: MultiBaselineSweepCue, scene: Scene, until: float, fps: float = 10.0) -> dict[HazardClass, FloatArray]:
+    total = {h: np.zeros(WINDOW.shape, np.float64) for h in (HazardClass.DROPOFF, HazardClass.OVERHANG)}
+    prev = _pose(0.0)
+    for i in range(round(until * fps / 0.7) + 1):
+        pose = _pose(0.7 * i / fps)
+        g, _ = render(scene, CAMERA, MOUNTING, pose, noise_seed=i)
+        frame = Frame(index=i, stamp=i / fps, image=cv2.cvtColor(g, cv2.COLOR_GRAY2BGR), gray=g)
+        motion = MotionEstimate(pose, invert(prev) @ pose, np.eye(6) * 1e-8, "test")
+        obs: CueObservation | None = cue.observe(FrameContext(frame, frame, motion, WINDOW, pose))
+        prev = pose
+        if obs is not None:
+            for h in total:
+                total[h] += np.where(obs.observed[h], obs.llr[h], 0.0)
+    return total
+
+
+def _ramp_scene(slope_deg: float) -> Scene:
+    k = np.tan(np.radians(slope_deg))
+    x0, x1 = RAMP_X
+    return Scene(
+        hplanes=[
+            HPlane(0.0, -1e3, x0, texture_seed=1),
+            HPlane(0.0, x0, x1, texture_seed=2, slope_x=k),
+            HPlane(k * (x1 - x0), x1, 1e3, texture_seed=4),
+        ]
+    )
+
+
+def _lethal(total: dict[HazardClass, FloatArray], h: HazardClass) -> NDArray[np.bool_]:
+    return np.asarray(total[h] > np.log(4.0), bool)
+
+
+@pytest.mark.slow
+def test_a_rendered_down_ramp_gives_no_dropoff_and_no_overhang_evidence() -> None:
+    scene = _ramp_scene(-5.0)
+    # without the slope test the ramp below -6 cm reads as missing floor (the test can fail)
+    off = MultiBaselineSweepConfig.model_validate({"evidence": {"surfaces": {"max_slope_deg": 0.0}}})
+    before = _drive(MultiBaselineSweepCue(off, SETUP), scene, 1.2)
+    assert _lethal(before, HazardClass.DROPOFF).sum() >= 20
+    after = _drive(MultiBaselineSweepCue(MultiBaselineSweepConfig(), SETUP), scene, 1.2)
+    assert _lethal(after, HazardClass.DROPOFF).sum() <= 0.1 * _lethal(before, HazardClass.DROPOFF).sum()
+    assert _lethal(after, HazardClass.OVERHANG).sum() == 0
+
+
+@pytest.mark.slow
+def test_a_rendered_up_ramp_gives_no_overhang_and_a_table_top_does() -> None:
+    cue = MultiBaselineSweepCue(MultiBaselineSweepConfig(), SETUP)
+    ramp = _drive(cue, _ramp_scene(5.0), 1.2)
+    assert _lethal(ramp, HazardClass.OVERHANG).sum() == 0
+    assert _lethal(ramp, HazardClass.DROPOFF).sum() == 0
+    x0, x1, y0, y1, zt = TABLE
+    table = Scene(hplanes=[HPlane(zt, x0, x1, y0, y1, texture_seed=3), HPlane(0.0, texture_seed=1)])
+    total = _drive(MultiBaselineSweepCue(MultiBaselineSweepConfig(), SETUP), table, 1.2)
+    over = _lethal(total, HazardClass.OVERHANG)
+    xs, ys = WINDOW.centers()
+    in_table = (xs >= x0 - 0.05) & (xs <= x1 + 0.05) & (ys >= y0 - 0.05) & (ys <= y1 + 0.05)
+    assert over[in_table].sum() >= 10
+    assert over[~in_table].sum() <= 0.1 * over[in_table].sum()
