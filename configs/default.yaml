@@ -42,10 +42,11 @@ odometry:
   max_speed: 3.0             # m/s; faster steps are rejected as pose jumps, 10 in a row stop the run (car: 15)
 
 cues:                        # every monocular cue but box_model on (docs/CUES.md); weights per cue and class
-  # Overhang weights: only the flow discontinuity's overhang evidence is trustworthy so far
-  # (BENCHMARKS.md); the 3D cues' overhang evidence is off until it is.
+  # Overhang weights: the flow discontinuity's (1.0) and, since session 4, the sweep's through its slope /
+  # standing / see-through tests at 0.5 (train, 32 scenes: fused overhang R / P 0.002 / 0.08 -> 0.05 / 0.38,
+  # overhang false alarms in 12 hazard-free rooms +0.24 %; BENCHMARKS.md "Monocular overhang, session 4").
   - cue: multibaseline_sweep  # keyframes by baseline, multi-baseline plane sweep, per-cell height filters: carries
-    weight: {dropoff: 1.0, overhang: 0.0}  # the drop-off layer (chosen on train + standard, BENCHMARKS.md; planes to
+    weight: {dropoff: 1.0, overhang: 0.5}  # the drop-off layer (chosen on train + standard, BENCHMARKS.md; planes to
     # -1.3 m and dim-texture thresholds are the cue's code defaults since session 3 round 2, chosen on train)
   - cue: plane_sweep        # the single-pair dense sweep it replaced (train: worse on every drop-off figure)
     enabled: false

@@ -50,6 +50,8 @@ DEFAULT_HEIGHTS: tuple[float, ...] = (
     0.63,
     0.72,
     0.8,
+    0.95,
+    1.1,
 )
 
 
@@ -67,7 +69,7 @@ class MultiBaselineEvidenceConfig(BaseModel):
     confirm_count: int = Field(default=3, ge=1, le=100, description="updates before a cell's LLR is at full size")
     max_drop_segment: float = Field(default=0.6, ge=0, le=5, description="ray stretch past z=0 marked missing (m)")
     max_footprint_sigma: float = Field(
-        default=0.2, gt=0, le=5, description="band readings with a less certain footprint range are dropped (m)"
+        default=0.1, gt=0, le=5, description="band readings with a less certain footprint range are dropped (m)"
     )
     standing_margin: float = Field(
         default=0.12, ge=0, le=2, description="band reading counts if the floor below it is farther by this (m)"

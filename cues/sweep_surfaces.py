@@ -58,7 +58,7 @@ class SweepSurfacesConfig(BaseModel):
         default=0.015, ge=0, le=0.3, description="height tolerance of the slope test at its floor anchor (m)"
     )
     max_ramp_height: float = Field(
-        default=0.3, ge=0, le=1, description="readings farther from the floor than this are never support (m)"
+        default=0.1, ge=0, le=1, description="readings farther from the floor than this are never support (m)"
     )
     solid_rows: int = Field(default=7, ge=1, le=31, description="odd rows of the window of a solid floor anchor")
     solid_fraction: float = Field(

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from monohazard.bench.run import _config_path, _score_scene, default_cache
+from monohazard.sim.suites import SUITE_RENDER, cache_key
 
 
 def _false_alarm_cells(run_dir: Path, threshold: float) -> tuple[int, int]:
@@ -48,7 +49,17 @@ def main() -> None:
     cache = default_cache()
     dirs = []
     for s in a.seeds.split(","):
-        found = sorted(cache.glob(f"random_{int(s)}_*"))
+        # the train suite's own render if its key is cached, else the seed's first render: other renders
+        # of the seed (e.g. frame-rate variants) share the name prefix and must not be picked by name order
+        d = cache / cache_key("random", int(s), SUITE_RENDER["train"])
+        found = (
+            [d]
+            if (d / ".complete").exists()
+            else sorted(
+                (p for p in cache.glob(f"random_{int(s)}_*") if (p / ".complete").exists()),
+                key=lambda p: (p / ".complete").stat().st_mtime,
+            )
+        )
         if not found:
             raise SystemExit(f"bench_overhang_subset: no rendered scene for seed {s} in {cache}")
         dirs.append(found[0])

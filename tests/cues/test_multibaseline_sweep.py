@@ -315,7 +315,9 @@ def _drop_recall(total: dict[HazardClass, NDArray]) -> tuple[float, int]:
 
 
 def test_drive_marks_the_drop_and_the_table_top() -> None:
-    cue = MultiBaselineSweepCue(MultiBaselineSweepConfig(), SETUP)
+    # a top 25 cm under the camera is read with a footprint std of ~0.15 m: above the default 0.1
+    cfg = MultiBaselineSweepConfig.model_validate({"evidence": {"max_footprint_sigma": 0.2}})
+    cue = MultiBaselineSweepCue(cfg, SETUP)
     total = _drive(cue, 10.0, 1.2)
     recall, false = _drop_recall(total)
     assert recall >= 0.5, recall
