@@ -19,6 +19,7 @@ from monohazard.bench.score import (
     OBSTACLE,
     OUTSIDE,
     OVERHANG,
+    SCORER_VERSION,
     ClassScore,
     DetectionTracker,
     GroundTruth,
@@ -30,7 +31,7 @@ from monohazard.bench.score import (
 from monohazard.config import LoadedConfig, load_config
 from monohazard.errors import ConfigError, MonohazardError
 from monohazard.fusion.pipeline import FrameResult, HazardPipeline
-from monohazard.fusion.runner import run_sequence
+from monohazard.fusion.runner import NoFrameProcessedError, run_sequence
 from monohazard.io.sequence import Sequence
 
 log = logging.getLogger(__name__)
@@ -47,8 +48,13 @@ def default_cache() -> Path:
 class ConfigResult:
     name: str
     scenes: list[SceneScore] = field(default_factory=list)
+    #: mean wall-clock ms per frame of each stage, and fps = 1000 / their sum (output excluded)
     ms_per_frame: dict[str, float] = field(default_factory=dict)
     fps: float = 0.0
+    #: the same from the pipeline thread's CPU time (``StageTimer.cpu``): what a core spends,
+    #: whatever else the machine runs (the bench table's fps column)
+    cpu_ms_per_frame: dict[str, float] = field(default_factory=dict)
+    cpu_fps: float = 0.0
     frames: int = 0
     errors: list[str] = field(default_factory=list)
     #: per class, per scene: (scene, flat cell indices, log-odds, labels) for calibration
@@ -93,7 +99,12 @@ def score_run(
     track_every: int = 1,
     on_frame: Callable[[HazardPipeline, FrameResult], None] | None = None,
 ) -> tuple[SceneScore, dict[str, Any]]:
-    """Run one configuration on one rendered scene and score it (``on_frame`` is called after scoring hooks)."""
+    """Run one configuration on one rendered scene and score it (``on_frame`` is called after scoring hooks).
+
+    Observed cells come from every frame of the scene with a ground-truth pose, whether the run
+    processed it or refused it (docs/BENCHMARK.md): a refused frame's hazards count as missed.
+    A run that refused every frame is scored with empty maps (every positive a miss).
+    """
     gt = GroundTruth.load(scene_dir)
     seq = Sequence(scene_dir)
     if seq.groundtruth is None:
@@ -102,6 +113,7 @@ def score_run(
     mounting = loaded.config.mounting.resolve(seq.mounting())
     views = ViewAccumulator(gt, camera, mounting)
     det = DetectionTracker(gt)
+    processed: set[int] = set()
     cam_T_base = mounting.cam_T_base
     state: dict[str, Any] = {}
     lp = loaded.config.grid.lethal_probability
@@ -110,13 +122,13 @@ def score_run(
     def track(pipe: HazardPipeline, res: FrameResult) -> None:
         if on_frame is not None:
             on_frame(pipe, res)
+        processed.add(res.index)
         P, ok = seq.groundtruth.at([res.stamp])  # type: ignore[union-attr]
         if not ok[0]:
             return
         world_T_base = P[0] @ cam_T_base
         if "world_T_odom" not in state:
             state["world_T_odom"] = world_T_base @ np.linalg.inv(res.odom_T_base)
-        vis = views.add(world_T_base)
         if gt.drop_edges and res.index % track_every == 0:
             from monohazard.cues.base import HazardClass
 
@@ -129,15 +141,27 @@ def score_run(
                 state["world_T_odom"],
                 False,
             )
-            det.update(world_T_base, vis, lethal.astype(bool))
+            det.update(world_T_base, views.visible(world_T_base), lethal.astype(bool))
 
-    summary = run_sequence(scene_dir, loaded, out_dir, on_frame=track)
-    if summary.exit_signal is not None:
+    try:
+        summary = run_sequence(scene_dir, loaded, out_dir, on_frame=track)
+    except NoFrameProcessedError:
+        summary = None  # every frame refused: scored below with empty maps
+    if summary is not None and summary.exit_signal is not None:
         # the run wrote its partial maps; a score of them must not be stored as the scene's
         raise BenchInterruptedError(f"{scene_dir.name}: run interrupted by signal {summary.exit_signal} (not scored)")
-    final = np.load(out_dir / "final.npz")
-    if "world_T_odom" not in state:
+    stamps = [e.stamp for e in seq.entries]
+    P_all, ok_all = seq.groundtruth.at(stamps)
+    if not ok_all.any():
         raise ConfigError(scene_dir, "no frame had a ground-truth pose")
+    for world_T_cam in P_all[ok_all]:
+        views.add(world_T_cam @ cam_T_base)
+    seen, seen_overhang = views.seen, views.seen_overhang
+    if "world_T_odom" in state:
+        final = dict(np.load(out_dir / "final.npz"))
+        world_T_odom = state["world_T_odom"]
+    else:  # nothing processed (or no processed frame had a pose): nothing lethal, nothing known
+        final, world_T_odom = _empty_final(gt), np.eye(4)
     lethal = {}
     for name in ("dropoff", "overhang"):
         lethal[name] = sample_run_grid(
@@ -145,27 +169,49 @@ def score_run(
             final[f"{name}_logodds"] >= thr,
             float(final["resolution"]),
             tuple(final["origin_xy"]),
-            state["world_T_odom"],
+            world_T_odom,
             False,
         ).astype(bool)
-    s = score_maps(gt, lethal, views.seen, scene=scene_dir.name)
+    s = score_maps(gt, lethal, seen, scene=scene_dir.name, seen_overhang=seen_overhang)
     s.detection_distance = det.distance
-    cells = calibration_cells(gt, final, views.seen, state["world_T_odom"])
-    return s, {"ms_per_frame": summary.ms_per_frame, "fps": summary.fps, "frames": summary.frames, "cells": cells}
+    s.frames_processed = len(processed)
+    s.frames_refused = int(sum(1 for e, ok in zip(seq.entries, ok_all, strict=True) if ok and e.index not in processed))
+    cells = calibration_cells(gt, final, seen, world_T_odom, seen_overhang)
+    ms = summary.ms_per_frame if summary is not None else {}
+    cpu_ms = summary.cpu_ms_per_frame if summary is not None else {}
+    frames = summary.frames if summary is not None else 0
+    fps = summary.fps if summary is not None else 0.0
+    return s, {"ms_per_frame": ms, "cpu_ms_per_frame": cpu_ms, "fps": fps, "frames": frames, "cells": cells}
+
+
+def _empty_final(gt: GroundTruth) -> dict[str, Any]:
+    """``final.npz``-shaped maps of a run that processed nothing: all log-odds 0 (unknown)."""
+    z = np.zeros(gt.codes.shape, np.float32)
+    return {
+        "dropoff_logodds": z,
+        "overhang_logodds": z,
+        "resolution": np.float64(gt.resolution),
+        "origin_xy": np.asarray(gt.origin_xy, np.float64),
+    }
 
 
 def calibration_cells(
-    gt: GroundTruth, final: Any, seen: NDArray[np.bool_], world_T_odom: NDArray[np.float64]
+    gt: GroundTruth,
+    final: Any,
+    seen: NDArray[np.bool_],
+    world_T_odom: NDArray[np.float64],
+    seen_overhang: NDArray[np.bool_] | None = None,
 ) -> dict[str, tuple[NDArray[np.int64], NDArray[np.float32], NDArray[np.bool_]]]:
     """Per class: flat indices of the evaluated ground-truth cells, the map's log-odds there, labels.
 
-    Evaluated cells: observed (docs/BENCHMARK.md) and not obstacle / outside. Label: the cell's
-    ground truth is that class (``dropoff``: any floor below the drop threshold).
+    Evaluated cells: observed (docs/BENCHMARK.md; for the overhang class ``seen_overhang``, which
+    differs from ``seen`` on the footprint cells only) and not obstacle / outside. Label: the
+    cell's ground truth is that class (``dropoff``: any floor below the drop threshold).
     """
-    care = seen & (gt.codes != OBSTACLE) & (gt.codes != OUTSIDE)
-    idx = np.flatnonzero(care)
     out = {}
     for name, code in (("dropoff", DROPOFF), ("overhang", OVERHANG)):
+        observed = seen if name == "dropoff" or seen_overhang is None else seen_overhang
+        idx = np.flatnonzero(observed & (gt.codes != OBSTACLE) & (gt.codes != OUTSIDE))
         L = sample_run_grid(
             gt,
             np.asarray(final[f"{name}_logodds"], np.float32),
@@ -199,14 +245,28 @@ def _config_path(spec: str) -> Path:
 
 
 def _score_scene(
-    scene_dir: Path, name_of: str, configs: list[tuple[str, str]], out: Path, threads: int | None
+    scene_dir: Path,
+    name_of: str,
+    configs: list[tuple[str, str]],
+    out: Path,
+    threads: int | None,
+    variant: dict[str, Any] | None = None,
+    base: str | None = None,
 ) -> list[tuple[str, SceneScore | str, dict[str, Any]]]:
-    """Every configuration on one scene (runs in a worker process with ``--jobs``)."""
+    """Every configuration on one scene (runs in a worker process with ``--jobs``).
+
+    ``variant``: render parameters this render overrides (``{"fps": 10.0}``); they replace the
+    scene's recorded factors of the same name. ``base``: the scene's label without the variant
+    (factor ``scene``, so that variants of one scene can be paired).
+    """
     if threads is not None:
         import cv2
 
         cv2.setNumThreads(threads)
     factors = scene_factors(scene_dir)
+    factors.update(variant or {})
+    if base is not None:
+        factors["scene"] = base
     rows: list[tuple[str, SceneScore | str, dict[str, Any]]] = []
     for n, path in configs:
         run_dir = out / n / name_of
@@ -228,10 +288,11 @@ def _score_scene(
 
 
 def _score_key(scene_dir: Path, config: Path) -> str:
-    """Identity of a scored run: the rendered scene (its cache name) and the config's text."""
+    """Identity of a scored run: the scorer's version, the rendered scene (its cache name) and the config's text."""
     import hashlib
 
-    h = hashlib.sha1(config.read_bytes())
+    h = hashlib.sha1(f"scorer {SCORER_VERSION}\n".encode())
+    h.update(config.read_bytes())
     h.update(scene_dir.resolve().name.encode())
     return h.hexdigest()[:16]
 
@@ -264,6 +325,8 @@ def _load_score(run_dir: Path, key: str) -> tuple[SceneScore, dict[str, Any]] | 
         free_observed=d["free_observed"],
         detection_distance=d["detection_distance"],
         factors=d["factors"],
+        frames_processed=d.get("frames_processed", 0),
+        frames_refused=d.get("frames_refused", 0),
     )
     info = dict(doc["info"])
     info["cells"] = {c: (z[f"{c}_idx"], z[f"{c}_L"], z[f"{c}_y"]) for c in ("dropoff", "overhang") if f"{c}_idx" in z}
@@ -278,13 +341,16 @@ def run_bench(
     threads: int | None = None,
     max_scenes: int | None = None,
     jobs: int = 1,
+    variants: list[dict[str, Any]] | None = None,
 ) -> list[ConfigResult]:
     """Render (or reuse) the suite, run every configuration on every scene, score them.
 
     ``jobs`` > 1 renders the missing scenes and scores the scenes in that many processes
-    (per-stage timings are then measured with the processes sharing the cores).
+    (per-stage timings are then measured with the processes sharing the cores). ``variants``
+    (e.g. one ``{"fps": f}`` per frame rate) renders and scores every scene once per variant
+    instead of the suite's own variants (:func:`monohazard.sim.suites.suite_runs`).
     """
-    from monohazard.sim.suites import SUITE_RENDER, ensure_scene, ensure_suite, suite
+    from monohazard.sim.suites import ensure_scene, ensure_suite, suite_runs
 
     names = config_names or available_configs()
     results: list[ConfigResult] = []
@@ -300,25 +366,25 @@ def run_bench(
             continue
         ok.append((n, str(path)))
         results.append(ConfigResult(name=n))
-    scenes = suite(suite_name)[:max_scenes]
+    runs = suite_runs(suite_name, max_scenes, variants)
     cache_dir = cache or default_cache()
     by_name = {r.name: r for r in results}
     t0 = time.perf_counter()
     if jobs > 1:
-        dirs = ensure_suite(suite_name, cache_dir, jobs=jobs, max_scenes=max_scenes)
+        dirs = ensure_suite(suite_name, cache_dir, jobs=jobs, max_scenes=max_scenes, variants=variants)
     else:
-        dirs = [ensure_scene(k, s, cache_dir, **SUITE_RENDER.get(suite_name, {})) for k, s in scenes]
+        dirs = [ensure_scene(r.kind, r.seed, cache_dir, **r.render) for r in runs]
     log.info("suite %s ready in %.1f s", suite_name, time.perf_counter() - t0)
-    labels = [f"{k}_{s}" for k, s in scenes]
+    args = [(d, r.label, ok, out, threads, r.variant, r.base) for d, r in zip(dirs, runs, strict=True)]
     if jobs > 1:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
-            futs = [pool.submit(_score_scene, d, lab, ok, out, threads) for d, lab in zip(dirs, labels, strict=True)]
+            futs = [pool.submit(_score_scene, *a) for a in args]
             per_scene = [f.result() for f in futs]
     else:
-        per_scene = [_score_scene(d, lab, ok, out, threads) for d, lab in zip(dirs, labels, strict=True)]
+        per_scene = [_score_scene(*a) for a in args]
     for rows in per_scene:
         for n, s, info in rows:
             r = by_name[n]
@@ -331,12 +397,21 @@ def run_bench(
             r.frames += info["frames"]
             for k, v in info["ms_per_frame"].items():
                 r.ms_per_frame[k] = r.ms_per_frame.get(k, 0.0) + v * info["frames"]
+            for k, v in info.get("cpu_ms_per_frame", {}).items():
+                r.cpu_ms_per_frame[k] = r.cpu_ms_per_frame.get(k, 0.0) + v * info["frames"]
     for r in results:
         if r.frames:
             r.ms_per_frame = {k: v / r.frames for k, v in r.ms_per_frame.items()}
-            total = sum(v for k, v in r.ms_per_frame.items() if k != "output")
-            r.fps = 1000.0 / total if total > 0 else 0.0
+            r.cpu_ms_per_frame = {k: v / r.frames for k, v in r.cpu_ms_per_frame.items()}
+            r.fps = _fps(r.ms_per_frame)
+            r.cpu_fps = _fps(r.cpu_ms_per_frame)
     return results
+
+
+def _fps(ms_per_frame: dict[str, float]) -> float:
+    """1000 / the summed per-frame ms of the pipeline's stages (writing outputs excluded)."""
+    total = sum(v for k, v in ms_per_frame.items() if k != "output")
+    return 1000.0 / total if total > 0 else 0.0
 
 
 def _f(v: float | None, pct: bool = False, nd: int = 2) -> str:
@@ -359,12 +434,13 @@ def format_table(results: list[ConfigResult], oracle: str = "oracle", threads: i
     )
     head = (
         "| configuration | drop R | drop P | drop F1 | over R | over P | over F1 | false alarms | "
-        f"detect dist (m) | edges found | F1 / oracle | fps ({fps_label}) | ms/frame by stage |"
+        f"detect dist (m) | edges found | F1 / oracle | fps from CPU time ({fps_label}) | fps wall clock | "
+        "CPU ms/frame by stage |"
     )
-    lines = [head, "|" + "---|" * 13]
+    lines = [head, "|" + "---|" * 14]
     for r in results:
         if not r.scenes:
-            lines.append(f"| {r.name} | not run: {'; '.join(r.errors)[:120]} |" + " |" * 11)
+            lines.append(f"| {r.name} | not run: {'; '.join(r.errors)[:120]} |" + " |" * 12)
             continue
         dr, dp, df = r.micro("dropoff")
         orr, op, of = r.micro("overhang")
@@ -373,11 +449,12 @@ def format_table(results: list[ConfigResult], oracle: str = "oracle", threads: i
         fs = [f for f in (df, of) if f is not None]
         rel = (float(np.mean(fs)) / ref_f1) if fs and ref_f1 else None
         stages = ", ".join(
-            f"{k} {v:.1f}" for k, v in sorted(r.ms_per_frame.items(), key=lambda kv: -kv[1]) if v >= 0.05
+            f"{k} {v:.1f}" for k, v in sorted(r.cpu_ms_per_frame.items(), key=lambda kv: -kv[1]) if v >= 0.05
         )
         lines.append(
             f"| {r.name} | {_f(dr)} | {_f(dp)} | {_f(df)} | {_f(orr)} | {_f(op)} | {_f(of)} | "
-            f"{_f(fa, pct=True, nd=3)} | {_f(dd, nd=1)} | {nf}/{ne} | {_f(rel)} | {r.fps:.1f} | {stages} |"
+            f"{_f(fa, pct=True, nd=3)} | {_f(dd, nd=1)} | {nf}/{ne} | {_f(rel)} | {r.cpu_fps:.1f} | {r.fps:.1f} | "
+            f"{stages} |"
         )
     return "\n".join(lines)
 
@@ -392,6 +469,8 @@ def write_json(results: list[ConfigResult], path: Path, breakdown: list[dict[str
                 "frames": r.frames,
                 "fps": r.fps,
                 "ms_per_frame": r.ms_per_frame,
+                "cpu_fps": r.cpu_fps,
+                "cpu_ms_per_frame": r.cpu_ms_per_frame,
                 "errors": r.errors,
                 "dropoff": dict(zip(("recall", "precision", "f1"), r.micro("dropoff"), strict=True)),
                 "overhang": dict(zip(("recall", "precision", "f1"), r.micro("overhang"), strict=True)),
