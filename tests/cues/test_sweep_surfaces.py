@@ -158,6 +158,8 @@ def test_a_table_top_is_overhang_and_a_box_is_not() -> None:
 def test_config_errors() -> None:
     with pytest.raises(ValidationError, match="max_slope_deg"):
         SweepSurfacesConfig(max_slope_deg=45.0)
+    with pytest.raises(ValidationError, match="solid_rows must be odd"):
+        SweepSurfacesConfig(solid_rows=4)
     with pytest.raises(ValidationError, match="extra"):
         MultiBaselineSweepConfig.model_validate({"evidence": {"surfaces": {"slope": 3}}})
 
