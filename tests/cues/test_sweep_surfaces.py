@@ -12,6 +12,7 @@ from monohazard.cues.base import CueObservation, CueSetup, FrameContext, HazardC
 from monohazard.cues.multibaseline_sweep import MultiBaselineSweepConfig, MultiBaselineSweepCue
 from monohazard.cues.sweep_surfaces import (
     SweepSurfacesConfig,
+    carve_band,
     footprint_range,
     overhang_readings,
     slope_support,
@@ -19,6 +20,7 @@ from monohazard.cues.sweep_surfaces import (
 from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera
 from monohazard.geometry.transforms import invert, make_transform
+from monohazard.grids.height_filter import HeightFilter
 from monohazard.grids.window import GridWindow
 from monohazard.odometry.base import MotionEstimate
 from tests.cues.synth import HPlane, Scene, render
@@ -241,3 +243,45 @@ def test_a_rendered_up_ramp_gives_no_overhang_and_a_table_top_does() -> None:
     in_table = (xs >= x0 - 0.05) & (xs <= x1 + 0.05) & (ys >= y0 - 0.05) & (ys <= y1 + 0.05)
     assert over[in_table].sum() >= 10
     assert over[~in_table].sum() <= 0.1 * over[in_table].sum()
+
+
+def test_a_band_cell_seen_through_is_emptied_and_one_seen_as_itself_is_kept() -> None:
+    cam = PinholeCamera.from_fov(200, 240, 65.0)
+    btc = MOUNTING.base_T_cam
+    pose = _pose(0.0)
+    band = HeightFilter()
+    band.align(WINDOW)
+    xs, ys = WINDOW.centers()
+    # two cells 2 m ahead with a surface at 0.5 m: where does the ray through (x, y, 0.5) land in the image?
+    cells = []
+    for y in (0.0, 0.5):
+        flat = int(np.argmin(np.hypot(xs - 2.0, ys - y)))
+        cells.append(flat)
+        band.update(np.array([flat]), np.array([0.5]), np.array([1e-4]))
+    cam_T_base = invert(btc)
+    row0 = 100
+    r_img = np.full((cam.height - row0, cam.width), np.nan)
+    pix = []
+    for flat in cells:
+        P = cam_T_base[:3, :3] @ np.array([xs.reshape(-1)[flat], ys.reshape(-1)[flat], 0.5]) + cam_T_base[:3, 3]
+        u, v = round(cam.fx * P[0] / P[2] + cam.cx), round(cam.fy * P[1] / P[2] + cam.cy)
+        pix.append((v - row0, u))
+    # the first cell's pixel sees the floor 4 m away (through the claimed surface), the second's the surface itself
+    r_img[pix[0]] = 4.0
+    r_img[pix[1]] = 2.02
+    acc = np.isfinite(r_img)
+    r_fp = r_img[acc]
+    carved = carve_band(
+        band, WINDOW, pose, btc, cam, acc, r_fp, np.full(r_fp.shape, 0.05), row0, max_range=4.0, config=CFG
+    )
+    assert list(carved) == [cells[0]]
+    assert not np.isfinite(band.mu.reshape(-1)[cells[0]]) and band.n.reshape(-1)[cells[0]] == 0
+    assert np.isfinite(band.mu.reshape(-1)[cells[1]])
+    # off: nothing is carved
+    off = SweepSurfacesConfig(carve=False)
+    assert (
+        carve_band(
+            band, WINDOW, pose, btc, cam, acc, r_fp, np.full(r_fp.shape, 0.05), row0, max_range=4.0, config=off
+        ).size
+        == 0
+    )
