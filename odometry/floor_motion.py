@@ -217,12 +217,18 @@ class _Hypotheses:
 
 
 def _floor_correspondences(
-    camera: PinholeCamera, base_T_cam: FloatArray, prev_uv: FloatArray, curr_uv: FloatArray, max_range: float
+    camera: PinholeCamera,
+    base_T_cam: FloatArray,
+    prev_uv: FloatArray,
+    curr_uv: FloatArray,
+    max_range: float,
+    base_T_curr_cam: FloatArray | None = None,
 ) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:
     """Indices (n,) of matches on the floor within ``max_range`` in both frames, their floor points (n, 2) in the
-    current base (``a``) and in the previous base (``b``), metres."""
+    current base (``a``) and in the previous base (``b``), metres (``base_T_curr_cam``: the current camera's
+    mounting when it differs from the previous one's ``base_T_cam``)."""
     P_prev, ok_p = ground_points(camera, base_T_cam, prev_uv)
-    P_curr, ok_c = ground_points(camera, base_T_cam, curr_uv)
+    P_curr, ok_c = ground_points(camera, base_T_cam if base_T_curr_cam is None else base_T_curr_cam, curr_uv)
     ok = ok_p & ok_c
     ok[ok] &= (np.hypot(P_prev[ok, 0], P_prev[ok, 1]) < max_range) & (
         np.hypot(P_curr[ok, 0], P_curr[ok, 1]) < max_range
@@ -381,18 +387,21 @@ def _refine_pitched(
     uv_curr: FloatArray,
     params: FloorParams,
     loose_threshold: float,
+    pitch_init: float | None = None,
 ) -> tuple[FloatArray, float, FloatArray, BoolArray, FloatArray] | None:
     """4-DOF Gauss-Newton (x, y, yaw, pitch) from the RANSAC winner ``T0`` (3, 3) and ``pitch_prev``.
 
     The first rounds use the matches within ``loose_threshold`` px of ``T0`` (which allowed for the pitch
     step), the later ones the matches within ``params.ransac_threshold`` of the current estimate. Whitened
-    least squares: image residuals / pixel_sigma and the pitch-step prior (p - p_prev) / pitch_step_sigma.
+    least squares: image residuals / pixel_sigma and the pitch-step prior (p - p_0) / pitch_step_sigma, p_0 =
+    ``pitch_init`` (the current camera's predicted pitch; default ``pitch_prev``).
 
     Returns (T (3, 3), pitch, squared residuals (n,), inliers (n,), covariance (3, 3) of (x, y, yaw) as a
     right perturbation), or None when fewer than ``min_inliers`` matches support it.
     """
     model = _PitchedFloorModel(camera, base_T_cam, pitch_prev, uv_prev, uv_curr)
-    theta = np.array([*se2_params(T0), pitch_prev], dtype=np.float64)
+    p0 = pitch_prev if pitch_init is None else pitch_init
+    theta = np.array([*se2_params(T0), p0], dtype=np.float64)
     r = model.residuals(theta)
     e2 = np.sum(r * r, axis=1)
     active = np.nan_to_num(e2, nan=np.inf) < loose_threshold**2
@@ -405,9 +414,9 @@ def _refine_pitched(
         r, J = model.linearise(theta)
         Ja = J[active].reshape(-1, 4) / sig
         ra = r[active].reshape(-1) / sig
-        # prior row on the pitch step: (p - p_prev) / sigma_step
+        # prior row on the pitch step: (p - p_0) / sigma_step
         jp = np.array([0.0, 0.0, 0.0, 1.0 / params.pitch_step_sigma])
-        rp = (theta[3] - pitch_prev) / params.pitch_step_sigma
+        rp = (theta[3] - p0) / params.pitch_step_sigma
         # normal equations: (J^T J + jp jp^T) delta = -(J^T r + jp rp)
         info = Ja.T @ Ja + np.outer(jp, jp)
         g = Ja.T @ ra + jp * rp
@@ -484,6 +493,7 @@ def fit_floor_motion(
     weights: FloatArray | None = None,
     flow_scale_px: float | None = None,
     pitch_prev: float = 0.0,
+    pitch_curr: float | None = None,
 ) -> FloorFit:
     """Metric planar motion from pixel matches on the floor, or the reason there is none.
 
@@ -517,6 +527,10 @@ def fit_floor_motion(
     pitch_prev : float
         The previous camera's pitch relative to the mounting, rad (:func:`pitched_base_T_cam`); with
         ``params.estimate_pitch`` the fit also estimates the current camera's (``PlanarMotion.pitch``).
+    pitch_curr : float, optional
+        The current camera's predicted pitch (rad; default ``pitch_prev``): the RANSAC places the current camera
+        there and the pitch-step prior is centred on it (a wide baseline, e.g. to an anchor frame, spans a
+        nod's whole swing).
     """
     need = params.min_inliers
     if len(prev_uv) < need:
@@ -525,7 +539,9 @@ def fit_floor_motion(
     # the previous one's pitch and allows the pitch step in its inlier distance (the refinement estimates it)
     pitch_prev = pitch_prev if params.estimate_pitch else 0.0
     bTc = pitched_base_T_cam(np.asarray(base_T_cam, dtype=np.float64), pitch_prev)
-    idx, a, b = _floor_correspondences(camera, bTc, prev_uv, curr_uv, params.max_range)
+    p_curr = pitch_prev if pitch_curr is None or not params.estimate_pitch else pitch_curr
+    bTc_curr = bTc if p_curr == pitch_prev else pitched_base_T_cam(np.asarray(base_T_cam, np.float64), p_curr)
+    idx, a, b = _floor_correspondences(camera, bTc, prev_uv, curr_uv, params.max_range, bTc_curr)
     n = idx.size
     if n < need:
         return FloorFit(None, f"{n} matches on the floor within {params.max_range:.1f} m, need {need}", floor_points=n)
@@ -567,7 +583,7 @@ def fit_floor_motion(
         return FloorFit(None, reason, gated_out=gated, floor_points=n)
     T0 = T
     T, r2, inl = _refine_kabsch(T0, a, b, uv_prev, H, strict, prediction)
-    pitch = pitch_prev
+    pitch = p_curr
     cov: FloatArray | None = None
     if params.estimate_pitch:
         pitched = _refine_pitched(
@@ -579,6 +595,7 @@ def fit_floor_motion(
             curr_uv[idx],
             strict,
             params.ransac_threshold,
+            p_curr,
         )
         # the 4-DOF fit replaces the planar one when it explains at least as many matches and stays in the gate
         if (

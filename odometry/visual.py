@@ -58,7 +58,8 @@ from pydantic import Field
 
 from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera, floor_homography
-from monohazard.geometry.transforms import make_transform, rot_y, se2, se2_params, se3_from_se2
+from monohazard.geometry.transforms import make_transform, rot_y, se2, se2_from_se3, se2_params, se3_from_se2
+from monohazard.odometry.anchor import Anchor, AnchorParams, fit_to_anchor, make_anchor
 from monohazard.odometry.base import MotionEstimate
 from monohazard.odometry.errors import OdometryError
 from monohazard.odometry.features import FeatureParams, KltFrontEnd, make_front_end
@@ -153,6 +154,11 @@ class VisualOdometryConfig(FeatureParams):
         gt=0,
         description="time constant, s, with which the pitch estimate returns to the mounting's (its frame-to-frame "
         "steps are well measured, its absolute value only weakly: the decay bounds its drift)",
+    )
+    anchor: AnchorParams = Field(
+        default_factory=AnchorParams,
+        description="measure each frame directly against an anchor frame (odometry.anchor): relative poses over "
+        "the sweep's baselines without chained per-frame errors",
     )
     prior: MotionPriorParams = Field(default_factory=MotionPriorParams)
     lag: float = Field(default=1.0, gt=0, description="fixed-lag smoother window, s")
@@ -285,6 +291,7 @@ class VisualOdometry:
         self._inlier_px = float("nan")  # the inlier distance of the last fit, px (nan: bootstrap, motion-relative)
         self._last_measured_stamp = -np.inf
         self._pitch = 0.0  # rad, the last frame's camera pitch relative to the mounting
+        self._anchor: Anchor | None = None
 
     # -- wheel odometry hook -------------------------------------------------------------------
 
@@ -536,6 +543,75 @@ class VisualOdometry:
             )
         return ""
 
+    def _anchored(self, frame: Frame, planar: FloatArray, reason: str) -> tuple[FloatArray, str, dict[str, float]]:
+        """The planar pose (4, 4) measured against the anchor frame, the frame's invalid reason, diagnostics.
+
+        With an anchor, the anchor's corners are fitted into this frame (:func:`fit_to_anchor`); a fit that
+        agrees with the frame-to-frame chain (``anchor.agree_xy`` / ``agree_yaw``) replaces the chained pose
+        and the pitch; one that disagrees leaves the frame unvouched and drops the anchor. Frames the chain
+        refused are not fitted (the anchor never vouches for a frame on its own: on a hand-held camera with
+        0.1 px of floor parallax per frame it would invent motion); the next vouched frame is measured against
+        the anchor again, so a refused stretch does not enter the relative poses. A new anchor is taken on a vouched frame when there is none, the
+        camera moved ``anchor.max_travel`` from it or too few of its corners were fitted.
+        """
+        ap = self.config.anchor
+        info: dict[str, float] = {"anchored": 0.0}
+        if not ap.enabled or self.band.rows == 0:
+            return planar, reason, info
+        a = self._anchor
+        renew = a is None
+        pred = np.eye(3) if a is None else se2_from_se3(np.linalg.inv(a.odom_T_planar) @ planar)  # anchor_T_curr
+        if a is not None and float(np.hypot(pred[0, 2], pred[1, 2])) >= ap.max_travel:
+            # the anchor is already a whole anchor span back (fast motion per frame): nothing to gain, take a new one
+            a, renew = None, True
+        if a is not None and not reason:
+            af = fit_to_anchor(
+                a,
+                frame.gray,
+                self.mask,
+                self.camera,
+                self.base_T_cam,
+                pred,
+                self._pitch,
+                self.floor_params,
+                ap,
+                self.config.klt_window,
+                self.config.klt_levels,
+                self._rng,
+            )
+            m = af.fit.motion
+            info["anchor_tracked"] = float(af.tracked)
+            if m is None:
+                renew = True
+            else:
+                d = np.subtract(se2_params(m.prev_T_curr), se2_params(pred))
+                d[2] = np.arctan2(np.sin(d[2]), np.cos(d[2]))
+                info["anchor_dx_mm"] = 1e3 * float(d[0])
+                info["anchor_inliers"] = float(m.inliers.sum())
+                if np.hypot(d[0], d[1]) > ap.agree_xy or abs(d[2]) > ap.agree_yaw:
+                    self._anchor = None
+                    off = 1e3 * float(np.hypot(d[0], d[1]))
+                    why = f"the anchor fit disagrees with the frame-to-frame chain by {off:.0f} mm / "
+                    return planar, reason or why + f"{np.degrees(d[2]):+.2f} deg", info
+                planar = a.odom_T_planar @ se3_from_se2(m.prev_T_curr)
+                self._pitch = m.pitch
+                reason = ""
+                info["anchored"] = 1.0
+                moved = float(np.hypot(m.prev_T_curr[0, 2], m.prev_T_curr[1, 2]))
+                renew = moved >= ap.max_travel or int(m.inliers.sum()) < ap.min_tracked
+        if renew and not reason:
+            self._anchor = make_anchor(
+                frame.index,
+                frame.gray,
+                self.mask,
+                planar,
+                self._pitch,
+                ap,
+                self.config.klt_quality,
+                self.config.klt_min_distance,
+            )
+        return planar, reason, info
+
     def update(self, frame: Frame) -> MotionEstimate:
         """Track floor features into this frame and smooth the motion since the previous frame.
 
@@ -582,10 +658,15 @@ class VisualOdometry:
         self._pitch = (self._pitch if meas is None else meas.pitch) * float(np.exp(-dt / cfg.pitch_memory))
         # the base pose carries the camera's pitch, as a 6-DOF ground truth does (odom_T_cam = odom_T_base base_T_cam):
         # prev_T_curr = R_y(p_prev)^-1 D R_y(p_curr) ; odom_T_curr = odom_T_prev prev_T_curr
-        self._odom_T_planar = self._odom_T_planar @ se3_from_se2(D)
-        prev_T_curr = _pitch_transform(-pitch_prev) @ se3_from_se2(D) @ _pitch_transform(self._pitch)
-        self._odom_T_base = self._odom_T_planar @ _pitch_transform(self._pitch)
+        prev_planar = self._odom_T_planar
+        planar = prev_planar @ se3_from_se2(D)
         reason = self._invalid_reason(fit, prev_uv, curr_uv, flow_px, disagreement)
+        planar, reason, anchor_info = self._anchored(frame, planar, reason)
+        self._odom_T_planar = planar
+        prev_T_curr = (
+            _pitch_transform(-pitch_prev) @ np.linalg.inv(prev_planar) @ planar @ _pitch_transform(self._pitch)
+        )
+        self._odom_T_base = self._odom_T_planar @ _pitch_transform(self._pitch)
         info = {
             "floor_matches": float(len(prev_uv)),
             "floor_points": float(fit.floor_points),
@@ -597,6 +678,7 @@ class VisualOdometry:
             "wheel": float(wheel is not None),
             "pitch_deg": float(np.degrees(self._pitch)),
             "inlier_distance_px": self._inlier_px,
+            **anchor_info,
         }
         if meas is None and cfg.on_failure == "raise":
             raise OdometryError(self.name, frame.index, reason)

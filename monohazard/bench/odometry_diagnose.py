@@ -2,7 +2,7 @@
 
 Usage::
 
-    python -m monohazard.bench.odometry_diagnose SEQ [SEQ ...] [--set '{"klt_window": 15}']
+    python -m monohazard.bench.odometry_diagnose SEQ [SEQ ...] [--set '{"klt_window": 15}'] [--keyframes]
 
 For each sequence: frames, valid (vouched) increments, the RMS forward (x) and yaw error of the valid
 increments against the ground-truth base increments (``groundtruth.txt`` through ``mounting.yaml``, so a
@@ -10,6 +10,13 @@ nodding camera's ground truth includes its nod), the same for the refused ones (
 predictions), the VO's CPU time per frame (``time.thread_time`` around ``update``) and the most common
 refusal reasons (numbers replaced by ``#``). This is the table behind BENCHMARKS.md "Visual odometry,
 session 3".
+
+With ``--keyframes`` it also scores what the multi-baseline sweep would see: keyframes every
+``spacing`` m of vouched travel (:class:`~monohazard.cues.keyframes.KeyframeBuffer`, fed only vouched
+frames, as the sweep is), and for each keyframe-due frame the references' relative camera pose
+against the ground truth: forward translation error (mm), pitch error (mrad) and the height error
+a floor point 3 m ahead would get from them (``dz = h e_x / d + d e_pitch``, m, the drop-off a
+wrong pose fakes), split by whether a refused frame lies between reference and current frame (session 4).
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from monohazard.cues.keyframes import KeyframeBuffer, KeyframeConfig
 from monohazard.geometry.transforms import invert
 from monohazard.io.sequence import Sequence
 from monohazard.odometry.visual import VisualOdometry, VisualOdometryConfig
@@ -37,7 +45,66 @@ def _rms(a: FloatArray) -> float:
     return float(np.sqrt(np.mean(a**2))) if a.size else float("nan")
 
 
-def diagnose(seq_dir: Path, config: VisualOdometryConfig) -> dict[str, object]:
+def _faked_height(
+    refcam_T_cam_est: FloatArray, refcam_T_cam_true: FloatArray, base_T_cam: FloatArray, d: float
+) -> float:
+    """Height (m) of the horizontal plane on which a floor point ``d`` m ahead of the current base matches its true
+    reference pixel under the estimated relative pose: the drop (< 0) or step a pose error fakes there."""
+    btc = np.asarray(base_T_cam, np.float64)
+    C = btc[:3, 3]
+    F = np.array([d, 0.0, 0.0])
+    cam_T_base = invert(btc)
+
+    def project(refcam_T_cam: FloatArray, X_base: FloatArray) -> FloatArray:
+        q = refcam_T_cam @ cam_T_base @ np.append(X_base, 1.0)
+        return np.asarray(q[:2] / q[2], np.float64)
+
+    target = project(refcam_T_cam_true, F)
+    zs = np.linspace(-0.6, 0.6, 1201)
+    # the current pixel's ray at height z: X(z) = C + s (F - C), s = (C_z - z) / C_z
+    err = [float(np.sum((project(refcam_T_cam_est, C + (C[2] - z) / C[2] * (F - C)) - target) ** 2)) for z in zs]
+    return float(zs[int(np.argmin(err))])
+
+
+def _keyframe_errors(
+    poses: list[FloatArray],
+    truth: list[FloatArray],
+    vouched: list[bool],
+    covs: list[FloatArray],
+    base_T_cam: FloatArray,
+    kf_config: KeyframeConfig,
+) -> dict[str, FloatArray]:
+    """Relative-pose errors of the sweep's references (see the module docstring).
+
+    Returns arrays (M, 4) per key ``"clean"`` / ``"gap"``: forward error (m), pitch error (rad),
+    the faked height 3 m ahead (m) and the buffer's relative std (m).
+    """
+    buf: KeyframeBuffer[int] = KeyframeBuffer(kf_config, base_T_cam)
+    out: dict[str, list[list[float]]] = {"clean": [], "gap": []}
+    last_refused = -1
+    for k, (P, G, ok, C) in enumerate(zip(poses, truth, vouched, covs, strict=True)):
+        if not ok:
+            last_refused = k
+            continue
+        buf.advance(P, C)
+        if not buf.due(P):
+            continue
+        for r in buf.references(P):
+            j = r.keyframe.index
+            # refcam_T_cam, estimated and true
+            E = invert(base_T_cam) @ invert(r.keyframe.odom_T_base) @ P @ base_T_cam
+            T = invert(base_T_cam) @ invert(truth[j]) @ G @ base_T_cam
+            # camera axes: z forward, x right, y down; the error in the reference camera's frame
+            Err = invert(T) @ E
+            e_fwd = float(Err[2, 3])
+            e_pitch = float(np.arctan2(Err[1, 2], Err[2, 2]))
+            dz = _faked_height(E, T, base_T_cam, 3.0)
+            out["gap" if j < last_refused else "clean"].append([e_fwd, e_pitch, dz, r.relative_std])
+        buf.insert(k, P, lambda k=k: k)  # type: ignore[misc]
+    return {key: np.asarray(v, np.float64).reshape(-1, 4) for key, v in out.items()}
+
+
+def diagnose(seq_dir: Path, config: VisualOdometryConfig, keyframes: KeyframeConfig | None = None) -> dict[str, object]:
     """Diagnosis of one sequence (see the module docstring); raises ValueError without camera or mounting."""
     seq = Sequence(seq_dir)
     camera, mounting = seq.camera(), seq.mounting()
@@ -50,6 +117,10 @@ def diagnose(seq_dir: Path, config: VisualOdometryConfig) -> dict[str, object]:
     cpu: list[float] = []
     prev_world_T_cam: FloatArray | None = None
     n = 0
+    poses: list[FloatArray] = []
+    truth: list[FloatArray] = []
+    vouched: list[bool] = []
+    covs: list[FloatArray] = []
     for f in seq.frames():
         t0 = time.thread_time()
         est = vo.update(f)
@@ -66,9 +137,25 @@ def diagnose(seq_dir: Path, config: VisualOdometryConfig) -> dict[str, object]:
         if not est.valid and est.reason:
             reasons[re.sub(r"[-+0-9.]+", "#", est.reason)[:100]] += 1
         prev_world_T_cam = f.world_T_cam
+        if f.world_T_cam is not None:
+            poses.append(est.odom_T_base)
+            truth.append(f.world_T_cam @ mounting.cam_T_base)
+            vouched.append(bool(est.valid))
+            covs.append(est.covariance)
     ev = np.array(err_valid).reshape(-1, 2)
     er = np.array(err_refused).reshape(-1, 2)
+    kf: dict[str, object] = {}
+    if keyframes is not None and len(poses) == n:
+        errs = _keyframe_errors(poses, truth, vouched, covs, mounting.base_T_cam, keyframes)
+        for key, e in errs.items():
+            kf[f"kf_{key}_n"] = len(e)
+            kf[f"kf_{key}_fwd_rms_mm"] = 1000.0 * _rms(e[:, 0])
+            kf[f"kf_{key}_pitch_rms_mrad"] = 1000.0 * _rms(e[:, 1])
+            kf[f"kf_{key}_dz3_rms_cm"] = 100.0 * _rms(e[:, 2])
+            kf[f"kf_{key}_dz3_over5cm"] = int((np.abs(e[:, 2]) > 0.05).sum())
+            kf[f"kf_{key}_std_mm"] = 1000.0 * float(np.median(e[:, 3])) if len(e) else float("nan")
     return {
+        **kf,
         "sequence": seq_dir.name,
         "frames": n,
         "valid": len(ev),
@@ -87,6 +174,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("sequences", nargs="+", type=Path)
     ap.add_argument("--set", default="{}", help="VisualOdometryConfig fields as JSON")
     ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (1 = the single-core target)")
+    ap.add_argument(
+        "--keyframes", action="store_true", help="also score the sweep's keyframe references (relative poses)"
+    )
     a = ap.parse_args(argv)
     cv2.setNumThreads(a.threads)
     config = VisualOdometryConfig.model_validate(json.loads(a.set))
@@ -97,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---|---|---|---|---|---|---|")
     for s in a.sequences:
         try:
-            r = diagnose(s, config)
+            r = diagnose(s, config, KeyframeConfig() if a.keyframes else None)
         except ValueError as exc:
             print(f"| {s.name} | skipped: {exc} |")
             continue
@@ -108,6 +198,8 @@ def main(argv: list[str] | None = None) -> int:
             f"| {r['refused_x_rms_mm']:.1f} | {r['cpu_ms_per_frame']:.1f} | {top} |",
             flush=True,
         )
+        if a.keyframes:
+            print("|   keyframes | " + " ".join(f"{k[3:]}={v:.4g}" for k, v in r.items() if k.startswith("kf_")) + " |")
     return 0
 
 
