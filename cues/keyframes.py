@@ -17,6 +17,13 @@ frame is ``var_rel = acc_now - acc_keyframe``. A keyframe is used only if
 ``sqrt(var_rel) <= max_relative_std * baseline``: a reference whose relative pose is
 uncertain by more than that fraction of its baseline would bias every depth it gives.
 
+Rotation is accounted the same way with the pitch variance ``cov_ry`` (rad^2): a keyframe is used
+only if ``sqrt(var_pitch_rel) <= max_relative_pitch_std`` (rad). A relative pitch error ``e`` between
+keyframe and current frame makes a floor point ``d`` m ahead look ``e d^2 / b`` lower or higher
+(10 mrad at 3 m over 30 cm: 30 cm), and a refused visual-odometry frame, whose pitch is a prediction,
+reports a pitch sigma of ~0.03 rad: keyframes from before it are not used (the pipeline adds the
+covariance of refused frames to the next vouched frame's motion, ``fusion.pipeline``).
+
 Keyframes farther back than ``forget_path`` metres of path are dropped, as are keyframes
 whose baseline exceeds ``max_baseline`` and all keyframes after :meth:`KeyframeBuffer.reset`.
 """
@@ -50,6 +57,13 @@ class KeyframeConfig(BaseModel):
     max_baseline: float = Field(default=0.65, gt=0, le=10.0, description="longer baselines are not used (m)")
     max_relative_std: float = Field(
         default=0.1, gt=0, le=1.0, description="relative-position std allowed, as a fraction of the baseline"
+    )
+    max_relative_pitch_std: float = Field(
+        default=0.01,
+        gt=0,
+        le=1.0,
+        description="relative-pitch std allowed (rad): a keyframe older than a refused visual-odometry frame (pitch "
+        "sigma ~0.03 rad) is not used; ground-truth poses (0.5 mrad per frame) stay well within it",
     )
     forget_path: float = Field(default=1.5, gt=0, le=50.0, description="keyframes this far back along the path go (m)")
     capacity: int = Field(default=32, ge=2, le=512, description="most keyframes kept")
@@ -88,6 +102,8 @@ class Keyframe(Generic[T]):
         Accumulated odometry position variance (m^2) at this keyframe.
     data : T
         What the cue stores with it (e.g. a normalised image).
+    var_pitch_acc : float
+        Accumulated odometry pitch variance (rad^2) at this keyframe.
     """
 
     index: int
@@ -96,6 +112,7 @@ class Keyframe(Generic[T]):
     path: float
     var_acc: float
     data: T
+    var_pitch_acc: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -123,6 +140,7 @@ class KeyframeBuffer(Generic[T]):
         self.frames: deque[Keyframe[T]] = deque(maxlen=config.capacity)
         self.path = 0.0
         self.var_acc = 0.0
+        self.var_pitch_acc = 0.0
         self.last_step = 0.0
         self._last_p: FloatArray | None = None
 
@@ -131,6 +149,7 @@ class KeyframeBuffer(Generic[T]):
         self.frames.clear()
         self.path = 0.0
         self.var_acc = 0.0
+        self.var_pitch_acc = 0.0
         self.last_step = 0.0
         self._last_p = None
 
@@ -157,6 +176,8 @@ class KeyframeBuffer(Generic[T]):
             cov = np.asarray(step_covariance, np.float64)
             # var_step = cov_xx + cov_yy + cov_zz (position part of the increment's covariance)
             self.var_acc += float(max(np.trace(cov[:3, :3]), 0.0))
+            # var_pitch += cov_ry (ROS order x, y, z, rx, ry, rz)
+            self.var_pitch_acc += float(max(cov[4, 4], 0.0))
 
     def due(self, odom_T_base: FloatArray) -> bool:
         """Whether this frame is the one nearest to ``spacing`` of travel from the newest keyframe.
@@ -179,8 +200,14 @@ class KeyframeBuffer(Generic[T]):
         for kf in self.frames:
             b = float(np.linalg.norm(p - kf.odom_p_cam))
             std = float(np.sqrt(max(self.var_acc - kf.var_acc, 0.0)))
-            # usable: min_baseline <= b <= max_baseline and sqrt(var_rel) <= max_relative_std * b
-            if cfg.min_baseline <= b <= cfg.max_baseline and std <= cfg.max_relative_std * b:
+            pitch_std = float(np.sqrt(max(self.var_pitch_acc - kf.var_pitch_acc, 0.0)))
+            # usable: min_baseline <= b <= max_baseline, sqrt(var_rel) <= max_relative_std * b and
+            # sqrt(var_pitch_rel) <= max_relative_pitch_std
+            if (
+                cfg.min_baseline <= b <= cfg.max_baseline
+                and std <= cfg.max_relative_std * b
+                and pitch_std <= cfg.max_relative_pitch_std
+            ):
                 cands.append(Reference(kf, b, std))
         chosen: list[Reference[T]] = []
         used: set[int] = set()
@@ -199,7 +226,7 @@ class KeyframeBuffer(Generic[T]):
     def insert(self, index: int, odom_T_base: FloatArray, make_data: Callable[[], T]) -> Keyframe[T]:
         """Store the current frame as a keyframe (``make_data`` builds its payload) and prune old ones."""
         P = np.asarray(odom_T_base, np.float64).copy()
-        kf = Keyframe(index, P, self.camera_position(P), self.path, self.var_acc, make_data())
+        kf = Keyframe(index, P, self.camera_position(P), self.path, self.var_acc, make_data(), self.var_pitch_acc)
         self.frames.append(kf)
         while self.frames and self.path - self.frames[0].path > self.config.forget_path:
             self.frames.popleft()

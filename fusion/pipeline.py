@@ -16,6 +16,12 @@ A cue that raises (anything) is reported with its id and the frame index, logged
 counted, reset, and contributes nothing to that frame; the run goes on. See docs/ARCHITECTURE.md,
 "Per-frame health", for the policy.
 
+Refused motion: the covariance of the frames whose pose was not vouched for is summed and added to
+the covariance of the next vouched frame's motion as the cues see it (``FrameContext.motion``), so a
+cue that skipped the refused frames (the multi-baseline sweep's keyframe buffer) learns that its
+older references are connected to the current frame only through predictions (not when the source
+measured the pose against a vouched frame from before the refused ones: ``odometry.base.INFO_ANCHORED``).
+
 In ``grid.mode: image`` the cues' image-space evidence feeds the paper's image-space grid,
 warped by the motion's image similarity transform, and its floor projection is written
 into the odom grid on frames with a vouched pose.
@@ -41,7 +47,7 @@ from monohazard.fusion.timing import StageTimer
 from monohazard.geometry.camera import Mounting, PinholeCamera
 from monohazard.grids.image_grid import ImageHypothesisGrid
 from monohazard.grids.rolling import GridParams, HazardGrid
-from monohazard.odometry.base import MotionEstimate
+from monohazard.odometry.base import INFO_ANCHORED, MotionEstimate
 from monohazard.odometry.chain import OdometryChain, build_odometry
 
 if TYPE_CHECKING:  # the validated configuration is handed in; fusion sits below monohazard.config
@@ -266,6 +272,7 @@ class HazardPipeline:
         self.frames_without_motion = 0
         self.health = HealthCounts()
         self._evidence_pose: NDArray[np.float64] | None = None  # odom_T_base of the last frame that added evidence
+        self._unvouched_cov: NDArray[np.float64] | None = None  # summed motion covariance of unvouched frames
 
     @property
     def cues(self) -> list[tuple[Cue[Any], Weights]]:
@@ -284,6 +291,7 @@ class HazardPipeline:
             inst.cue.reset()
         self._prev = None
         self._evidence_pose = None
+        self._unvouched_cov = None
 
     def _repeats_viewpoint(self) -> bool:
         """The pose moved less than ``grid.min_viewpoint_change`` m and turned less than
@@ -357,10 +365,21 @@ class HazardPipeline:
                 log.warning("frame %d: shared products failed (%s); trackers restart", frame.index, product_error)
                 self.products.reset()
                 products = FrameProducts(frame.index, frame=frame)
+        cue_motion = motion
+        if motion is not None and pose_gate is not None:
+            # sum the covariance of refused frames: C_refused = sum_k C_k
+            c = np.asarray(motion.covariance, np.float64)
+            self._unvouched_cov = c if self._unvouched_cov is None else self._unvouched_cov + c
+        elif motion is not None and self._unvouched_cov is not None:
+            # first vouched frame after refused ones: the cues see C_k + C_refused, unless the source measured this
+            # pose against a vouched frame from before them (INFO_ANCHORED)
+            if not motion.info.get(INFO_ANCHORED, 0.0):
+                cue_motion = replace(motion, covariance=np.asarray(motion.covariance, np.float64) + self._unvouched_cov)
+            self._unvouched_cov = None
         ctx = FrameContext(
             frame=frame,
             prev_frame=self._prev,
-            motion=motion,
+            motion=cue_motion,
             window=self.grid.window,
             odom_T_base=self.odom_T_base,
             products=products,

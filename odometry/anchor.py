@@ -57,6 +57,12 @@ class AnchorParams(BaseModel):
         "the two is wrong and the frame is not vouched for",
     )
     agree_yaw: float = Field(default=0.02, gt=0, description="the same for the heading (rad)")
+    pitch_memory: float = Field(
+        default=2.0,
+        gt=0,
+        description="time constant (s) of the running mean of the anchored pitch; a new anchor's pitch leaves it "
+        "out (a seat's nod is zero-mean on the mounting; a wrong absolute pitch scales the floor: 7 mrad = 3 %)",
+    )
 
 
 @dataclass(frozen=True)

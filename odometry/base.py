@@ -19,6 +19,12 @@ from monohazard.frame import Frame
 FloatArray = NDArray[np.float64]
 
 
+#: ``MotionEstimate.info`` key: 1.0 when the pose was measured directly against an earlier vouched frame (the
+#: visual odometry's anchor, :mod:`monohazard.odometry.anchor`), so frames refused since that frame do not enter
+#: its relative pose to the vouched frames before them (the pipeline then does not pass their covariance on)
+INFO_ANCHORED = "anchored"
+
+
 @dataclass(frozen=True)
 class MotionEstimate:
     """Motion of the robot base at one frame.

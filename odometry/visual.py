@@ -60,7 +60,7 @@ from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera, floor_homography
 from monohazard.geometry.transforms import make_transform, rot_y, se2, se2_from_se3, se2_params, se3_from_se2
 from monohazard.odometry.anchor import Anchor, AnchorParams, fit_to_anchor, make_anchor
-from monohazard.odometry.base import MotionEstimate
+from monohazard.odometry.base import INFO_ANCHORED, MotionEstimate
 from monohazard.odometry.errors import OdometryError
 from monohazard.odometry.features import FeatureParams, KltFrontEnd, make_front_end
 from monohazard.odometry.floor_motion import (
@@ -291,7 +291,9 @@ class VisualOdometry:
         self._inlier_px = float("nan")  # the inlier distance of the last fit, px (nan: bootstrap, motion-relative)
         self._last_measured_stamp = -np.inf
         self._pitch = 0.0  # rad, the last frame's camera pitch relative to the mounting
+        self._prev_anchored_stamp = 0.0
         self._anchor: Anchor | None = None
+        self._pitch_mean = 0.0  # rad, running mean (anchor.pitch_memory) of the anchored pitch since the last anchor
 
     # -- wheel odometry hook -------------------------------------------------------------------
 
@@ -551,14 +553,16 @@ class VisualOdometry:
         and the pitch; one that disagrees leaves the frame unvouched and drops the anchor. Frames the chain
         refused are not fitted (the anchor never vouches for a frame on its own: on a hand-held camera with
         0.1 px of floor parallax per frame it would invent motion); the next vouched frame is measured against
-        the anchor again, so a refused stretch does not enter the relative poses. A new anchor is taken on a vouched frame when there is none, the
-        camera moved ``anchor.max_travel`` from it or too few of its corners were fitted.
+        the anchor again, so a refused stretch does not enter the relative poses (``INFO_ANCHORED``). A new
+        anchor is taken on a vouched frame when there is none, the camera moved ``anchor.max_travel`` from it
+        or too few of its corners were fitted; its pitch leaves out the running mean of the anchored pitch.
         """
         ap = self.config.anchor
-        info: dict[str, float] = {"anchored": 0.0}
+        info: dict[str, float] = {INFO_ANCHORED: 0.0}
         if not ap.enabled or self.band.rows == 0:
             return planar, reason, info
         a = self._anchor
+        had_anchor = a is not None
         renew = a is None
         pred = np.eye(3) if a is None else se2_from_se3(np.linalg.inv(a.odom_T_planar) @ planar)  # anchor_T_curr
         if a is not None and float(np.hypot(pred[0, 2], pred[1, 2])) >= ap.max_travel:
@@ -595,11 +599,21 @@ class VisualOdometry:
                     return planar, reason or why + f"{np.degrees(d[2]):+.2f} deg", info
                 planar = a.odom_T_planar @ se3_from_se2(m.prev_T_curr)
                 self._pitch = m.pitch
+                # mean <- mean + (dt / tau) (p - mean): the seat's nod is zero-mean on the mounting
+                k = min(1.0, (frame.stamp - self._prev_anchored_stamp) / ap.pitch_memory)
+                self._pitch_mean += k * (m.pitch - self._pitch_mean)
+                self._prev_anchored_stamp = frame.stamp
                 reason = ""
-                info["anchored"] = 1.0
+                info[INFO_ANCHORED] = 1.0
                 moved = float(np.hypot(m.prev_T_curr[0, 2], m.prev_T_curr[1, 2]))
                 renew = moved >= ap.max_travel or int(m.inliers.sum()) < ap.min_tracked
         if renew and not reason:
+            if had_anchor:
+                # the new anchor's pitch leaves out the old anchor span's mean: within an anchor the relative pitch
+                # is measured, its absolute value (which sets the floor's scale) only through this prior
+                info["pitch_correction_mrad"] = -1e3 * self._pitch_mean
+                self._pitch -= self._pitch_mean
+                self._pitch_mean = 0.0
             self._anchor = make_anchor(
                 frame.index,
                 frame.gray,
@@ -685,7 +699,8 @@ class VisualOdometry:
         return MotionEstimate(
             odom_T_base=self._odom_T_base.copy(),
             prev_T_curr=prev_T_curr,
-            covariance=planar_covariance_ros(cov3),
+            # a refused frame's pitch is a prediction: its variance says so (pitch_max, the largest nod believed)
+            covariance=planar_covariance_ros(cov3, sigma_rp=cfg.pitch_max if reason else 1e-3),
             source=self.name,
             metric=True,
             valid=not reason,

@@ -85,3 +85,25 @@ def test_old_keyframes_are_forgotten_and_reset_clears() -> None:
 def test_config_errors(params: dict[str, object], match: str) -> None:
     with pytest.raises(ValidationError, match=match):
         KeyframeConfig(**params)  # type: ignore[arg-type]
+
+
+def test_keyframes_before_an_uncertain_pitch_are_not_used() -> None:
+    # a refused visual-odometry frame reports its pitch as a prediction (sigma ~0.026 rad): the keyframes before it
+    # are not used, the ones after it are; ground-truth-like pitch noise (0.5 mrad per frame) keeps every reference
+    buf: KeyframeBuffer[int] = KeyframeBuffer(KeyframeConfig(), BTC)
+    step_cov = np.diag([4e-6, 4e-6, 4e-6, 2.5e-7, 2.5e-7, 2.5e-7])
+    n = round(1.6 * 15 / 0.7)
+    for i in range(n + 1):
+        pose = make_transform(np.eye(3), [0.7 * i / 15, 0.0, 0.0])
+        cov = step_cov.copy()
+        if i == n - 6:  # ~0.28 m before the end: one frame whose pitch is unknown
+            cov[4, 4] = 0.026**2
+        buf.advance(pose, cov)
+        if buf.due(pose):
+            buf.insert(i, pose, lambda i=i: i)  # type: ignore[misc]
+    refs = buf.references(make_transform(np.eye(3), [1.61, 0.0, 0.0]))
+    assert refs, "keyframes after the uncertain frame are used"
+    assert all(r.keyframe.index >= n - 6 for r in refs)
+    assert all(r.keyframe.var_pitch_acc > 0 for r in refs)
+    clean = _drive(15.0, cov=4e-6)
+    assert len(clean.references(make_transform(np.eye(3), [1.61, 0.0, 0.0]))) == 3
