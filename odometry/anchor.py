@@ -57,6 +57,26 @@ class AnchorParams(BaseModel):
         "the two is wrong and the frame is not vouched for",
     )
     agree_yaw: float = Field(default=0.02, gt=0, description="the same for the heading (rad)")
+    rescue: bool = Field(
+        default=True,
+        description="an anchor fit may vouch for a frame the frame-to-frame chain refused (outside the motion "
+        "prior's gate, too few agreeing matches, too little parallax per frame), within the rescue_* limits",
+    )
+    rescue_max_threshold: float = Field(
+        default=2.0,
+        gt=0,
+        description="largest inlier distance of a rescue (px; 2.0 chosen on train over 1.0: recall 0.39 -> 0.46 on "
+        "4 drop scenes, false alarms 0.19 -> 0.34 % on 14 scenes, still below the ground-truth-pose run's)",
+    )
+    rescue_min_parallax_px: float = Field(
+        default=3.0,
+        ge=0,
+        description="floor parallax a rescue needs over the anchor's baseline (median of the inliers, px): a "
+        "hand-held camera creeping 2 cm must not be given a drive",
+    )
+    rescue_gate: float = Field(
+        default=0.05, gt=0, description="a rescued pose lies within this of the chain's prediction (m, and rad)"
+    )
     pitch_memory: float = Field(
         default=2.0,
         gt=0,

@@ -59,13 +59,14 @@ from pydantic import Field
 from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera, floor_homography
 from monohazard.geometry.transforms import make_transform, rot_y, se2, se2_from_se3, se2_params, se3_from_se2
-from monohazard.odometry.anchor import Anchor, AnchorParams, fit_to_anchor, make_anchor
+from monohazard.odometry.anchor import Anchor, AnchorFit, AnchorParams, fit_to_anchor, make_anchor
 from monohazard.odometry.base import INFO_ANCHORED, MotionEstimate
 from monohazard.odometry.errors import OdometryError
 from monohazard.odometry.features import FeatureParams, KltFrontEnd, make_front_end
 from monohazard.odometry.floor_motion import (
     FloorFit,
     FloorParams,
+    PlanarMotion,
     fit_floor_motion,
     floor_band,
     floor_reprojection_errors,
@@ -545,7 +546,28 @@ class VisualOdometry:
             )
         return ""
 
-    def _anchored(self, frame: Frame, planar: FloatArray, reason: str) -> tuple[FloatArray, str, dict[str, float]]:
+    def _rescues(self, af: AnchorFit, m: PlanarMotion, pred: FloatArray, flow_px: float) -> bool:
+        """Whether the anchor fit ``m`` may vouch for a frame the frame-to-frame chain refused (``pred`` (3, 3): the
+        chain's anchor_T_curr, a prediction): a strict inlier distance (``anchor.rescue_max_threshold``), floor
+        parallax over the anchor's baseline (``anchor.rescue_min_parallax_px``, median of the inliers) and a pose
+        near the prediction (``anchor.rescue_gate``, m and rad). Above the strict inlier distance the frame's floor
+        features must have moved less than ``noise_max_flow_px`` (median, px), as for the frame-to-frame noise
+        distances: on the real RealSense floor at 10-46 px per frame wider distances admitted wrong motions."""
+        ap = self.config.anchor
+        if af.anchor_uv is None or af.curr_uv is None or not af.threshold <= ap.rescue_max_threshold:
+            return False
+        if af.threshold > self.floor_params.ransac_threshold and flow_px > self.config.noise_max_flow_px:
+            return False
+        inl = m.inliers
+        moved = float(np.median(np.hypot(*(af.curr_uv[inl] - af.anchor_uv[inl]).T))) if inl.any() else 0.0
+        d = np.subtract(se2_params(m.prev_T_curr), se2_params(pred))
+        d[2] = np.arctan2(np.sin(d[2]), np.cos(d[2]))
+        near = float(np.hypot(d[0], d[1])) <= ap.rescue_gate and abs(float(d[2])) <= ap.rescue_gate
+        return moved >= ap.rescue_min_parallax_px and near
+
+    def _anchored(
+        self, frame: Frame, planar: FloatArray, reason: str, flow_px: float
+    ) -> tuple[FloatArray, str, dict[str, float]]:
         """The planar pose (4, 4) measured against the anchor frame, the frame's invalid reason, diagnostics.
 
         With an anchor, the anchor's corners are fitted into this frame (:func:`fit_to_anchor`); a fit that
@@ -568,7 +590,8 @@ class VisualOdometry:
         if a is not None and float(np.hypot(pred[0, 2], pred[1, 2])) >= ap.max_travel:
             # the anchor is already a whole anchor span back (fast motion per frame): nothing to gain, take a new one
             a, renew = None, True
-        if a is not None and not reason:
+        refused = bool(reason)
+        if a is not None and (not refused or (ap.rescue and self.band.rows > 0)):
             af = fit_to_anchor(
                 a,
                 frame.gray,
@@ -585,6 +608,8 @@ class VisualOdometry:
             )
             m = af.fit.motion
             info["anchor_tracked"] = float(af.tracked)
+            if m is not None and refused and not self._rescues(af, m, pred, flow_px):
+                m = None
             if m is None:
                 renew = True
             else:
@@ -592,7 +617,7 @@ class VisualOdometry:
                 d[2] = np.arctan2(np.sin(d[2]), np.cos(d[2]))
                 info["anchor_dx_mm"] = 1e3 * float(d[0])
                 info["anchor_inliers"] = float(m.inliers.sum())
-                if np.hypot(d[0], d[1]) > ap.agree_xy or abs(d[2]) > ap.agree_yaw:
+                if not refused and (np.hypot(d[0], d[1]) > ap.agree_xy or abs(d[2]) > ap.agree_yaw):
                     self._anchor = None
                     off = 1e3 * float(np.hypot(d[0], d[1]))
                     why = f"the anchor fit disagrees with the frame-to-frame chain by {off:.0f} mm / "
@@ -605,6 +630,7 @@ class VisualOdometry:
                 self._prev_anchored_stamp = frame.stamp
                 reason = ""
                 info[INFO_ANCHORED] = 1.0
+                info["anchor_rescued"] = float(refused)
                 moved = float(np.hypot(m.prev_T_curr[0, 2], m.prev_T_curr[1, 2]))
                 renew = moved >= ap.max_travel or int(m.inliers.sum()) < ap.min_tracked
         if renew and not reason:
@@ -675,7 +701,7 @@ class VisualOdometry:
         prev_planar = self._odom_T_planar
         planar = prev_planar @ se3_from_se2(D)
         reason = self._invalid_reason(fit, prev_uv, curr_uv, flow_px, disagreement)
-        planar, reason, anchor_info = self._anchored(frame, planar, reason)
+        planar, reason, anchor_info = self._anchored(frame, planar, reason, flow_px)
         self._odom_T_planar = planar
         prev_T_curr = (
             _pitch_transform(-pitch_prev) @ np.linalg.inv(prev_planar) @ planar @ _pitch_transform(self._pitch)
@@ -694,7 +720,7 @@ class VisualOdometry:
             "inlier_distance_px": self._inlier_px,
             **anchor_info,
         }
-        if meas is None and cfg.on_failure == "raise":
+        if meas is None and reason and cfg.on_failure == "raise":  # (a frame rescued by the anchor is measured)
             raise OdometryError(self.name, frame.index, reason)
         return MotionEstimate(
             odom_T_base=self._odom_T_base.copy(),

@@ -7,6 +7,7 @@ import pytest
 
 from monohazard.frame import Frame
 from monohazard.geometry.transforms import se2, se2_from_se3, se2_params
+from monohazard.odometry.base import INFO_ANCHORED
 from monohazard.odometry.errors import OdometryError
 from monohazard.odometry.visual import PlanarSmoother, VisualOdometry, VisualOdometryConfig
 from monohazard.sim.floor_plane import unicycle_trajectory
@@ -83,8 +84,15 @@ def test_tracking_failure_predicts_with_inflated_covariance(rig, floor_sequence)
     frames, poses = floor_sequence
     vo = VisualOdometry(VisualOdometryConfig(), camera, mounting)
     out = [vo.update(f if not 30 <= f.index < 33 else _blank(f)) for f in frames[:36]]
-    # frame 33 has no measurement either: its previous image is blank
-    assert all(e.valid for e in out[:30]) and not any(e.valid for e in out[30:34]) and out[35].valid
+    # frame 33 has no frame-to-frame measurement either (its previous image is blank), but the anchor frame from
+    # before the blank ones measures it directly
+    assert all(e.valid for e in out[:30]) and not any(e.valid for e in out[30:33]) and out[35].valid
+    assert out[33].valid and out[33].info["anchor_rescued"] == 1.0 and out[33].info[INFO_ANCHORED] == 1.0
+    e33 = _err(se2_from_se3(out[33].odom_T_base), np.linalg.inv(poses[0]) @ poses[33])
+    assert np.hypot(e33[0], e33[1]) < 0.003
+    no_anchor = VisualOdometry(VisualOdometryConfig.model_validate({"anchor": {"enabled": False}}), camera, mounting)
+    plain = [no_anchor.update(f if not 30 <= f.index < 33 else _blank(f)) for f in frames[:36]]
+    assert not any(e.valid for e in plain[30:34]) and plain[35].valid
     var = [e.covariance[0, 0] for e in out]
     assert var[30] > 2 * var[29]
     assert var[29] < var[30] < var[31] < var[32] < var[33]
@@ -97,7 +105,8 @@ def test_tracking_failure_predicts_with_inflated_covariance(rig, floor_sequence)
 def test_tracking_failure_can_raise(rig, floor_sequence) -> None:
     camera, mounting = rig
     frames, _ = floor_sequence
-    vo = VisualOdometry(VisualOdometryConfig(on_failure="raise"), camera, mounting)
+    cfg = VisualOdometryConfig.model_validate({"on_failure": "raise", "anchor": {"enabled": False}})
+    vo = VisualOdometry(cfg, camera, mounting)
     for f in frames[:5]:
         vo.update(f)
     with pytest.raises(OdometryError, match=r"'vo', frame 5: floor tracking failed"):
@@ -106,6 +115,14 @@ def test_tracking_failure_can_raise(rig, floor_sequence) -> None:
         vo.update(frames[6])  # the previous image (5) was blank: nothing to track yet
     est = vo.update(frames[7])
     assert est.valid and est.prev_index == 6  # relative to the failed frame: nothing counted twice
+    # with the anchor (frame 1) frame 6 is measured against it: no failure to raise
+    vo = VisualOdometry(VisualOdometryConfig(on_failure="raise"), camera, mounting)
+    for f in frames[:5]:
+        vo.update(f)
+    with pytest.raises(OdometryError, match=r"'vo', frame 5: floor tracking failed"):
+        vo.update(_blank(frames[5]))
+    est = vo.update(frames[6])
+    assert est.valid and est.info["anchor_rescued"] == 1.0
 
 
 def test_wheel_odometry_factor_carries_blind_frames(rig, floor_sequence) -> None:
