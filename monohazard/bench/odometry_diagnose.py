@@ -17,6 +17,8 @@ frames, as the sweep is), and for each keyframe-due frame the references' relati
 against the ground truth: forward translation error (mm), pitch error (mrad) and the height error
 a floor point 3 m ahead would get from them (``dz = h e_x / d + d e_pitch``, m, the drop-off a
 wrong pose fakes), split by whether a refused frame lies between reference and current frame (session 4).
+The buffer gets the refused frames' covariance on the next vouched frame unless that frame is anchored, as
+in the pipeline, so the references are the ones the sweep would use.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from numpy.typing import NDArray
 from monohazard.cues.keyframes import KeyframeBuffer, KeyframeConfig
 from monohazard.geometry.transforms import invert
 from monohazard.io.sequence import Sequence
+from monohazard.odometry.base import INFO_ANCHORED
 from monohazard.odometry.visual import VisualOdometry, VisualOdometryConfig
 
 FloatArray = NDArray[np.float64]
@@ -73,6 +76,7 @@ def _keyframe_errors(
     covs: list[FloatArray],
     base_T_cam: FloatArray,
     kf_config: KeyframeConfig,
+    anchored: list[bool] | None = None,
 ) -> dict[str, FloatArray]:
     """Relative-pose errors of the sweep's references (see the module docstring).
 
@@ -82,10 +86,16 @@ def _keyframe_errors(
     buf: KeyframeBuffer[int] = KeyframeBuffer(kf_config, base_T_cam)
     out: dict[str, list[list[float]]] = {"clean": [], "gap": []}
     last_refused = -1
+    pending: FloatArray | None = None
     for k, (P, G, ok, C) in enumerate(zip(poses, truth, vouched, covs, strict=True)):
         if not ok:
+            # as the pipeline does: refused frames' covariance reaches the next vouched, unanchored frame
             last_refused = k
+            pending = C if pending is None else pending + C
             continue
+        if pending is not None and not (anchored is not None and anchored[k]):
+            C = C + pending
+        pending = None
         buf.advance(P, C)
         if not buf.due(P):
             continue
@@ -121,6 +131,7 @@ def diagnose(seq_dir: Path, config: VisualOdometryConfig, keyframes: KeyframeCon
     truth: list[FloatArray] = []
     vouched: list[bool] = []
     covs: list[FloatArray] = []
+    anchored: list[bool] = []
     for f in seq.frames():
         t0 = time.thread_time()
         est = vo.update(f)
@@ -142,11 +153,12 @@ def diagnose(seq_dir: Path, config: VisualOdometryConfig, keyframes: KeyframeCon
             truth.append(f.world_T_cam @ mounting.cam_T_base)
             vouched.append(bool(est.valid))
             covs.append(est.covariance)
+            anchored.append(bool(est.info.get(INFO_ANCHORED, 0.0)))
     ev = np.array(err_valid).reshape(-1, 2)
     er = np.array(err_refused).reshape(-1, 2)
     kf: dict[str, object] = {}
     if keyframes is not None and len(poses) == n:
-        errs = _keyframe_errors(poses, truth, vouched, covs, mounting.base_T_cam, keyframes)
+        errs = _keyframe_errors(poses, truth, vouched, covs, mounting.base_T_cam, keyframes, anchored)
         for key, e in errs.items():
             kf[f"kf_{key}_n"] = len(e)
             kf[f"kf_{key}_fwd_rms_mm"] = 1000.0 * _rms(e[:, 0])
