@@ -24,6 +24,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from monohazard.flow import track_lk
 from monohazard.geometry.camera import PinholeCamera, floor_homography
+from monohazard.odometry.features import detect_in_buckets
 from monohazard.odometry.floor_motion import FloorFit, FloorParams, fit_floor_motion, pitched_base_T_cam
 
 FloatArray = NDArray[np.float64]
@@ -119,29 +120,7 @@ def make_anchor(
     min_distance: float,
 ) -> Anchor | None:
     """Detect floor corners (Shi-Tomasi, spread over 4x3 buckets of the band) in ``gray``; None without enough."""
-    rows = np.flatnonzero(mask.any(axis=1))
-    if rows.size == 0:
-        return None
-    r0, r1 = int(rows[0]), int(rows[-1]) + 1
-    re = np.linspace(r0, r1, 4).astype(int)
-    ce = np.linspace(0, gray.shape[1], 5).astype(int)
-    per = -(-params.corners // 12)
-    found: list[FloatArray] = []
-    for i in range(3):
-        for j in range(4):
-            sub = mask[re[i] : re[i + 1], ce[j] : ce[j + 1]]
-            if sub.shape[0] < 3 or sub.shape[1] < 3 or not sub.any():
-                continue
-            c = cv2.goodFeaturesToTrack(
-                gray[re[i] : re[i + 1], ce[j] : ce[j + 1]],
-                maxCorners=per,
-                qualityLevel=quality,
-                minDistance=min_distance,
-                mask=np.ascontiguousarray(sub),
-                blockSize=5,
-            )
-            if c is not None:
-                found.append(c.reshape(-1, 2).astype(np.float64) + np.array([ce[j], re[i]], np.float64))
+    found = detect_in_buckets(gray, mask, params.corners, (4, 3), quality, min_distance)
     uv = np.concatenate(found, axis=0) if found else np.zeros((0, 2))
     if len(uv) < params.min_tracked:
         return None

@@ -205,6 +205,44 @@ class OrbFrontEnd:
         return _matched_pixels(prev, uv, d, cv2.NORM_HAMMING)
 
 
+def detect_in_buckets(
+    gray: NDArray[np.uint8],
+    m: NDArray[np.uint8],
+    need: int,
+    grid: tuple[int, int],
+    quality: float,
+    min_distance: float,
+) -> list[FloatArray]:
+    """Up to ``need`` Shi-Tomasi corners ((k, 2) pixel arrays, one per bucket) spread over ``grid`` = (columns,
+    rows) buckets of the rows where the mask ``m`` (uint8, 0 = excluded) is set; each bucket gets an equal share."""
+    gc, gr = grid
+    rows = np.flatnonzero(m.any(axis=1))
+    if rows.size == 0:
+        return []
+    r0, r1 = int(rows[0]), int(rows[-1]) + 1
+    re = np.linspace(r0, r1, gr + 1).astype(int)
+    ce = np.linspace(0, gray.shape[1], gc + 1).astype(int)
+    # each bucket gets an equal share of the budget (rounded up)
+    per = -(-need // (gc * gr))
+    out = []
+    for i in range(gr):
+        for j in range(gc):
+            sub = m[re[i] : re[i + 1], ce[j] : ce[j + 1]]
+            if sub.shape[0] < 3 or sub.shape[1] < 3 or not sub.any():
+                continue
+            new = cv2.goodFeaturesToTrack(
+                gray[re[i] : re[i + 1], ce[j] : ce[j + 1]],
+                maxCorners=per,
+                qualityLevel=quality,
+                minDistance=min_distance,
+                mask=np.ascontiguousarray(sub),
+                blockSize=5,
+            )
+            if new is not None:
+                out.append(new.reshape(-1, 2).astype(np.float64) + np.array([ce[j], re[i]], np.float64))
+    return out
+
+
 class KltFrontEnd:
     """Shi-Tomasi corners tracked frame to frame by pyramidal Lucas-Kanade, forward-backward checked.
 
@@ -245,32 +283,7 @@ class KltFrontEnd:
 
     def _detect_buckets(self, gray: NDArray[np.uint8], m: NDArray[np.uint8], need: int) -> list[FloatArray]:
         """Up to ``need`` new corners, spread over the ``klt_grid`` buckets of the free mask ``m``."""
-        gc, gr = self.p.klt_grid
-        rows = np.flatnonzero(m.any(axis=1))
-        if rows.size == 0:
-            return []
-        r0, r1 = int(rows[0]), int(rows[-1]) + 1
-        re = np.linspace(r0, r1, gr + 1).astype(int)
-        ce = np.linspace(0, gray.shape[1], gc + 1).astype(int)
-        # each bucket gets an equal share of the budget (rounded up)
-        per = -(-need // (gc * gr))
-        out = []
-        for i in range(gr):
-            for j in range(gc):
-                sub = m[re[i] : re[i + 1], ce[j] : ce[j + 1]]
-                if sub.shape[0] < 3 or sub.shape[1] < 3 or not sub.any():
-                    continue
-                new = cv2.goodFeaturesToTrack(
-                    gray[re[i] : re[i + 1], ce[j] : ce[j + 1]],
-                    maxCorners=per,
-                    qualityLevel=self.p.klt_quality,
-                    minDistance=self.p.klt_min_distance,
-                    mask=np.ascontiguousarray(sub),
-                    blockSize=5,
-                )
-                if new is not None:
-                    out.append(new.reshape(-1, 2).astype(np.float64) + np.array([ce[j], re[i]], np.float64))
-        return out
+        return detect_in_buckets(gray, m, need, self.p.klt_grid, self.p.klt_quality, self.p.klt_min_distance)
 
     def match(
         self, gray: NDArray[np.uint8], mask: NDArray[np.uint8] | None, prev_to_curr: FloatArray | None = None
@@ -346,6 +359,7 @@ __all__ = [
     "HarrisSiftFrontEnd",
     "KltFrontEnd",
     "OrbFrontEnd",
+    "detect_in_buckets",
     "harris_corners",
     "make_front_end",
 ]
