@@ -46,7 +46,8 @@ cues:                        # every monocular cue but box_model on (docs/CUES.m
   # (BENCHMARKS.md); the 3D cues' overhang evidence is off until it is.
   - cue: multibaseline_sweep  # keyframes by baseline, multi-baseline plane sweep, per-cell height filters: carries
     weight: {dropoff: 1.0, overhang: 0.0}  # the drop-off layer (chosen on train + standard, BENCHMARKS.md; planes to
-    # -1.3 m and dim-texture thresholds are the cue's code defaults since session 3 round 2, chosen on train)
+    # -1.3 m and dim-texture thresholds are the cue's code defaults since session 3 round 2, chosen on train;
+    # session 4: the fattened-floor fill over featureless lower levels and edge_fill 1.2 m, chosen on train)
   - cue: plane_sweep        # the single-pair dense sweep it replaced (train: worse on every drop-off figure)
     enabled: false
     weight: {dropoff: 1.0, overhang: 0.0}

@@ -72,12 +72,30 @@ class MultiBaselineEvidenceConfig(BaseModel):
         default=0.12, ge=0, le=2, description="band reading counts if the floor below it is farther by this (m)"
     )
     edge_fill: float = Field(
-        default=0.6, ge=0, le=2, description="widest floor-to-crossing gap in a column filled as missing floor (m)"
+        default=1.2, ge=0, le=3, description="widest floor-to-crossing gap in a column filled as missing floor (m)"
     )
     lip_guard_rows: int = Field(
         default=5, ge=0, le=30, description="a floor reading needs a floor reading this many work rows above it"
     )
     edge_fill_margin: float = Field(default=0.05, ge=0, le=1, description="fill starts this far past the floor (m)")
+    fill_guarded_rows: int = Field(
+        default=5,
+        ge=0,
+        le=30,
+        description="top (farthest) rows of each lip-guard-dropped run that the edge fill may fill",
+    )
+    fill_guarded_gap: int = Field(
+        default=5,
+        ge=1,
+        le=200,
+        description="a dropped run is filled only if this many work rows above it hold no below-floor reading",
+    )
+    fill_guarded_texture: bool = Field(
+        default=False, description="fill a dropped run only if the pixel fill_guarded_gap rows above it is untextured"
+    )
+    fill_any_best: bool = Field(
+        default=False, description="edge fill without the gap pixel's own best plane below the floor"
+    )
     point_stride: int = Field(default=1, ge=1, le=8, description="readings from every n-th column of accepted pixels")
     ray_stride: int = Field(default=3, ge=1, le=32, description="missing-floor rays of every n-th below-floor point")
     filter: HeightFilterConfig = Field(default_factory=HeightFilterConfig, description="per-cell height filters")
@@ -167,6 +185,8 @@ class SweepVolume:
         Box-summed cost per plane; times ``unit`` = mean cost in normalised units.
     unit : float
     accepted : ndarray of bool, shape (rows, w)
+    textured : ndarray of bool, shape (rows, w), or None
+        Pixels with enough gradient along the epipolar direction (None: not recorded).
     """
 
     row0: int
@@ -176,6 +196,7 @@ class SweepVolume:
     cost: NDArray[np.uint16]
     unit: float
     accepted: NDArray[np.bool_]
+    textured: NDArray[np.bool_] | None = None
 
 
 def work_camera(camera: PinholeCamera, scale: tuple[float, float]) -> PinholeCamera:
@@ -384,6 +405,7 @@ def multibaseline_sweep(
         cost=vol,
         unit=unit,
         accepted=np.isfinite(height).reshape(shape),
+        textured=tex.reshape(shape),
     )
 
 
@@ -399,6 +421,32 @@ def next_floor_range(floor: NDArray[np.bool_], rng: FloatArray) -> FloatArray:
     nxt = np.minimum.accumulate(idx[::-1], axis=0)[::-1]
     padded = np.vstack([np.where(floor, rng, np.nan), np.full((1, w), np.nan)])
     return np.asarray(np.take_along_axis(padded, nxt, axis=0), np.float64)
+
+
+def fattened_floor(
+    dropped: NDArray[np.bool_], below: NDArray[np.bool_], textured: NDArray[np.bool_], rows: int, reach: int
+) -> NDArray[np.bool_]:
+    """The first ``rows`` pixels (smallest rows) of the vertical runs of ``dropped`` (h, w) past a featureless gap.
+
+    A run of floor readings that the lip guard dropped is the cost window's fattening of the
+    floor past a lip where the lower level beyond it has no texture to match: the pixel ``reach``
+    rows above the run (farther) is not ``textured`` and no ``below`` reading lies within
+    ``reach`` rows above the run. Where the lower level is textured, the window resolves the lip (the
+    heights blend from the lower level to the floor over a few rows) and the dropped readings
+    are the true floor just before it: those runs are left out.
+    """
+    idx = np.arange(dropped.shape[0])[:, None]
+    # last row at or above v outside the run: the run containing v starts right after it
+    last_out = np.maximum.accumulate(np.where(dropped, -1, idx), axis=0)
+    top = np.maximum(last_out, 0)
+    # nearest below-floor row at or above each row (-1: none)
+    last_below = np.maximum.accumulate(np.where(below, idx, -1), axis=0)
+    nb = np.take_along_axis(last_below, top, axis=0)
+    # texture is tested ``reach`` rows above the run: the lip's own contrast spreads over the
+    # gradient box of the pixels right past it
+    featureless = ~np.take_along_axis(textured, np.maximum(last_out - reach + 1, 0), axis=0)
+    unbounded = (nb < 0) | (last_out - nb >= reach)
+    return np.asarray(dropped & (idx - last_out <= rows) & (last_out >= 0) & unbounded & featureless, bool)
 
 
 @dataclass(frozen=True)
@@ -533,7 +581,8 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         about half the window, and those pixels would put floor readings behind the edge, where
         the floor is missing. A floor reading therefore counts only if the pixel ``g`` rows above
         it (farther along the floor) is a floor reading too. The edge fill is computed before
-        this guard.
+        this guard; the top rows of the runs it drops over a featureless lower level are gaps
+        the fill may fill (:func:`fattened_floor`).
         """
         g = self.cfg.evidence.lip_guard_rows
         if g <= 0:
@@ -548,7 +597,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         if not np.any(drop):
             return vol
         h = np.where(drop, np.nan, z)
-        return SweepVolume(vol.row0, h, np.where(drop, np.nan, vol.sigma_h), vol.best, vol.cost, vol.unit, ~np.isnan(h))
+        return replace(vol, height=h, sigma_h=np.where(drop, np.nan, vol.sigma_h), accepted=~np.isnan(h))
 
     def level(self, vol: SweepVolume, odom_T_base: FloatArray) -> tuple[SweepVolume, FloatArray, float]:
         """Heights above the floor plane (:mod:`monohazard.cues.floor_plane`) in place of base z.
@@ -577,8 +626,25 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         ev = self.cfg.evidence
         raw = vol.height
         vol, m_floor, d_floor = self.level(vol, odom_T_base)
-        fill = self._edge_fill(vol)
-        vol = self._guard_lips(vol)
+        if ev.fill_guarded_rows > 0:
+            guarded = self._guard_lips(vol)
+            # the top rows of the guard's dropped floor readings (the fattened floor past a lip)
+            # become gaps of the fill
+            with np.errstate(invalid="ignore"):
+                below = guarded.height < -ev.floor_tolerance
+            if ev.fill_guarded_texture and vol.textured is not None:
+                textured = vol.textured
+            else:
+                textured = np.zeros(vol.accepted.shape, bool)
+            fat = fattened_floor(
+                vol.accepted & ~guarded.accepted, below, textured, ev.fill_guarded_rows, ev.fill_guarded_gap
+            )
+            # the fill as before, with the fattened floor as gaps it may fill
+            fill = self._edge_fill(replace(vol, height=np.where(fat, np.nan, vol.height)), fat)
+            vol = guarded
+        else:
+            fill = self._edge_fill(vol)
+            vol = self._guard_lips(vol)
         o = self.setup.base_T_cam[:3, 3]
         D = self.rays_base[vol.row0 :]
         acc = vol.accepted
@@ -661,7 +727,9 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             updated.append(filt.update((rows * window.cols + cols)[inside], zz[inside], rr[inside]))
         return self._llr(window, np.union1d(updated[0], updated[1]))
 
-    def _edge_fill(self, vol: SweepVolume) -> tuple[NDArray[np.bool_], FloatArray, FloatArray] | None:
+    def _edge_fill(
+        self, vol: SweepVolume, dropped: NDArray[np.bool_] | None = None
+    ) -> tuple[NDArray[np.bool_], FloatArray, FloatArray] | None:
         """Missing floor between a floor pixel and the below-floor pixel above it in the same column.
 
         The cost window straddles a drop's lip, so the pixels just past it are rarely accepted.
@@ -670,7 +738,9 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         below-floor, at crossing ``r_c`` with ``r_c - r_f <= edge_fill``, gets that below-floor
         pixel's height (and variance) at its own floor crossing, if that lies at least
         ``edge_fill_margin`` past ``r_f`` and the pixel's own best (unaccepted) plane is below
-        the floor as well.
+        the floor as well (waived for the ``dropped`` pixels: the lip guard's fattened floor,
+        :func:`fattened_floor`, whose best plane is the floor's; and for all with
+        ``fill_any_best``).
 
         Returns
         -------
@@ -710,7 +780,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
                 & (r_c - r_f <= ev.edge_fill)
                 & (r0 >= r_f + ev.edge_fill_margin)
                 # the pixel's own (unaccepted) best plane is below the floor too
-                & (self._plane_heights[vol.best] < -tau)
+                & ((self._plane_heights[vol.best] < -tau) | ev.fill_any_best | (False if dropped is None else dropped))
             )
         if not np.any(m):
             return None

@@ -11,10 +11,12 @@ from pydantic import ValidationError
 from monohazard.cues.base import CueObservation, CueSetup, FrameContext, HazardClass
 from monohazard.cues.multibaseline_sweep import (
     QUANT,
+    MultiBaselineEvidenceConfig,
     MultiBaselineSweepConfig,
     MultiBaselineSweepCue,
     SweepVolume,
     epipolar_gradient,
+    fattened_floor,
     multibaseline_sweep,
     normalize,
     work_camera,
@@ -25,7 +27,7 @@ from monohazard.geometry.camera import Mounting, PinholeCamera
 from monohazard.geometry.transforms import invert, make_transform
 from monohazard.grids.window import GridWindow
 from monohazard.odometry.base import MotionEstimate
-from tests.cues.synth import HPlane, Scene, render
+from tests.cues.synth import HPlane, Scene, VPlane, render
 
 CAMERA = PinholeCamera.from_fov(640, 480, 65.0)
 MOUNTING = Mounting(height=1.0)
@@ -314,12 +316,21 @@ def _drop_recall(total: dict[HazardClass, NDArray]) -> tuple[float, int]:
     return float(lethal[band].mean()), int(false.sum())
 
 
+def _lethal_before(total: dict[HazardClass, NDArray], margin: float) -> int:
+    """Lethal drop-off cells more than ``margin`` (m) before the edge."""
+    xs, _ = WINDOW.centers()
+    return int(((total[HazardClass.DROPOFF] > np.log(4.0)) & (xs < EDGE_X - margin)).sum())
+
+
 def test_drive_marks_the_drop_and_the_table_top() -> None:
     cue = MultiBaselineSweepCue(MultiBaselineSweepConfig(), SETUP)
     total = _drive(cue, 10.0, 1.2)
     recall, false = _drop_recall(total)
     assert recall >= 0.5, recall
-    assert false == 0
+    # the fattened-floor fill (fill_guarded_rows) marks some true floor right before a textured lip
+    # seen from 2.8-4 m (the guard's dropped run is true floor there): within 0.3 m of the edge only
+    assert _lethal_before(total, 0.3) == 0
+    assert false <= 0.4 * recall * 192, (recall, false)
     xs, ys = WINDOW.centers()
     x0, x1, y0, y1, _ = TABLE
     over = total[HazardClass.OVERHANG] > np.log(4.0)
@@ -345,8 +356,10 @@ def test_recall_does_not_depend_on_the_frame_rate() -> None:
     rec = {}
     for fps in (10.0, 15.0, 30.0):
         cue = MultiBaselineSweepCue(MultiBaselineSweepConfig(), SETUP)
-        rec[fps], false = _drop_recall(_drive(cue, fps, 1.2))
-        assert false == 0
+        total = _drive(cue, fps, 1.2)
+        rec[fps], false = _drop_recall(total)
+        # the fattened-floor fill's floor marks before a textured lip stay within 0.5 m of it
+        assert _lethal_before(total, 0.5) == 0 and false <= 0.5 * rec[fps] * 192, (fps, rec[fps], false)
     assert max(rec.values()) - min(rec.values()) <= 0.05, rec
 
 
@@ -383,3 +396,97 @@ def test_lens_distortion_is_removed_on_the_work_image() -> None:
         assert abs(fx[iv, iu] - d[0, 0, 0]) < 0.05 and abs(fy[iv, iu] - d[0, 0, 1]) < 0.05
     plain = MultiBaselineSweepCue(MultiBaselineSweepConfig(), SETUP)
     assert plain._undistort is None
+
+
+def _fattened_floor_loops(
+    dropped: NDArray[np.bool_], below: NDArray[np.bool_], textured: NDArray[np.bool_], rows: int, reach: int
+) -> NDArray[np.bool_]:
+    """Reference of :func:`fattened_floor`, run by run in each column."""
+    out = np.zeros_like(dropped)
+    h, w = dropped.shape
+    for c in range(w):
+        v = 0
+        while v < h:
+            if not dropped[v, c]:
+                v += 1
+                continue
+            top = v
+            while v < h and dropped[v, c]:
+                v += 1
+            if top == 0 or textured[max(top - reach, 0), c]:
+                continue
+            above = [r for r in range(top) if below[r, c]]
+            if not above or (top - 1) - above[-1] >= reach:
+                out[top : min(v, top + rows), c] = True
+    return out
+
+
+def test_fattened_floor_matches_a_run_by_run_reference() -> None:
+    rng = np.random.default_rng(7)
+    for _ in range(60):
+        h, w = rng.integers(1, 30), rng.integers(1, 6)
+        dropped = rng.random((h, w)) < rng.uniform(0.1, 0.8)
+        below = ~dropped & (rng.random((h, w)) < rng.uniform(0.0, 0.6))
+        textured = rng.random((h, w)) < rng.uniform(0.0, 1.0)
+        rows, reach = int(rng.integers(1, 8)), int(rng.integers(1, 8))
+        got = fattened_floor(dropped, below, textured, rows, reach)
+        assert np.array_equal(got, _fattened_floor_loops(dropped, below, textured, rows, reach))
+        # only dropped pixels, never more than `rows` per run, none past a textured pixel
+        assert not (got & ~dropped).any()
+
+
+def _curb_drive(featureless: bool, evidence: MultiBaselineEvidenceConfig) -> tuple[float, int, int]:
+    """Drive 1.2 m toward a 15 cm curb whose lower level is featureless (a far wall 1.5 m past the lip)."""
+    scene = Scene(
+        hplanes=[
+            HPlane(0.0, -1e3, EDGE_X, texture_seed=1),
+            HPlane(-0.15, EDGE_X, 1e3, texture_seed=2, flat=featureless),
+        ],
+        vplanes=[VPlane(EDGE_X + 1.5)],
+    )
+    cue = MultiBaselineSweepCue(MultiBaselineSweepConfig(evidence=evidence), SETUP)
+    total = {h: np.zeros(WINDOW.shape, np.float32) for h in (HazardClass.DROPOFF, HazardClass.OVERHANG)}
+    prev = _pose(0.0)
+    for i in range(13):
+        pose = _pose(0.1 * i)
+        g, _ = render(scene, CAMERA, MOUNTING, pose, noise_seed=i)
+        frame = Frame(index=i, stamp=i / 7.0, image=cv2.cvtColor(g, cv2.COLOR_GRAY2BGR), gray=g)
+        motion = MotionEstimate(pose, invert(prev) @ pose, np.eye(6) * 1e-8, "test")
+        obs = cue.observe(FrameContext(frame, frame, motion, WINDOW, pose))
+        prev = pose
+        if obs is not None:
+            for hz in total:
+                total[hz] += np.where(obs.observed[hz], obs.llr[hz], 0.0)
+    recall, false = _drop_recall(total)
+    return recall, false, _lethal_before(total, 0.3)
+
+
+def test_a_curb_with_a_featureless_lower_level_is_found() -> None:
+    """A 15 cm curb whose lower level has no texture (as on train random_1047, 1050, 1036).
+
+    The cost window fattens the textured floor over the lip by half a window (+ the shiftable
+    shift) and nothing beyond it matches: the old evidence (fill before the guard, gaps of at
+    most 0.6 m) marked none of the edge band. The default fills the top rows of the guard's
+    dropped run (``fill_guarded_rows``) and gaps up to 1.2 m.
+    """
+    old = MultiBaselineEvidenceConfig(fill_guarded_rows=0, edge_fill=0.6)
+    r_old, false_old, _ = _curb_drive(True, old)
+    r_new, false_new, far_new = _curb_drive(True, MultiBaselineEvidenceConfig())
+    assert r_old <= 0.05 and false_old == 0, (r_old, false_old)
+    assert r_new >= 0.4, r_new
+    assert far_new == 0 and false_new <= 0.2 * r_new * 192, (r_new, false_new)
+
+
+@pytest.mark.slow
+def test_the_texture_condition_keeps_the_floor_before_a_textured_lip() -> None:
+    """``fill_guarded_texture``: a dropped run is filled only past a featureless gap (off by default).
+
+    With a textured lower level the window resolves the lip and the dropped run is the true floor
+    before it: with the condition no floor cell before the lip is marked, on the featureless curb
+    it still finds the band. On train it cost 0.05 recall (BENCHMARKS.md, session 4): off.
+    """
+    with_texture = MultiBaselineEvidenceConfig(fill_guarded_texture=True)
+    r_tex, false_tex, _ = _curb_drive(False, with_texture)
+    assert false_tex == 0 and r_tex >= 0.8, (r_tex, false_tex)
+    r_flat, false_flat, _ = _curb_drive(True, with_texture)
+    assert false_flat == 0 and r_flat >= 0.4, (r_flat, false_flat)
