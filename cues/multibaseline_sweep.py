@@ -626,25 +626,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         ev = self.cfg.evidence
         raw = vol.height
         vol, m_floor, d_floor = self.level(vol, odom_T_base)
-        if ev.fill_guarded_rows > 0:
-            guarded = self._guard_lips(vol)
-            # the top rows of the guard's dropped floor readings (the fattened floor past a lip)
-            # become gaps of the fill
-            with np.errstate(invalid="ignore"):
-                below = guarded.height < -ev.floor_tolerance
-            if ev.fill_guarded_texture and vol.textured is not None:
-                textured = vol.textured
-            else:
-                textured = np.zeros(vol.accepted.shape, bool)
-            fat = fattened_floor(
-                vol.accepted & ~guarded.accepted, below, textured, ev.fill_guarded_rows, ev.fill_guarded_gap
-            )
-            # the fill as before, with the fattened floor as gaps it may fill
-            fill = self._edge_fill(replace(vol, height=np.where(fat, np.nan, vol.height)), fat)
-            vol = guarded
-        else:
-            fill = self._edge_fill(vol)
-            vol = self._guard_lips(vol)
+        fill, vol = self.fill_and_guard(vol)
         o = self.setup.base_T_cam[:3, 3]
         D = self.rays_base[vol.row0 :]
         acc = vol.accepted
@@ -726,6 +708,31 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             rows, cols, inside = window.cell_of(xy)
             updated.append(filt.update((rows * window.cols + cols)[inside], zz[inside], rr[inside]))
         return self._llr(window, np.union1d(updated[0], updated[1]))
+
+    def fill_and_guard(
+        self, vol: SweepVolume
+    ) -> tuple[tuple[NDArray[np.bool_], FloatArray, FloatArray] | None, SweepVolume]:
+        """The edge fill (:meth:`_edge_fill`) and the lip-guarded volume (:meth:`_guard_lips`) of a levelled volume.
+
+        With ``fill_guarded_rows`` > 0 the top rows of the guard's dropped runs that no
+        below-floor reading bounds (:func:`fattened_floor`: the floor fattened over a featureless
+        lower level) are gaps the fill may fill.
+        """
+        ev = self.cfg.evidence
+        if ev.fill_guarded_rows <= 0:
+            return self._edge_fill(vol), self._guard_lips(vol)
+        guarded = self._guard_lips(vol)
+        with np.errstate(invalid="ignore"):
+            below = guarded.height < -ev.floor_tolerance
+        if ev.fill_guarded_texture and vol.textured is not None:
+            textured = vol.textured
+        else:
+            textured = np.zeros(vol.accepted.shape, bool)
+        fat = fattened_floor(
+            vol.accepted & ~guarded.accepted, below, textured, ev.fill_guarded_rows, ev.fill_guarded_gap
+        )
+        # the fill as before, with the fattened floor as gaps it may fill
+        return self._edge_fill(replace(vol, height=np.where(fat, np.nan, vol.height)), fat), guarded
 
     def _edge_fill(
         self, vol: SweepVolume, dropped: NDArray[np.bool_] | None = None

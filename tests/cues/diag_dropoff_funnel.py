@@ -244,8 +244,7 @@ def _record(
     looked = probe.looked.reshape(-1)
     looked[cell] = True
     levelled, _, _ = cue.level(vol, odom_T_base)
-    fill = cue._edge_fill(levelled)
-    guarded = cue._guard_lips(levelled)
+    fill, guarded = cue.fill_and_guard(levelled)
     h = guarded.height.reshape(-1)
     kept = np.isfinite(h)
     below = kept & (h < -tau)
