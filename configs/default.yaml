@@ -47,7 +47,8 @@ cues:                        # every monocular cue but box_model on (docs/CUES.m
   # overhang false alarms in 12 hazard-free rooms +0.24 %; BENCHMARKS.md "Monocular overhang, session 4").
   - cue: multibaseline_sweep  # keyframes by baseline, multi-baseline plane sweep, per-cell height filters: carries
     weight: {dropoff: 1.0, overhang: 0.5}  # the drop-off layer (chosen on train + standard, BENCHMARKS.md; planes to
-    # -1.3 m and dim-texture thresholds are the cue's code defaults since session 3 round 2, chosen on train)
+    # -1.3 m and dim-texture thresholds are the cue's code defaults since session 3 round 2, chosen on train;
+    # session 4: the fattened-floor fill over featureless lower levels and edge_fill 1.2 m, chosen on train)
   - cue: plane_sweep        # the single-pair dense sweep it replaced (train: worse on every drop-off figure)
     enabled: false
     weight: {dropoff: 1.0, overhang: 0.0}
