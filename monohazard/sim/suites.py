@@ -192,6 +192,19 @@ def resolved_render(scene: Scene, render_kw: dict[str, Any]) -> dict[str, Any]:
     return dict(render_kw)
 
 
+def cached_scene_dir(kind: str, seed: int, cache_dir: str | Path, **render_kw: Any) -> Path:
+    """The cache folder :func:`ensure_scene` would use for (kind, seed, render_kw), without rendering.
+
+    Raises ConfigError naming the folder when that render is not complete in the cache (a
+    same-seed frame-rate variant is a different folder and is never returned instead).
+    """
+    scene = make_scene(kind, seed)
+    final = Path(cache_dir) / cache_key(kind, seed, resolved_render(scene, render_kw))
+    if not (final / ".complete").exists():
+        raise ConfigError(str(final), f"scene {kind} {seed} is not rendered in the cache")
+    return final
+
+
 def ensure_scene(kind: str, seed: int, cache_dir: str | Path, **render_kw: Any) -> Path:
     """Render scene (kind, seed) into ``cache_dir`` unless an identical render is cached.
 

@@ -25,6 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from monohazard.bench.run import _config_path, _score_scene, default_cache
+from monohazard.errors import ConfigError
+from monohazard.sim.suites import SUITE_RENDER, cached_scene_dir
 
 
 def _drop_false_alarms(run_dir: Path, threshold: float) -> tuple[int, int]:
@@ -44,10 +46,11 @@ def main() -> None:
     cache = default_cache()
     dirs = []
     for s in a.seeds.split(","):
-        found = sorted(cache.glob(f"random_{int(s)}_*"))
-        if not found:
-            raise SystemExit(f"bench_dropoff_subset: no rendered scene for seed {s} in {cache}")
-        dirs.append(found[0])
+        # the train suite's own render (a same-seed frame-rate variant is another folder)
+        try:
+            dirs.append(cached_scene_dir("random", int(s), cache, **SUITE_RENDER.get("train", {})))
+        except ConfigError as exc:
+            raise SystemExit(f"bench_dropoff_subset: {exc}") from exc
     cfgs = [(Path(c).stem, str(_config_path(c))) for c in a.configs]
     thr = float(np.log(a.lethal_probability / (1 - a.lethal_probability)))
     with ProcessPoolExecutor(max_workers=a.jobs, mp_context=mp.get_context("spawn")) as pool:

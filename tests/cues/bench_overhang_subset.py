@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from monohazard.bench.run import _config_path, _score_scene, default_cache
-from monohazard.sim.suites import SUITE_RENDER, cache_key
+from monohazard.errors import ConfigError
+from monohazard.sim.suites import SUITE_RENDER, cached_scene_dir
 
 
 def _false_alarm_cells(run_dir: Path, threshold: float) -> tuple[int, int]:
@@ -49,20 +50,11 @@ def main() -> None:
     cache = default_cache()
     dirs = []
     for s in a.seeds.split(","):
-        # the train suite's own render if its key is cached, else the seed's first render: other renders
-        # of the seed (e.g. frame-rate variants) share the name prefix and must not be picked by name order
-        d = cache / cache_key("random", int(s), SUITE_RENDER["train"])
-        found = (
-            [d]
-            if (d / ".complete").exists()
-            else sorted(
-                (p for p in cache.glob(f"random_{int(s)}_*") if (p / ".complete").exists()),
-                key=lambda p: (p / ".complete").stat().st_mtime,
-            )
-        )
-        if not found:
-            raise SystemExit(f"bench_overhang_subset: no rendered scene for seed {s} in {cache}")
-        dirs.append(found[0])
+        # the train suite's own render (a same-seed frame-rate variant is another folder)
+        try:
+            dirs.append(cached_scene_dir("random", int(s), cache, **SUITE_RENDER.get("train", {})))
+        except ConfigError as exc:
+            raise SystemExit(f"bench_overhang_subset: {exc}") from exc
     cfgs = [(Path(c).stem, str(_config_path(c))) for c in a.configs]
     thr = float(np.log(a.lethal_probability / (1 - a.lethal_probability)))
     with ProcessPoolExecutor(max_workers=a.jobs, mp_context=mp.get_context("spawn")) as pool:

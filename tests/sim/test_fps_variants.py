@@ -9,11 +9,13 @@ import cv2
 import numpy as np
 import pytest
 
+from monohazard.errors import ConfigError
 from monohazard.sim.scenes import make_scene
 from monohazard.sim.suites import (
     FPS_SEEDS,
     SUITE_RENDER,
     cache_key,
+    cached_scene_dir,
     ensure_scene,
     resolved_render,
     suite_runs,
@@ -71,3 +73,12 @@ def test_frame_rate_variants_share_path_and_look(tmp_path: Path) -> None:
         ia, ib = cv2.imread(str(slow / a[stamp])), cv2.imread(str(fast / b[stamp]))
         assert ia is not None and ib is not None
         assert float(np.mean(np.abs(ia.astype(int) - ib.astype(int)))) < 0.5
+
+
+@needs_mujoco
+def test_cached_scene_dir_finds_only_the_render_asked_for(tmp_path: Path) -> None:
+    slow = ensure_scene("stairs", 1, tmp_path, n_frames=3, fps=2.0, width=96, height=72)
+    assert cached_scene_dir("stairs", 1, tmp_path, n_frames=3, fps=2.0, width=96, height=72) == slow
+    # the same seed at another frame rate is another render, not found in its place
+    with pytest.raises(ConfigError, match="stairs 1 is not rendered"):
+        cached_scene_dir("stairs", 1, tmp_path, n_frames=3, fps=4.0, width=96, height=72)
