@@ -28,7 +28,7 @@ from monohazard.cues.products import GrayImageRequest, ProductRequest
 from monohazard.cues.sweep_surfaces import SlopeTest, SweepSurfacesConfig, carve_band, overhang_readings
 from monohazard.geometry.camera import PinholeCamera
 from monohazard.geometry.transforms import base_to_odom_xy, invert
-from monohazard.grids.height_filter import EvidenceLedger, HeightFilter, HeightFilterConfig
+from monohazard.grids.height_filter import EvidenceLedger, HeightFilter, HeightFilterConfig, competing_mode_weight
 from monohazard.grids.window import GridWindow
 
 FloatArray = NDArray[np.float64]
@@ -98,6 +98,12 @@ class MultiBaselineEvidenceConfig(BaseModel):
     )
     fill_any_best: bool = Field(
         default=False, description="edge fill without the gap pixel's own best plane below the floor"
+    )
+    hazard_mode_share: float = Field(
+        default=0.0,
+        ge=0,
+        le=1,
+        description="below-floor readings keep a competing mode holding this share of a cell's frames; 0: off",
     )
     point_stride: int = Field(default=1, ge=1, le=8, description="readings from every n-th column of accepted pixels")
     ray_stride: int = Field(default=3, ge=1, le=32, description="missing-floor rays of every n-th below-floor point")
@@ -514,6 +520,8 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         self._column_mask = (np.arange(wc.width) % config.evidence.point_stride) == 0
         self.low = HeightFilter(config.evidence.filter)
         self.band = HeightFilter(config.evidence.filter)
+        # the below-floor readings alone: a cell's competing hazard mode (competing_mode_weight)
+        self.deep = HeightFilter(config.evidence.filter)
         self.ledger = {HazardClass.DROPOFF: EvidenceLedger(), HazardClass.OVERHANG: EvidenceLedger()}
         self.floor = FloorPlane(config.floor_plane)
         self.slope = SlopeTest(config.evidence.surfaces)
@@ -527,6 +535,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         self.keyframes.reset()
         self.low.reset()
         self.band.reset()
+        self.deep.reset()
         for led in self.ledger.values():
             led.reset()
         self.floor.reset()
@@ -725,7 +734,11 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             (self.band, xy_fp[is_band], z[is_band], rvar[is_band]),
         ):
             rows, cols, inside = window.cell_of(xy)
-            updated.append(filt.update((rows * window.cols + cols)[inside], zz[inside], rr[inside]))
+            flat_in = (rows * window.cols + cols)[inside]
+            if filt is self.low:
+                updated.append(self.update_low(window, flat_in, zz[inside], rr[inside]))
+            else:
+                updated.append(filt.update(flat_in, zz[inside], rr[inside]))
         # band cells this frame sees through lose their estimate (cues/sweep_surfaces.py)
         carved = carve_band(
             self.band,
@@ -741,6 +754,22 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             config=ev.surfaces,
         )
         return self._llr(window, np.union1d(np.union1d(updated[0], updated[1]), carved))
+
+    def update_low(self, window: GridWindow, flat: NDArray[np.intp], z: FloatArray, r: FloatArray) -> NDArray[np.intp]:
+        """One frame's readings into the low (drop-off) filters; returns the cells updated.
+
+        With ``hazard_mode_share`` > 0 the below-floor readings also feed the competing hazard
+        mode's filter (:func:`~monohazard.grids.height_filter.competing_mode_weight`).
+        """
+        ev = self.cfg.evidence
+        self.low.align(window)
+        cells = self.low.update(flat, z, r)
+        if ev.hazard_mode_share > 0:
+            self.deep.align(window)
+            with np.errstate(invalid="ignore"):
+                deep = np.asarray(z) < -ev.floor_tolerance
+            self.deep.update(flat[deep], z[deep], r[deep])
+        return cells
 
     def fill_and_guard(
         self, vol: SweepVolume
@@ -840,6 +869,15 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         p = np.clip(np.nan_to_num(self.low.probability_below_at(cells, -ev.floor_tolerance), nan=0.5), eps, 1 - eps)
         conf_low = np.minimum(1.0, n_low / ev.confirm_count)
         drop = np.clip(np.log(p) - np.log1p(-p), ev.drop_llr_min, ev.drop_llr_max) * conf_low
+        if ev.hazard_mode_share > 0 and self.deep.window is not None:
+            # a cell that sees floor and below-floor readings keeps the hazard as a competing mode
+            w_mode = competing_mode_weight(
+                self.deep.n.reshape(-1)[cells], self.low.seen.reshape(-1)[cells], ev.confirm_count, ev.hazard_mode_share
+            )
+            pm = self.deep.probability_below_at(cells, -ev.floor_tolerance)
+            pm = np.clip(np.nan_to_num(pm, nan=0.5), eps, 1 - eps)
+            mode = np.clip(np.log(pm) - np.log1p(-pm), 0.0, ev.drop_llr_max) * w_mode
+            drop = np.where(w_mode > 0, np.maximum(drop, mode), drop)
         has_low = n_low > 0
         # overhang: p = P(band_min <= support <= band_max) of the band filter
         pb = self.band.probability_between_at(cells, self.setup.band_min, self.setup.band_max)

@@ -70,6 +70,8 @@ class HeightFilter:
         self.mu: F32 = np.zeros((0, 0), np.float32)
         self.var: F32 = np.zeros((0, 0), np.float32)
         self.n: NDArray[np.int32] = np.zeros((0, 0), np.int32)
+        #: frames that brought a measurement to the cell, fused or gated out
+        self.seen: NDArray[np.int32] = np.zeros((0, 0), np.int32)
 
     def reset(self) -> None:
         """Forget every estimate."""
@@ -77,6 +79,7 @@ class HeightFilter:
         self.mu = np.zeros((0, 0), np.float32)
         self.var = np.zeros((0, 0), np.float32)
         self.n = np.zeros((0, 0), np.int32)
+        self.seen = np.zeros((0, 0), np.int32)
 
     def align(self, window: GridWindow) -> None:
         """Follow the grid window: same whole-cell shift as the hazard grids; new cells empty."""
@@ -85,11 +88,13 @@ class HeightFilter:
             self.mu = np.full(window.shape, np.nan, np.float32)
             self.var = np.full(window.shape, np.nan, np.float32)
             self.n = np.zeros(window.shape, np.int32)
+            self.seen = np.zeros(window.shape, np.int32)
         elif (w.origin_i, w.origin_j) != (window.origin_i, window.origin_j):
             di, dj = window.origin_i - w.origin_i, window.origin_j - w.origin_j
             self.mu = np.asarray(shift_window_array(self.mu, di, dj, np.float32(np.nan)), np.float32)
             self.var = np.asarray(shift_window_array(self.var, di, dj, np.float32(np.nan)), np.float32)
             self.n = np.asarray(shift_window_array(self.n, di, dj, np.int32(0)), np.int32)
+            self.seen = np.asarray(shift_window_array(self.seen, di, dj, np.int32(0)), np.int32)
         self.window = window
 
     def update(self, flat: NDArray[np.intp], z: FloatArray, r: FloatArray) -> NDArray[np.intp]:
@@ -162,6 +167,7 @@ class HeightFilter:
         mu[cells] = m1.astype(np.float32)
         var[cells] = v1.astype(np.float32)
         n[cells] += (empty | inlier).astype(np.int32)
+        self.seen.reshape(-1)[cells] += 1
 
     def std(self) -> F32:
         """Std (m) used for probabilities: ``sqrt(var + systematic_std^2)``; NaN where empty."""
@@ -194,6 +200,37 @@ class HeightFilter:
             s = self.std().astype(np.float64)
             p = ndtr((hi - mu) / s) - ndtr((lo - mu) / s)
         return np.asarray(np.where(np.isfinite(self.mu), p, np.nan), np.float32)
+
+
+def competing_mode_weight(
+    n_mode: NDArray[np.integer], seen: NDArray[np.integer], confirm_count: int, min_share: float
+) -> FloatArray:
+    """Confidence factor of a cell's competing (hazard) mode, 0 where it is not a mode.
+
+    A cell that straddles a drop's lip sees floor and below-floor readings alike; one Gaussian
+    averages them to a height between the two and the hazard is never lethal. A second filter
+    fed with the below-floor readings only keeps the hazard hypothesis; it counts as a mode of
+    the cell when it holds at least ``min_share`` of the frames that brought the cell any
+    reading (``n_mode / seen``) and has fused at least ``confirm_count`` frames (no partial
+    weight before: a mode is a claim against the cell's own main estimate)::
+
+        w = 1  if n_mode >= confirm_count and n_mode >= min_share * seen  else 0
+
+    Parameters
+    ----------
+    n_mode : ndarray of int
+        Fused updates of the mode's filter per cell.
+    seen : ndarray of int
+        Frames that brought the cell's main filter any measurement (same shape).
+    confirm_count : int
+        Fused frames before the mode counts (>= 1).
+    min_share : float
+        Least share of the cell's frames the mode must hold, in (0, 1].
+    """
+    n_mode = np.asarray(n_mode, np.float64)
+    seen = np.asarray(seen, np.float64)
+    is_mode = (n_mode >= max(confirm_count, 1)) & (n_mode >= min_share * seen)
+    return is_mode.astype(np.float64)
 
 
 class EvidenceLedger:

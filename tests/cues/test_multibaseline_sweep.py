@@ -492,3 +492,31 @@ def test_the_texture_condition_keeps_the_floor_before_a_textured_lip() -> None:
     assert false_tex == 0 and r_tex >= 0.8, (r_tex, false_tex)
     r_flat, false_flat, _ = _curb_drive(True, with_texture)
     assert false_flat == 0 and r_flat >= 0.4, (r_flat, false_flat)
+
+
+def test_hazard_mode_makes_a_lip_cell_with_floor_and_below_readings_lethal() -> None:
+    """A 5 cm cell across a lip: every frame brings floor readings and, as often, 15 cm below.
+
+    One Gaussian averages them to about -7 cm, P(below -6 cm) ~ 0.6: never lethal. With
+    ``hazard_mode_share`` the below-floor readings keep their own filter, which holds every
+    frame of the cell and is confirmed after ``confirm_count`` frames; a floor cell with one
+    stray below reading among many floor frames keeps the floor.
+    """
+    rng = np.random.default_rng(12)
+    lethal = float(np.log(0.8 / 0.2))
+    for share, expect_lethal in ((0.0, False), (0.5, True)):
+        cue = MultiBaselineSweepCue(
+            MultiBaselineSweepConfig(evidence=MultiBaselineEvidenceConfig(hazard_mode_share=share)), SETUP
+        )
+        lip, floor = 1234, 1500
+        for i in range(6):
+            z_lip = np.concatenate([rng.normal(0.0, 0.01, 4), rng.normal(-0.15, 0.01, 4)])
+            z_floor = rng.normal(0.0, 0.01, 4) if i != 2 else np.array([-0.15, 0.0, 0.0, 0.0])
+            flat = np.repeat(np.array([lip, floor]), [8, 4])
+            cue.update_low(WINDOW, flat, np.concatenate([z_lip, z_floor]), np.full(12, 0.02**2))
+        cue.band.align(WINDOW)
+        obs = cue._llr(WINDOW, np.array([lip, floor]))
+        sent = cue.ledger[HazardClass.DROPOFF].sent.reshape(-1)
+        assert obs.observed[HazardClass.DROPOFF].reshape(-1)[lip]
+        assert (sent[lip] >= lethal) == expect_lethal, (share, sent[lip])
+        assert sent[floor] < 0.0, (share, sent[floor])

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.special import ndtr
 
-from monohazard.grids.height_filter import EvidenceLedger, HeightFilter, HeightFilterConfig
+from monohazard.grids.height_filter import EvidenceLedger, HeightFilter, HeightFilterConfig, competing_mode_weight
 from monohazard.grids.window import GridWindow
 
 WIN = GridWindow(resolution=0.05, rows=20, cols=30, origin_i=-10, origin_j=-10)
@@ -103,3 +103,23 @@ def test_errors_name_the_problem() -> None:
         f.update(np.array([0, 1]), np.array([0.0]), np.array([1.0]))
     with pytest.raises(ValueError, match="outside the window"):
         f.update(np.array([WIN.rows * WIN.cols]), np.array([0.0]), np.array([1.0]))
+
+
+def test_seen_counts_gated_frames_and_moves_with_the_window() -> None:
+    f = _filter()
+    cell = np.array([45])
+    for _ in range(4):
+        f.update(cell, np.zeros(1), np.array([0.01**2]))
+    f.update(cell, np.array([-0.3]), np.array([0.01**2]))  # gated out: not fused, but seen
+    assert int(f.n.reshape(-1)[45]) == 4
+    assert int(f.seen.reshape(-1)[45]) == 5
+    f.align(GridWindow(resolution=0.05, rows=20, cols=30, origin_i=-9, origin_j=-10))
+    assert int(f.seen.reshape(-1)[44]) == 5
+
+
+def test_competing_mode_counts_only_when_confirmed_and_holding_its_share() -> None:
+    n_mode = np.array([0, 2, 3, 3, 6])
+    seen = np.array([5, 2, 10, 6, 6])
+    w = competing_mode_weight(n_mode, seen, confirm_count=3, min_share=0.5)
+    # no mode; too few frames; 3 of 10 frames < half; 3 of 6 = half; all frames
+    np.testing.assert_array_equal(w, [0.0, 0.0, 0.0, 1.0, 1.0])
