@@ -15,6 +15,7 @@ from __future__ import annotations
 import itertools
 import time
 from dataclasses import dataclass, replace
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -131,6 +132,10 @@ class MultiBaselineSweepConfig(CueConfig):
     uniqueness: float = Field(default=0.85, gt=0, le=1, description="best cost must be <= this x the rival's")
     min_epipolar_gradient: float = Field(
         default=0.5, ge=0, le=100, description="least mean |gradient . epipolar direction| (grey/px)"
+    )
+    subplane: Literal["parabola", "equiangular", "none"] = Field(
+        default="parabola",
+        description="sub-plane refinement in inverse distance: parabola, equiangular (V fit, for L1 costs) or none",
     )
     cost_noise: float = Field(default=0.01, gt=0, le=1, description="cost std for the height uncertainty")
     max_sigma_height: float = Field(default=0.15, gt=0, le=2, description="less certain readings are dropped (m)")
@@ -281,6 +286,53 @@ def epipolar_gradient(gray: F32, camera: PinholeCamera, refcam_T_cam: FloatArray
     return np.asarray(cv2.boxFilter(g.astype(np.float32), -1, window), np.float32)
 
 
+def refine_subplane(
+    cm: FloatArray,
+    cb: FloatArray,
+    cp: FloatArray,
+    q0: FloatArray,
+    q1: FloatArray,
+    q2: FloatArray,
+    method: str,
+    cost_noise: float,
+) -> tuple[FloatArray, FloatArray]:
+    """Sub-plane minimum of a cost sampled at three (unevenly spaced) inverse distances.
+
+    ``cb`` is the least of ``cm, cb, cp`` at ``q0 < q1 < q2``. Returns ``(q*, sigma_q)``. For every
+    method ``sigma_q = sqrt(cost_noise / a)`` with ``a`` the leading coefficient of the parabola
+    through the three points: the half width of the ``q`` interval where that parabola stays within
+    ``cost_noise`` of its minimum (NaN where ``a <= 0``). The curve's sharpness and the plane
+    spacing set the uncertainty; the method only places the estimate. On train this std is about
+    calibrated for both estimators (median |error| / sigma 0.5-1.3, BENCHMARKS.md "Sub-plane
+    refinement, session 4"); the V fit's own noise propagation (``~ 0.7 sigma_cost / s``) would
+    need a separately calibrated cost std.
+
+    - ``parabola``: vertex of the parabola. Biased toward ``q1`` for V-shaped (L1) costs.
+    - ``equiangular``: symmetric V (equal and opposite slopes) through the three points
+      (Shimizu & Okutomi 2005). The V's slope ``s`` is the larger of the two secant slopes
+      (the secant on the side holding the minimum is flatter); the minimum lies on that flatter
+      side, where the line of slope ``s`` through the outer point meets the other line.
+      Exact for a V cost at any spacing, and at the nodes.
+    - ``none``: ``q* = q1``.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s01 = (cb - cm) / (q1 - q0)  # <= 0
+        s12 = (cp - cb) / (q2 - q1)  # >= 0
+        # parabola: curvature a = (s12 - s01) / (q2 - q0); vertex where s01 + a (2 q - q0 - q1) = 0
+        a = (s12 - s01) / (q2 - q0)
+        sig_q = np.sqrt(cost_noise / np.where(a > 0, a, np.nan))
+        if method == "none":
+            return np.broadcast_to(np.asarray(q1, np.float64), sig_q.shape).copy(), sig_q
+        if method == "parabola":
+            return np.clip(0.5 * (q0 + q1) - s01 / (2.0 * a), q0, q2), sig_q
+        s = np.maximum(-s01, s12)
+        # minimum toward q2 (left secant steeper): line cb - s (q - q1) meets cp + s (q - q2)
+        right = np.clip((cb - cp + s * (q1 + q2)) / (2.0 * s), q1, q2)
+        # minimum toward q0: line cb + s (q - q1) meets cm - s (q - q0)
+        left = np.clip((cm - cb + s * (q0 + q1)) / (2.0 * s), q0, q1)
+        return np.where(-s01 >= s12, right, left), sig_q
+
+
 def multibaseline_sweep(
     cur: NDArray[np.uint8],
     grad_ok: NDArray[np.bool_],
@@ -372,7 +424,7 @@ def multibaseline_sweep(
     if config.rel_cost > 0 and np.any(tex):
         # the frame's median best cost follows its noise level
         thr = min(thr, config.rel_cost * float(np.median(c1[tex])))
-    # cheap tests first; the parabola only where they pass
+    # cheap tests first; the sub-plane refinement only where they pass
     passed = tex & (c1 <= thr) & ((c2 - c1) >= config.min_margin) & (c1 <= config.uniqueness * c2)
     cand = np.flatnonzero(passed & (kb > 0) & (kb < n_k - 1))
     # best at the lowest plane, rising toward the next: a surface at or below it (a deep stairwell).
@@ -383,17 +435,10 @@ def multibaseline_sweep(
     cb = c1[cand]
     cm = flat_vol[kc - 1, cand].astype(np.float64) * unit
     cp = flat_vol[kc + 1, cand].astype(np.float64) * unit
-    q0, q1, q2 = q[kc - 1], q[kc], q[kc + 1]
+    q_star, sig_q = refine_subplane(cm, cb, cp, q[kc - 1], q[kc], q[kc + 1], config.subplane, config.cost_noise)
     with np.errstate(divide="ignore", invalid="ignore"):
-        # parabola through (q0, cm), (q1, cb), (q2, cp): slopes s01, s12, curvature a = (s12 - s01) / (q2 - q0)
-        s01 = (cb - cm) / (q1 - q0)
-        s12 = (cp - cb) / (q2 - q1)
-        a = (s12 - s01) / (q2 - q0)
-        # vertex: derivative s01 + a (2 q - q0 - q1) = 0  =>  q* = (q0 + q1) / 2 - s01 / (2 a)
-        q_in = 0.5 * (q0 + q1) - s01 / (2.0 * a)
-        q_star = np.clip(q_in, q0, q2)
-        # sigma_q = sqrt(cost_noise / a);  h = c - 1/q  =>  sigma_h = sigma_q / q^2
-        sig_h = np.sqrt(config.cost_noise / np.where(a > 0, a, np.nan)) / q_star**2
+        # h = c - 1/q  =>  sigma_h = sigma_q / q^2
+        sig_h = sig_q / q_star**2
         h_star = c - 1.0 / q_star
         ok = np.isfinite(sig_h) & (sig_h <= config.max_sigma_height)
     height = np.full(n_px, np.nan)
