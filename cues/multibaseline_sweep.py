@@ -134,8 +134,9 @@ class MultiBaselineSweepConfig(CueConfig):
         default=0.5, ge=0, le=100, description="least mean |gradient . epipolar direction| (grey/px)"
     )
     subplane: Literal["parabola", "equiangular", "none"] = Field(
-        default="parabola",
-        description="sub-plane refinement in inverse distance: parabola, equiangular (V fit, for L1 costs) or none",
+        default="equiangular",
+        description="sub-plane refinement in inverse distance: equiangular (V fit, for L1 costs), parabola or none"
+        " (equiangular since session 4: less biased on train, BENCHMARKS.md 'Sub-plane refinement, session 4')",
     )
     cost_noise: float = Field(default=0.01, gt=0, le=1, description="cost std for the height uncertainty")
     max_sigma_height: float = Field(default=0.15, gt=0, le=2, description="less certain readings are dropped (m)")
@@ -303,9 +304,9 @@ def refine_subplane(
     through the three points: the half width of the ``q`` interval where that parabola stays within
     ``cost_noise`` of its minimum (NaN where ``a <= 0``). The curve's sharpness and the plane
     spacing set the uncertainty; the method only places the estimate. On train this std is about
-    calibrated for both estimators (median |error| / sigma 0.5-1.3, BENCHMARKS.md "Sub-plane
-    refinement, session 4"); the V fit's own noise propagation (``~ 0.7 sigma_cost / s``) would
-    need a separately calibrated cost std.
+    calibrated for both estimators (median |error| / sigma 0.5-1.1, BENCHMARKS.md "Sub-plane
+    refinement, session 4"); the V's own width ``cost_noise / s`` read 3-4x too small there, and
+    its noise propagation (``~ 0.7 sigma_cost / s``) would need a separately calibrated cost std.
 
     - ``parabola``: vertex of the parabola. Biased toward ``q1`` for V-shaped (L1) costs.
     - ``equiangular``: symmetric V (equal and opposite slopes) through the three points
@@ -316,8 +317,9 @@ def refine_subplane(
     - ``none``: ``q* = q1``.
     """
     with np.errstate(divide="ignore", invalid="ignore"):
-        s01 = (cb - cm) / (q1 - q0)  # <= 0
-        s12 = (cp - cb) / (q2 - q1)  # >= 0
+        gl, gr = q1 - q0, q2 - q1
+        s01 = (cb - cm) / gl  # <= 0
+        s12 = (cp - cb) / gr  # >= 0
         # parabola: curvature a = (s12 - s01) / (q2 - q0); vertex where s01 + a (2 q - q0 - q1) = 0
         a = (s12 - s01) / (q2 - q0)
         sig_q = np.sqrt(cost_noise / np.where(a > 0, a, np.nan))
@@ -325,12 +327,13 @@ def refine_subplane(
             return np.broadcast_to(np.asarray(q1, np.float64), sig_q.shape).copy(), sig_q
         if method == "parabola":
             return np.clip(0.5 * (q0 + q1) - s01 / (2.0 * a), q0, q2), sig_q
-        s = np.maximum(-s01, s12)
-        # minimum toward q2 (left secant steeper): line cb - s (q - q1) meets cp + s (q - q2)
-        right = np.clip((cb - cp + s * (q1 + q2)) / (2.0 * s), q1, q2)
-        # minimum toward q0: line cb + s (q - q1) meets cm - s (q - q0)
-        left = np.clip((cm - cb + s * (q0 + q1)) / (2.0 * s), q0, q1)
-        return np.where(-s01 >= s12, right, left), sig_q
+        # V of slope s = max(-s01, s12). Minimum toward q2 (-s01 >= s12): the line cb - s (q - q1)
+        # meets cp + s (q - q2) at q1 + (s - s12) (q2 - q1) / (2 s); toward q0 (mirror):
+        # q1 - (s + s01) (q1 - q0) / (2 s). Both are q1 + (-s01 - s12) gap / (2 s), gap on the flatter side;
+        # with cb the least cost the step is at most half that gap (no clip needed)
+        right = -s01 >= s12
+        s = np.where(right, -s01, s12)
+        return q1 + (-s01 - s12) * np.where(right, gr, gl) / (2.0 * s), sig_q
 
 
 def multibaseline_sweep(

@@ -10,7 +10,8 @@ depth's world height. Run (from the repository root)::
 
 Prints, per true-height band and range band, the count, the median and mean error (read minus
 true, m), the spread (1.4826 MAD, m) and the median |error| / sigma_h (1 sigma ~ 0.67 if sigma_h
-is a calibrated std) for each method, pooled over the scenes.
+is a calibrated std) for each method, pooled over the scenes. ``--base-z`` compares the sweep's
+base-frame z instead of the levelled height (separates the floor plane's tilt from the matching).
 """
 
 from __future__ import annotations
@@ -61,7 +62,7 @@ def _refine(vol: mbs.SweepVolume, heights: tuple[float, ...], c: float, cost_noi
     return out
 
 
-def run_scene(seed: int, config: Path, out: Path) -> dict[str, list[np.ndarray]]:
+def run_scene(seed: int, config: Path, out: Path, level: bool = True) -> dict[str, list[np.ndarray]]:
     scene = cached_scene_dir("random", seed, default_cache(), **SUITE_RENDER.get("train", {}))
     seq = Sequence(scene)
     orig = mbs.multibaseline_sweep
@@ -94,7 +95,7 @@ def run_scene(seed: int, config: Path, out: Path) -> dict[str, list[np.ndarray]]
         rng = np.where(d > 0, np.hypot(pts[..., 0], pts[..., 2]), np.nan)
         c = float(captured["btc"][2, 3])
         for m, (v, s) in _refine(vol, captured["heights"], c, captured["cfg"].cost_noise).items():
-            lev, _, _ = cue.level(v, res.odom_T_base)
+            lev = cue.level(v, res.odom_T_base)[0] if level else v
             ok = np.isfinite(lev.height) & np.isfinite(zt)
             rows[m].append(np.stack([lev.height[ok] - zt[ok], zt[ok], rng[ok], s[ok]], 1))
 
@@ -110,10 +111,11 @@ def main() -> None:
     ap.add_argument("--seeds", type=str, required=True)
     ap.add_argument("--config", type=Path, default=Path("configs/bench/fused_multibaseline.yaml"))
     ap.add_argument("--out", type=Path, default=Path("/tmp/diag_subplane_bias"))
+    ap.add_argument("--base-z", action="store_true", help="compare base-frame z, not levelled heights")
     a = ap.parse_args()
     pooled: dict[str, list[np.ndarray]] = {m: [] for m in METHODS}
     for seed in (int(x) for x in a.seeds.split(",")):
-        for m, r in run_scene(seed, a.config, a.out).items():
+        for m, r in run_scene(seed, a.config, a.out, level=not a.base_z).items():
             pooled[m].extend(r)
     tabs = {m: np.concatenate(v) if v else np.zeros((0, 4)) for m, v in pooled.items()}
     np.savez(a.out / "errors.npz", **tabs)

@@ -85,7 +85,7 @@ def test_the_estimate_stays_between_the_outer_nodes_and_sigma_follows_the_curvat
 
 
 def test_subplane_option_is_validated() -> None:
-    assert MultiBaselineSweepConfig(heights=DEFAULT_HEIGHTS).subplane in ("parabola", "equiangular")
+    assert MultiBaselineSweepConfig(heights=DEFAULT_HEIGHTS).subplane == "equiangular"
     assert MultiBaselineSweepConfig(subplane="parabola").subplane == "parabola"
     with pytest.raises(ValidationError, match="subplane"):
         MultiBaselineSweepConfig(subplane="cubic")  # type: ignore[arg-type]
