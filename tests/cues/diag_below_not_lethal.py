@@ -185,6 +185,11 @@ def _run(scene: Path, config: str, out: Path) -> dict[str, Any]:
         stats[f"{cause}|floor_first"] += any(t["nf"] > 0 for t in tr[: first + 1])
         stats[f"{cause}|cells"] += 1
         stats[f"{cause}|n={min(last['n'], 5)}"] += 1
+        if len(tr) == 1:
+            # a cell only one sweep ever reached: when in the run (share of the run's sweeps), how many readings
+            stats[f"{cause}|single"] += 1
+            stats[f"{cause}|single_late"] += tr[0]["f"] >= 0.8 * state["frame"]
+            stats[f"{cause}|single_one_reading"] += tr[0]["nb"] + tr[0]["nf"] <= 2
         if sum(e["cause"] == cause for e in examples) < 4:
             examples.append({"cause": cause, "cell": [i, j], "grid": g, "trace": tr[-25:]})
     (run_dir / "below_trace.json").write_text(json.dumps({"causes": causes, "examples": examples}, indent=1))
@@ -230,6 +235,11 @@ def main() -> None:
             f"{stats.get(f'{c}|below_outlier', 0)} / fused {stats.get(f'{c}|below_inlier', 0)}; final n (1..5+) "
             + " ".join(str(stats.get(f"{c}|n={k}", 0)) for k in range(1, 6))
         )
+        if stats.get(f"{c}|single", 0):
+            print(
+                f"    reached by one sweep only: {stats[f'{c}|single']}, of which in the run's last fifth "
+                f"{stats.get(f'{c}|single_late', 0)}, with at most 2 readings {stats.get(f'{c}|single_one_reading', 0)}"
+            )
 
 
 if __name__ == "__main__":
