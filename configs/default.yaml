@@ -42,11 +42,12 @@ odometry:
   max_speed: 3.0             # m/s; faster steps are rejected as pose jumps, 10 in a row stop the run (car: 15)
 
 cues:                        # every monocular cue but box_model on (docs/CUES.md); weights per cue and class
-  # Overhang weights: the flow discontinuity's (1.0) and, since session 4, the sweep's through its slope /
-  # standing / see-through tests at 0.5 (train, 32 scenes: fused overhang R / P 0.002 / 0.08 -> 0.05 / 0.38,
-  # overhang false alarms in 12 hazard-free rooms +0.24 %; BENCHMARKS.md "Monocular overhang, session 4").
+  # Overhang weights: only the flow discontinuity's (1.0). The sweep's overhang evidence (slope / standing /
+  # see-through tests, session 4) is built but off: at 0.5 it added overhang R 0.05 at P 0.38 on train with
+  # overhang false alarms +0.24 % (12 hazard-free rooms), and 1.6-2.2 % in the standard suite's cafe and open
+  # rooms (stools, chairs); configs/bench/fused_sweep_overhang.yaml keeps it at 0.5 (BENCHMARKS.md top section).
   - cue: multibaseline_sweep  # keyframes by baseline, multi-baseline plane sweep, per-cell height filters: carries
-    weight: {dropoff: 1.0, overhang: 0.5}  # the drop-off layer (chosen on train + standard, BENCHMARKS.md; planes to
+    weight: {dropoff: 1.0, overhang: 0.0}  # the drop-off layer (chosen on train + standard, BENCHMARKS.md; planes to
     # -1.3 m and dim-texture thresholds are the cue's code defaults since session 3 round 2, chosen on train;
     # session 4: the fattened-floor fill over featureless lower levels and edge_fill 1.2 m, chosen on train)
   - cue: plane_sweep        # the single-pair dense sweep it replaced (train: worse on every drop-off figure)

@@ -5,7 +5,7 @@
 version: 1
 odometry: {sources: [{kind: vo}]}
 cues:
-  - {cue: multibaseline_sweep, weight: {dropoff: 1.0, overhang: 0.5}}
+  - {cue: multibaseline_sweep, weight: {dropoff: 1.0, overhang: 0.0}}
   - {cue: plane_sweep, enabled: false, weight: {dropoff: 1.0, overhang: 0.0}}
   - {cue: epipolar_depth, enabled: false, weight: {dropoff: 0.0, overhang: 0.0}}
   - {cue: expected_flow, enabled: false, weight: {dropoff: 0.3, overhang: 0.0}}
