@@ -21,6 +21,7 @@ import json
 import multiprocessing as mp
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -29,14 +30,16 @@ from monohazard.errors import ConfigError
 from monohazard.sim.suites import SUITE_RENDER, cached_scene_dir
 
 
-def _drop_false_alarms(run_dir: Path, threshold: float) -> tuple[int, int]:
+def false_alarm_cells(run_dir: Path, threshold: float) -> tuple[int, int]:
     """Cells of a hazard-free scene's evaluated set at or above the lethal log-odds, (drop-off, overhang)."""
     z = np.load(run_dir / "cells.npz")
     return int((z["dropoff_L"] >= threshold).sum()), int((z["overhang_L"] >= threshold).sum())
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def parse_and_score(description: str, tool: str) -> tuple[argparse.Namespace, list[Path], list[list[Any]], float]:
+    """The drivers' shared part: parse ``--seeds/--configs/--out/--jobs/--lethal-probability``, find each seed's
+    train render, score every configuration on it; returns (args, scene dirs, per-scene rows, lethal log-odds)."""
+    ap = argparse.ArgumentParser(description=description)
     ap.add_argument("--seeds", required=True, help="comma-separated scene seeds, e.g. 1005,1006")
     ap.add_argument("--configs", nargs="+", required=True, help="names in configs/bench/ or .yaml paths")
     ap.add_argument("--out", type=Path, required=True)
@@ -50,12 +53,17 @@ def main() -> None:
         try:
             dirs.append(cached_scene_dir("random", int(s), cache, **SUITE_RENDER.get("train", {})))
         except ConfigError as exc:
-            raise SystemExit(f"bench_dropoff_subset: {exc}") from exc
+            raise SystemExit(f"{tool}: {exc}") from exc
     cfgs = [(Path(c).stem, str(_config_path(c))) for c in a.configs]
     thr = float(np.log(a.lethal_probability / (1 - a.lethal_probability)))
     with ProcessPoolExecutor(max_workers=a.jobs, mp_context=mp.get_context("spawn")) as pool:
         futs = [pool.submit(_score_scene, d, d.name, cfgs, a.out, 1) for d in dirs]
         rows = [f.result() for f in futs]
+    return a, dirs, rows, thr
+
+
+def main() -> None:
+    a, dirs, rows, thr = parse_and_score(__doc__.splitlines()[0], "bench_dropoff_subset")
     tot: dict[str, np.ndarray] = {}
     for d, per in zip(dirs, rows, strict=True):
         for name, s, _info in per:
@@ -67,7 +75,7 @@ def main() -> None:
             t[:4] += [(dr.recall or 0.0) * dr.positives, dr.positives, (dr.precision or 0.0) * dr.lethal, dr.lethal]
             fa = "-"
             if s.false_alarm_rate is not None and s.free_observed:
-                fd, fo = _drop_false_alarms(a.out / name / d.name, thr)
+                fd, fo = false_alarm_cells(a.out / name / d.name, thr)
                 t[4:] += [fd, fo, s.free_observed]
                 fa = f"drop {100 * fd / s.free_observed:.2f} % over {100 * fo / s.free_observed:.2f} %"
             r = "-" if dr.recall is None else f"{dr.recall:.2f}"

@@ -16,23 +16,11 @@ positives-weighted recall, lethal-weighted precision).
 
 from __future__ import annotations
 
-import argparse
 import json
-import multiprocessing as mp
-from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 
 import numpy as np
 
-from monohazard.bench.run import _config_path, _score_scene, default_cache
-from monohazard.errors import ConfigError
-from monohazard.sim.suites import SUITE_RENDER, cached_scene_dir
-
-
-def _false_alarm_cells(run_dir: Path, threshold: float) -> tuple[int, int]:
-    """Cells of a hazard-free scene's evaluated set at or above the lethal log-odds, (drop-off, overhang)."""
-    z = np.load(run_dir / "cells.npz")
-    return int((z["dropoff_L"] >= threshold).sum()), int((z["overhang_L"] >= threshold).sum())
+from tests.cues.bench_dropoff_subset import false_alarm_cells, parse_and_score
 
 
 def _fmt(v: float | None) -> str:
@@ -40,26 +28,7 @@ def _fmt(v: float | None) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", required=True, help="comma-separated scene seeds, e.g. 1031,1059")
-    ap.add_argument("--configs", nargs="+", required=True, help="names in configs/bench/ or .yaml paths")
-    ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--lethal-probability", type=float, default=0.8)
-    a = ap.parse_args()
-    cache = default_cache()
-    dirs = []
-    for s in a.seeds.split(","):
-        # the train suite's own render (a same-seed frame-rate variant is another folder)
-        try:
-            dirs.append(cached_scene_dir("random", int(s), cache, **SUITE_RENDER.get("train", {})))
-        except ConfigError as exc:
-            raise SystemExit(f"bench_overhang_subset: {exc}") from exc
-    cfgs = [(Path(c).stem, str(_config_path(c))) for c in a.configs]
-    thr = float(np.log(a.lethal_probability / (1 - a.lethal_probability)))
-    with ProcessPoolExecutor(max_workers=a.jobs, mp_context=mp.get_context("spawn")) as pool:
-        futs = [pool.submit(_score_scene, d, d.name, cfgs, a.out, 1) for d in dirs]
-        rows = [f.result() for f in futs]
+    a, dirs, rows, thr = parse_and_score(__doc__.splitlines()[0], "bench_overhang_subset")
     # per config: over TP, over pos, over P*lethal, over lethal, drop (same 4), FA drop, FA over, free observed
     tot: dict[str, np.ndarray] = {}
     for d, per in zip(dirs, rows, strict=True):
@@ -77,7 +46,7 @@ def main() -> None:
                 ]
             fa = ""
             if s.false_alarm_rate is not None and s.free_observed:
-                fd, fo = _false_alarm_cells(a.out / name / d.name, thr)
+                fd, fo = false_alarm_cells(a.out / name / d.name, thr)
                 t[8:] += [fd, fo, s.free_observed]
                 fa = f" FA drop {100 * fd / s.free_observed:.2f} % over {100 * fo / s.free_observed:.2f} %"
             o, dr = s.overhang, s.dropoff
