@@ -21,7 +21,6 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 import monohazard.cues.multibaseline_sweep as mbs
@@ -30,6 +29,7 @@ from monohazard.config import load_config
 from monohazard.fusion.runner import run_sequence
 from monohazard.io.sequence import Sequence
 from monohazard.sim.suites import SUITE_RENDER, cached_scene_dir
+from tests.cues.diag_sweep_readings import true_work_points
 
 METHODS = ("parabola", "equiangular", "none")
 HBANDS = (
@@ -82,17 +82,10 @@ def run_scene(seed: int, config: Path, out: Path, level: bool = True) -> dict[st
             return
         vol, wc = captured.pop("vol"), captured.pop("camera")
         cue = next(cc for cc, _ in pipe.cues if cc.name == "multibaseline_sweep")
-        p = scene / "depth" / f"{res.stamp:.6f}.png"
-        if not p.exists():
+        truth = true_work_points(scene, seq, res.stamp, wc, vol.row0)
+        if truth is None:
             return
-        world_T_cam, _ok = seq.groundtruth.at([res.stamp])
-        d = cv2.imread(str(p), cv2.IMREAD_UNCHANGED).astype(np.float32) / seq.depth_scale
-        d = cv2.resize(d, (wc.width, wc.height), interpolation=cv2.INTER_NEAREST)[vol.row0 :]
-        vs, us = np.mgrid[vol.row0 : wc.height, 0 : wc.width].astype(np.float64)
-        rays = np.stack([(us - wc.cx) / wc.fx, (vs - wc.cy) / wc.fy, np.ones_like(us)], -1)
-        pts = rays * d[..., None]
-        zt = np.where(d > 0, (pts @ world_T_cam[0][:3, :3].T)[..., 2] + world_T_cam[0][2, 3], np.nan)
-        rng = np.where(d > 0, np.hypot(pts[..., 0], pts[..., 2]), np.nan)
+        zt, rng = truth
         c = float(captured["btc"][2, 3])
         for m, (v, s) in _refine(vol, captured["heights"], c, captured["cfg"].cost_noise).items():
             lev = cue.level(v, res.odom_T_base)[0] if level else v

@@ -21,6 +21,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+from numpy.typing import NDArray
 
 import monohazard.cues.multibaseline_sweep as mbs
 from monohazard.bench.run import default_cache
@@ -34,6 +35,28 @@ BANDS = (
     ("0.4-0.8 m below", -0.8, -0.4),
     ("deeper", -9.0, -0.8),
 )
+
+
+def true_work_points(
+    scene: Path, seq: Any, stamp: float, wc: Any, row0: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """Rendered truth of the sweep's work region ``rows >= row0`` at frame ``stamp``.
+
+    Returns (true height in the world, m; horizontal range from the camera, m), each
+    (rows - row0, w) with NaN where the depth image has no value; None without a depth image.
+    """
+    p = scene / "depth" / f"{stamp:.6f}.png"
+    if not p.exists():
+        return None
+    world_T_cam, _ok = seq.groundtruth.at([stamp])
+    d = cv2.imread(str(p), cv2.IMREAD_UNCHANGED).astype(np.float32) / seq.depth_scale
+    d = cv2.resize(d, (wc.width, wc.height), interpolation=cv2.INTER_NEAREST)[row0:]
+    vs, us = np.mgrid[row0 : wc.height, 0 : wc.width].astype(np.float64)
+    rays = np.stack([(us - wc.cx) / wc.fx, (vs - wc.cy) / wc.fy, np.ones_like(us)], -1)
+    pts = rays * d[..., None]
+    zt = np.where(d > 0, (pts @ world_T_cam[0][:3, :3].T)[..., 2] + world_T_cam[0][2, 3], np.nan)
+    rng = np.where(d > 0, np.hypot(pts[..., 0], pts[..., 2]), np.nan)
+    return zt, rng
 
 
 def main() -> None:
@@ -64,15 +87,10 @@ def main() -> None:
         vol, wc = captured.pop("vol"), captured.pop("camera")
         cue = next(c for c, _ in pipe.cues if c.name == "multibaseline_sweep")
         tau = cue.cfg.evidence.floor_tolerance
-        p = scene / "depth" / f"{res.stamp:.6f}.png"
-        if not p.exists():
+        truth = true_work_points(scene, seq, res.stamp, wc, vol.row0)
+        if truth is None:
             return
-        world_T_cam, _ok = seq.groundtruth.at([res.stamp])
-        d = cv2.imread(str(p), cv2.IMREAD_UNCHANGED).astype(np.float32) / seq.depth_scale
-        d = cv2.resize(d, (wc.width, wc.height), interpolation=cv2.INTER_NEAREST)[vol.row0 :]
-        vs, us = np.mgrid[vol.row0 : wc.height, 0 : wc.width].astype(np.float64)
-        rays = np.stack([(us - wc.cx) / wc.fx, (vs - wc.cy) / wc.fy, np.ones_like(us)], -1)
-        zt = np.where(d > 0, (rays * d[..., None] @ world_T_cam[0][:3, :3].T)[..., 2] + world_T_cam[0][2, 3], np.nan)
+        zt = truth[0]
         levelled, _, _ = cue.level(vol, res.odom_T_base)
         for stage, v in (("raw", levelled), ("filters", cue._guard_lips(levelled))):
             h = v.height
