@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from monohazard.cues.base import CueSetup, FrameContext
+from monohazard.cues.base import Cue, CueObservation, CueSetup, FrameContext, HazardClass
 from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera
 from monohazard.geometry.transforms import invert, make_transform
@@ -147,3 +148,32 @@ def frame_pair_context(
     ctx = FrameContext(frame=cur, prev_frame=prev, motion=motion, window=window, odom_T_base=odom_T_base)
     setup = CueSetup(camera=camera, mounting=mounting, resolution=resolution)
     return ctx, setup
+
+
+def drive_straight(
+    cue: Cue[Any],
+    scene: Scene,
+    camera: PinholeCamera,
+    mounting: Mounting,
+    window: GridWindow,
+    fps: float,
+    until: float,
+    speed: float = 0.7,
+    dtype: type[np.floating[Any]] = np.float64,
+) -> dict[HazardClass, NDArray[Any]]:
+    """Drive along odom +x at ``speed`` m/s up to ``until`` m, one rendered frame each 1/``fps`` s,
+    with exact poses; returns each class's LLR summed over the frames (observed cells only),
+    (rows, cols) of ``window`` in ``dtype``."""
+    total = {h: np.zeros(window.shape, dtype) for h in (HazardClass.DROPOFF, HazardClass.OVERHANG)}
+    prev = make_transform(np.eye(3), [0.0, 0.0, 0.0])
+    for i in range(round(until * fps / speed) + 1):
+        pose = make_transform(np.eye(3), [speed * i / fps, 0.0, 0.0])
+        g, _ = render(scene, camera, mounting, pose, noise_seed=i)
+        frame = Frame(index=i, stamp=i / fps, image=cv2.cvtColor(g, cv2.COLOR_GRAY2BGR), gray=g)
+        motion = MotionEstimate(pose, invert(prev) @ pose, np.eye(6) * 1e-8, "test")
+        obs: CueObservation | None = cue.observe(FrameContext(frame, frame, motion, window, pose))
+        prev = pose
+        if obs is not None:
+            for h in total:
+                total[h] += np.where(obs.observed[h], obs.llr[h], 0.0)
+    return total

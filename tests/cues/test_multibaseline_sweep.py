@@ -8,7 +8,7 @@ import pytest
 from numpy.typing import NDArray
 from pydantic import ValidationError
 
-from monohazard.cues.base import CueObservation, CueSetup, FrameContext, HazardClass
+from monohazard.cues.base import CueSetup, FrameContext, HazardClass
 from monohazard.cues.multibaseline_sweep import (
     QUANT,
     MultiBaselineEvidenceConfig,
@@ -27,7 +27,7 @@ from monohazard.geometry.camera import Mounting, PinholeCamera
 from monohazard.geometry.transforms import invert, make_transform
 from monohazard.grids.window import GridWindow
 from monohazard.odometry.base import MotionEstimate
-from tests.cues.synth import HPlane, Scene, VPlane, render
+from tests.cues.synth import HPlane, Scene, VPlane, drive_straight, render
 
 CAMERA = PinholeCamera.from_fov(640, 480, 65.0)
 MOUNTING = Mounting(height=1.0)
@@ -291,21 +291,7 @@ def test_no_evidence_without_gradient_along_the_epipolar_direction() -> None:
 
 
 def _drive(cue: MultiBaselineSweepCue, fps: float, until: float, speed: float = 0.7) -> dict[HazardClass, NDArray]:
-    scene = _scene()
-    total = {h: np.zeros(WINDOW.shape, np.float32) for h in (HazardClass.DROPOFF, HazardClass.OVERHANG)}
-    prev = _pose(0.0)
-    n = round(until * fps / speed)
-    for i in range(n + 1):
-        pose = _pose(speed * i / fps)
-        g, _ = render(scene, CAMERA, MOUNTING, pose, noise_seed=i)
-        frame = Frame(index=i, stamp=i / fps, image=cv2.cvtColor(g, cv2.COLOR_GRAY2BGR), gray=g)
-        motion = MotionEstimate(pose, invert(prev) @ pose, np.eye(6) * 1e-8, "test")
-        obs: CueObservation | None = cue.observe(FrameContext(frame, frame, motion, WINDOW, pose))
-        prev = pose
-        if obs is not None:
-            for h in total:
-                total[h] += np.where(obs.observed[h], obs.llr[h], 0.0)
-    return total
+    return drive_straight(cue, _scene(), CAMERA, MOUNTING, WINDOW, fps, until, speed, np.float32)
 
 
 def _drop_recall(total: dict[HazardClass, NDArray]) -> tuple[float, int]:

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 import pytest
 from numpy.typing import NDArray
 from pydantic import ValidationError
 
-from monohazard.cues.base import CueObservation, CueSetup, FrameContext, HazardClass
+from monohazard.cues.base import CueSetup, HazardClass
 from monohazard.cues.multibaseline_sweep import MultiBaselineSweepConfig, MultiBaselineSweepCue
 from monohazard.cues.sweep_surfaces import (
     SweepSurfacesConfig,
@@ -17,13 +16,11 @@ from monohazard.cues.sweep_surfaces import (
     overhang_readings,
     slope_support,
 )
-from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera
 from monohazard.geometry.transforms import invert, make_transform
 from monohazard.grids.height_filter import HeightFilter
 from monohazard.grids.window import GridWindow
-from monohazard.odometry.base import MotionEstimate
-from tests.cues.synth import HPlane, Scene, render
+from tests.cues.synth import HPlane, Scene, drive_straight
 
 FloatArray = NDArray[np.float64]
 CAM_H = 1.0
@@ -180,19 +177,7 @@ def _pose(x: float) -> FloatArray:
 
 
 def _drive(cue: MultiBaselineSweepCue, scene: Scene, until: float, fps: float = 10.0) -> dict[HazardClass, FloatArray]:
-    total = {h: np.zeros(WINDOW.shape, np.float64) for h in (HazardClass.DROPOFF, HazardClass.OVERHANG)}
-    prev = _pose(0.0)
-    for i in range(round(until * fps / 0.7) + 1):
-        pose = _pose(0.7 * i / fps)
-        g, _ = render(scene, CAMERA, MOUNTING, pose, noise_seed=i)
-        frame = Frame(index=i, stamp=i / fps, image=cv2.cvtColor(g, cv2.COLOR_GRAY2BGR), gray=g)
-        motion = MotionEstimate(pose, invert(prev) @ pose, np.eye(6) * 1e-8, "test")
-        obs: CueObservation | None = cue.observe(FrameContext(frame, frame, motion, WINDOW, pose))
-        prev = pose
-        if obs is not None:
-            for h in total:
-                total[h] += np.where(obs.observed[h], obs.llr[h], 0.0)
-    return total
+    return drive_straight(cue, scene, CAMERA, MOUNTING, WINDOW, fps, until)
 
 
 def _ramp_scene(slope_deg: float) -> Scene:
