@@ -176,6 +176,8 @@ def remove_outliers(edges: BoolArray, min_component: int, linear_run: int, tol: 
     n, labels, stats, _ = cv2.connectedComponentsWithStats(edges.astype(np.uint8), connectivity=8)
     if n <= 1:
         return np.zeros_like(edges)
+    labels = np.asarray(labels, dtype=np.intp)
+    stats = np.asarray(stats, dtype=np.intp)
     vv, uu = np.nonzero(labels)
     lab = labels[vv, uu]
     area = stats[:, cv2.CC_STAT_AREA]

@@ -67,7 +67,8 @@ FREE_PROBABILITY = 0.45
 
 def _known(P: NDArray[np.float64], observed: ArrayLike) -> NDArray[np.bool_]:
     """Observed cells whose value is usable: NaN and -inf count as never observed."""
-    return np.asarray(observed, dtype=bool) & ~np.isnan(P) & ~np.isneginf(P)
+    known: NDArray[np.bool_] = np.asarray(observed, dtype=bool) & ~np.isnan(P) & ~np.isneginf(P)
+    return known
 
 
 def probability_to_cost(

@@ -81,6 +81,13 @@ class ConfigResult:
         fa = sum((s.false_alarm_rate or 0.0) * s.free_observed for s in self.scenes if s.false_alarm_rate is not None)
         return fa / free if free else None
 
+    def known_free(self) -> float | None:
+        """Share of observed free floor held free in both final maps, pooled over hazard-free rooms."""
+        rows = [s for s in self.scenes if s.known_free_rate is not None]
+        free = sum(s.free_observed for s in rows)
+        kf = sum((s.known_free_rate or 0.0) * s.free_observed for s in rows)
+        return kf / free if free else None
+
     def detection(self) -> tuple[float | None, int, int]:
         """Median detection distance (m) over edges, detected edges, all edges."""
         d = [v for s in self.scenes for v in s.detection_distance.values()]
@@ -162,17 +169,16 @@ def score_run(
         world_T_odom = state["world_T_odom"]
     else:  # nothing processed (or no processed frame had a pose): nothing lethal, nothing known
         final, world_T_odom = _empty_final(gt), np.eye(4)
-    lethal = {}
+    fp = loaded.config.grid.free_probability
+    free_thr = float(np.log(fp / (1 - fp)))
+    lethal: dict[str, NDArray[np.bool_]] = {}
+    free: dict[str, NDArray[np.bool_]] = {}
     for name in ("dropoff", "overhang"):
-        lethal[name] = sample_run_grid(
-            gt,
-            final[f"{name}_logodds"] >= thr,
-            float(final["resolution"]),
-            tuple(final["origin_xy"]),
-            world_T_odom,
-            False,
-        ).astype(bool)
-    s = score_maps(gt, lethal, seen, scene=scene_dir.name, seen_overhang=seen_overhang)
+        for masks, mask in ((lethal, final[f"{name}_logodds"] >= thr), (free, final[f"{name}_logodds"] <= free_thr)):
+            masks[name] = sample_run_grid(
+                gt, mask, float(final["resolution"]), tuple(final["origin_xy"]), world_T_odom, False
+            ).astype(bool)
+    s = score_maps(gt, lethal, seen, scene=scene_dir.name, seen_overhang=seen_overhang, free_maps=free)
     s.detection_distance = det.distance
     s.frames_processed = len(processed)
     s.frames_refused = int(sum(1 for e, ok in zip(seq.entries, ok_all, strict=True) if ok and e.index not in processed))
@@ -323,6 +329,7 @@ def _load_score(run_dir: Path, key: str) -> tuple[SceneScore, dict[str, Any]] | 
         overhang=ClassScore(**d["overhang"]),
         false_alarm_rate=d["false_alarm_rate"],
         free_observed=d["free_observed"],
+        known_free_rate=d.get("known_free_rate"),
         detection_distance=d["detection_distance"],
         factors=d["factors"],
         frames_processed=d.get("frames_processed", 0),
@@ -433,14 +440,14 @@ def format_table(results: list[ConfigResult], oracle: str = "oracle", threads: i
         else ("OpenCV default threads" if threads is None or threads < 0 else f"{threads} threads")
     )
     head = (
-        "| configuration | drop R | drop P | drop F1 | over R | over P | over F1 | false alarms | "
+        "| configuration | drop R | drop P | drop F1 | over R | over P | over F1 | false alarms | known free | "
         f"detect dist (m) | edges found | F1 / oracle | fps from CPU time ({fps_label}) | fps wall clock | "
         "CPU ms/frame by stage |"
     )
-    lines = [head, "|" + "---|" * 14]
+    lines = [head, "|" + "---|" * 15]
     for r in results:
         if not r.scenes:
-            lines.append(f"| {r.name} | not run: {'; '.join(r.errors)[:120]} |" + " |" * 12)
+            lines.append(f"| {r.name} | not run: {'; '.join(r.errors)[:120]} |" + " |" * 13)
             continue
         dr, dp, df = r.micro("dropoff")
         orr, op, of = r.micro("overhang")
@@ -453,7 +460,8 @@ def format_table(results: list[ConfigResult], oracle: str = "oracle", threads: i
         )
         lines.append(
             f"| {r.name} | {_f(dr)} | {_f(dp)} | {_f(df)} | {_f(orr)} | {_f(op)} | {_f(of)} | "
-            f"{_f(fa, pct=True, nd=3)} | {_f(dd, nd=1)} | {nf}/{ne} | {_f(rel)} | {r.cpu_fps:.1f} | {r.fps:.1f} | "
+            f"{_f(fa, pct=True, nd=3)} | {_f(r.known_free(), pct=True, nd=2)} | {_f(dd, nd=1)} | {nf}/{ne} | "
+            f"{_f(rel)} | {r.cpu_fps:.1f} | {r.fps:.1f} | "
             f"{stages} |"
         )
     return "\n".join(lines)
@@ -475,6 +483,7 @@ def write_json(results: list[ConfigResult], path: Path, breakdown: list[dict[str
                 "dropoff": dict(zip(("recall", "precision", "f1"), r.micro("dropoff"), strict=True)),
                 "overhang": dict(zip(("recall", "precision", "f1"), r.micro("overhang"), strict=True)),
                 "false_alarm_rate": r.false_alarm(),
+                "known_free_rate": r.known_free(),
                 "scenes": [s.as_dict() for s in r.scenes],
                 "breakdown": [b for b in breakdown or [] if b["config"] == r.name],
             }

@@ -26,7 +26,7 @@ VIEW_RANGE = 4.0  # m: "observed" = in the camera's view within this range at so
 #: raise it whenever a change to this module can change a score, so no stale score is reused.
 #: 2: observed from every ground-truth pose of the drive (frames the run refused included);
 #: an overhang footprint cell is observed when the overhang's surface above it was in view.
-SCORER_VERSION = 2
+SCORER_VERSION = 3
 
 
 @dataclass(frozen=True)
@@ -219,6 +219,9 @@ class SceneScore:
     overhang: ClassScore = field(default_factory=ClassScore)
     false_alarm_rate: float | None = None
     free_observed: int = 0
+    #: hazard-free rooms: share of the observed free floor that the final maps hold free in both
+    #: layers (the rest is unknown or lethal); None elsewhere or when the free masks were not given
+    known_free_rate: float | None = None
     detection_distance: dict[str, float | None] = field(default_factory=dict)
     factors: dict[str, object] = field(default_factory=dict)
     #: frames the run processed / frames with a ground-truth pose that it refused (still observed)
@@ -241,6 +244,7 @@ def score_maps(
     seen: NDArray[np.bool_],
     scene: str = "",
     seen_overhang: NDArray[np.bool_] | None = None,
+    free_maps: dict[str, NDArray[np.bool_]] | None = None,
 ) -> SceneScore:
     """Score final lethal masks (already sampled on the ground-truth grid).
 
@@ -255,8 +259,14 @@ def score_maps(
     seen_overhang : ndarray of bool, optional
         Observed cells for the overhang class (``ViewAccumulator.seen_overhang``); ``seen``
         when not given.
+    free_maps : {"dropoff": mask, "overhang": mask}, optional
+        Cells each final map holds free (p <= ``grid.free_probability``), on the ground-truth grid.
+        In a hazard-free room, ``known_free_rate`` is the share of observed free floor that is
+        free in both layers: what refused input and unknown cells cost the planner. The false-alarm
+        rate keeps every observed free cell in its denominator, unknown ones included.
     """
     s = SceneScore(scene=scene)
+    maps_free = free_maps
     band, _ = gt.edge_band()
     care = (gt.codes != OBSTACLE) & (gt.codes != OUTSIDE)
     one_cell = np.ones((3, 3), bool)
@@ -286,6 +296,9 @@ def score_maps(
         if s.free_observed:
             any_lethal = lethal["dropoff"] | lethal["overhang"]
             s.false_alarm_rate = float((any_lethal & free).sum() / s.free_observed)
+            if maps_free is not None:
+                both_free = maps_free["dropoff"] & maps_free["overhang"]
+                s.known_free_rate = float((both_free & free).sum() / s.free_observed)
     return s
 
 

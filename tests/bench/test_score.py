@@ -64,6 +64,39 @@ def test_false_alarm_rate_in_hazard_free_scene() -> None:
     lethal[0, 9] = True  # not observed: does not count
     s = score_maps(gt, {"dropoff": lethal, "overhang": np.zeros_like(lethal)}, seen)
     assert s.false_alarm_rate == pytest.approx(1 / 50)
+    assert s.known_free_rate is None  # no free masks given
+
+
+def test_known_free_rate_counts_cells_free_in_both_layers_only() -> None:
+    codes = np.full((10, 10), FREE, np.uint8)
+    gt = _gt(codes)
+    seen = np.zeros((10, 10), bool)
+    seen[:, :5] = True  # 50 observed free cells
+    none = np.zeros((10, 10), bool)
+    drop_free = np.zeros((10, 10), bool)
+    drop_free[:, :4] = True  # 40 free in the drop-off layer
+    drop_free[:, 9] = True  # not observed: does not count
+    over_free = np.zeros((10, 10), bool)
+    over_free[:6, :] = True  # 30 of those observed free in the overhang layer too: 24
+    s = score_maps(
+        gt, {"dropoff": none, "overhang": none}, seen, free_maps={"dropoff": drop_free, "overhang": over_free}
+    )
+    assert s.known_free_rate == pytest.approx(24 / 50)
+    assert s.false_alarm_rate == 0.0
+
+
+def test_known_free_rate_only_in_hazard_free_scenes() -> None:
+    codes = np.full((10, 10), FREE, np.uint8)
+    codes[5:, :] = DROPOFF
+    gt = _gt(codes, [("e", np.array([0.0, 0.25]), np.array([0.5, 0.25]))])
+    all_free = np.ones((10, 10), bool)
+    s = score_maps(
+        gt,
+        {"dropoff": ~all_free, "overhang": ~all_free},
+        all_free,
+        free_maps={"dropoff": all_free, "overhang": all_free},
+    )
+    assert s.known_free_rate is None and s.false_alarm_rate is None
 
 
 def test_run_grid_sampling_respects_odom_pose() -> None:
