@@ -125,6 +125,12 @@ class MultiBaselineSweepConfig(CueConfig):
     work_size: tuple[int, int] = Field(
         default=(200, 240), description="work image size (w, h) px, at most the input's (fixed cost at any input)"
     )
+    work_row_scale: float | None = Field(
+        default=None,
+        gt=0,
+        le=1,
+        description="work rows = this x the input's rows, in place of work_size's height (None: work_size's)",
+    )
     norm_window: tuple[int, int] = Field(default=(5, 9), description="local normalisation box (w, h), odd px")
     cost_window: tuple[int, int] = Field(default=(5, 7), description="cost box (w, h), odd px")
     shiftable_window: tuple[int, int] = Field(
@@ -231,6 +237,20 @@ def work_camera(camera: PinholeCamera, scale: tuple[float, float]) -> PinholeCam
         width=w,
         height=h,
     )
+
+
+def work_scale(config: MultiBaselineSweepConfig, width: int, height: int) -> tuple[float, float]:
+    """Resize factors (sx, sy) from an input image of ``width`` x ``height`` px to the work image.
+
+    Columns: ``sx = min(1, w_work / width)`` with ``w_work`` = ``work_size``'s width. Rows: with
+    ``work_row_scale`` None, ``sy = min(1, h_work / height)`` (``work_size``'s height, the same
+    work rows at any input); otherwise ``sy = work_row_scale`` (the same share of the input's
+    rows, so a taller input keeps more work rows, at most 2000).
+    """
+    sx = min(1.0, config.work_size[0] / width)
+    if config.work_row_scale is None:
+        return sx, min(1.0, config.work_size[1] / height)
+    return sx, min(config.work_row_scale, 2000.0 / height)
 
 
 #: grey levels of the quantised normalised image per normalised unit (``u8 = 128 + QUANT g_n``)
@@ -526,9 +546,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         super().__init__(config, setup)
         self.cfg = config
         cam = setup.camera
-        self.work = work_camera(
-            cam, (min(1.0, config.work_size[0] / cam.width), min(1.0, config.work_size[1] / cam.height))
-        )
+        self.work = work_camera(cam, work_scale(config, cam.width, cam.height))
         self.size = (self.work.width, self.work.height)
         btc = setup.base_T_cam
         c = float(btc[2, 3])

@@ -20,6 +20,7 @@ from monohazard.cues.multibaseline_sweep import (
     multibaseline_sweep,
     normalize,
     work_camera,
+    work_scale,
 )
 from monohazard.cues.registry import default_registry
 from monohazard.frame import Frame
@@ -365,6 +366,31 @@ def test_registered_and_config_errors() -> None:
     with pytest.raises(ValueError, match="planes lie below the camera"):
         MultiBaselineSweepCue(MultiBaselineSweepConfig(heights=(-0.3, -0.1, 0.0, 0.25, 0.5, 0.7)), low)
     assert work_camera(CAMERA, (0.5, 0.5)).width == 320
+
+
+def test_work_rows_follow_the_input_with_work_row_scale() -> None:
+    """work_size fixes the work rows at any input; work_row_scale keeps a share of the input's rows."""
+    fixed = MultiBaselineSweepConfig()
+    share = MultiBaselineSweepConfig(work_row_scale=0.5)
+    wide = PinholeCamera.from_fov(1280, 720, 65.0)
+    assert work_scale(fixed, 640, 480) == pytest.approx((200 / 640, 0.5))
+    assert work_scale(fixed, 1280, 720) == pytest.approx((200 / 1280, 240 / 720))
+    # at 640x480 the share 0.5 is the fixed size's 240 rows: the same work camera
+    assert work_scale(share, 640, 480) == pytest.approx(work_scale(fixed, 640, 480))
+    assert work_scale(share, 1280, 720) == pytest.approx((200 / 1280, 0.5))
+    for cam, rows in ((CAMERA, 240), (wide, 360)):
+        setup = CueSetup(camera=cam, mounting=MOUNTING, resolution=0.05)
+        wc = MultiBaselineSweepCue(share, setup).work
+        assert (wc.width, wc.height) == (200, rows)
+        # fy_work = fy x rows / input rows (the work camera's vertical px per unit tan angle)
+        assert wc.fy == pytest.approx(cam.fy * rows / cam.height)
+    assert MultiBaselineSweepCue(fixed, CueSetup(camera=wide, mounting=MOUNTING, resolution=0.05)).work.height == 240
+    # capped at 2000 work rows
+    assert work_scale(MultiBaselineSweepConfig(work_row_scale=1.0), 640, 4000)[1] == pytest.approx(0.5)
+    with pytest.raises(ValidationError, match="greater than 0"):
+        MultiBaselineSweepConfig(work_row_scale=0.0)
+    with pytest.raises(ValidationError, match="less than or equal to 1"):
+        MultiBaselineSweepConfig(work_row_scale=1.5)
 
 
 def test_lens_distortion_is_removed_on_the_work_image() -> None:
