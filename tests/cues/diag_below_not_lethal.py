@@ -41,10 +41,11 @@ import numpy as np
 import monohazard.cues.multibaseline_sweep as mbs
 import monohazard.grids.height_filter as hf
 from monohazard.bench.run import _config_path, default_cache, score_run
-from monohazard.bench.score import GroundTruth, ViewAccumulator
+from monohazard.bench.score import GroundTruth
 from monohazard.config import load_config
 from monohazard.io.sequence import Sequence
 from monohazard.sim.suites import SUITE_RENDER, cached_scene_dir
+from tests.cues.diag_sweep_readings import processed_views
 
 CAUSES = ("never below", "pulled back", "llr small", "grid", "lethal")
 #: the unpatched methods (a worker process runs several scenes: patches must not nest)
@@ -121,17 +122,7 @@ def _run(scene: Path, config: str, out: Path) -> dict[str, Any]:
     hf.HeightFilter.update = update  # type: ignore[method-assign]
     mbs.MultiBaselineSweepCue._llr = llr  # type: ignore[method-assign]
     mbs.MultiBaselineSweepCue._evidence = evidence  # type: ignore[method-assign]
-    mounting = loaded.config.mounting.resolve(seq.mounting())
-    cam_T_base = mounting.cam_T_base
-    views = ViewAccumulator(gt, loaded.config.camera.resolve(loaded.source, seq.root), mounting)
-
-    def on_frame(pipe: Any, res: Any) -> None:
-        P, okp = seq.groundtruth.at([res.stamp])  # type: ignore[union-attr]
-        if not okp[0]:
-            return
-        views.add(P[0] @ cam_T_base)
-        if "world_T_odom" not in state:
-            state["world_T_odom"] = P[0] @ cam_T_base @ np.linalg.inv(res.odom_T_base)
+    views, on_frame = processed_views(gt, seq, loaded, state)
 
     run_dir = out / scene.name
     run_dir.mkdir(parents=True, exist_ok=True)

@@ -49,9 +49,10 @@ from numpy.typing import NDArray
 
 import monohazard.cues.multibaseline_sweep as mbs
 from monohazard.bench.run import _config_path, default_cache, score_run
-from monohazard.bench.score import GroundTruth, ViewAccumulator, sample_run_grid
+from monohazard.bench.score import GroundTruth, sample_run_grid
 from monohazard.config import load_config
 from monohazard.io.sequence import Sequence
+from tests.cues.diag_sweep_readings import processed_views
 
 #: the unpatched functions (a worker process runs several scenes: patches must not nest)
 _ORIG_SWEEP = mbs.multibaseline_sweep
@@ -175,17 +176,7 @@ def _run(scene: Path, config: str, mode: str, out: Path) -> dict[str, Any]:
     state: dict[str, Any] = {}
     seq = probe.seq
     loaded = load_config(_config_path(config))
-    mounting = loaded.config.mounting.resolve(seq.mounting())
-    cam_T_base = mounting.cam_T_base
-    views = ViewAccumulator(gt, loaded.config.camera.resolve(loaded.source, seq.root), mounting)
-
-    def on_frame(pipe: Any, res: Any) -> None:
-        P, ok = seq.groundtruth.at([res.stamp])  # type: ignore[union-attr]
-        if not ok[0]:
-            return
-        views.add(P[0] @ cam_T_base)
-        if "world_T_odom" not in state:
-            state["world_T_odom"] = P[0] @ cam_T_base @ np.linalg.inv(res.odom_T_base)
+    views, on_frame = processed_views(gt, seq, loaded, state)
 
     run_dir = out / mode / scene.name
     run_dir.mkdir(parents=True, exist_ok=True)

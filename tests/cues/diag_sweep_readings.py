@@ -16,6 +16,7 @@ lip (the guard drops it; tests/cues/test_multibaseline_sweep.py).
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +26,8 @@ from numpy.typing import NDArray
 
 import monohazard.cues.multibaseline_sweep as mbs
 from monohazard.bench.run import default_cache
-from monohazard.config import load_config
+from monohazard.bench.score import GroundTruth, ViewAccumulator
+from monohazard.config import LoadedConfig, load_config
 from monohazard.fusion.runner import run_sequence
 from monohazard.io.sequence import Sequence
 
@@ -57,6 +59,31 @@ def true_work_points(
     zt = np.where(d > 0, (pts @ world_T_cam[0][:3, :3].T)[..., 2] + world_T_cam[0][2, 3], np.nan)
     rng = np.where(d > 0, np.hypot(pts[..., 0], pts[..., 2]), np.nan)
     return zt, rng
+
+
+def processed_views(
+    gt: GroundTruth, seq: Any, loaded: LoadedConfig, state: dict[str, Any]
+) -> tuple[ViewAccumulator, Callable[[Any, Any], None]]:
+    """A view accumulator fed from the frames a run *processed*, and its ``on_frame`` hook.
+
+    The hook adds each processed frame's ground-truth pose to the accumulator and stores
+    ``state["world_T_odom"]`` (world_T_base @ inv(odom_T_base)) at the first one with a pose, as
+    :func:`monohazard.bench.run.score_run` does for the maps; pass it as ``score_run(on_frame=...)``.
+    """
+    mounting = loaded.config.mounting.resolve(seq.mounting())
+    cam_T_base = mounting.cam_T_base
+    views = ViewAccumulator(gt, loaded.config.camera.resolve(loaded.source, seq.root), mounting)
+
+    def on_frame(pipe: Any, res: Any) -> None:
+        world_T_cam, ok = seq.groundtruth.at([res.stamp])
+        if not ok[0]:
+            return
+        world_T_base = world_T_cam[0] @ cam_T_base
+        views.add(world_T_base)
+        if "world_T_odom" not in state:
+            state["world_T_odom"] = world_T_base @ np.linalg.inv(res.odom_T_base)
+
+    return views, on_frame
 
 
 def main() -> None:
