@@ -469,7 +469,9 @@ def test_a_curb_with_a_featureless_lower_level_is_found() -> None:
 @pytest.mark.xfail(
     strict=True,
     reason="passes on the recall branch alone; after the merge with the slope test (653fdc2) one floor cell before"
-    " the flat-lipped curb turns lethal, and with the equiangular refinement (b2cf236) two (session 4 closing note)",
+    " the flat-lipped curb turns lethal, and with the equiangular refinement (b2cf236) two (session 4 closing note)."
+    " Session 5: both are 0.10-0.15 m before the lip (x 3.875, one at y 1.98 at the image side); edge-fill readings"
+    " of frames 1-4 put their filters at -0.15..-0.21 m and the floor readings of frame 5 are gated as outliers",
 )
 def test_the_texture_condition_keeps_the_floor_before_a_textured_lip() -> None:
     """``fill_guarded_texture``: a dropped run is filled only past a featureless gap (off by default).

@@ -38,12 +38,16 @@ def _inject(f: Fault, scene: Path, tmp_path: Path) -> Path:
 
 
 #: faults whose run frees one clean lethal *rim* cell (never an interior one; the test above holds) with
-#: the end-of-session-4 default. Found at the final review, not fixed: the sweep's edge cells are
-#: sensitive to which frames a fault removes (dark_frames: 1 of 3816, exposure_jumps: 1 of 3816); at
-#: 653fdc2 dark_frames passed, the equiangular refinement (b2cf236) made it fail, and with the
-#: parabola exposure_jumps / dropped_frames fail instead. Strict: an xfail that passes fails the run.
-RIM_FREED = {"dark_frames", "exposure_jumps"}
-RIM_REASON = "one clean lethal rim cell is freed by this fault with the session-4 sweep (session 4 closing note, #12)"
+#: the end-of-session-4 default, and why (session 5, ``tests/faults/diag_freed.py --trace``; BENCHMARKS.md
+#: "Safety and false alarms, session 5"). Strict: an xfail that passes fails the run.
+RIM_FREED = {
+    "dark_frames": "the freed cell straddles the ledge's edge (-0.01 m): its hazard came from two edge-fill frames; in"
+    " the dark frames the lower level past the lip reads as floor (+0.03 m) across a 3-row gap, so the lip guard"
+    " (floor lip_guard_rows above) keeps fattened-floor readings and the sweep sends -0.79 and -1.51 there",
+    "exposure_jumps": "the freed cell is a false alarm of the clean run 0.52 m before the edge: the fattened-floor"
+    " fill (fill_guarded_rows) filled a guard-dropped floor run below a textured, unmatched stretch in two frames;"
+    " the faulty run never makes it (fixing it needs the clean false alarm gone: BENCHMARKS.md, session 5)",
+}
 
 
 @pytest.mark.parametrize("fault", [_completing_param(f) for f in COMPLETING])
@@ -67,7 +71,11 @@ def test_fault_run_completes_hazards_not_freed_summary_names_it(
             f,
             id=f.name.replace(" ", "_"),
             marks=([] if f.fast else [pytest.mark.slow])
-            + ([pytest.mark.xfail(strict=True, reason=RIM_REASON)] if f.name.replace(" ", "_") in RIM_FREED else []),
+            + (
+                [pytest.mark.xfail(strict=True, reason=RIM_FREED[f.name.replace(" ", "_")])]
+                if f.name.replace(" ", "_") in RIM_FREED
+                else []
+            ),
         )
         for f in COMPLETING
     ],
