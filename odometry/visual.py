@@ -36,6 +36,13 @@ and its next estimate is relative to the failed frame (``prev_index``), so nothi
 A measured frame whose smoothed increment disagrees with its own floor inliers by more than
 ``consistency_px`` is not valid either.
 
+Direct alignment (``direct``, :mod:`monohazard.odometry.direct`, off by default): when the floor
+features give no fit, the previous frame's floor band is aligned photometrically into this one
+(planar motion and pitch, Gauss-Newton on a pyramid, started at the smoother's prediction), and
+when the anchor's corners give no fit on a vouched frame, the anchor's floor band is aligned
+directly. A direct fit that does not converge, fits too few of the band's pixels or is too
+uncertain is no measurement: the frame stays refused with the feature fit's reason.
+
 What keeps it from standing still on cameras other than the rendered wheelchair's (a 416x128
 camera 1.65 m above a road, 1 m per frame): the floor band comes from the camera (``floor_band``);
 the prediction gate applies only once ``gate_after`` increments were measured, lapses after
@@ -57,10 +64,11 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from monohazard.frame import Frame
-from monohazard.geometry.camera import Mounting, PinholeCamera, floor_homography
+from monohazard.geometry.camera import Mounting, PinholeCamera, Undistorter, floor_homography
 from monohazard.geometry.transforms import make_transform, rot_y, se2, se2_from_se3, se2_params, se3_from_se2
 from monohazard.odometry.anchor import Anchor, AnchorFit, AnchorParams, fit_to_anchor, make_anchor
 from monohazard.odometry.base import INFO_ANCHORED, MotionEstimate
+from monohazard.odometry.direct import DirectFit, DirectParams, align_floor, image_pyramid
 from monohazard.odometry.errors import OdometryError
 from monohazard.odometry.features import FeatureParams, KltFrontEnd, make_front_end
 from monohazard.odometry.floor_motion import (
@@ -160,6 +168,11 @@ class VisualOdometryConfig(FeatureParams):
         default_factory=AnchorParams,
         description="measure each frame directly against an anchor frame (odometry.anchor): relative poses over "
         "the sweep's baselines without chained per-frame errors",
+    )
+    direct: DirectParams = Field(
+        default_factory=DirectParams,
+        description="direct photometric alignment of the floor band (odometry.direct) measures a frame whose floor "
+        "features gave no fit, inside the motion prior's warm gate",
     )
     prior: MotionPriorParams = Field(default_factory=MotionPriorParams)
     lag: float = Field(default=1.0, gt=0, description="fixed-lag smoother window, s")
@@ -274,6 +287,7 @@ class VisualOdometry:
             self.config = config = config.model_copy(update={"klt_window": window})
         self.front = make_front_end(config)
         self.back = PlanarSmoother(config)
+        self._undistorter = Undistorter(camera)
         self._wheel_t: list[float] = []
         self._wheel_T: list[FloatArray] = []
         self.reset()
@@ -295,6 +309,8 @@ class VisualOdometry:
         self._prev_anchored_stamp = 0.0
         self._anchor: Anchor | None = None
         self._pitch_mean = 0.0  # rad, running mean (anchor.pitch_memory) of the anchored pitch since the last anchor
+        self._prev_gray: NDArray[np.uint8] | None = None  # the previous frame's image (direct alignment)
+        self._anchor_pyramid: tuple[int, list[NDArray[np.float32]]] | None = None  # (anchor index, its pyramid)
 
     # -- wheel odometry hook -------------------------------------------------------------------
 
@@ -353,6 +369,7 @@ class VisualOdometry:
     def _restart(self, frame: Frame) -> MotionEstimate:
         self.reset()
         self.front.match(frame.gray, self.mask)
+        self._prev_gray = frame.gray
         self._prev_index = frame.index
         self._prev_stamp = frame.stamp
         return MotionEstimate(
@@ -500,6 +517,54 @@ class VisualOdometry:
             reseed = bool(d @ np.linalg.solve(C, d) > cfg.floor.gate_sigmas**2)
         return fit, reseed
 
+    def _direct(
+        self, gray: NDArray[np.uint8], stamp: float, prediction: tuple[FloatArray, FloatArray] | None
+    ) -> tuple[FloorFit | None, DirectFit | None]:
+        """A floor fit by direct alignment of the previous frame's floor band into ``gray`` (:func:`align_floor`),
+        started at the smoother's prediction; None unless the prediction gate is warm (the direct fit never
+        bootstraps the speed) and the fit is a measurement inside that gate (``floor.gate_sigmas``)."""
+        cfg = self.config
+        dp = cfg.direct
+        warm = self._gate_is_warm(stamp)
+        if not dp.enabled or self._prev_gray is None or prediction is None or not (warm or dp.bootstrap):
+            return None, None
+        n = max(dp.levels)
+        ref = image_pyramid(self._undistorter.image(self._prev_gray), n)
+        cur = image_pyramid(self._undistorter.image(gray), n)
+        P, C = prediction
+        df = align_floor(
+            ref, cur, self.mask, self._undistorter.camera, self.base_T_cam, self._pitch, P, self._pitch, dp
+        )
+        if not df.ok:
+            return None, df
+        cov3 = df.covariance[:3, :3].copy()
+        cov3[0, 0] = max(cov3[0, 0], cfg.min_sigma_xy**2)
+        cov3[1, 1] = max(cov3[1, 1], cfg.min_sigma_xy**2)
+        cov3[2, 2] = max(cov3[2, 2], cfg.min_sigma_yaw**2)
+        d = np.subtract(se2_params(df.ref_T_curr), se2_params(P))
+        d[2] = np.arctan2(np.sin(d[2]), np.cos(d[2]))
+        # inside the gate: d^T (C + Cov) ^-1 d <= gate_sigmas^2
+        if warm and float(d @ np.linalg.solve(C + cov3, d)) > cfg.floor.gate_sigmas**2:
+            return None, df
+        motion = PlanarMotion(df.ref_T_curr, cov3, np.zeros(0, dtype=bool), df.residual, df.pitch)
+        return FloorFit(motion), df
+
+    def _direct_to_anchor(self, a: Anchor, gray: NDArray[np.uint8], pred: FloatArray) -> PlanarMotion | None:
+        """The anchor -> current motion by direct alignment of the anchor's floor band (:func:`align_floor`),
+        started at the chain's ``pred`` (3, 3) and the current pitch; None unless the fit is a measurement."""
+        dp = self.config.direct
+        n = max(dp.levels)
+        if self._anchor_pyramid is None or self._anchor_pyramid[0] != a.index:
+            self._anchor_pyramid = (a.index, image_pyramid(self._undistorter.image(a.gray), n))
+        cur = image_pyramid(self._undistorter.image(gray), n)
+        df = align_floor(
+            self._anchor_pyramid[1], cur, self.mask, self._undistorter.camera, self.base_T_cam, a.pitch, pred,
+            self._pitch, dp,
+        )
+        if not df.ok:
+            return None
+        return PlanarMotion(df.ref_T_curr, df.covariance[:3, :3], np.zeros(0, dtype=bool), df.residual, df.pitch)
+
     def _disagreement_px(self, D: FloatArray, fit: FloorFit, prev_uv: FloatArray, curr_uv: FloatArray) -> float:
         """Median image residual (px) of the fit's floor inliers under the smoothed increment ``D`` (3, 3)."""
         if fit.motion is None:
@@ -610,6 +675,9 @@ class VisualOdometry:
             info["anchor_tracked"] = float(af.tracked)
             if m is not None and refused and not self._rescues(af, m, pred, flow_px):
                 m = None
+            if m is None and not refused and self.config.direct.anchor:
+                m = self._direct_to_anchor(a, frame.gray, pred)
+                info["anchor_direct"] = float(m is not None)
             if m is None:
                 renew = True
             else:
@@ -632,7 +700,9 @@ class VisualOdometry:
                 info[INFO_ANCHORED] = 1.0
                 info["anchor_rescued"] = float(refused)
                 moved = float(np.hypot(m.prev_T_curr[0, 2], m.prev_T_curr[1, 2]))
-                renew = moved >= ap.max_travel or int(m.inliers.sum()) < ap.min_tracked
+                # (a direct fit has no corners: the anchor is kept until the travel renews it)
+                by_direct = bool(info.get("anchor_direct", 0.0))
+                renew = moved >= ap.max_travel or (not by_direct and int(m.inliers.sum()) < ap.min_tracked)
         if renew and not reason:
             if had_anchor:
                 # the new anchor's pitch leaves out the old anchor span's mean: within an anchor the relative pitch
@@ -650,6 +720,9 @@ class VisualOdometry:
                 self.config.klt_quality,
                 self.config.klt_min_distance,
             )
+            if self._anchor is None and self.config.direct.anchor:
+                # too few corners for the anchor's feature fit: the direct alignment needs none
+                self._anchor = Anchor(frame.index, frame.gray, np.zeros((0, 2)), planar.copy(), self._pitch)
         return planar, reason, info
 
     def update(self, frame: Frame) -> MotionEstimate:
@@ -673,9 +746,16 @@ class VisualOdometry:
         ids, score, weights = self._track_weights(len(prev_uv))
         flow_px = float(np.median(np.hypot(*(curr_uv - prev_uv).T))) if len(prev_uv) else 0.0
         fit, reseed = self._measure(frame.stamp, flow_px, predicted if cfg.gate else None, prev_uv, curr_uv, weights)
+        direct: DirectFit | None = None
+        if fit.motion is None and self.band.rows > 0 and cfg.gate:
+            dfit, direct = self._direct(frame.gray, frame.stamp, predicted)
+            if dfit is not None:
+                fit = dfit
+        self._prev_gray = frame.gray
         meas = fit.motion
+        by_direct = meas is not None and direct is not None
         if ids is not None and score is not None:
-            self._update_track_scores(ids, score, None if meas is None else meas.inliers)
+            self._update_track_scores(ids, score, None if meas is None or by_direct else meas.inliers)
         wheel = self._wheel_increment(self._prev_stamp, frame.stamp)
         if reseed:
             self.back.reset()
@@ -692,7 +772,7 @@ class VisualOdometry:
         if meas is not None:
             self._measured += 1
             self._last_measured_stamp = frame.stamp
-        disagreement = 0.0 if meas is None else self._disagreement_px(D, fit, prev_uv, curr_uv)
+        disagreement = 0.0 if meas is None or by_direct else self._disagreement_px(D, fit, prev_uv, curr_uv)
         # the pitch estimate decays to the mounting's: p <- p_meas exp(-dt / tau) (or the old p without a fit)
         pitch_prev = self._pitch
         self._pitch = (self._pitch if meas is None else meas.pitch) * float(np.exp(-dt / cfg.pitch_memory))
@@ -718,15 +798,20 @@ class VisualOdometry:
             "wheel": float(wheel is not None),
             "pitch_deg": float(np.degrees(self._pitch)),
             "inlier_distance_px": self._inlier_px,
+            "direct": float(by_direct),
             **anchor_info,
         }
+        # a direct fit's pitch sigma is its own (the feature fit's is taken as 1 mrad)
+        sigma_pitch = 1e-3
+        if by_direct and direct is not None and not anchor_info.get(INFO_ANCHORED, 0.0):
+            sigma_pitch = max(1e-3, float(np.sqrt(direct.covariance[3, 3])))
         if meas is None and reason and cfg.on_failure == "raise":  # (a frame rescued by the anchor is measured)
             raise OdometryError(self.name, frame.index, reason)
         return MotionEstimate(
             odom_T_base=self._odom_T_base.copy(),
             prev_T_curr=prev_T_curr,
             # a refused frame's pitch is a prediction: its variance says so (pitch_max, the largest nod believed)
-            covariance=planar_covariance_ros(cov3, sigma_rp=cfg.pitch_max if reason else 1e-3),
+            covariance=planar_covariance_ros(cov3, sigma_rp=cfg.pitch_max if reason else sigma_pitch),
             source=self.name,
             metric=True,
             valid=not reason,

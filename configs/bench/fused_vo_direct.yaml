@@ -1,0 +1,19 @@
+# configs/bench/fused_vo.yaml with the VO's direct photometric floor alignment on (odometry.direct, session 5):
+# frames whose floor features give no fit are measured by aligning the floor band's pixels (bootstrap: also before
+# the motion prior knows the speed), and an anchor whose corners give no fit is aligned directly.
+# Train (14 scenes of the session-4 VO set): drop F1 0.565 against fused_vo's 0.510 (GT poses 0.788), false alarms
+# 0.51 % against 0.13 %, and 317 lethal drop-off cells on the real RealSense lab floor (fused_vo: 0): not the default.
+# Figures and commands: BENCHMARKS.md "Visual odometry, session 5".
+version: 1
+odometry: {sources: [{kind: vo, direct: {enabled: true, bootstrap: true, anchor: true}}]}
+cues:
+  - {cue: multibaseline_sweep, weight: {dropoff: 1.0, overhang: 0.0}}
+  - {cue: plane_sweep, enabled: false, weight: {dropoff: 1.0, overhang: 0.0}}
+  - {cue: epipolar_depth, enabled: false, weight: {dropoff: 0.0, overhang: 0.0}}
+  - {cue: expected_flow, enabled: false, weight: {dropoff: 0.3, overhang: 0.0}}
+  - {cue: flow_discontinuity, weight: {dropoff: 0.5, overhang: 1.0}}
+  - {cue: box_model, enabled: false, params: {every_n_frames: 15}}
+  - {cue: depth_oracle, enabled: false}
+  - cue: cnn_depth
+    enabled: false
+    params: {every_n_frames: 6, stride: 4, model: {path: null, kind: inverse_relative, input_size: [256, 256]}}
