@@ -675,7 +675,7 @@ class VisualOdometry:
             info["anchor_tracked"] = float(af.tracked)
             if m is not None and refused and not self._rescues(af, m, pred, flow_px):
                 m = None
-            if m is None and not refused and self.config.direct.anchor:
+            if m is None and not refused and self.config.direct.enabled and self.config.direct.anchor:
                 m = self._direct_to_anchor(a, frame.gray, pred)
                 info["anchor_direct"] = float(m is not None)
             if m is None:
@@ -720,7 +720,7 @@ class VisualOdometry:
                 self.config.klt_quality,
                 self.config.klt_min_distance,
             )
-            if self._anchor is None and self.config.direct.anchor:
+            if self._anchor is None and self.config.direct.enabled and self.config.direct.anchor:
                 # too few corners for the anchor's feature fit: the direct alignment needs none
                 self._anchor = Anchor(frame.index, frame.gray, np.zeros((0, 2)), planar.copy(), self._pitch)
         return planar, reason, info
