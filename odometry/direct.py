@@ -51,6 +51,12 @@ class DirectParams(BaseModel):
         "lethal drop-off cells: its checks do not catch the wrong fits there; configs/bench/fused_vo_direct.yaml "
         "turns it on",
     )
+    frames: bool = Field(
+        default=True,
+        description="measure a frame whose floor features give no fit against the previous frame (else the direct "
+        "alignment is used only against the anchor: train, 14 scenes, session 5: drop R 0.347 as without it, P "
+        "0.959 -> 0.871, false alarms 0.13 -> 0.69 %, hazard-free 1006 0.67 -> 5.11 %)",
+    )
     anchor: bool = Field(
         default=True,
         description="when the anchor's corners give no fit on a vouched frame, align the anchor's floor band "

@@ -526,7 +526,12 @@ class VisualOdometry:
         cfg = self.config
         dp = cfg.direct
         warm = self._gate_is_warm(stamp)
-        if not dp.enabled or self._prev_gray is None or prediction is None or not (warm or dp.bootstrap):
+        if (
+            not (dp.enabled and dp.frames)
+            or self._prev_gray is None
+            or prediction is None
+            or not (warm or dp.bootstrap)
+        ):
             return None, None
         n = max(dp.levels)
         ref = image_pyramid(self._undistorter.image(self._prev_gray), n)
@@ -558,8 +563,15 @@ class VisualOdometry:
             self._anchor_pyramid = (a.index, image_pyramid(self._undistorter.image(a.gray), n))
         cur = image_pyramid(self._undistorter.image(gray), n)
         df = align_floor(
-            self._anchor_pyramid[1], cur, self.mask, self._undistorter.camera, self.base_T_cam, a.pitch, pred,
-            self._pitch, dp,
+            self._anchor_pyramid[1],
+            cur,
+            self.mask,
+            self._undistorter.camera,
+            self.base_T_cam,
+            a.pitch,
+            pred,
+            self._pitch,
+            dp,
         )
         if not df.ok:
             return None
