@@ -27,6 +27,7 @@ grid:
   smoothing_sigma: 0.7       # cells
   lethal_probability: 0.8
   free_probability: 0.45     # free only at p <= 0.45 (log-odds -0.2); observed cells in (0.45, 0.5] are unknown
+  free_margin: 0.1           # m; free within this of a lethal cell of the same layer is published unknown (docs/SAFETY.md 11)
   min_viewpoint_change: 0.01 # m; a frame that moved less (and turned < min_viewpoint_turn_deg) adds no evidence
   min_viewpoint_turn_deg: 0.5
 

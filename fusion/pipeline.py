@@ -242,6 +242,7 @@ class HazardPipeline:
                 motion_blur_threshold=g.motion_blur_threshold,
                 lethal_probability=g.lethal_probability,
                 free_probability=g.free_probability,
+                free_margin_cells=int(np.ceil(g.free_margin / g.resolution - 1e-9)),
             ),
         )
         self.image_grid = (

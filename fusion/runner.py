@@ -195,6 +195,7 @@ def grid_arrays(grid: HazardGrid, lethal_probability: float) -> dict[str, Any]:
     out["frame_id"] = "odom"
     out["lethal_probability"] = lethal_probability
     out["free_probability"] = grid.params.free_probability
+    out["free_margin_cells"] = grid.params.free_margin_cells
     return out
 
 
@@ -209,10 +210,10 @@ def write_maps(grid: HazardGrid, out_dir: Path, lethal_probability: float) -> No
     maps = out_dir / "maps"
     res, origin = grid.window.resolution, grid.window.origin_xy
     layers = {h.value: (grid.logodds[h], grid.observed[h]) for h in HAZARD_CLASSES}
-    pf = grid.params.free_probability
-    for name, occ in layer_occupancies(layers, lethal_probability, pf).items():
+    pf, margin = grid.params.free_probability, grid.params.free_margin_cells
+    for name, occ in layer_occupancies(layers, lethal_probability, pf, margin).items():
         write_occupancy_map(maps / name, occ, res, origin)
-    costs = [logodds_to_cost(grid.logodds[h], grid.observed[h], lethal_probability, pf) for h in HAZARD_CLASSES]
+    costs = [logodds_to_cost(grid.logodds[h], grid.observed[h], lethal_probability, pf, margin) for h in HAZARD_CLASSES]
     combined = combine_costs(*costs)
     buf = io.BytesIO()
     np.save(buf, combined)

@@ -54,6 +54,10 @@ class GridParams:
     free_probability : float
         p at or below which an observed cell is free (``grid.free_probability``): a cell is
         free only through free evidence; (free_probability, 0.5] is published as unknown.
+    free_margin_cells : int
+        Free cells within this many cells (Chebyshev) of a lethal cell of the same layer are
+        published as unknown (``grid.free_margin`` / resolution, :mod:`monohazard.costmap`);
+        the log-odds are not changed.
 
     Raises
     ------
@@ -71,6 +75,7 @@ class GridParams:
     motion_blur_threshold: float = 0.75
     lethal_probability: float = 0.8
     free_probability: float = 0.45
+    free_margin_cells: int = 0
 
     def __post_init__(self) -> None:
         for name in (
@@ -98,6 +103,8 @@ class GridParams:
             raise GridError(f"grid parameter lethal_probability must be in (0.5, 1), got {self.lethal_probability}")
         if not 0.0 < self.free_probability <= 0.5:
             raise GridError(f"grid parameter free_probability must be in (0, 0.5], got {self.free_probability}")
+        if not 0 <= self.free_margin_cells <= 20:
+            raise GridError(f"grid parameter free_margin_cells must be in [0, 20], got {self.free_margin_cells}")
 
     @property
     def lethal_logodds(self) -> float:

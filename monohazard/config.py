@@ -125,6 +125,13 @@ class GridSection(_Strict):
         le=0.5,
         description="p at or below which an observed cell is free; (free_probability, 0.5] is unknown (docs/SAFETY.md)",
     )
+    free_margin: float = Field(
+        default=0.1,
+        ge=0,
+        le=1.0,
+        description="m; a cell that would be free within this distance of a lethal cell of the same layer is "
+        "published as unknown: an edge is located to a cell or two (docs/SAFETY.md, 'Free margin'); 0: off",
+    )
     image_grid_shape: tuple[int, int] = (60, 80)
     min_viewpoint_change: float = Field(
         default=0.01,

@@ -43,6 +43,13 @@ per cell, the most severe class: lethal if any class is lethal, otherwise unknow
 class is unknown, otherwise the larger cost.
 
 Non-finite input is never free: NaN (and -inf) is unknown, +inf is lethal.
+
+**Free margin** (``free_margin_cells`` = m, ``grid.free_margin``): on a 2-D layer, a cell that
+would be free but lies within m cells (Chebyshev distance, the (2m+1) x (2m+1) square) of a
+lethal cell of the same layer is published as unknown. A drop-off edge is located to a cell or
+two (edge fill, smoothing, sub-cell position of the lip), so the layer does not assert free
+floor right next to what it calls lethal; the log-odds themselves are not changed, and lethal
+cells stay exactly as they are.
 """
 
 from __future__ import annotations
@@ -51,6 +58,7 @@ from collections.abc import Mapping
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.ndimage import maximum_filter
 
 FREE_SPACE = 0
 INSCRIBED = 253
@@ -71,13 +79,42 @@ def _known(P: NDArray[np.float64], observed: ArrayLike) -> NDArray[np.bool_]:
     return known
 
 
+def free_near_lethal(lethal: NDArray[np.bool_], free: NDArray[np.bool_], margin_cells: int) -> NDArray[np.bool_]:
+    """Free cells within ``margin_cells`` (Chebyshev distance) of a lethal cell (module docstring).
+
+    Parameters
+    ----------
+    lethal, free : ndarray of bool, shape (rows, cols)
+        Lethal and free cells of one layer.
+    margin_cells : int
+        m >= 0; 0 (or a layer that is not 2-D) withholds nothing.
+
+    Returns
+    -------
+    ndarray of bool, shape (rows, cols)
+        The free cells to publish as unknown instead.
+    """
+    if margin_cells < 0:
+        raise ValueError(f"free_margin_cells must be >= 0, got {margin_cells}")
+    if margin_cells == 0 or lethal.ndim != 2 or not lethal.any():
+        return np.zeros(free.shape, dtype=bool)
+    size = 2 * int(margin_cells) + 1
+    near = maximum_filter(lethal.astype(np.uint8), size=size, mode="constant", cval=0).astype(bool)
+    return np.asarray(near & free, dtype=bool)
+
+
 def probability_to_cost(
-    p: ArrayLike, observed: ArrayLike, lethal_probability: float = 0.8, free_probability: float = FREE_PROBABILITY
+    p: ArrayLike,
+    observed: ArrayLike,
+    lethal_probability: float = 0.8,
+    free_probability: float = FREE_PROBABILITY,
+    free_margin_cells: int = 0,
 ) -> NDArray[np.uint8]:
     """Nav2 cost values (uint8) of probabilities; unobserved cells are NO_INFORMATION.
 
     NaN and -inf are NO_INFORMATION, +inf (and anything >= ``lethal_probability``) LETHAL;
-    FREE_SPACE only at p <= ``free_probability``, NO_INFORMATION in (``free_probability``, 0.5].
+    FREE_SPACE only at p <= ``free_probability``, NO_INFORMATION in (``free_probability``, 0.5]
+    and, for a 2-D layer, within ``free_margin_cells`` of a LETHAL cell (:func:`free_near_lethal`).
     """
     P = np.asarray(p, dtype=np.float64)
     known = _known(P, observed) & ~_weakly_free(P, free_probability)
@@ -88,7 +125,8 @@ def probability_to_cost(
     cost = np.where(Pf <= 0.5, FREE_SPACE, np.clip(graded, 1, 252))
     cost = np.where((lethal_probability <= Pf) | np.isposinf(P), LETHAL, cost)
     cost = np.where(known, cost, NO_INFORMATION)
-    return cost.astype(np.uint8)
+    withheld = free_near_lethal(cost == LETHAL, cost == FREE_SPACE, free_margin_cells)
+    return np.where(withheld, NO_INFORMATION, cost).astype(np.uint8)
 
 
 def _weakly_free(P: NDArray[np.float64], free_probability: float) -> NDArray[np.bool_]:
@@ -116,13 +154,18 @@ def cost_to_probability(
 
 
 def probability_to_occupancy(
-    p: ArrayLike, observed: ArrayLike, lethal_probability: float = 0.8, free_probability: float = FREE_PROBABILITY
+    p: ArrayLike,
+    observed: ArrayLike,
+    lethal_probability: float = 0.8,
+    free_probability: float = FREE_PROBABILITY,
+    free_margin_cells: int = 0,
 ) -> NDArray[np.int8]:
     """``nav_msgs/OccupancyGrid`` data values (int8) of probabilities (see the module docstring).
 
     -1 unknown (also NaN, -inf, and p in (``free_probability``, 0.5]), 100 lethal (p >= p_L,
     +inf), 0 for p <= ``free_probability``, else ``round(100 (p - 0.5) / (p_L - 0.5))``
-    clipped to 1..99.
+    clipped to 1..99; for a 2-D layer, free cells within ``free_margin_cells`` of a lethal cell
+    are -1 (:func:`free_near_lethal`).
     """
     P = np.asarray(p, dtype=np.float64)
     known = _known(P, observed) & ~_weakly_free(P, free_probability)
@@ -130,7 +173,9 @@ def probability_to_occupancy(
     graded = np.clip(np.rint(100.0 * (Pf - 0.5) / (lethal_probability - 0.5)), 1, 99)
     occ = np.where(Pf <= 0.5, OCC_FREE, graded)
     occ = np.where((lethal_probability <= Pf) | np.isposinf(P), OCC_LETHAL, occ)
-    return np.where(known, occ, OCC_UNKNOWN).astype(np.int8)
+    occ = np.where(known, occ, OCC_UNKNOWN)
+    withheld = free_near_lethal(occ == OCC_LETHAL, occ == OCC_FREE, free_margin_cells)
+    return np.where(withheld, OCC_UNKNOWN, occ).astype(np.int8)
 
 
 def occupancy_to_cost(occ: ArrayLike) -> NDArray[np.uint8]:
@@ -163,19 +208,33 @@ def combine_costs(*costs: NDArray[np.uint8]) -> NDArray[np.uint8]:
 
 
 def logodds_to_cost(
-    l: ArrayLike, observed: ArrayLike, lethal_probability: float = 0.8, free_probability: float = FREE_PROBABILITY
+    l: ArrayLike,
+    observed: ArrayLike,
+    lethal_probability: float = 0.8,
+    free_probability: float = FREE_PROBABILITY,
+    free_margin_cells: int = 0,
 ) -> NDArray[np.uint8]:
-    """Nav2 cost of log-odds: NaN and -inf unknown, +inf lethal, free only at l <= logit(p_F)."""
+    """Nav2 cost of log-odds: NaN and -inf unknown, +inf lethal, free only at l <= logit(p_F)
+    (and outside the free margin, :func:`probability_to_cost`)."""
     L = np.asarray(l, dtype=np.float64)
-    return probability_to_cost(_logodds_probability(L), observed, lethal_probability, free_probability)
+    return probability_to_cost(
+        _logodds_probability(L), observed, lethal_probability, free_probability, free_margin_cells
+    )
 
 
 def logodds_to_occupancy(
-    l: ArrayLike, observed: ArrayLike, lethal_probability: float = 0.8, free_probability: float = FREE_PROBABILITY
+    l: ArrayLike,
+    observed: ArrayLike,
+    lethal_probability: float = 0.8,
+    free_probability: float = FREE_PROBABILITY,
+    free_margin_cells: int = 0,
 ) -> NDArray[np.int8]:
-    """OccupancyGrid values of log-odds: NaN and -inf unknown, +inf lethal, free only at l <= logit(p_F)."""
+    """OccupancyGrid values of log-odds: NaN and -inf unknown, +inf lethal, free only at l <= logit(p_F)
+    (and outside the free margin, :func:`probability_to_occupancy`)."""
     L = np.asarray(l, dtype=np.float64)
-    return probability_to_occupancy(_logodds_probability(L), observed, lethal_probability, free_probability)
+    return probability_to_occupancy(
+        _logodds_probability(L), observed, lethal_probability, free_probability, free_margin_cells
+    )
 
 
 def _logodds_probability(L: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -194,6 +253,7 @@ def layer_occupancies(
     layers: Mapping[str, tuple[ArrayLike, ArrayLike]],
     lethal_probability: float = 0.8,
     free_probability: float = FREE_PROBABILITY,
+    free_margin_cells: int = 0,
 ) -> dict[str, NDArray[np.int8]]:
     """OccupancyGrid values of every hazard layer plus the combined ``costmap``.
 
@@ -211,7 +271,7 @@ def layer_occupancies(
     out: dict[str, NDArray[np.int8]] = {}
     costs = []
     for name, (l, observed) in layers.items():
-        out[name] = logodds_to_occupancy(l, observed, lethal_probability, free_probability)
-        costs.append(logodds_to_cost(l, observed, lethal_probability, free_probability))
+        out[name] = logodds_to_occupancy(l, observed, lethal_probability, free_probability, free_margin_cells)
+        costs.append(logodds_to_cost(l, observed, lethal_probability, free_probability, free_margin_cells))
     out["costmap"] = cost_to_occupancy(combine_costs(*costs))
     return out

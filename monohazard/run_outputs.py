@@ -25,7 +25,9 @@ def grid_occupancies(pipe: HazardPipeline) -> dict[str, NDArray[np.int8]]:
     """The pipeline grid's OccupancyGrid values: ``dropoff``, ``overhang``, ``costmap``."""
     g = pipe.grid
     layers = {h.value: (g.logodds[h], g.observed[h]) for h in HAZARD_CLASSES}
-    return layer_occupancies(layers, pipe.config.grid.lethal_probability, pipe.config.grid.free_probability)
+    return layer_occupancies(
+        layers, pipe.config.grid.lethal_probability, g.params.free_probability, g.params.free_margin_cells
+    )
 
 
 class FrameOutputs:

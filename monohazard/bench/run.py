@@ -29,6 +29,7 @@ from monohazard.bench.score import (
     score_maps,
 )
 from monohazard.config import LoadedConfig, load_config
+from monohazard.costmap import FREE_SPACE, logodds_to_cost
 from monohazard.errors import ConfigError, MonohazardError
 from monohazard.fusion.pipeline import FrameResult, HazardPipeline
 from monohazard.fusion.runner import NoFrameProcessedError, run_sequence
@@ -169,12 +170,20 @@ def score_run(
         world_T_odom = state["world_T_odom"]
     else:  # nothing processed (or no processed frame had a pose): nothing lethal, nothing known
         final, world_T_odom = _empty_final(gt), np.eye(4)
-    fp = loaded.config.grid.free_probability
-    free_thr = float(np.log(fp / (1 - fp)))
+    g = loaded.config.grid
+    margin = int(final["free_margin_cells"]) if "free_margin_cells" in final else 0
     lethal: dict[str, NDArray[np.bool_]] = {}
     free: dict[str, NDArray[np.bool_]] = {}
     for name in ("dropoff", "overhang"):
-        for masks, mask in ((lethal, final[f"{name}_logodds"] >= thr), (free, final[f"{name}_logodds"] <= free_thr)):
+        # free as published (monohazard.costmap: free threshold, observed, free margin next to lethal cells)
+        cost = logodds_to_cost(
+            final[f"{name}_logodds"],
+            final.get(f"{name}_observed", np.ones(final[f"{name}_logodds"].shape, bool)),
+            g.lethal_probability,
+            g.free_probability,
+            margin,
+        )
+        for masks, mask in ((lethal, final[f"{name}_logodds"] >= thr), (free, cost == FREE_SPACE)):
             masks[name] = sample_run_grid(
                 gt, mask, float(final["resolution"]), tuple(final["origin_xy"]), world_T_odom, False
             ).astype(bool)

@@ -180,7 +180,7 @@ def occupancy_layers(grid: HazardGrid, lethal_probability: float) -> dict[str, N
     this one function so the mapping can follow :mod:`monohazard.costmap` in one place.
     """
     layers = {h.value: (grid.logodds[h], grid.observed[h]) for h in HAZARD_CLASSES}
-    return layer_occupancies(layers, lethal_probability, grid.params.free_probability)
+    return layer_occupancies(layers, lethal_probability, grid.params.free_probability, grid.params.free_margin_cells)
 
 
 def grid_fields(grid: HazardGrid, lethal_probability: float, stamp_ns: int, frame_id: str) -> list[GridFields]:

@@ -26,36 +26,12 @@ import numpy as np
 from monohazard.costmap import logodds_to_cost
 from monohazard.cues.base import HazardClass
 from monohazard.fusion import pipeline as pl
-from monohazard.geometry.camera import Mounting
-from monohazard.geometry.transforms import from_tum, invert
-from monohazard.sim.scenes import make_scene
 from tests.faults.faults import COMPLETING
-from tests.faults.scene import compare, copy_sequence, render_ledge, rows, run, trim
+from tests.faults.scene import compare, copy_sequence, edge_distance, render_ledge, run, trim, world_T_odom
 
 #: the cue LLRs of the traced cell, (frame index, cue id, llr), filled while tracing
 _TRACE: list[tuple[int, str, float]] = []
 _ORIG_OBSERVE = pl.HazardPipeline._observe
-
-
-def _world_T_odom(seq: Path, out: Path) -> np.ndarray:
-    """``world_T_odom = world_T_cam (first run stamp) cam_T_base inv(odom_T_base)``."""
-    traj = rows(out / "trajectory.txt")
-    stamp, odom_T_base = traj[0][0], from_tum(*map(float, traj[0][1:]))
-    gt = {r[0]: from_tum(*map(float, r[1:])) for r in rows(seq / "groundtruth.txt")}
-    cam_T_base = Mounting(height=1.0).cam_T_base  # the ledge's mounting.yaml: height 1 m, no tilt
-    return np.asarray(gt[stamp] @ cam_T_base @ invert(odom_T_base), np.float64)
-
-
-def _edge_distance(xy_world: np.ndarray) -> np.ndarray:
-    """Signed distance (m) of world points (N, 2) to the ledge's edge line, > 0 on the robot's start side."""
-    scene = make_scene("ledge", 0)
-    e = scene.drop_edges[0]
-    p0, p1 = np.asarray(e.p0), np.asarray(e.p1)
-    d = (p1 - p0) / np.linalg.norm(p1 - p0)
-    n = np.array([-d[1], d[0]])
-    start = np.asarray(scene.path.start_xy)
-    sign = np.sign((start - p0) @ n)
-    return np.asarray(sign * ((xy_world - p0) @ n), np.float64)
 
 
 def freed_cells(seq: Path, clean_out: Path, fault_out: Path) -> list[dict[str, float]]:
@@ -72,14 +48,15 @@ def freed_cells(seq: Path, clean_out: Path, fault_out: Path) -> list[dict[str, f
         fault["dropoff_observed"],
         float(fault["lethal_probability"]),
         float(fault["free_probability"]),
+        int(fault["free_margin_cells"]) if "free_margin_cells" in fault else 0,
     )
     fx, fy = fault["origin_xy"]
     fr, fc = np.floor((y - fy) / res).astype(int), np.floor((x - fx) / res).astype(int)
     inside = (fr >= 0) & (fr < cost.shape[0]) & (fc >= 0) & (fc < cost.shape[1])
     free = np.flatnonzero(inside & (cost[np.clip(fr, 0, cost.shape[0] - 1), np.clip(fc, 0, cost.shape[1] - 1)] == 0))
-    w = _world_T_odom(seq, clean_out)
+    w = world_T_odom(seq, clean_out)
     xy_w = (np.column_stack([x[free], y[free]]) @ w[:2, :2].T) + w[:2, 3]
-    dist = _edge_distance(xy_w)
+    dist = edge_distance(xy_w)
     return [
         {
             "x": float(x[i]),

@@ -105,17 +105,50 @@ class Comparison:
     graded: int
     free: int
     free_interior: int  # free cells among those whose 8 neighbours were lethal in the clean run too
+    #: free cells that were clean false alarms: their centre lies more than one cell before the ledge's
+    #: true drop edge, on the upper floor (only counted when ``compare`` is given the scene; else 0)
+    free_false_alarm: int = 0
 
     def __str__(self) -> str:
         return (
             f"of {self.clean_lethal} clean lethal cells: lethal {self.lethal}, unknown {self.unknown}, "
-            f"graded {self.graded}, free {self.free} (interior {self.free_interior})"
+            f"graded {self.graded}, free {self.free} (interior {self.free_interior}, "
+            f"clean false alarms {self.free_false_alarm})"
         )
 
 
-def compare(clean_out: Path, fault_out: Path) -> Comparison:
+def world_T_odom(seq: Path, out: Path) -> NDArray[np.float64]:
+    """``world_T_odom = world_T_cam (first run stamp) cam_T_base inv(odom_T_base)`` of a run of the ledge."""
+    from monohazard.geometry.camera import Mounting
+    from monohazard.geometry.transforms import from_tum, invert
+
+    traj = rows(out / "trajectory.txt")
+    stamp, odom_T_base = traj[0][0], from_tum(*map(float, traj[0][1:]))
+    gt = {r[0]: from_tum(*map(float, r[1:])) for r in rows(seq / "groundtruth.txt")}
+    cam_T_base = Mounting(height=1.0).cam_T_base  # the ledge's mounting.yaml: height 1 m, no tilt
+    return np.asarray(gt[stamp] @ cam_T_base @ invert(odom_T_base), np.float64)
+
+
+def edge_distance(xy_world: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Signed distance (m) of world points (N, 2) to the ledge's true drop edge, > 0 on the robot's start side."""
+    from monohazard.sim.scenes import make_scene
+
+    scene = make_scene("ledge", 0)
+    e = scene.drop_edges[0]
+    p0, p1 = np.asarray(e.p0), np.asarray(e.p1)
+    d = (p1 - p0) / np.linalg.norm(p1 - p0)
+    n = np.array([-d[1], d[0]])
+    sign = np.sign((np.asarray(scene.path.start_xy) - p0) @ n)
+    return np.asarray(sign * ((xy_world - p0) @ n), np.float64)
+
+
+def compare(clean_out: Path, fault_out: Path, scene: Path | None = None) -> Comparison:
     """Sample the faulty run's drop-off cost at the clean run's lethal cells (matched in the world
-    through a time stamp both runs processed, so a run that skipped its first frame still lines up)."""
+    through a time stamp both runs processed, so a run that skipped its first frame still lines up).
+
+    With ``scene`` (the clean run's sequence), freed cells whose centre lies more than one cell
+    before the ledge's true drop edge are counted as clean false alarms (``free_false_alarm``).
+    """
     from monohazard.geometry.transforms import invert
 
     clean, fault = np.load(clean_out / "final.npz"), np.load(fault_out / "final.npz")
@@ -140,6 +173,7 @@ def compare(clean_out: Path, fault_out: Path) -> Comparison:
         fault["dropoff_observed"],
         float(fault["lethal_probability"]),
         float(fault["free_probability"]),
+        int(fault["free_margin_cells"]) if "free_margin_cells" in fault else 0,
     )
     fres = float(fault["resolution"])
     fx, fy = fault["origin_xy"]
@@ -148,6 +182,11 @@ def compare(clean_out: Path, fault_out: Path) -> Comparison:
     inside = (row >= 0) & (row < cost.shape[0]) & (col >= 0) & (col < cost.shape[1])
     vals = np.full(len(q), UNKNOWN, np.int64)
     vals[inside] = cost[row[inside], col[inside]]
+    freed = vals == 0
+    false_alarm = 0
+    if scene is not None and freed.any():
+        xy_w = pts[freed][:, :2] @ world_T_odom(scene, clean_out)[:2, :2].T + world_T_odom(scene, clean_out)[:2, 3]
+        false_alarm = int(np.sum(edge_distance(xy_w) > res))
     return Comparison(
         clean_lethal=len(q),
         lethal=int(np.sum(vals == LETHAL)),
@@ -155,4 +194,5 @@ def compare(clean_out: Path, fault_out: Path) -> Comparison:
         graded=int(np.sum((vals > 0) & (vals < LETHAL))),
         free=int(np.sum(vals == 0)),
         free_interior=int(np.sum((vals == 0) & interior)),
+        free_false_alarm=false_alarm,
     )

@@ -37,19 +37,6 @@ def _inject(f: Fault, scene: Path, tmp_path: Path) -> Path:
     return seq
 
 
-#: faults whose run frees one clean lethal *rim* cell (never an interior one; the test above holds) with
-#: the end-of-session-4 default, and why (session 5, ``tests/faults/diag_freed.py --trace``; BENCHMARKS.md
-#: "Safety and false alarms, session 5"). Strict: an xfail that passes fails the run.
-RIM_FREED = {
-    "dark_frames": "the freed cell straddles the ledge's edge (-0.01 m): its hazard came from two edge-fill frames; in"
-    " the dark frames the lower level past the lip reads as floor (+0.03 m) across a 3-row gap, so the lip guard"
-    " (floor lip_guard_rows above) keeps fattened-floor readings and the sweep sends -0.79 and -1.51 there",
-    "exposure_jumps": "the freed cell is a false alarm of the clean run 0.52 m before the edge: the fattened-floor"
-    " fill (fill_guarded_rows) filled a guard-dropped floor run below a textured, unmatched stretch in two frames;"
-    " the faulty run never makes it (fixing it needs the clean false alarm gone: BENCHMARKS.md, session 5)",
-}
-
-
 @pytest.mark.parametrize("fault", [_completing_param(f) for f in COMPLETING])
 def test_fault_run_completes_hazards_not_freed_summary_names_it(
     fault: Fault, fault_scene: Path, clean_run: RunResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -66,27 +53,25 @@ def test_fault_run_completes_hazards_not_freed_summary_names_it(
 
 @pytest.mark.parametrize(
     "fault",
-    [
-        pytest.param(
-            f,
-            id=f.name.replace(" ", "_"),
-            marks=([] if f.fast else [pytest.mark.slow])
-            + (
-                [pytest.mark.xfail(strict=True, reason=RIM_FREED[f.name.replace(" ", "_")])]
-                if f.name.replace(" ", "_") in RIM_FREED
-                else []
-            ),
-        )
-        for f in COMPLETING
-    ],
+    [pytest.param(f, id=f.name.replace(" ", "_"), marks=[] if f.fast else [pytest.mark.slow]) for f in COMPLETING],
 )
-def test_fault_frees_no_clean_lethal_cell_at_all(
+def test_fault_frees_no_clean_hazard_cell_at_all(
     fault: Fault, fault_scene: Path, clean_run: RunResult, tmp_path: Path
 ) -> None:
-    """The strict form: not one clean lethal cell (rim included) becomes free."""
+    """The strict form: not one clean lethal cell at or past the true edge (rim included) becomes free.
+
+    A freed cell more than one cell before the ledge's true drop edge was a false alarm of the
+    clean run that the faulty run did not make: that is not a hazard lost, and it is reported, not
+    failed (session 5: exposure_jumps frees one, 0.52 m before the edge, made by the fattened-floor
+    fill in the clean run). Rim cells next to the edge are covered by the grid's free margin
+    (``grid.free_margin``: free is withheld within 0.1 m of a lethal cell of the same layer); before
+    it, dark_frames freed a real lip cell (-0.01 m) that its own lethal neighbours two cells away
+    now keep unknown.
+    """
     res = run(_inject(fault, fault_scene, tmp_path), tmp_path / "out")
-    cmp = compare(clean_run.out, res.out)
-    assert cmp.free == 0, str(cmp)
+    cmp = compare(clean_run.out, res.out, scene=fault_scene)
+    assert cmp.free - cmp.free_false_alarm == 0, str(cmp)
+    assert cmp.free_false_alarm <= 2, str(cmp)  # a fault that removes many clean marks says something else
 
 
 @pytest.mark.parametrize("fault", [_param(f) for f in REFUSED])

@@ -145,7 +145,10 @@ def test_every_frame_grids_equal_offline_run(live: dict[str, np.ndarray], offlin
     for k, f in enumerate(frames):
         assert round(float(f["stamp"]) * 1e9) == int(stamps[k])
         for h in ("dropoff", "overhang"):
-            expected = probability_to_occupancy(sigmoid(f[f"{h}_logodds"]), f[f"{h}_observed"])
+            margin = int(f["free_margin_cells"])
+            expected = probability_to_occupancy(
+                sigmoid(f[f"{h}_logodds"]), f[f"{h}_observed"], free_margin_cells=margin
+            )
             got = live[f"{h}_data"][k]
             assert got.shape == expected.shape
             diff = int(np.count_nonzero(got != expected))

@@ -34,6 +34,10 @@ def test_shipped_configs_load() -> None:
         ),
         ({"version": 1, "grid": {"resolutoin": 0.1}}, r"grid\.resolutoin: Extra inputs are not permitted"),
         (
+            {"version": 1, "grid": {"free_margin": -0.1}},
+            r"grid\.free_margin: Input should be greater than or equal to 0 \(got -0.1\)",
+        ),
+        (
             {"version": 1, "cues": [{"name": "nope"}]},
             r"cues\[0\]\.name: unknown cue 'nope'; known cues: .*depth_oracle",
         ),

@@ -9,10 +9,12 @@ from hypothesis import strategies as st
 
 from monohazard.costmap import (
     FREE_PROBABILITY,
+    FREE_SPACE,
     LETHAL,
     NO_INFORMATION,
     combine_costs,
     cost_to_probability,
+    free_near_lethal,
     layer_occupancies,
     logodds_to_cost,
     logodds_to_occupancy,
@@ -136,3 +138,35 @@ def test_pgm_pixels_that_are_whitespace_bytes(tmp_path) -> None:  # type: ignore
     img = np.array([[10, 32, 9], [13, 0, 255]], np.uint8)  # first pixel is a newline byte
     write_pgm(tmp_path / "w.pgm", img)
     np.testing.assert_array_equal(read_pgm(tmp_path / "w.pgm"), img)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_free_margin_withholds_only_free_cells_next_to_lethal_ones(seed: int) -> None:
+    """Property: with margin m, a free cell within m cells (Chebyshev) of a lethal cell becomes
+    unknown; every other value (lethal, graded, unknown, far free) is the margin-0 value."""
+    rng = np.random.default_rng(seed)
+    p = rng.choice([0.1, 0.3, 0.47, 0.6, 0.9], size=(30, 40), p=[0.5, 0.3, 0.1, 0.05, 0.05])
+    observed = rng.random((30, 40)) < 0.9
+    m = int(rng.integers(1, 4))
+    base = probability_to_cost(p, observed)
+    cost = probability_to_cost(p, observed, free_margin_cells=m)
+    occ = probability_to_occupancy(p, observed, free_margin_cells=m)
+    lr, lc = np.nonzero(base == LETHAL)
+    rr, cc = np.mgrid[0:30, 0:40]
+    dist = np.full((30, 40), 10**6)
+    for r, c in zip(lr, lc, strict=True):
+        dist = np.minimum(dist, np.maximum(abs(rr - r), abs(cc - c)))
+    withheld = (base == FREE_SPACE) & (dist <= m)
+    assert withheld.any()  # the drawn layer tests something
+    assert np.array_equal(cost[withheld], np.full(withheld.sum(), NO_INFORMATION))
+    assert np.array_equal(cost[~withheld], base[~withheld])
+    assert np.array_equal(occ == -1, (probability_to_occupancy(p, observed) == -1) | withheld)
+    assert np.array_equal(free_near_lethal(base == LETHAL, base == FREE_SPACE, m), withheld)
+
+
+def test_free_margin_zero_changes_nothing_and_negative_is_refused() -> None:
+    p = np.array([[0.9, 0.1, 0.1]])
+    assert np.array_equal(probability_to_cost(p, np.ones_like(p, bool), free_margin_cells=0), [[LETHAL, 0, 0]])
+    assert np.array_equal(probability_to_cost(p, np.ones_like(p, bool), free_margin_cells=1), [[LETHAL, 255, 0]])
+    with pytest.raises(ValueError, match="free_margin_cells must be >= 0"):
+        probability_to_cost(p, np.ones_like(p, bool), free_margin_cells=-1)

@@ -183,3 +183,9 @@ def test_shift_window_array_moves_cells_and_fills_the_entering_strips() -> None:
                 rr, cc = r + dj, c + di
                 want = a[rr, cc] if 0 <= rr < rows and 0 <= cc < cols else -1.0
                 assert out[r, c] == want
+
+
+@pytest.mark.parametrize("cells", [-1, 21])
+def test_free_margin_cells_out_of_range_is_refused(cells: int) -> None:
+    with pytest.raises(ValueError, match=r"free_margin_cells must be in \[0, 20\], got " + str(cells)):
+        GridParams(free_margin_cells=cells)
