@@ -42,14 +42,20 @@ odometry:
   max_speed: 3.0             # m/s; faster steps are rejected as pose jumps, 10 in a row stop the run (car: 15)
 
 cues:                        # every monocular cue but box_model on (docs/CUES.md); weights per cue and class
-  # Overhang weights: only the flow discontinuity's (1.0). The sweep's overhang evidence (slope / standing /
-  # see-through tests, session 4) is built but off: at 0.5 it added overhang R 0.05 at P 0.38 on train with
-  # overhang false alarms +0.24 % (12 hazard-free rooms), and 1.6-2.2 % in the standard suite's cafe and open
-  # rooms (stools, chairs); configs/bench/fused_sweep_overhang.yaml keeps it at 0.5 (BENCHMARKS.md top section).
+  # Overhang weights: the flow discontinuity's (1.0) and, since session 5, the sweep's (1.0) with its two blob
+  # tests (cues/sweep_surfaces.py, docs/CUES.md "Overhang blob tests"): band readings count only in image blobs
+  # >= 0.6 m wide across the view (min_band_width; stools, single chairs are narrower) of which >= 30 % have a
+  # floor reading below them in their column (floor_below_share: free floor seen beneath; the session-4 café
+  # false alarms were the end wall 1.3-1.8 m ahead, filling the view's bottom). Chosen on train (17 scenes) +
+  # the standard suite's cafe_1, cafe_2, open_1 (BENCHMARKS.md "Overhang, session 5"): overhang R / P
+  # 0.003 / 0.06 -> 0.039 / 0.58, overhang false alarms 0.08 -> 0.03 % (cafes 0.02 / 0.50 / 0.00 ->
+  # 0.01 / 0.17 / 0.00 %), drop-off figures unchanged; session 4's version without the blob tests (0.5):
+  # 1.6-2.2 % in the cafes (configs/bench/fused_sweep_overhang.yaml keeps it).
   - cue: multibaseline_sweep  # keyframes by baseline, multi-baseline plane sweep, per-cell height filters: carries
-    weight: {dropoff: 1.0, overhang: 0.0}  # the drop-off layer (chosen on train + standard, BENCHMARKS.md; planes to
+    weight: {dropoff: 1.0, overhang: 1.0}  # the drop-off layer (chosen on train + standard, BENCHMARKS.md; planes to
     # -1.3 m and dim-texture thresholds are the cue's code defaults since session 3 round 2, chosen on train;
     # session 4: the fattened-floor fill over featureless lower levels and edge_fill 1.2 m, chosen on train)
+    params: {evidence: {surfaces: {min_band_width: 0.6, floor_below_share: 0.3}}}  # overhang blob tests (above)
   - cue: plane_sweep        # the single-pair dense sweep it replaced (train: worse on every drop-off figure)
     enabled: false
     weight: {dropoff: 1.0, overhang: 0.0}

@@ -26,7 +26,13 @@ from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, Frame
 from monohazard.cues.floor_plane import FloorPlane, FloorPlaneConfig
 from monohazard.cues.keyframes import KeyframeBuffer, KeyframeConfig, Reference
 from monohazard.cues.products import GrayImageRequest, ProductRequest
-from monohazard.cues.sweep_surfaces import SlopeTest, SweepSurfacesConfig, carve_band, overhang_readings
+from monohazard.cues.sweep_surfaces import (
+    SlopeTest,
+    SweepSurfacesConfig,
+    carve_band,
+    overhang_readings,
+    wide_band_readings,
+)
 from monohazard.geometry.camera import PinholeCamera
 from monohazard.geometry.transforms import base_to_odom_xy, invert
 from monohazard.grids.height_filter import EvidenceLedger, HeightFilter, HeightFilterConfig, competing_mode_weight
@@ -742,6 +748,8 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             max_footprint_sigma=ev.max_footprint_sigma,
             config=ev.surfaces,
         )
+        # blobs: narrower than a table (a stool, a chair), or no floor seen beneath (a wall ahead): no overhang (0: off)
+        is_band = wide_band_readings(acc, is_band, z, r_fp, D, floor_tolerance=ev.floor_tolerance, config=ev.surfaces)
         xy_fp = _odom_xy(o, Da, s_fp, odom_T_base)
         # below-floor rays: the floor is missing from the floor crossing s0 toward the footprint
         below = is_low & (z < -ev.floor_tolerance)

@@ -75,12 +75,34 @@ class SweepSurfacesConfig(BaseModel):
         default=0.3, ge=0, le=5, description="a band cell seen through by a reading this much farther is emptied (m)"
     )
     carve: bool = Field(default=True, description="empty band cells the current frame sees through")
+    floor_below: bool = Field(
+        default=False,
+        description="a band reading needs a floor reading below it in its image column (free floor seen beneath)",
+    )
+    floor_below_share: float = Field(
+        default=0.0,
+        ge=0,
+        le=1,
+        description="least share of a band blob's readings with a floor reading below them in their column (0: off)",
+    )
+    min_band_width: float = Field(
+        default=0.0,
+        ge=0,
+        le=5,
+        description="band readings count only in image blobs at least this wide across the view (m; 0: off)",
+    )
+    band_close_px: int = Field(
+        default=5, ge=1, le=31, description="odd closing kernel (work px) joining a blob's band readings"
+    )
+    band_slab: float = Field(
+        default=0.5, gt=0, le=5, description="range slab (m) within which band readings form one blob"
+    )
 
-    @field_validator("solid_rows")
+    @field_validator("solid_rows", "band_close_px")
     @classmethod
     def _odd(cls, v: int) -> int:
         if v % 2 == 0:
-            raise ValueError("solid_rows must be odd")
+            raise ValueError("solid_rows and band_close_px must be odd")
         return v
 
 
@@ -233,7 +255,10 @@ def overhang_readings(
     the nearest floor reading below it in its image column must lie at least
     ``standing_margin + 2 sigma_r`` beyond its footprint (a table top or shelf board: the floor
     seen next to it in the image lies under or behind it). A column with no floor reading below
-    does not disprove an overhang (the surface may fill the view down to the region's bottom).
+    does not disprove an overhang (the surface may fill the view down to the region's bottom)
+    unless ``floor_below``: then the floor must be seen beneath (a wall 1.5 m ahead fills the
+    view's bottom of a 1 m camera, whose nearest floor in view lies 2.1 m away; the floor beneath
+    a table top's front edge is seen just below it in the image wherever the edge is in view).
 
     Parameters
     ----------
@@ -265,7 +290,148 @@ def overhang_readings(
     r_next = next_floor_range(floor_img, r_img)[accepted]
     with np.errstate(invalid="ignore"):
         standing = r_next <= r_fp + standing_margin + 2.0 * sig_r
+    if config.floor_below:
+        # free floor seen beneath: a column without a floor reading below (a wall filling the view's bottom) is out
+        standing |= ~np.isfinite(r_next)
     return np.asarray(cand & ~standing, bool)
+
+
+def blob_widths(
+    band_img: BoolArray,
+    r_img: FloatArray,
+    azimuth: FloatArray,
+    close_px: int,
+    slab: float,
+    flag_img: BoolArray | None = None,
+) -> tuple[FloatArray, FloatArray]:
+    """Per band reading, the width across the view (m) of the blob of band readings it belongs to.
+
+    The band readings of one surface are sparse (texture, grazing angles): a morphological
+    closing with a ``close_px`` square joins them into blobs (8-connected). Readings at very
+    different ranges are different objects even where they touch in the image (a stool before a
+    wall): blobs are formed within range slabs ``[k T, (k + 1) T)`` of ``T = slab`` m, and again
+    within the slabs shifted by ``T / 2``; a reading keeps the wider of its two blobs. A blob's
+    width is its span of ray azimuths times its readings' mean footprint range,
+
+        W = (max(az) - min(az)) * mean(r)
+
+    the arc length across the view at that range (a face seen off-axis reads up to ``cos`` of
+    its bearing narrower), which the image columns measure well whatever the footprint's range
+    bias (a grazing top read high lands nearer, not wider). A table top seen from above spans
+    several slabs in range, each as wide as the table.
+
+    Parameters
+    ----------
+    band_img : ndarray of bool, shape (rows, w)
+        The band readings of the work region.
+    r_img : ndarray, shape (rows, w)
+        Footprint range (m) of each reading (read where ``band_img``; finite there).
+    azimuth : ndarray, shape (rows, w)
+        Each pixel's ray azimuth in the base frame, ``atan2(D_y, D_x)`` (rad).
+    close_px : int
+        Odd side of the closing's square kernel (work px).
+    slab : float
+        Range slab thickness T (m).
+    flag_img : ndarray of bool, shape (rows, w), optional
+        A per-reading flag whose share over each reading's (wider) blob is returned.
+
+    Returns
+    -------
+    width : ndarray, shape (rows, w)
+        Blob width (m) at each band reading; 0 elsewhere.
+    share : ndarray, shape (rows, w)
+        Share of the blob's readings with ``flag_img`` at each band reading (1 without
+        ``flag_img``); 0 elsewhere.
+    """
+    out = np.zeros(band_img.shape)
+    out_share = np.zeros(band_img.shape)
+    if not np.any(band_img):
+        return out, out_share
+    k = np.ones((close_px, close_px), np.uint8)
+    vi, ui = np.nonzero(band_img)
+    rr = r_img[vi, ui]
+    az = azimuth[vi, ui]
+    flag = np.ones(vi.size) if flag_img is None else flag_img[vi, ui].astype(np.float64)
+    best = np.full(vi.size, -1.0)
+    best_share = np.zeros(vi.size)
+    for shift in (0.0, 0.5):
+        idx = np.floor(rr / slab + shift).astype(np.intp)
+        for s in np.unique(idx):
+            m = np.flatnonzero(idx == s)
+            img = np.zeros(band_img.shape, np.uint8)
+            img[vi[m], ui[m]] = 1
+            n, labels = cv2.connectedComponents(cv2.morphologyEx(img, cv2.MORPH_CLOSE, k), connectivity=8)
+            lab = np.asarray(labels, np.intp)[vi[m], ui[m]]
+            az_min = np.full(n, np.inf)
+            az_max = np.full(n, -np.inf)
+            np.minimum.at(az_min, lab, az[m])
+            np.maximum.at(az_max, lab, az[m])
+            cnt = np.maximum(np.bincount(lab, minlength=n).astype(np.float64), 1.0)
+            r_mean = np.bincount(lab, weights=rr[m], minlength=n) / cnt
+            f_mean = np.bincount(lab, weights=flag[m], minlength=n) / cnt
+            # W = (max az - min az) * mean r   (every label in lab has at least one reading)
+            width = (az_max[lab] - az_min[lab]) * r_mean[lab]
+            wider = width > best[m]
+            best[m[wider]] = width[wider]
+            best_share[m[wider]] = f_mean[lab[wider]]
+    out[vi, ui] = best
+    out_share[vi, ui] = best_share
+    return out, out_share
+
+
+def wide_band_readings(
+    accepted: BoolArray,
+    is_band: BoolArray,
+    z: FloatArray,
+    r_fp: FloatArray,
+    rays_base: FloatArray,
+    *,
+    floor_tolerance: float,
+    config: SweepSurfacesConfig,
+) -> BoolArray:
+    """The band readings of blobs at least ``min_band_width`` wide with free floor seen beneath them.
+
+    Two blob tests (:func:`blob_widths`), each off at 0:
+
+    - width: a stool's seat (0.30-0.36 m square) or one chair's seat and back (0.38-0.46 m)
+      are obstacles the 2D LIDAR sees on their own legs; a table (0.6 m and wider) and a wall
+      shelf (0.8 m and longer) are wider across the view from any side but the shortest.
+      Readings of blobs narrower than ``min_band_width`` are no overhang evidence.
+    - floor beneath: at least ``floor_below_share`` of the blob's readings have a floor reading
+      below them in their image column (:func:`next_floor_range`). A wall filling the bottom of
+      the view (a 1 m camera sees no floor nearer than 2.1 m) has none; a table top has the
+      floor beneath it below its front edge, a wall shelf the wall's foot wherever that is in
+      view (the per-reading test, ``floor_below``, loses a shelf's readings near the camera).
+
+    Parameters
+    ----------
+    accepted : ndarray of bool, shape (rows, w)
+        The region pixels the readings come from, in row-major order.
+    is_band : ndarray of bool, shape (N,)
+        Band readings (:func:`overhang_readings`), N = ``accepted.sum()``.
+    z, r_fp : ndarray, shape (N,)
+        Levelled heights (m) and footprint ranges (m).
+    rays_base : ndarray, shape (rows, w, 3)
+        Each region pixel's ray in the base frame.
+
+    Returns
+    -------
+    ndarray of bool, shape (N,)
+    """
+    if (config.min_band_width <= 0 and config.floor_below_share <= 0) or not np.any(is_band):
+        return is_band
+    band_img = np.zeros(accepted.shape, bool)
+    band_img[accepted] = is_band
+    r_img = np.zeros(accepted.shape)
+    r_img[accepted] = np.nan_to_num(r_fp, nan=0.0)
+    floor_img = np.zeros(accepted.shape, bool)
+    with np.errstate(invalid="ignore"):
+        floor_img[accepted] = np.abs(z) <= floor_tolerance
+    beneath = np.isfinite(next_floor_range(floor_img, np.where(floor_img, r_img, np.nan)))
+    azimuth = np.arctan2(rays_base[..., 1], rays_base[..., 0])
+    width, share = blob_widths(band_img, r_img, azimuth, config.band_close_px, config.band_slab, beneath)
+    keep = (width >= config.min_band_width) & (share >= config.floor_below_share)
+    return np.asarray(is_band & keep[accepted], bool)
 
 
 class SlopeTest:

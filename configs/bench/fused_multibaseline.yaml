@@ -1,12 +1,14 @@
 # configs/default.yaml (box_model off), ground-truth (SLAM) poses: multibaseline_sweep carries the drop-off layer (it replaced
 # plane_sweep in the default, chosen on train; configs/bench/fused.yaml keeps the plane_sweep version).
-# The sweep carries the drop-off layer; overhang from the flow discontinuity (1.0; the sweep's is off,
-# configs/bench/fused_sweep_overhang.yaml has it at 0.5); epipolar_depth is
+# The sweep carries the drop-off layer; overhang from the flow discontinuity (1.0) and the sweep (1.0, with its
+# blob tests since session 5; configs/bench/fused_sweep_overhang.yaml has session 4's version at 0.5); epipolar_depth is
 # off (its drop-off evidence made the false alarms; chosen on train, BENCHMARKS.md
 # "Multibaseline drop-off, session 3").
 version: 1
 odometry: {sources: [{kind: external}]}
 cues:
-  - {cue: multibaseline_sweep, weight: {dropoff: 1.0, overhang: 0.0}}
+  - cue: multibaseline_sweep
+    weight: {dropoff: 1.0, overhang: 1.0}
+    params: {evidence: {surfaces: {min_band_width: 0.6, floor_below_share: 0.3}}}
   - {cue: expected_flow, enabled: false, weight: {dropoff: 0.3, overhang: 0.0}}
   - {cue: flow_discontinuity, weight: {dropoff: 0.5, overhang: 1.0}}

@@ -40,7 +40,9 @@ def parse_and_score(description: str, tool: str) -> tuple[argparse.Namespace, li
     """The drivers' shared part: parse ``--seeds/--configs/--out/--jobs/--lethal-probability``, find each seed's
     train render, score every configuration on it; returns (args, scene dirs, per-scene rows, lethal log-odds)."""
     ap = argparse.ArgumentParser(description=description)
-    ap.add_argument("--seeds", required=True, help="comma-separated scene seeds, e.g. 1005,1006")
+    ap.add_argument(
+        "--seeds", required=True, help="comma-separated train seeds or kind:seed (standard scenes), e.g. 1005,cafe:1"
+    )
     ap.add_argument("--configs", nargs="+", required=True, help="names in configs/bench/ or .yaml paths")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--jobs", type=int, default=2)
@@ -51,7 +53,8 @@ def parse_and_score(description: str, tool: str) -> tuple[argparse.Namespace, li
     for s in a.seeds.split(","):
         # the train suite's own render (a same-seed frame-rate variant is another folder)
         try:
-            dirs.append(cached_scene_dir("random", int(s), cache, **SUITE_RENDER.get("train", {})))
+            kind, _, seed = s.rpartition(":")
+            dirs.append(cached_scene_dir(kind or "random", int(seed), cache, **SUITE_RENDER.get("train", {})))
         except ConfigError as exc:
             raise SystemExit(f"{tool}: {exc}") from exc
     cfgs = [(Path(c).stem, str(_config_path(c))) for c in a.configs]

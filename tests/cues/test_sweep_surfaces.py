@@ -11,16 +11,18 @@ from monohazard.cues.base import CueSetup, HazardClass
 from monohazard.cues.multibaseline_sweep import MultiBaselineSweepConfig, MultiBaselineSweepCue
 from monohazard.cues.sweep_surfaces import (
     SweepSurfacesConfig,
+    blob_widths,
     carve_band,
     footprint_range,
     overhang_readings,
     slope_support,
+    wide_band_readings,
 )
 from monohazard.geometry.camera import Mounting, PinholeCamera
 from monohazard.geometry.transforms import invert, make_transform
 from monohazard.grids.height_filter import HeightFilter
 from monohazard.grids.window import GridWindow
-from tests.cues.synth import HPlane, Scene, drive_straight
+from tests.cues.synth import HPlane, Scene, VPlane, drive_straight
 
 FloatArray = NDArray[np.float64]
 CAM_H = 1.0
@@ -154,11 +156,102 @@ def test_a_table_top_is_overhang_and_a_box_is_not() -> None:
     assert not _overhang(h, r).any()
 
 
+def _image_rays(n_rows: int = 60, n_cols: int = 200, fx: float = 150.0) -> FloatArray:
+    """Base-frame rays (rows, w, 3) of a level camera looking along +x (y to the left, z up)."""
+    v, u = np.mgrid[0:n_rows, 0:n_cols].astype(np.float64)
+    return np.stack([np.ones_like(u), -(u - n_cols / 2) / fx, -(v + 10.0) / fx], axis=-1)
+
+
+def _blob(img: FloatArray, az: FloatArray, w: float, c: float, r: float, rows: slice, rng: np.random.Generator) -> None:
+    """Mark (with footprint range r, m) a sparse (60 %) blob of readings of a surface w m wide across the view.
+
+    The surface spans azimuths ``c +- w / (2 r)`` (rad): an arc of length w at range r.
+    """
+    m = np.abs(az - c) <= w / (2 * r)
+    m[: rows.start] = False
+    m[rows.stop :] = False
+    m &= rng.random(m.shape) < 0.6
+    img[m] = r
+
+
+def test_blob_widths_measure_a_stool_a_table_and_keep_a_stool_before_a_wall_apart() -> None:
+    rng = np.random.default_rng(3)
+    rays = _image_rays()
+    az = np.arctan2(rays[..., 1], rays[..., 0])
+    r_img = np.full(rays.shape[:2], np.nan)
+    _blob(r_img, az, 0.34, 0.2, 2.0, slice(20, 30), rng)  # a stool seat 0.34 m wide at 2 m, left
+    _blob(r_img, az, 1.0, -0.35, 2.0, slice(20, 30), rng)  # a table top 1.0 m wide at 2 m, right
+    _blob(r_img, az, 1.0, 0.2, 3.2, slice(30, 34), rng)  # a wall band behind the stool, touching it
+    band = np.isfinite(r_img)
+    width, share = blob_widths(band, np.nan_to_num(r_img), az, 5, 0.5)
+    stool = band & (np.abs(r_img - 2.0) < 1e-9) & (az > 0)
+    table = band & (np.abs(r_img - 2.0) < 1e-9) & (az < 0)
+    wall = band & (np.abs(r_img - 3.2) < 1e-9)
+    assert stool.sum() > 50 and table.sum() > 200 and wall.sum() > 50
+    # W = (max az - min az) * mean r: the surfaces' widths, to the sparse sampling's few cm
+    assert np.all(np.abs(width[stool] - 0.34) < 0.05)
+    assert np.all(np.abs(width[table] - 1.0) < 0.05)
+    assert np.all(np.abs(width[wall] - 1.0) < 0.05)
+    assert np.all(width[~band] == 0)
+    assert np.all(share[band] == 1.0)
+    # only the wide blobs' readings stay band evidence
+    acc = band | (rng.random(band.shape) < 0.2)
+    is_band = band[acc]
+    z = np.where(band, 0.6, 0.3)[acc]  # the others are neither floor nor band
+    r_fp = np.nan_to_num(r_img, nan=1.0)[acc]
+    kept = np.zeros(band.shape, bool)
+    wide = SweepSurfacesConfig(min_band_width=0.55)
+    kept[acc] = wide_band_readings(acc, is_band, z, r_fp, rays, floor_tolerance=TAU, config=wide)
+    assert np.array_equal(kept, table | wall)
+    # off (0): every band reading stays
+    assert np.array_equal(wide_band_readings(acc, is_band, z, r_fp, rays, floor_tolerance=TAU, config=CFG), is_band)
+
+
+def test_a_band_blob_needs_free_floor_seen_beneath_it() -> None:
+    rng = np.random.default_rng(5)
+    rays = _image_rays()
+    az = np.arctan2(rays[..., 1], rays[..., 0])
+    r_img = np.full(rays.shape[:2], np.nan)
+    _blob(r_img, az, 1.0, 0.35, 1.6, slice(30, 60), rng)  # a wall ahead filling the view's bottom: no floor below
+    _blob(r_img, az, 1.0, -0.35, 2.0, slice(20, 30), rng)  # a table top with the floor beneath it below its edge
+    band = np.isfinite(r_img)
+    floor = np.zeros(band.shape, bool)
+    floor[35:60] = (az[35:60] < -0.05) & (rng.random((25, az.shape[1])) < 0.5)
+    acc = band | floor
+    z = np.where(band, 0.6, 0.0)[acc]
+    r_fp = np.where(band, np.nan_to_num(r_img), 2.6)[acc]
+    cfg = SweepSurfacesConfig(floor_below_share=0.5)
+    kept = np.zeros(band.shape, bool)
+    kept[acc] = wide_band_readings(acc, band[acc], z, r_fp, rays, floor_tolerance=TAU, config=cfg)
+    table = band & (az < 0)
+    wall = band & (az > 0)
+    assert table.sum() > 100 and wall.sum() > 100
+    assert np.array_equal(kept, table)
+    # per reading (floor_below): the same here, the wall's columns have no floor reading below
+    over = overhang_readings(
+        acc,
+        z,
+        r_fp,
+        np.full(z.shape, 0.01),
+        floor_tolerance=TAU,
+        standing_margin=0.12,
+        band_max=1.6,
+        max_range=4.0,
+        max_footprint_sigma=0.1,
+        config=SweepSurfacesConfig(floor_below=True),
+    )
+    kept[:] = False
+    kept[acc] = over
+    assert np.array_equal(kept, table)
+
+
 def test_config_errors() -> None:
     with pytest.raises(ValidationError, match="max_slope_deg"):
         SweepSurfacesConfig(max_slope_deg=45.0)
-    with pytest.raises(ValidationError, match="solid_rows must be odd"):
+    with pytest.raises(ValidationError, match="solid_rows and band_close_px must be odd"):
         SweepSurfacesConfig(solid_rows=4)
+    with pytest.raises(ValidationError, match="band_close_px must be odd"):
+        SweepSurfacesConfig(band_close_px=4)
     with pytest.raises(ValidationError, match="extra"):
         MultiBaselineSweepConfig.model_validate({"evidence": {"surfaces": {"slope": 3}}})
 
@@ -270,3 +363,19 @@ def test_a_band_cell_seen_through_is_emptied_and_one_seen_as_itself_is_kept() ->
         ).size
         == 0
     )
+
+
+BLOBS = {"evidence": {"surfaces": {"min_band_width": 0.6, "floor_below_share": 0.5}}}
+
+
+@pytest.mark.slow
+def test_a_rendered_wall_ahead_gives_no_overhang_with_the_blob_tests() -> None:
+    # driven to 1.4 m of a wall: the bottom of the view is wall, no floor is seen beneath its readings
+    # (the session-4 cafe false alarms: the end wall of the drive, read 5-12 cm high, 0.25 m nearer)
+    wall = Scene(hplanes=[HPlane(0.0, texture_seed=1)], vplanes=[VPlane(3.2)])
+    before = _drive(MultiBaselineSweepCue(MultiBaselineSweepConfig(), SETUP), wall, 1.8)
+    xs, _ys = WINDOW.centers()
+    # without the blob tests the wall's readings land on the free floor before it (the test can fail)
+    assert _lethal(before, HazardClass.OVERHANG)[xs < 3.1].sum() >= 5
+    after = _drive(MultiBaselineSweepCue(MultiBaselineSweepConfig.model_validate(BLOBS), SETUP), wall, 1.8)
+    assert _lethal(after, HazardClass.OVERHANG)[xs < 3.1].sum() == 0

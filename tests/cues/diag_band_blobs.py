@@ -1,0 +1,146 @@
+"""What the multibaseline sweep's overhang readings fall on, blob by blob (diagnostics, not a test).
+
+Runs a configuration with the sweep's overhang evidence (default
+``configs/bench/fused_sweep_overhang.yaml``) on cached scenes and, for every sweep, labels each of
+its band readings (``sweep_surfaces.overhang_readings``) with the rendered mask class it hits
+(floor / lower floor / overhang / obstacle: walls, legs, chairs, stools / other) and the width of
+its image blob (``sweep_surfaces.blob_widths``: closing, 8-connected, within range slabs). Prints
+per class in how many frames it was hit and by how many readings, the share of readings in blobs
+at least W m wide across the view for a few W (the numbers that choose
+``surfaces.min_band_width``), and the quartiles of the readings' footprint range, rendered height
+and range, and read-minus-rendered height. Run (from the
+repository root)::
+
+    PYTHONPATH=. python3 tests/cues/diag_band_blobs.py --scenes random_1032 cafe_1
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+import monohazard.cues.multibaseline_sweep as mbs
+from monohazard.bench.run import default_cache
+from monohazard.config import load_config
+from monohazard.cues.sweep_surfaces import blob_widths
+from monohazard.fusion.runner import run_sequence
+from monohazard.io.sequence import Sequence
+from tests.cues.diag_sweep_readings import true_work_points
+
+CLASSES = ("floor", "lower floor", "overhang", "obstacle", "other")
+WIDTHS = (0.3, 0.4, 0.5, 0.55, 0.6, 0.7)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", nargs="+", required=True, help="cache folder prefixes, e.g. random_1032 cafe_1")
+    ap.add_argument("--config", type=Path, default=Path("configs/bench/fused_sweep_overhang.yaml"))
+    ap.add_argument("--close-px", type=int, default=5)
+    ap.add_argument("--slab", type=float, default=0.5)
+    ap.add_argument("--out", type=Path, default=Path("/tmp/diag_band_blobs"))
+    a = ap.parse_args()
+    orig_sweep, orig_wide, orig_over = mbs.multibaseline_sweep, mbs.wide_band_readings, mbs.overhang_readings
+    captured: dict[str, Any] = {}
+
+    def sweep(*args: Any, **kw: Any) -> mbs.SweepVolume:
+        vol = orig_sweep(*args, **kw)
+        captured["camera"], captured["row0"] = args[3], vol.row0
+        return vol
+
+    def over(accepted: Any, z: Any, *args: Any, **kw: Any) -> Any:
+        captured["z"] = z
+        return orig_over(accepted, z, *args, **kw)
+
+    def wide(accepted: Any, is_band: Any, z: Any, r_fp: Any, rays_base: Any, **kw: Any) -> Any:
+        band_img = np.zeros(accepted.shape, bool)
+        band_img[accepted] = is_band
+        r_img = np.zeros(accepted.shape)
+        r_img[accepted] = np.nan_to_num(r_fp, nan=0.0)
+        az = np.arctan2(rays_base[..., 1], rays_base[..., 0])
+        z_img = np.full(accepted.shape, np.nan)
+        z_img[accepted] = captured.pop("z")
+        captured["blobs"] = (band_img, blob_widths(band_img, r_img, az, a.close_px, a.slab)[0], r_img, z_img)
+        return orig_wide(accepted, is_band, z, r_fp, rays_base, **kw)
+
+    mbs.multibaseline_sweep = sweep  # type: ignore[assignment]
+    mbs.wide_band_readings = wide  # type: ignore[assignment]
+    mbs.overhang_readings = over  # type: ignore[assignment]
+    for prefix in a.scenes:
+        found = sorted(default_cache().glob(f"{prefix}_*"))
+        if not found:
+            raise SystemExit(f"diag_band_blobs: no rendered scene {prefix}_* in {default_cache()}")
+        scene = found[0]
+        # per class: [blobs, readings, readings in blobs >= W for each W]
+        stats = np.zeros((len(CLASSES), 2 + len(WIDTHS)), np.int64)
+        widths: dict[int, list[float]] = {c: [] for c in range(len(CLASSES))}
+        ranges: dict[int, list[float]] = {c: [] for c in range(len(CLASSES))}
+        true_h: dict[int, list[float]] = {c: [] for c in range(len(CLASSES))}
+        true_r: dict[int, list[float]] = {c: [] for c in range(len(CLASSES))}
+        bias: dict[int, list[float]] = {c: [] for c in range(len(CLASSES))}
+        seq = Sequence(scene)
+
+        def on_frame(
+            pipe: Any,
+            res: Any,
+            scene: Path = scene,
+            stats: Any = stats,
+            widths: Any = widths,
+            ranges: Any = ranges,
+            true_h: Any = true_h,
+            true_r: Any = true_r,
+            bias: Any = bias,
+            seq: Any = seq,
+        ) -> None:
+            if "blobs" not in captured:
+                return
+            band_img, width, r_img, z_img = captured.pop("blobs")
+            wc, row0 = captured["camera"], captured["row0"]
+            p = scene / "masks" / f"{res.stamp:.6f}.png"
+            if not p.exists() or not np.any(band_img):
+                return
+            mask = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+            mask = cv2.resize(mask, (wc.width, wc.height), interpolation=cv2.INTER_NEAREST)
+            code = np.clip(mask[row0:].astype(np.intp), 0, len(CLASSES) - 1)
+            wd, cls = width[band_img], code[band_img]
+            truth = true_work_points(scene, seq, res.stamp, wc, row0)
+            # per reading: the class it hit and its blob's width
+            for c in np.unique(cls):
+                m = cls == c
+                stats[c, 0] += 1
+                stats[c, 1] += int(m.sum())
+                stats[c, 2:] += [int((wd[m] >= w).sum()) for w in WIDTHS]
+                widths[int(c)].extend(wd[m].tolist())
+                ranges[int(c)].extend(r_img[band_img][m].tolist())
+                if truth is not None:
+                    true_h[int(c)].extend(truth[0][band_img][m].tolist())
+                    bias[int(c)].extend((z_img[band_img][m] - truth[0][band_img][m]).tolist())
+                    true_r[int(c)].extend(truth[1][band_img][m].tolist())
+
+        run_sequence(scene, load_config(a.config), a.out / scene.name, on_frame=on_frame)
+        print(scene.name, "  share of readings in blobs at least W m wide:", " ".join(f"{w:.2f}" for w in WIDTHS))
+        for c, name in enumerate(CLASSES):
+            if stats[c, 0] == 0:
+                continue
+            share = " ".join(f"{v / stats[c, 1]:.2f}" for v in stats[c, 2:])
+            q = np.percentile(widths[c], [25, 50, 75])
+            print(
+                f"  {name:12s} frames {stats[c, 0]:5d} readings {stats[c, 1]:6d}  width q25/50/75 "
+                f"{q[0]:.2f}/{q[1]:.2f}/{q[2]:.2f} m  share: {share}"
+            )
+            qr = np.percentile(ranges[c], [25, 50, 75])
+            th = np.nanpercentile(true_h[c], [25, 50, 75]) if true_h[c] else [np.nan] * 3
+            tr = np.nanpercentile(true_r[c], [25, 50, 75]) if true_r[c] else [np.nan] * 3
+            hb = np.nanpercentile(bias[c], [25, 50, 75]) if bias[c] else [np.nan] * 3
+            print(
+                f"    footprint range q25/50/75 {qr[0]:.2f}/{qr[1]:.2f}/{qr[2]:.2f} m; rendered height "
+                f"{th[0]:.2f}/{th[1]:.2f}/{th[2]:.2f} m, range {tr[0]:.2f}/{tr[1]:.2f}/{tr[2]:.2f} m; "
+                f"read - rendered height {hb[0]:+.3f}/{hb[1]:+.3f}/{hb[2]:+.3f} m"
+            )
+
+
+if __name__ == "__main__":
+    main()
