@@ -49,7 +49,8 @@ cues:                        # every monocular cue but box_model on (docs/CUES.m
   # false alarms were the end wall 1.3-1.8 m ahead, filling the view's bottom). Chosen on train (17 scenes) +
   # the standard suite's cafe_1, cafe_2, open_1 (BENCHMARKS.md "Overhang, session 5"): overhang R / P
   # 0.003 / 0.06 -> 0.039 / 0.58, overhang false alarms 0.08 -> 0.03 % (cafes 0.02 / 0.50 / 0.00 ->
-  # 0.01 / 0.17 / 0.00 %), drop-off figures unchanged; session 4's version without the blob tests (0.5):
+  # 0.01 / 0.17 / 0.00 %), drop-off figures unchanged; standard suite: overhang 0.11 / 0.72 -> 0.08 / 0.72
+  # (its two tables lose), false alarms 0.17 -> 0.06 %; session 4's version without the blob tests (0.5):
   # 1.6-2.2 % in the cafes (configs/bench/fused_sweep_overhang.yaml keeps it).
   - cue: multibaseline_sweep  # keyframes by baseline, multi-baseline plane sweep, per-cell height filters: carries
     weight: {dropoff: 1.0, overhang: 1.0}  # the drop-off layer (chosen on train + standard, BENCHMARKS.md; planes to
