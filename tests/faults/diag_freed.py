@@ -23,11 +23,19 @@ from typing import Any
 
 import numpy as np
 
-from monohazard.costmap import logodds_to_cost
 from monohazard.cues.base import HazardClass
 from monohazard.fusion import pipeline as pl
 from tests.faults.faults import COMPLETING
-from tests.faults.scene import compare, copy_sequence, edge_distance, render_ledge, run, trim, world_T_odom
+from tests.faults.scene import (
+    compare,
+    copy_sequence,
+    edge_distance,
+    published_dropoff_cost,
+    render_ledge,
+    run,
+    trim,
+    world_T_odom,
+)
 
 #: the cue LLRs of the traced cell, (frame index, cue id, llr), filled while tracing
 _TRACE: list[tuple[int, str, float]] = []
@@ -43,13 +51,7 @@ def freed_cells(seq: Path, clean_out: Path, fault_out: Path) -> list[dict[str, f
     r, c = np.nonzero(clean["dropoff_logodds"] >= np.log(lp / (1 - lp)))
     ox, oy = clean["origin_xy"]
     x, y = ox + (c + 0.5) * res, oy + (r + 0.5) * res
-    cost = logodds_to_cost(
-        fault["dropoff_logodds"],
-        fault["dropoff_observed"],
-        float(fault["lethal_probability"]),
-        float(fault["free_probability"]),
-        int(fault["free_margin_cells"]) if "free_margin_cells" in fault else 0,
-    )
+    cost = published_dropoff_cost(fault)
     fx, fy = fault["origin_xy"]
     fr, fc = np.floor((y - fy) / res).astype(int), np.floor((x - fx) / res).astype(int)
     inside = (fr >= 0) & (fr < cost.shape[0]) & (fc >= 0) & (fc < cost.shape[1])

@@ -142,6 +142,18 @@ def edge_distance(xy_world: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.asarray(sign * ((xy_world - p0) @ n), np.float64)
 
 
+def published_dropoff_cost(final: Any) -> NDArray[np.uint8]:
+    """Nav2 cost of a run's ``final.npz`` drop-off layer, as the run published it (its own
+    lethal / free thresholds and free margin)."""
+    return logodds_to_cost(
+        final["dropoff_logodds"],
+        final["dropoff_observed"],
+        float(final["lethal_probability"]),
+        float(final["free_probability"]),
+        int(final["free_margin_cells"]) if "free_margin_cells" in final else 0,
+    )
+
+
 def compare(clean_out: Path, fault_out: Path, scene: Path | None = None) -> Comparison:
     """Sample the faulty run's drop-off cost at the clean run's lethal cells (matched in the world
     through a time stamp both runs processed, so a run that skipped its first frame still lines up).
@@ -168,13 +180,7 @@ def compare(clean_out: Path, fault_out: Path, scene: Path | None = None) -> Comp
     else:  # no common stamp (e.g. a re-timed sequence): same first frame, same odom frame
         faultodom_T_cleanodom = np.eye(4)
     q = pts @ faultodom_T_cleanodom.T
-    cost = logodds_to_cost(
-        fault["dropoff_logodds"],
-        fault["dropoff_observed"],
-        float(fault["lethal_probability"]),
-        float(fault["free_probability"]),
-        int(fault["free_margin_cells"]) if "free_margin_cells" in fault else 0,
-    )
+    cost = published_dropoff_cost(fault)
     fres = float(fault["resolution"])
     fx, fy = fault["origin_xy"]
     col = np.floor((q[:, 0] - fx) / fres).astype(int)
