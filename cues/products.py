@@ -4,7 +4,8 @@ Two kinds (docs/PLUGINS.md, "Shared products"):
 
 - **pipeline products**, built by :class:`ProductBuilder` before any cue runs, from the union of
   the requests of all enabled cues (:meth:`monohazard.cues.base.Cue.requests`): grey images
-  downsized to a requested size (:class:`GrayImageRequest`) and KLT tracks
+  downsized to a requested size (:class:`GrayImageRequest`; made on the frame's first read and
+  shared, so a frame on which no cue reads a size does not pay for it) and KLT tracks
   (:class:`TrackRequest`, one :class:`~monohazard.cues.tracking.FeatureTracker` per distinct
   tracker configuration). Equal requests share one product, so no cue's settings win over
   another's and the order of cues in the configuration cannot change what a cue receives.
@@ -186,18 +187,25 @@ class ProductBuilder:
             t.reset()
 
     def build(self, frame: Frame) -> FrameProducts:
-        """Every requested product for ``frame`` (frames in order; a gap restarts the trackers)."""
+        """Every requested product for ``frame`` (frames in order; a gap restarts the trackers).
+
+        Tracks are built here; requested grey images are made from ``frame`` on first use and kept
+        for the frame's other cues (the same ``downsize`` result, built at most once per frame).
+        """
         gray = frame.gray
         if (gray.shape[1], gray.shape[0]) != self.image_size:
             w, h = self.image_size
             raise ProductError(
                 f"frame {frame.index}", f"image is {gray.shape[1]}x{gray.shape[0]}, products are built for {w}x{h}"
             )
+        # the trackers' images now; the other requested sizes on first use (FrameProducts.gray), so a
+        # cue that reads its image only on some frames (the sweep, on keyframes) costs nothing on the others
         images: dict[tuple[int, int], NDArray[np.uint8]] = {}
-        for w, h in self.sizes:
-            images[(w, h)] = downsize(gray, w, h)
         tracks: dict[TrackerConfig, TrackSet] = {}
         for cfg, tracker in self.trackers.items():
             ti = tracker_image(cfg, *self.image_size)
-            tracks[cfg] = tracker.update(frame, small=images[(ti.width, ti.height)])
+            key = (ti.width, ti.height)
+            if key not in images:
+                images[key] = downsize(gray, *key)
+            tracks[cfg] = tracker.update(frame, small=images[key])
         return FrameProducts(frame.index, images, tracks, frame=frame)

@@ -52,3 +52,22 @@ def test_unrequested_sizes_are_made_once_from_the_frame() -> None:
     a = p.gray(40, 30)
     assert a.shape == (30, 40) and p.gray(40, 30) is a
     assert p.gray(160, 120) is f.gray
+
+
+def test_requested_images_are_made_on_first_read_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    import monohazard.cues.products as products
+
+    calls: list[tuple[int, int]] = []
+
+    def counting(gray: np.ndarray, width: int, height: int) -> np.ndarray:
+        calls.append((width, height))
+        return downsize(gray, width, height)
+
+    monkeypatch.setattr(products, "downsize", counting)
+    b = ProductBuilder(160, 120, [GrayImageRequest(80, 60), GrayImageRequest(40, 30)])
+    f = frame(5, np.random.default_rng(5))
+    p = b.build(f)
+    assert calls == []  # nobody read an image yet: none was made
+    a = p.gray(80, 60)
+    assert p.gray(80, 60) is a and calls == [(80, 60)]
+    np.testing.assert_array_equal(a, downsize(f.gray, 80, 60))
