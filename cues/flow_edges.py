@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from monohazard.cues.flow_field import FlowGeometry, predicted_flow_terms, spread_nearest, spread_normalized
+from monohazard.cues.flow_field import FlowGeometry, flow_terms, spread_nearest, spread_normalized
 
 if TYPE_CHECKING:
     from monohazard.cues.flow_discontinuity import FlowDiscontinuityConfig
@@ -186,9 +186,9 @@ def grid_field(
         return None
     if prev_T_curr is None:
         return GridField(mag, mag, conf, False)
-    f_inf, b, rho_floor_g = predicted_flow_terms(
-        geom.camera, geom.base_T_cam, prev_T_curr, geom.grid_uv, geom.grid_floor_base, geom.grid_floor_valid
-    )
+    # predicted_flow_terms at the cell centres, its motion-independent parts cached in geom
+    f_inf, b = flow_terms(geom.camera, geom.cam_T_base, geom.base_T_cam, prev_T_curr, geom.grid_rays_cam, geom.grid_uv)
+    rho_floor_g = geom.grid_rho_floor
     bb = np.maximum(np.sum(b * b, axis=1), 1e-12)
     # rho = <f - f_inf, b> / |b|^2  (linearised inverse depth, 1/m)
     rho = np.sum((flow.reshape(-1, 2) - f_inf) * b, axis=1) / bb

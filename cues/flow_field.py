@@ -68,7 +68,11 @@ class FlowGeometry:
         gfloor, gvalid = ground_points(camera, base_T_cam, self.grid_uv)
         self.grid_floor_base = gfloor
         self.grid_floor_valid = gvalid
-        self.grid_rays_base = camera.rays(self.grid_uv) @ base_T_cam[:3, :3].T
+        # constants of predicted_flow_terms at the cell centres (the per-frame part is flow_terms)
+        self.cam_T_base = invert(base_T_cam)
+        self.grid_rays_cam = camera.rays(self.grid_uv)  # (gh*gw, 3), cam z = 1
+        self.grid_rays_base = self.grid_rays_cam @ base_T_cam[:3, :3].T
+        self.grid_rho_floor = floor_inverse_depth(base_T_cam, gfloor, gvalid)  # (gh*gw,) 1/m, 0 off the floor
         # inverse floor depth per pixel (1/m, camera z), floored at 0.05 1/m: the labelling scale
         rho = np.zeros(h * w)
         # floor point in the camera frame: cam_T_base p = R^T (p - t)
@@ -113,25 +117,42 @@ def predicted_flow_terms(
     rho_floor : ndarray, shape (N,)
         Inverse depth (1/m, camera z) of the floor along each ray; 0 where it does not hit.
     """
-    cam_T_base = invert(base_T_cam)
+    f_inf, b = flow_terms(camera, invert(base_T_cam), base_T_cam, prev_T_curr, camera.rays(uv), uv)
+    return f_inf, b, floor_inverse_depth(base_T_cam, floor_base, floor_valid)
+
+
+def flow_terms(
+    camera: PinholeCamera,
+    cam_T_base: FloatArray,
+    base_T_cam: FloatArray,
+    prev_T_curr: FloatArray,
+    rays: FloatArray,
+    uv: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """``f_inf`` and ``b`` of :func:`predicted_flow_terms` from precomputed rays (N, 3), camera z = 1."""
     # prevcam_T_cam = cam_T_base @ prev_T_curr @ base_T_cam
     prevcam_T_cam = cam_T_base @ prev_T_curr @ base_T_cam
     R = prevcam_T_cam[:3, :3]
     t = prevcam_T_cam[:3, 3]
-    rays = camera.rays(uv)  # (N, 3), z = 1
 
     def proj(X: FloatArray) -> FloatArray:
         z = np.where(np.abs(X[:, 2]) > 1e-9, X[:, 2], 1e-9)
         return np.column_stack([camera.fx * X[:, 0] / z + camera.cx, camera.fy * X[:, 1] / z + camera.cy])
 
     # point at infinity: only the rotation acts, X' ~ R ray
-    f_inf = proj(rays @ R.T) - uv
+    rotated = rays @ R.T
+    f_inf = proj(rotated) - uv
     # rho = 1: X = ray (Z = 1 m), X' = R X + t
-    b = proj(rays @ R.T + t) - uv - f_inf
+    b = proj(rotated + t) - uv - f_inf
+    return f_inf, b
+
+
+def floor_inverse_depth(base_T_cam: FloatArray, floor_base: FloatArray, floor_valid: BoolArray) -> FloatArray:
+    """Inverse depth (1/m, camera z) of floor points (N, 3) in base; 0 where ``floor_valid`` is False."""
     floor_cam = (floor_base - base_T_cam[:3, 3]) @ base_T_cam[:3, :3]  # cam_T_base applied to base points
     with np.errstate(invalid="ignore", divide="ignore"):
         rho_floor = np.where(floor_valid, 1.0 / np.where(floor_valid, floor_cam[:, 2], 1.0), 0.0)
-    return f_inf, b, np.nan_to_num(rho_floor, nan=0.0)
+    return np.asarray(np.nan_to_num(rho_floor, nan=0.0), np.float64)
 
 
 def grid_flow(

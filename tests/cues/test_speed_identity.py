@@ -38,3 +38,30 @@ def test_best_and_rival_equals_argmin_and_blanking(n_k: int, levels: int) -> Non
     np.testing.assert_array_equal(c1, ref_c1)
     np.testing.assert_array_equal(c2, ref_c2)
     np.testing.assert_array_equal(cost, before)  # the volume is not modified
+
+
+def test_cached_grid_flow_terms_equal_predicted_flow_terms() -> None:
+    from monohazard.cues.flow_field import FlowGeometry, flow_terms, predicted_flow_terms
+    from monohazard.geometry.camera import PinholeCamera
+    from monohazard.geometry.transforms import make_transform
+
+    rng = np.random.default_rng(7)
+    camera = PinholeCamera(fx=140.0, fy=140.0, cx=79.5, cy=59.5, width=160, height=120)
+    # camera 1 m up, looking along base x, tilted 15 deg down: base_T_cam
+    pitch = np.deg2rad(15.0)
+    look = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]]).T
+    tilt = np.array([[np.cos(pitch), 0.0, np.sin(pitch)], [0.0, 1.0, 0.0], [-np.sin(pitch), 0.0, np.cos(pitch)]])
+    base_T_cam = make_transform(tilt @ look, np.array([0.0, 0.0, 1.0]))
+    geom = FlowGeometry(camera, base_T_cam, 5)
+    for _ in range(5):
+        yaw = rng.normal(0.0, 0.05)
+        rot = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+        prev_T_curr = make_transform(rot, np.array([rng.uniform(0.02, 0.1), rng.normal(0, 0.01), 0.0]))
+        f_inf, b, rho = predicted_flow_terms(
+            camera, base_T_cam, prev_T_curr, geom.grid_uv, geom.grid_floor_base, geom.grid_floor_valid
+        )
+        g_inf, g_b = flow_terms(camera, geom.cam_T_base, base_T_cam, prev_T_curr, geom.grid_rays_cam, geom.grid_uv)
+        np.testing.assert_array_equal(g_inf, f_inf)
+        np.testing.assert_array_equal(g_b, b)
+        np.testing.assert_array_equal(geom.grid_rho_floor, rho)
+        assert np.count_nonzero(rho > 0) > rho.size // 4  # the floor is in view: the test compares something
