@@ -916,24 +916,30 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         gap = ~lab & (nb < h_img) & (na >= 0) & np.isfinite(r0)
         if not np.any(gap):
             return None
-        cols = np.broadcast_to(np.arange(w_img), (h_img, w_img))
-        nb_c = np.minimum(nb, h_img - 1)
-        na_c = np.maximum(na, 0)
-        r_f = r0[nb_c, cols]
-        r_c = r0[na_c, cols]
+        # the tests at the gap pixels only (row-major, as a mask would list them); there nb < h_img, na >= 0
+        gv, gu = np.nonzero(gap)
+        fb = nb[gv, gu]
+        fa = na[gv, gu]
+        r_f = r0[fb, gu]
+        r_c = r0[fa, gu]
         with np.errstate(invalid="ignore"):
-            m = (
-                gap
-                & is_floor[nb_c, cols]
-                & is_below[na_c, cols]
+            keep = (
+                is_floor[fb, gu]
+                & is_below[fa, gu]
                 & (r_c - r_f <= ev.edge_fill)
-                & (r0 >= r_f + ev.edge_fill_margin)
+                & (r0[gv, gu] >= r_f + ev.edge_fill_margin)
                 # the pixel's own (unaccepted) best plane is below the floor too
-                & ((self._plane_heights[vol.best] < -tau) | ev.fill_any_best | (False if dropped is None else dropped))
+                & (
+                    (self._plane_heights[vol.best[gv, gu]] < -tau)
+                    | ev.fill_any_best
+                    | (False if dropped is None else dropped[gv, gu])
+                )
             )
-        if not np.any(m):
+        if not np.any(keep):
             return None
-        src = (na_c[m], cols[m])
+        m = np.zeros_like(gap)
+        m[gv[keep], gu[keep]] = True
+        src = (fa[keep], gu[keep])
         return m, z[src], vol.sigma_h[src] ** 2 + ev.height_noise**2
 
     def _llr(self, window: GridWindow, cells: NDArray[np.intp]) -> CueObservation:
