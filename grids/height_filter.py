@@ -134,15 +134,20 @@ class HeightFilter:
         if flat.size == 0:
             return np.zeros(0, np.intp)
         w = 1.0 / r
-        # dense per-cell sums (cheaper than sorting for the many readings of a frame)
-        cnt = np.bincount(flat, minlength=n_cells)
-        cells = np.flatnonzero(cnt)
-        sw = np.bincount(flat, weights=w, minlength=n_cells)
+        # dense per-cell sums (cheaper than sorting for the many readings of a frame), over the span of
+        # touched cells only: local index = flat - first (the same sums, a fraction of the window)
+        first = int(flat.min())
+        loc = flat - first
+        span = int(loc.max()) + 1
+        cnt = np.bincount(loc, minlength=span)
+        cells_loc = np.flatnonzero(cnt)
+        sw = np.bincount(loc, weights=w, minlength=span)
         # z = sum w_i z_i / sum w_i ;  r = mean(r_i) + weighted spread of the z_i
-        zc = np.bincount(flat, weights=w * z, minlength=n_cells) / np.maximum(sw, 1e-300)
-        spread = np.bincount(flat, weights=w * (z - zc[flat]) ** 2, minlength=n_cells)[cells] / sw[cells]
-        rc = np.bincount(flat, weights=r, minlength=n_cells)[cells] / cnt[cells] + spread
-        self._fuse(cells, zc[cells], rc)
+        zc = np.bincount(loc, weights=w * z, minlength=span) / np.maximum(sw, 1e-300)
+        spread = np.bincount(loc, weights=w * (z - zc[loc]) ** 2, minlength=span)[cells_loc] / sw[cells_loc]
+        rc = np.bincount(loc, weights=r, minlength=span)[cells_loc] / cnt[cells_loc] + spread
+        cells = cells_loc + first
+        self._fuse(cells, zc[cells_loc], rc)
         return cells
 
     def _fuse(self, cells: NDArray[np.intp], z: FloatArray, r: FloatArray) -> None:

@@ -65,3 +65,31 @@ def test_cached_grid_flow_terms_equal_predicted_flow_terms() -> None:
         np.testing.assert_array_equal(g_b, b)
         np.testing.assert_array_equal(geom.grid_rho_floor, rho)
         assert np.count_nonzero(rho > 0) > rho.size // 4  # the floor is in view: the test compares something
+
+
+def test_height_filter_update_over_the_touched_span_equals_per_cell_sums() -> None:
+    from monohazard.grids.height_filter import HeightFilter
+    from monohazard.grids.window import GridWindow
+
+    rng = np.random.default_rng(11)
+    win = GridWindow(resolution=0.05, rows=60, cols=80, origin_i=0, origin_j=0)
+    filt = HeightFilter()
+    filt.align(win)
+    # readings in a band of rows away from the window's first cell (the span starts past 0)
+    flat = rng.integers(30 * 80 + 5, 41 * 80 - 3, size=400).astype(np.intp)
+    z = rng.normal(-0.2, 0.05, size=400)
+    r = rng.uniform(0.001, 0.01, size=400)
+    cells = filt.update(flat, z, r)
+    ref_cells = np.unique(flat)
+    np.testing.assert_array_equal(cells, ref_cells)
+    min_var = filt.config.min_std**2
+    for c in ref_cells:
+        i = flat == c
+        w = 1.0 / r[i]
+        # z_c = sum w z / sum w ; r_c = mean(r) + sum w (z - z_c)^2 / sum w ; an empty cell takes (z_c, max(r_c, min))
+        zc = np.sum(w * z[i]) / np.sum(w)
+        rc = np.mean(r[i]) + np.sum(w * (z[i] - zc) ** 2) / np.sum(w)
+        np.testing.assert_allclose(filt.mu.reshape(-1)[c], zc, rtol=1e-6)
+        np.testing.assert_allclose(filt.var.reshape(-1)[c], max(rc, min_var), rtol=1e-5)
+    untouched = np.setdiff1d(np.arange(win.rows * win.cols), ref_cells)
+    assert np.all(filt.n.reshape(-1)[untouched] == 0) and np.all(filt.n.reshape(-1)[ref_cells] == 1)
