@@ -281,10 +281,11 @@ def epipolar_gradient(gray: F32, camera: PinholeCamera, refcam_T_cam: FloatArray
     C = -R.T @ t
     e = camera.K @ C
     h, w = gray.shape
-    vs, us = np.mgrid[0:h, 0:w].astype(np.float32)
     if abs(e[2]) > 1e-9 * max(1.0, float(np.linalg.norm(e))):
         ex, ey = float(e[0] / e[2]), float(e[1] / e[2])
-        dx, dy = us - ex, vs - ey
+        # pixel coordinates as a row (1, w) and a column (h, 1): the products below broadcast to (h, w)
+        dx = np.arange(w, dtype=np.float32)[None, :] - ex
+        dy = np.arange(h, dtype=np.float32)[:, None] - ey
     else:
         dx = np.full((h, w), float(e[0]), np.float32)
         dy = np.full((h, w), float(e[1]), np.float32)

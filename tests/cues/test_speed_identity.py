@@ -93,3 +93,31 @@ def test_height_filter_update_over_the_touched_span_equals_per_cell_sums() -> No
         np.testing.assert_allclose(filt.var.reshape(-1)[c], max(rc, min_var), rtol=1e-5)
     untouched = np.setdiff1d(np.arange(win.rows * win.cols), ref_cells)
     assert np.all(filt.n.reshape(-1)[untouched] == 0) and np.all(filt.n.reshape(-1)[ref_cells] == 1)
+
+
+@pytest.mark.parametrize("tz", [0.3, -0.2, 0.0])
+def test_epipolar_gradient_with_broadcast_coordinates_equals_full_grids(tz: float) -> None:
+    import cv2
+
+    from monohazard.cues.multibaseline_sweep import epipolar_gradient
+    from monohazard.geometry.camera import PinholeCamera
+    from monohazard.geometry.transforms import make_transform
+
+    rng = np.random.default_rng(int(10 * tz) + 20)
+    cam = PinholeCamera(fx=70.0, fy=105.0, cx=99.5, cy=119.5, width=200, height=240)
+    gray = cv2.GaussianBlur((rng.random((240, 200)) * 255).astype(np.float32), (0, 0), 2.0)
+    refcam_T_cam = make_transform(np.eye(3), np.array([0.05, -0.02, tz]))
+    # the code before: full (h, w) coordinate grids from np.mgrid
+    gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+    gy = cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    e = cam.K @ (-refcam_T_cam[:3, 3])
+    vs, us = np.mgrid[0:240, 0:200].astype(np.float32)
+    if abs(e[2]) > 1e-9 * max(1.0, float(np.linalg.norm(e))):
+        dx, dy = us - float(e[0] / e[2]), vs - float(e[1] / e[2])
+    else:
+        dx, dy = np.full((240, 200), float(e[0]), np.float32), np.full((240, 200), float(e[1]), np.float32)
+    g = np.abs(gx * dx + gy * dy) / (np.sqrt(dx * dx + dy * dy) + 1e-6)
+    ref = cv2.boxFilter(g.astype(np.float32), -1, (5, 7))
+    out = epipolar_gradient(gray, cam, refcam_T_cam, (5, 7))
+    assert out.dtype == np.float32 and np.count_nonzero(out) > out.size // 2
+    np.testing.assert_array_equal(out, ref)
