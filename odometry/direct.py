@@ -23,7 +23,7 @@ of them agreeing, the motion observable) and the caller decides what to do with 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -100,6 +100,46 @@ class DirectParams(BaseModel):
         default=0.002, gt=0, description="a fit whose pitch sigma exceeds this (rad) is not a measurement"
     )
     step_tol: float = Field(default=2e-4, gt=0, description="converged when a step moves x, y by less (m; rad)")
+    forward_backward: bool = Field(
+        default=True,
+        description="check every fit by the backward alignment (current -> reference, started at the inverse of the "
+        "same start, the reference's pitch free): a fit whose round trip misses identity by more than "
+        "fb_max_xy / fb_max_pitch is not a measurement, and the round trip's miss is added to its variance "
+        "(:func:`forward_backward`)",
+    )
+    fb_max_xy: float = Field(
+        default=0.003, gt=0, description="round-trip translation miss allowed (m) (:func:`forward_backward`)"
+    )
+    fb_max_pitch: float = Field(
+        default=0.001,
+        gt=0,
+        description="disagreement allowed between the reference's fixed pitch and the backward fit's estimate of "
+        "it (rad) (:func:`forward_backward`)",
+    )
+    fb_pitch_gain: float = Field(
+        default=10.0,
+        ge=0,
+        description="the calibrated pitch sigma of a direct fit is this times the running RMS of the backward "
+        "check's pitch misses (fb_memory fits); a fit whose calibrated sigma exceeds max_sigma_pitch is not a "
+        "measurement (0: the fit's own sigma only). Train, session 5 (direct fits of 1048, 1006, 1015, 1024 against "
+        "ground truth): the per-frame pitch-step error RMS is 8-10x the RMS pitch miss of the backward check "
+        "(1048 2.0 mrad / 0.25, 1015 4.1 / 0.5, 1024 0.56 / 0.08), while the fit's own sigma is 0.2-0.6 mrad "
+        "everywhere",
+    )
+    fb_memory: float = Field(
+        default=5.0,
+        ge=1,
+        description="fits over which the running mean square of the backward pitch misses averages "
+        "(ms <- ms + (m^2 - ms) / fb_memory)",
+    )
+    min_sigma_pitch: float = Field(
+        default=0.0,
+        ge=0,
+        description="a direct measurement's pitch sigma is at least this (rad; 0: the fit's own). The fit's own "
+        "pitch sigma is 5-10x smaller than its pitch-step error (train, session 5: 1048 2.0 mrad RMS, 1015 4.1, "
+        "1006 1.6 against 0.2-0.6 mrad reported); at or above the sweep's keyframe max_relative_pitch_std "
+        "(0.01) the sweep pairs no frames across a direct measurement",
+    )
     covariance_inflation: float = Field(
         default=16.0,
         ge=1,
@@ -385,6 +425,112 @@ def align_floor(
     return DirectFit(ref_T_curr, float(theta[3]), cov, n_valid, inlier_ratio, scale, residual0, converged, reason)
 
 
+def forward_backward(
+    fwd: DirectFit,
+    ref_pyr: list[NDArray[np.float32]],
+    curr_pyr: list[NDArray[np.float32]],
+    mask: NDArray[np.uint8],
+    camera: PinholeCamera,
+    base_T_cam: FloatArray,
+    pitch_ref: float,
+    init_ref_T_curr: FloatArray,
+    params: DirectParams,
+) -> tuple[DirectFit, float | None]:
+    """``fwd`` (a measurement of :func:`align_floor` from the reference into the current frame) checked by the
+    backward alignment, current -> reference.
+
+    The backward fit holds the current camera at ``fwd.pitch`` and estimates the reference's pitch, started at the
+    inverse of the forward fit's own start ``init_ref_T_curr`` (3, 3) and at ``pitch_ref`` (rad), on its own
+    template (the current frame's floor band, ``mask``), so that it does not inherit the forward fit's basin. For
+    a right fit both agree: the round trip ``E = ref_T_curr_fwd curr_T_ref_bwd`` is identity and the backward
+    pitch of the reference is ``pitch_ref``. A fit whose round trip misses by more than ``params.fb_max_xy`` (m,
+    ``|t(E)|``) or ``params.fb_max_pitch`` (rad, ``|p_bwd - p_ref|``), or whose backward fit is no measurement,
+    is returned with a reason; otherwise with the misses added to its variance,
+    ``var_x += |t(E)|^2 / 2``, ``var_y += |t(E)|^2 / 2``, ``var_yaw += yaw(E)^2``, ``var_p += (p_bwd - p_ref)^2``
+    (the disagreement of two estimates of one quantity bounds their error from below).
+
+    Returns
+    -------
+    DirectFit
+        ``fwd``'s motion and pitch with the checked covariance and reason.
+    float or None
+        The pitch miss ``p_bwd - p_ref`` (rad), None when either fit is no measurement.
+    """
+    if not fwd.ok:
+        return fwd, None
+    bwd = align_floor(
+        curr_pyr,
+        ref_pyr,
+        mask,
+        camera,
+        base_T_cam,
+        fwd.pitch,
+        np.asarray(np.linalg.inv(init_ref_T_curr), np.float64),
+        pitch_ref,
+        params,
+    )
+    if not bwd.ok:
+        return replace(fwd, reason=f"the backward direct floor alignment is no measurement ({bwd.reason})"), None
+    # E = ref_T_curr (fwd) curr_T_ref (bwd): identity when both agree
+    E = fwd.ref_T_curr @ bwd.ref_T_curr
+    miss_xy = float(np.hypot(E[0, 2], E[1, 2]))
+    miss_yaw = float(np.arctan2(E[1, 0], E[0, 0]))
+    miss_pitch = float(bwd.pitch - pitch_ref)
+    if miss_xy > params.fb_max_xy or abs(miss_pitch) > params.fb_max_pitch:
+        return replace(
+            fwd,
+            reason=f"the direct floor alignment fails its backward check (round trip off by {1e3 * miss_xy:.1f} mm, "
+            f"the reference's pitch by {1e3 * miss_pitch:+.2f} mrad; limits {1e3 * params.fb_max_xy:.1f} mm, "
+            f"{1e3 * params.fb_max_pitch:.2f} mrad)",
+        ), miss_pitch
+    cov = fwd.covariance.copy()
+    cov[np.diag_indices(4)] += np.array([0.5 * miss_xy**2, 0.5 * miss_xy**2, miss_yaw**2, miss_pitch**2])
+    return replace(fwd, covariance=cov), miss_pitch
+
+
+class PitchCalibration:
+    """The calibrated pitch sigma of direct fits from the backward check's pitch misses (:func:`forward_backward`).
+
+    ``ms <- ms + (m^2 - ms) / fb_memory`` over the misses ``m`` (rad) of the fits seen, and
+    ``sigma = fb_pitch_gain sqrt(ms)`` (rad): on train the direct fits' pitch-step error RMS is 8-10x their
+    backward pitch-miss RMS per scene, while a single miss says little about its own fit's error.
+    """
+
+    def __init__(self, params: DirectParams) -> None:
+        self.params = params
+        self.mean_square: float | None = None
+
+    def add(self, miss_pitch: float) -> None:
+        """Take one fit's pitch miss (rad)."""
+        m2 = miss_pitch**2
+        ms = self.mean_square
+        self.mean_square = m2 if ms is None else ms + (m2 - ms) / self.params.fb_memory
+
+    def sigma(self) -> float:
+        """Calibrated pitch sigma (rad), 0 before any miss."""
+        return self.params.fb_pitch_gain * float(np.sqrt(self.mean_square or 0.0))
+
+    def check(self, fit: DirectFit, miss_pitch: float | None) -> DirectFit:
+        """``fit`` after :func:`forward_backward` (``miss_pitch`` its pitch miss, rad, or None): the miss taken, and
+        the fit's pitch variance raised to the calibrated sigma's square, or a reason when that sigma exceeds
+        ``max_sigma_pitch``."""
+        if miss_pitch is not None:
+            self.add(miss_pitch)
+        if not fit.ok or self.params.fb_pitch_gain <= 0:
+            return fit
+        sig = self.sigma()
+        if sig > self.params.max_sigma_pitch:
+            return replace(
+                fit,
+                reason=f"the direct floor alignment's calibrated pitch sigma {1e3 * sig:.2f} mrad ("
+                f"{self.params.fb_pitch_gain:g}x the backward checks' RMS pitch miss) exceeds "
+                f"{1e3 * self.params.max_sigma_pitch:.2f} mrad",
+            )
+        cov = fit.covariance.copy()
+        cov[3, 3] = max(cov[3, 3], sig**2)
+        return replace(fit, covariance=cov)
+
+
 def _failed(theta: FloatArray, n: int, residual0: float, reason: str) -> DirectFit:
     return DirectFit(
         se2(float(theta[0]), float(theta[1]), float(theta[2])),
@@ -399,4 +545,12 @@ def _failed(theta: FloatArray, n: int, residual0: float, reason: str) -> DirectF
     )
 
 
-__all__ = ["DirectFit", "DirectParams", "align_floor", "floor_warp", "image_pyramid"]
+__all__ = [
+    "DirectFit",
+    "DirectParams",
+    "PitchCalibration",
+    "align_floor",
+    "floor_warp",
+    "forward_backward",
+    "image_pyramid",
+]

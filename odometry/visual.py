@@ -68,7 +68,14 @@ from monohazard.geometry.camera import Mounting, PinholeCamera, Undistorter, flo
 from monohazard.geometry.transforms import make_transform, rot_y, se2, se2_from_se3, se2_params, se3_from_se2
 from monohazard.odometry.anchor import Anchor, AnchorFit, AnchorParams, fit_to_anchor, make_anchor
 from monohazard.odometry.base import INFO_ANCHORED, MotionEstimate
-from monohazard.odometry.direct import DirectFit, DirectParams, align_floor, image_pyramid
+from monohazard.odometry.direct import (
+    DirectFit,
+    DirectParams,
+    PitchCalibration,
+    align_floor,
+    forward_backward,
+    image_pyramid,
+)
 from monohazard.odometry.errors import OdometryError
 from monohazard.odometry.features import FeatureParams, KltFrontEnd, make_front_end
 from monohazard.odometry.floor_motion import (
@@ -310,6 +317,7 @@ class VisualOdometry:
         self._anchor: Anchor | None = None
         self._pitch_mean = 0.0  # rad, running mean (anchor.pitch_memory) of the anchored pitch since the last anchor
         self._prev_gray: NDArray[np.uint8] | None = None  # the previous frame's image (direct alignment)
+        self._pitch_calibration = PitchCalibration(self.config.direct)  # the direct fits' calibrated pitch sigma
         self._anchor_pyramid: tuple[int, list[NDArray[np.float32]]] | None = None  # (anchor index, its pyramid)
 
     # -- wheel odometry hook -------------------------------------------------------------------
@@ -537,9 +545,11 @@ class VisualOdometry:
         ref = image_pyramid(self._undistorter.image(self._prev_gray), n)
         cur = image_pyramid(self._undistorter.image(gray), n)
         P, C = prediction
-        df = align_floor(
-            ref, cur, self.mask, self._undistorter.camera, self.base_T_cam, self._pitch, P, self._pitch, dp
-        )
+        cam = self._undistorter.camera
+        df = align_floor(ref, cur, self.mask, cam, self.base_T_cam, self._pitch, P, self._pitch, dp)
+        if dp.forward_backward:
+            df, miss = forward_backward(df, ref, cur, self.mask, cam, self.base_T_cam, self._pitch, P, dp)
+            df = self._pitch_calibration.check(df, miss)
         if not df.ok:
             return None, df
         cov3 = df.covariance[:3, :3].copy()
@@ -573,6 +583,19 @@ class VisualOdometry:
             self._pitch,
             dp,
         )
+        if dp.forward_backward:
+            df, miss = forward_backward(
+                df,
+                self._anchor_pyramid[1],
+                cur,
+                self.mask,
+                self._undistorter.camera,
+                self.base_T_cam,
+                a.pitch,
+                pred,
+                dp,
+            )
+            df = self._pitch_calibration.check(df, miss)
         if not df.ok:
             return None
         return PlanarMotion(df.ref_T_curr, df.covariance[:3, :3], np.zeros(0, dtype=bool), df.residual, df.pitch)
@@ -813,10 +836,13 @@ class VisualOdometry:
             "direct": float(by_direct),
             **anchor_info,
         }
-        # a direct fit's pitch sigma is its own (the feature fit's is taken as 1 mrad)
+        # a direct fit's pitch sigma is its own, at least direct.min_sigma_pitch (the feature fit's is taken as
+        # 1 mrad); a frame anchored by a direct anchor fit carries direct.min_sigma_pitch too
         sigma_pitch = 1e-3
         if by_direct and direct is not None and not anchor_info.get(INFO_ANCHORED, 0.0):
-            sigma_pitch = max(1e-3, float(np.sqrt(direct.covariance[3, 3])))
+            sigma_pitch = max(1e-3, float(np.sqrt(direct.covariance[3, 3])), cfg.direct.min_sigma_pitch)
+        if anchor_info.get(INFO_ANCHORED, 0.0) and anchor_info.get("anchor_direct", 0.0):
+            sigma_pitch = max(sigma_pitch, self._pitch_calibration.sigma(), cfg.direct.min_sigma_pitch)
         if meas is None and reason and cfg.on_failure == "raise":  # (a frame rescued by the anchor is measured)
             raise OdometryError(self.name, frame.index, reason)
         return MotionEstimate(

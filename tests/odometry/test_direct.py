@@ -2,13 +2,23 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera, ground_points
 from monohazard.geometry.transforms import se2, se2_params
-from monohazard.odometry.direct import DirectParams, align_floor, floor_warp, image_pyramid
+from monohazard.odometry.direct import (
+    DirectFit,
+    DirectParams,
+    PitchCalibration,
+    align_floor,
+    floor_warp,
+    forward_backward,
+    image_pyramid,
+)
 from monohazard.odometry.floor_motion import floor_band, pitched_base_T_cam, wheelchair_floor
 from monohazard.odometry.visual import VisualOdometry, VisualOdometryConfig
 from monohazard.sim.floor_plane import FloorScene, unicycle_trajectory
@@ -131,3 +141,69 @@ def test_vo_measures_by_direct_alignment_where_features_fail(rig, floor_scene: F
     on, err = _vo_run(rig, floor_scene, DirectParams(enabled=True, bootstrap=True))
     assert sum(on) >= 0.9 * (len(on) - 1)
     assert err < 0.02  # over 1.8 m
+
+
+def _rendered_pair(rig, floor_scene: FloorScene, seed: int):  # type: ignore[no-untyped-def]
+    """Two noisy renders of the floor 2-6 cm apart with a pitch step; (ref pyramid, current pyramid, band mask,
+    true ref_T_curr, reference pitch, current pitch)."""
+    rng = np.random.default_rng(seed)
+    camera, mounting = rig
+    T = se2(rng.uniform(0.02, 0.06), rng.uniform(-0.003, 0.003), np.radians(rng.uniform(-1.0, 1.0)))
+    p_ref = float(rng.uniform(-0.008, 0.008))
+    p_cur = p_ref + float(rng.choice([-1, 1]) * rng.uniform(0.001, 0.003))
+    W = se2(rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(-np.pi, np.pi))
+    noise = np.random.default_rng(200 + seed)
+    ref = floor_scene.render(camera, _pitched(mounting, p_ref), W, noise_sigma=3.0, rng=noise)
+    cur = floor_scene.render(camera, _pitched(mounting, p_cur), W @ T, noise_sigma=3.0, rng=noise)
+    band = floor_band(camera, mounting.base_T_cam, wheelchair_floor())
+    return image_pyramid(ref, 3), image_pyramid(cur, 3), band.mask, T, p_ref, p_cur
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_forward_backward_keeps_a_right_fit_and_refuses_a_wrong_one(rig, floor_scene: FloorScene, seed: int) -> None:
+    camera, mounting = rig
+    ref, cur, mask, T, p_ref, p_cur = _rendered_pair(rig, floor_scene, seed)
+    params = DirectParams()
+    start = T @ se2(-0.01, 0.0, np.radians(0.5))
+    fwd = align_floor(ref, cur, mask, camera, mounting.base_T_cam, p_ref, start, p_cur + 0.003, params)
+    assert fwd.ok, fwd.reason
+    checked, miss = forward_backward(fwd, ref, cur, mask, camera, mounting.base_T_cam, p_ref, start, params)
+    assert checked.ok, checked.reason
+    assert miss is not None and abs(miss) < params.fb_max_pitch
+    # the round trip's miss only adds variance
+    assert np.all(np.diag(checked.covariance) >= np.diag(fwd.covariance))
+    np.testing.assert_allclose(checked.ref_T_curr, fwd.ref_T_curr)
+    # a "fit" 1.5 cm short of the truth (what a wrong basin gives): the backward alignment, started at the same
+    # prediction, finds the true motion and the round trip misses by ~1.5 cm
+    wrong = replace(fwd, ref_T_curr=T @ se2(-0.015, 0.0, 0.0))
+    refused, _ = forward_backward(wrong, ref, cur, mask, camera, mounting.base_T_cam, p_ref, start, params)
+    assert not refused.ok
+    assert "backward check" in refused.reason
+
+
+def test_pitch_calibration_scales_the_backward_misses_and_refuses_above_the_limit() -> None:
+    rng = np.random.default_rng(3)
+    params = DirectParams(fb_pitch_gain=10.0, fb_memory=5.0, max_sigma_pitch=0.002)
+    fit = DirectFit(se2(0.03, 0.0, 0.0), 0.0, np.diag([1e-6, 1e-6, 1e-6, 1e-8]), 1000, 0.9, 3.0, 5.0, True, "")
+    small = PitchCalibration(params)
+    for m in rng.normal(0.0, 1e-4, 30):  # 0.1 mrad misses -> ~1 mrad calibrated sigma
+        out = small.check(fit, float(m))
+    assert out.ok, out.reason
+    assert 0.5e-3 < small.sigma() < 2e-3
+    assert out.covariance[3, 3] == pytest.approx(small.sigma() ** 2)
+    assert out.covariance[0, 0] == fit.covariance[0, 0]
+    large = PitchCalibration(params)
+    for m in rng.normal(0.0, 5e-4, 30):  # 0.5 mrad misses -> ~5 mrad: no measurement
+        out = large.check(fit, float(m))
+    assert not out.ok
+    assert "calibrated pitch sigma" in out.reason
+    # a failed backward fit (no miss) changes nothing in the running mean
+    before = large.mean_square
+    large.check(fit, None)
+    assert large.mean_square == before
+
+
+def test_vo_refuses_direct_fits_whose_calibrated_pitch_is_too_uncertain(rig, floor_scene: FloorScene) -> None:
+    # a gain so large that any backward pitch miss exceeds max_sigma_pitch: the direct fit measures nothing
+    on, _ = _vo_run(rig, floor_scene, DirectParams(enabled=True, bootstrap=True, fb_pitch_gain=1e6))
+    assert not any(on[1:])
