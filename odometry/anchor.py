@@ -148,8 +148,8 @@ def fit_to_anchor(
     only finds the residual motion; the fit then starts again from the raw matches (anchor pixel,
     current pixel), gated by nothing but the inlier distances and ``min_inlier_ratio``.
     """
-    H_a = floor_homography(camera, pitched_base_T_cam(base_T_cam, anchor.pitch))
-    H_c = floor_homography(camera, pitched_base_T_cam(base_T_cam, predicted_pitch))
+    H_a = floor_homography(camera, pitched_base_T_cam(base_T_cam, anchor.pitch), check=False)
+    H_c = floor_homography(camera, pitched_base_T_cam(base_T_cam, predicted_pitch), check=False)
     # uv_curr = H_c P^-1 H_a^-1 uv_anchor (a floor point at q in the current base is at P q in the anchor's)
     H = np.asarray(H_c @ np.linalg.inv(predicted_anchor_T_curr) @ np.linalg.inv(H_a), np.float64)
     H /= H[2, 2]

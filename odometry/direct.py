@@ -223,7 +223,7 @@ def floor_warp(
     ``uv_curr ~ H_c ref_T_curr^-1 H_r^-1 uv_ref`` (``H`` = :func:`~monohazard.geometry.camera.floor_homography`
     of the pitched camera, :func:`~monohazard.odometry.floor_motion.pitched_base_T_cam`).
     """
-    Hr = floor_homography(camera, pitched_base_T_cam(base_T_cam, pitch_ref))
+    Hr = floor_homography(camera, pitched_base_T_cam(base_T_cam, pitch_ref), check=False)
     cam_T_base = np.asarray(np.linalg.inv(base_T_cam), np.float64)
     return _warp(camera.K, cam_T_base, np.asarray(np.linalg.inv(Hr), np.float64), pitch_curr, ref_T_curr)
 
@@ -339,7 +339,9 @@ def align_floor(
         )
     K = camera.K
     cam_T_base = np.asarray(np.linalg.inv(base_T_cam), np.float64)
-    Hr_inv = np.asarray(np.linalg.inv(floor_homography(camera, pitched_base_T_cam(base_T_cam, pitch_ref))), np.float64)
+    Hr_inv = np.asarray(
+        np.linalg.inv(floor_homography(camera, pitched_base_T_cam(base_T_cam, pitch_ref), check=False)), np.float64
+    )
     theta = np.zeros(6)  # x, y, yaw, p, alpha, beta
     c, s = init_ref_T_curr[0, 0], init_ref_T_curr[1, 0]
     theta[:4] = (init_ref_T_curr[0, 2], init_ref_T_curr[1, 2], np.arctan2(s, c), init_pitch)

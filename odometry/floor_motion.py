@@ -554,7 +554,7 @@ def fit_floor_motion(
         params = params.model_copy(
             update={"ransac_threshold": params.ransac_threshold + camera.fy * params.pitch_step_max}
         )
-    H = floor_homography(camera, bTc)
+    H = floor_homography(camera, bTc, check=False)
     hyp = _two_point_hypotheses(a, b, params.ransac_iterations, rng)
     # score the hypotheses on a random subset (cost m x ransac_points), refit on all matches
     sc = rng.choice(n, size=params.ransac_points, replace=False) if n > params.ransac_points else np.arange(n)
@@ -639,7 +639,7 @@ def floor_reprojection_errors(
     P_curr, ok = ground_points(camera, pitched_base_T_cam(base_T_cam, pitch_curr), curr_uv)
     out = np.full(len(curr_uv), np.nan)
     if ok.any():
-        H = floor_homography(camera, pitched_base_T_cam(base_T_cam, pitch_prev))
+        H = floor_homography(camera, pitched_base_T_cam(base_T_cam, pitch_prev), check=False)
         out[ok] = np.sqrt(_residuals2(H, prev_T_curr, P_curr[ok, :2], prev_uv[ok]))
     return out
 

@@ -397,7 +397,7 @@ class VisualOdometry:
         cfg = self.config
         if prediction is None or not cfg.klt_predict_warp or not self.back.has_increments or self.band.rows == 0:
             return None
-        Hf = floor_homography(self.camera, pitched_base_T_cam(self.base_T_cam, self._pitch))
+        Hf = floor_homography(self.camera, pitched_base_T_cam(self.base_T_cam, self._pitch), check=False)
         H = np.asarray(Hf @ np.linalg.inv(prediction) @ np.linalg.inv(Hf), dtype=np.float64)
         H = H / H[2, 2]
         return H if self._window_deformation_px(H) >= cfg.klt_warp_min_deformation else None

@@ -359,13 +359,15 @@ def project_base_points(
     return camera.project(P @ cam_T_base[:3, :3].T + cam_T_base[:3, 3])
 
 
-def floor_homography(camera: PinholeCamera, base_T_cam: ArrayLike) -> FloatArray:
+def floor_homography(camera: PinholeCamera, base_T_cam: ArrayLike, check: bool = True) -> FloatArray:
     """Homography (3, 3) mapping floor coordinates (x, y, 1) in base to pixels (u, v, 1).
 
     For floor points p = (x, y, 0): ``s [u v 1]^T = K [r1 r2 t] [x y 1]^T`` with r1, r2, t
-    taken from ``cam_T_base``. Its inverse maps pixels to floor points.
+    taken from ``cam_T_base``. Its inverse maps pixels to floor points. ``check=False`` skips the
+    rigid-transform check of ``base_T_cam`` (4, 4): for callers whose transform is rigid by
+    construction (the VO's inner loops, where the check cost ~5 % of its CPU, session 5).
     """
-    cam_T_base = invert(check_transform(base_T_cam, "base_T_cam"))
+    cam_T_base = invert(check_transform(base_T_cam, "base_T_cam") if check else base_T_cam)
     H = camera.K @ np.column_stack([cam_T_base[:3, 0], cam_T_base[:3, 1], cam_T_base[:3, 3]])
     # Scaled to unit Frobenius norm, not by H[2, 2]: that entry is the floor origin's depth in
     # the camera frame, exactly 0 for a level camera above the base origin.

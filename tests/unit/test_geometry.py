@@ -168,3 +168,13 @@ def test_se2_round_trip_and_interpolation() -> None:
     assert se2_params(se2_from_se3(mid)) == pytest.approx((1.0, 0.0, 0.2))
     with pytest.raises(GeometryError, match="outside trajectory"):
         interpolate([0.0, 1.0], np.stack([A, B]), [2.0])
+
+
+def test_floor_homography_unchecked_equals_checked_and_the_check_still_refuses() -> None:
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        base_T_cam = Mounting(height=float(rng.uniform(0.5, 1.5)), pitch=float(rng.uniform(-0.3, 0.3))).base_T_cam
+        np.testing.assert_array_equal(floor_homography(CAM, base_T_cam, check=False), floor_homography(CAM, base_T_cam))
+    bad = np.diag([2.0, 1.0, 1.0, 1.0])
+    with pytest.raises(GeometryError, match="base_T_cam"):
+        floor_homography(CAM, bad)
