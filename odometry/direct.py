@@ -101,11 +101,16 @@ class DirectParams(BaseModel):
     )
     step_tol: float = Field(default=2e-4, gt=0, description="converged when a step moves x, y by less (m; rad)")
     forward_backward: bool = Field(
-        default=True,
+        default=False,
         description="check every fit by the backward alignment (current -> reference, started at the inverse of the "
         "same start, the reference's pitch free): a fit whose round trip misses identity by more than "
-        "fb_max_xy / fb_max_pitch is not a measurement, and the round trip's miss is added to its variance "
-        "(:func:`forward_backward`)",
+        "fb_max_xy / fb_max_pitch is not a measurement, the round trip's miss is added to its variance "
+        "(:func:`forward_backward`) and the pitch sigma is calibrated from the misses (fb_pitch_gain). Off: on "
+        "train (14 scenes of the session-4 VO set, session 5, with fused_vo_direct) the check alone gave drop R "
+        "0.405 -> 0.373, P 0.935 -> 0.913, false alarms 0.51 -> 0.50 %; with the calibration R 0.355, P 0.738, false "
+        "alarms 2.63 % (carpet 1048 2.5 -> 18.3 %); it holds the real RealSense floor at 0 lethal cells only with the "
+        "calibration, by refusing every direct fit there. The misses are 8-10x smaller than the errors: most wrong "
+        "fits are wrong the same way in both directions",
     )
     fb_max_xy: float = Field(
         default=0.003, gt=0, description="round-trip translation miss allowed (m) (:func:`forward_backward`)"
