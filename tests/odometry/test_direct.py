@@ -205,5 +205,7 @@ def test_pitch_calibration_scales_the_backward_misses_and_refuses_above_the_limi
 
 def test_vo_refuses_direct_fits_whose_calibrated_pitch_is_too_uncertain(rig, floor_scene: FloorScene) -> None:
     # a gain so large that any backward pitch miss exceeds max_sigma_pitch: the direct fit measures nothing
-    on, _ = _vo_run(rig, floor_scene, DirectParams(enabled=True, bootstrap=True, forward_backward=True, fb_pitch_gain=1e6))
+    on, _ = _vo_run(
+        rig, floor_scene, DirectParams(enabled=True, bootstrap=True, forward_backward=True, fb_pitch_gain=1e6)
+    )
     assert not any(on[1:])
