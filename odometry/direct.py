@@ -48,8 +48,9 @@ class DirectParams(BaseModel):
         "Off by default (train, the 14-scene session-4 VO set, session 5): with it (and bootstrap, anchor) drop "
         "F1 0.510 -> 0.565 (R 0.347 -> 0.405, P 0.959 -> 0.935) but false alarms 0.13 -> 0.51 % (carpet 1048: "
         "0.00 -> 2.54 %, the chained direct pitch), and on the real RealSense lab floor (no drop-offs) 0 -> 317 "
-        "lethal drop-off cells: its checks do not catch the wrong fits there; configs/bench/fused_vo_direct.yaml "
-        "turns it on",
+        "lethal drop-off cells: its checks do not catch the wrong fits there (neither do forward_backward and "
+        "min_sigma_pitch on train: BENCHMARKS.md 'Visual odometry round 2, session 5'); "
+        "configs/bench/fused_vo_direct.yaml turns it on",
     )
     frames: bool = Field(
         default=True,

@@ -41,7 +41,11 @@ features give no fit, the previous frame's floor band is aligned photometrically
 (planar motion and pitch, Gauss-Newton on a pyramid, started at the smoother's prediction), and
 when the anchor's corners give no fit on a vouched frame, the anchor's floor band is aligned
 directly. A direct fit that does not converge, fits too few of the band's pixels or is too
-uncertain is no measurement: the frame stays refused with the feature fit's reason.
+uncertain is no measurement: the frame stays refused with the feature fit's reason. Optionally
+(``direct.forward_backward``, off: it lowered the F1 on train, session 5) each direct fit is checked
+by the backward alignment and its pitch sigma calibrated from the backward misses
+(:func:`~monohazard.odometry.direct.forward_backward`, :class:`~monohazard.odometry.direct.PitchCalibration`),
+and ``direct.min_sigma_pitch`` (0: off) floors the pitch sigma a direct measurement reports.
 
 What keeps it from standing still on cameras other than the rendered wheelchair's (a 416x128
 camera 1.65 m above a road, 1 m per frame): the floor band comes from the camera (``floor_band``);

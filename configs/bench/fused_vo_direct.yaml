@@ -3,7 +3,9 @@
 # the motion prior knows the speed), and an anchor whose corners give no fit is aligned directly.
 # Train (14 scenes of the session-4 VO set): drop F1 0.565 against fused_vo's 0.510 (GT poses 0.788), false alarms
 # 0.51 % against 0.13 %, and 317 lethal drop-off cells on the real RealSense lab floor (fused_vo: 0): not the default.
-# Figures and commands: BENCHMARKS.md "Visual odometry, session 5".
+# Figures and commands: BENCHMARKS.md "Visual odometry, session 5". The backward check with its calibrated pitch sigma
+# (direct.forward_backward) and a pitch-sigma floor (direct.min_sigma_pitch) did not make it safe (train F1 0.480 /
+# 0.517, false alarms 2.63 / 1.52 %): "Visual odometry round 2, session 5".
 version: 1
 odometry: {sources: [{kind: vo, direct: {enabled: true, bootstrap: true, anchor: true}}]}
 cues:
