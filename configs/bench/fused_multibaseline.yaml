@@ -3,7 +3,9 @@
 # The sweep carries the drop-off layer; overhang from the flow discontinuity (1.0; the sweep's is off,
 # configs/bench/fused_sweep_overhang.yaml has it at 0.5); epipolar_depth is
 # off (its drop-off evidence made the false alarms; chosen on train, BENCHMARKS.md
-# "Multibaseline drop-off, session 3").
+# "Multibaseline drop-off, session 3"). Since session 5 the sweep drops below-floor readings whose ray meets a
+# solid face first (evidence.face_min_height 0.1, the code default; chosen on train 39: drop-off false alarms
+# 0.37 -> 0.19 %, R 0.645 -> 0.644; BENCHMARKS.md "Ramp-room false alarms, session 5").
 version: 1
 odometry: {sources: [{kind: external}]}
 cues:

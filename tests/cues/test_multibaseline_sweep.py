@@ -539,3 +539,36 @@ def test_hazard_mode_makes_a_lip_cell_with_floor_and_below_readings_lethal() -> 
         assert obs.observed[HazardClass.DROPOFF].reshape(-1)[lip]
         assert (sent[lip] >= lethal) == expect_lethal, (share, sent[lip])
         assert sent[floor] < 0.0, (share, sent[floor])
+
+
+def test_face_veto_drops_the_below_floor_readings_behind_a_solid_reading() -> None:
+    """``face_min_height``: a pixel whose ray meets a solid reading's range above the floor reads no drop."""
+    cue = MultiBaselineSweepCue(MultiBaselineSweepConfig(evidence={"face_min_height": 0.1}), SETUP)
+    n = cue.work.height - cue.row0
+    u = cue.work.width // 2
+    r0 = cue.r_cross[cue.row0 :, u]
+    hb = np.full((n, cue.work.width), np.nan)
+    hb[:, u] = -0.3
+    s = int(np.argmin(np.abs(r0 - 4.0)))  # a 0.5 m face reading at the row whose floor crossing is 4 m away
+    hb[s, u] = 0.5
+    sig = np.full(hb.shape, 0.01)
+    out = cue.without_faces(hb.copy(), hb, sig, cue.row0)
+    # face footprint r_q = r0 (c - 0.5) / c: rows below it whose floor crossing is past r_q are dropped
+    r_q = r0[s] * (1.0 - 0.5 / MOUNTING.height)
+    rows = np.arange(n)
+    hidden = (rows > s) & (r0 >= r_q)
+    assert hidden.sum() >= 3
+    assert np.isnan(out[hidden, u]).all()
+    assert np.isfinite(out[~hidden, u]).all()
+    # a face reading with an uncertain footprint (sigma_h 0.2 m) vetoes nothing
+    sig[s, u] = 0.2
+    assert np.isfinite(cue.without_faces(hb.copy(), hb, sig, cue.row0)[:, u]).all()
+
+
+def test_face_veto_keeps_a_curb_before_a_wall() -> None:
+    """The far wall past a curb's lower level rises above the floor; the veto must not take the lower level."""
+    assert MultiBaselineEvidenceConfig().face_min_height > 0  # the default has the test on
+    r_def, false_def, _ = _curb_drive(False, MultiBaselineEvidenceConfig(face_min_height=0.0))
+    r_face, false_face, _ = _curb_drive(False, MultiBaselineEvidenceConfig())
+    assert r_def >= 0.5, r_def
+    assert r_face >= r_def - 0.02 and false_face <= false_def, (r_def, r_face, false_def, false_face)
