@@ -26,7 +26,14 @@ from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, Frame
 from monohazard.cues.floor_plane import FloorPlane, FloorPlaneConfig
 from monohazard.cues.keyframes import KeyframeBuffer, KeyframeConfig, Reference
 from monohazard.cues.products import GrayImageRequest, ProductRequest
-from monohazard.cues.sweep_surfaces import SlopeTest, SweepSurfacesConfig, carve_band, overhang_readings
+from monohazard.cues.sweep_faces import behind_faces
+from monohazard.cues.sweep_surfaces import (
+    SlopeTest,
+    SweepSurfacesConfig,
+    carve_band,
+    footprint_range,
+    overhang_readings,
+)
 from monohazard.geometry.camera import PinholeCamera
 from monohazard.geometry.transforms import base_to_odom_xy, invert
 from monohazard.grids.height_filter import EvidenceLedger, HeightFilter, HeightFilterConfig, competing_mode_weight
@@ -105,6 +112,20 @@ class MultiBaselineEvidenceConfig(BaseModel):
         ge=0,
         le=1,
         description="below-floor readings keep a competing mode holding this share of a cell's frames; 0: off",
+    )
+    # default 0.1 since session 5, chosen on train (BENCHMARKS.md "Ramp-room false alarms, session 5"):
+    # train 39 drop R 0.645 -> 0.644, P 0.983 -> 0.987, drop-off false alarms 0.37 -> 0.19 % (1019
+    # 3.59 -> 1.10 %, 1001 1.39 -> 1.20 %, 1017 0.27 -> 0.23 %); the other 24 train scenes R 0.674 -> 0.672,
+    # false alarms 0.23 -> 0.22 %
+    face_min_height: float = Field(
+        default=0.1,
+        ge=0,
+        le=2,
+        description="below-floor readings whose ray meets a reading this high first are dropped"
+        " (cues/sweep_faces.py; 0: off)",
+    )
+    face_columns: int = Field(
+        default=5, ge=0, le=20, description="half-width (work columns) of the bearing a solid reading covers"
     )
     point_stride: int = Field(default=1, ge=1, le=8, description="readings from every n-th column of accepted pixels")
     ray_stride: int = Field(default=3, ge=1, le=32, description="missing-floor rays of every n-th below-floor point")
@@ -719,6 +740,9 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             odom_T_base,
             floor_tolerance=ev.floor_tolerance,
         )
+        if ev.face_min_height > 0:
+            # below-floor readings whose ray meets a solid face first (cues/sweep_faces.py)
+            h_sup = self.without_faces(h_sup, raw, vol.sigma_h, vol.row0)
         vol = replace(vol, height=h_sup, accepted=vol.accepted & np.isfinite(h_sup))
         fill, vol = self.fill_and_guard(vol)
         o = self.setup.base_T_cam[:3, 3]
@@ -820,6 +844,39 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             config=ev.surfaces,
         )
         return self._llr(window, np.union1d(np.union1d(updated[0], updated[1]), carved))
+
+    def without_faces(self, height: FloatArray, height_base: FloatArray, sigma_h: FloatArray, row0: int) -> FloatArray:
+        """Levelled heights (rows, w) without the below-floor readings behind a solid face (NaN there).
+
+        Parameters
+        ----------
+        height : ndarray, shape (rows, w)
+            Levelled heights (m) of the work region; NaN where not accepted.
+        height_base : ndarray, shape (rows, w)
+            The same readings' base-frame heights (m): their footprints on the rays.
+        sigma_h : ndarray, shape (rows, w)
+            The readings' height std (m).
+        row0 : int
+            The work region's first row of the work image.
+        """
+        ev = self.cfg.evidence
+        D = self.rays_base[row0:]
+        c = float(self.setup.base_T_cam[2, 3])
+        rng = footprint_range(height_base, D[..., 2], np.hypot(D[..., 0], D[..., 1]), c)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            # footprint range r = (c - z) / tan(depression)  =>  sigma_r = r sigma_h / |c - z|
+            sig_r = rng * np.sqrt(sigma_h**2 + ev.height_noise**2) / np.abs(c - height_base)
+            certain = sig_r <= ev.max_footprint_sigma
+        hidden = behind_faces(
+            height,
+            rng,
+            self.r_cross[row0:],
+            floor_tolerance=ev.floor_tolerance,
+            min_height=ev.face_min_height,
+            columns=ev.face_columns,
+            certain=certain,
+        )
+        return np.where(hidden, np.nan, height)
 
     def update_low(self, window: GridWindow, flat: NDArray[np.intp], z: FloatArray, r: FloatArray) -> NDArray[np.intp]:
         """One frame's readings into the low (drop-off) filters; returns the cells updated.
