@@ -36,6 +36,7 @@ from monohazard.cues.sweep_surfaces import (
 from monohazard.geometry.camera import PinholeCamera
 from monohazard.geometry.transforms import base_to_odom_xy, invert
 from monohazard.grids.height_filter import EvidenceLedger, HeightFilter, HeightFilterConfig, competing_mode_weight
+from monohazard.grids.rolling import shift_window_array
 from monohazard.grids.window import GridWindow
 
 FloatArray = NDArray[np.float64]
@@ -73,6 +74,12 @@ class MultiBaselineEvidenceConfig(BaseModel):
     drop_llr_min: float = Field(default=-1.5, ge=-10, le=0, description="most negative drop-off LLR of a cell")
     over_llr_max: float = Field(default=3.0, ge=0, le=10, description="largest overhang LLR of a cell")
     over_free_llr: float = Field(default=-0.5, ge=-10, le=0, description="overhang LLR of a floor cell")
+    over_free_spare: int = Field(
+        default=0,
+        ge=0,
+        le=1000,
+        description="a floor cell a band candidate fell in within this many sweeps gets no over_free_llr (0: off)",
+    )
     confirm_count: int = Field(default=3, ge=1, le=100, description="updates before a cell's LLR is at full size")
     max_drop_segment: float = Field(default=0.6, ge=0, le=5, description="ray stretch past z=0 marked missing (m)")
     max_footprint_sigma: float = Field(
@@ -595,6 +602,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         # the below-floor readings alone: a cell's competing hazard mode (competing_mode_weight)
         self.deep = HeightFilter(config.evidence.filter)
         self.ledger = {HazardClass.DROPOFF: EvidenceLedger(), HazardClass.OVERHANG: EvidenceLedger()}
+        self.spare = SpareMemory()
         self.floor = FloorPlane(config.floor_plane)
         self.slope = SlopeTest(config.evidence.surfaces)
         self.last: SweepVolume | None = None
@@ -610,6 +618,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         self.deep.reset()
         for led in self.ledger.values():
             led.reset()
+        self.spare.reset()
         self.floor.reset()
         self.slope.reset()
         self.last = None
@@ -766,9 +775,26 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             max_footprint_sigma=ev.max_footprint_sigma,
             config=ev.surfaces,
         )
+        xy_fp = _odom_xy(o, Da, s_fp, odom_T_base)
+        if ev.over_free_spare > 0:
+            # a top seen above a cell (any band candidate, before the footprint and blob tests) spares the
+            # cell the floor evidence of the rays passing beneath it for over_free_spare sweeps
+            cand = overhang_readings(
+                acc,
+                z,
+                r_fp,
+                sig_r,
+                floor_tolerance=ev.floor_tolerance,
+                standing_margin=ev.standing_margin,
+                band_max=bmax,
+                max_range=rng,
+                max_footprint_sigma=np.inf,
+                config=ev.surfaces,
+            )
+            rows_c, cols_c, in_c = window.cell_of(xy_fp[cand])
+            self.spare.mark(window, (rows_c * window.cols + cols_c)[in_c], ev.over_free_spare)
         # blobs: narrower than a table (a stool, a chair), or no floor seen beneath (a wall ahead): no overhang (0: off)
         is_band = wide_band_readings(acc, is_band, z, r_fp, D, floor_tolerance=ev.floor_tolerance, config=ev.surfaces)
-        xy_fp = _odom_xy(o, Da, s_fp, odom_T_base)
         # below-floor rays: the floor is missing from the floor crossing s0 toward the footprint
         below = is_low & (z < -ev.floor_tolerance)
         low_xy = [xy_fp[is_low]]
@@ -961,7 +987,12 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         floorish = has_low & (np.abs(np.nan_to_num(mu_low, nan=1.0)) <= ev.floor_tolerance)
         over = np.clip(np.log(pb) - np.log1p(-pb), 0.0, ev.over_llr_max) * conf_band
         has_band = n_band > 0
-        over = np.where(has_band, over, np.where(floorish, ev.over_free_llr * conf_low, 0.0))
+        free = floorish
+        if ev.over_free_spare > 0:
+            # floor seen beneath a top seen lately says nothing about the band above it: LLR 0 there
+            # (still sent, so that free evidence sent there before is withdrawn)
+            free = floorish & ~self.spare.spared(window, cells)
+        over = np.where(has_band, over, np.where(free, ev.over_free_llr * conf_low, 0.0))
         led_d = self.ledger[HazardClass.DROPOFF]
         led_o = self.ledger[HazardClass.OVERHANG]
         led_d.align(window)
@@ -973,6 +1004,45 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             llr={HazardClass.DROPOFF: d_delta, HazardClass.OVERHANG: o_delta},
             observed={HazardClass.DROPOFF: d_obs, HazardClass.OVERHANG: o_obs},
         )
+
+
+class SpareMemory:
+    """Per cell of the rolling window: the sweep count until which the cell gets no free overhang evidence.
+
+    A band candidate seen in a cell (a top seen from above) marks it for ``frames`` sweeps; the
+    floor readings of the rays passing beneath the top land in the same cells and must not argue
+    against the band above them (``over_free_spare``). Moves with the window by whole cells.
+    """
+
+    def __init__(self) -> None:
+        self.window: GridWindow | None = None
+        self.until: NDArray[np.int64] = np.zeros((0, 0), np.int64)
+        self.count = 0
+
+    def reset(self) -> None:
+        self.window = None
+        self.until = np.zeros((0, 0), np.int64)
+        self.count = 0
+
+    def align(self, window: GridWindow) -> None:
+        w = self.window
+        if w is None or w.shape != window.shape or w.resolution != window.resolution:
+            self.until = np.full(window.shape, -1, np.int64)
+        elif (w.origin_i, w.origin_j) != (window.origin_i, window.origin_j):
+            di, dj = window.origin_i - w.origin_i, window.origin_j - w.origin_j
+            self.until = np.asarray(shift_window_array(self.until, di, dj, np.int64(-1)), np.int64)
+        self.window = window
+
+    def mark(self, window: GridWindow, flat: NDArray[np.intp], frames: int) -> None:
+        """Count one sweep and spare the flat cells ``flat`` (shape (N,)) for the next ``frames`` sweeps."""
+        self.align(window)
+        self.count += 1
+        self.until.reshape(-1)[flat] = self.count + frames - 1
+
+    def spared(self, window: GridWindow, flat: NDArray[np.intp]) -> NDArray[np.bool_]:
+        """Which flat cells (shape (N,)) are spared at the current sweep."""
+        self.align(window)
+        return np.asarray(self.until.reshape(-1)[flat] >= self.count, bool)
 
 
 def _odom_xy(o: FloatArray, D: FloatArray, s: FloatArray, odom_T_base: FloatArray) -> FloatArray:

@@ -97,6 +97,12 @@ class SweepSurfacesConfig(BaseModel):
     band_slab: float = Field(
         default=0.5, gt=0, le=5, description="range slab (m) within which band readings form one blob"
     )
+    band_blob_cell: float = Field(
+        default=0.0,
+        ge=0,
+        le=1,
+        description="form blobs on a footprint grid of this cell (m; 3x3 closing) instead of in the image (0: image)",
+    )
 
     @field_validator("solid_rows", "band_close_px")
     @classmethod
@@ -303,6 +309,7 @@ def blob_widths(
     close_px: int,
     slab: float,
     flag_img: BoolArray | None = None,
+    cell: float = 0.0,
 ) -> tuple[FloatArray, FloatArray]:
     """Per band reading, the width across the view (m) of the blob of band readings it belongs to.
 
@@ -334,6 +341,14 @@ def blob_widths(
         Range slab thickness T (m).
     flag_img : ndarray of bool, shape (rows, w), optional
         A per-reading flag whose share over each reading's (wider) blob is returned.
+    cell : float
+        With ``cell`` > 0 the blobs are formed on the readings' footprints instead of in the
+        image: the base-frame footprints ``(r cos az, r sin az)`` on a grid of ``cell`` m, a 3x3
+        closing, 8-connected (no range slabs: the grid separates ranges); the width is the
+        lateral extent across the blob's mean bearing ``a_m``, ``max(y') - min(y')`` with
+        ``y' = r sin(az - a_m)``. A table top's readings
+        are sparse in the image (the footprint test keeps a few per image patch, session 5) but
+        cover its footprint.
 
     Returns
     -------
@@ -354,6 +369,31 @@ def blob_widths(
     flag = np.ones(vi.size) if flag_img is None else flag_img[vi, ui].astype(np.float64)
     best = np.full(vi.size, -1.0)
     best_share = np.zeros(vi.size)
+    if cell > 0:
+        # footprint grid: i = floor(r cos(az) / cell), j = floor(r sin(az) / cell)
+        gi = np.floor(rr * np.cos(az) / cell).astype(np.intp)
+        gj = np.floor(rr * np.sin(az) / cell).astype(np.intp)
+        gi -= gi.min() - 1
+        gj -= gj.min() - 1
+        grid = np.zeros((int(gi.max()) + 2, int(gj.max()) + 2), np.uint8)
+        grid[gi, gj] = 1
+        k3 = np.ones((3, 3), np.uint8)
+        n, labels = cv2.connectedComponents(cv2.morphologyEx(grid, cv2.MORPH_CLOSE, k3), connectivity=8)
+        lab = np.asarray(labels, np.intp)[gi, gj]
+        cnt = np.maximum(np.bincount(lab, minlength=n).astype(np.float64), 1.0)
+        # lateral offset across the blob's mean bearing a_m: y' = r sin(az - a_m); W = max(y') - min(y')
+        # (a top spanning ranges is as wide as its footprint, not as its nearest arc scaled to the mean range)
+        a_m = np.arctan2(
+            np.bincount(lab, weights=np.sin(az), minlength=n), np.bincount(lab, weights=np.cos(az), minlength=n)
+        )
+        lat = rr * np.sin(az - a_m[lab])
+        lat_min = np.full(n, np.inf)
+        lat_max = np.full(n, -np.inf)
+        np.minimum.at(lat_min, lab, lat)
+        np.maximum.at(lat_max, lab, lat)
+        out[vi, ui] = (lat_max - lat_min)[lab]
+        out_share[vi, ui] = (np.bincount(lab, weights=flag, minlength=n) / cnt)[lab]
+        return out, out_share
     for shift in (0.0, 0.5):
         idx = np.floor(rr / slab + shift).astype(np.intp)
         for s in np.unique(idx):
@@ -429,7 +469,9 @@ def wide_band_readings(
         floor_img[accepted] = np.abs(z) <= floor_tolerance
     beneath = np.isfinite(next_floor_range(floor_img, np.where(floor_img, r_img, np.nan)))
     azimuth = np.arctan2(rays_base[..., 1], rays_base[..., 0])
-    width, share = blob_widths(band_img, r_img, azimuth, config.band_close_px, config.band_slab, beneath)
+    width, share = blob_widths(
+        band_img, r_img, azimuth, config.band_close_px, config.band_slab, beneath, config.band_blob_cell
+    )
     keep = (width >= config.min_band_width) & (share >= config.floor_below_share)
     return np.asarray(is_band & keep[accepted], bool)
 

@@ -5,6 +5,9 @@ Runs a configuration with the sweep's overhang evidence (default
 its band readings (``sweep_surfaces.overhang_readings``) with the rendered mask class it hits
 (floor / lower floor / overhang / obstacle: walls, legs, chairs, stools / other) and the width of
 its image blob (``sweep_surfaces.blob_widths``: closing, 8-connected, within range slabs). Prints
+first, over the rendered overhang pixels of the work region, how many the sweep read, how many
+of those were band readings, and how many each per-reading test (range, footprint sigma,
+standing) dropped, with the quartiles of the heights and footprint sigmas read there. Then
 per class in how many frames it was hit and by how many readings, the share of readings in blobs
 at least W m wide across the view for a few W (the numbers that choose
 ``surfaces.min_band_width``), and the quartiles of the readings' footprint range, rendered height
@@ -35,12 +38,19 @@ CLASSES = ("floor", "lower floor", "overhang", "obstacle", "other")
 WIDTHS = (0.3, 0.4, 0.5, 0.55, 0.6, 0.7)
 
 
+def _img(accepted: Any, v: Any) -> Any:
+    out = np.zeros(accepted.shape, bool)
+    out[accepted] = v
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", nargs="+", required=True, help="cache folder prefixes, e.g. random_1032 cafe_1")
     ap.add_argument("--config", type=Path, default=Path("configs/bench/fused_sweep_overhang.yaml"))
     ap.add_argument("--close-px", type=int, default=5)
     ap.add_argument("--slab", type=float, default=0.5)
+    ap.add_argument("--cell", type=float, default=0.0, help="footprint-grid blobs of this cell (m; 0: image blobs)")
     ap.add_argument("--out", type=Path, default=Path("/tmp/diag_band_blobs"))
     a = ap.parse_args()
     orig_sweep, orig_wide, orig_over = mbs.multibaseline_sweep, mbs.wide_band_readings, mbs.overhang_readings
@@ -53,6 +63,7 @@ def main() -> None:
 
     def over(accepted: Any, z: Any, *args: Any, **kw: Any) -> Any:
         captured["z"] = z
+        captured["over"] = (args, kw)
         return orig_over(accepted, z, *args, **kw)
 
     def wide(accepted: Any, is_band: Any, z: Any, r_fp: Any, rays_base: Any, **kw: Any) -> Any:
@@ -63,7 +74,26 @@ def main() -> None:
         az = np.arctan2(rays_base[..., 1], rays_base[..., 0])
         z_img = np.full(accepted.shape, np.nan)
         z_img[accepted] = captured.pop("z")
-        captured["blobs"] = (band_img, blob_widths(band_img, r_img, az, a.close_px, a.slab)[0], r_img, z_img)
+        (r_o, sig_o), kw_o = captured.pop("over")
+        # which per-reading test drops a reading: range, footprint sigma, standing (each alone)
+        r_i = np.full(accepted.shape, np.nan)
+        r_i[accepted] = r_o
+        s_i = np.full(accepted.shape, np.nan)
+        s_i[accepted] = sig_o
+        no_stand = orig_over(accepted, z, r_o, sig_o, **{**kw_o, "standing_margin": 0.0})
+        captured["tests"] = (
+            r_i > kw_o["max_range"],
+            s_i > kw_o["max_footprint_sigma"],
+            _img(accepted, no_stand & ~is_band),
+            s_i,
+        )
+        captured["blobs"] = (
+            band_img,
+            blob_widths(band_img, r_img, az, a.close_px, a.slab, cell=a.cell)[0],
+            r_img,
+            z_img,
+            accepted,
+        )
         return orig_wide(accepted, is_band, z, r_fp, rays_base, **kw)
 
     mbs.multibaseline_sweep = sweep  # type: ignore[assignment]
@@ -82,6 +112,12 @@ def main() -> None:
         true_r: dict[int, list[float]] = {c: [] for c in range(len(CLASSES))}
         bias: dict[int, list[float]] = {c: [] for c in range(len(CLASSES))}
         seq = Sequence(scene)
+        # frames with overhang pixels, overhang px, read, read at >= 0.3 m, band readings
+        cover = np.zeros(5, np.int64)
+        cover_cols = np.zeros(2, np.int64)  # image columns with overhang px, with band readings on them
+        zs: list[float] = []
+        fails = np.zeros(3, np.int64)  # read overhang px beyond max_range, sigma_r too wide, standing on the floor
+        sigs: list[float] = []
 
         def on_frame(
             pipe: Any,
@@ -94,17 +130,38 @@ def main() -> None:
             true_r: Any = true_r,
             bias: Any = bias,
             seq: Any = seq,
+            cover: Any = cover,
+            cover_cols: Any = cover_cols,
+            zs: Any = zs,
+            fails: Any = fails,
+            sigs: Any = sigs,
         ) -> None:
             if "blobs" not in captured:
                 return
-            band_img, width, r_img, z_img = captured.pop("blobs")
+            band_img, width, r_img, z_img, accepted = captured.pop("blobs")
             wc, row0 = captured["camera"], captured["row0"]
             p = scene / "masks" / f"{res.stamp:.6f}.png"
-            if not p.exists() or not np.any(band_img):
+            if not p.exists():
                 return
             mask = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
             mask = cv2.resize(mask, (wc.width, wc.height), interpolation=cv2.INTER_NEAREST)
             code = np.clip(mask[row0:].astype(np.intp), 0, len(CLASSES) - 1)
+            # overhang pixels of the region: how many the sweep read at all, how many in the band
+            top = code == CLASSES.index("overhang")
+            if np.any(top):
+                zt = z_img[top & accepted]
+                with np.errstate(invalid="ignore"):
+                    inband = int(np.sum(zt >= 0.3))
+                cover[:] += [1, int(top.sum()), int((top & accepted).sum()), inband, int((top & band_img).sum())]
+                cols = np.flatnonzero(np.any(top, axis=0))
+                cover_cols[:] += [cols.size, np.flatnonzero(np.any(top & band_img, axis=0)).size]
+                zs.extend(zt[np.isfinite(zt)].tolist())
+                far, wide_sig, stood, s_i = captured.pop("tests")
+                tr = top & accepted
+                fails[:] += [int((tr & far).sum()), int((tr & wide_sig).sum()), int((tr & stood).sum())]
+                sigs.extend(s_i[tr][np.isfinite(s_i[tr])].tolist())
+            if not np.any(band_img):
+                return
             wd, cls = width[band_img], code[band_img]
             truth = true_work_points(scene, seq, res.stamp, wc, row0)
             # per reading: the class it hit and its blob's width
@@ -121,6 +178,20 @@ def main() -> None:
                     true_r[int(c)].extend(truth[1][band_img][m].tolist())
 
         run_sequence(scene, load_config(a.config), a.out / scene.name, on_frame=on_frame)
+        print(
+            f"{scene.name}: frames with overhang px {cover[0]}, overhang px {cover[1]}, read by the sweep "
+            f"{cover[2]}, read >= 0.3 m {cover[3]}, band readings {cover[4]}; columns with overhang px "
+            f"{cover_cols[0]}, with band readings on them {cover_cols[1]}"
+        )
+        print(f"  read overhang px failing: range {fails[0]}, footprint sigma {fails[1]}, standing (alone) {fails[2]}")
+        if sigs:
+            print(
+                "  footprint sigma on overhang px q10/25/50/75/90 (m):",
+                " ".join(f"{v:.2f}" for v in np.percentile(sigs, [10, 25, 50, 75, 90])),
+            )
+        if zs:
+            qz = np.percentile(zs, [10, 25, 50, 75, 90])
+            print("  heights read on overhang px q10/25/50/75/90 (m):", " ".join(f"{v:.2f}" for v in qz))
         print(scene.name, "  share of readings in blobs at least W m wide:", " ".join(f"{w:.2f}" for w in WIDTHS))
         for c, name in enumerate(CLASSES):
             if stats[c, 0] == 0:

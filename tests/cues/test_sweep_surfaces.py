@@ -8,7 +8,7 @@ from numpy.typing import NDArray
 from pydantic import ValidationError
 
 from monohazard.cues.base import CueSetup, HazardClass
-from monohazard.cues.multibaseline_sweep import MultiBaselineSweepConfig, MultiBaselineSweepCue
+from monohazard.cues.multibaseline_sweep import MultiBaselineSweepConfig, MultiBaselineSweepCue, SpareMemory
 from monohazard.cues.sweep_surfaces import (
     SweepSurfacesConfig,
     blob_widths,
@@ -207,6 +207,55 @@ def test_blob_widths_measure_a_stool_a_table_and_keep_a_stool_before_a_wall_apar
     assert np.array_equal(wide_band_readings(acc, is_band, z, r_fp, rays, floor_tolerance=TAU, config=CFG), is_band)
 
 
+def test_footprint_grid_blobs_join_a_sparse_table_top_and_keep_a_stool_narrow() -> None:
+    # a 1.2 m top seen from above over 2.6 -> 1.7 m (rows 10-40), read at 3 % of its pixels (the
+    # footprint-sigma test keeps few: train 1051, standard table_1), and a dense stool seat 0.34 m wide at 1 m
+    rng = np.random.default_rng(11)
+    rays = _image_rays()
+    az = np.arctan2(rays[..., 1], rays[..., 0])
+    rows = np.arange(az.shape[0])[:, None]
+    r_top = np.broadcast_to(2.6 - 0.03 * (rows - 10), az.shape)
+    top = (rows >= 10) & (rows < 40) & (np.abs(az + 0.2) <= 0.6 / r_top) & (rng.random(az.shape) < 0.03)
+    stool = (rows >= 50) & (rows < 56) & (np.abs(az - 0.3) <= 0.17 / 1.0)
+    r_img = np.where(top, r_top, np.where(stool, 1.0, 0.0))
+    band = top | stool
+    image_w, _ = blob_widths(band, r_img, az, 5, 0.5)
+    grid_w, share = blob_widths(band, r_img, az, 5, 0.5, cell=0.1)
+    assert top.sum() > 40 and stool.sum() > 100
+    # in the image the sparse top falls apart into fragments (the width test dropped it, session 5)
+    assert np.median(image_w[top]) < 0.3
+    # on the footprint grid it is one blob as wide as the top; the stool stays a stool
+    assert np.median(grid_w[top]) > 1.0 and np.all(grid_w[top] < 1.3)
+    assert np.all(np.abs(grid_w[stool] - 0.34) < 0.05)
+    assert np.all(share[band] == 1.0) and np.all(grid_w[~band] == 0)
+    # through wide_band_readings: only the top's readings stay band evidence
+    acc = band
+    kept = np.zeros(band.shape, bool)
+    cfg = SweepSurfacesConfig(min_band_width=0.6, band_blob_cell=0.1)
+    z = np.full(int(acc.sum()), 0.7)
+    kept[acc] = wide_band_readings(acc, band[acc], z, r_img[acc], rays, floor_tolerance=TAU, config=cfg)
+    assert kept.sum() >= 0.8 * top.sum() and not np.any(kept & stool)
+
+
+def test_spare_memory_spares_cells_for_n_sweeps_and_moves_with_the_window() -> None:
+    mem = SpareMemory()
+    win = GridWindow(resolution=0.05, rows=10, cols=10, origin_i=0, origin_j=0)
+    cells = np.array([11, 55])
+    mem.mark(win, cells, 3)
+    assert list(mem.spared(win, np.array([11, 55, 56]))) == [True, True, False]
+    mem.mark(win, np.array([], np.intp), 3)
+    mem.mark(win, np.array([], np.intp), 3)
+    assert list(mem.spared(win, cells)) == [True, True]
+    mem.mark(win, np.array([], np.intp), 3)
+    assert not np.any(mem.spared(win, cells))
+    # a mark moves with the window: cell (row 5, col 5) is (row 4, col 3) after origin_i += 2, origin_j += 1
+    mem.mark(win, np.array([55]), 5)
+    moved = GridWindow(resolution=0.05, rows=10, cols=10, origin_i=2, origin_j=1)
+    assert list(mem.spared(moved, np.array([4 * 10 + 3, 55]))) == [True, False]
+    mem.reset()
+    assert not np.any(mem.spared(win, cells))
+
+
 def test_a_band_blob_needs_free_floor_seen_beneath_it() -> None:
     rng = np.random.default_rng(5)
     rays = _image_rays()
@@ -254,6 +303,10 @@ def test_config_errors() -> None:
         SweepSurfacesConfig(band_close_px=4)
     with pytest.raises(ValidationError, match="extra"):
         MultiBaselineSweepConfig.model_validate({"evidence": {"surfaces": {"slope": 3}}})
+    with pytest.raises(ValidationError, match="band_blob_cell"):
+        SweepSurfacesConfig(band_blob_cell=-0.1)
+    with pytest.raises(ValidationError, match="over_free_spare"):
+        MultiBaselineSweepConfig.model_validate({"evidence": {"over_free_spare": -1}})
 
 
 # ---------------------------------------------------------------- the cue on rendered drives
