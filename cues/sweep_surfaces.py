@@ -34,7 +34,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from monohazard.cues.depth_surfaces import SupportMemory
 from monohazard.geometry.camera import PinholeCamera
@@ -103,6 +103,18 @@ class SweepSurfacesConfig(BaseModel):
         le=1,
         description="form blobs on a footprint grid of this cell (m; 3x3 closing) instead of in the image (0: image)",
     )
+    max_blob_slope: float = Field(
+        default=0.0,
+        ge=0,
+        le=10,
+        description="footprint-grid blobs with std(height) / std(range) above this are a vertical face (0: off)",
+    )
+
+    @model_validator(mode="after")
+    def _slope_needs_grid(self) -> SweepSurfacesConfig:
+        if self.max_blob_slope > 0 and self.band_blob_cell <= 0:
+            raise ValueError("max_blob_slope needs band_blob_cell > 0 (footprint-grid blobs)")
+        return self
 
     @field_validator("solid_rows", "band_close_px")
     @classmethod
@@ -370,16 +382,7 @@ def blob_widths(
     best = np.full(vi.size, -1.0)
     best_share = np.zeros(vi.size)
     if cell > 0:
-        # footprint grid: i = floor(r cos(az) / cell), j = floor(r sin(az) / cell)
-        gi = np.floor(rr * np.cos(az) / cell).astype(np.intp)
-        gj = np.floor(rr * np.sin(az) / cell).astype(np.intp)
-        gi -= gi.min() - 1
-        gj -= gj.min() - 1
-        grid = np.zeros((int(gi.max()) + 2, int(gj.max()) + 2), np.uint8)
-        grid[gi, gj] = 1
-        k3 = np.ones((3, 3), np.uint8)
-        n, labels = cv2.connectedComponents(cv2.morphologyEx(grid, cv2.MORPH_CLOSE, k3), connectivity=8)
-        lab = np.asarray(labels, np.intp)[gi, gj]
+        lab, n = _grid_labels(rr, az, cell)
         cnt = np.maximum(np.bincount(lab, minlength=n).astype(np.float64), 1.0)
         # lateral offset across the blob's mean bearing a_m: y' = r sin(az - a_m); W = max(y') - min(y')
         # (a top spanning ranges is as wide as its footprint, not as its nearest arc scaled to the mean range)
@@ -417,6 +420,70 @@ def blob_widths(
     out[vi, ui] = best
     out_share[vi, ui] = best_share
     return out, out_share
+
+
+def _grid_labels(rr: FloatArray, az: FloatArray, cell: float) -> tuple[NDArray[np.intp], int]:
+    """Blob label (N,) of readings at footprint range ``rr`` (m) and azimuth ``az`` (rad) on a grid of ``cell`` m.
+
+    The footprints ``(r cos az, r sin az)`` in the base frame on the grid, a 3x3 closing,
+    8-connected components; returns the labels and their count.
+    """
+    # i = floor(r cos(az) / cell), j = floor(r sin(az) / cell)
+    gi = np.floor(rr * np.cos(az) / cell).astype(np.intp)
+    gj = np.floor(rr * np.sin(az) / cell).astype(np.intp)
+    gi -= gi.min() - 1
+    gj -= gj.min() - 1
+    grid = np.zeros((int(gi.max()) + 2, int(gj.max()) + 2), np.uint8)
+    grid[gi, gj] = 1
+    n, labels = cv2.connectedComponents(
+        cv2.morphologyEx(grid, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)), connectivity=8
+    )
+    return np.asarray(labels, np.intp)[gi, gj], int(n)
+
+
+def blob_slopes(
+    band_img: BoolArray, r_img: FloatArray, z_img: FloatArray, azimuth: FloatArray, cell: float
+) -> FloatArray:
+    """Per band reading, ``std(z) / std(r)`` over its footprint-grid blob (:func:`blob_widths` with ``cell``).
+
+    A table top or shelf board seen from above reads one height over a span of footprint
+    ranges (ratio near 0); a vertical face (the end wall of a drive, read a few cm high, so
+    nearer) reads a span of heights at one range (ratio large).
+
+    Parameters
+    ----------
+    band_img : ndarray of bool, shape (rows, w)
+        Band readings.
+    r_img, z_img : ndarray, shape (rows, w)
+        Footprint range (m) and levelled height (m), read where ``band_img``.
+    azimuth : ndarray, shape (rows, w)
+        Ray azimuths in the base frame (rad).
+    cell : float
+        Footprint grid cell (m), > 0.
+
+    Returns
+    -------
+    ndarray, shape (rows, w)
+        The ratio at each band reading (inf for a blob without range spread); 0 elsewhere.
+    """
+    out = np.zeros(band_img.shape)
+    if not np.any(band_img):
+        return out
+    vi, ui = np.nonzero(band_img)
+    rr, zz = r_img[vi, ui], z_img[vi, ui]
+    lab, n = _grid_labels(rr, azimuth[vi, ui], cell)
+    cnt = np.maximum(np.bincount(lab, minlength=n).astype(np.float64), 1.0)
+
+    def std(v: FloatArray) -> FloatArray:
+        # std = sqrt(E[v^2] - E[v]^2) per blob
+        m = np.bincount(lab, weights=v, minlength=n) / cnt
+        return np.asarray(np.sqrt(np.maximum(np.bincount(lab, weights=v * v, minlength=n) / cnt - m * m, 0.0)))
+
+    sz, sr = std(zz), std(rr)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(sr > 0, sz / sr, np.inf)
+    out[vi, ui] = ratio[lab]
+    return out
 
 
 def wide_band_readings(
@@ -458,7 +525,9 @@ def wide_band_readings(
     -------
     ndarray of bool, shape (N,)
     """
-    if (config.min_band_width <= 0 and config.floor_below_share <= 0) or not np.any(is_band):
+    if (config.min_band_width <= 0 and config.floor_below_share <= 0 and config.max_blob_slope <= 0) or not np.any(
+        is_band
+    ):
         return is_band
     band_img = np.zeros(accepted.shape, bool)
     band_img[accepted] = is_band
@@ -473,6 +542,11 @@ def wide_band_readings(
         band_img, r_img, azimuth, config.band_close_px, config.band_slab, beneath, config.band_blob_cell
     )
     keep = (width >= config.min_band_width) & (share >= config.floor_below_share)
+    if config.max_blob_slope > 0:
+        # a vertical face's blob: its heights spread more than its ranges
+        z_img = np.zeros(accepted.shape)
+        z_img[accepted] = np.nan_to_num(z)
+        keep &= blob_slopes(band_img, r_img, z_img, azimuth, config.band_blob_cell) <= config.max_blob_slope
     return np.asarray(is_band & keep[accepted], bool)
 
 

@@ -11,6 +11,7 @@ from monohazard.cues.base import CueSetup, HazardClass
 from monohazard.cues.multibaseline_sweep import MultiBaselineSweepConfig, MultiBaselineSweepCue, SpareMemory
 from monohazard.cues.sweep_surfaces import (
     SweepSurfacesConfig,
+    blob_slopes,
     blob_widths,
     carve_band,
     footprint_range,
@@ -237,6 +238,27 @@ def test_footprint_grid_blobs_join_a_sparse_table_top_and_keep_a_stool_narrow() 
     assert kept.sum() >= 0.8 * top.sum() and not np.any(kept & stool)
 
 
+def test_blob_slopes_tell_a_top_from_a_wall() -> None:
+    # a top at 0.7 m over ranges 1.7-2.6 m (heights +-2 cm) and a wall at 1.6 m read over heights
+    # 0.4-0.7 m with +-3 cm footprint scatter (the cafes' end wall, session 5)
+    rng = np.random.default_rng(13)
+    rays = _image_rays()
+    az = np.arctan2(rays[..., 1], rays[..., 0])
+    rows = np.arange(az.shape[0])[:, None] + np.zeros(az.shape)
+    top = (rows >= 10) & (rows < 40) & (az < -0.1) & (rng.random(az.shape) < 0.3)
+    wall = (rows >= 40) & (rows < 60) & (az > 0.1) & (rng.random(az.shape) < 0.3)
+    r_img = np.where(top, 2.6 - 0.03 * (rows - 10), np.where(wall, 1.6 + rng.normal(0, 0.03, az.shape), 0.0))
+    z_img = np.where(top, 0.7 + rng.normal(0, 0.02, az.shape), np.where(wall, 0.7 - 0.015 * (rows - 40), 0.0))
+    band = top | wall
+    slope = blob_slopes(band, r_img, z_img, az, 0.1)
+    assert np.all(slope[top] < 0.2) and np.all(slope[wall] > 2.0) and np.all(slope[~band] == 0)
+    acc = band
+    cfg = SweepSurfacesConfig(band_blob_cell=0.1, max_blob_slope=0.5)
+    kept = np.zeros(band.shape, bool)
+    kept[acc] = wide_band_readings(acc, band[acc], z_img[acc], r_img[acc], rays, floor_tolerance=TAU, config=cfg)
+    assert np.array_equal(kept, top)
+
+
 def test_spare_memory_spares_cells_for_n_sweeps_and_moves_with_the_window() -> None:
     mem = SpareMemory()
     win = GridWindow(resolution=0.05, rows=10, cols=10, origin_i=0, origin_j=0)
@@ -305,6 +327,8 @@ def test_config_errors() -> None:
         MultiBaselineSweepConfig.model_validate({"evidence": {"surfaces": {"slope": 3}}})
     with pytest.raises(ValidationError, match="band_blob_cell"):
         SweepSurfacesConfig(band_blob_cell=-0.1)
+    with pytest.raises(ValidationError, match="max_blob_slope needs band_blob_cell > 0"):
+        SweepSurfacesConfig(max_blob_slope=0.5)
     with pytest.raises(ValidationError, match="over_free_spare"):
         MultiBaselineSweepConfig.model_validate({"evidence": {"over_free_spare": -1}})
 
