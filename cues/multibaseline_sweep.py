@@ -814,24 +814,10 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         with np.errstate(divide="ignore", invalid="ignore"):
             # footprint range r = (c - z) / tan(depression)  =>  sigma_r = r sigma_h / |c - z|
             sig_r = r_fp * np.sqrt(rvar) / np.abs(o[2] - z_b)
-        # overhang readings: in the band above min_height, not standing on the floor (cues/sweep_surfaces.py)
-        is_band = overhang_readings(
-            acc,
-            z,
-            r_fp,
-            sig_r,
-            floor_tolerance=ev.floor_tolerance,
-            standing_margin=ev.standing_margin,
-            band_max=bmax,
-            max_range=rng,
-            max_footprint_sigma=ev.max_footprint_sigma,
-            config=ev.surfaces,
-        )
-        xy_fp = _odom_xy(o, Da, s_fp, odom_T_base)
-        if ev.over_free_spare > 0:
-            # a top seen above a cell (any band candidate, before the footprint and blob tests) spares the
-            # cell the floor evidence of the rays passing beneath it for over_free_spare sweeps
-            cand = overhang_readings(
+
+        def band_readings(max_footprint_sigma: float) -> NDArray[np.bool_]:
+            """Overhang readings: in the band above min_height, not standing on the floor (cues/sweep_surfaces.py)."""
+            return overhang_readings(
                 acc,
                 z,
                 r_fp,
@@ -840,9 +826,16 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
                 standing_margin=ev.standing_margin,
                 band_max=bmax,
                 max_range=rng,
-                max_footprint_sigma=np.inf,
+                max_footprint_sigma=max_footprint_sigma,
                 config=ev.surfaces,
             )
+
+        is_band = band_readings(ev.max_footprint_sigma)
+        xy_fp = _odom_xy(o, Da, s_fp, odom_T_base)
+        if ev.over_free_spare > 0:
+            # a top seen above a cell (any band candidate, before the footprint and blob tests) spares the
+            # cell the floor evidence of the rays passing beneath it for over_free_spare sweeps
+            cand = band_readings(np.inf)
             rows_c, cols_c, in_c = window.cell_of(xy_fp[cand])
             self.spare.mark(window, (rows_c * window.cols + cols_c)[in_c], ev.over_free_spare)
         # blobs: narrower than a table (a stool, a chair), or no floor seen beneath (a wall ahead): no overhang (0: off)
