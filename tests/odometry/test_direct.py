@@ -51,30 +51,12 @@ def test_floor_warp_maps_floor_points_between_pitched_cameras(rig, seed: int) ->
 
 @pytest.mark.parametrize("seed", range(3))
 def test_align_floor_recovers_motion_and_pitch(rig, floor_scene: FloorScene, seed: int) -> None:
-    rng = np.random.default_rng(seed)
     camera, mounting = rig
-    T = se2(rng.uniform(0.02, 0.06), rng.uniform(-0.003, 0.003), np.radians(rng.uniform(-1.0, 1.0)))
-    p_ref = float(rng.uniform(-0.008, 0.008))
-    p_cur = p_ref + float(rng.choice([-1, 1]) * rng.uniform(0.001, 0.003))
-    W = se2(rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(-np.pi, np.pi))
-    noise = np.random.default_rng(100 + seed)
-    ref = floor_scene.render(camera, _pitched(mounting, p_ref), W, noise_sigma=3.0, rng=noise)
-    cur = floor_scene.render(camera, _pitched(mounting, p_cur), W @ T, noise_sigma=3.0, rng=noise)
-    band = floor_band(camera, mounting.base_T_cam, wheelchair_floor())
+    ref_pyr, cur_pyr, mask, T, p_ref, p_cur = _rendered_pair(rig, floor_scene, seed, noise_seed=100 + seed)
     # started 1 cm, 0.5 deg and 3 mrad of pitch off
     start = T @ se2(-0.01, 0.0, np.radians(0.5))
     params = DirectParams()
-    fit = align_floor(
-        image_pyramid(ref, 3),
-        image_pyramid(cur, 3),
-        band.mask,
-        camera,
-        mounting.base_T_cam,
-        p_ref,
-        start,
-        p_cur + 0.003,
-        params,
-    )
+    fit = align_floor(ref_pyr, cur_pyr, mask, camera, mounting.base_T_cam, p_ref, start, p_cur + 0.003, params)
     assert fit.ok, fit.reason
     err = np.subtract(se2_params(fit.ref_T_curr), se2_params(T))
     assert np.hypot(err[0], err[1]) < 1e-3 and abs(np.degrees(err[2])) < 0.05
@@ -143,16 +125,16 @@ def test_vo_measures_by_direct_alignment_where_features_fail(rig, floor_scene: F
     assert err < 0.02  # over 1.8 m
 
 
-def _rendered_pair(rig, floor_scene: FloorScene, seed: int):  # type: ignore[no-untyped-def]
+def _rendered_pair(rig, floor_scene: FloorScene, seed: int, noise_seed: int | None = None):  # type: ignore[no-untyped-def]
     """Two noisy renders of the floor 2-6 cm apart with a pitch step; (ref pyramid, current pyramid, band mask,
-    true ref_T_curr, reference pitch, current pitch)."""
+    true ref_T_curr, reference pitch, current pitch). Image noise from ``noise_seed`` (default 200 + seed)."""
     rng = np.random.default_rng(seed)
     camera, mounting = rig
     T = se2(rng.uniform(0.02, 0.06), rng.uniform(-0.003, 0.003), np.radians(rng.uniform(-1.0, 1.0)))
     p_ref = float(rng.uniform(-0.008, 0.008))
     p_cur = p_ref + float(rng.choice([-1, 1]) * rng.uniform(0.001, 0.003))
     W = se2(rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(-np.pi, np.pi))
-    noise = np.random.default_rng(200 + seed)
+    noise = np.random.default_rng(200 + seed if noise_seed is None else noise_seed)
     ref = floor_scene.render(camera, _pitched(mounting, p_ref), W, noise_sigma=3.0, rng=noise)
     cur = floor_scene.render(camera, _pitched(mounting, p_cur), W @ T, noise_sigma=3.0, rng=noise)
     band = floor_band(camera, mounting.base_T_cam, wheelchair_floor())
