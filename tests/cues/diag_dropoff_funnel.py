@@ -48,11 +48,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 import monohazard.cues.multibaseline_sweep as mbs
-from monohazard.bench.run import _config_path, default_cache, score_run
+from monohazard.bench.run import _config_path, score_run
 from monohazard.bench.score import GroundTruth, sample_run_grid
 from monohazard.config import load_config
 from monohazard.io.sequence import Sequence
-from tests.cues.diag_sweep_readings import processed_views
+from tests.cues.diag_sweep_readings import processed_views, train_scene
 
 #: the unpatched functions (a worker process runs several scenes: patches must not nest)
 _ORIG_SWEEP = mbs.multibaseline_sweep
@@ -299,13 +299,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("/tmp/diag_dropoff_funnel"))
     ap.add_argument("--jobs", type=int, default=2)
     a = ap.parse_args()
-    cache = default_cache()
-    scenes = []
-    for s in a.seeds.split(","):
-        found = sorted(cache.glob(f"random_{int(s)}_*"))
-        if not found:
-            raise SystemExit(f"diag_dropoff_funnel: no rendered scene for seed {s} in {cache}")
-        scenes.append(found[0])
+    scenes = [train_scene(int(s)) for s in a.seeds.split(",")]
     modes = a.modes.split(",")
     with ProcessPoolExecutor(max_workers=a.jobs, mp_context=mp.get_context("spawn")) as pool:
         futs = [pool.submit(_run, sc, a.config, m, a.out) for sc in scenes for m in modes]

@@ -23,12 +23,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 import monohazard.cues.multibaseline_sweep as mbs
-from monohazard.bench.run import default_cache
 from monohazard.config import load_config
 from monohazard.cues.base import HazardClass
 from monohazard.fusion.runner import run_sequence
 from monohazard.io.sequence import Sequence
-from tests.cues.diag_sweep_readings import true_work_points
+from tests.cues.diag_sweep_readings import train_scene, true_work_points
 
 CLASSES = ("floor", "ramp/skirt", "face", "high", "below")
 
@@ -52,10 +51,7 @@ def main() -> None:
     ap.add_argument("--config", type=Path, default=Path("configs/bench/fused_multibaseline.yaml"))
     ap.add_argument("--out", type=Path, default=Path("/tmp/diag_face_readings"))
     a = ap.parse_args()
-    found = sorted(default_cache().glob(f"random_{a.seed}_*"))
-    if not found:
-        raise SystemExit(f"diag_face_readings: no rendered scene for seed {a.seed} in {default_cache()}")
-    scene = found[0]
+    scene = train_scene(a.seed)
     seq = Sequence(scene)
     if seq.groundtruth is None:
         raise SystemExit(f"diag_face_readings: {scene} has no ground-truth poses")

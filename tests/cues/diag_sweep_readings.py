@@ -30,6 +30,7 @@ from monohazard.bench.score import GroundTruth, ViewAccumulator
 from monohazard.config import LoadedConfig, load_config
 from monohazard.fusion.runner import run_sequence
 from monohazard.io.sequence import Sequence
+from monohazard.sim.suites import SUITE_RENDER, cached_scene_dir
 
 BANDS = (
     ("true floor", -0.02, 0.02),
@@ -59,6 +60,13 @@ def true_work_points(
     zt = np.where(d > 0, (pts @ world_T_cam[0][:3, :3].T)[..., 2] + world_T_cam[0][2, 3], np.nan)
     rng = np.where(d > 0, np.hypot(pts[..., 0], pts[..., 2]), np.nan)
     return zt, rng
+
+
+def train_scene(seed: int) -> Path:
+    """The train suite's own render of scene ``random_<seed>`` in the default cache (never a same-seed
+    frame-rate variant, which a ``random_<seed>_*`` glob also matches); ConfigError naming the folder
+    when it is not rendered."""
+    return cached_scene_dir("random", int(seed), default_cache(), **SUITE_RENDER.get("train", {}))
 
 
 def processed_views(
@@ -92,10 +100,7 @@ def main() -> None:
     ap.add_argument("--config", type=Path, default=Path("configs/bench/multibaseline_sweep.yaml"))
     ap.add_argument("--out", type=Path, default=Path("/tmp/diag_sweep_readings"))
     a = ap.parse_args()
-    found = sorted(default_cache().glob(f"random_{a.seed}_*"))
-    if not found:
-        raise SystemExit(f"diag_sweep_readings: no rendered scene for seed {a.seed} in {default_cache()}")
-    scene = found[0]
+    scene = train_scene(a.seed)
     seq = Sequence(scene)
     orig = mbs.multibaseline_sweep
     captured: dict[str, Any] = {}
