@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext, HazardClass
+from monohazard.cues.cost_minima import running_minima
 from monohazard.cues.floor_plane import FloorPlane, FloorPlaneConfig
 from monohazard.cues.keyframes import KeyframeBuffer, KeyframeConfig, Reference
 from monohazard.cues.products import GrayImageRequest, ProductRequest
@@ -415,13 +416,7 @@ def best_and_rival(
     """
     n_k, n_px = cost.shape
     top = np.iinfo(np.uint16).max
-    lo = np.empty_like(cost)
-    hi = np.empty_like(cost)
-    lo[0] = cost[0]
-    hi[-1] = cost[-1]
-    for k in range(1, n_k):
-        np.minimum(lo[k - 1], cost[k], out=lo[k])
-        np.minimum(hi[n_k - k], cost[n_k - 1 - k], out=hi[n_k - 1 - k])
+    lo, hi = running_minima(cost)
     c1 = lo[-1].copy()
     count = np.zeros(n_px, np.int32)
     for k in range(n_k - 1):

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from pydantic import Field, field_validator, model_validator
 
 from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext
+from monohazard.cues.cost_minima import running_minima
 from monohazard.cues.point_evidence import PixelHeights, PointEvidenceConfig, PointEvidenceModel, next_floor_range
 from monohazard.cues.products import GrayImageRequest, ProductRequest
 from monohazard.geometry.camera import PinholeCamera
@@ -292,14 +293,8 @@ def _best_planes(
     """
     n_k = C.shape[0]
     cols = np.arange(C.shape[1])
-    # prefix / suffix minima over the planes (row loops: much faster than axis-0 reductions)
-    pre = np.empty_like(C)
-    suf = np.empty_like(C)
-    pre[0] = C[0]
-    suf[-1] = C[-1]
-    for i in range(1, n_k):
-        np.minimum(pre[i - 1], C[i], out=pre[i])
-        np.minimum(suf[n_k - i], C[n_k - 1 - i], out=suf[n_k - 1 - i])
+    # prefix / suffix minima over the planes
+    pre, suf = running_minima(C)
     c1 = pre[-1]
     # accept matches relative to this frame's typical match quality (image noise varies by
     # camera): c1 <= min(max_cost, rel_cost * median(c1)); rel_cost = 0 keeps max_cost alone

@@ -121,3 +121,16 @@ def test_epipolar_gradient_with_broadcast_coordinates_equals_full_grids(tz: floa
     out = epipolar_gradient(gray, cam, refcam_T_cam, (5, 7))
     assert out.dtype == np.float32 and np.count_nonzero(out) > out.size // 2
     np.testing.assert_array_equal(out, ref)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_running_minima_are_the_prefix_and_suffix_minima(seed: int) -> None:
+    from monohazard.cues.cost_minima import running_minima
+
+    rng = np.random.default_rng(seed)
+    n_k = int(rng.integers(1, 13))
+    for cost in (rng.integers(0, 50, (n_k, 97)).astype(np.uint16), rng.random((n_k, 97)).astype(np.float32)):
+        lo, hi = running_minima(cost)
+        assert lo.dtype == cost.dtype and hi.dtype == cost.dtype
+        np.testing.assert_array_equal(lo, np.minimum.accumulate(cost, axis=0))
+        np.testing.assert_array_equal(hi, np.minimum.accumulate(cost[::-1], axis=0)[::-1])
