@@ -266,7 +266,6 @@ def score_maps(
         rate keeps every observed free cell in its denominator, unknown ones included.
     """
     s = SceneScore(scene=scene)
-    maps_free = free_maps
     band, _ = gt.edge_band()
     care = (gt.codes != OBSTACLE) & (gt.codes != OUTSIDE)
     one_cell = np.ones((3, 3), bool)
@@ -291,14 +290,14 @@ def score_maps(
         cs.f1 = _f1(cs.precision, cs.recall)
         setattr(s, name, cs)
     if not band.any() and not (gt.codes == OVERHANG).any():
-        free = (gt.codes == FREE) & seen
-        s.free_observed = int(free.sum())
+        floor_seen = (gt.codes == FREE) & seen
+        s.free_observed = int(floor_seen.sum())
         if s.free_observed:
             any_lethal = lethal["dropoff"] | lethal["overhang"]
-            s.false_alarm_rate = float((any_lethal & free).sum() / s.free_observed)
-            if maps_free is not None:
-                both_free = maps_free["dropoff"] & maps_free["overhang"]
-                s.known_free_rate = float((both_free & free).sum() / s.free_observed)
+            s.false_alarm_rate = float((any_lethal & floor_seen).sum() / s.free_observed)
+            if free_maps is not None:
+                both_free = free_maps["dropoff"] & free_maps["overhang"]
+                s.known_free_rate = float((both_free & floor_seen).sum() / s.free_observed)
     return s
 
 
