@@ -178,7 +178,7 @@ def score_run(
         # free as published (monohazard.costmap: free threshold, observed, free margin next to lethal cells)
         cost = logodds_to_cost(
             final[f"{name}_logodds"],
-            final.get(f"{name}_observed", np.ones(final[f"{name}_logodds"].shape, bool)),
+            final[f"{name}_observed"],
             g.lethal_probability,
             g.free_probability,
             margin,
@@ -200,11 +200,13 @@ def score_run(
 
 
 def _empty_final(gt: GroundTruth) -> dict[str, Any]:
-    """``final.npz``-shaped maps of a run that processed nothing: all log-odds 0 (unknown)."""
+    """``final.npz``-shaped maps of a run that processed nothing: all log-odds 0, nothing observed (unknown)."""
     z = np.zeros(gt.codes.shape, np.float32)
     return {
         "dropoff_logodds": z,
         "overhang_logodds": z,
+        "dropoff_observed": np.zeros(gt.codes.shape, bool),
+        "overhang_observed": np.zeros(gt.codes.shape, bool),
         "resolution": np.float64(gt.resolution),
         "origin_xy": np.asarray(gt.origin_xy, np.float64),
     }
