@@ -28,6 +28,7 @@ FACTORS = (
     "camera_height",
     "pitch_deg",
     "speed",
+    "approach_m",
 )
 
 #: Bin edges of numeric factors (value v goes to the bin [e_i, e_i+1)).
@@ -35,6 +36,8 @@ BINS: dict[str, tuple[float, ...]] = {
     "camera_height": (0.6, 0.9, 1.2, 1.5),
     "pitch_deg": (0.0, 10.0, 20.0, 30.0),
     "speed": (0.2, 0.5, 0.8, 1.2),
+    # closest distance (m) of the drive to its drop edge (derived from the ground truth, not rendered)
+    "approach_m": (0.0, 1.0, 2.5, 4.0, 20.0),
 }
 
 

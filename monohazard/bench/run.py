@@ -25,6 +25,7 @@ from monohazard.bench.score import (
     GroundTruth,
     SceneScore,
     ViewAccumulator,
+    closest_approach,
     sample_run_grid,
     score_maps,
 )
@@ -253,7 +254,30 @@ def scene_factors(scene_dir: Path) -> dict[str, object]:
         return {}
     f = dict(doc.get("factors") or {})
     f.setdefault("hazard", doc.get("kind", "?"))
-    return {k: v for k, v in f.items() if not isinstance(v, (dict, list))}
+    out = {k: v for k, v in f.items() if not isinstance(v, (dict, list))}
+    approach = scene_approach(scene_dir)
+    if approach is not None:
+        out["approach_m"] = round(approach, 3)
+    return out
+
+
+def scene_approach(scene_dir: Path) -> float | None:
+    """Closest distance (m) of the drive's base to a drop edge (:func:`closest_approach`); None without one.
+
+    Uses every ground-truth pose of the scene and its own ``mounting.yaml`` (the camera position
+    when it has none): a property of the scene, not of a run.
+    """
+    try:
+        gt = GroundTruth.load(scene_dir)
+        seq = Sequence(scene_dir)
+        mounting = seq.mounting()
+    except (MonohazardError, OSError, ValueError):
+        return None
+    if seq.groundtruth is None or not gt.drop_edges:
+        return None
+    P, ok = seq.groundtruth.at([e.stamp for e in seq.entries])
+    world_T_base = P[ok] if mounting is None else P[ok] @ mounting.cam_T_base
+    return closest_approach(gt, world_T_base)
 
 
 def _config_path(spec: str) -> Path:
@@ -290,6 +314,7 @@ def _score_scene(
         key = _score_key(scene_dir, Path(path))
         cached = _load_score(run_dir, key)
         if cached is not None:
+            cached[0].factors = factors  # the scene's, as recorded now (a property of the scene, not the run)
             rows.append((n, cached[0], cached[1]))
             continue
         try:

@@ -129,6 +129,20 @@ def segment_distance(
     return np.asarray(np.hypot(X - (p0[0] + t * d[0]), Y - (p0[1] + t * d[1])), dtype=np.float64)
 
 
+def closest_approach(gt: GroundTruth, world_T_base: NDArray[np.float64]) -> float | None:
+    """Closest distance (m) the robot's base came to any drop edge over a drive (None: no drop edge).
+
+    ``world_T_base``: (N, 4, 4) base poses of the drive in the ground-truth world frame. A drive
+    that ends far from its edge cannot see the edge at close range; the breakdown's
+    ``approach_m`` factor bins scenes by this distance (docs/BENCHMARK.md).
+    """
+    if not gt.drop_edges or len(world_T_base) == 0:
+        return None
+    X, Y = world_T_base[:, 0, 3], world_T_base[:, 1, 3]
+    # d = min over frames i and edges e of dist((x_i, y_i), segment p0_e p1_e)
+    return float(min(float(segment_distance(X, Y, p0, p1).min()) for _, p0, p1 in gt.drop_edges))
+
+
 def sample_run_grid(
     gt: GroundTruth,
     values: NDArray[np.generic],

@@ -25,6 +25,8 @@ def test_factor_bins() -> None:
     assert factor_value({"camera_height": 1.5}, "camera_height") == "1.2-1.5"
     assert factor_value({"fps": 15.0}, "fps") == "15"
     assert factor_value({}, "fps") is None
+    assert factor_value({"approach_m": 3.1}, "approach_m") == "2.5-4"
+    assert factor_value({"approach_m": 0.4}, "approach_m") == "0-1"
 
 
 def test_breakdown_pools_per_value() -> None:

@@ -12,6 +12,7 @@ from monohazard.bench.score import (
     OVERHANG,
     DetectionTracker,
     GroundTruth,
+    closest_approach,
     sample_run_grid,
     score_maps,
 )
@@ -170,3 +171,14 @@ def test_overhang_footprint_without_a_listed_box_falls_back_to_floor_view() -> N
     views = ViewAccumulator(gt, PinholeCamera(300.0, 300.0, 159.5, 119.5, 320, 240), Mounting(0.75, np.radians(22.0)))
     views.add(np.eye(4))
     assert (views.seen_overhang == views.seen).all()
+
+
+def test_closest_approach_is_the_nearest_pose_to_any_edge() -> None:
+    codes = np.zeros((40, 40), np.uint8)
+    edges = [("a", np.array([1.0, 0.0]), np.array([1.0, 2.0])), ("b", np.array([0.0, 1.9]), np.array([2.0, 1.9]))]
+    drive = np.stack([make_transform(np.eye(3), [x, 0.5, 0.0]) for x in np.linspace(-3.0, -0.4, 14)])
+    # the drive ends at x = -0.4: 1.4 m before edge a (b is 1.4 m to the side as well: sqrt(0.4^2 + 1.4^2) > 1.4)
+    assert closest_approach(_gt(codes, edges), drive) == pytest.approx(1.4)
+    assert closest_approach(_gt(codes, edges), drive[:1]) == pytest.approx(np.hypot(3.0, 1.4))  # b is nearer there
+    assert closest_approach(_gt(codes), drive) is None  # no drop edge
+    assert closest_approach(_gt(codes, edges), drive[:0]) is None  # no pose
