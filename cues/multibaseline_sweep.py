@@ -317,6 +317,20 @@ def plane_homography(K: FloatArray, refcam_T_cam: FloatArray, n_cam: FloatArray,
     return np.asarray(H / H[2, 2], np.float64)
 
 
+def plane_homographies(K: FloatArray, refcam_T_cam: FloatArray, n_cam: FloatArray, d: FloatArray) -> FloatArray:
+    """:func:`plane_homography` for several planes at once: shape (n, 3, 3), one per offset ``d`` (n,).
+
+    The same operations element by element (a batched matmul is one 3x3 product per plane), so
+    each matrix equals ``plane_homography(K, refcam_T_cam, n_cam, d[i])`` bit for bit.
+    """
+    R = refcam_T_cam[:3, :3]
+    t = refcam_T_cam[:3, 3]
+    # H_i = K (R + t n^T / d_i) K^-1, normalised by H_i[2, 2]
+    K_inv = np.array([[1.0 / K[0, 0], 0.0, -K[0, 2] / K[0, 0]], [0.0, 1.0 / K[1, 1], -K[1, 2] / K[1, 1]], [0, 0, 1.0]])
+    H = K @ (R + np.outer(t, n_cam) / np.asarray(d, np.float64)[:, None, None]) @ K_inv
+    return np.asarray(H / H[:, 2:3, 2:3], np.float64)
+
+
 def epipolar_gradient(gray: F32, camera: PinholeCamera, refcam_T_cam: FloatArray, window: tuple[int, int]) -> F32:
     """Box mean of ``|grad g . e|`` (grey levels per px), e = unit direction from the epipole.
 
@@ -479,14 +493,19 @@ def multibaseline_sweep(
     shiftable = np.ones((sh, sw), np.uint8) if sw * sh > 1 else None
     acc = np.empty((n_rows, w_img), np.uint8)
     d = np.empty((n_rows, w_img), np.uint8)
-    for k, hk in enumerate(heights):
+    warped = np.empty((n_rows, w_img), np.uint8)
+    box = np.empty((n_rows, w_img), np.uint16)
+    # every plane's homography of every keyframe at once (work-region rows: @ shift)
+    offsets = np.asarray(heights, np.float64) - c
+    homs = [plane_homographies(K, refcam_T_cam, n_cam, offsets) @ shift for _, refcam_T_cam in refs]
+    for k in range(n_k):
         acc[:] = 0
-        for img, refcam_T_cam in refs:
-            H = plane_homography(K, refcam_T_cam, n_cam, hk - c) @ shift
-            warped = cv2.warpPerspective(
+        for (img, _), H_ref in zip(refs, homs, strict=True):
+            cv2.warpPerspective(
                 img,
-                H,
+                H_ref[k],
                 (w_img, n_rows),
+                dst=warped,
                 flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                 borderMode=cv2.BORDER_CONSTANT,
                 borderValue=0,
@@ -495,10 +514,13 @@ def multibaseline_sweep(
             cv2.absdiff(cur_roi, warped, dst=d)
             cv2.min(d, trunc, dst=d)
             cv2.add(acc, d, dst=acc)
-        box = cv2.boxFilter(acc, cv2.CV_16U, (cw, ch), normalize=False, borderType=cv2.BORDER_REFLECT)
+        if shiftable is None:
+            cv2.boxFilter(acc, cv2.CV_16U, (cw, ch), dst=vol[k], normalize=False, borderType=cv2.BORDER_REFLECT)
+            continue
+        cv2.boxFilter(acc, cv2.CV_16U, (cw, ch), dst=box, normalize=False, borderType=cv2.BORDER_REFLECT)
         # shiftable windows: the best of the windows that contain the pixel (keeps a window from
         # straddling a depth edge, so foreground heights do not spread onto the background)
-        vol[k] = cv2.erode(box, shiftable) if shiftable is not None else box
+        cv2.erode(box, shiftable, dst=vol[k])
     n_px = n_rows * w_img
     flat_vol = vol.reshape(n_k, n_px)
     kb, c1_raw, c2_raw = best_and_rival(flat_vol)
