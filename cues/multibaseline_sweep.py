@@ -659,6 +659,11 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             r_top = np.where(Dz < -1e-9, (c - self.planes[-1]) / -Dz * Dh, np.inf)
         rows = np.flatnonzero((r_top <= setup.max_range).any(axis=1))
         self.row0 = int(rows[0]) if rows.size else wc.height
+        # pose-independent per-pixel terms of the work region's rays (rows >= row0), made once:
+        # |D_xy| and the azimuth atan2(D_y, D_x) (the same expressions the evidence stages evaluated per sweep)
+        region = self.rays_base[self.row0 :]
+        self._region_rays_h = np.hypot(region[..., 0], region[..., 1])
+        self._region_azimuth = np.arctan2(region[..., 1], region[..., 0])
         with np.errstate(divide="ignore", invalid="ignore"):
             # floor-crossing range of each down-looking pixel: r0 = c / (-D_z) |D_xy|
             self.r_cross = np.where(Dz < -1e-9, c / -Dz * Dh, np.nan)
@@ -789,35 +794,42 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
     def _evidence(self, vol: SweepVolume, window: GridWindow, odom_T_base: FloatArray) -> CueObservation:
         ev = self.cfg.evidence
         raw = vol.height
+        D = self.rays_base[vol.row0 :]
+        rays_h = self._rays_h(vol.row0)
+        # footprint ranges of the base heights (shared by the slope and face tests)
+        fp_range = footprint_range(raw, D[..., 2], rays_h, float(self.setup.base_T_cam[2, 3]))
         vol, m_floor, d_floor = self.level(vol, odom_T_base)
         # slope test (cues/sweep_surfaces.py): readings of a ramp continuous with the floor are no hazard
         h_sup = self.slope.without_ramps(
             vol.height,
             raw,
-            self.rays_base[vol.row0 :],
+            D,
             self.setup.base_T_cam[:3, 3],
             window,
             odom_T_base,
             floor_tolerance=ev.floor_tolerance,
+            rays_h=rays_h,
+            footprints=fp_range,
         )
         if ev.face_min_height > 0:
             # below-floor readings whose ray meets a solid face first (cues/sweep_faces.py)
-            h_sup = self.without_faces(h_sup, raw, vol.sigma_h, vol.row0)
+            h_sup = self.without_faces(h_sup, raw, vol.sigma_h, vol.row0, footprints=fp_range)
         vol = replace(vol, height=h_sup, accepted=vol.accepted & np.isfinite(h_sup))
         fill, vol = self.fill_and_guard(vol)
         o = self.setup.base_T_cam[:3, 3]
-        D = self.rays_base[vol.row0 :]
         acc = vol.accepted
         if ev.point_stride > 1:
             # neighbouring pixels fall into the same 5 cm cell (merged there anyway): every n-th column
             acc = acc & self._column_mask[None, :]
-        z = vol.height[acc]
-        sig = vol.sigma_h[acc]
-        Da = D[acc]
+        # the accepted pixels' values, row-major (flat gathers: the same elements as boolean indexing)
+        at = np.flatnonzero(acc)
+        z = vol.height.reshape(-1)[at]
+        sig = vol.sigma_h.reshape(-1)[at]
+        Da = D.reshape(-1, 3)[at]
         # footprint on the ray at the matched base height z_b: s = (z_b - o_z) / D_z
-        z_b = raw[acc]
+        z_b = raw.reshape(-1)[at]
         s_fp = (z_b - o[2]) / Da[:, 2]
-        Dh = np.hypot(Da[:, 0], Da[:, 1])
+        Dh = rays_h.reshape(-1)[at]
         r_fp = s_fp * Dh
         rvar = sig**2 + ev.height_noise**2
         bmin, bmax = self.setup.band_min, self.setup.band_max
@@ -856,7 +868,16 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             rows_c, cols_c, in_c = window.cell_of(xy_fp[cand])
             self.spare.mark(window, (rows_c * window.cols + cols_c)[in_c], ev.over_free_spare)
         # blobs: narrower than a table (a stool, a chair), or no floor seen beneath (a wall ahead): no overhang (0: off)
-        is_band = wide_band_readings(acc, is_band, z, r_fp, D, floor_tolerance=ev.floor_tolerance, config=ev.surfaces)
+        is_band = wide_band_readings(
+            acc,
+            is_band,
+            z,
+            r_fp,
+            D,
+            floor_tolerance=ev.floor_tolerance,
+            config=ev.surfaces,
+            azimuth=self._region_azimuth if vol.row0 == self.row0 else None,
+        )
         # below-floor rays: the floor is missing from the floor crossing s0 toward the footprint
         below = is_low & (z < -ev.floor_tolerance)
         low_xy = [xy_fp[is_low]]
@@ -917,7 +938,21 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         )
         return self._llr(window, np.union1d(np.union1d(updated[0], updated[1]), carved))
 
-    def without_faces(self, height: FloatArray, height_base: FloatArray, sigma_h: FloatArray, row0: int) -> FloatArray:
+    def _rays_h(self, row0: int) -> FloatArray:
+        """``|D_xy|`` (rows, w) of the rays of the work rows ``>= row0`` (cached for the cue's region)."""
+        if row0 == self.row0:
+            return self._region_rays_h
+        D = self.rays_base[row0:]
+        return np.asarray(np.hypot(D[..., 0], D[..., 1]), np.float64)
+
+    def without_faces(
+        self,
+        height: FloatArray,
+        height_base: FloatArray,
+        sigma_h: FloatArray,
+        row0: int,
+        footprints: FloatArray | None = None,
+    ) -> FloatArray:
         """Levelled heights (rows, w) without the below-floor readings behind a solid face (NaN there).
 
         Parameters
@@ -930,11 +965,13 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             The readings' height std (m).
         row0 : int
             The work region's first row of the work image.
+        footprints : ndarray, shape (rows, w), optional
+            ``footprint_range`` of ``height_base`` (m) when already computed.
         """
         ev = self.cfg.evidence
         D = self.rays_base[row0:]
         c = float(self.setup.base_T_cam[2, 3])
-        rng = footprint_range(height_base, D[..., 2], np.hypot(D[..., 0], D[..., 1]), c)
+        rng = footprints if footprints is not None else footprint_range(height_base, D[..., 2], self._rays_h(row0), c)
         with np.errstate(invalid="ignore", divide="ignore"):
             # footprint range r = (c - z) / tan(depression)  =>  sigma_r = r sigma_h / |c - z|
             sig_r = rng * np.sqrt(sigma_h**2 + ev.height_noise**2) / np.abs(c - height_base)

@@ -495,6 +495,7 @@ def wide_band_readings(
     *,
     floor_tolerance: float,
     config: SweepSurfacesConfig,
+    azimuth: FloatArray | None = None,
 ) -> BoolArray:
     """The band readings of blobs at least ``min_band_width`` wide with free floor seen beneath them.
 
@@ -520,6 +521,8 @@ def wide_band_readings(
         Levelled heights (m) and footprint ranges (m).
     rays_base : ndarray, shape (rows, w, 3)
         Each region pixel's ray in the base frame.
+    azimuth : ndarray, shape (rows, w), optional
+        ``atan2(D_y, D_x)`` of ``rays_base`` (rad) when the caller has it (the same values).
 
     Returns
     -------
@@ -537,7 +540,8 @@ def wide_band_readings(
     with np.errstate(invalid="ignore"):
         floor_img[accepted] = np.abs(z) <= floor_tolerance
     beneath = np.isfinite(next_floor_range(floor_img, np.where(floor_img, r_img, np.nan)))
-    azimuth = np.arctan2(rays_base[..., 1], rays_base[..., 0])
+    if azimuth is None:
+        azimuth = np.arctan2(rays_base[..., 1], rays_base[..., 0])
     width, share = blob_widths(
         band_img, r_img, azimuth, config.band_close_px, config.band_slab, beneath, config.band_blob_cell
     )
@@ -574,6 +578,8 @@ class SlopeTest:
         odom_T_base: FloatArray,
         *,
         floor_tolerance: float,
+        rays_h: FloatArray | None = None,
+        footprints: FloatArray | None = None,
     ) -> FloatArray:
         """The sweep's levelled heights without the readings of ramps continuous with the floor.
 
@@ -590,6 +596,10 @@ class SlopeTest:
         window : GridWindow
             The grid window (cells of the memory).
         odom_T_base : ndarray, shape (4, 4)
+        rays_h : ndarray, shape (rows, w), optional
+            ``|D_xy|`` of ``rays_base`` when the caller has it (the same values).
+        footprints : ndarray, shape (rows, w), optional
+            :func:`footprint_range` of ``height_base`` (m) when the caller has it.
 
         Returns
         -------
@@ -600,9 +610,9 @@ class SlopeTest:
         cfg = self.config
         if cfg.max_slope_deg <= 0:
             return height
-        Dh = np.hypot(rays_base[..., 0], rays_base[..., 1])
+        Dh = rays_h if rays_h is not None else np.hypot(rays_base[..., 0], rays_base[..., 1])
         o = np.asarray(cam_origin, np.float64)
-        rng = footprint_range(height_base, rays_base[..., 2], Dh, float(o[2]))
+        rng = footprints if footprints is not None else footprint_range(height_base, rays_base[..., 2], Dh, float(o[2]))
         with np.errstate(invalid="ignore"):
             dh = np.abs(height)
             # the readings that can be ramp (off the floor, within max_ramp_height): the memory's only users
