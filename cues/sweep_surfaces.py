@@ -253,6 +253,36 @@ def next_floor_range(floor: BoolArray, rng: FloatArray) -> FloatArray:
     return np.asarray(np.take_along_axis(padded, nxt, axis=0), np.float64)
 
 
+def nearest_rows_at_or_below(mask: BoolArray, qv: NDArray[np.intp], qu: NDArray[np.intp]) -> NDArray[np.intp]:
+    """Row of the nearest ``mask`` pixel at or below each query pixel ``(qv, qu)`` in its column (rows: none).
+
+    The value :func:`nearest_at_or_below` has at the query pixels, found by a binary search over
+    the ``mask`` pixels in column-major order (key ``u rows + v``) instead of a running minimum
+    over the whole image: the first key at or after the query's is the answer if it lies in the
+    same column.
+
+    Parameters
+    ----------
+    mask : ndarray of bool, shape (rows, w)
+    qv, qu : ndarray of int, shape (M,)
+        Query rows and columns.
+
+    Returns
+    -------
+    ndarray of intp, shape (M,)
+    """
+    n = mask.shape[0]
+    mu, mv = np.nonzero(mask.T)
+    key = mu * n + mv
+    q = np.asarray(qu, np.intp) * n + np.asarray(qv, np.intp)
+    if key.size == 0:
+        return np.full(q.shape, n, np.intp)
+    pos = np.searchsorted(key, q, side="left")
+    hit = key[np.minimum(pos, key.size - 1)]
+    found = (pos < key.size) & (hit < q - np.asarray(qv, np.intp) + n)
+    return np.asarray(np.where(found, hit - (q - np.asarray(qv, np.intp)), n), np.intp)
+
+
 def overhang_readings(
     accepted: BoolArray,
     z: FloatArray,
@@ -305,13 +335,19 @@ def overhang_readings(
     with np.errstate(invalid="ignore"):
         floor_img[accepted] = np.abs(z) <= floor_tolerance
     r_img[accepted] = r_fp
-    r_next = next_floor_range(floor_img, r_img)[accepted]
+    # the next floor range (next_floor_range) at the candidates only: elsewhere the result is False anyway
+    ci = np.flatnonzero(cand)
+    cv, cu = np.divmod(np.flatnonzero(accepted)[ci], accepted.shape[1])
+    row = nearest_rows_at_or_below(floor_img, cv, cu)
+    r_next = np.where(row < accepted.shape[0], r_img[np.minimum(row, accepted.shape[0] - 1), cu], np.nan)
     with np.errstate(invalid="ignore"):
-        standing = r_next <= r_fp + standing_margin + 2.0 * sig_r
+        standing = r_next <= r_fp[ci] + standing_margin + 2.0 * sig_r[ci]
     if config.floor_below:
         # free floor seen beneath: a column without a floor reading below (a wall filling the view's bottom) is out
         standing |= ~np.isfinite(r_next)
-    return np.asarray(cand & ~standing, bool)
+    out = np.asarray(cand, bool).copy()
+    out[ci] = ~standing
+    return out
 
 
 def blob_widths(
@@ -539,7 +575,10 @@ def wide_band_readings(
     floor_img = np.zeros(accepted.shape, bool)
     with np.errstate(invalid="ignore"):
         floor_img[accepted] = np.abs(z) <= floor_tolerance
-    beneath = np.isfinite(next_floor_range(floor_img, np.where(floor_img, r_img, np.nan)))
+    # a floor reading at or below in the column (what np.isfinite(next_floor_range(...)) says, r_img being
+    # finite): the row is at most the column's last floor row
+    last_floor = np.where(floor_img, np.arange(floor_img.shape[0])[:, None], -1).max(axis=0)
+    beneath = np.arange(floor_img.shape[0])[:, None] <= last_floor[None, :]
     if azimuth is None:
         azimuth = np.arctan2(rays_base[..., 1], rays_base[..., 0])
     width, share = blob_widths(
