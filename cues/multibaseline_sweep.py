@@ -33,6 +33,7 @@ from monohazard.cues.sweep_surfaces import (
     SweepSurfacesConfig,
     carve_band,
     footprint_range,
+    nearest_rows_at_or_above,
     overhang_readings,
     wide_band_readings,
 )
@@ -594,18 +595,26 @@ def fattened_floor(
     heights blend from the lower level to the floor over a few rows) and the dropped readings
     are the true floor just before it: those runs are left out.
     """
-    idx = np.arange(dropped.shape[0])[:, None]
-    # last row at or above v outside the run: the run containing v starts right after it
-    last_out = np.maximum.accumulate(np.where(dropped, -1, idx), axis=0)
+    out = np.zeros(dropped.shape, bool)
+    dv, du = np.nonzero(dropped)
+    if dv.size == 0:
+        return out
+    # the tests at the dropped pixels only (binary searches per column, sweep_surfaces.nearest_rows_at_or_above).
+    # The run containing a dropped pixel starts at the nearest run start at or above it; the last row
+    # outside the run is the one before (-1: the run starts at row 0)
+    starts = dropped.copy()
+    starts[1:] &= ~dropped[:-1]
+    last_out = nearest_rows_at_or_above(starts, dv, du) - 1
     top = np.maximum(last_out, 0)
-    # nearest below-floor row at or above each row (-1: none)
-    last_below = np.maximum.accumulate(np.where(below, idx, -1), axis=0)
-    nb = np.take_along_axis(last_below, top, axis=0)
+    # nearest below-floor row at or above the run's top (-1: none)
+    nb = nearest_rows_at_or_above(below, top, du)
     # texture is tested ``reach`` rows above the run: the lip's own contrast spreads over the
     # gradient box of the pixels right past it
-    featureless = ~np.take_along_axis(textured, np.maximum(last_out - reach + 1, 0), axis=0)
+    featureless = ~textured[np.maximum(last_out - reach + 1, 0), du]
     unbounded = (nb < 0) | (last_out - nb >= reach)
-    return np.asarray(dropped & (idx - last_out <= rows) & (last_out >= 0) & unbounded & featureless, bool)
+    keep = (dv - last_out <= rows) & (last_out >= 0) & unbounded & featureless
+    out[dv[keep], du[keep]] = True
+    return out
 
 
 @dataclass(frozen=True)

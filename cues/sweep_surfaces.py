@@ -283,6 +283,34 @@ def nearest_rows_at_or_below(mask: BoolArray, qv: NDArray[np.intp], qu: NDArray[
     return np.asarray(np.where(found, hit - (q - np.asarray(qv, np.intp)), n), np.intp)
 
 
+def nearest_rows_at_or_above(mask: BoolArray, qv: NDArray[np.intp], qu: NDArray[np.intp]) -> NDArray[np.intp]:
+    """Row of the nearest ``mask`` pixel at or above each query pixel ``(qv, qu)`` in its column (-1: none).
+
+    The mirror of :func:`nearest_rows_at_or_below`: the last column-major key at or before the query's.
+
+    Parameters
+    ----------
+    mask : ndarray of bool, shape (rows, w)
+    qv, qu : ndarray of int, shape (M,)
+        Query rows and columns.
+
+    Returns
+    -------
+    ndarray of intp, shape (M,)
+    """
+    n = mask.shape[0]
+    mu, mv = np.nonzero(mask.T)
+    key = mu * n + mv
+    col0 = np.asarray(qu, np.intp) * n
+    q = col0 + np.asarray(qv, np.intp)
+    if key.size == 0:
+        return np.full(q.shape, -1, np.intp)
+    pos = np.searchsorted(key, q, side="right") - 1
+    hit = key[np.maximum(pos, 0)]
+    found = (pos >= 0) & (hit >= col0)
+    return np.asarray(np.where(found, hit - col0, -1), np.intp)
+
+
 def overhang_readings(
     accepted: BoolArray,
     z: FloatArray,
