@@ -461,14 +461,23 @@ def blob_widths(
         out[vi, ui] = (lat_max - lat_min)[lab]
         out_share[vi, ui] = (np.bincount(lab, weights=flag, minlength=n) / cnt)[lab]
         return out, out_share
+    # each slab's closing and labelling on its readings' bounding box with a margin of close_px + 1:
+    # the closing's dilation reaches close_px // 2 px, so within that margin the crop is the whole
+    # image's result (past it both are 0) and the components are the same pixel sets (labels may be
+    # numbered differently; only the grouping is used)
+    pad = close_px + 1
+    rows_img, cols_img = band_img.shape
     for shift in (0.0, 0.5):
         idx = np.floor(rr / slab + shift).astype(np.intp)
         for s in np.unique(idx):
             m = np.flatnonzero(idx == s)
-            img = np.zeros(band_img.shape, np.uint8)
-            img[vi[m], ui[m]] = 1
+            vm, um = vi[m], ui[m]
+            v0, u0 = max(int(vm.min()) - pad, 0), max(int(um.min()) - pad, 0)
+            v1, u1 = min(int(vm.max()) + pad + 1, rows_img), min(int(um.max()) + pad + 1, cols_img)
+            img = np.zeros((v1 - v0, u1 - u0), np.uint8)
+            img[vm - v0, um - u0] = 1
             n, labels = cv2.connectedComponents(cv2.morphologyEx(img, cv2.MORPH_CLOSE, k), connectivity=8)
-            lab = np.asarray(labels, np.intp)[vi[m], ui[m]]
+            lab = np.asarray(labels, np.intp)[vm - v0, um - u0]
             az_min = np.full(n, np.inf)
             az_max = np.full(n, -np.inf)
             np.minimum.at(az_min, lab, az[m])
