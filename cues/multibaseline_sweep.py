@@ -433,14 +433,38 @@ def best_and_rival(
     top = np.iinfo(np.uint16).max
     lo, hi = running_minima(cost)
     c1 = lo[-1].copy()
-    count = np.zeros(n_px, np.int32)
+    # k* < n_k: a uint8 count for up to 256 planes (the config allows 48), comparisons into one preallocated mask
+    count = np.zeros(n_px, np.uint8 if n_k <= 256 else np.int32)
+    gt = np.empty(n_px, bool)
     for k in range(n_k - 1):
-        count += lo[k] > c1
+        np.greater(lo[k], c1, out=gt)
+        np.add(count, gt, out=count)
     kb = count.astype(np.intp)
     px = np.arange(n_px)
     left = np.where(kb >= 2, lo.reshape(-1)[np.maximum(kb - 2, 0) * n_px + px], top)
     right = np.where(kb <= n_k - 3, hi.reshape(-1)[np.minimum(kb + 2, n_k - 1) * n_px + px], top)
     return kb, c1, np.asarray(np.minimum(left, right), np.uint16)
+
+
+def scaled_median(raw: NDArray[np.uint16], unit: float) -> float:
+    """``np.median(raw * unit)`` of integer costs (float64), from their histogram instead of a float partition.
+
+    ``x -> x unit`` (unit > 0) is monotone in floating point, so the k-th smallest scaled cost is the
+    k-th smallest integer cost scaled; the middle one or two are then averaged as ``np.median`` does
+    (``np.mean`` of the middle elements), so the value is the same bit for bit.
+
+    Parameters
+    ----------
+    raw : ndarray of uint16, shape (N,), N >= 1
+    unit : float
+        Positive scale of one integer step.
+    """
+    n = raw.size
+    cum = np.cumsum(np.bincount(raw))
+    # the k-th smallest (0-based) is the first value whose cumulative count exceeds k
+    ks = np.array([(n - 1) // 2, n // 2] if n % 2 == 0 else [n // 2])
+    middle = np.searchsorted(cum, ks + 1).astype(np.float64) * unit
+    return float(np.mean(middle))
 
 
 def multibaseline_sweep(
@@ -532,7 +556,7 @@ def multibaseline_sweep(
     thr = float(config.max_cost)
     if config.rel_cost > 0 and np.any(tex):
         # the frame's median best cost follows its noise level
-        thr = min(thr, config.rel_cost * float(np.median(c1[tex])))
+        thr = min(thr, config.rel_cost * scaled_median(c1_raw[tex], unit))
     # cheap tests first; the sub-plane refinement only where they pass
     passed = tex & (c1 <= thr) & ((c2 - c1) >= config.min_margin) & (c1 <= config.uniqueness * c2)
     cand = np.flatnonzero(passed & (kb > 0) & (kb < n_k - 1))
