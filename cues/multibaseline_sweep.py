@@ -695,8 +695,8 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         # pose-independent per-pixel terms of the work region's rays (rows >= row0), made once:
         # |D_xy| and the azimuth atan2(D_y, D_x) (the same expressions the evidence stages evaluated per sweep)
         region = self.rays_base[self.row0 :]
-        self._region_rays_h = np.hypot(region[..., 0], region[..., 1])
-        self._region_azimuth = np.arctan2(region[..., 1], region[..., 0])
+        self._region_rays_h: FloatArray = np.asarray(np.hypot(region[..., 0], region[..., 1]), np.float64)
+        self._region_azimuth: FloatArray = np.asarray(np.arctan2(region[..., 1], region[..., 0]), np.float64)
         with np.errstate(divide="ignore", invalid="ignore"):
             # floor-crossing range of each down-looking pixel: r0 = c / (-D_z) |D_xy|
             self.r_cross = np.where(Dz < -1e-9, c / -Dz * Dh, np.nan)

@@ -614,8 +614,9 @@ def wide_band_readings(
         floor_img[accepted] = np.abs(z) <= floor_tolerance
     # a floor reading at or below in the column (what np.isfinite(next_floor_range(...)) says, r_img being
     # finite): the row is at most the column's last floor row
-    last_floor = np.where(floor_img, np.arange(floor_img.shape[0])[:, None], -1).max(axis=0)
-    beneath = np.arange(floor_img.shape[0])[:, None] <= last_floor[None, :]
+    rows_idx = np.arange(accepted.shape[0])[:, None]
+    last_floor = np.where(floor_img, rows_idx, -1).max(axis=0)
+    beneath = rows_idx <= last_floor[None, :]
     if azimuth is None:
         azimuth = np.arctan2(rays_base[..., 1], rays_base[..., 0])
     width, share = blob_widths(

@@ -134,3 +134,220 @@ def test_running_minima_are_the_prefix_and_suffix_minima(seed: int) -> None:
         assert lo.dtype == cost.dtype and hi.dtype == cost.dtype
         np.testing.assert_array_equal(lo, np.minimum.accumulate(cost, axis=0))
         np.testing.assert_array_equal(hi, np.minimum.accumulate(cost[::-1], axis=0)[::-1])
+
+
+# ---------------------------------------------------------------- session 6 ("Speed, session 6" in BENCHMARKS.md)
+
+
+def test_plane_homographies_equal_plane_homography_per_plane() -> None:
+    from monohazard.cues.multibaseline_sweep import plane_homographies, plane_homography
+    from monohazard.geometry.transforms import make_transform
+
+    rng = np.random.default_rng(61)
+    for _ in range(50):
+        K = np.array(
+            [[rng.uniform(50, 300), 0.0, rng.uniform(50, 150)], [0.0, rng.uniform(50, 300), 99.5], [0, 0, 1.0]]
+        )
+        w = rng.normal(0.0, 0.1, 3)
+        # a small rotation: Rodrigues of w
+        th = float(np.linalg.norm(w))
+        k = w / th
+        Kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        R = np.eye(3) + np.sin(th) * Kx + (1 - np.cos(th)) * Kx @ Kx
+        refcam_T_cam = make_transform(R, rng.normal(0.0, 0.3, 3))
+        n_cam = rng.normal(size=3)
+        n_cam /= np.linalg.norm(n_cam)
+        d = rng.uniform(-2.3, -0.1, 17)
+        got = plane_homographies(K, refcam_T_cam, n_cam, d)
+        assert got.shape == (17, 3, 3)
+        for i, di in enumerate(d):
+            np.testing.assert_array_equal(got[i], plane_homography(K, refcam_T_cam, n_cam, float(di)))
+
+
+def _next_rows_below(mask: np.ndarray) -> np.ndarray:
+    """Nearest mask row at or below each pixel by a running minimum from the bottom (rows: none)."""
+    n = mask.shape[0]
+    return np.minimum.accumulate(np.where(mask, np.arange(n)[:, None], n)[::-1], axis=0)[::-1]
+
+
+def _last_rows_above(mask: np.ndarray) -> np.ndarray:
+    """Nearest mask row at or above each pixel by a running maximum from the top (-1: none)."""
+    n = mask.shape[0]
+    return np.maximum.accumulate(np.where(mask, np.arange(n)[:, None], -1), axis=0)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_nearest_rows_by_binary_search_equal_running_extrema(seed: int) -> None:
+    from monohazard.cues.sweep_surfaces import nearest_rows_at_or_above, nearest_rows_at_or_below
+
+    rng = np.random.default_rng(seed)
+    h, w = int(rng.integers(1, 40)), int(rng.integers(1, 30))
+    # densities from empty (no pixel: every query answers "none") to full
+    mask = rng.random((h, w)) < [0.0, 0.02, 0.2, 0.5, 0.9, 1.0][seed]
+    qv, qu = np.nonzero(rng.random((h, w)) < 0.5)
+    np.testing.assert_array_equal(nearest_rows_at_or_below(mask, qv, qu), _next_rows_below(mask)[qv, qu])
+    np.testing.assert_array_equal(nearest_rows_at_or_above(mask, qv, qu), _last_rows_above(mask)[qv, qu])
+
+
+def _readings(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A region's accepted mask, levelled heights, footprint ranges, their stds and rays: floor, band and others."""
+    rng = np.random.default_rng(seed)
+    h, w = 60, 80
+    acc = rng.random((h, w)) < 0.6
+    n = int(acc.sum())
+    kind = rng.integers(0, 3, n)  # 0 floor, 1 band (a top), 2 something else
+    z = np.where(kind == 0, rng.normal(0, 0.02, n), np.where(kind == 1, rng.uniform(0.3, 1.2, n), -0.3))
+    r_fp = rng.uniform(0.5, 4.5, n)
+    r_fp[rng.random(n) < 0.02] = np.nan
+    sig_r = rng.uniform(0.0, 0.4, n)
+    az = np.linspace(-0.6, 0.6, w)[None, :] + np.zeros((h, 1))
+    rays = np.stack([np.cos(az), np.sin(az), -np.linspace(0.1, 0.8, h)[:, None] + 0 * az], axis=-1)
+    return acc, z, r_fp, sig_r, rays
+
+
+@pytest.mark.parametrize("floor_below", [False, True])
+@pytest.mark.parametrize("seed", range(3))
+def test_overhang_readings_at_the_candidates_equal_the_whole_region_rule(seed: int, floor_below: bool) -> None:
+    from monohazard.cues.sweep_surfaces import SweepSurfacesConfig, next_floor_range, overhang_readings
+
+    acc, z, r_fp, sig_r, _ = _readings(seed)
+    cfg = SweepSurfacesConfig(floor_below=floor_below)
+    kw = dict(floor_tolerance=0.06, standing_margin=0.3, band_max=1.6, max_range=4.0, max_footprint_sigma=0.3)
+    got = overhang_readings(acc, z, r_fp, sig_r, config=cfg, **kw)  # type: ignore[arg-type]
+    # the code before: next_floor_range over the whole region, the test at every reading
+    with np.errstate(invalid="ignore"):
+        cand = (z >= cfg.min_height) & (z <= min(cfg.max_height, 1.6)) & (r_fp <= 4.0) & (sig_r <= 0.3)
+        floor_img = np.zeros(acc.shape, bool)
+        floor_img[acc] = np.abs(z) <= 0.06
+    r_img = np.full(acc.shape, np.nan)
+    r_img[acc] = r_fp
+    r_next = next_floor_range(floor_img, r_img)[acc]
+    with np.errstate(invalid="ignore"):
+        standing = r_next <= r_fp + 0.3 + 2.0 * sig_r
+    if floor_below:
+        standing |= ~np.isfinite(r_next)
+    ref = cand & ~standing
+    assert 0 < ref.sum() < cand.sum()  # some candidates stand on the floor, some do not
+    np.testing.assert_array_equal(got, ref)
+
+
+def _blob_widths_whole_image(
+    band_img: np.ndarray, r_img: np.ndarray, azimuth: np.ndarray, close_px: int, slab: float, flag_img: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The image-blob widths as computed before session 6: each slab closed and labelled on the whole region."""
+    import cv2
+
+    out, out_share = np.zeros(band_img.shape), np.zeros(band_img.shape)
+    k = np.ones((close_px, close_px), np.uint8)
+    vi, ui = np.nonzero(band_img)
+    rr, az, flag = r_img[vi, ui], azimuth[vi, ui], flag_img[vi, ui].astype(np.float64)
+    best, best_share = np.full(vi.size, -1.0), np.zeros(vi.size)
+    for shift in (0.0, 0.5):
+        idx = np.floor(rr / slab + shift).astype(np.intp)
+        for s in np.unique(idx):
+            m = np.flatnonzero(idx == s)
+            img = np.zeros(band_img.shape, np.uint8)
+            img[vi[m], ui[m]] = 1
+            n, labels = cv2.connectedComponents(cv2.morphologyEx(img, cv2.MORPH_CLOSE, k), connectivity=8)
+            lab = np.asarray(labels, np.intp)[vi[m], ui[m]]
+            az_min, az_max = np.full(n, np.inf), np.full(n, -np.inf)
+            np.minimum.at(az_min, lab, az[m])
+            np.maximum.at(az_max, lab, az[m])
+            cnt = np.maximum(np.bincount(lab, minlength=n).astype(np.float64), 1.0)
+            r_mean = np.bincount(lab, weights=rr[m], minlength=n) / cnt
+            f_mean = np.bincount(lab, weights=flag[m], minlength=n) / cnt
+            width = (az_max[lab] - az_min[lab]) * r_mean[lab]
+            wider = width > best[m]
+            best[m[wider]] = width[wider]
+            best_share[m[wider]] = f_mean[lab[wider]]
+    out[vi, ui] = best
+    out_share[vi, ui] = best_share
+    return out, out_share
+
+
+@pytest.mark.parametrize("close_px", [1, 5, 9])
+@pytest.mark.parametrize("seed", range(3))
+def test_blob_widths_on_slab_crops_equal_the_whole_image(seed: int, close_px: int) -> None:
+    from monohazard.cues.sweep_surfaces import blob_widths
+
+    rng = np.random.default_rng(30 + seed)
+    h, w = 70, 90
+    # sparse clusters at several ranges, some touching the region's borders
+    band = np.zeros((h, w), bool)
+    r_img = np.zeros((h, w))
+    for _ in range(8):
+        v, u = int(rng.integers(-5, h)), int(rng.integers(-5, w))
+        dv, du = int(rng.integers(2, 15)), int(rng.integers(2, 25))
+        patch = rng.random((dv, du)) < 0.3
+        sv, su = slice(max(v, 0), min(v + dv, h)), slice(max(u, 0), min(u + du, w))
+        p = patch[: sv.stop - sv.start, : su.stop - su.start]
+        band[sv, su] |= p
+        r_img[sv, su] = np.where(p, rng.uniform(0.8, 4.0), r_img[sv, su])
+    az = np.linspace(-0.7, 0.7, w)[None, :] + rng.normal(0, 1e-3, (h, w))
+    flag = rng.random((h, w)) < 0.5
+    got = blob_widths(band, r_img, az, close_px, 0.5, flag)
+    ref = _blob_widths_whole_image(band, r_img, az, close_px, 0.5, flag)
+    assert band.sum() > 100 and np.count_nonzero(got[0] > 0) > 50
+    np.testing.assert_array_equal(got[0], ref[0])
+    np.testing.assert_array_equal(got[1], ref[1])
+
+
+def test_wide_band_floor_beneath_flag_equals_next_floor_range() -> None:
+    """``beneath`` from each column's last floor row = isfinite(next_floor_range) of the finite ranges."""
+    import monohazard.cues.sweep_surfaces as ss
+
+    acc, z, r_fp, _, rays = _readings(5)
+    band = (z >= 0.3) & np.isfinite(r_fp)
+    cfg = ss.SweepSurfacesConfig(min_band_width=0.3, floor_below_share=0.3)
+    got = ss.wide_band_readings(acc, band, z, r_fp, rays, floor_tolerance=0.06, config=cfg)
+    seen: list[np.ndarray] = []
+    orig = ss.blob_widths
+
+    def spy(*a: object, **k: object) -> tuple[np.ndarray, np.ndarray]:
+        seen.append(np.asarray(a[5]))
+        return orig(*a, **k)  # type: ignore[arg-type]
+
+    ss.blob_widths = spy  # type: ignore[assignment]
+    try:
+        again = ss.wide_band_readings(acc, band, z, r_fp, rays, floor_tolerance=0.06, config=cfg)
+    finally:
+        ss.blob_widths = orig
+    floor_img = np.zeros(acc.shape, bool)
+    floor_img[acc] = np.abs(z) <= 0.06
+    r_img = np.zeros(acc.shape)
+    r_img[acc] = np.nan_to_num(r_fp, nan=0.0)
+    ref = np.isfinite(ss.next_floor_range(floor_img, np.where(floor_img, r_img, np.nan)))
+    assert 0 < ref.sum() < ref.size
+    np.testing.assert_array_equal(seen[0], ref)
+    np.testing.assert_array_equal(got, again)
+    assert 0 < got.sum() < band.sum()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_scaled_median_equals_np_median_of_the_scaled_costs(seed: int) -> None:
+    from monohazard.cues.multibaseline_sweep import scaled_median
+
+    rng = np.random.default_rng(seed)
+    for _ in range(300):
+        n = int(rng.integers(1, 500))
+        raw = rng.integers(0, int(rng.choice([3, 200, 65536])), n).astype(np.uint16)
+        unit = float(rng.uniform(1e-6, 1.0))
+        assert scaled_median(raw, unit) == float(np.median(raw.astype(np.float64) * unit))
+
+
+def test_the_sweep_cue_caches_its_region_ray_terms() -> None:
+    from monohazard.cues.base import CueSetup
+    from monohazard.cues.multibaseline_sweep import MultiBaselineSweepConfig, MultiBaselineSweepCue
+    from monohazard.geometry.camera import Mounting, PinholeCamera
+
+    cam = PinholeCamera(fx=500.0, fy=500.0, cx=319.5, cy=239.5, width=640, height=480)
+    cue = MultiBaselineSweepCue(
+        MultiBaselineSweepConfig(),
+        CueSetup(camera=cam, mounting=Mounting(height=1.0, pitch=np.deg2rad(10.0)), resolution=0.05),
+    )
+    region = cue.rays_base[cue.row0 :]
+    assert 0 < cue.row0 < cue.work.height
+    np.testing.assert_array_equal(cue._rays_h(cue.row0), np.hypot(region[..., 0], region[..., 1]))
+    np.testing.assert_array_equal(cue._region_azimuth, np.arctan2(region[..., 1], region[..., 0]))
+    other = cue.rays_base[cue.row0 + 3 :]
+    np.testing.assert_array_equal(cue._rays_h(cue.row0 + 3), np.hypot(other[..., 0], other[..., 1]))
