@@ -198,20 +198,22 @@ def slope_support(
     h0 = np.where(floor, height, 0.0).astype(np.float32)
     sum_h = cv2.boxFilter(h0, -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
     anchor = floor & (n_floor >= config.solid_fraction * np.maximum(n_valid, 1.0))
-    h_anchor = sum_h / np.maximum(n_floor, 1.0)
+    seen: BoolArray | None = None
     if remembered is not None:
         with np.errstate(invalid="ignore"):
             seen = cand & (np.abs(height - remembered) <= config.anchor_noise + 0.01)
         anchor |= seen
-        h_anchor = np.where(seen, remembered, h_anchor)
     # the anchor of each candidate: nearest solid floor (or remembered support) reading at or below it
-    a = nearest_at_or_below(anchor)
+    # (nearest_at_or_below at the candidates only)
     vi, ui = np.nonzero(cand)
-    av = a[vi, ui]
+    av = nearest_rows_at_or_below(anchor, vi, ui)
     ok = av < height.shape[0]
     vi, ui, av = vi[ok], ui[ok], av[ok]
     r_a = rng[av, ui]
-    h_a = h_anchor[av, ui]
+    # the anchor's height: its window's mean floor height, or the remembered support height (at the anchors only)
+    h_a = sum_h[av, ui] / np.maximum(n_floor[av, ui], 1.0)
+    if seen is not None and remembered is not None:
+        h_a = np.where(seen[av, ui], remembered[av, ui], h_a)
     hc, rc = height[vi, ui], rng[vi, ui]
     tan_max = float(np.tan(np.radians(config.max_slope_deg)))
     # |h - h_a| <= max(r - r_a, 0) tan(max_slope) + anchor_noise
