@@ -34,6 +34,7 @@ from monohazard.cues.sweep_surfaces import (
     carve_band,
     footprint_range,
     nearest_rows_at_or_above,
+    nearest_rows_at_or_below,
     overhang_readings,
     wide_band_readings,
 )
@@ -1093,18 +1094,18 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         lab = is_floor | is_below
         h_img, w_img = z.shape
         rows = np.arange(h_img)[:, None]
-        # nearest labelled row strictly below (larger row) and strictly above (smaller row)
-        nb = np.minimum.accumulate(np.where(lab, rows, h_img)[::-1], axis=0)[::-1]
-        nb = np.vstack([nb[1:], np.full((1, w_img), h_img)])
-        na = np.maximum.accumulate(np.where(lab, rows, -1), axis=0)
-        na = np.vstack([np.full((1, w_img), -1), na[:-1]])
-        gap = ~lab & (nb < h_img) & (na >= 0) & np.isfinite(r0)
+        # an unlabelled pixel has a labelled one strictly below (larger row) iff it lies above its column's
+        # last labelled row, and strictly above iff it lies below the column's first
+        last = np.where(lab, rows, -1).max(axis=0)
+        first = np.where(lab, rows, h_img).min(axis=0)
+        gap = ~lab & (rows < last[None, :]) & (rows > first[None, :]) & np.isfinite(r0)
         if not np.any(gap):
             return None
-        # the tests at the gap pixels only (row-major, as a mask would list them); there nb < h_img, na >= 0
+        # the tests at the gap pixels only (row-major, as a mask would list them): the nearest labelled rows
+        # below (fb) and above (fa) by binary search per column (a gap pixel is not labelled itself)
         gv, gu = np.nonzero(gap)
-        fb = nb[gv, gu]
-        fa = na[gv, gu]
+        fb = nearest_rows_at_or_below(lab, gv, gu)
+        fa = nearest_rows_at_or_above(lab, gv, gu)
         r_f = r0[fb, gu]
         r_c = r0[fa, gu]
         with np.errstate(invalid="ignore"):
