@@ -32,6 +32,7 @@ from monohazard.cues.sweep_surfaces import (
     SlopeTest,
     SweepSurfacesConfig,
     carve_band,
+    column_major_keys,
     footprint_range,
     nearest_rows_at_or_above,
     nearest_rows_at_or_below,
@@ -1104,8 +1105,9 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         # the tests at the gap pixels only (row-major, as a mask would list them): the nearest labelled rows
         # below (fb) and above (fa) by binary search per column (a gap pixel is not labelled itself)
         gv, gu = np.nonzero(gap)
-        fb = nearest_rows_at_or_below(lab, gv, gu)
-        fa = nearest_rows_at_or_above(lab, gv, gu)
+        keys = column_major_keys(lab)
+        fb = nearest_rows_at_or_below(lab, gv, gu, keys)
+        fa = nearest_rows_at_or_above(lab, gv, gu, keys)
         r_f = r0[fb, gu]
         r_c = r0[fa, gu]
         with np.errstate(invalid="ignore"):

@@ -255,7 +255,14 @@ def next_floor_range(floor: BoolArray, rng: FloatArray) -> FloatArray:
     return np.asarray(np.take_along_axis(padded, nxt, axis=0), np.float64)
 
 
-def nearest_rows_at_or_below(mask: BoolArray, qv: NDArray[np.intp], qu: NDArray[np.intp]) -> NDArray[np.intp]:
+def column_major_keys(mask: BoolArray) -> NDArray[np.intp]:
+    """The ``mask`` pixels (rows, w) as sorted column-major keys ``u rows + v`` (the flat indices of ``mask.T``)."""
+    return np.flatnonzero(np.ascontiguousarray(mask.T))
+
+
+def nearest_rows_at_or_below(
+    mask: BoolArray, qv: NDArray[np.intp], qu: NDArray[np.intp], keys: NDArray[np.intp] | None = None
+) -> NDArray[np.intp]:
     """Row of the nearest ``mask`` pixel at or below each query pixel ``(qv, qu)`` in its column (rows: none).
 
     The value :func:`nearest_at_or_below` has at the query pixels, found by a binary search over
@@ -268,24 +275,28 @@ def nearest_rows_at_or_below(mask: BoolArray, qv: NDArray[np.intp], qu: NDArray[
     mask : ndarray of bool, shape (rows, w)
     qv, qu : ndarray of int, shape (M,)
         Query rows and columns.
+    keys : ndarray of intp, optional
+        ``column_major_keys(mask)`` when the caller has them.
 
     Returns
     -------
     ndarray of intp, shape (M,)
     """
     n = mask.shape[0]
-    mu, mv = np.nonzero(mask.T)
-    key = mu * n + mv
-    q = np.asarray(qu, np.intp) * n + np.asarray(qv, np.intp)
+    key = column_major_keys(mask) if keys is None else keys
+    col0 = np.asarray(qu, np.intp) * n
+    q = col0 + np.asarray(qv, np.intp)
     if key.size == 0:
         return np.full(q.shape, n, np.intp)
     pos = np.searchsorted(key, q, side="left")
     hit = key[np.minimum(pos, key.size - 1)]
-    found = (pos < key.size) & (hit < q - np.asarray(qv, np.intp) + n)
-    return np.asarray(np.where(found, hit - (q - np.asarray(qv, np.intp)), n), np.intp)
+    found = (pos < key.size) & (hit < col0 + n)
+    return np.asarray(np.where(found, hit - col0, n), np.intp)
 
 
-def nearest_rows_at_or_above(mask: BoolArray, qv: NDArray[np.intp], qu: NDArray[np.intp]) -> NDArray[np.intp]:
+def nearest_rows_at_or_above(
+    mask: BoolArray, qv: NDArray[np.intp], qu: NDArray[np.intp], keys: NDArray[np.intp] | None = None
+) -> NDArray[np.intp]:
     """Row of the nearest ``mask`` pixel at or above each query pixel ``(qv, qu)`` in its column (-1: none).
 
     The mirror of :func:`nearest_rows_at_or_below`: the last column-major key at or before the query's.
@@ -295,14 +306,15 @@ def nearest_rows_at_or_above(mask: BoolArray, qv: NDArray[np.intp], qu: NDArray[
     mask : ndarray of bool, shape (rows, w)
     qv, qu : ndarray of int, shape (M,)
         Query rows and columns.
+    keys : ndarray of intp, optional
+        ``column_major_keys(mask)`` when the caller has them.
 
     Returns
     -------
     ndarray of intp, shape (M,)
     """
     n = mask.shape[0]
-    mu, mv = np.nonzero(mask.T)
-    key = mu * n + mv
+    key = column_major_keys(mask) if keys is None else keys
     col0 = np.asarray(qu, np.intp) * n
     q = col0 + np.asarray(qv, np.intp)
     if key.size == 0:
