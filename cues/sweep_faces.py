@@ -87,9 +87,13 @@ def behind_faces(
         solid = valid & (height >= min_height)
     if certain is not None:
         solid &= certain
+    out = np.zeros(height.shape, bool)
     if not np.any(below) or not np.any(solid):
-        return np.zeros(height.shape, bool)
-    r_q = np.where(solid, rng, np.inf).astype(np.float32)
+        return out
+    # only the rows down to the last one with a below-floor reading matter (the minima run from the top and
+    # the erosion works within rows, so these rows' values are those of the whole region)
+    sl = slice(0, int(np.flatnonzero(below.any(axis=1))[-1]) + 1)
+    r_q = np.where(solid[sl], rng[sl], np.inf).astype(np.float32)
     if columns > 0:
         # nearest solid reading over the bearing neighbourhood: min over columns u - k .. u + k
         k = np.ones((1, 2 * columns + 1), np.uint8)
@@ -98,4 +102,5 @@ def behind_faces(
     r_face = np.minimum.accumulate(r_q, axis=0)
     with np.errstate(invalid="ignore"):
         # r0 >= min_q r_q
-        return np.asarray(below & (r_cross >= r_face), bool)
+        out[sl] = below[sl] & (r_cross[sl] >= r_face)
+    return out
