@@ -351,3 +351,148 @@ def test_the_sweep_cue_caches_its_region_ray_terms() -> None:
     np.testing.assert_array_equal(cue._region_azimuth, np.arctan2(region[..., 1], region[..., 0]))
     other = cue.rays_base[cue.row0 + 3 :]
     np.testing.assert_array_equal(cue._rays_h(cue.row0 + 3), np.hypot(other[..., 0], other[..., 1]))
+
+
+def _slope_support_before(
+    height: np.ndarray, rng: np.ndarray, tau: float, cfg: object, remembered: np.ndarray | None
+) -> np.ndarray:
+    """slope_support as computed before session 6: full-region anchors and anchor heights."""
+    import cv2
+
+    from monohazard.cues.sweep_surfaces import nearest_at_or_below
+
+    c = cfg  # SweepSurfacesConfig
+    valid = np.isfinite(height) & np.isfinite(rng)
+    with np.errstate(invalid="ignore"):
+        dh = np.abs(height)
+        floor = valid & (dh <= tau)
+        cand = valid & ~floor & (dh <= c.max_ramp_height)  # type: ignore[attr-defined]
+    k = (1, c.solid_rows)  # type: ignore[attr-defined]
+    n_floor = cv2.boxFilter(floor.astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
+    n_valid = cv2.boxFilter(valid.astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
+    sum_h = cv2.boxFilter(np.where(floor, height, 0.0).astype(np.float32), -1, k, normalize=False, borderType=0)
+    anchor = floor & (n_floor >= c.solid_fraction * np.maximum(n_valid, 1.0))  # type: ignore[attr-defined]
+    h_anchor = sum_h / np.maximum(n_floor, 1.0)
+    if remembered is not None:
+        with np.errstate(invalid="ignore"):
+            seen = cand & (np.abs(height - remembered) <= c.anchor_noise + 0.01)  # type: ignore[attr-defined]
+        anchor |= seen
+        h_anchor = np.where(seen, remembered, h_anchor)
+    a = nearest_at_or_below(anchor)
+    vi, ui = np.nonzero(cand)
+    av = a[vi, ui]
+    ok = av < height.shape[0]
+    vi, ui, av = vi[ok], ui[ok], av[ok]
+    r_a, h_a = rng[av, ui], h_anchor[av, ui]
+    tan_max = float(np.tan(np.radians(c.max_slope_deg)))  # type: ignore[attr-defined]
+    cone = np.abs(height[vi, ui] - h_a) <= np.maximum(rng[vi, ui] - r_a, 0.0) * tan_max + c.anchor_noise  # type: ignore[attr-defined]
+    support = floor.copy()
+    support[vi[cone], ui[cone]] = True
+    return support
+
+
+@pytest.mark.parametrize("with_memory", [False, True])
+@pytest.mark.parametrize("seed", range(3))
+def test_slope_support_at_the_candidates_equals_the_full_region_rule(seed: int, with_memory: bool) -> None:
+    from monohazard.cues.sweep_surfaces import SweepSurfacesConfig, slope_support
+
+    rng_ = np.random.default_rng(70 + seed)
+    h, w = 80, 60
+    rows = np.arange(h)[:, None] + np.zeros((1, w))
+    r_img = 4.5 - 3.0 * rows / h
+    # floor near the camera (large rows), a 5 deg ramp and a drop farther on, noise 2 cm, 30 % missing
+    height = np.where(rows > 50, 0.0, np.where(rows > 25, 0.087 * (r_img - r_img[50, 0]), -0.25))
+    height = height + rng_.normal(0.0, 0.02, (h, w))
+    height[rng_.random((h, w)) < 0.3] = np.nan
+    remembered = None
+    if with_memory:
+        remembered = np.where(rng_.random((h, w)) < 0.2, height + rng_.normal(0, 0.01, (h, w)), np.nan)
+    cfg = SweepSurfacesConfig()
+    got = slope_support(height, r_img, floor_tolerance=0.06, config=cfg, remembered=remembered)
+    ref = _slope_support_before(height, r_img, 0.06, cfg, remembered)
+    with np.errstate(invalid="ignore"):
+        assert np.count_nonzero(ref & (np.abs(height) > 0.06)) > 20  # ramp readings are support: the test bites
+    np.testing.assert_array_equal(got, ref)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_behind_faces_on_the_rows_down_to_the_last_below_reading_equals_the_whole_region(seed: int) -> None:
+    import cv2
+
+    from monohazard.cues.sweep_faces import behind_faces
+
+    rng_ = np.random.default_rng(80 + seed)
+    h, w = 70, 50
+    height = rng_.choice([-0.3, 0.0, 0.5], size=(h, w), p=[0.2, 0.6, 0.2]) + rng_.normal(0, 0.01, (h, w))
+    height[int(rng_.integers(10, h)) :] = 0.0  # no below-floor reading near the camera: rows are skipped
+    rng_img = rng_.uniform(0.5, 4.5, (h, w))
+    r_cross = rng_.uniform(0.5, 4.5, (h, w))
+    certain = rng_.random((h, w)) < 0.8
+    got = behind_faces(height, rng_img, r_cross, floor_tolerance=0.06, min_height=0.1, columns=3, certain=certain)
+    # the code before: erosion and running minimum over every row
+    valid = np.isfinite(height) & np.isfinite(rng_img)
+    below, solid = valid & (height < -0.06), valid & (height >= 0.1) & certain
+    r_q = cv2.erode(np.where(solid, rng_img, np.inf).astype(np.float32), np.ones((1, 7), np.uint8), borderValue=np.inf)
+    ref = below & (r_cross >= np.minimum.accumulate(r_q, axis=0))
+    assert 0 < ref.sum() < below.sum()
+    np.testing.assert_array_equal(got, ref)
+
+
+def test_edge_fill_by_binary_search_equals_the_running_extrema() -> None:
+    from monohazard.cues.base import CueSetup
+    from monohazard.cues.multibaseline_sweep import MultiBaselineSweepConfig, MultiBaselineSweepCue, SweepVolume
+    from monohazard.geometry.camera import Mounting, PinholeCamera
+
+    cam = PinholeCamera(fx=500.0, fy=500.0, cx=319.5, cy=239.5, width=640, height=480)
+    cue = MultiBaselineSweepCue(
+        MultiBaselineSweepConfig(),
+        CueSetup(camera=cam, mounting=Mounting(height=1.0, pitch=np.deg2rad(10.0)), resolution=0.05),
+    )
+    rows_n, w = cue.work.height - cue.row0, cue.work.width
+    rng_ = np.random.default_rng(90)
+    # floor near the camera, a lower level (-0.3 m) farther on, unaccepted pixels between and scattered
+    rows = np.arange(rows_n)[:, None] + np.zeros((1, w), int)
+    lip = rng_.integers(rows_n // 4, rows_n // 2, w)[None, :]
+    height = np.where(rows >= lip, 0.0, -0.3) + rng_.normal(0, 0.01, (rows_n, w))
+    height[(rows >= lip - 4) & (rows < lip + 3)] = np.nan
+    height[rng_.random((rows_n, w)) < 0.2] = np.nan
+    best = rng_.integers(0, len(cue.planes), (rows_n, w)).astype(np.intp)
+    vol = SweepVolume(
+        row0=cue.row0,
+        height=height,
+        sigma_h=np.full((rows_n, w), 0.02),
+        best=best,
+        cost=np.zeros((1, rows_n, w), np.uint16),
+        unit=1.0,
+        accepted=np.isfinite(height),
+    )
+    dropped = rng_.random((rows_n, w)) < 0.1
+    got = cue._edge_fill(vol, dropped)
+    # the code before: nearest labelled rows strictly below / above from running extrema over the region
+    ev = cue.cfg.evidence
+    r0 = cue.r_cross[cue.row0 :]
+    with np.errstate(invalid="ignore"):
+        is_floor, is_below = np.abs(height) <= ev.floor_tolerance, height < -ev.floor_tolerance
+    lab = is_floor | is_below
+    rr = np.arange(rows_n)[:, None]
+    nb = np.minimum.accumulate(np.where(lab, rr, rows_n)[::-1], axis=0)[::-1]
+    nb = np.vstack([nb[1:], np.full((1, w), rows_n)])
+    na = np.maximum.accumulate(np.where(lab, rr, -1), axis=0)
+    na = np.vstack([np.full((1, w), -1), na[:-1]])
+    gap = ~lab & (nb < rows_n) & (na >= 0) & np.isfinite(r0)
+    gv, gu = np.nonzero(gap)
+    fb, fa = nb[gv, gu], na[gv, gu]
+    r_f, r_c = r0[fb, gu], r0[fa, gu]
+    keep = (
+        is_floor[fb, gu]
+        & is_below[fa, gu]
+        & (r_c - r_f <= ev.edge_fill)
+        & (r0[gv, gu] >= r_f + ev.edge_fill_margin)
+        & ((cue._plane_heights[best[gv, gu]] < -ev.floor_tolerance) | ev.fill_any_best | dropped[gv, gu])
+    )
+    assert got is not None and keep.sum() > 50
+    m = np.zeros_like(gap)
+    m[gv[keep], gu[keep]] = True
+    np.testing.assert_array_equal(got[0], m)
+    np.testing.assert_array_equal(got[1], height[fa[keep], gu[keep]])
+    np.testing.assert_array_equal(got[2], 0.02**2 + ev.height_noise**2)
