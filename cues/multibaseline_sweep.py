@@ -1105,6 +1105,13 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         # the tests at the gap pixels only (row-major, as a mask would list them): the nearest labelled rows
         # below (fb) and above (fa) by binary search per column (a gap pixel is not labelled itself)
         gv, gu = np.nonzero(gap)
+        # the pixel's own (unaccepted) best plane is below the floor too: tested first, it needs no search
+        own = (
+            (self._plane_heights[vol.best[gv, gu]] < -tau)
+            | ev.fill_any_best
+            | (False if dropped is None else dropped[gv, gu])
+        )
+        gv, gu = gv[own], gu[own]
         keys = column_major_keys(lab)
         fb = nearest_rows_at_or_below(lab, gv, gu, keys)
         fa = nearest_rows_at_or_above(lab, gv, gu, keys)
@@ -1116,12 +1123,6 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
                 & is_below[fa, gu]
                 & (r_c - r_f <= ev.edge_fill)
                 & (r0[gv, gu] >= r_f + ev.edge_fill_margin)
-                # the pixel's own (unaccepted) best plane is below the floor too
-                & (
-                    (self._plane_heights[vol.best[gv, gu]] < -tau)
-                    | ev.fill_any_best
-                    | (False if dropped is None else dropped[gv, gu])
-                )
             )
         if not np.any(keep):
             return None
