@@ -1093,7 +1093,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             is_floor = np.abs(z) <= tau
             is_below = z < -tau
         lab = is_floor | is_below
-        h_img, w_img = z.shape
+        h_img = z.shape[0]
         rows = np.arange(h_img)[:, None]
         # an unlabelled pixel has a labelled one strictly below (larger row) iff it lies above its column's
         # last labelled row, and strictly above iff it lies below the column's first
