@@ -32,7 +32,10 @@ from monohazard.cues.sweep_surfaces import (
     SlopeTest,
     SweepSurfacesConfig,
     carve_band,
+    column_major_keys,
     footprint_range,
+    nearest_rows_at_or_above,
+    nearest_rows_at_or_below,
     overhang_readings,
     wide_band_readings,
 )
@@ -317,6 +320,20 @@ def plane_homography(K: FloatArray, refcam_T_cam: FloatArray, n_cam: FloatArray,
     return np.asarray(H / H[2, 2], np.float64)
 
 
+def plane_homographies(K: FloatArray, refcam_T_cam: FloatArray, n_cam: FloatArray, d: FloatArray) -> FloatArray:
+    """:func:`plane_homography` for several planes at once: shape (n, 3, 3), one per offset ``d`` (n,).
+
+    The same operations element by element (a batched matmul is one 3x3 product per plane), so
+    each matrix equals ``plane_homography(K, refcam_T_cam, n_cam, d[i])`` bit for bit.
+    """
+    R = refcam_T_cam[:3, :3]
+    t = refcam_T_cam[:3, 3]
+    # H_i = K (R + t n^T / d_i) K^-1, normalised by H_i[2, 2]
+    K_inv = np.array([[1.0 / K[0, 0], 0.0, -K[0, 2] / K[0, 0]], [0.0, 1.0 / K[1, 1], -K[1, 2] / K[1, 1]], [0, 0, 1.0]])
+    H = K @ (R + np.outer(t, n_cam) / np.asarray(d, np.float64)[:, None, None]) @ K_inv
+    return np.asarray(H / H[:, 2:3, 2:3], np.float64)
+
+
 def epipolar_gradient(gray: F32, camera: PinholeCamera, refcam_T_cam: FloatArray, window: tuple[int, int]) -> F32:
     """Box mean of ``|grad g . e|`` (grey levels per px), e = unit direction from the epipole.
 
@@ -418,14 +435,38 @@ def best_and_rival(
     top = np.iinfo(np.uint16).max
     lo, hi = running_minima(cost)
     c1 = lo[-1].copy()
-    count = np.zeros(n_px, np.int32)
+    # k* < n_k: a uint8 count for up to 256 planes (the config allows 48), comparisons into one preallocated mask
+    count = np.zeros(n_px, np.uint8 if n_k <= 256 else np.int32)
+    gt = np.empty(n_px, bool)
     for k in range(n_k - 1):
-        count += lo[k] > c1
+        np.greater(lo[k], c1, out=gt)
+        np.add(count, gt, out=count)
     kb = count.astype(np.intp)
     px = np.arange(n_px)
     left = np.where(kb >= 2, lo.reshape(-1)[np.maximum(kb - 2, 0) * n_px + px], top)
     right = np.where(kb <= n_k - 3, hi.reshape(-1)[np.minimum(kb + 2, n_k - 1) * n_px + px], top)
     return kb, c1, np.asarray(np.minimum(left, right), np.uint16)
+
+
+def scaled_median(raw: NDArray[np.uint16], unit: float) -> float:
+    """``np.median(raw * unit)`` of integer costs (float64), from their histogram instead of a float partition.
+
+    ``x -> x unit`` (unit > 0) is monotone in floating point, so the k-th smallest scaled cost is the
+    k-th smallest integer cost scaled; the middle one or two are then averaged as ``np.median`` does
+    (``np.mean`` of the middle elements), so the value is the same bit for bit.
+
+    Parameters
+    ----------
+    raw : ndarray of uint16, shape (N,), N >= 1
+    unit : float
+        Positive scale of one integer step.
+    """
+    n = raw.size
+    cum = np.cumsum(np.bincount(raw))
+    # the k-th smallest (0-based) is the first value whose cumulative count exceeds k
+    ks = np.array([(n - 1) // 2, n // 2] if n % 2 == 0 else [n // 2])
+    middle = np.searchsorted(cum, ks + 1).astype(np.float64) * unit
+    return float(np.mean(middle))
 
 
 def multibaseline_sweep(
@@ -479,14 +520,19 @@ def multibaseline_sweep(
     shiftable = np.ones((sh, sw), np.uint8) if sw * sh > 1 else None
     acc = np.empty((n_rows, w_img), np.uint8)
     d = np.empty((n_rows, w_img), np.uint8)
-    for k, hk in enumerate(heights):
+    warped = np.empty((n_rows, w_img), np.uint8)
+    box = np.empty((n_rows, w_img), np.uint16)
+    # every plane's homography of every keyframe at once (work-region rows: @ shift)
+    offsets = np.asarray(heights, np.float64) - c
+    homs = [plane_homographies(K, refcam_T_cam, n_cam, offsets) @ shift for _, refcam_T_cam in refs]
+    for k in range(n_k):
         acc[:] = 0
-        for img, refcam_T_cam in refs:
-            H = plane_homography(K, refcam_T_cam, n_cam, hk - c) @ shift
-            warped = cv2.warpPerspective(
+        for (img, _), H_ref in zip(refs, homs, strict=True):
+            cv2.warpPerspective(
                 img,
-                H,
+                H_ref[k],
                 (w_img, n_rows),
+                dst=warped,
                 flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                 borderMode=cv2.BORDER_CONSTANT,
                 borderValue=0,
@@ -495,10 +541,13 @@ def multibaseline_sweep(
             cv2.absdiff(cur_roi, warped, dst=d)
             cv2.min(d, trunc, dst=d)
             cv2.add(acc, d, dst=acc)
-        box = cv2.boxFilter(acc, cv2.CV_16U, (cw, ch), normalize=False, borderType=cv2.BORDER_REFLECT)
+        if shiftable is None:
+            cv2.boxFilter(acc, cv2.CV_16U, (cw, ch), dst=vol[k], normalize=False, borderType=cv2.BORDER_REFLECT)
+            continue
+        cv2.boxFilter(acc, cv2.CV_16U, (cw, ch), dst=box, normalize=False, borderType=cv2.BORDER_REFLECT)
         # shiftable windows: the best of the windows that contain the pixel (keeps a window from
         # straddling a depth edge, so foreground heights do not spread onto the background)
-        vol[k] = cv2.erode(box, shiftable) if shiftable is not None else box
+        cv2.erode(box, shiftable, dst=vol[k])
     n_px = n_rows * w_img
     flat_vol = vol.reshape(n_k, n_px)
     kb, c1_raw, c2_raw = best_and_rival(flat_vol)
@@ -509,7 +558,7 @@ def multibaseline_sweep(
     thr = float(config.max_cost)
     if config.rel_cost > 0 and np.any(tex):
         # the frame's median best cost follows its noise level
-        thr = min(thr, config.rel_cost * float(np.median(c1[tex])))
+        thr = min(thr, config.rel_cost * scaled_median(c1_raw[tex], unit))
     # cheap tests first; the sub-plane refinement only where they pass
     passed = tex & (c1 <= thr) & ((c2 - c1) >= config.min_margin) & (c1 <= config.uniqueness * c2)
     cand = np.flatnonzero(passed & (kb > 0) & (kb < n_k - 1))
@@ -572,18 +621,26 @@ def fattened_floor(
     heights blend from the lower level to the floor over a few rows) and the dropped readings
     are the true floor just before it: those runs are left out.
     """
-    idx = np.arange(dropped.shape[0])[:, None]
-    # last row at or above v outside the run: the run containing v starts right after it
-    last_out = np.maximum.accumulate(np.where(dropped, -1, idx), axis=0)
+    out = np.zeros(dropped.shape, bool)
+    dv, du = np.nonzero(dropped)
+    if dv.size == 0:
+        return out
+    # the tests at the dropped pixels only (binary searches per column, sweep_surfaces.nearest_rows_at_or_above).
+    # The run containing a dropped pixel starts at the nearest run start at or above it; the last row
+    # outside the run is the one before (-1: the run starts at row 0)
+    starts = dropped.copy()
+    starts[1:] &= ~dropped[:-1]
+    last_out = nearest_rows_at_or_above(starts, dv, du) - 1
     top = np.maximum(last_out, 0)
-    # nearest below-floor row at or above each row (-1: none)
-    last_below = np.maximum.accumulate(np.where(below, idx, -1), axis=0)
-    nb = np.take_along_axis(last_below, top, axis=0)
+    # nearest below-floor row at or above the run's top (-1: none)
+    nb = nearest_rows_at_or_above(below, top, du)
     # texture is tested ``reach`` rows above the run: the lip's own contrast spreads over the
     # gradient box of the pixels right past it
-    featureless = ~np.take_along_axis(textured, np.maximum(last_out - reach + 1, 0), axis=0)
+    featureless = ~textured[np.maximum(last_out - reach + 1, 0), du]
     unbounded = (nb < 0) | (last_out - nb >= reach)
-    return np.asarray(dropped & (idx - last_out <= rows) & (last_out >= 0) & unbounded & featureless, bool)
+    keep = (dv - last_out <= rows) & (last_out >= 0) & unbounded & featureless
+    out[dv[keep], du[keep]] = True
+    return out
 
 
 @dataclass(frozen=True)
@@ -637,6 +694,11 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             r_top = np.where(Dz < -1e-9, (c - self.planes[-1]) / -Dz * Dh, np.inf)
         rows = np.flatnonzero((r_top <= setup.max_range).any(axis=1))
         self.row0 = int(rows[0]) if rows.size else wc.height
+        # pose-independent per-pixel terms of the work region's rays (rows >= row0), made once:
+        # |D_xy| and the azimuth atan2(D_y, D_x) (the same expressions the evidence stages evaluated per sweep)
+        region = self.rays_base[self.row0 :]
+        self._region_rays_h: FloatArray = np.asarray(np.hypot(region[..., 0], region[..., 1]), np.float64)
+        self._region_azimuth: FloatArray = np.asarray(np.arctan2(region[..., 1], region[..., 0]), np.float64)
         with np.errstate(divide="ignore", invalid="ignore"):
             # floor-crossing range of each down-looking pixel: r0 = c / (-D_z) |D_xy|
             self.r_cross = np.where(Dz < -1e-9, c / -Dz * Dh, np.nan)
@@ -767,35 +829,42 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
     def _evidence(self, vol: SweepVolume, window: GridWindow, odom_T_base: FloatArray) -> CueObservation:
         ev = self.cfg.evidence
         raw = vol.height
+        D = self.rays_base[vol.row0 :]
+        rays_h = self._rays_h(vol.row0)
+        # footprint ranges of the base heights (shared by the slope and face tests)
+        fp_range = footprint_range(raw, D[..., 2], rays_h, float(self.setup.base_T_cam[2, 3]))
         vol, m_floor, d_floor = self.level(vol, odom_T_base)
         # slope test (cues/sweep_surfaces.py): readings of a ramp continuous with the floor are no hazard
         h_sup = self.slope.without_ramps(
             vol.height,
             raw,
-            self.rays_base[vol.row0 :],
+            D,
             self.setup.base_T_cam[:3, 3],
             window,
             odom_T_base,
             floor_tolerance=ev.floor_tolerance,
+            rays_h=rays_h,
+            footprints=fp_range,
         )
         if ev.face_min_height > 0:
             # below-floor readings whose ray meets a solid face first (cues/sweep_faces.py)
-            h_sup = self.without_faces(h_sup, raw, vol.sigma_h, vol.row0)
+            h_sup = self.without_faces(h_sup, raw, vol.sigma_h, vol.row0, footprints=fp_range)
         vol = replace(vol, height=h_sup, accepted=vol.accepted & np.isfinite(h_sup))
         fill, vol = self.fill_and_guard(vol)
         o = self.setup.base_T_cam[:3, 3]
-        D = self.rays_base[vol.row0 :]
         acc = vol.accepted
         if ev.point_stride > 1:
             # neighbouring pixels fall into the same 5 cm cell (merged there anyway): every n-th column
             acc = acc & self._column_mask[None, :]
-        z = vol.height[acc]
-        sig = vol.sigma_h[acc]
-        Da = D[acc]
+        # the accepted pixels' values, row-major (flat gathers: the same elements as boolean indexing)
+        at = np.flatnonzero(acc)
+        z = vol.height.reshape(-1)[at]
+        sig = vol.sigma_h.reshape(-1)[at]
+        Da = D.reshape(-1, 3)[at]
         # footprint on the ray at the matched base height z_b: s = (z_b - o_z) / D_z
-        z_b = raw[acc]
+        z_b = raw.reshape(-1)[at]
         s_fp = (z_b - o[2]) / Da[:, 2]
-        Dh = np.hypot(Da[:, 0], Da[:, 1])
+        Dh = rays_h.reshape(-1)[at]
         r_fp = s_fp * Dh
         rvar = sig**2 + ev.height_noise**2
         bmin, bmax = self.setup.band_min, self.setup.band_max
@@ -834,7 +903,16 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             rows_c, cols_c, in_c = window.cell_of(xy_fp[cand])
             self.spare.mark(window, (rows_c * window.cols + cols_c)[in_c], ev.over_free_spare)
         # blobs: narrower than a table (a stool, a chair), or no floor seen beneath (a wall ahead): no overhang (0: off)
-        is_band = wide_band_readings(acc, is_band, z, r_fp, D, floor_tolerance=ev.floor_tolerance, config=ev.surfaces)
+        is_band = wide_band_readings(
+            acc,
+            is_band,
+            z,
+            r_fp,
+            D,
+            floor_tolerance=ev.floor_tolerance,
+            config=ev.surfaces,
+            azimuth=self._region_azimuth if vol.row0 == self.row0 else None,
+        )
         # below-floor rays: the floor is missing from the floor crossing s0 toward the footprint
         below = is_low & (z < -ev.floor_tolerance)
         low_xy = [xy_fp[is_low]]
@@ -895,7 +973,21 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         )
         return self._llr(window, np.union1d(np.union1d(updated[0], updated[1]), carved))
 
-    def without_faces(self, height: FloatArray, height_base: FloatArray, sigma_h: FloatArray, row0: int) -> FloatArray:
+    def _rays_h(self, row0: int) -> FloatArray:
+        """``|D_xy|`` (rows, w) of the rays of the work rows ``>= row0`` (cached for the cue's region)."""
+        if row0 == self.row0:
+            return self._region_rays_h
+        D = self.rays_base[row0:]
+        return np.asarray(np.hypot(D[..., 0], D[..., 1]), np.float64)
+
+    def without_faces(
+        self,
+        height: FloatArray,
+        height_base: FloatArray,
+        sigma_h: FloatArray,
+        row0: int,
+        footprints: FloatArray | None = None,
+    ) -> FloatArray:
         """Levelled heights (rows, w) without the below-floor readings behind a solid face (NaN there).
 
         Parameters
@@ -908,11 +1000,13 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             The readings' height std (m).
         row0 : int
             The work region's first row of the work image.
+        footprints : ndarray, shape (rows, w), optional
+            ``footprint_range`` of ``height_base`` (m) when already computed.
         """
         ev = self.cfg.evidence
         D = self.rays_base[row0:]
         c = float(self.setup.base_T_cam[2, 3])
-        rng = footprint_range(height_base, D[..., 2], np.hypot(D[..., 0], D[..., 1]), c)
+        rng = footprints if footprints is not None else footprint_range(height_base, D[..., 2], self._rays_h(row0), c)
         with np.errstate(invalid="ignore", divide="ignore"):
             # footprint range r = (c - z) / tan(depression)  =>  sigma_r = r sigma_h / |c - z|
             sig_r = rng * np.sqrt(sigma_h**2 + ev.height_noise**2) / np.abs(c - height_base)
@@ -999,20 +1093,28 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             is_floor = np.abs(z) <= tau
             is_below = z < -tau
         lab = is_floor | is_below
-        h_img, w_img = z.shape
+        h_img = z.shape[0]
         rows = np.arange(h_img)[:, None]
-        # nearest labelled row strictly below (larger row) and strictly above (smaller row)
-        nb = np.minimum.accumulate(np.where(lab, rows, h_img)[::-1], axis=0)[::-1]
-        nb = np.vstack([nb[1:], np.full((1, w_img), h_img)])
-        na = np.maximum.accumulate(np.where(lab, rows, -1), axis=0)
-        na = np.vstack([np.full((1, w_img), -1), na[:-1]])
-        gap = ~lab & (nb < h_img) & (na >= 0) & np.isfinite(r0)
+        # an unlabelled pixel has a labelled one strictly below (larger row) iff it lies above its column's
+        # last labelled row, and strictly above iff it lies below the column's first
+        last = np.where(lab, rows, -1).max(axis=0)
+        first = np.where(lab, rows, h_img).min(axis=0)
+        gap = ~lab & (rows < last[None, :]) & (rows > first[None, :]) & np.isfinite(r0)
         if not np.any(gap):
             return None
-        # the tests at the gap pixels only (row-major, as a mask would list them); there nb < h_img, na >= 0
+        # the tests at the gap pixels only (row-major, as a mask would list them): the nearest labelled rows
+        # below (fb) and above (fa) by binary search per column (a gap pixel is not labelled itself)
         gv, gu = np.nonzero(gap)
-        fb = nb[gv, gu]
-        fa = na[gv, gu]
+        # the pixel's own (unaccepted) best plane is below the floor too: tested first, it needs no search
+        own = (
+            (self._plane_heights[vol.best[gv, gu]] < -tau)
+            | ev.fill_any_best
+            | (False if dropped is None else dropped[gv, gu])
+        )
+        gv, gu = gv[own], gu[own]
+        keys = column_major_keys(lab)
+        fb = nearest_rows_at_or_below(lab, gv, gu, keys)
+        fa = nearest_rows_at_or_above(lab, gv, gu, keys)
         r_f = r0[fb, gu]
         r_c = r0[fa, gu]
         with np.errstate(invalid="ignore"):
@@ -1021,12 +1123,6 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
                 & is_below[fa, gu]
                 & (r_c - r_f <= ev.edge_fill)
                 & (r0[gv, gu] >= r_f + ev.edge_fill_margin)
-                # the pixel's own (unaccepted) best plane is below the floor too
-                & (
-                    (self._plane_heights[vol.best[gv, gu]] < -tau)
-                    | ev.fill_any_best
-                    | (False if dropped is None else dropped[gv, gu])
-                )
             )
         if not np.any(keep):
             return None

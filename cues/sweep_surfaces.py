@@ -198,20 +198,22 @@ def slope_support(
     h0 = np.where(floor, height, 0.0).astype(np.float32)
     sum_h = cv2.boxFilter(h0, -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
     anchor = floor & (n_floor >= config.solid_fraction * np.maximum(n_valid, 1.0))
-    h_anchor = sum_h / np.maximum(n_floor, 1.0)
+    seen: BoolArray | None = None
     if remembered is not None:
         with np.errstate(invalid="ignore"):
             seen = cand & (np.abs(height - remembered) <= config.anchor_noise + 0.01)
         anchor |= seen
-        h_anchor = np.where(seen, remembered, h_anchor)
     # the anchor of each candidate: nearest solid floor (or remembered support) reading at or below it
-    a = nearest_at_or_below(anchor)
+    # (nearest_at_or_below at the candidates only)
     vi, ui = np.nonzero(cand)
-    av = a[vi, ui]
+    av = nearest_rows_at_or_below(anchor, vi, ui)
     ok = av < height.shape[0]
     vi, ui, av = vi[ok], ui[ok], av[ok]
     r_a = rng[av, ui]
-    h_a = h_anchor[av, ui]
+    # the anchor's height: its window's mean floor height, or the remembered support height (at the anchors only)
+    h_a = sum_h[av, ui] / np.maximum(n_floor[av, ui], 1.0)
+    if seen is not None and remembered is not None:
+        h_a = np.where(seen[av, ui], remembered[av, ui], h_a)
     hc, rc = height[vi, ui], rng[vi, ui]
     tan_max = float(np.tan(np.radians(config.max_slope_deg)))
     # |h - h_a| <= max(r - r_a, 0) tan(max_slope) + anchor_noise
@@ -251,6 +253,76 @@ def next_floor_range(floor: BoolArray, rng: FloatArray) -> FloatArray:
     nxt = np.minimum.accumulate(idx[::-1], axis=0)[::-1]
     padded = np.vstack([np.where(floor, rng, np.nan), np.full((1, w), np.nan)])
     return np.asarray(np.take_along_axis(padded, nxt, axis=0), np.float64)
+
+
+def column_major_keys(mask: BoolArray) -> NDArray[np.intp]:
+    """The ``mask`` pixels (rows, w) as sorted column-major keys ``u rows + v`` (the flat indices of ``mask.T``)."""
+    return np.flatnonzero(np.ascontiguousarray(mask.T))
+
+
+def nearest_rows_at_or_below(
+    mask: BoolArray, qv: NDArray[np.intp], qu: NDArray[np.intp], keys: NDArray[np.intp] | None = None
+) -> NDArray[np.intp]:
+    """Row of the nearest ``mask`` pixel at or below each query pixel ``(qv, qu)`` in its column (rows: none).
+
+    The value :func:`nearest_at_or_below` has at the query pixels, found by a binary search over
+    the ``mask`` pixels in column-major order (key ``u rows + v``) instead of a running minimum
+    over the whole image: the first key at or after the query's is the answer if it lies in the
+    same column.
+
+    Parameters
+    ----------
+    mask : ndarray of bool, shape (rows, w)
+    qv, qu : ndarray of int, shape (M,)
+        Query rows and columns.
+    keys : ndarray of intp, optional
+        ``column_major_keys(mask)`` when the caller has them.
+
+    Returns
+    -------
+    ndarray of intp, shape (M,)
+    """
+    n = mask.shape[0]
+    key = column_major_keys(mask) if keys is None else keys
+    col0 = np.asarray(qu, np.intp) * n
+    q = col0 + np.asarray(qv, np.intp)
+    if key.size == 0:
+        return np.full(q.shape, n, np.intp)
+    pos = np.searchsorted(key, q, side="left")
+    hit = key[np.minimum(pos, key.size - 1)]
+    found = (pos < key.size) & (hit < col0 + n)
+    return np.asarray(np.where(found, hit - col0, n), np.intp)
+
+
+def nearest_rows_at_or_above(
+    mask: BoolArray, qv: NDArray[np.intp], qu: NDArray[np.intp], keys: NDArray[np.intp] | None = None
+) -> NDArray[np.intp]:
+    """Row of the nearest ``mask`` pixel at or above each query pixel ``(qv, qu)`` in its column (-1: none).
+
+    The mirror of :func:`nearest_rows_at_or_below`: the last column-major key at or before the query's.
+
+    Parameters
+    ----------
+    mask : ndarray of bool, shape (rows, w)
+    qv, qu : ndarray of int, shape (M,)
+        Query rows and columns.
+    keys : ndarray of intp, optional
+        ``column_major_keys(mask)`` when the caller has them.
+
+    Returns
+    -------
+    ndarray of intp, shape (M,)
+    """
+    n = mask.shape[0]
+    key = column_major_keys(mask) if keys is None else keys
+    col0 = np.asarray(qu, np.intp) * n
+    q = col0 + np.asarray(qv, np.intp)
+    if key.size == 0:
+        return np.full(q.shape, -1, np.intp)
+    pos = np.searchsorted(key, q, side="right") - 1
+    hit = key[np.maximum(pos, 0)]
+    found = (pos >= 0) & (hit >= col0)
+    return np.asarray(np.where(found, hit - col0, -1), np.intp)
 
 
 def overhang_readings(
@@ -305,13 +377,19 @@ def overhang_readings(
     with np.errstate(invalid="ignore"):
         floor_img[accepted] = np.abs(z) <= floor_tolerance
     r_img[accepted] = r_fp
-    r_next = next_floor_range(floor_img, r_img)[accepted]
+    # the next floor range (next_floor_range) at the candidates only: elsewhere the result is False anyway
+    ci = np.flatnonzero(cand)
+    cv, cu = np.divmod(np.flatnonzero(accepted)[ci], accepted.shape[1])
+    row = nearest_rows_at_or_below(floor_img, cv, cu)
+    r_next = np.where(row < accepted.shape[0], r_img[np.minimum(row, accepted.shape[0] - 1), cu], np.nan)
     with np.errstate(invalid="ignore"):
-        standing = r_next <= r_fp + standing_margin + 2.0 * sig_r
+        standing = r_next <= r_fp[ci] + standing_margin + 2.0 * sig_r[ci]
     if config.floor_below:
         # free floor seen beneath: a column without a floor reading below (a wall filling the view's bottom) is out
         standing |= ~np.isfinite(r_next)
-    return np.asarray(cand & ~standing, bool)
+    out = np.asarray(cand, bool).copy()
+    out[ci] = ~standing
+    return out
 
 
 def blob_widths(
@@ -397,14 +475,23 @@ def blob_widths(
         out[vi, ui] = (lat_max - lat_min)[lab]
         out_share[vi, ui] = (np.bincount(lab, weights=flag, minlength=n) / cnt)[lab]
         return out, out_share
+    # each slab's closing and labelling on its readings' bounding box with a margin of close_px + 1:
+    # the closing's dilation reaches close_px // 2 px, so within that margin the crop is the whole
+    # image's result (past it both are 0) and the components are the same pixel sets (labels may be
+    # numbered differently; only the grouping is used)
+    pad = close_px + 1
+    rows_img, cols_img = band_img.shape
     for shift in (0.0, 0.5):
         idx = np.floor(rr / slab + shift).astype(np.intp)
         for s in np.unique(idx):
             m = np.flatnonzero(idx == s)
-            img = np.zeros(band_img.shape, np.uint8)
-            img[vi[m], ui[m]] = 1
+            vm, um = vi[m], ui[m]
+            v0, u0 = max(int(vm.min()) - pad, 0), max(int(um.min()) - pad, 0)
+            v1, u1 = min(int(vm.max()) + pad + 1, rows_img), min(int(um.max()) + pad + 1, cols_img)
+            img = np.zeros((v1 - v0, u1 - u0), np.uint8)
+            img[vm - v0, um - u0] = 1
             n, labels = cv2.connectedComponents(cv2.morphologyEx(img, cv2.MORPH_CLOSE, k), connectivity=8)
-            lab = np.asarray(labels, np.intp)[vi[m], ui[m]]
+            lab = np.asarray(labels, np.intp)[vm - v0, um - u0]
             az_min = np.full(n, np.inf)
             az_max = np.full(n, -np.inf)
             np.minimum.at(az_min, lab, az[m])
@@ -495,6 +582,7 @@ def wide_band_readings(
     *,
     floor_tolerance: float,
     config: SweepSurfacesConfig,
+    azimuth: FloatArray | None = None,
 ) -> BoolArray:
     """The band readings of blobs at least ``min_band_width`` wide with free floor seen beneath them.
 
@@ -520,6 +608,8 @@ def wide_band_readings(
         Levelled heights (m) and footprint ranges (m).
     rays_base : ndarray, shape (rows, w, 3)
         Each region pixel's ray in the base frame.
+    azimuth : ndarray, shape (rows, w), optional
+        ``atan2(D_y, D_x)`` of ``rays_base`` (rad) when the caller has it (the same values).
 
     Returns
     -------
@@ -536,8 +626,13 @@ def wide_band_readings(
     floor_img = np.zeros(accepted.shape, bool)
     with np.errstate(invalid="ignore"):
         floor_img[accepted] = np.abs(z) <= floor_tolerance
-    beneath = np.isfinite(next_floor_range(floor_img, np.where(floor_img, r_img, np.nan)))
-    azimuth = np.arctan2(rays_base[..., 1], rays_base[..., 0])
+    # a floor reading at or below in the column (what np.isfinite(next_floor_range(...)) says, r_img being
+    # finite): the row is at most the column's last floor row
+    rows_idx = np.arange(accepted.shape[0])[:, None]
+    last_floor = np.where(floor_img, rows_idx, -1).max(axis=0)
+    beneath = rows_idx <= last_floor[None, :]
+    if azimuth is None:
+        azimuth = np.arctan2(rays_base[..., 1], rays_base[..., 0])
     width, share = blob_widths(
         band_img, r_img, azimuth, config.band_close_px, config.band_slab, beneath, config.band_blob_cell
     )
@@ -574,6 +669,8 @@ class SlopeTest:
         odom_T_base: FloatArray,
         *,
         floor_tolerance: float,
+        rays_h: FloatArray | None = None,
+        footprints: FloatArray | None = None,
     ) -> FloatArray:
         """The sweep's levelled heights without the readings of ramps continuous with the floor.
 
@@ -590,6 +687,10 @@ class SlopeTest:
         window : GridWindow
             The grid window (cells of the memory).
         odom_T_base : ndarray, shape (4, 4)
+        rays_h : ndarray, shape (rows, w), optional
+            ``|D_xy|`` of ``rays_base`` when the caller has it (the same values).
+        footprints : ndarray, shape (rows, w), optional
+            :func:`footprint_range` of ``height_base`` (m) when the caller has it.
 
         Returns
         -------
@@ -600,9 +701,9 @@ class SlopeTest:
         cfg = self.config
         if cfg.max_slope_deg <= 0:
             return height
-        Dh = np.hypot(rays_base[..., 0], rays_base[..., 1])
+        Dh = rays_h if rays_h is not None else np.hypot(rays_base[..., 0], rays_base[..., 1])
         o = np.asarray(cam_origin, np.float64)
-        rng = footprint_range(height_base, rays_base[..., 2], Dh, float(o[2]))
+        rng = footprints if footprints is not None else footprint_range(height_base, rays_base[..., 2], Dh, float(o[2]))
         with np.errstate(invalid="ignore"):
             dh = np.abs(height)
             # the readings that can be ramp (off the floor, within max_ramp_height): the memory's only users
