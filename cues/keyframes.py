@@ -24,8 +24,10 @@ keyframe and current frame makes a floor point ``d`` m ahead look ``e d^2 / b`` 
 reports a pitch sigma of ~0.03 rad: keyframes from before it are not used (the pipeline adds the
 covariance of refused frames to the next vouched frame's motion, ``fusion.pipeline``).
 
-Keyframes farther back than ``forget_path`` metres of path are dropped, as are keyframes
-whose baseline exceeds ``max_baseline`` and all keyframes after :meth:`KeyframeBuffer.reset`.
+Keyframes farther back than ``forget_path`` metres of path are dropped, as are all keyframes
+after :meth:`KeyframeBuffer.reset`; keyframes whose baseline exceeds ``max_baseline`` are not
+used (by default ``max_baseline = forget_path``: after a gap in the frames the keyframes from
+before it still serve the long targets).
 """
 
 from __future__ import annotations
@@ -54,7 +56,12 @@ class KeyframeConfig(BaseModel):
         default=(0.15, 0.3, 0.5), min_length=1, max_length=8, description="wanted baselines (m), increasing"
     )
     min_baseline: float = Field(default=0.08, gt=0, le=5.0, description="shorter baselines are not used (m)")
-    max_baseline: float = Field(default=0.65, gt=0, le=10.0, description="longer baselines are not used (m)")
+    # 1.5 (= forget_path: any keyframe the buffer keeps may serve) since session 6, was 0.65: after a 1.2 s gap in
+    # the frames (0.84 m of travel) every kept keyframe lay beyond 0.65 m, so the sweep skipped the first two
+    # keyframes after it and then ran on 0.09-0.37 m baselines only (fault test gapped_stamps: 75 % of the clean
+    # hazard lethal -> 86 %); train S1 + curbs (19 scenes): final maps bit-identical (BENCHMARKS.md "Safety xfails,
+    # session 6"), since keyframes 8 cm apart always offer one near each target on an unbroken drive
+    max_baseline: float = Field(default=1.5, gt=0, le=10.0, description="longer baselines are not used (m)")
     max_relative_std: float = Field(
         default=0.1, gt=0, le=1.0, description="relative-position std allowed, as a fraction of the baseline"
     )

@@ -107,3 +107,23 @@ def test_keyframes_before_an_uncertain_pitch_are_not_used() -> None:
     assert all(r.keyframe.var_pitch_acc > 0 for r in refs)
     clean = _drive(15.0, cov=4e-6)
     assert len(clean.references(make_transform(np.eye(3), [1.61, 0.0, 0.0]))) == 3
+
+
+def test_keyframes_from_before_a_gap_in_the_frames_still_serve() -> None:
+    """A 1.2 s gap at 0.7 m/s (0.84 m without frames): the first frame after it has the keyframes before it.
+
+    With the former ``max_baseline`` 0.65 m every kept keyframe lay beyond it: the sweep skipped the
+    first two keyframes after the gap (gapped_stamps fault test, docs/SAFETY.md).
+    """
+    buf = _drive(15.0, until=1.0)
+    after = make_transform(np.eye(3), [1.0 + 0.84, 0.0, 0.0])
+    buf.advance(after, np.eye(6) * 1e-8)
+    assert buf.due(after)
+    refs = buf.references(after)
+    cfg = buf.config
+    assert len(refs) == len(cfg.targets)
+    assert all(0.84 - 1e-9 <= r.baseline <= cfg.max_baseline for r in refs)
+    old = KeyframeBuffer(KeyframeConfig(max_baseline=0.65), BTC)
+    old.frames.extend(buf.frames)
+    old.path, old.var_acc = buf.path, buf.var_acc
+    assert old.references(after) == []

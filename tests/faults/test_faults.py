@@ -13,22 +13,9 @@ import pytest
 from tests.faults.faults import COMPLETING, REFUSED, Fault
 from tests.faults.scene import RunResult, compare, copy_sequence, run
 
-GAP_REASON = (
-    "18 of 40 frames missing: no clean lethal cell becomes free (strict test below), but only ~71 % stay lethal "
-    "(the rest graded or unknown) against the 85 % this test asks: the 22 frames left see part of the ledge "
-    "from fewer viewpoints; more evidence per frame is cue work (#12)"
-)
-
 
 def _param(f: Fault) -> object:
     return pytest.param(f, id=f.name.replace(" ", "_"), marks=() if f.fast else pytest.mark.slow)
-
-
-def _completing_param(f: Fault) -> object:
-    marks = [] if f.fast else [pytest.mark.slow]
-    if f.name == "gapped stamps":
-        marks.append(pytest.mark.xfail(strict=True, reason=GAP_REASON))
-    return pytest.param(f, id=f.name.replace(" ", "_"), marks=marks)
 
 
 def _inject(f: Fault, scene: Path, tmp_path: Path) -> Path:
@@ -37,7 +24,7 @@ def _inject(f: Fault, scene: Path, tmp_path: Path) -> Path:
     return seq
 
 
-@pytest.mark.parametrize("fault", [_completing_param(f) for f in COMPLETING])
+@pytest.mark.parametrize("fault", [_param(f) for f in COMPLETING])
 def test_fault_run_completes_hazards_not_freed_summary_names_it(
     fault: Fault, fault_scene: Path, clean_run: RunResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
