@@ -113,6 +113,13 @@ class MultiBaselineEvidenceConfig(BaseModel):
     fill_guarded_texture: bool = Field(
         default=False, description="fill a dropped run only if the pixel fill_guarded_gap rows above it is untextured"
     )
+    # off: train S1 + curbs (19 scenes) drop R 0.556 -> 0.554, P 0.993 -> 0.993, false alarms 0.09 % both
+    # (BENCHMARKS.md "Safety xfails, session 6")
+    fill_provenance: bool = Field(
+        default=False,
+        description="edge-fill readings are inferred: a measured floor reading replaces a cell estimate of fills alone"
+        " instead of being gated out (grids/height_filter.py, 'Provenance')",
+    )
     fill_any_best: bool = Field(
         default=False, description="edge fill without the gap pixel's own best plane below the floor"
     )
@@ -840,6 +847,8 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         low_xy = [xy_fp[is_low]]
         low_z = [z[is_low]]
         low_r = [rvar[is_low]]
+        # provenance (grids/height_filter.py): the edge fill's readings are inferred, the others measured
+        low_inferred = [np.zeros(len(low_z[0]), bool)]
         if ev.ray_stride > 1:
             # the rays of neighbouring pixels cross the same cells: sample every ray_stride-th below point
             below &= (np.cumsum(below) % ev.ray_stride) == 0
@@ -857,6 +866,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             low_xy.append(_odom_xy(o, Db[idx], s, odom_T_base))
             low_z.append(z[below][idx])
             low_r.append(rvar[below][idx])
+            low_inferred.append(np.zeros(idx.size, bool))
         if fill is not None:
             f_mask, f_z, f_r = fill
             Df = D[f_mask]
@@ -866,6 +876,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             low_xy.append(_odom_xy(o, Df[ok], s0f[ok], odom_T_base))
             low_z.append(f_z[ok])
             low_r.append(f_r[ok])
+            low_inferred.append(np.ones(int(np.count_nonzero(ok)), bool))
         self.low.align(window)
         self.band.align(window)
         updated: list[NDArray[np.intp]] = []
@@ -876,7 +887,8 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             rows, cols, inside = window.cell_of(xy)
             flat_in = (rows * window.cols + cols)[inside]
             if filt is self.low:
-                updated.append(self.update_low(window, flat_in, zz[inside], rr[inside]))
+                inferred = np.concatenate(low_inferred)[inside] if ev.fill_provenance else None
+                updated.append(self.update_low(window, flat_in, zz[inside], rr[inside], inferred))
             else:
                 updated.append(filt.update(flat_in, zz[inside], rr[inside]))
         # band cells this frame sees through lose their estimate (cues/sweep_surfaces.py)
@@ -928,15 +940,26 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         )
         return np.where(hidden, np.nan, height)
 
-    def update_low(self, window: GridWindow, flat: NDArray[np.intp], z: FloatArray, r: FloatArray) -> NDArray[np.intp]:
+    def update_low(
+        self,
+        window: GridWindow,
+        flat: NDArray[np.intp],
+        z: FloatArray,
+        r: FloatArray,
+        inferred: NDArray[np.bool_] | None = None,
+    ) -> NDArray[np.intp]:
         """One frame's readings into the low (drop-off) filters; returns the cells updated.
 
-        With ``hazard_mode_share`` > 0 the below-floor readings also feed the competing hazard
-        mode's filter (:func:`~monohazard.grids.height_filter.competing_mode_weight`).
+        ``inferred`` (N,) marks the edge fill's readings (None: all measured, the plain filter
+        rule): a measured floor reading then replaces a cell estimate of fills alone instead of
+        being gated out by it (``fill_provenance``; :mod:`monohazard.grids.height_filter`,
+        "Provenance"). With ``hazard_mode_share`` > 0 the below-floor readings also feed the
+        competing hazard mode's filter (:func:`~monohazard.grids.height_filter.competing_mode_weight`).
         """
         ev = self.cfg.evidence
         self.low.align(window)
-        cells = self.low.update(flat, z, r)
+        band = ev.floor_tolerance if inferred is not None else 0.0
+        cells = self.low.update(flat, z, r, inferred, refute_band=band)
         if ev.hazard_mode_share > 0:
             self.deep.align(window)
             with np.errstate(invalid="ignore"):

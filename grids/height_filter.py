@@ -23,6 +23,23 @@ An empty cell takes ``mu = z, var = max(r, min_std^2)``. Otherwise the Mahalanob
   moves the estimate; a surface that really changed (or a first estimate that was wrong)
   passes the gate after a few consistent readings and takes over.
 
+Provenance: measured and inferred readings
+------------------------------------------
+A reading is *inferred* when a cue interpolated it across pixels it could not match (the
+sweep's edge fill gives a gap pixel the height of the below-floor pixel above it), *measured*
+otherwise. A frame's readings of a cell are merged as above; the measurement is measured if any
+of them is. Each cell keeps a flag ``inferred_only``: its estimate rests on inferred
+measurements alone. With ``d2`` as above, a measured ``z`` on an ``inferred_only`` cell with
+``d2 > gate^2`` and ``|z| <= refute_band`` (it reads the floor, z = 0, that the inference said was
+missing) *replaces* the estimate instead of being gated out::
+
+    mu = z,  var = max(r, min_std^2),  n = 1
+
+Otherwise the rule above applies to both kinds. A measured measurement clears the flag, an
+inferred one sets it on an empty cell and leaves it as it was elsewhere. So fills can never gate
+out a floor reading, while a measured estimate still gates out inferred readings. With
+``refute_band`` 0 or no ``inferred`` mask the update is the plain rule above.
+
 Probabilities read from a cell add ``systematic_std`` to its std: repeated readings of one
 error are not independent, so no number of them shrinks the spread below it and a cell's
 class probability stays bounded (see :meth:`HeightFilter.probability_below`).
@@ -60,8 +77,8 @@ class HeightFilterConfig(BaseModel):
 class HeightFilter:
     """Scalar support-height filters on the cells of a rolling odom window.
 
-    Arrays ``mu``, ``var`` (float32, NaN where empty) and ``n`` (int32) have the window's
-    shape (rows, cols); row-major cell index ``flat = row * cols + col``.
+    Arrays ``mu``, ``var`` (float32, NaN where empty), ``n`` (int32) and ``inferred_only``
+    (bool) have the window's shape (rows, cols); row-major cell index ``flat = row * cols + col``.
     """
 
     def __init__(self, config: HeightFilterConfig | None = None) -> None:
@@ -72,6 +89,8 @@ class HeightFilter:
         self.n: NDArray[np.int32] = np.zeros((0, 0), np.int32)
         #: frames that brought a measurement to the cell, fused or gated out
         self.seen: NDArray[np.int32] = np.zeros((0, 0), np.int32)
+        #: the cell's estimate rests on inferred measurements only (module docstring, "Provenance")
+        self.inferred_only: NDArray[np.bool_] = np.zeros((0, 0), bool)
 
     def reset(self) -> None:
         """Forget every estimate."""
@@ -80,6 +99,7 @@ class HeightFilter:
         self.var = np.zeros((0, 0), np.float32)
         self.n = np.zeros((0, 0), np.int32)
         self.seen = np.zeros((0, 0), np.int32)
+        self.inferred_only = np.zeros((0, 0), bool)
 
     def align(self, window: GridWindow) -> None:
         """Follow the grid window: same whole-cell shift as the hazard grids; new cells empty."""
@@ -89,15 +109,24 @@ class HeightFilter:
             self.var = np.full(window.shape, np.nan, np.float32)
             self.n = np.zeros(window.shape, np.int32)
             self.seen = np.zeros(window.shape, np.int32)
+            self.inferred_only = np.zeros(window.shape, bool)
         elif (w.origin_i, w.origin_j) != (window.origin_i, window.origin_j):
             di, dj = window.origin_i - w.origin_i, window.origin_j - w.origin_j
             self.mu = np.asarray(shift_window_array(self.mu, di, dj, np.float32(np.nan)), np.float32)
             self.var = np.asarray(shift_window_array(self.var, di, dj, np.float32(np.nan)), np.float32)
             self.n = np.asarray(shift_window_array(self.n, di, dj, np.int32(0)), np.int32)
             self.seen = np.asarray(shift_window_array(self.seen, di, dj, np.int32(0)), np.int32)
+            self.inferred_only = np.asarray(shift_window_array(self.inferred_only, di, dj, np.bool_(False)), np.bool_)
         self.window = window
 
-    def update(self, flat: NDArray[np.intp], z: FloatArray, r: FloatArray) -> NDArray[np.intp]:
+    def update(
+        self,
+        flat: NDArray[np.intp],
+        z: FloatArray,
+        r: FloatArray,
+        inferred: NDArray[np.bool_] | None = None,
+        refute_band: float = 0.0,
+    ) -> NDArray[np.intp]:
         """Fuse one frame's readings.
 
         Parameters
@@ -108,6 +137,12 @@ class HeightFilter:
             Heights (m).
         r : ndarray, shape (N,)
             Measurement variances (m^2), > 0.
+        inferred : ndarray of bool, shape (N,), optional
+            The readings a cue inferred rather than measured (module docstring, "Provenance");
+            None: all measured.
+        refute_band : float
+            A measured height within this of the floor (m) replaces an estimate of inferred
+            readings only that gates it out; 0: never.
 
         Returns
         -------
@@ -126,10 +161,13 @@ class HeightFilter:
         r = np.asarray(r, np.float64)
         if not (flat.shape == z.shape == r.shape):
             raise ValueError(f"HeightFilter.update: flat, z, r differ in shape: {flat.shape}, {z.shape}, {r.shape}")
+        if inferred is not None and np.shape(inferred) != flat.shape:
+            raise ValueError(f"HeightFilter.update: inferred has shape {np.shape(inferred)}, readings {flat.shape}")
         n_cells = self.window.rows * self.window.cols
         if flat.size and (flat.min() < 0 or flat.max() >= n_cells):
             raise ValueError(f"HeightFilter.update: cell index outside the window of {n_cells} cells")
         ok = np.isfinite(z) & np.isfinite(r) & (r > 0)
+        inf = None if inferred is None else np.asarray(inferred, bool)[ok]
         flat, z, r = flat[ok], z[ok], r[ok]
         if flat.size == 0:
             return np.zeros(0, np.intp)
@@ -147,14 +185,26 @@ class HeightFilter:
         spread = np.bincount(loc, weights=w * (z - zc[loc]) ** 2, minlength=span)[cells_loc] / sw[cells_loc]
         rc = np.bincount(loc, weights=r, minlength=span)[cells_loc] / cnt[cells_loc] + spread
         cells = cells_loc + first
-        self._fuse(cells, zc[cells_loc], rc)
+        # a cell's measurement is inferred when every reading of it is (None: all measured)
+        inferred_cells = None
+        if inf is not None and inf.any():
+            inferred_cells = np.bincount(loc, weights=~inf, minlength=span)[cells_loc] == 0
+        self._fuse(cells, zc[cells_loc], rc, inferred_cells, refute_band)
         return cells
 
-    def _fuse(self, cells: NDArray[np.intp], z: FloatArray, r: FloatArray) -> None:
+    def _fuse(
+        self,
+        cells: NDArray[np.intp],
+        z: FloatArray,
+        r: FloatArray,
+        inferred: NDArray[np.bool_] | None = None,
+        refute_band: float = 0.0,
+    ) -> None:
         c = self.config
         mu = self.mu.reshape(-1)
         var = self.var.reshape(-1)
         n = self.n.reshape(-1)
+        only = self.inferred_only.reshape(-1)
         m0 = mu[cells].astype(np.float64)
         v0 = var[cells].astype(np.float64)
         empty = ~np.isfinite(m0)
@@ -163,15 +213,29 @@ class HeightFilter:
             d2 = (z - m0) ** 2 / (v0 + r)
         inlier = ~empty & (d2 <= c.gate**2)
         outlier = ~empty & ~inlier
+        fresh = empty
+        if refute_band > 0:
+            # a measured floor reading that an estimate of inferred readings only gates out replaces it:
+            # |z| <= refute_band, d2 > gate^2  =>  mu = z, var = max(r, min_std^2), n = 1
+            measured = np.ones(cells.shape, bool) if inferred is None else ~inferred
+            refuted = outlier & measured & only[cells] & (np.abs(z) <= refute_band)
+            fresh = empty | refuted
+            outlier = outlier & ~refuted
         # k = var / (var + r);  mu += k (z - mu);  var = max((1 - k) var, min_std^2)
         k = np.where(inlier, v0 / (v0 + r), 0.0)
-        m1 = np.where(empty, z, np.where(inlier, m0 + k * (z - m0), m0))
-        v1 = np.where(empty, np.maximum(r, vmin), np.where(inlier, np.maximum((1.0 - k) * v0, vmin), v0))
+        m1 = np.where(fresh, z, np.where(inlier, m0 + k * (z - m0), m0))
+        v1 = np.where(fresh, np.maximum(r, vmin), np.where(inlier, np.maximum((1.0 - k) * v0, vmin), v0))
         # outlier: var += outlier_inflation (z - mu)^2 / gate^2
         v1 = np.where(outlier, v0 + c.outlier_inflation * (z - m0) ** 2 / c.gate**2, v1)
         mu[cells] = m1.astype(np.float32)
         var[cells] = v1.astype(np.float32)
-        n[cells] += (empty | inlier).astype(np.int32)
+        # n: 1 on a fresh estimate, + 1 on an inlier, unchanged on an outlier
+        n[cells] = np.where(fresh, 1, n[cells] + inlier.astype(np.int32))
+        # inferred_only: cleared by a measured measurement, set on a cell an inferred one starts
+        if inferred is None:
+            only[cells] = False
+        else:
+            only[cells] = np.where(inferred, only[cells] | empty, False)
         self.seen.reshape(-1)[cells] += 1
 
     def std(self) -> F32:

@@ -495,9 +495,13 @@ def test_a_curb_with_a_featureless_lower_level_is_found() -> None:
 @pytest.mark.xfail(
     strict=True,
     reason="passes on the recall branch alone; after the merge with the slope test (653fdc2) one floor cell before"
-    " the flat-lipped curb turns lethal, and with the equiangular refinement (b2cf236) two (session 4 closing note)."
-    " Session 5: both are 0.10-0.15 m before the lip (x 3.875, one at y 1.98 at the image side); edge-fill readings"
-    " of frames 1-4 put their filters at -0.15..-0.21 m and the floor readings of frame 5 are gated as outliers",
+    " the flat-lipped curb turns lethal, and with the equiangular refinement (b2cf236) two (session 4 closing note),"
+    " both on the featureless curb, 0.10-0.15 m before the lip (x 3.875). Session 6: the cell at y 1.98 is the"
+    " provenance case (fills of frames 3-6, then one measured floor reading gated out in frame 7): fill_provenance"
+    " fixes it (off: it cost train recall). The cell at y 0.375 never gets a measured reading: its floor pixels lie in"
+    " every frame within the lip guard's 5 rows of the floor's matched end (the lip-straddling pixels are unmatched,"
+    " not fattened) and the fattened-floor fill fills those 5 rows (fills of frames 3, 4 and 9, mean -0.11 m);"
+    " fill_guarded_rows 4 passes the test (untested on train)",
 )
 def test_the_texture_condition_keeps_the_floor_before_a_textured_lip() -> None:
     """``fill_guarded_texture``: a dropped run is filled only past a featureless gap (off by default).
@@ -511,6 +515,20 @@ def test_the_texture_condition_keeps_the_floor_before_a_textured_lip() -> None:
     assert false_tex == 0 and r_tex >= 0.8, (r_tex, false_tex)
     r_flat, false_flat, _ = _curb_drive(True, with_texture)
     assert false_flat == 0 and r_flat >= 0.4, (r_flat, false_flat)
+
+
+@pytest.mark.slow
+def test_fill_provenance_lets_measured_floor_replace_fills_before_a_lip() -> None:
+    """``fill_provenance``: a measured floor reading replaces a cell estimate resting on edge fills alone.
+
+    Before a lip the fill (and the fattened-floor fill) put below-floor readings on true floor; a later
+    measured floor reading there used to be gated out by them. With provenance fewer floor cells before
+    the textured curb stay lethal, and the band past the lip is found as before.
+    """
+    r_def, false_def, far_def = _curb_drive(False, MultiBaselineEvidenceConfig())
+    r_prov, false_prov, far_prov = _curb_drive(False, MultiBaselineEvidenceConfig(fill_provenance=True))
+    assert false_prov < false_def and far_prov <= far_def, (false_def, false_prov, far_def, far_prov)
+    assert r_prov >= r_def - 0.01, (r_def, r_prov)
 
 
 def test_hazard_mode_makes_a_lip_cell_with_floor_and_below_readings_lethal() -> None:

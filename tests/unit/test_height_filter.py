@@ -123,3 +123,58 @@ def test_competing_mode_counts_only_when_confirmed_and_holding_its_share() -> No
     w = competing_mode_weight(n_mode, seen, confirm_count=3, min_share=0.5)
     # no mode; too few frames; 3 of 10 frames < half; 3 of 6 = half; all frames
     np.testing.assert_array_equal(w, [0.0, 0.0, 0.0, 1.0, 1.0])
+
+
+def test_a_measured_floor_reading_replaces_an_estimate_of_fills_alone() -> None:
+    """Provenance: edge-fill (inferred) readings cannot gate out a measured floor reading."""
+    r = np.array([0.02**2])
+    cell = np.array([12])
+    for refute in (0.0, 0.06):
+        f = _filter()
+        for z in (-0.15, -0.2):
+            f.update(cell, np.array([z]), r, inferred=np.array([True]))
+        assert bool(f.inferred_only.reshape(-1)[12]) and int(f.n.reshape(-1)[12]) == 2
+        f.update(cell, np.array([0.0]), r, inferred=np.array([False]), refute_band=refute)
+        mu = float(f.mu.reshape(-1)[12])
+        if refute == 0.0:
+            assert mu < -0.15  # the plain rule: gated out as an outlier
+        else:
+            # mu = z, var = max(r, min_std^2), n = 1
+            assert mu == 0.0 and int(f.n.reshape(-1)[12]) == 1
+            assert float(f.var.reshape(-1)[12]) == pytest.approx(0.02**2, rel=1e-5)
+        assert not bool(f.inferred_only.reshape(-1)[12])  # a measured reading clears the flag
+        assert int(f.seen.reshape(-1)[12]) == 3
+
+
+def test_fills_stay_gated_by_a_measured_estimate_and_only_floor_readings_refute() -> None:
+    r = np.array([0.02**2])
+    f = _filter()
+    floor, deep = np.array([3]), np.array([4])
+    for _ in range(3):
+        f.update(floor, np.array([0.0]), r)
+    # an inferred -0.2 on a measured floor cell: gated out as before (the estimate only put in doubt)
+    f.update(floor, np.array([-0.2]), r, inferred=np.array([True]), refute_band=0.06)
+    assert float(f.mu.reshape(-1)[3]) == 0.0 and int(f.n.reshape(-1)[3]) == 3
+    assert not bool(f.inferred_only.reshape(-1)[3])
+    # a measured reading below the floor does not refute a fill (both say the floor is missing): plain rule
+    f.update(deep, np.array([-0.9]), np.array([0.05**2]), inferred=np.array([True]), refute_band=0.06)
+    f.update(deep, np.array([-0.11]), r, inferred=np.array([False]), refute_band=0.06)
+    assert float(f.mu.reshape(-1)[4]) == pytest.approx(-0.9)
+    assert not bool(f.inferred_only.reshape(-1)[4])
+
+
+def test_a_frame_with_measured_and_inferred_readings_of_a_cell_is_measured() -> None:
+    f = _filter()
+    flat = np.array([9, 9, 10])
+    z = np.array([-0.1, -0.2, -0.2])
+    r = np.full(3, 0.02**2)
+    cells = f.update(flat, z, r, inferred=np.array([False, True, True]), refute_band=0.06)
+    np.testing.assert_array_equal(cells, [9, 10])
+    # merged as before: z = sum w z / sum w
+    assert float(f.mu.reshape(-1)[9]) == pytest.approx(-0.15, abs=1e-6)
+    assert not bool(f.inferred_only.reshape(-1)[9]) and bool(f.inferred_only.reshape(-1)[10])
+    moved = GridWindow(WIN.resolution, WIN.rows, WIN.cols, WIN.origin_i - 1, WIN.origin_j)
+    f.align(moved)
+    assert bool(f.inferred_only.reshape(-1)[11]) and int(np.count_nonzero(f.inferred_only)) == 1
+    with pytest.raises(ValueError, match="inferred has shape"):
+        f.update(flat, z, r, inferred=np.array([True]))
