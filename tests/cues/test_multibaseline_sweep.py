@@ -497,11 +497,12 @@ def test_a_curb_with_a_featureless_lower_level_is_found() -> None:
     reason="passes on the recall branch alone; after the merge with the slope test (653fdc2) one floor cell before"
     " the flat-lipped curb turns lethal, and with the equiangular refinement (b2cf236) two (session 4 closing note),"
     " both on the featureless curb, 0.10-0.15 m before the lip (x 3.875). Session 6: the cell at y 1.98 is the"
-    " provenance case (fills of frames 3-6, then one measured floor reading gated out in frame 7): fill_provenance"
-    " fixes it (off: it cost train recall). The cell at y 0.375 never gets a measured reading: its floor pixels lie in"
-    " every frame within the lip guard's 5 rows of the floor's matched end (the lip-straddling pixels are unmatched,"
-    " not fattened) and the fattened-floor fill fills those 5 rows (fills of frames 3, 4 and 9, mean -0.11 m);"
-    " fill_guarded_rows 4 passes the test (untested on train)",
+    " provenance case (fills of frames 4-6, then one measured floor reading gated out in frame 7): fill_provenance"
+    " fixes it (off: train S1+curbs R 0.556 -> 0.554). The cell at y 0.375 never gets a measured reading: its floor"
+    " pixels lie in every frame within the lip guard's 5 rows of the floor's matched end (the lip-straddling pixels"
+    " are unmatched, not fattened) and the fattened-floor fill fills those 5 rows (fills of frames 3, 4 and 9, mean"
+    " -0.11 m); fill_provenance with fill_guarded_rows 4 passes the test but costs train R 0.556 -> 0.546"
+    " (BENCHMARKS.md 'Safety xfails, session 6')",
 )
 def test_the_texture_condition_keeps_the_floor_before_a_textured_lip() -> None:
     """``fill_guarded_texture``: a dropped run is filled only past a featureless gap (off by default).
