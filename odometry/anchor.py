@@ -88,13 +88,15 @@ class AnchorParams(BaseModel):
 
 @dataclass(frozen=True)
 class Anchor:
-    """An anchor frame: its image, floor corners (raw pixels, (N, 2)), planar pose and camera pitch (rad)."""
+    """An anchor frame: its image, floor corners (raw pixels, (N, 2)), planar pose, camera pitch (rad) and lift (m,
+    the camera's height above the mounting's)."""
 
     index: int
     gray: NDArray[np.uint8]
     uv: FloatArray
     odom_T_planar: FloatArray
     pitch: float
+    lift: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -118,13 +120,14 @@ def make_anchor(
     params: AnchorParams,
     quality: float,
     min_distance: float,
+    lift: float = 0.0,
 ) -> Anchor | None:
     """Detect floor corners (Shi-Tomasi, spread over 4x3 buckets of the band) in ``gray``; None without enough."""
     found = detect_in_buckets(gray, mask, params.corners, (4, 3), quality, min_distance)
     uv = np.concatenate(found, axis=0) if found else np.zeros((0, 2))
     if len(uv) < params.min_tracked:
         return None
-    return Anchor(index, gray, uv, np.asarray(odom_T_planar, np.float64).copy(), float(pitch))
+    return Anchor(index, gray, uv, np.asarray(odom_T_planar, np.float64).copy(), float(pitch), float(lift))
 
 
 def fit_to_anchor(
@@ -140,16 +143,17 @@ def fit_to_anchor(
     window: int,
     levels: int,
     rng: np.random.Generator,
+    predicted_lift: float = 0.0,
 ) -> AnchorFit:
     """Track the anchor's corners into ``gray`` through the predicted floor warp and fit the anchor -> current motion.
 
     The anchor image is warped by ``H = H_curr P^-1 H_anchor^-1`` (``H_*`` = floor homographies at the
-    anchor's and the predicted current pitch, ``P`` = ``predicted_anchor_T_curr`` (3, 3)) so that Lucas-Kanade
+    anchor's and the predicted current pitch and lift, ``P`` = ``predicted_anchor_T_curr`` (3, 3)) so that Lucas-Kanade
     only finds the residual motion; the fit then starts again from the raw matches (anchor pixel,
     current pixel), gated by nothing but the inlier distances and ``min_inlier_ratio``.
     """
-    H_a = floor_homography(camera, pitched_base_T_cam(base_T_cam, anchor.pitch), check=False)
-    H_c = floor_homography(camera, pitched_base_T_cam(base_T_cam, predicted_pitch), check=False)
+    H_a = floor_homography(camera, pitched_base_T_cam(base_T_cam, anchor.pitch, anchor.lift), check=False)
+    H_c = floor_homography(camera, pitched_base_T_cam(base_T_cam, predicted_pitch, predicted_lift), check=False)
     # uv_curr = H_c P^-1 H_a^-1 uv_anchor (a floor point at q in the current base is at P q in the anchor's)
     H = np.asarray(H_c @ np.linalg.inv(predicted_anchor_T_curr) @ np.linalg.inv(H_a), np.float64)
     H /= H[2, 2]
@@ -195,7 +199,18 @@ def fit_to_anchor(
             }
         )
         fit = fit_floor_motion(
-            camera, base_T_cam, a_uv, c_uv, p, rng, None, None, pitch_prev=anchor.pitch, pitch_curr=predicted_pitch
+            camera,
+            base_T_cam,
+            a_uv,
+            c_uv,
+            p,
+            rng,
+            None,
+            None,
+            pitch_prev=anchor.pitch,
+            pitch_curr=predicted_pitch,
+            lift_prev=anchor.lift,
+            lift_curr=predicted_lift,
         )
         if fit.motion is not None:
             return AnchorFit(fit, n, thr, a_uv, c_uv)

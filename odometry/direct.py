@@ -83,6 +83,15 @@ class DirectParams(BaseModel):
     estimate_pitch: bool = Field(
         default=True, description="fit the current camera's pitch (else it stays at the starting value)"
     )
+    estimate_lift: bool = Field(
+        default=False,
+        description="also fit the current camera's height change on the base (the seat's bob), with the prior "
+        "lift_sigma on its value; the VO sets it from its own estimate_lift. Without it a bob is absorbed by the "
+        "pitch, in both directions alike (a forward-backward check cannot see it; session 6)",
+    )
+    lift_sigma: float = Field(
+        default=0.01, gt=0, description="prior sigma of the current camera's lift (m; with estimate_lift)"
+    )
     by_gradient: bool = Field(
         default=False, description="sample the largest gradients of the band instead of a regular thinning"
     )
@@ -178,6 +187,8 @@ class DirectFit:
     converged : bool
     reason : str
         Why the fit is not a measurement ("" when it is one).
+    lift : float
+        Current camera's height above the mounting height, m (its start unless ``estimate_lift``).
     """
 
     ref_T_curr: FloatArray
@@ -189,6 +200,7 @@ class DirectFit:
     start_residual: float
     converged: bool
     reason: str
+    lift: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -221,31 +233,40 @@ def _from_level(uv: FloatArray, level: int) -> FloatArray:
 
 
 def floor_warp(
-    camera: PinholeCamera, base_T_cam: FloatArray, pitch_ref: float, pitch_curr: float, ref_T_curr: FloatArray
+    camera: PinholeCamera,
+    base_T_cam: FloatArray,
+    pitch_ref: float,
+    pitch_curr: float,
+    ref_T_curr: FloatArray,
+    lift_ref: float = 0.0,
+    lift_curr: float = 0.0,
 ) -> FloatArray:
     """Homography (3, 3) reference -> current undistorted pixels of the floor.
 
     A floor point at ``a`` in the current base is at ``b = ref_T_curr a`` in the reference base, so
     ``uv_curr ~ H_c ref_T_curr^-1 H_r^-1 uv_ref`` (``H`` = :func:`~monohazard.geometry.camera.floor_homography`
-    of the pitched camera, :func:`~monohazard.odometry.floor_motion.pitched_base_T_cam`).
+    of the pitched and lifted camera, :func:`~monohazard.odometry.floor_motion.pitched_base_T_cam`).
     """
-    Hr = floor_homography(camera, pitched_base_T_cam(base_T_cam, pitch_ref), check=False)
+    Hr = floor_homography(camera, pitched_base_T_cam(base_T_cam, pitch_ref, lift_ref), check=False)
     cam_T_base = np.asarray(np.linalg.inv(base_T_cam), np.float64)
-    return _warp(camera.K, cam_T_base, np.asarray(np.linalg.inv(Hr), np.float64), pitch_curr, ref_T_curr)
+    return _warp(camera.K, cam_T_base, np.asarray(np.linalg.inv(Hr), np.float64), pitch_curr, ref_T_curr, lift_curr)
 
 
 def _warp(
-    K: FloatArray, cam_T_base: FloatArray, Hr_inv: FloatArray, pitch: float, ref_T_curr: FloatArray
+    K: FloatArray, cam_T_base: FloatArray, Hr_inv: FloatArray, pitch: float, ref_T_curr: FloatArray, lift: float = 0.0
 ) -> FloatArray:
     """:func:`floor_warp` with the reference's inverse floor homography precomputed (the inner loop).
 
-    The current camera pitched by ``p``: ``cam_T_base(p) = cam_T_base R_y(-p)`` (rotation about the base origin),
-    and its floor homography ``H_c = K [r1 r2 t]`` of that transform.
+    The current camera pitched by ``p`` and lifted by ``l``: ``cam_T_base(p, l) = cam_T_base [R_y(-p) | -R_y(-p)
+    (0, 0, l)]`` (the inverse of ``[R_y(p) | (0, 0, l)]``), and its floor homography ``H_c = K [r1 r2 t]`` of that
+    transform.
     """
     c, s = np.cos(pitch), np.sin(pitch)
     Ry_inv = np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
     R = cam_T_base[:3, :3] @ Ry_inv
-    Hc = K @ np.column_stack([R[:, 0], R[:, 1], cam_T_base[:3, 3]])
+    # t = cam_R_base (R_y(-p) (0, 0, -l)) + cam_t_base
+    t = cam_T_base[:3, 3] - lift * R[:, 2] if lift != 0.0 else cam_T_base[:3, 3]
+    Hc = K @ np.column_stack([R[:, 0], R[:, 1], t])
     cy, sy = ref_T_curr[0, 0], ref_T_curr[1, 0]
     x, y = ref_T_curr[0, 2], ref_T_curr[1, 2]
     # ref_T_curr^-1 = [R^T, -R^T t]
@@ -265,8 +286,8 @@ def _warped(
     t: FloatArray, K: FloatArray, cam_T_base: FloatArray, Hr_inv: FloatArray, uv_full: FloatArray, level: int
 ) -> FloatArray:
     """Reference pixels ``uv_full`` (N, 2, full resolution) warped into the current image at ``level`` under
-    ``t`` = (x, y, yaw, pitch, ...) (:func:`_warp`)."""
-    H = _warp(K, cam_T_base, Hr_inv, float(t[3]), se2(float(t[0]), float(t[1]), float(t[2])))
+    ``t`` = (x, y, yaw, pitch, alpha, beta, lift) (:func:`_warp`)."""
+    H = _warp(K, cam_T_base, Hr_inv, float(t[3]), se2(float(t[0]), float(t[1]), float(t[2])), float(t[6]))
     return _to_level(_project(H, uv_full), level)
 
 
@@ -313,6 +334,8 @@ def align_floor(
     init_ref_T_curr: FloatArray,
     init_pitch: float,
     params: DirectParams,
+    lift_ref: float = 0.0,
+    init_lift: float = 0.0,
 ) -> DirectFit:
     """Fit the planar motion and current pitch that align the floor band of two frames (see the module).
 
@@ -334,6 +357,10 @@ def align_floor(
     init_pitch : float
         Starting current pitch, rad.
     params : DirectParams
+    lift_ref : float
+        The reference camera's height above the mounting height, m (fixed).
+    init_lift : float
+        Starting current lift, m (fitted with ``params.estimate_lift``, with the prior ``lift / lift_sigma``).
 
     Returns
     -------
@@ -346,13 +373,18 @@ def align_floor(
     K = camera.K
     cam_T_base = np.asarray(np.linalg.inv(base_T_cam), np.float64)
     Hr_inv = np.asarray(
-        np.linalg.inv(floor_homography(camera, pitched_base_T_cam(base_T_cam, pitch_ref), check=False)), np.float64
+        np.linalg.inv(floor_homography(camera, pitched_base_T_cam(base_T_cam, pitch_ref, lift_ref), check=False)),
+        np.float64,
     )
-    theta = np.zeros(6)  # x, y, yaw, p, alpha, beta
+    lifted = params.estimate_lift
+    npar = 7 if lifted else 6
+    theta = np.zeros(7)  # x, y, yaw, p, alpha, beta, lift (the lift is a parameter only with estimate_lift)
     c, s = init_ref_T_curr[0, 0], init_ref_T_curr[1, 0]
     theta[:4] = (init_ref_T_curr[0, 2], init_ref_T_curr[1, 2], np.arctan2(s, c), init_pitch)
-    eps = np.array([1e-4, 1e-4, 1e-4, 1e-4])
-    info = np.zeros((6, 6))
+    theta[6] = init_lift
+    geo = [0, 1, 2, 3, 6] if lifted else [0, 1, 2, 3]
+    eps = 1e-4
+    info = np.zeros((npar, npar))
     scale = residual0 = float("nan")
     n_valid = 0
     inlier_ratio = 0.0
@@ -386,12 +418,12 @@ def align_floor(
             inlier_ratio = float(np.mean(a < 2.5 * scale))
             # J_i = (1 + alpha) grad I_c(w_i) . d w_i / d theta_geo | I_c(w_i) | 1 (forward differences in theta)
             G = np.column_stack([_sample(gx, q), _sample(gy, q)]).astype(np.float64)
-            J = np.empty((len(q), 6))
-            for k in range(4):
+            J = np.empty((len(q), npar))
+            for col, k in enumerate(geo):
                 t = theta.copy()
-                t[k] += eps[k]
-                dq = (_warped(t, K, cam_T_base, Hr_inv, uv_full, level)[ok] - q) / eps[k]
-                J[:, k] = (1.0 + theta[4]) * np.sum(G * dq, axis=1)
+                t[k] += eps
+                dq = (_warped(t, K, cam_T_base, Hr_inv, uv_full, level)[ok] - q) / eps
+                J[:, col if k < 4 else 6] = (1.0 + theta[4]) * np.sum(G * dq, axis=1)
             J[:, 4] = Ic
             J[:, 5] = 1.0
             if not params.estimate_pitch:
@@ -400,13 +432,18 @@ def align_floor(
             if not params.estimate_pitch:
                 info[3, 3] = 1e12  # the pitch held at its start (a stiff prior)
             g = (J * wts[:, None]).T @ r
+            if lifted:
+                # the lift's prior l ~ N(0, lift_sigma^2) in the residual's units: (s / lift_sigma) l
+                wl = scale / params.lift_sigma
+                info[6, 6] += wl * wl
+                g[6] += wl * wl * theta[6]
             try:
                 # (J^T W J) delta = -J^T W r (Levenberg damping 1e-6 on the diagonal)
                 delta = -np.linalg.solve(info + 1e-6 * np.diag(np.diag(info) + 1e-9), g)
             except np.linalg.LinAlgError:
                 return _failed(theta, n_valid, residual0, "the direct alignment is singular (no floor texture)")
-            theta += delta
-            if np.all(np.abs(delta[:4]) < params.step_tol):
+            theta[:npar] += delta
+            if np.all(np.abs(delta[:4]) < params.step_tol) and (not lifted or abs(delta[6]) < params.step_tol):
                 converged = True
                 break
     ref_T_curr = se2(float(theta[0]), float(theta[1]), float(theta[2]))
@@ -430,7 +467,9 @@ def align_floor(
             f"the direct floor alignment is too uncertain (sigma x {1e3 * sig[0]:.1f} mm, y {1e3 * sig[1]:.1f} mm, "
             f"pitch {1e3 * sig[3]:.2f} mrad): too little floor texture"
         )
-    return DirectFit(ref_T_curr, float(theta[3]), cov, n_valid, inlier_ratio, scale, residual0, converged, reason)
+    return DirectFit(
+        ref_T_curr, float(theta[3]), cov, n_valid, inlier_ratio, scale, residual0, converged, reason, float(theta[6])
+    )
 
 
 def forward_backward(

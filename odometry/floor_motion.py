@@ -90,6 +90,24 @@ class FloorParams(BaseModel):
         description="prior sigma of the pitch change between frames, rad (regularises a band that cannot tell "
         "pitch from forward motion)",
     )
+    estimate_lift: bool = Field(
+        default=False,
+        description="with estimate_pitch, also estimate the current camera's height change on the base (the seat's "
+        "bob, up to ~15 mm): a 5-DOF refinement (x, y, yaw, pitch, lift). A bob the model lacks is absorbed by the "
+        "pitch, which is then wrong by several mrad over the sweep's baselines (train, session 6)",
+    )
+    lift_step_sigma: float = Field(
+        default=0.005,
+        gt=0,
+        description="prior sigma of the camera's height change between frames (or against the predicted height), m",
+    )
+    lift_sigma: float = Field(
+        default=0.01,
+        gt=0,
+        description="prior sigma of the camera's height above its mounting height, m (a seat bobs by up to ~15 mm "
+        "about it): keeps a lift that the floor band cannot tell from forward motion (a level camera whose floor "
+        "starts far away) from drifting",
+    )
     gate_sigmas: float = Field(
         default=3.5,
         gt=0,
@@ -124,6 +142,9 @@ class PlanarMotion:
     pitch : float
         The current camera's pitch about the base's y axis relative to the mounting, rad (0 unless
         ``FloorParams.estimate_pitch``); see :func:`pitched_base_T_cam`.
+    lift : float
+        The current camera's height above its mounting height, m (the previous one's unless
+        ``FloorParams.estimate_lift``); see :func:`pitched_base_T_cam`.
     """
 
     prev_T_curr: FloatArray
@@ -131,6 +152,7 @@ class PlanarMotion:
     inliers: BoolArray
     rms_px: float
     pitch: float = 0.0
+    lift: float = 0.0
 
 
 def kabsch_2d(src: FloatArray, dst: FloatArray, w: FloatArray | None = None) -> FloatArray:
@@ -227,8 +249,10 @@ def _floor_correspondences(
     """Indices (n,) of matches on the floor within ``max_range`` in both frames, their floor points (n, 2) in the
     current base (``a``) and in the previous base (``b``), metres (``base_T_curr_cam``: the current camera's
     mounting when it differs from the previous one's ``base_T_cam``)."""
-    P_prev, ok_p = ground_points(camera, base_T_cam, prev_uv)
-    P_curr, ok_c = ground_points(camera, base_T_cam if base_T_curr_cam is None else base_T_curr_cam, curr_uv)
+    P_prev, ok_p = ground_points(camera, base_T_cam, prev_uv, check=False)
+    P_curr, ok_c = ground_points(
+        camera, base_T_cam if base_T_curr_cam is None else base_T_curr_cam, curr_uv, check=False
+    )
     ok = ok_p & ok_c
     ok[ok] &= (np.hypot(P_prev[ok, 0], P_prev[ok, 1]) < max_range) & (
         np.hypot(P_curr[ok, 0], P_curr[ok, 1]) < max_range
@@ -296,41 +320,53 @@ def _refine_kabsch(
     return T, r2, inl
 
 
-def pitched_base_T_cam(base_T_cam: FloatArray, pitch: float) -> FloatArray:
+def pitched_base_T_cam(base_T_cam: FloatArray, pitch: float, lift: float = 0.0) -> FloatArray:
     """The camera pose (4, 4) in the base when the camera (with its mount) pitches by ``pitch`` rad about the
-    base's y axis: ``base_T_cam(p) = [R_y(p) | 0] base_T_cam`` (a nodding seat or suspension)."""
-    if pitch == 0.0:
+    base's y axis and rises by ``lift`` m: ``base_T_cam(p, l) = [R_y(p) | (0, 0, l)] base_T_cam`` (a nodding and
+    bobbing seat or suspension)."""
+    if pitch == 0.0 and lift == 0.0:
         return base_T_cam
-    return np.asarray(make_transform(rot_y(pitch), np.zeros(3)) @ base_T_cam, dtype=np.float64)
+    return np.asarray(make_transform(rot_y(pitch), np.array([0.0, 0.0, lift])) @ base_T_cam, dtype=np.float64)
 
 
 class _PitchedFloorModel:
-    """Image residuals of floor matches under a planar motion and the current camera's pitch.
+    """Image residuals of floor matches under a planar motion and the current camera's pitch (and lift).
 
-    theta = (x, y, yaw, p): ``prev_T_curr = se2(x, y, yaw)`` and the current camera pitched by ``p``
-    (:func:`pitched_base_T_cam`); the previous camera's pitch is fixed. A current pixel's ray meets the floor
-    at ``a(p)`` (current base), moves to ``b = R(yaw) a + t`` (previous base) and is projected into the
-    previous image; the residual is that projection minus the previous pixel.
+    theta = (x, y, yaw, p) or (x, y, yaw, p, l): ``prev_T_curr = se2(x, y, yaw)`` and the current camera pitched by
+    ``p`` and lifted by ``l`` (:func:`pitched_base_T_cam`; l = ``lift_curr`` when theta has 4 entries); the previous
+    camera's pitch and lift are fixed. A current pixel's ray meets the floor at ``a(p, l)`` (current base), moves to
+    ``b = R(yaw) a + t`` (previous base) and is projected into the previous image; the residual is that projection
+    minus the previous pixel.
     """
 
     def __init__(
-        self, camera: PinholeCamera, base_T_cam: FloatArray, pitch_prev: float, prev_uv: FloatArray, curr_uv: FloatArray
+        self,
+        camera: PinholeCamera,
+        base_T_cam: FloatArray,
+        pitch_prev: float,
+        prev_uv: FloatArray,
+        curr_uv: FloatArray,
+        lift_prev: float = 0.0,
+        lift_curr: float = 0.0,
     ) -> None:
         self.K = camera.K
         self.rays = camera.rays(curr_uv)  # (n, 3), z = 1
         self.R0 = base_T_cam[:3, :3]
         self.t0 = base_T_cam[:3, 3]
-        prev = pitched_base_T_cam(base_T_cam, pitch_prev)
+        self.lift_curr = lift_curr
+        prev = pitched_base_T_cam(base_T_cam, pitch_prev, lift_prev)
         self.Rp, self.tp = prev[:3, :3], prev[:3, 3]
         self.prev_uv = prev_uv
 
     def _project(self, theta: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(residuals (n, 2) px, floor points a (n, 2) in the current base, camera points X (n, 3) in the previous
         camera) at ``theta``; NaN where a ray misses the floor."""
-        x, y, yaw, p = (float(v) for v in theta)
+        x, y, yaw, p = (float(v) for v in theta[:4])
+        lift = float(theta[4]) if len(theta) > 4 else self.lift_curr
         Ry = rot_y(p)
         d = self.rays @ (Ry @ self.R0).T
-        o = Ry @ self.t0
+        # current camera centre in the current base: R_y(p) t0 + (0, 0, l)
+        o = Ry @ self.t0 + np.array([0.0, 0.0, lift])
         with np.errstate(divide="ignore", invalid="ignore"):
             # o_z + s d_z = 0 ; floor point a = o + s d (current base)
             s = np.where(d[:, 2] < -1e-12, -o[2] / d[:, 2], np.nan)
@@ -348,7 +384,8 @@ class _PitchedFloorModel:
         return self._project(theta)[0]
 
     def linearise(self, theta: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """(residuals (n, 2), Jacobian (n, 2, 4)) at ``theta``: analytic in x, y, yaw, a forward difference in p.
+        """(residuals (n, 2), Jacobian (n, 2, len(theta))) at ``theta``: analytic in x, y, yaw, forward differences
+        in p (and l).
 
         uv = (fx X0 / X2 + cx, fy X1 / X2 + cy), X = R_prev^T (b - t_prev), db/dx = e1, db/dy = e2,
         db/dyaw = (-sin(yaw) a0 - cos(yaw) a1, cos(yaw) a0 - sin(yaw) a1, 0).
@@ -370,11 +407,12 @@ class _PitchedFloorModel:
         db[:, 0, 2] = -sn * a[:, 0] - c * a[:, 1]
         db[:, 1, 2] = c * a[:, 0] - sn * a[:, 1]
         # dX/db = R_prev^T
-        J = np.empty((len(X), 2, 4))
+        J = np.empty((len(X), 2, len(theta)))
         J[..., :3] = P @ (self.Rp.T @ db)
-        t = theta.copy()
-        t[3] += 1e-6
-        J[..., 3] = (self.residuals(t) - r) / 1e-6
+        for j in range(3, len(theta)):
+            t = theta.copy()
+            t[j] += 1e-6
+            J[..., j] = (self.residuals(t) - r) / 1e-6
         return r, J
 
 
@@ -388,38 +426,53 @@ def _refine_pitched(
     params: FloorParams,
     loose_threshold: float,
     pitch_init: float | None = None,
-) -> tuple[FloatArray, float, FloatArray, BoolArray, FloatArray] | None:
-    """4-DOF Gauss-Newton (x, y, yaw, pitch) from the RANSAC winner ``T0`` (3, 3) and ``pitch_prev``.
+    lift_prev: float = 0.0,
+    lift_init: float | None = None,
+) -> tuple[FloatArray, float, float, float, FloatArray, BoolArray, FloatArray] | None:
+    """4-DOF Gauss-Newton (x, y, yaw, pitch), 5-DOF with ``params.estimate_lift`` (+ lift), from the RANSAC winner
+    ``T0`` (3, 3), ``pitch_prev`` and ``lift_prev``.
 
     The first rounds use the matches within ``loose_threshold`` px of ``T0`` (which allowed for the pitch
     step), the later ones the matches within ``params.ransac_threshold`` of the current estimate. Whitened
-    least squares: image residuals / pixel_sigma and the pitch-step prior (p - p_0) / pitch_step_sigma, p_0 =
-    ``pitch_init`` (the current camera's predicted pitch; default ``pitch_prev``).
+    least squares: image residuals / pixel_sigma, the pitch-step prior (p - p_0) / pitch_step_sigma, p_0 =
+    ``pitch_init`` (the current camera's predicted pitch; default ``pitch_prev``), and with the lift the
+    lift-step prior (l - l_0) / lift_step_sigma, l_0 = ``lift_init`` (default ``lift_prev``), and l / lift_sigma.
 
-    Returns (T (3, 3), pitch, squared residuals (n,), inliers (n,), covariance (3, 3) of (x, y, yaw) as a
-    right perturbation), or None when fewer than ``min_inliers`` matches support it.
+    Returns (T (3, 3), pitch, lift, lift sigma (m; nan without the lift), squared residuals (n,), inliers (n,),
+    covariance (3, 3) of (x, y, yaw) as a right perturbation), or None when fewer than ``min_inliers`` matches
+    support it.
     """
-    model = _PitchedFloorModel(camera, base_T_cam, pitch_prev, uv_prev, uv_curr)
     p0 = pitch_prev if pitch_init is None else pitch_init
-    theta = np.array([*se2_params(T0), p0], dtype=np.float64)
+    l0 = lift_prev if lift_init is None else lift_init
+    model = _PitchedFloorModel(camera, base_T_cam, pitch_prev, uv_prev, uv_curr, lift_prev, l0)
+    k = 5 if params.estimate_lift else 4
+    theta = np.array([*se2_params(T0), p0, l0][:k], dtype=np.float64)
+    # prior rows on the pitch step (p - p_0) / sigma_p, the lift step (l - l_0) / sigma_l and the lift itself
+    # (l - 0) / sigma_L (the bob is zero-mean on the mounting)
+    rows = [(3, p0, params.pitch_step_sigma)]
+    if k == 5:
+        rows += [(4, l0, params.lift_step_sigma), (4, 0.0, params.lift_sigma)]
+    jprior = np.zeros((len(rows), k))
+    for i, (j, _, sg) in enumerate(rows):
+        jprior[i, j] = 1.0 / sg
+    prior_col = np.array([j for j, _, _ in rows])
+    centre = np.array([c for _, c, _ in rows])
+    prior_sigma = np.array([sg for _, _, sg in rows])
     r = model.residuals(theta)
     e2 = np.sum(r * r, axis=1)
     active = np.nan_to_num(e2, nan=np.inf) < loose_threshold**2
     thr2 = params.ransac_threshold**2
     sig = params.pixel_sigma
-    info = np.eye(4)
     for it in range(3):
         if active.sum() < params.min_inliers:
             return None
         r, J = model.linearise(theta)
-        Ja = J[active].reshape(-1, 4) / sig
+        Ja = J[active].reshape(-1, k) / sig
         ra = r[active].reshape(-1) / sig
-        # prior row on the pitch step: (p - p_0) / sigma_step
-        jp = np.array([0.0, 0.0, 0.0, 1.0 / params.pitch_step_sigma])
-        rp = (theta[3] - p0) / params.pitch_step_sigma
-        # normal equations: (J^T J + jp jp^T) delta = -(J^T r + jp rp)
-        info = Ja.T @ Ja + np.outer(jp, jp)
-        g = Ja.T @ ra + jp * rp
+        rp = (theta[prior_col] - centre) / prior_sigma
+        # normal equations: (J^T J + Jp^T Jp) delta = -(J^T r + Jp^T rp)
+        info = Ja.T @ Ja + jprior.T @ jprior
+        g = Ja.T @ ra + jprior.T @ rp
         try:
             delta = -np.linalg.solve(info, g)
         except np.linalg.LinAlgError:
@@ -433,16 +486,17 @@ def _refine_pitched(
     if inl.sum() < params.min_inliers or not np.all(np.isfinite(theta)):
         return None
     r, J = model.linearise(theta)
-    Ja = J[inl].reshape(-1, 4) / sig
-    jp = np.array([0.0, 0.0, 0.0, 1.0 / params.pitch_step_sigma])
-    info = Ja.T @ Ja + np.outer(jp, jp)
-    cov4 = np.linalg.inv(info + 1e-12 * np.eye(4))
+    Ja = J[inl].reshape(-1, k) / sig
+    info = Ja.T @ Ja + jprior.T @ jprior
+    covk = np.linalg.inv(info + 1e-12 * np.eye(k))
     T = se2(float(theta[0]), float(theta[1]), float(theta[2]))
     # global (x, y, yaw) perturbation -> right perturbation: xi = (R^T dt, dyaw)
     A = np.eye(3)
     A[:2, :2] = T[:2, :2].T
-    cov = A @ cov4[:3, :3] @ A.T
-    return T, float(theta[3]), e2, inl, np.asarray(0.5 * (cov + cov.T), dtype=np.float64)
+    cov = A @ covk[:3, :3] @ A.T
+    lift = float(theta[4]) if k == 5 else l0
+    lift_sigma = float(np.sqrt(covk[4, 4])) if k == 5 else float("nan")
+    return T, float(theta[3]), lift, lift_sigma, e2, inl, np.asarray(0.5 * (cov + cov.T), dtype=np.float64)
 
 
 def _msac_scores(
@@ -494,6 +548,8 @@ def fit_floor_motion(
     flow_scale_px: float | None = None,
     pitch_prev: float = 0.0,
     pitch_curr: float | None = None,
+    lift_prev: float = 0.0,
+    lift_curr: float | None = None,
 ) -> FloorFit:
     """Metric planar motion from pixel matches on the floor, or the reason there is none.
 
@@ -531,6 +587,12 @@ def fit_floor_motion(
         The current camera's predicted pitch (rad; default ``pitch_prev``): the RANSAC places the current camera
         there and the pitch-step prior is centred on it (a wide baseline, e.g. to an anchor frame, spans a
         nod's whole swing).
+    lift_prev : float
+        The previous camera's height above its mounting height, m (:func:`pitched_base_T_cam`); with
+        ``params.estimate_pitch`` and ``params.estimate_lift`` the fit also estimates the current camera's
+        (``PlanarMotion.lift``).
+    lift_curr : float, optional
+        The current camera's predicted lift (m; default ``lift_prev``), as ``pitch_curr``.
     """
     need = params.min_inliers
     if len(prev_uv) < need:
@@ -538,9 +600,15 @@ def fit_floor_motion(
     # without pitch estimation both cameras sit at the mounting; with it, the RANSAC takes the current camera at
     # the previous one's pitch and allows the pitch step in its inlier distance (the refinement estimates it)
     pitch_prev = pitch_prev if params.estimate_pitch else 0.0
-    bTc = pitched_base_T_cam(np.asarray(base_T_cam, dtype=np.float64), pitch_prev)
+    lift_prev = lift_prev if params.estimate_pitch else 0.0
+    bTc = pitched_base_T_cam(np.asarray(base_T_cam, dtype=np.float64), pitch_prev, lift_prev)
     p_curr = pitch_prev if pitch_curr is None or not params.estimate_pitch else pitch_curr
-    bTc_curr = bTc if p_curr == pitch_prev else pitched_base_T_cam(np.asarray(base_T_cam, np.float64), p_curr)
+    l_curr = lift_prev if lift_curr is None or not params.estimate_pitch else lift_curr
+    bTc_curr = (
+        bTc
+        if p_curr == pitch_prev and l_curr == lift_prev
+        else pitched_base_T_cam(np.asarray(base_T_cam, np.float64), p_curr, l_curr)
+    )
     idx, a, b = _floor_correspondences(camera, bTc, prev_uv, curr_uv, params.max_range, bTc_curr)
     n = idx.size
     if n < need:
@@ -583,7 +651,7 @@ def fit_floor_motion(
         return FloorFit(None, reason, gated_out=gated, floor_points=n)
     T0 = T
     T, r2, inl = _refine_kabsch(T0, a, b, uv_prev, H, strict, prediction)
-    pitch = p_curr
+    pitch, lift = p_curr, l_curr
     cov: FloatArray | None = None
     if params.estimate_pitch:
         pitched = _refine_pitched(
@@ -596,14 +664,16 @@ def fit_floor_motion(
             strict,
             params.ransac_threshold,
             p_curr,
+            lift_prev,
+            l_curr,
         )
         # the 4-DOF fit replaces the planar one when it explains at least as many matches and stays in the gate
         if (
             pitched is not None
-            and pitched[3].sum() >= inl.sum()
+            and pitched[5].sum() >= inl.sum()
             and _gate_cost(np.array([se2_params(pitched[0])]), prediction)[0] <= params.gate_sigmas**2
         ):
-            T, pitch, r2, inl, cov = pitched
+            T, pitch, lift, _, r2, inl, cov = pitched
     params = strict
     if inl.sum() < params.min_inliers:
         return FloorFit(
@@ -621,7 +691,9 @@ def fit_floor_motion(
     rms = float(np.sqrt(np.mean(r2[inl]))) if inl.any() else float("nan")
     full = np.zeros(len(prev_uv), bool)
     full[idx[inl]] = True
-    return FloorFit(PlanarMotion(prev_T_curr=T, covariance=cov, inliers=full, rms_px=rms, pitch=pitch), floor_points=n)
+    return FloorFit(
+        PlanarMotion(prev_T_curr=T, covariance=cov, inliers=full, rms_px=rms, pitch=pitch, lift=lift), floor_points=n
+    )
 
 
 def floor_reprojection_errors(
@@ -632,14 +704,16 @@ def floor_reprojection_errors(
     curr_uv: FloatArray,
     pitch_prev: float = 0.0,
     pitch_curr: float = 0.0,
+    lift_prev: float = 0.0,
+    lift_curr: float = 0.0,
 ) -> FloatArray:
     """Image distance (N,) px between each previous pixel and its current pixel's floor point moved by
     ``prev_T_curr`` (3, 3) and projected; NaN where a ray misses the floor. The cameras may be pitched
-    (rad, :func:`pitched_base_T_cam`)."""
-    P_curr, ok = ground_points(camera, pitched_base_T_cam(base_T_cam, pitch_curr), curr_uv)
+    (rad) and lifted (m, :func:`pitched_base_T_cam`)."""
+    P_curr, ok = ground_points(camera, pitched_base_T_cam(base_T_cam, pitch_curr, lift_curr), curr_uv, check=False)
     out = np.full(len(curr_uv), np.nan)
     if ok.any():
-        H = floor_homography(camera, pitched_base_T_cam(base_T_cam, pitch_prev), check=False)
+        H = floor_homography(camera, pitched_base_T_cam(base_T_cam, pitch_prev, lift_prev), check=False)
         out[ok] = np.sqrt(_residuals2(H, prev_T_curr, P_curr[ok, :2], prev_uv[ok]))
     return out
 

@@ -100,9 +100,10 @@ log = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
 
 
-def _pitch_transform(pitch: float) -> FloatArray:
-    """(4, 4) rotation about the base's y axis by ``pitch`` rad (the camera's nod on the base)."""
-    return np.asarray(make_transform(rot_y(pitch), np.zeros(3)), dtype=np.float64)
+def _pitch_transform(pitch: float, lift: float = 0.0) -> FloatArray:
+    """(4, 4) rotation about the base's y axis by ``pitch`` rad and rise by ``lift`` m (the camera's nod and bob on
+    the base): ``[R_y(pitch) | (0, 0, lift)]``."""
+    return np.asarray(make_transform(rot_y(pitch), np.array([0.0, 0.0, lift])), dtype=np.float64)
 
 
 class VisualOdometryConfig(FeatureParams):
@@ -162,6 +163,29 @@ class VisualOdometryConfig(FeatureParams):
         default=True,
         description="estimate the camera's pitch in every frame (suspension nod, bumps) with the planar motion "
         "(FloorParams.estimate_pitch); the pitch is relative to mounting.yaml and decays to it with pitch_memory",
+    )
+    estimate_lift: bool = Field(
+        default=False,
+        description="with estimate_pitch, also estimate the camera's height change on the base in every frame (the "
+        "seat's bob; FloorParams.estimate_lift), measured against the anchor as the pitch is; it decays to the "
+        "mounting's height with pitch_memory and is reported in odom_T_base's z",
+    )
+    lift_sigma: float = Field(
+        default=0.01,
+        gt=0,
+        description="prior sigma of the camera's height above the mounting's in each floor fit, m "
+        "(FloorParams.lift_sigma)",
+    )
+    lift_step_sigma: float = Field(
+        default=0.005,
+        gt=0,
+        description="prior sigma of its change against the prediction, m (FloorParams.lift_step_sigma)",
+    )
+    lift_max: float = Field(
+        default=0.04,
+        gt=0,
+        description="a fit whose camera is farther than this above or below the mounting height (m) is not valid "
+        "(with estimate_lift): a seat bobs by up to ~15 mm",
     )
     pitch_max: float = Field(
         default=0.026,
@@ -269,11 +293,20 @@ class VisualOdometry:
                 "max_range": self.band.max_range,
                 "flow_relative_threshold": 0.0,
                 "estimate_pitch": config.estimate_pitch,
+                "estimate_lift": config.estimate_pitch and config.estimate_lift,
+                "lift_sigma": config.lift_sigma,
+                "lift_step_sigma": config.lift_step_sigma,
             }
         )
         #: while bootstrapping (no predicted warp yet) the inlier distance follows the observed motion
         self.bootstrap_floor_params: FloorParams = config.floor.model_copy(
-            update={"max_range": self.band.max_range, "estimate_pitch": config.estimate_pitch}
+            update={
+                "max_range": self.band.max_range,
+                "estimate_pitch": config.estimate_pitch,
+                "estimate_lift": config.estimate_pitch and config.estimate_lift,
+                "lift_sigma": config.lift_sigma,
+                "lift_step_sigma": config.lift_step_sigma,
+            }
         )
         if self.band.rows == 0:
             log.warning(
@@ -297,6 +330,13 @@ class VisualOdometry:
         if window != config.klt_window:
             self.config = config = config.model_copy(update={"klt_window": window})
         self.front = make_front_end(config)
+        #: the direct alignment fits the lift when the VO estimates it
+        self._direct_params = config.direct.model_copy(
+            update={
+                "estimate_lift": config.estimate_pitch and config.estimate_lift,
+                "lift_sigma": config.lift_sigma,
+            }
+        )
         self.back = PlanarSmoother(config)
         self._undistorter = Undistorter(camera)
         self._wheel_t: list[float] = []
@@ -320,6 +360,8 @@ class VisualOdometry:
         self._prev_anchored_stamp = 0.0
         self._anchor: Anchor | None = None
         self._pitch_mean = 0.0  # rad, running mean (anchor.pitch_memory) of the anchored pitch since the last anchor
+        self._lift = 0.0  # m, the last frame's camera height above the mounting's (estimate_lift)
+        self._lift_mean = 0.0  # m, running mean of the anchored lift since the last anchor
         self._prev_gray: NDArray[np.uint8] | None = None  # the previous frame's image (direct alignment)
         self._pitch_calibration = PitchCalibration(self.config.direct)  # the direct fits' calibrated pitch sigma
         self._anchor_pyramid: tuple[int, list[NDArray[np.float32]]] | None = None  # (anchor index, its pyramid)
@@ -401,7 +443,7 @@ class VisualOdometry:
         cfg = self.config
         if prediction is None or not cfg.klt_predict_warp or not self.back.has_increments or self.band.rows == 0:
             return None
-        Hf = floor_homography(self.camera, pitched_base_T_cam(self.base_T_cam, self._pitch), check=False)
+        Hf = floor_homography(self.camera, pitched_base_T_cam(self.base_T_cam, self._pitch, self._lift), check=False)
         H = np.asarray(Hf @ np.linalg.inv(prediction) @ np.linalg.inv(Hf), dtype=np.float64)
         H = H / H[2, 2]
         return H if self._window_deformation_px(H) >= cfg.klt_warp_min_deformation else None
@@ -482,6 +524,7 @@ class VisualOdometry:
             prediction if warm else None,
             weights,
             pitch_prev=self._pitch,
+            lift_prev=self._lift,
         )
         # image noise (sensor noise, JPEG, a dark or faint floor) spreads the tracks of a correct motion beyond the
         # inlier distance: wider ones are tried in turn, each with a proportionally larger pixel sigma (covariance)
@@ -508,6 +551,7 @@ class VisualOdometry:
                 prediction if warm else None,
                 weights,
                 pitch_prev=self._pitch,
+                lift_prev=self._lift,
             )
             if retry.motion is not None or retry.gated_out:
                 fit = retry
@@ -516,7 +560,16 @@ class VisualOdometry:
         self._gated_run = self._gated_run + 1 if fit.gated_out else 0
         if fit.gated_out and self._gated_run >= cfg.gate_release:
             free = fit_floor_motion(
-                self.camera, self.base_T_cam, prev_uv, curr_uv, params, self._rng, None, weights, pitch_prev=self._pitch
+                self.camera,
+                self.base_T_cam,
+                prev_uv,
+                curr_uv,
+                params,
+                self._rng,
+                None,
+                weights,
+                pitch_prev=self._pitch,
+                lift_prev=self._lift,
             )
             if free.motion is not None:
                 self._gated_run = 0
@@ -550,7 +603,19 @@ class VisualOdometry:
         cur = image_pyramid(self._undistorter.image(gray), n)
         P, C = prediction
         cam = self._undistorter.camera
-        df = align_floor(ref, cur, self.mask, cam, self.base_T_cam, self._pitch, P, self._pitch, dp)
+        df = align_floor(
+            ref,
+            cur,
+            self.mask,
+            cam,
+            self.base_T_cam,
+            self._pitch,
+            P,
+            self._pitch,
+            self._direct_params,
+            self._lift,
+            self._lift,
+        )
         if dp.forward_backward:
             df, miss = forward_backward(df, ref, cur, self.mask, cam, self.base_T_cam, self._pitch, P, dp)
             df = self._pitch_calibration.check(df, miss)
@@ -565,7 +630,7 @@ class VisualOdometry:
         # inside the gate: d^T (C + Cov) ^-1 d <= gate_sigmas^2
         if warm and float(d @ np.linalg.solve(C + cov3, d)) > cfg.floor.gate_sigmas**2:
             return None, df
-        motion = PlanarMotion(df.ref_T_curr, cov3, np.zeros(0, dtype=bool), df.residual, df.pitch)
+        motion = PlanarMotion(df.ref_T_curr, cov3, np.zeros(0, dtype=bool), df.residual, df.pitch, df.lift)
         return FloorFit(motion), df
 
     def _direct_to_anchor(self, a: Anchor, gray: NDArray[np.uint8], pred: FloatArray) -> PlanarMotion | None:
@@ -585,7 +650,9 @@ class VisualOdometry:
             a.pitch,
             pred,
             self._pitch,
-            dp,
+            self._direct_params,
+            a.lift,
+            self._lift,
         )
         if dp.forward_backward:
             df, miss = forward_backward(
@@ -602,7 +669,9 @@ class VisualOdometry:
             df = self._pitch_calibration.check(df, miss)
         if not df.ok:
             return None
-        return PlanarMotion(df.ref_T_curr, df.covariance[:3, :3], np.zeros(0, dtype=bool), df.residual, df.pitch)
+        return PlanarMotion(
+            df.ref_T_curr, df.covariance[:3, :3], np.zeros(0, dtype=bool), df.residual, df.pitch, df.lift
+        )
 
     def _disagreement_px(self, D: FloatArray, fit: FloorFit, prev_uv: FloatArray, curr_uv: FloatArray) -> float:
         """Median image residual (px) of the fit's floor inliers under the smoothed increment ``D`` (3, 3)."""
@@ -610,7 +679,15 @@ class VisualOdometry:
             return 0.0
         inl = fit.motion.inliers
         err = floor_reprojection_errors(
-            self.camera, self.base_T_cam, D, prev_uv[inl], curr_uv[inl], self._pitch, fit.motion.pitch
+            self.camera,
+            self.base_T_cam,
+            D,
+            prev_uv[inl],
+            curr_uv[inl],
+            self._pitch,
+            fit.motion.pitch,
+            self._lift,
+            fit.motion.lift,
         )
         return float(np.nanmedian(err)) if np.isfinite(err).any() else 0.0
 
@@ -635,6 +712,11 @@ class VisualOdometry:
                 f"the floor fit needs the camera pitched {np.degrees(fit.motion.pitch):+.2f} deg off the mounting "
                 f"(limit {np.degrees(cfg.pitch_max):.2f} deg): the floor model does not fit these tracks (wrong "
                 "intrinsics or mounting, reflections, another plane)"
+            )
+        if abs(fit.motion.lift) > cfg.lift_max:
+            return (
+                f"the floor fit needs the camera {1e3 * fit.motion.lift:+.0f} mm off the mounting height (limit "
+                f"{1e3 * cfg.lift_max:.0f} mm): the floor model does not fit these tracks"
             )
         inl = fit.motion.inliers
         moved = float(np.median(np.hypot(*(curr_uv[inl] - prev_uv[inl]).T))) if inl.any() else 0.0
@@ -709,6 +791,7 @@ class VisualOdometry:
                 self.config.klt_window,
                 self.config.klt_levels,
                 self._rng,
+                predicted_lift=self._lift,
             )
             m = af.fit.motion
             info["anchor_tracked"] = float(af.tracked)
@@ -731,9 +814,11 @@ class VisualOdometry:
                     return planar, reason or why + f"{np.degrees(d[2]):+.2f} deg", info
                 planar = a.odom_T_planar @ se3_from_se2(m.prev_T_curr)
                 self._pitch = m.pitch
-                # mean <- mean + (dt / tau) (p - mean): the seat's nod is zero-mean on the mounting
+                self._lift = m.lift
+                # mean <- mean + (dt / tau) (p - mean): the seat's nod (and bob) is zero-mean on the mounting
                 k = min(1.0, (frame.stamp - self._prev_anchored_stamp) / ap.pitch_memory)
                 self._pitch_mean += k * (m.pitch - self._pitch_mean)
+                self._lift_mean += k * (m.lift - self._lift_mean)
                 self._prev_anchored_stamp = frame.stamp
                 reason = ""
                 info[INFO_ANCHORED] = 1.0
@@ -749,6 +834,8 @@ class VisualOdometry:
                 info["pitch_correction_mrad"] = -1e3 * self._pitch_mean
                 self._pitch -= self._pitch_mean
                 self._pitch_mean = 0.0
+                self._lift -= self._lift_mean
+                self._lift_mean = 0.0
             self._anchor = make_anchor(
                 frame.index,
                 frame.gray,
@@ -758,10 +845,11 @@ class VisualOdometry:
                 ap,
                 self.config.klt_quality,
                 self.config.klt_min_distance,
+                self._lift,
             )
             if self._anchor is None and self.config.direct.enabled and self.config.direct.anchor:
                 # too few corners for the anchor's feature fit: the direct alignment needs none
-                self._anchor = Anchor(frame.index, frame.gray, np.zeros((0, 2)), planar.copy(), self._pitch)
+                self._anchor = Anchor(frame.index, frame.gray, np.zeros((0, 2)), planar.copy(), self._pitch, self._lift)
         return planar, reason, info
 
     def update(self, frame: Frame) -> MotionEstimate:
@@ -813,19 +901,25 @@ class VisualOdometry:
             self._last_measured_stamp = frame.stamp
         disagreement = 0.0 if meas is None or by_direct else self._disagreement_px(D, fit, prev_uv, curr_uv)
         # the pitch estimate decays to the mounting's: p <- p_meas exp(-dt / tau) (or the old p without a fit)
-        pitch_prev = self._pitch
+        pitch_prev, lift_prev = self._pitch, self._lift
         self._pitch = (self._pitch if meas is None else meas.pitch) * float(np.exp(-dt / cfg.pitch_memory))
+        # the lift likewise: l <- l_meas exp(-dt / tau) (0 without estimate_lift)
+        self._lift = (self._lift if meas is None else meas.lift) * float(np.exp(-dt / cfg.pitch_memory))
         # the base pose carries the camera's pitch, as a 6-DOF ground truth does (odom_T_cam = odom_T_base base_T_cam):
-        # prev_T_curr = R_y(p_prev)^-1 D R_y(p_curr) ; odom_T_curr = odom_T_prev prev_T_curr
+        # prev_T_curr = N(p_prev, l_prev)^-1 D N(p_curr, l_curr) with N(p, l) = [R_y(p) | (0, 0, l)] ;
+        # odom_T_curr = odom_T_prev prev_T_curr
         prev_planar = self._odom_T_planar
         planar = prev_planar @ se3_from_se2(D)
         reason = self._invalid_reason(fit, prev_uv, curr_uv, flow_px, disagreement)
         planar, reason, anchor_info = self._anchored(frame, planar, reason, flow_px)
         self._odom_T_planar = planar
         prev_T_curr = (
-            _pitch_transform(-pitch_prev) @ np.linalg.inv(prev_planar) @ planar @ _pitch_transform(self._pitch)
+            np.linalg.inv(_pitch_transform(pitch_prev, lift_prev))
+            @ np.linalg.inv(prev_planar)
+            @ planar
+            @ _pitch_transform(self._pitch, self._lift)
         )
-        self._odom_T_base = self._odom_T_planar @ _pitch_transform(self._pitch)
+        self._odom_T_base = self._odom_T_planar @ _pitch_transform(self._pitch, self._lift)
         info = {
             "floor_matches": float(len(prev_uv)),
             "floor_points": float(fit.floor_points),
@@ -836,6 +930,7 @@ class VisualOdometry:
             "reseeded": float(reseed),
             "wheel": float(wheel is not None),
             "pitch_deg": float(np.degrees(self._pitch)),
+            "lift_mm": 1e3 * self._lift,
             "inlier_distance_px": self._inlier_px,
             "direct": float(by_direct),
             **anchor_info,

@@ -221,9 +221,7 @@ def distortion_from_ros(model: str, D: ArrayLike) -> tuple[str, tuple[float, ...
             raise GeometryError("distortion_model: empty but distortion coefficients are given")
         return "plumb_bob", ()
     if m not in DISTORTION_MODELS:
-        raise GeometryError(
-            f"distortion_model: {m!r} is not supported; expected one of {', '.join(DISTORTION_MODELS)}"
-        )
+        raise GeometryError(f"distortion_model: {m!r} is not supported; expected one of {', '.join(DISTORTION_MODELS)}")
     if not any(abs(c) > 0 for c in coeffs):
         coeffs = ()
     PinholeCamera(1.0, 1.0, 0.0, 0.0, 1, 1, coeffs, m).check_distortion()
@@ -321,7 +319,9 @@ class Mounting:
         return cls.from_base_T_cam(make_transform(R, t), camera_frame)
 
 
-def ground_points(camera: PinholeCamera, base_T_cam: ArrayLike, uv: ArrayLike) -> tuple[FloatArray, NDArray[np.bool_]]:
+def ground_points(
+    camera: PinholeCamera, base_T_cam: ArrayLike, uv: ArrayLike, check: bool = True
+) -> tuple[FloatArray, NDArray[np.bool_]]:
     """Intersect pixel rays with the floor plane z = 0 of the base frame.
 
     Parameters
@@ -330,6 +330,9 @@ def ground_points(camera: PinholeCamera, base_T_cam: ArrayLike, uv: ArrayLike) -
     base_T_cam : array-like, shape (4, 4)
     uv : array-like, shape (N, 2)
         Undistorted pixel coordinates.
+    check : bool
+        Check that ``base_T_cam`` is a rigid transform (``False``: for callers whose transform is rigid by
+        construction, the VO's floor fits, where the check cost ~6 % of its CPU; session 6).
 
     Returns
     -------
@@ -338,7 +341,7 @@ def ground_points(camera: PinholeCamera, base_T_cam: ArrayLike, uv: ArrayLike) -
     valid : ndarray of bool, shape (N,)
         Rays that hit the floor in front of the camera (below the horizon).
     """
-    T = check_transform(base_T_cam, "base_T_cam")
+    T = check_transform(base_T_cam, "base_T_cam") if check else np.asarray(base_T_cam, dtype=np.float64)
     d = camera.rays(uv) @ T[:3, :3].T  # ray directions in base
     o = T[:3, 3]
     valid = d[:, 2] < -1e-12
@@ -459,7 +462,13 @@ def load_camera_info(path: str | Path) -> PinholeCamera:
     try:
         model, dist = distortion_from_ros(str(model_field or ""), raw_dist)
         return PinholeCamera(
-            fx=data[0], fy=data[4], cx=data[2], cy=data[5], width=width, height=height, dist=dist,
+            fx=data[0],
+            fy=data[4],
+            cx=data[2],
+            cy=data[5],
+            width=width,
+            height=height,
+            dist=dist,
             distortion_model=model,
         )
     except GeometryError as exc:
@@ -509,8 +518,9 @@ def parse_mounting(doc: object, source: str | Path) -> Mounting:
             extra = keys - MOUNTING_TRANSFORM_FIELDS
             if extra:
                 raise ConfigError(
-                    source, f"unknown field(s) {sorted(extra)} next to translation/rotation; "
-                    f"expected {sorted(MOUNTING_TRANSFORM_FIELDS)}"
+                    source,
+                    f"unknown field(s) {sorted(extra)} next to translation/rotation; "
+                    f"expected {sorted(MOUNTING_TRANSFORM_FIELDS)}",
                 )
             for k in ("translation", "rotation"):
                 if k not in doc:

@@ -178,3 +178,17 @@ def test_floor_homography_unchecked_equals_checked_and_the_check_still_refuses()
     bad = np.diag([2.0, 1.0, 1.0, 1.0])
     with pytest.raises(GeometryError, match="base_T_cam"):
         floor_homography(CAM, bad)
+
+
+def test_ground_points_unchecked_equals_checked_and_the_check_still_refuses() -> None:
+    rng = np.random.default_rng(6)
+    for _ in range(5):
+        base_T_cam = Mounting(height=float(rng.uniform(0.5, 1.5)), pitch=float(rng.uniform(0.05, 0.4))).base_T_cam
+        uv = np.column_stack([rng.uniform(0, 640, 50), rng.uniform(200, 480, 50)])
+        P0, ok0 = ground_points(CAM, base_T_cam, uv)
+        P1, ok1 = ground_points(CAM, base_T_cam, uv, check=False)
+        np.testing.assert_array_equal(P1, P0)
+        np.testing.assert_array_equal(ok1, ok0)
+        assert ok0.any()
+    with pytest.raises(GeometryError, match="base_T_cam"):
+        ground_points(CAM, np.diag([2.0, 1.0, 1.0, 1.0]), np.zeros((1, 2)))
