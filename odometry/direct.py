@@ -87,7 +87,9 @@ class DirectParams(BaseModel):
         default=False,
         description="also fit the current camera's height change on the base (the seat's bob), with the prior "
         "lift_sigma on its value; the VO sets it from its own estimate_lift. Without it a bob is absorbed by the "
-        "pitch, in both directions alike (a forward-backward check cannot see it; session 6)",
+        "pitch, in both directions alike (a forward-backward check cannot see it). With the direct alignment on, "
+        "train (14 scenes, session 6): drop F1 0.567 -> 0.526, false alarms 0.51 -> 1.26 % (carpet 1048 2.6 -> "
+        "8.5 %): the bob is not what makes the direct fits wrong there",
     )
     lift_sigma: float = Field(
         default=0.01, gt=0, description="prior sigma of the current camera's lift (m; with estimate_lift)"

@@ -47,6 +47,14 @@ by the backward alignment and its pitch sigma calibrated from the backward misse
 (:func:`~monohazard.odometry.direct.forward_backward`, :class:`~monohazard.odometry.direct.PitchCalibration`),
 and ``direct.min_sigma_pitch`` (0: off) floors the pitch sigma a direct measurement reports.
 
+Camera lift (``estimate_lift``, off by default): the floor fits (frame-to-frame, anchor, direct) also estimate
+the current camera's height change on the base (the seat's bob), with priors on its step
+(``lift_step_sigma``) and on its value (``lift_sigma``); it decays to the mounting height like the pitch, the
+anchor's running mean leaves it out like the pitch's, and ``odom_T_base = planar [R_y(p) | (0, 0, l)]``. On
+train (session 6) it halves the feature VO's relative pitch error where the seat bobs but lets a lower level
+in the floor band pass for a lifted camera (a plane ``D`` below the floor is the floor seen from ``D``
+higher): drop-off F1 with VO 0.513 -> 0.48-0.51 over the prior variants tried, so it stays off.
+
 What keeps it from standing still on cameras other than the rendered wheelchair's (a 416x128
 camera 1.65 m above a road, 1 m per frame): the floor band comes from the camera (``floor_band``);
 the prediction gate applies only once ``gate_after`` increments were measured, lapses after
@@ -168,7 +176,11 @@ class VisualOdometryConfig(FeatureParams):
         default=False,
         description="with estimate_pitch, also estimate the camera's height change on the base in every frame (the "
         "seat's bob; FloorParams.estimate_lift), measured against the anchor as the pitch is; it decays to the "
-        "mounting's height with pitch_memory and is reported in odom_T_base's z",
+        "mounting's height with pitch_memory and is reported in odom_T_base's z. Off: on train (the 14-scene VO "
+        "set, session 6) it halves the sweep references' relative pitch error where the seat bobs (1045 6.5 -> "
+        "2.6 mrad, 1006 5.9 -> 3.5) and the false alarms fall (0.11 -> 0.09 %), but a lower level in the floor "
+        "band passes for a lifted camera (platform 1013: R 0.30 -> 0.06) and the drop-off F1 falls 0.513 -> "
+        "0.503 (BENCHMARKS.md 'Visual odometry, session 6')",
     )
     lift_sigma: float = Field(
         default=0.01,
