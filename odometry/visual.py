@@ -114,6 +114,13 @@ def _pitch_transform(pitch: float, lift: float = 0.0) -> FloatArray:
     return np.asarray(make_transform(rot_y(pitch), np.array([0.0, 0.0, lift])), dtype=np.float64)
 
 
+def _inverse_pitch_transform(pitch: float, lift: float = 0.0) -> FloatArray:
+    """(4, 4) inverse of :func:`_pitch_transform`: ``[R_y(-pitch) | -R_y(-pitch) (0, 0, lift)]``."""
+    R = rot_y(-pitch)
+    t = np.zeros(3) if lift == 0.0 else -(R @ np.array([0.0, 0.0, lift]))
+    return np.asarray(make_transform(R, t), dtype=np.float64)
+
+
 class VisualOdometryConfig(FeatureParams):
     """GTSAM-smoothed planar visual odometry from floor features."""
 
@@ -926,7 +933,7 @@ class VisualOdometry:
         planar, reason, anchor_info = self._anchored(frame, planar, reason, flow_px)
         self._odom_T_planar = planar
         prev_T_curr = (
-            np.linalg.inv(_pitch_transform(pitch_prev, lift_prev))
+            _inverse_pitch_transform(pitch_prev, lift_prev)
             @ np.linalg.inv(prev_planar)
             @ planar
             @ _pitch_transform(self._pitch, self._lift)
