@@ -89,13 +89,82 @@ def behind_faces(
         solid &= certain
     if not np.any(below) or not np.any(solid):
         return np.zeros(height.shape, bool)
+    r_face = nearest_face_range(solid, rng, columns)
+    with np.errstate(invalid="ignore"):
+        # r0 >= min_q r_q
+        return np.asarray(below & (r_cross >= r_face), bool)
+
+
+def nearest_face_range(solid: BoolArray, rng: FloatArray, columns: int) -> NDArray[np.float32]:
+    """Per pixel of (rows, w), the least footprint range (m) of the ``solid`` readings at or above its row
+    within ``columns`` columns of it (inf: none).
+
+    ``min_q r_q`` over the readings ``q`` in columns ``u - columns .. u + columns`` and rows ``0 .. v``
+    (row 0 is the farthest floor of the region: at or above the pixel in the image).
+    """
     r_q = np.where(solid, rng, np.inf).astype(np.float32)
     if columns > 0:
         # nearest solid reading over the bearing neighbourhood: min over columns u - k .. u + k
         k = np.ones((1, 2 * columns + 1), np.uint8)
         r_q = np.asarray(cv2.erode(r_q, k, borderType=cv2.BORDER_CONSTANT, borderValue=np.inf), np.float32)
     # the nearest solid reading at or above each row of the column (rows grow toward the camera)
-    r_face = np.minimum.accumulate(r_q, axis=0)
+    return np.asarray(np.minimum.accumulate(r_q, axis=0), np.float32)
+
+
+def occluded_floor(
+    height: FloatArray,
+    rng: FloatArray,
+    *,
+    floor_tolerance: float,
+    max_height: float,
+    columns: int,
+    margin: float,
+) -> BoolArray:
+    """Floor readings whose ray meets a low face first: the foot of a wall read as floor beyond it.
+
+    A floor reading (``|h| <= floor_tolerance``) at footprint range ``r_f`` claims that its ray
+    reaches the floor there. A low solid reading ``q`` (``floor_tolerance < h_q < max_height``:
+    the lower part of something that stands on the floor, below the overhang band) in the same
+    bearing (within ``columns`` columns) and at or above the pixel's row, at footprint range
+    ``r_q``, contradicts it when
+
+        r_f >= r_q + margin
+
+    the floor pixel's ray is steeper than ``q``'s, so at range ``r_q`` it passes below ``q`` and
+    above the floor: it meets the face ``q`` lies on first. On the standard open_1 drive (no
+    furniture; the end wall 1.5-1.95 m ahead fills the bottom of the view) 5,074 floor readings
+    lay below the wall's band readings in their columns, all on the wall itself, 0.41-0.51 m
+    (q25-q75) beyond the band readings' footprints, with the wall's low readings 0.12-0.18 m
+    nearer than them (BENCHMARKS.md "Overhang, session 6"). Under a table top the rays pass
+    beneath the top with no low reading in front of the floor they reach.
+
+    Parameters
+    ----------
+    height, rng : ndarray, shape (rows, w)
+        Levelled heights (m) and footprint ranges (m); NaN where there is no reading.
+    floor_tolerance : float
+        Floor readings lie within this of the floor (m).
+    max_height : float
+        Low solid readings lie below this (m; the overhang band's lowest reading).
+    columns : int
+        Half-width (work columns) of the bearing neighbourhood of a low reading.
+    margin : float
+        How much nearer (m) a low reading must lie than the floor reading to occlude it.
+
+    Returns
+    -------
+    ndarray of bool, shape (rows, w)
+        The occluded floor readings.
+    """
+    if height.shape != rng.shape:
+        raise ValueError(f"occluded_floor: height {height.shape} and rng {rng.shape} must share a shape")
+    valid = np.isfinite(height) & np.isfinite(rng)
     with np.errstate(invalid="ignore"):
-        # r0 >= min_q r_q
-        return np.asarray(below & (r_cross >= r_face), bool)
+        floor = valid & (np.abs(height) <= floor_tolerance)
+        low = valid & (height > floor_tolerance) & (height < max_height)
+    if not np.any(floor) or not np.any(low):
+        return np.zeros(height.shape, bool)
+    r_face = nearest_face_range(low, rng, columns)
+    with np.errstate(invalid="ignore"):
+        # r_f >= min_q r_q + margin
+        return np.asarray(floor & (rng >= r_face + margin), bool)
