@@ -88,6 +88,13 @@ class MultiBaselineEvidenceConfig(BaseModel):
     max_footprint_sigma: float = Field(
         default=0.1, gt=0, le=5, description="band readings with a less certain footprint range are dropped (m)"
     )
+    band_footprint_sigma: float = Field(
+        default=0.0,
+        ge=0,
+        le=5,
+        description="the band readings' footprint-sigma limit (m; 0: max_footprint_sigma). The face test's"
+        " solid readings keep max_footprint_sigma",
+    )
     standing_margin: float = Field(
         default=0.12, ge=0, le=2, description="band reading counts if the floor below it is farther by this (m)"
     )
@@ -825,7 +832,10 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
                 config=ev.surfaces,
             )
 
-        is_band = band_readings(ev.max_footprint_sigma)
+        band_sigma = ev.band_footprint_sigma if ev.band_footprint_sigma > 0 else ev.max_footprint_sigma
+        is_band = band_readings(band_sigma)
+        # the readings only the relaxed limit admits need the floor beneath them floor_below_gap beyond (0: off)
+        relaxed = (sig_r > ev.max_footprint_sigma) if band_sigma > ev.max_footprint_sigma else None
         xy_fp = _odom_xy(o, Da, s_fp, odom_T_base)
         if ev.over_free_spare > 0:
             # a top seen above a cell (any band candidate, before the footprint and blob tests) spares the
@@ -834,7 +844,9 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             rows_c, cols_c, in_c = window.cell_of(xy_fp[cand])
             self.spare.mark(window, (rows_c * window.cols + cols_c)[in_c], ev.over_free_spare)
         # blobs: narrower than a table (a stool, a chair), or no floor seen beneath (a wall ahead): no overhang (0: off)
-        is_band = wide_band_readings(acc, is_band, z, r_fp, D, floor_tolerance=ev.floor_tolerance, config=ev.surfaces)
+        is_band = wide_band_readings(
+            acc, is_band, z, r_fp, D, floor_tolerance=ev.floor_tolerance, config=ev.surfaces, gap_applies=relaxed
+        )
         # below-floor rays: the floor is missing from the floor crossing s0 toward the footprint
         below = is_low & (z < -ev.floor_tolerance)
         low_xy = [xy_fp[is_low]]

@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from monohazard.cues.depth_surfaces import SupportMemory
+from monohazard.cues.sweep_faces import occluded_floor
 from monohazard.geometry.camera import PinholeCamera
 from monohazard.geometry.transforms import invert
 from monohazard.grids.height_filter import HeightFilter
@@ -108,6 +109,24 @@ class SweepSurfacesConfig(BaseModel):
         ge=0,
         le=10,
         description="footprint-grid blobs with std(height) / std(range) above this are a vertical face (0: off)",
+    )
+
+    floor_below_gap: float = Field(
+        default=0.0,
+        ge=0,
+        le=5,
+        description="band readings the gap applies to (the sweep: those only band_footprint_sigma admits) need"
+        " a floor reading below them at least this far beyond their footprint (m; 0: off)",
+    )
+    floor_below_occluded: bool = Field(
+        default=False,
+        description="floor readings behind a low face (cues/sweep_faces.occluded_floor) are no floor seen beneath",
+    )
+    occluder_margin: float = Field(
+        default=0.1, ge=0, le=2, description="a low reading this much nearer than a floor reading occludes it (m)"
+    )
+    occluder_columns: int = Field(
+        default=5, ge=0, le=20, description="half-width (work columns) of the bearing a low occluding reading covers"
     )
 
     @model_validator(mode="after")
@@ -495,6 +514,7 @@ def wide_band_readings(
     *,
     floor_tolerance: float,
     config: SweepSurfacesConfig,
+    gap_applies: BoolArray | None = None,
 ) -> BoolArray:
     """The band readings of blobs at least ``min_band_width`` wide with free floor seen beneath them.
 
@@ -509,6 +529,16 @@ def wide_band_readings(
       the view (a 1 m camera sees no floor nearer than 2.1 m) has none; a table top has the
       floor beneath it below its front edge, a wall shelf the wall's foot wherever that is in
       view (the per-reading test, ``floor_below``, loses a shelf's readings near the camera).
+      Two conditions on that floor reading, each off by default: with ``floor_below_occluded``
+      no low reading of a face may stand in front of it
+      (:func:`~monohazard.cues.sweep_faces.occluded_floor`), and with ``floor_below_gap`` each
+      of the readings ``gap_applies`` names needs a floor reading of its own below it, at least
+      that far beyond its footprint (``r_below >= r_fp + floor_below_gap``; per reading, not
+      only a blob share: they would ride along in a blob the others pass), and one without it
+      counts against its blob's share. An end wall 1.5-2 m ahead has its
+      foot read as floor 0.4-0.5 m beyond its band readings, with its lower part read at
+      0.1-0.3 m in front of that "floor"; a table top has the floor it hides 0.7-2.5 m beyond
+      (BENCHMARKS.md "Overhang, session 6").
 
     Parameters
     ----------
@@ -520,6 +550,10 @@ def wide_band_readings(
         Levelled heights (m) and footprint ranges (m).
     rays_base : ndarray, shape (rows, w, 3)
         Each region pixel's ray in the base frame.
+    gap_applies : ndarray of bool, shape (N,), optional
+        The band readings ``floor_below_gap`` applies to (default: all). The sweep passes the
+        readings whose footprint sigma exceeds ``max_footprint_sigma``, the ones only the relaxed
+        ``band_footprint_sigma`` admits.
 
     Returns
     -------
@@ -536,12 +570,35 @@ def wide_band_readings(
     floor_img = np.zeros(accepted.shape, bool)
     with np.errstate(invalid="ignore"):
         floor_img[accepted] = np.abs(z) <= floor_tolerance
-    beneath = np.isfinite(next_floor_range(floor_img, np.where(floor_img, r_img, np.nan)))
+    if config.floor_below_occluded:
+        # a wall's foot read as floor beyond it is not the floor seen beneath a top
+        z_occ = np.full(accepted.shape, np.nan)
+        z_occ[accepted] = z
+        floor_img &= ~occluded_floor(
+            z_occ,
+            np.where(accepted, r_img, np.nan),
+            floor_tolerance=floor_tolerance,
+            max_height=config.min_height,
+            columns=config.occluder_columns,
+            margin=config.occluder_margin,
+        )
+    r_below = next_floor_range(floor_img, np.where(floor_img, r_img, np.nan))
+    beneath = np.isfinite(r_below)
+    strict = np.zeros(accepted.shape, bool)
+    if config.floor_below_gap > 0:
+        # the strict readings: each needs its own floor beneath, r_below >= r_fp + floor_below_gap (the floor
+        # seen under a surface, not a face's foot read as floor just beyond it)
+        strict[accepted] = True if gap_applies is None else gap_applies
+        with np.errstate(invalid="ignore"):
+            far = r_below >= r_img + config.floor_below_gap
+        # a strict reading without it counts against its blob's share (a face's readings dilute the blob of a top
+        # they join) and is dropped itself
+        beneath &= ~strict | far
     azimuth = np.arctan2(rays_base[..., 1], rays_base[..., 0])
     width, share = blob_widths(
         band_img, r_img, azimuth, config.band_close_px, config.band_slab, beneath, config.band_blob_cell
     )
-    keep = (width >= config.min_band_width) & (share >= config.floor_below_share)
+    keep = (width >= config.min_band_width) & (share >= config.floor_below_share) & (~strict | beneath)
     if config.max_blob_slope > 0:
         # a vertical face's blob: its heights spread more than its ranges
         z_img = np.zeros(accepted.shape)

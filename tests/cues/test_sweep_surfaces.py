@@ -316,6 +316,70 @@ def test_a_band_blob_needs_free_floor_seen_beneath_it() -> None:
     assert np.array_equal(kept, table)
 
 
+def test_a_wall_foot_read_as_floor_is_no_floor_seen_beneath() -> None:
+    # the relaxed footprint limit's false alarm (standard open_1, BENCHMARKS.md "Overhang, session 6"): an
+    # end wall 1.6 m ahead read in the band, its lower part at 0.15 m, its foot read as floor 0.45 m
+    # beyond it; a table top at 2.0 m with the floor seen beneath it at 3.2 m
+    rng = np.random.default_rng(23)
+    rays = _image_rays()
+    az = np.arctan2(rays[..., 1], rays[..., 0])
+    r_img = np.full(rays.shape[:2], np.nan)
+    _blob(r_img, az, 1.0, 0.35, 1.6, slice(20, 30), rng)  # the wall's band readings, left
+    _blob(r_img, az, 1.0, -0.35, 2.0, slice(20, 30), rng)  # the top, right
+    band = np.isfinite(r_img)
+    low = np.zeros(band.shape, bool)
+    low[30:35] = (np.abs(az[30:35] - 0.35) <= 0.5 / 1.6) & (rng.random((5, az.shape[1])) < 0.5)
+    floor = np.zeros(band.shape, bool)
+    floor[35:60] = (np.abs(az[35:60]) <= 0.6) & (rng.random((25, az.shape[1])) < 0.5)
+    wall_side = az > 0
+    acc = band | low | floor
+    z_img = np.where(band, 0.6, np.where(low, 0.15, 0.0))
+    r_all = np.where(band, np.nan_to_num(r_img), np.where(low, 1.62, np.where(wall_side, 2.05, 3.2)))
+    z, r_fp = z_img[acc], r_all[acc]
+    table = band & ~wall_side
+    wall = band & wall_side
+    assert table.sum() > 100 and wall.sum() > 100
+
+    def kept(cfg: SweepSurfacesConfig) -> NDArray[np.bool_]:
+        out = np.zeros(band.shape, bool)
+        out[acc] = wide_band_readings(acc, band[acc], z, r_fp, rays, floor_tolerance=TAU, config=cfg)
+        return out
+
+    # the share test alone takes the wall's foot for the floor beneath it (the test can fail)
+    assert np.array_equal(kept(SweepSurfacesConfig(floor_below_share=0.5)), band)
+    # the floor beneath must lie 0.6 m beyond the reading: the wall's foot (0.45 m) is not, the top's floor is
+    assert np.array_equal(kept(SweepSurfacesConfig(floor_below_share=0.5, floor_below_gap=0.6)), table)
+    assert np.array_equal(kept(SweepSurfacesConfig(floor_below_share=0.5, floor_below_gap=0.4)), band)
+    # the gap applies only to the readings named (the sweep: those only the relaxed footprint limit admits)
+    gap = SweepSurfacesConfig(floor_below_share=0.5, floor_below_gap=0.6)
+    out = np.zeros(band.shape, bool)
+    out[acc] = wide_band_readings(
+        acc, band[acc], z, r_fp, rays, floor_tolerance=TAU, config=gap, gap_applies=np.zeros(z.shape, bool)
+    )
+    assert np.array_equal(out, band)
+    out[acc] = wide_band_readings(
+        acc, band[acc], z, r_fp, rays, floor_tolerance=TAU, config=gap, gap_applies=np.ones(z.shape, bool)
+    )
+    assert np.array_equal(out, table)
+    # per reading, not per blob: a strict reading of the top in columns without floor below is dropped, the
+    # other readings of its blob (not strict) stay
+    no_floor_cols = (az < -0.2) & (az > -0.4)
+    acc2 = acc & ~(floor & no_floor_cols)
+    z2, r2 = z_img[acc2], r_all[acc2]
+    strict_img = band & no_floor_cols
+    out[:] = False
+    out[acc2] = wide_band_readings(
+        acc2, band[acc2], z2, r2, rays, floor_tolerance=TAU, config=gap, gap_applies=strict_img[acc2]
+    )
+    assert strict_img.sum() > 20
+    assert np.array_equal(out, band & ~strict_img)
+    # the wall's low readings occlude its foot read as floor; nothing occludes the floor under the top
+    occ = SweepSurfacesConfig(floor_below_share=0.5, floor_below_occluded=True)
+    assert np.array_equal(kept(occ), table)
+    # a low reading within occluder_margin of the false floor occludes nothing
+    assert np.array_equal(kept(occ.model_copy(update={"occluder_margin": 0.5})), band)
+
+
 def test_config_errors() -> None:
     with pytest.raises(ValidationError, match="max_slope_deg"):
         SweepSurfacesConfig(max_slope_deg=45.0)
@@ -331,6 +395,10 @@ def test_config_errors() -> None:
         SweepSurfacesConfig(max_blob_slope=0.5)
     with pytest.raises(ValidationError, match="over_free_spare"):
         MultiBaselineSweepConfig.model_validate({"evidence": {"over_free_spare": -1}})
+    with pytest.raises(ValidationError, match="band_footprint_sigma"):
+        MultiBaselineSweepConfig.model_validate({"evidence": {"band_footprint_sigma": -0.1}})
+    with pytest.raises(ValidationError, match="floor_below_gap"):
+        SweepSurfacesConfig(floor_below_gap=-0.5)
 
 
 # ---------------------------------------------------------------- the cue on rendered drives
@@ -456,3 +524,34 @@ def test_a_rendered_wall_ahead_gives_no_overhang_with_the_blob_tests() -> None:
     assert _lethal(before, HazardClass.OVERHANG)[xs < 3.1].sum() >= 5
     after = _drive(MultiBaselineSweepCue(MultiBaselineSweepConfig.model_validate(BLOBS), SETUP), wall, 1.8)
     assert _lethal(after, HazardClass.OVERHANG)[xs < 3.1].sum() == 0
+
+
+NEW_DEFAULT = {
+    "evidence": {
+        "band_footprint_sigma": 0.2,
+        "surfaces": {
+            "band_blob_cell": 0.1,
+            "min_band_width": 0.6,
+            "floor_below_share": 0.3,
+            "floor_below_gap": 0.6,
+            "floor_below_occluded": True,
+        },
+    }
+}
+
+
+@pytest.mark.slow
+def test_the_band_footprint_limit_moves_the_overhang_layer_only_and_the_wall_stays_out() -> None:
+    # driven to 1.4 m of a wall (the cafes' end-wall false alarm, sessions 5-6)
+    wall = Scene(hplanes=[HPlane(0.0, texture_seed=1)], vplanes=[VPlane(3.2)])
+    xs, _ys = WINDOW.centers()
+    base = _drive(MultiBaselineSweepCue(MultiBaselineSweepConfig(), SETUP), wall, 1.8)
+    relaxed = MultiBaselineSweepConfig.model_validate({"evidence": {"band_footprint_sigma": 0.3}})
+    rel = _drive(MultiBaselineSweepCue(relaxed, SETUP), wall, 1.8)
+    # the relaxed band limit admits more band readings (overhang evidence changes) ...
+    assert not np.array_equal(base[HazardClass.OVERHANG], rel[HazardClass.OVERHANG])
+    # ... and leaves the face test's solid readings, so the drop-off layer, as they were
+    assert np.array_equal(base[HazardClass.DROPOFF], rel[HazardClass.DROPOFF])
+    # the session-6 default's overhang tests keep the wall out
+    new = _drive(MultiBaselineSweepCue(MultiBaselineSweepConfig.model_validate(NEW_DEFAULT), SETUP), wall, 1.8)
+    assert _lethal(new, HazardClass.OVERHANG)[xs < 3.1].sum() == 0
