@@ -53,11 +53,18 @@ cues:                        # every monocular cue but box_model on (docs/CUES.m
   # 0.01 / 0.17 / 0.00 %), drop-off figures unchanged; standard suite: overhang 0.11 / 0.72 -> 0.08 / 0.72
   # (its two tables lose), false alarms 0.17 -> 0.06 %; session 4's version without the blob tests (0.5):
   # 1.6-2.2 % in the cafes (configs/bench/fused_sweep_overhang.yaml keeps it).
+  # Since session 6 (BENCHMARKS.md "Overhang, session 6"; chosen on train: 8 overhang scenes + 1013 + 22
+  # hazard-free rooms, standard tables / cafes as the second check): band readings up to a footprint sigma of
+  # 0.2 m (band_footprint_sigma; the face test keeps 0.1), blobs on a 0.1 m footprint grid, and the floor
+  # seen beneath a reading only the relaxed limit admits must lie 0.6 m beyond it and not behind a low face
+  # (floor_below_gap, floor_below_occluded: an end wall's foot read as floor 0.4-0.5 m beyond it is not).
+  # Train overhang R / P 0.043 / 0.630 -> 0.048 / 0.632, overhang false alarms 0.00 % -> 0.00 %, drop-off
+  # identical (S1); standard table_1 / table_2 R 0.18 / 0.17 -> 0.41 / 0.70, cafes unchanged (0.01 / 0.17 / 0.00 %).
   - cue: multibaseline_sweep  # keyframes by baseline, multi-baseline plane sweep, per-cell height filters: carries
     weight: {dropoff: 1.0, overhang: 1.0}  # the drop-off layer (chosen on train + standard, BENCHMARKS.md; planes to
     # -1.3 m and dim-texture thresholds are the cue's code defaults since session 3 round 2, chosen on train;
     # session 4: the fattened-floor fill over featureless lower levels and edge_fill 1.2 m, chosen on train)
-    params: {evidence: {surfaces: {min_band_width: 0.6, floor_below_share: 0.3}}}  # overhang blob tests (above)
+    params: {evidence: {band_footprint_sigma: 0.2, surfaces: {band_blob_cell: 0.1, min_band_width: 0.6, floor_below_share: 0.3, floor_below_gap: 0.6, floor_below_occluded: true}}}  # overhang tests (above)
   - cue: plane_sweep        # the single-pair dense sweep it replaced (train: worse on every drop-off figure)
     enabled: false
     weight: {dropoff: 1.0, overhang: 0.0}

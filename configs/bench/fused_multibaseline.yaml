@@ -6,11 +6,13 @@
 # "Multibaseline drop-off, session 3"). Since session 5 the sweep drops below-floor readings whose ray meets a
 # solid face first (evidence.face_min_height 0.1, the code default; chosen on train 39: drop-off false alarms
 # 0.37 -> 0.19 %, R 0.645 -> 0.644; BENCHMARKS.md "Ramp-room false alarms, session 5").
+# Session 6: the relaxed band footprint limit (0.2 m) with footprint-grid blobs and the floor-beneath gap and
+# occlusion tests (configs/default.yaml; BENCHMARKS.md "Overhang, session 6").
 version: 1
 odometry: {sources: [{kind: external}]}
 cues:
   - cue: multibaseline_sweep
     weight: {dropoff: 1.0, overhang: 1.0}
-    params: {evidence: {surfaces: {min_band_width: 0.6, floor_below_share: 0.3}}}
+    params: {evidence: {band_footprint_sigma: 0.2, surfaces: {band_blob_cell: 0.1, min_band_width: 0.6, floor_below_share: 0.3, floor_below_gap: 0.6, floor_below_occluded: true}}}
   - {cue: expected_flow, enabled: false, weight: {dropoff: 0.3, overhang: 0.0}}
   - {cue: flow_discontinuity, weight: {dropoff: 0.5, overhang: 1.0}}
