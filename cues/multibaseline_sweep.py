@@ -27,7 +27,7 @@ from monohazard.cues.cost_minima import running_minima
 from monohazard.cues.floor_plane import FloorPlane, FloorPlaneConfig
 from monohazard.cues.keyframes import KeyframeBuffer, KeyframeConfig, Reference
 from monohazard.cues.products import GrayImageRequest, ProductRequest
-from monohazard.cues.sweep_faces import behind_faces
+from monohazard.cues.sweep_faces import behind_faces, floor_beyond
 from monohazard.cues.sweep_surfaces import (
     SlopeTest,
     SweepSurfacesConfig,
@@ -135,6 +135,22 @@ class MultiBaselineEvidenceConfig(BaseModel):
     )
     face_columns: int = Field(
         default=5, ge=0, le=20, description="half-width (work columns) of the bearing a solid reading covers"
+    )
+    floor_beyond_share: float = Field(
+        default=0.0,
+        ge=0,
+        le=1,
+        description="below-floor readings whose underground ray stretch holds this share of floor readings"
+        " farther in the image are dropped (cues/sweep_faces.py floor_beyond; 0: off)",
+    )
+    floor_beyond_min: int = Field(
+        default=3, ge=1, le=1000, description="least floor readings in the stretch for floor_beyond_share"
+    )
+    floor_beyond_margin: float = Field(
+        default=0.05, ge=0, le=1, description="range margin (m) at both ends of the floor_beyond stretch"
+    )
+    floor_beyond_columns: int = Field(
+        default=2, ge=0, le=20, description="half-width (work columns) of the floor_beyond bearing"
     )
     point_stride: int = Field(default=1, ge=1, le=8, description="readings from every n-th column of accepted pixels")
     ray_stride: int = Field(default=3, ge=1, le=32, description="missing-floor rays of every n-th below-floor point")
@@ -781,6 +797,9 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         if ev.face_min_height > 0:
             # below-floor readings whose ray meets a solid face first (cues/sweep_faces.py)
             h_sup = self.without_faces(h_sup, raw, vol.sigma_h, vol.row0)
+        if ev.floor_beyond_share > 0:
+            # below-floor readings with the floor read along their underground stretch (cues/sweep_faces.py)
+            h_sup = self.without_floor_beyond(h_sup, raw, vol.row0)
         vol = replace(vol, height=h_sup, accepted=vol.accepted & np.isfinite(h_sup))
         fill, vol = self.fill_and_guard(vol)
         o = self.setup.base_T_cam[:3, 3]
@@ -927,6 +946,37 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             certain=certain,
         )
         return np.where(hidden, np.nan, height)
+
+    def without_floor_beyond(self, height: FloatArray, height_base: FloatArray, row0: int) -> FloatArray:
+        """Levelled heights (rows, w) without the below-floor readings the floor beyond contradicts (NaN there).
+
+        :func:`~monohazard.cues.sweep_faces.floor_beyond` with the evidence config's
+        ``floor_beyond_*`` parameters.
+
+        Parameters
+        ----------
+        height : ndarray, shape (rows, w)
+            Levelled heights (m) of the work region; NaN where not accepted.
+        height_base : ndarray, shape (rows, w)
+            The same readings' base-frame heights (m): their footprints on the rays.
+        row0 : int
+            The work region's first row of the work image.
+        """
+        ev = self.cfg.evidence
+        D = self.rays_base[row0:]
+        c = float(self.setup.base_T_cam[2, 3])
+        rng = footprint_range(height_base, D[..., 2], np.hypot(D[..., 0], D[..., 1]), c)
+        hit = floor_beyond(
+            height,
+            rng,
+            self.r_cross[row0:],
+            floor_tolerance=ev.floor_tolerance,
+            columns=ev.floor_beyond_columns,
+            margin=ev.floor_beyond_margin,
+            min_count=ev.floor_beyond_min,
+            share=ev.floor_beyond_share,
+        )
+        return np.where(hit, np.nan, height)
 
     def update_low(self, window: GridWindow, flat: NDArray[np.intp], z: FloatArray, r: FloatArray) -> NDArray[np.intp]:
         """One frame's readings into the low (drop-off) filters; returns the cells updated.

@@ -99,3 +99,92 @@ def behind_faces(
     with np.errstate(invalid="ignore"):
         # r0 >= min_q r_q
         return np.asarray(below & (r_cross >= r_face), bool)
+
+
+def floor_beyond(
+    height: FloatArray,
+    rng: FloatArray,
+    r_cross: FloatArray,
+    *,
+    floor_tolerance: float,
+    columns: int,
+    margin: float,
+    min_count: int,
+    share: float,
+) -> BoolArray:
+    """Below-floor readings with the floor read farther along their own ray's underground stretch.
+
+    A below-floor reading at floor-crossing range ``r0`` and footprint range ``r_fp > r0`` claims
+    that its ray passes below the floor plane from ``r0`` to ``r_fp``: no solid ground lies
+    there in its bearing. A floor reading (``|h| <= floor_tolerance``) in the same bearing (its
+    column or within ``columns`` columns), above its row in the image, whose own crossing range
+    lies in that stretch, ``r0 + margin < r_q < r_fp - margin``, says the ground is there: the
+    ray would have met it. One floor misread on a real lower level must not veto it, so the
+    reading is dropped only when the stretch holds at least ``min_count`` floor readings and
+    they are at least ``share`` of all readings (any height) there. On a real drop the pixels
+    above a lower-level reading see the lower level farther on (below-floor readings) and the
+    far floor beyond a pit starts past the pit's far wall, farther than any footprint inside it;
+    a floor pixel read at a deep plane (a periodic floor, a dim floor) has the floor all around
+    it, read as floor by its neighbours in that stretch.
+
+    Parameters
+    ----------
+    height, rng : ndarray, shape (rows, w)
+        Levelled heights (m) and footprint ranges (m); NaN where there is no reading.
+    r_cross : ndarray, shape (rows, w)
+        Each pixel's floor-crossing range (m), falling as the row grows (toward the camera);
+        NaN for a ray that never meets the floor.
+    floor_tolerance : float
+        Readings within it (m) are floor; below ``-floor_tolerance`` below-floor readings.
+    columns : int
+        Half-width (work columns) of the bearing neighbourhood.
+    margin : float
+        Range margin (m) at both ends of the stretch.
+    min_count : int
+        Least number of floor readings in the stretch.
+    share : float
+        Least share of floor readings among the readings in the stretch.
+
+    Returns
+    -------
+    ndarray of bool, shape (rows, w)
+        Below-floor readings contradicted by the floor read beyond their floor crossing.
+    """
+    if height.shape != rng.shape or height.shape != r_cross.shape:
+        raise ValueError(
+            f"floor_beyond: height {height.shape}, rng {rng.shape} and r_cross {r_cross.shape} must share a shape"
+        )
+    w = height.shape[1]
+    out = np.zeros(height.shape, bool)
+    valid = np.isfinite(height) & np.isfinite(rng)
+    with np.errstate(invalid="ignore"):
+        below = valid & (height < -floor_tolerance) & np.isfinite(r_cross)
+        floor = valid & (np.abs(height) <= floor_tolerance)
+    if not np.any(below) or not np.any(floor):
+        return out
+    # readings per row over the bearing neighbourhood u - k .. u + k, then running sums down the rows:
+    # cf[v, u] = floor readings in rows < v, ca[v, u] = readings in rows < v
+    k = (2 * columns + 1, 1)
+    fb = cv2.boxFilter(floor.astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
+    ab = cv2.boxFilter(valid.astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
+    cf = np.vstack([np.zeros((1, w)), np.cumsum(fb, axis=0, dtype=np.float64)])
+    ca = np.vstack([np.zeros((1, w)), np.cumsum(ab, axis=0, dtype=np.float64)])
+    vb, ub = np.nonzero(below)
+    lo = r_cross[vb, ub] + margin
+    hi = rng[vb, ub] - margin
+    # rows whose crossing range lies in (lo, hi): r_cross falls with the row, so they are the block
+    # [first row with r_cross < hi, first row with r_cross <= lo)
+    v_hi = np.empty(vb.size, np.intp)
+    v_lo = np.empty(vb.size, np.intp)
+    for u in np.unique(ub):
+        sel = ub == u
+        neg = -np.nan_to_num(r_cross[:, u], nan=np.inf)  # rising with the row (NaN rays: never in range)
+        v_hi[sel] = np.searchsorted(neg, -hi[sel], side="right")
+        v_lo[sel] = np.searchsorted(neg, -lo[sel], side="left")
+    v_lo = np.minimum(v_lo, vb)
+    v_hi = np.minimum(v_hi, v_lo)
+    n_floor = cf[v_lo, ub] - cf[v_hi, ub]
+    n_all = ca[v_lo, ub] - ca[v_hi, ub]
+    hit = (hi > lo) & (n_floor >= min_count) & (n_floor >= share * np.maximum(n_all, 1.0))
+    out[vb[hit], ub[hit]] = True
+    return out

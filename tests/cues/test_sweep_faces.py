@@ -1,4 +1,4 @@
-"""Occlusion test of the sweep's below-floor readings (cues/sweep_faces.py)."""
+"""Occlusion tests of the sweep's below-floor readings (cues/sweep_faces.py: behind_faces, floor_beyond)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from monohazard.cues.sweep_faces import behind_faces
+from monohazard.cues.sweep_faces import behind_faces, floor_beyond
 
 ROWS, W = 10, 16
 # floor-crossing range of each row (rows grow toward the camera): 10 m at the top, 5.5 m at the bottom
@@ -73,3 +73,86 @@ def test_shapes_must_agree() -> None:
     with pytest.raises(ValueError, match="must share a shape"):
         z = np.zeros((3, 4))
         behind_faces(z, z, np.zeros((4, 4)), floor_tolerance=0.06, min_height=0.1, columns=1)
+
+
+# floor_beyond: a camera 1 m up, 60 rows from 5 m (top) to 1 m (bottom) floor-crossing range
+FB_ROWS, FB_W, CAM = 60, 12, 1.0
+FB_CROSS = np.repeat(np.linspace(5.0, 1.0, FB_ROWS)[:, None], FB_W, axis=1)
+
+
+def _footprints(h: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Footprint ranges of readings at heights ``h`` on the rays of FB_CROSS: r = r0 (c - h) / c."""
+    return np.asarray(FB_CROSS * (CAM - h) / CAM, np.float64)
+
+
+def _beyond(h: NDArray[np.float64], **kw: object) -> NDArray[np.bool_]:
+    args: dict[str, object] = {"floor_tolerance": 0.06, "columns": 2, "margin": 0.05, "min_count": 3, "share": 0.5}
+    args.update(kw)
+    return floor_beyond(h, _footprints(h), FB_CROSS, **args)  # type: ignore[arg-type]
+
+
+def test_floor_beyond_drops_a_deep_reading_amid_floor_and_keeps_a_lower_level() -> None:
+    h = np.zeros((FB_ROWS, FB_W))
+    h[40, 5] = -0.5  # a floor pixel read 0.5 m deep: its ray would run under the floor read above it
+    out = _beyond(h)
+    assert out[40, 5] and out.sum() == 1
+    # a curb: rows 0..44 see the lower level 0.2 m down, the rows nearer the camera the upper floor
+    curb = np.zeros((FB_ROWS, FB_W))
+    curb[:45] = -0.2
+    assert not _beyond(curb).any()
+    # one floor misread on the lower level does not veto it (min_count), two of three would (share)
+    curb[30, 5] = 0.0
+    assert not _beyond(curb).any()
+
+
+def test_floor_beyond_counts_only_the_stretch_and_the_bearing() -> None:
+    h = np.full((FB_ROWS, FB_W), np.nan)
+    v = 50  # r0 = 1.68 m; at -0.3 m the footprint is 2.18 m: the stretch is rows 38..48 (1.73-2.13 m)
+    h[v, 5] = -0.3
+    stretch = (FB_CROSS[:, 5] > FB_CROSS[v, 5] + 0.05) & (FB_CROSS[:, 5] < FB_CROSS[v, 5] * 1.3 - 0.05)
+    rows = np.flatnonzero(stretch)
+    assert rows.min() > 30 and rows.max() < v
+    h[rows[:3], 7] = 0.0  # three floor readings two columns over: inside the bearing
+    assert _beyond(h)[v, 5]
+    assert not _beyond(h, columns=1)[v, 5]
+    assert not _beyond(h, min_count=4)[v, 5]
+    h2 = np.full((FB_ROWS, FB_W), np.nan)
+    h2[v, 5] = -0.3
+    h2[rows.min() - 3 : rows.min(), 5] = 0.0  # floor farther than the footprint: a pit's far side
+    h2[v + 1 :, 5] = 0.0  # and the floor in front of it
+    assert not _beyond(h2).any()
+    # the share: three floor readings among more below-floor ones in the stretch keep the reading
+    assert rows.size >= 4
+    h[rows, 4] = -0.3
+    out = _beyond(h)
+    assert not out[v, 5]
+
+
+def test_floor_beyond_matches_a_pixel_by_pixel_reference() -> None:
+    rs = np.random.default_rng(11)
+    h = rs.choice([0.0, 0.02, -0.04, -0.1, -0.3, -0.6, 0.3], (FB_ROWS, FB_W))
+    h[rs.random((FB_ROWS, FB_W)) < 0.3] = np.nan
+    rng = _footprints(h)
+    cols, m = 2, 0.05
+    out = floor_beyond(h, rng, FB_CROSS, floor_tolerance=0.06, columns=cols, margin=m, min_count=3, share=0.5)
+    ref = np.zeros((FB_ROWS, FB_W), bool)
+    for v in range(FB_ROWS):
+        for u in range(FB_W):
+            if not h[v, u] < -0.06:
+                continue
+            lo, hi = FB_CROSS[v, u] + m, rng[v, u] - m
+            nf = na = 0
+            for vq in range(v):
+                for uq in range(max(0, u - cols), min(FB_W, u + cols + 1)):
+                    if np.isfinite(h[vq, uq]) and lo <= FB_CROSS[vq, uq] < hi:
+                        na += 1
+                        nf += abs(h[vq, uq]) <= 0.06
+            ref[v, u] = hi > lo and nf >= 3 and nf >= 0.5 * max(na, 1)
+    assert ref.any() and not ref.all()
+    assert np.array_equal(out, ref)
+
+
+def test_floor_beyond_shapes_must_agree() -> None:
+    with pytest.raises(ValueError, match=r"floor_beyond: .* must share a shape"):
+        z = np.zeros((3, 4))
+        floor_beyond(z, z, np.zeros((4, 4)), floor_tolerance=0.06, columns=1, margin=0.05, min_count=3, share=0.5)
