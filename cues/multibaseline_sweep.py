@@ -149,6 +149,9 @@ class MultiBaselineEvidenceConfig(BaseModel):
     floor_beyond_margin: float = Field(
         default=0.05, ge=0, le=1, description="range margin (m) at both ends of the floor_beyond stretch"
     )
+    floor_beyond_guard: bool = Field(
+        default=True, description="floor_beyond counts only floor readings the lip guard keeps"
+    )
     floor_beyond_columns: int = Field(
         default=2, ge=0, le=20, description="half-width (work columns) of the floor_beyond bearing"
     )
@@ -975,6 +978,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             margin=ev.floor_beyond_margin,
             min_count=ev.floor_beyond_min,
             share=ev.floor_beyond_share,
+            guard_rows=ev.lip_guard_rows if ev.floor_beyond_guard else 0,
         )
         return np.where(hit, np.nan, height)
 

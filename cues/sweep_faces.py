@@ -111,6 +111,7 @@ def floor_beyond(
     margin: float,
     min_count: int,
     share: float,
+    guard_rows: int = 0,
 ) -> BoolArray:
     """Below-floor readings with the floor read farther along their own ray's underground stretch.
 
@@ -144,6 +145,12 @@ def floor_beyond(
         Least number of floor readings in the stretch.
     share : float
         Least share of floor readings among the readings in the stretch.
+    guard_rows : int
+        A floor reading counts only if the pixel this many rows above it (farther) is a floor
+        reading too (the sweep's lip guard; 0: every floor reading counts). Past a real lip the
+        cost window blends the floor into the lower level over a few rows, and floor and
+        below-floor readings interleave there: the guard keeps those floor readings (below-floor
+        readings above them) from vetoing the lip's lower level.
 
     Returns
     -------
@@ -160,6 +167,10 @@ def floor_beyond(
     with np.errstate(invalid="ignore"):
         below = valid & (height < -floor_tolerance) & np.isfinite(r_cross)
         floor = valid & (np.abs(height) <= floor_tolerance)
+    if guard_rows > 0:
+        above = np.zeros_like(floor)
+        above[guard_rows:] = floor[:-guard_rows]
+        floor &= above
     if not np.any(below) or not np.any(floor):
         return out
     # readings per row over the bearing neighbourhood u - k .. u + k, then running sums down the rows:

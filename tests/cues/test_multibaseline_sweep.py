@@ -572,3 +572,37 @@ def test_face_veto_keeps_a_curb_before_a_wall() -> None:
     r_face, false_face, _ = _curb_drive(False, MultiBaselineEvidenceConfig())
     assert r_def >= 0.5, r_def
     assert r_face >= r_def - 0.02 and false_face <= false_def, (r_def, r_face, false_def, false_face)
+
+
+def test_floor_beyond_drops_a_deep_reading_amid_the_floor_on_the_work_camera() -> None:
+    """``floor_beyond_share``: a floor pixel read 0.4 m deep among floor readings reads no drop; a lower level does."""
+    cue = MultiBaselineSweepCue(MultiBaselineSweepConfig(evidence={"floor_beyond_share": 0.5}), SETUP)
+    n = cue.work.height - cue.row0
+    u = cue.work.width // 2
+    r0 = cue.r_cross[cue.row0 :, u]
+    hb = np.zeros((n, cue.work.width))
+    s = int(np.argmin(np.abs(r0 - 2.5)))  # the pixel whose floor crossing is 2.5 m away
+    hb[s, u] = -0.4
+    out = cue.without_floor_beyond(hb.copy(), hb, cue.row0)
+    assert np.isnan(out[s, u]) and np.isfinite(np.delete(out.reshape(-1), s * cue.work.width + u)).all()
+    # the same reading with the lower level beyond it (a drop from 2.5 m on) is kept
+    hb[: s + 1] = -0.4
+    assert np.isfinite(cue.without_floor_beyond(hb.copy(), hb, cue.row0)).all()
+
+
+@pytest.mark.slow
+def test_floor_beyond_keeps_a_curb() -> None:
+    """The test must not take a real curb's lower level (textured or featureless) from the drive.
+
+    Past the lip the cost window blends the floor into the lower level and floor and below-floor
+    readings interleave for a few rows; without the lip guard on the floor readings it counts
+    (``floor_beyond_guard``) the textured curb's recall falls from 0.90 to 0.79.
+    """
+    r_ng, _, _ = _curb_drive(False, MultiBaselineEvidenceConfig(floor_beyond_share=0.5, floor_beyond_guard=False))
+    for featureless in (False, True):
+        r_off, false_off, _ = _curb_drive(featureless, MultiBaselineEvidenceConfig())
+        r_on, false_on, _ = _curb_drive(featureless, MultiBaselineEvidenceConfig(floor_beyond_share=0.5))
+        assert r_off >= 0.4, (featureless, r_off)
+        assert r_on >= r_off - 0.02 and false_on <= false_off, (featureless, r_off, r_on, false_off, false_on)
+        if not featureless:
+            assert r_ng < r_on - 0.05, (r_ng, r_on)
