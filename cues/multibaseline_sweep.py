@@ -155,6 +155,13 @@ class MultiBaselineEvidenceConfig(BaseModel):
     floor_beyond_columns: int = Field(
         default=2, ge=0, le=20, description="half-width (work columns) of the floor_beyond bearing"
     )
+    confirm_neighbours: int = Field(
+        default=0,
+        ge=0,
+        le=8,
+        description="a below-floor cell with at least this many confirmed below-floor 8-neighbours counts as"
+        " confirmed (0: off)",
+    )
     point_stride: int = Field(default=1, ge=1, le=8, description="readings from every n-th column of accepted pixels")
     ray_stride: int = Field(default=3, ge=1, le=32, description="missing-floor rays of every n-th below-floor point")
     filter: HeightFilterConfig = Field(default_factory=HeightFilterConfig, description="per-cell height filters")
@@ -1089,6 +1096,23 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         src = (fa[keep], gu[keep])
         return m, z[src], vol.sigma_h[src] ** 2 + ev.height_noise**2
 
+    def _neighbour_confirmed(self, tau: float, confirm: int, k: int) -> NDArray[np.bool_]:
+        """Cells (window shape) below the floor, not yet confirmed, with >= ``k`` confirmed below-floor 8-neighbours.
+
+        A cell is confirmed below when its low filter has fused at least ``confirm`` updates and
+        its mean lies below ``-tau`` (m). A drop's edge is a line of cells: the cells right past
+        the lip come into view last and are often reached by one sweep only, next to cells
+        farther past the lip that many sweeps confirmed.
+        """
+        mu = self.low.mu
+        n = self.low.n
+        with np.errstate(invalid="ignore"):
+            below = np.nan_to_num(mu, nan=0.0) < -tau
+        conf = (below & (n >= confirm)).astype(np.float32)
+        # confirmed 8-neighbours: the 3 x 3 sum without the cell itself
+        nb = cv2.boxFilter(conf, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT) - conf
+        return np.asarray(below & (n > 0) & (n < confirm) & (nb >= k), bool)
+
     def _llr(self, window: GridWindow, cells: NDArray[np.intp]) -> CueObservation:
         """Posterior LLR of the cells whose filters changed, sent as changes (module docstring).
 
@@ -1096,10 +1120,18 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         """
         ev = self.cfg.evidence
         eps = 1e-6
+        lifted = None
+        if ev.confirm_neighbours > 0:
+            lifted = self._neighbour_confirmed(ev.floor_tolerance, ev.confirm_count, ev.confirm_neighbours)
+            # the cells a newly confirmed neighbour lifts change their LLR without readings of their own
+            cells = np.union1d(cells, np.flatnonzero(lifted))
         n_low = self.low.n.reshape(-1)[cells]
         n_band = self.band.n.reshape(-1)[cells]
         # drop-off: p = P(support < -tau); llr = clip(logit p) * min(1, n / confirm_count)
         p = np.clip(np.nan_to_num(self.low.probability_below_at(cells, -ev.floor_tolerance), nan=0.5), eps, 1 - eps)
+        if lifted is not None:
+            # n_eff = confirm_count where at least confirm_neighbours neighbours are confirmed below
+            n_low = np.where(lifted.reshape(-1)[cells], np.maximum(n_low, ev.confirm_count), n_low)
         conf_low = np.minimum(1.0, n_low / ev.confirm_count)
         drop = np.clip(np.log(p) - np.log1p(-p), ev.drop_llr_min, ev.drop_llr_max) * conf_low
         if ev.hazard_mode_share > 0 and self.deep.window is not None:

@@ -606,3 +606,27 @@ def test_floor_beyond_keeps_a_curb() -> None:
         assert r_on >= r_off - 0.02 and false_on <= false_off, (featureless, r_off, r_on, false_off, false_on)
         if not featureless:
             assert r_ng < r_on - 0.05, (r_ng, r_on)
+
+
+def test_confirm_neighbours_lifts_a_single_sweep_cell_next_to_a_confirmed_edge() -> None:
+    """``confirm_neighbours``: a single-sweep below-floor cell beside three confirmed ones is lethal."""
+    lethal = float(np.log(0.8 / 0.2))
+    rng = np.random.default_rng(5)
+    cols = WINDOW.cols
+    edge = np.array([1000, 1001, 1002])  # three confirmed lower-level cells in a row
+    single = 1001 + cols  # the cell next to the middle one (next row): 3 confirmed 8-neighbours
+    lone = 3000  # a single-sweep below cell with no confirmed neighbour
+    for k, expect in ((0, False), (3, True), (4, False)):
+        cue = MultiBaselineSweepCue(
+            MultiBaselineSweepConfig(evidence=MultiBaselineEvidenceConfig(confirm_neighbours=k)), SETUP
+        )
+        for i in range(3):
+            flat = np.concatenate([edge, [single, lone]]) if i == 2 else edge
+            z = rng.normal(-0.2, 0.01, flat.size)
+            cue.update_low(WINDOW, flat, z, np.full(flat.size, 0.02**2))
+        cue.band.align(WINDOW)
+        cue._llr(WINDOW, np.concatenate([edge, [single, lone]]))
+        sent = cue.ledger[HazardClass.DROPOFF].sent.reshape(-1)
+        assert (sent[edge] >= lethal).all()
+        assert (sent[single] >= lethal) == expect, (k, sent[single])
+        assert sent[lone] < lethal, (k, sent[lone])
