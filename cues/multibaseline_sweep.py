@@ -150,7 +150,7 @@ class MultiBaselineEvidenceConfig(BaseModel):
         default=0.05, ge=0, le=1, description="range margin (m) at both ends of the floor_beyond stretch"
     )
     floor_beyond_guard: bool = Field(
-        default=True, description="floor_beyond counts only floor readings the lip guard keeps"
+        default=False, description="floor_beyond counts only the floor readings the lip guard keeps"
     )
     floor_beyond_columns: int = Field(
         default=2, ge=0, le=20, description="half-width (work columns) of the floor_beyond bearing"

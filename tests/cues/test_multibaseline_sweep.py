@@ -592,20 +592,27 @@ def test_floor_beyond_drops_a_deep_reading_amid_the_floor_on_the_work_camera() -
 
 @pytest.mark.slow
 def test_floor_beyond_keeps_a_curb() -> None:
-    """The test must not take a real curb's lower level (textured or featureless) from the drive.
+    """The test must leave a real curb's lower level (textured or featureless) found.
 
-    Past the lip the cost window blends the floor into the lower level and floor and below-floor
-    readings interleave for a few rows; without the lip guard on the floor readings it counts
-    (``floor_beyond_guard``) the textured curb's recall falls from 0.90 to 0.79.
+    Seen from 3-5 m the 15 cm lower level reads at the floor's height at some pixels, and those
+    veto some lower-level readings nearer to the camera: the textured curb's recall falls from
+    0.90 to 0.79 and its false cells before the lip from 113 to 82 (measured). Counting only the
+    floor readings the lip guard keeps (``floor_beyond_guard``) gives most of it back (0.89),
+    but drops most floor readings of a sparsely matched floor and with them the false-alarm cut
+    on train (BENCHMARKS.md "Drop-off recall, session 6"): off.
     """
-    r_ng, _, _ = _curb_drive(False, MultiBaselineEvidenceConfig(floor_beyond_share=0.5, floor_beyond_guard=False))
-    for featureless in (False, True):
-        r_off, false_off, _ = _curb_drive(featureless, MultiBaselineEvidenceConfig())
-        r_on, false_on, _ = _curb_drive(featureless, MultiBaselineEvidenceConfig(floor_beyond_share=0.5))
-        assert r_off >= 0.4, (featureless, r_off)
-        assert r_on >= r_off - 0.02 and false_on <= false_off, (featureless, r_off, r_on, false_off, false_on)
-        if not featureless:
-            assert r_ng < r_on - 0.05, (r_ng, r_on)
+    on = MultiBaselineEvidenceConfig(floor_beyond_share=0.5)
+    guarded = MultiBaselineEvidenceConfig(floor_beyond_share=0.5, floor_beyond_guard=True)
+    recall = {}
+    for featureless, least in ((False, 0.7), (True, 0.4)):
+        r_off, false_off, far_off = _curb_drive(featureless, MultiBaselineEvidenceConfig())
+        r_on, false_on, far_on = _curb_drive(featureless, on)
+        assert r_on >= least and far_on <= far_off and false_on <= false_off, (featureless, r_off, r_on, false_on)
+        assert r_on >= r_off - 0.15, (featureless, r_off, r_on)
+        recall[featureless] = (r_off, r_on)
+    r_guard, _, _ = _curb_drive(False, guarded)
+    (r_tex_off, r_tex_on) = recall[False]
+    assert r_tex_on < r_guard - 0.05 and r_guard >= r_tex_off - 0.02, (r_tex_off, r_tex_on, r_guard)
 
 
 def test_confirm_neighbours_lifts_a_single_sweep_cell_next_to_a_confirmed_edge() -> None:
