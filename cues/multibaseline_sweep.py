@@ -136,8 +136,12 @@ class MultiBaselineEvidenceConfig(BaseModel):
     face_columns: int = Field(
         default=5, ge=0, le=20, description="half-width (work columns) of the bearing a solid reading covers"
     )
+    # floor_beyond_share 0.5 and confirm_neighbours 3 since session 6, chosen together on train 39
+    # (BENCHMARKS.md "Drop-off recall, session 6"): drop R 0.644 -> 0.653, P 0.987 -> 0.989, drop-off false
+    # alarms in hazard-free rooms 0.19 -> 0.08 % (1017 0.23 -> 0.00 %, 1006 0.38 -> 0.09 %, 1001 1.20 -> 0.68 %,
+    # 1019 1.10 -> 0.56 %)
     floor_beyond_share: float = Field(
-        default=0.0,
+        default=0.5,
         ge=0,
         le=1,
         description="below-floor readings whose underground ray stretch holds this share of floor readings"
@@ -156,7 +160,7 @@ class MultiBaselineEvidenceConfig(BaseModel):
         default=2, ge=0, le=20, description="half-width (work columns) of the floor_beyond bearing"
     )
     confirm_neighbours: int = Field(
-        default=0,
+        default=3,
         ge=0,
         le=8,
         description="a below-floor cell with at least this many confirmed below-floor 8-neighbours counts as"

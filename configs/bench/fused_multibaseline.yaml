@@ -6,6 +6,11 @@
 # "Multibaseline drop-off, session 3"). Since session 5 the sweep drops below-floor readings whose ray meets a
 # solid face first (evidence.face_min_height 0.1, the code default; chosen on train 39: drop-off false alarms
 # 0.37 -> 0.19 %, R 0.645 -> 0.644; BENCHMARKS.md "Ramp-room false alarms, session 5").
+# Since session 6 (code defaults, chosen on train 39; BENCHMARKS.md "Drop-off recall, session 6") it also drops
+# below-floor readings whose underground ray stretch holds the floor read farther in the image
+# (evidence.floor_beyond_share 0.5) and counts a single-sweep below-floor cell with >= 3 confirmed below-floor
+# neighbours as confirmed (evidence.confirm_neighbours 3): drop R 0.644 -> 0.653, P 0.987 -> 0.989, drop-off
+# false alarms 0.19 -> 0.08 %; the other 24 train scenes R 0.672 -> 0.686, false alarms 0.22 -> 0.13 %.
 version: 1
 odometry: {sources: [{kind: external}]}
 cues:

@@ -595,17 +595,19 @@ def test_floor_beyond_keeps_a_curb() -> None:
     """The test must leave a real curb's lower level (textured or featureless) found.
 
     Seen from 3-5 m the 15 cm lower level reads at the floor's height at some pixels, and those
-    veto some lower-level readings nearer to the camera: the textured curb's recall falls from
-    0.90 to 0.79 and its false cells before the lip from 113 to 82 (measured). Counting only the
-    floor readings the lip guard keeps (``floor_beyond_guard``) gives most of it back (0.89),
-    but drops most floor readings of a sparsely matched floor and with them the false-alarm cut
-    on train (BENCHMARKS.md "Drop-off recall, session 6"): off.
+    veto some lower-level readings nearer to the camera: with the default's other settings the
+    textured curb's recall falls from 0.94 to 0.84 and its false cells before the lip from 118
+    to 84, the featureless one's from 0.54 to 0.49 (measured; 0.90 / 0.49 with session 5's
+    defaults). Counting only the floor readings the lip guard keeps (``floor_beyond_guard``)
+    gives most of it back (0.93), but drops most floor readings of a sparsely matched floor and
+    with them the false-alarm cut on train (BENCHMARKS.md "Drop-off recall, session 6"): off.
     """
-    on = MultiBaselineEvidenceConfig(floor_beyond_share=0.5)
-    guarded = MultiBaselineEvidenceConfig(floor_beyond_share=0.5, floor_beyond_guard=True)
+    on = MultiBaselineEvidenceConfig()
+    assert on.floor_beyond_share == 0.5 and not on.floor_beyond_guard  # the default has the test on, unguarded
+    guarded = MultiBaselineEvidenceConfig(floor_beyond_guard=True)
     recall = {}
     for featureless, least in ((False, 0.7), (True, 0.4)):
-        r_off, false_off, far_off = _curb_drive(featureless, MultiBaselineEvidenceConfig())
+        r_off, false_off, far_off = _curb_drive(featureless, MultiBaselineEvidenceConfig(floor_beyond_share=0.0))
         r_on, false_on, far_on = _curb_drive(featureless, on)
         assert r_on >= least and far_on <= far_off and false_on <= false_off, (featureless, r_off, r_on, false_on)
         assert r_on >= r_off - 0.15, (featureless, r_off, r_on)
