@@ -173,29 +173,36 @@ def floor_beyond(
         floor &= above
     if not np.any(below) or not np.any(floor):
         return out
-    # readings per row over the bearing neighbourhood u - k .. u + k, then running sums down the rows:
-    # cf[v, u] = floor readings in rows < v, ca[v, u] = readings in rows < v
-    k = (2 * columns + 1, 1)
-    fb = cv2.boxFilter(floor.astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
-    ab = cv2.boxFilter(valid.astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
-    cf = np.vstack([np.zeros((1, w)), np.cumsum(fb, axis=0, dtype=np.float64)])
-    ca = np.vstack([np.zeros((1, w)), np.cumsum(ab, axis=0, dtype=np.float64)])
+    # integral images (rows + 1, w + 1): I[v, u] = readings in rows < v and columns < u
+    i_floor = np.asarray(cv2.integral(floor.astype(np.uint8), sdepth=cv2.CV_32S), np.int32)
+    i_all = np.asarray(cv2.integral(valid.astype(np.uint8), sdepth=cv2.CV_32S), np.int32)
     vb, ub = np.nonzero(below)
     lo = r_cross[vb, ub] + margin
     hi = rng[vb, ub] - margin
     # rows whose crossing range lies in (lo, hi): r_cross falls with the row, so they are the block
-    # [first row with r_cross < hi, first row with r_cross <= lo)
-    v_hi = np.empty(vb.size, np.intp)
-    v_lo = np.empty(vb.size, np.intp)
-    for u in np.unique(ub):
-        sel = ub == u
-        neg = -np.nan_to_num(r_cross[:, u], nan=np.inf)  # rising with the row (NaN rays: never in range)
-        v_hi[sel] = np.searchsorted(neg, -hi[sel], side="right")
-        v_lo[sel] = np.searchsorted(neg, -lo[sel], side="left")
-    v_lo = np.minimum(v_lo, vb)
+    # [first row with r_cross < hi, first row with r_cross <= lo). One search for all columns: with
+    # -r_cross rising down each column (NaN rays: -inf, never in range) and clipped to (-span, 0], the key
+    # u * 2 span - r_cross rises over the column-major flattening, and column u's rows are its block
+    n_rows = height.shape[0]
+    rc = np.nan_to_num(r_cross, nan=np.inf)
+    span = 2.0 * float(np.max(rc[np.isfinite(rc)], initial=1.0)) + 1.0
+    neg = np.maximum(-rc, -span)
+    key = (np.arange(w)[None, :] * (2.0 * span) + neg).T.reshape(-1)
+    base = ub * (2.0 * span)
+    v_hi = np.searchsorted(key, base - np.minimum(hi, span), side="right") - ub * n_rows
+    v_lo = np.searchsorted(key, base - np.minimum(lo, span), side="left") - ub * n_rows
+    v_hi = np.clip(v_hi, 0, n_rows)
+    v_lo = np.minimum(np.clip(v_lo, 0, n_rows), vb)
     v_hi = np.minimum(v_hi, v_lo)
-    n_floor = cf[v_lo, ub] - cf[v_hi, ub]
-    n_all = ca[v_lo, ub] - ca[v_hi, ub]
+    # readings in rows [v_hi, v_lo) and columns u - k .. u + k (clipped to the image)
+    u0 = np.maximum(ub - columns, 0)
+    u1 = np.minimum(ub + columns + 1, w)
+
+    def box(i: NDArray[np.int32]) -> NDArray[np.int64]:
+        return np.asarray(i[v_lo, u1] - i[v_hi, u1] - i[v_lo, u0] + i[v_hi, u0], np.int64)
+
+    n_floor = box(i_floor)
+    n_all = box(i_all)
     hit = (hi > lo) & (n_floor >= min_count) & (n_floor >= share * np.maximum(n_all, 1.0))
     out[vb[hit], ub[hit]] = True
     return out
