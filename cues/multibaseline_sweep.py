@@ -660,6 +660,8 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         rays = np.stack([(us - wc.cx) / wc.fx, (vs - wc.cy) / wc.fy, np.ones_like(us)], axis=-1)
         self.rays_base = rays @ btc[:3, :3].T
         self._rays_z = np.ascontiguousarray(self.rays_base[..., 2])
+        # |D_xy| of each work pixel's ray (the footprint range per unit ray length)
+        self._rays_h = np.hypot(self.rays_base[..., 0], self.rays_base[..., 1])
         Dz = self.rays_base[..., 2]
         Dh = np.hypot(self.rays_base[..., 0], self.rays_base[..., 1])
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -943,9 +945,8 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             The work region's first row of the work image.
         """
         ev = self.cfg.evidence
-        D = self.rays_base[row0:]
         c = float(self.setup.base_T_cam[2, 3])
-        rng = footprint_range(height_base, D[..., 2], np.hypot(D[..., 0], D[..., 1]), c)
+        rng = footprint_range(height_base, self._rays_z[row0:], self._rays_h[row0:], c)
         with np.errstate(invalid="ignore", divide="ignore"):
             # footprint range r = (c - z) / tan(depression)  =>  sigma_r = r sigma_h / |c - z|
             sig_r = rng * np.sqrt(sigma_h**2 + ev.height_noise**2) / np.abs(c - height_base)
@@ -977,9 +978,8 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             The work region's first row of the work image.
         """
         ev = self.cfg.evidence
-        D = self.rays_base[row0:]
         c = float(self.setup.base_T_cam[2, 3])
-        rng = footprint_range(height_base, D[..., 2], np.hypot(D[..., 0], D[..., 1]), c)
+        rng = footprint_range(height_base, self._rays_z[row0:], self._rays_h[row0:], c)
         hit = floor_beyond(
             height,
             rng,
