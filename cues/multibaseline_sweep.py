@@ -27,7 +27,7 @@ from monohazard.cues.cost_minima import running_minima
 from monohazard.cues.floor_plane import FloorPlane, FloorPlaneConfig
 from monohazard.cues.keyframes import KeyframeBuffer, KeyframeConfig, Reference
 from monohazard.cues.products import GrayImageRequest, ProductRequest
-from monohazard.cues.sweep_faces import behind_faces
+from monohazard.cues.sweep_faces import behind_faces, floor_beyond
 from monohazard.cues.sweep_surfaces import (
     SlopeTest,
     SweepSurfacesConfig,
@@ -152,6 +152,36 @@ class MultiBaselineEvidenceConfig(BaseModel):
     )
     face_columns: int = Field(
         default=5, ge=0, le=20, description="half-width (work columns) of the bearing a solid reading covers"
+    )
+    # floor_beyond_share 0.5 and confirm_neighbours 3 since session 6, chosen together on train 39
+    # (BENCHMARKS.md "Drop-off recall, session 6"): drop R 0.644 -> 0.653, P 0.987 -> 0.989, drop-off false
+    # alarms in hazard-free rooms 0.19 -> 0.08 % (1017 0.23 -> 0.00 %, 1006 0.38 -> 0.09 %, 1001 1.20 -> 0.68 %,
+    # 1019 1.10 -> 0.56 %)
+    floor_beyond_share: float = Field(
+        default=0.5,
+        ge=0,
+        le=1,
+        description="below-floor readings whose underground ray stretch holds this share of floor readings"
+        " farther in the image are dropped (cues/sweep_faces.py floor_beyond; 0: off)",
+    )
+    floor_beyond_min: int = Field(
+        default=3, ge=1, le=1000, description="least floor readings in the stretch for floor_beyond_share"
+    )
+    floor_beyond_margin: float = Field(
+        default=0.05, ge=0, le=1, description="range margin (m) at both ends of the floor_beyond stretch"
+    )
+    floor_beyond_guard: bool = Field(
+        default=False, description="floor_beyond counts only the floor readings the lip guard keeps"
+    )
+    floor_beyond_columns: int = Field(
+        default=2, ge=0, le=20, description="half-width (work columns) of the floor_beyond bearing"
+    )
+    confirm_neighbours: int = Field(
+        default=3,
+        ge=0,
+        le=8,
+        description="a below-floor cell with at least this many confirmed below-floor 8-neighbours counts as"
+        " confirmed (0: off)",
     )
     point_stride: int = Field(default=1, ge=1, le=8, description="readings from every n-th column of accepted pixels")
     ray_stride: int = Field(default=3, ge=1, le=32, description="missing-floor rays of every n-th below-floor point")
@@ -863,6 +893,9 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         if ev.face_min_height > 0:
             # below-floor readings whose ray meets a solid face first (cues/sweep_faces.py)
             h_sup = self.without_faces(h_sup, raw, vol.sigma_h, vol.row0, footprints=fp_range)
+        if ev.floor_beyond_share > 0:
+            # below-floor readings with the floor read along their underground stretch (cues/sweep_faces.py)
+            h_sup = self.without_floor_beyond(h_sup, raw, vol.row0, footprints=fp_range)
         vol = replace(vol, height=h_sup, accepted=vol.accepted & np.isfinite(h_sup))
         fill, vol = self.fill_and_guard(vol)
         o = self.setup.base_T_cam[:3, 3]
@@ -1027,9 +1060,12 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             ``footprint_range`` of ``height_base`` (m) when already computed.
         """
         ev = self.cfg.evidence
-        D = self.rays_base[row0:]
         c = float(self.setup.base_T_cam[2, 3])
-        rng = footprints if footprints is not None else footprint_range(height_base, D[..., 2], self._rays_h(row0), c)
+        rng = (
+            footprints
+            if footprints is not None
+            else footprint_range(height_base, self._rays_z[row0:], self._rays_h(row0), c)
+        )
         with np.errstate(invalid="ignore", divide="ignore"):
             # footprint range r = (c - z) / tan(depression)  =>  sigma_r = r sigma_h / |c - z|
             sig_r = rng * np.sqrt(sigma_h**2 + ev.height_noise**2) / np.abs(c - height_base)
@@ -1044,6 +1080,45 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             certain=certain,
         )
         return np.where(hidden, np.nan, height)
+
+    def without_floor_beyond(
+        self, height: FloatArray, height_base: FloatArray, row0: int, footprints: FloatArray | None = None
+    ) -> FloatArray:
+        """Levelled heights (rows, w) without the below-floor readings the floor beyond contradicts (NaN there).
+
+        :func:`~monohazard.cues.sweep_faces.floor_beyond` with the evidence config's
+        ``floor_beyond_*`` parameters.
+
+        Parameters
+        ----------
+        height : ndarray, shape (rows, w)
+            Levelled heights (m) of the work region; NaN where not accepted.
+        height_base : ndarray, shape (rows, w)
+            The same readings' base-frame heights (m): their footprints on the rays.
+        row0 : int
+            The work region's first row of the work image.
+        footprints : ndarray, shape (rows, w), optional
+            ``footprint_range`` of ``height_base`` (m) when already computed.
+        """
+        ev = self.cfg.evidence
+        c = float(self.setup.base_T_cam[2, 3])
+        rng = (
+            footprints
+            if footprints is not None
+            else footprint_range(height_base, self._rays_z[row0:], self._rays_h(row0), c)
+        )
+        hit = floor_beyond(
+            height,
+            rng,
+            self.r_cross[row0:],
+            floor_tolerance=ev.floor_tolerance,
+            columns=ev.floor_beyond_columns,
+            margin=ev.floor_beyond_margin,
+            min_count=ev.floor_beyond_min,
+            share=ev.floor_beyond_share,
+            guard_rows=ev.lip_guard_rows if ev.floor_beyond_guard else 0,
+        )
+        return np.where(hit, np.nan, height)
 
     def update_low(
         self,
@@ -1165,6 +1240,23 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         src = (fa[keep], gu[keep])
         return m, z[src], vol.sigma_h[src] ** 2 + ev.height_noise**2
 
+    def _neighbour_confirmed(self, tau: float, confirm: int, k: int) -> NDArray[np.bool_]:
+        """Cells (window shape) below the floor, not yet confirmed, with >= ``k`` confirmed below-floor 8-neighbours.
+
+        A cell is confirmed below when its low filter has fused at least ``confirm`` updates and
+        its mean lies below ``-tau`` (m). A drop's edge is a line of cells: the cells right past
+        the lip come into view last and are often reached by one sweep only, next to cells
+        farther past the lip that many sweeps confirmed.
+        """
+        mu = self.low.mu
+        n = self.low.n
+        with np.errstate(invalid="ignore"):
+            below = np.nan_to_num(mu, nan=0.0) < -tau
+        conf = (below & (n >= confirm)).astype(np.float32)
+        # confirmed 8-neighbours: the 3 x 3 sum without the cell itself
+        nb = cv2.boxFilter(conf, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT) - conf
+        return np.asarray(below & (n > 0) & (n < confirm) & (nb >= k), bool)
+
     def _llr(self, window: GridWindow, cells: NDArray[np.intp]) -> CueObservation:
         """Posterior LLR of the cells whose filters changed, sent as changes (module docstring).
 
@@ -1172,10 +1264,18 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         """
         ev = self.cfg.evidence
         eps = 1e-6
+        lifted = None
+        if ev.confirm_neighbours > 0:
+            lifted = self._neighbour_confirmed(ev.floor_tolerance, ev.confirm_count, ev.confirm_neighbours)
+            # the cells a newly confirmed neighbour lifts change their LLR without readings of their own
+            cells = np.union1d(cells, np.flatnonzero(lifted))
         n_low = self.low.n.reshape(-1)[cells]
         n_band = self.band.n.reshape(-1)[cells]
         # drop-off: p = P(support < -tau); llr = clip(logit p) * min(1, n / confirm_count)
         p = np.clip(np.nan_to_num(self.low.probability_below_at(cells, -ev.floor_tolerance), nan=0.5), eps, 1 - eps)
+        if lifted is not None:
+            # n_eff = confirm_count where at least confirm_neighbours neighbours are confirmed below
+            n_low = np.where(lifted.reshape(-1)[cells], np.maximum(n_low, ev.confirm_count), n_low)
         conf_low = np.minimum(1.0, n_low / ev.confirm_count)
         drop = np.clip(np.log(p) - np.log1p(-p), ev.drop_llr_min, ev.drop_llr_max) * conf_low
         if ev.hazard_mode_share > 0 and self.deep.window is not None:

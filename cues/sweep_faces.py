@@ -173,3 +173,110 @@ def occluded_floor(
     with np.errstate(invalid="ignore"):
         # r_f >= min_q r_q + margin
         return np.asarray(floor & (rng >= r_face + margin), bool)
+
+
+def floor_beyond(
+    height: FloatArray,
+    rng: FloatArray,
+    r_cross: FloatArray,
+    *,
+    floor_tolerance: float,
+    columns: int,
+    margin: float,
+    min_count: int,
+    share: float,
+    guard_rows: int = 0,
+) -> BoolArray:
+    """Below-floor readings with the floor read farther along their own ray's underground stretch.
+
+    A below-floor reading at floor-crossing range ``r0`` and footprint range ``r_fp > r0`` claims
+    that its ray passes below the floor plane from ``r0`` to ``r_fp``: no solid ground lies
+    there in its bearing. A floor reading (``|h| <= floor_tolerance``) in the same bearing (its
+    column or within ``columns`` columns), above its row in the image, whose own crossing range
+    lies in that stretch, ``r0 + margin < r_q < r_fp - margin``, says the ground is there: the
+    ray would have met it. One floor misread on a real lower level must not veto it, so the
+    reading is dropped only when the stretch holds at least ``min_count`` floor readings and
+    they are at least ``share`` of all readings (any height) there. On a real drop the pixels
+    above a lower-level reading see the lower level farther on (below-floor readings) and the
+    far floor beyond a pit starts past the pit's far wall, farther than any footprint inside it;
+    a floor pixel read at a deep plane (a periodic floor, a dim floor) has the floor all around
+    it, read as floor by its neighbours in that stretch.
+
+    Parameters
+    ----------
+    height, rng : ndarray, shape (rows, w)
+        Levelled heights (m) and footprint ranges (m); NaN where there is no reading.
+    r_cross : ndarray, shape (rows, w)
+        Each pixel's floor-crossing range (m), falling as the row grows (toward the camera);
+        NaN for a ray that never meets the floor.
+    floor_tolerance : float
+        Readings within it (m) are floor; below ``-floor_tolerance`` below-floor readings.
+    columns : int
+        Half-width (work columns) of the bearing neighbourhood.
+    margin : float
+        Range margin (m) at both ends of the stretch.
+    min_count : int
+        Least number of floor readings in the stretch.
+    share : float
+        Least share of floor readings among the readings in the stretch.
+    guard_rows : int
+        A floor reading counts only if the pixel this many rows above it (farther) is a floor
+        reading too (the sweep's lip guard; 0: every floor reading counts). Past a real lip the
+        cost window blends the floor into the lower level over a few rows, and floor and
+        below-floor readings interleave there: the guard keeps those floor readings (below-floor
+        readings above them) from vetoing the lip's lower level.
+
+    Returns
+    -------
+    ndarray of bool, shape (rows, w)
+        Below-floor readings contradicted by the floor read beyond their floor crossing.
+    """
+    if height.shape != rng.shape or height.shape != r_cross.shape:
+        raise ValueError(
+            f"floor_beyond: height {height.shape}, rng {rng.shape} and r_cross {r_cross.shape} must share a shape"
+        )
+    w = height.shape[1]
+    out = np.zeros(height.shape, bool)
+    valid = np.isfinite(height) & np.isfinite(rng)
+    with np.errstate(invalid="ignore"):
+        below = valid & (height < -floor_tolerance) & np.isfinite(r_cross)
+        floor = valid & (np.abs(height) <= floor_tolerance)
+    if guard_rows > 0:
+        above = np.zeros_like(floor)
+        above[guard_rows:] = floor[:-guard_rows]
+        floor &= above
+    if not np.any(below) or not np.any(floor):
+        return out
+    # integral images (rows + 1, w + 1): I[v, u] = readings in rows < v and columns < u
+    i_floor = np.asarray(cv2.integral(floor.astype(np.uint8), sdepth=cv2.CV_32S), np.int32)
+    i_all = np.asarray(cv2.integral(valid.astype(np.uint8), sdepth=cv2.CV_32S), np.int32)
+    vb, ub = np.nonzero(below)
+    lo = r_cross[vb, ub] + margin
+    hi = rng[vb, ub] - margin
+    # rows whose crossing range lies in (lo, hi): r_cross falls with the row, so they are the block
+    # [first row with r_cross < hi, first row with r_cross <= lo). One search for all columns: with
+    # -r_cross rising down each column (NaN rays: -inf, never in range) and clipped to (-span, 0], the key
+    # u * 2 span - r_cross rises over the column-major flattening, and column u's rows are its block
+    n_rows = height.shape[0]
+    rc = np.nan_to_num(r_cross, nan=np.inf)
+    span = 2.0 * float(np.max(rc[np.isfinite(rc)], initial=1.0)) + 1.0
+    neg = np.maximum(-rc, -span)
+    key = (np.arange(w)[None, :] * (2.0 * span) + neg).T.reshape(-1)
+    base = ub * (2.0 * span)
+    v_hi = np.searchsorted(key, base - np.minimum(hi, span), side="right") - ub * n_rows
+    v_lo = np.searchsorted(key, base - np.minimum(lo, span), side="left") - ub * n_rows
+    v_hi = np.clip(v_hi, 0, n_rows)
+    v_lo = np.minimum(np.clip(v_lo, 0, n_rows), vb)
+    v_hi = np.minimum(v_hi, v_lo)
+    # readings in rows [v_hi, v_lo) and columns u - k .. u + k (clipped to the image)
+    u0 = np.maximum(ub - columns, 0)
+    u1 = np.minimum(ub + columns + 1, w)
+
+    def box(i: NDArray[np.int32]) -> NDArray[np.int64]:
+        return np.asarray(i[v_lo, u1] - i[v_hi, u1] - i[v_lo, u0] + i[v_hi, u0], np.int64)
+
+    n_floor = box(i_floor)
+    n_all = box(i_all)
+    hit = (hi > lo) & (n_floor >= min_count) & (n_floor >= share * np.maximum(n_all, 1.0))
+    out[vb[hit], ub[hit]] = True
+    return out

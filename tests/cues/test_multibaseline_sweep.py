@@ -591,3 +591,70 @@ def test_face_veto_keeps_a_curb_before_a_wall() -> None:
     r_face, false_face, _ = _curb_drive(False, MultiBaselineEvidenceConfig())
     assert r_def >= 0.5, r_def
     assert r_face >= r_def - 0.02 and false_face <= false_def, (r_def, r_face, false_def, false_face)
+
+
+def test_floor_beyond_drops_a_deep_reading_amid_the_floor_on_the_work_camera() -> None:
+    """``floor_beyond_share``: a floor pixel read 0.4 m deep among floor readings reads no drop; a lower level does."""
+    cue = MultiBaselineSweepCue(MultiBaselineSweepConfig(evidence={"floor_beyond_share": 0.5}), SETUP)
+    n = cue.work.height - cue.row0
+    u = cue.work.width // 2
+    r0 = cue.r_cross[cue.row0 :, u]
+    hb = np.zeros((n, cue.work.width))
+    s = int(np.argmin(np.abs(r0 - 2.5)))  # the pixel whose floor crossing is 2.5 m away
+    hb[s, u] = -0.4
+    out = cue.without_floor_beyond(hb.copy(), hb, cue.row0)
+    assert np.isnan(out[s, u]) and np.isfinite(np.delete(out.reshape(-1), s * cue.work.width + u)).all()
+    # the same reading with the lower level beyond it (a drop from 2.5 m on) is kept
+    hb[: s + 1] = -0.4
+    assert np.isfinite(cue.without_floor_beyond(hb.copy(), hb, cue.row0)).all()
+
+
+@pytest.mark.slow
+def test_floor_beyond_keeps_a_curb() -> None:
+    """The test must leave a real curb's lower level (textured or featureless) found.
+
+    Seen from 3-5 m the 15 cm lower level reads at the floor's height at some pixels, and those
+    veto some lower-level readings nearer to the camera: with the default's other settings the
+    textured curb's recall falls from 0.94 to 0.84 and its false cells before the lip from 118
+    to 84, the featureless one's from 0.54 to 0.49 (measured; 0.90 / 0.49 with session 5's
+    defaults). Counting only the floor readings the lip guard keeps (``floor_beyond_guard``)
+    gives most of it back (0.93), but drops most floor readings of a sparsely matched floor and
+    with them the false-alarm cut on train (BENCHMARKS.md "Drop-off recall, session 6"): off.
+    """
+    on = MultiBaselineEvidenceConfig()
+    assert on.floor_beyond_share == 0.5 and not on.floor_beyond_guard  # the default has the test on, unguarded
+    guarded = MultiBaselineEvidenceConfig(floor_beyond_guard=True)
+    recall = {}
+    for featureless, least in ((False, 0.7), (True, 0.4)):
+        r_off, false_off, far_off = _curb_drive(featureless, MultiBaselineEvidenceConfig(floor_beyond_share=0.0))
+        r_on, false_on, far_on = _curb_drive(featureless, on)
+        assert r_on >= least and far_on <= far_off and false_on <= false_off, (featureless, r_off, r_on, false_on)
+        assert r_on >= r_off - 0.15, (featureless, r_off, r_on)
+        recall[featureless] = (r_off, r_on)
+    r_guard, _, _ = _curb_drive(False, guarded)
+    (r_tex_off, r_tex_on) = recall[False]
+    assert r_tex_on < r_guard - 0.05 and r_guard >= r_tex_off - 0.02, (r_tex_off, r_tex_on, r_guard)
+
+
+def test_confirm_neighbours_lifts_a_single_sweep_cell_next_to_a_confirmed_edge() -> None:
+    """``confirm_neighbours``: a single-sweep below-floor cell beside three confirmed ones is lethal."""
+    lethal = float(np.log(0.8 / 0.2))
+    rng = np.random.default_rng(5)
+    cols = WINDOW.cols
+    edge = np.array([1000, 1001, 1002])  # three confirmed lower-level cells in a row
+    single = 1001 + cols  # the cell next to the middle one (next row): 3 confirmed 8-neighbours
+    lone = 3000  # a single-sweep below cell with no confirmed neighbour
+    for k, expect in ((0, False), (3, True), (4, False)):
+        cue = MultiBaselineSweepCue(
+            MultiBaselineSweepConfig(evidence=MultiBaselineEvidenceConfig(confirm_neighbours=k)), SETUP
+        )
+        for i in range(3):
+            flat = np.concatenate([edge, [single, lone]]) if i == 2 else edge
+            z = rng.normal(-0.2, 0.01, flat.size)
+            cue.update_low(WINDOW, flat, z, np.full(flat.size, 0.02**2))
+        cue.band.align(WINDOW)
+        cue._llr(WINDOW, np.concatenate([edge, [single, lone]]))
+        sent = cue.ledger[HazardClass.DROPOFF].sent.reshape(-1)
+        assert (sent[edge] >= lethal).all()
+        assert (sent[single] >= lethal) == expect, (k, sent[single])
+        assert sent[lone] < lethal, (k, sent[lone])
