@@ -108,6 +108,19 @@ class FloorParams(BaseModel):
         "about it): keeps a lift that the floor band cannot tell from forward motion (a level camera whose floor "
         "starts far away) from drifting",
     )
+    ratio_near_share: float = Field(
+        default=1.0,
+        gt=0,
+        le=1,
+        description="min_inlier_ratio is counted over this share of the floor matches nearest the robot (largest "
+        "image rows; 1: all): a lower level or another plane fills the floor band from its top",
+    )
+    ratio_gated_out: bool = Field(
+        default=False,
+        description="a fit inside the prediction gate that fails min_inlier_ratio while the best hypothesis outside "
+        "the gate has that agreement is reported as gated out (FloorFit.gated_out), so a gate held on a lagging "
+        "prediction can be released (VisualOdometryConfig.gate_release)",
+    )
     gate_sigmas: float = Field(
         default=3.5,
         gt=0,
@@ -118,10 +131,13 @@ class FloorParams(BaseModel):
 
 #: Floor-fit defaults for the rendered wheelchair scenes (level camera 1 m high, floor from 2.1 m): beyond
 #: ~3.5 m the floor band is dominated by lower levels, walls and furniture bottoms that mimic a floor moving
-#: at another speed; rendered KLT/descriptor positions are good to ~0.1 px.
+#: at another speed; rendered KLT/descriptor positions are good to ~0.1 px. The agreement (60 %) is counted over
+#: the nearer half of the matches (ratio_near_share 0.5): on train (the 14-scene VO set, session 6 round 2) the
+#: drop-off F1 with VO rises 0.513 -> 0.554 (platform 1013 R 0.30 -> 0.51, stairs 1045 0.44 -> 0.47), false alarms
+#: 0.11 -> 0.10 %, RealSense and TUM real-data tests green (BENCHMARKS.md "Visual odometry round 2, session 6").
 def wheelchair_floor() -> FloorParams:
     """The default floor fit of the motion sources (see above)."""
-    return FloorParams(ransac_threshold=0.5, max_range=3.5, min_inlier_ratio=0.6)
+    return FloorParams(ransac_threshold=0.5, max_range=3.5, min_inlier_ratio=0.6, ratio_near_share=0.5)
 
 
 @dataclass(frozen=True)
@@ -212,15 +228,20 @@ class FloorFit:
         Why the fit failed (empty when it succeeded), for logs and ``MotionEstimate.reason``.
     gated_out : bool
         The fit failed only because of the prediction gate: without the gate, a hypothesis had
-        at least ``min_inliers`` inliers.
+        at least ``min_inliers`` inliers (or, with ``FloorParams.ratio_gated_out``, the agreement that the
+        fit inside the gate lacked).
     floor_points : int
         Matches whose two rays meet the floor within the range.
+    by_ratio : bool
+        ``gated_out`` was set by the agreement test (``FloorParams.ratio_gated_out``): the fit inside the gate
+        did find ``min_inliers`` inliers, so wider inlier distances inside the gate may still be tried.
     """
 
     motion: PlanarMotion | None
     reason: str = ""
     gated_out: bool = False
     floor_points: int = 0
+    by_ratio: bool = False
 
 
 @dataclass(frozen=True)
@@ -679,12 +700,37 @@ def fit_floor_motion(
         return FloorFit(
             None, f"{int(inl.sum())} floor inliers within {params.ransac_threshold:.2g} px, need {need}", floor_points=n
         )
-    if inl.sum() < params.min_inlier_ratio * n:
+    # the agreement is counted over the nearest ratio_near_share of the matches (largest image rows): a lower level
+    # or another plane fills the band from the top
+    if params.ratio_near_share < 1.0:
+        v = uv_prev[:, 1]
+        near = v >= np.quantile(v, 1.0 - params.ratio_near_share)
+        agree = float(inl[near].mean()) if near.any() else 0.0
+    else:
+        agree = float(inl.mean())
+    if agree < params.min_inlier_ratio:
+        # the gate may have held the fit on a lagging prediction (the robot accelerates faster than the prior
+        # allows): when the best hypothesis outside the gate has the agreement the gated one lacks, the fit is
+        # gated out, and the caller's gate release may take the ungated fit
+        gated = False
+        if prediction is not None and params.ratio_gated_out:
+            free = int(np.argmin(free_score))
+            T_free = hyp.transform(free)
+            support = int((_residuals2(H, T_free, a, uv_prev) < thr2).sum())
+            gated = not in_gate[free] and support >= max(need, params.min_inlier_ratio * n)
         return FloorFit(
             None,
-            f"{int(inl.sum())} of {n} floor matches agree ({inl.mean():.0%}), need {params.min_inlier_ratio:.0%}"
-            " (another plane or an obstacle fills the floor band?)",
+            f"{int(inl.sum())} of {n} floor matches agree ({inl.mean():.0%}"
+            + (f"; {agree:.0%} of the nearest {params.ratio_near_share:.0%}" if params.ratio_near_share < 1.0 else "")
+            + f"), need {params.min_inlier_ratio:.0%}"
+            + (
+                " inside the motion prior's gate (more outside it)"
+                if gated
+                else " (another plane or an obstacle fills the floor band?)"
+            ),
+            gated_out=gated,
             floor_points=n,
+            by_ratio=gated,
         )
     if cov is None:
         cov = _planar_covariance(T, a[inl], camera, bTc, params.pixel_sigma)

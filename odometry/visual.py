@@ -27,7 +27,7 @@ increments and stays bounded. Factors per frame:
 ``MotionEstimate.covariance`` is the smoother's marginal covariance of ``D_k`` (Pose2 tangent
 x, y, theta in the current base frame) lifted to the ROS 6x6 ordering.
 
-Tracking failure (no floor fit: too few matches or inliers, too few of the band agreeing, or no
+Tracking failure (no floor fit: too few matches or inliers, too few of the band's nearer half agreeing, or no
 fit inside the prediction gate): the increment is then given by the motion prior alone. With
 ``on_failure="predict"`` (default) the source returns that prediction with ``valid=False``, a
 ``reason`` and its (inflated, by construction) marginal covariance; with ``on_failure="raise"`` it
@@ -548,7 +548,8 @@ class VisualOdometry:
         # image noise (sensor noise, JPEG, a dark or faint floor) spreads the tracks of a correct motion beyond the
         # inlier distance: wider ones are tried in turn, each with a proportionally larger pixel sigma (covariance)
         for thr in cfg.noise_thresholds:
-            if fit.motion is not None or fit.gated_out or thr <= params.ransac_threshold:
+            # (a fit gated out by its agreement alone had enough inliers in the gate: wider distances may rescue it)
+            if fit.motion is not None or (fit.gated_out and not fit.by_ratio) or thr <= params.ransac_threshold:
                 break
             if flow_px > cfg.noise_max_flow_px:
                 break
