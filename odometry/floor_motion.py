@@ -113,13 +113,16 @@ class FloorParams(BaseModel):
         gt=0,
         le=1,
         description="min_inlier_ratio is counted over this share of the floor matches nearest the robot (largest "
-        "image rows; 1: all): a lower level or another plane fills the floor band from its top",
+        "image rows; 1: all): a lower level or another plane fills the floor band from its top. wheelchair_floor() "
+        "uses 0.5 (train, session 6 round 2: drop-off F1 with VO 0.513 -> 0.554)",
     )
     ratio_gated_out: bool = Field(
         default=False,
         description="a fit inside the prediction gate that fails min_inlier_ratio while the best hypothesis outside "
         "the gate has that agreement is reported as gated out (FloorFit.gated_out), so a gate held on a lagging "
-        "prediction can be released (VisualOdometryConfig.gate_release)",
+        "prediction can be released (VisualOdometryConfig.gate_release). Off: on train (the 14-scene VO set, session "
+        "6 round 2) it recovers the accelerating approach to curb 1000 (R 0.00 -> 0.14) and the drop-off F1 with VO "
+        "rises 0.554 -> 0.570, but false alarms rise 0.10 -> 0.18 % (strong-noise room 1006 0.52 -> 0.99 %)",
     )
     gate_sigmas: float = Field(
         default=3.5,
