@@ -122,7 +122,7 @@ class FloorParams(BaseModel):
         "the gate has that agreement is reported as gated out (FloorFit.gated_out), so a gate held on a lagging "
         "prediction can be released (VisualOdometryConfig.gate_release). Off: on train (the 14-scene VO set, session "
         "6 round 2) it recovers the accelerating approach to curb 1000 (R 0.00 -> 0.14) and the drop-off F1 with VO "
-        "rises 0.554 -> 0.570, but false alarms rise 0.10 -> 0.18 % (strong-noise room 1006 0.52 -> 0.99 %)",
+        "rises 0.554 -> 0.566, but false alarms rise 0.10 -> 0.16 % (strong-noise room 1006 0.52 -> 0.99 %)",
     )
     gate_sigmas: float = Field(
         default=3.5,
@@ -705,12 +705,9 @@ def fit_floor_motion(
         )
     # the agreement is counted over the nearest ratio_near_share of the matches (largest image rows): a lower level
     # or another plane fills the band from the top
-    if params.ratio_near_share < 1.0:
-        v = uv_prev[:, 1]
-        near = v >= np.quantile(v, 1.0 - params.ratio_near_share)
-        agree = float(inl[near].mean()) if near.any() else 0.0
-    else:
-        agree = float(inl.mean())
+    # (with a share of 1 the quantile is the smallest row: every match counts)
+    near = uv_prev[:, 1] >= np.quantile(uv_prev[:, 1], 1.0 - params.ratio_near_share)
+    agree = float(inl[near].mean())
     if agree < params.min_inlier_ratio:
         # the gate may have held the fit on a lagging prediction (the robot accelerates faster than the prior
         # allows): when the best hypothesis outside the gate has the agreement the gated one lacks, the fit is
@@ -719,8 +716,10 @@ def fit_floor_motion(
         if prediction is not None and params.ratio_gated_out:
             free = int(np.argmin(free_score))
             T_free = hyp.transform(free)
-            support = int((_residuals2(H, T_free, a, uv_prev) < thr2).sum())
-            gated = not in_gate[free] and support >= max(need, params.min_inlier_ratio * n)
+            ok_free = _residuals2(H, T_free, a, uv_prev) < thr2
+            # the agreement outside the gate is counted as the fit's own (over the nearest ratio_near_share)
+            free_agree = float(ok_free[near].mean())
+            gated = not in_gate[free] and int(ok_free.sum()) >= need and free_agree >= params.min_inlier_ratio
         return FloorFit(
             None,
             f"{int(inl.sum())} of {n} floor matches agree ({inl.mean():.0%}"
