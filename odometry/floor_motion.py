@@ -137,7 +137,8 @@ class FloorParams(BaseModel):
 #: at another speed; rendered KLT/descriptor positions are good to ~0.1 px. The agreement (60 %) is counted over
 #: the nearer half of the matches (ratio_near_share 0.5): on train (the 14-scene VO set, session 6 round 2) the
 #: drop-off F1 with VO rises 0.513 -> 0.554 (platform 1013 R 0.30 -> 0.51, stairs 1045 0.44 -> 0.47), false alarms
-#: 0.11 -> 0.10 %, RealSense and TUM real-data tests green (BENCHMARKS.md "Visual odometry round 2, session 6").
+#: 0.11 -> 0.10 %, RealSense and TUM real-data tests green (BENCHMARKS.md "Visual odometry round 2, session 6"); shares
+#: 0.35 / 0.7 gave 0.482 / 0.493, and most of the gain is 1013, whose recall swings with the vouched frames.
 def wheelchair_floor() -> FloorParams:
     """The default floor fit of the motion sources (see above)."""
     return FloorParams(ransac_threshold=0.5, max_range=3.5, min_inlier_ratio=0.6, ratio_near_share=0.5)
