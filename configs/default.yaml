@@ -60,11 +60,17 @@ cues:                        # every monocular cue but box_model on (docs/CUES.m
   # (floor_below_gap, floor_below_occluded: an end wall's foot read as floor 0.4-0.5 m beyond it is not).
   # Train overhang R / P 0.043 / 0.630 -> 0.048 / 0.632, overhang false alarms 0.00 % -> 0.00 %, drop-off
   # identical (S1); standard table_1 / table_2 R 0.18 / 0.17 -> 0.41 / 0.70, cafes unchanged (0.01 / 0.17 / 0.00 %).
+  # Drop-off texture, since session 6 (BENCHMARKS.md "Coordinator, session 6"; chosen on train 39, standard as
+  # the second check): min_epipolar_gradient 0.25 (code default 0.5) with the competing hazard mode
+  # (evidence.hazard_mode_share 0.5), on top of the floor-beyond test that made room for it: train 39 drop R / P
+  # 0.653 / 0.989 -> 0.699 / 0.974, drop-off false alarms 0.08 -> 0.15 % (<= 0.2 %); train_fps R 0.55-0.58 ->
+  # 0.62-0.64 (spread 0.03 -> 0.02); standard 0.93 / 0.98 -> 0.95 / 0.97, false alarms 0.06 % both. Precision
+  # falls by the upper-floor cells 0-0.1 m before a lip (the fattened-floor fill), not in hazard-free rooms.
   - cue: multibaseline_sweep  # keyframes by baseline, multi-baseline plane sweep, per-cell height filters: carries
     weight: {dropoff: 1.0, overhang: 1.0}  # the drop-off layer (chosen on train + standard, BENCHMARKS.md; planes to
     # -1.3 m and dim-texture thresholds are the cue's code defaults since session 3 round 2, chosen on train;
     # session 4: the fattened-floor fill over featureless lower levels and edge_fill 1.2 m, chosen on train)
-    params: {evidence: {band_footprint_sigma: 0.2, surfaces: {band_blob_cell: 0.1, min_band_width: 0.6, floor_below_share: 0.3, floor_below_gap: 0.6, floor_below_occluded: true}}}  # overhang tests (above)
+    params: {min_epipolar_gradient: 0.25, evidence: {hazard_mode_share: 0.5, band_footprint_sigma: 0.2, surfaces: {band_blob_cell: 0.1, min_band_width: 0.6, floor_below_share: 0.3, floor_below_gap: 0.6, floor_below_occluded: true}}}  # drop-off texture, overhang tests (above)
   - cue: plane_sweep        # the single-pair dense sweep it replaced (train: worse on every drop-off figure)
     enabled: false
     weight: {dropoff: 1.0, overhang: 0.0}
