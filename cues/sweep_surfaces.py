@@ -279,6 +279,47 @@ def column_major_keys(mask: BoolArray) -> NDArray[np.intp]:
     return np.flatnonzero(np.ascontiguousarray(mask.T))
 
 
+def _nearest_rows_in_column(
+    mask: BoolArray, qv: NDArray[np.intp], qu: NDArray[np.intp], keys: NDArray[np.intp] | None, *, below: bool
+) -> NDArray[np.intp]:
+    """Row of the nearest ``mask`` pixel at or below (``below``) or at or above each query pixel in its column.
+
+    Binary search over the column-major keys ``u rows + v`` of the ``mask`` pixels: below, the first
+    key at or after the query's (none: ``rows``); above, the last key at or before it (none: -1); the
+    hit is the answer if it lies in the query's column ``[u rows, (u + 1) rows)``.
+
+    Parameters
+    ----------
+    mask : ndarray of bool, shape (rows, w)
+    qv, qu : ndarray of int, shape (M,)
+        Query rows and columns.
+    keys : ndarray of intp or None
+        ``column_major_keys(mask)`` when the caller has them.
+    below : bool
+        Search downwards (increasing rows) if True, upwards if False.
+
+    Returns
+    -------
+    ndarray of intp, shape (M,)
+    """
+    n = mask.shape[0]
+    none = n if below else -1
+    key = column_major_keys(mask) if keys is None else keys
+    col0 = np.asarray(qu, np.intp) * n
+    q = col0 + np.asarray(qv, np.intp)
+    if key.size == 0:
+        return np.full(q.shape, none, np.intp)
+    if below:
+        pos = np.searchsorted(key, q, side="left")
+        hit = key[np.minimum(pos, key.size - 1)]
+        found = (pos < key.size) & (hit < col0 + n)
+    else:
+        pos = np.searchsorted(key, q, side="right") - 1
+        hit = key[np.maximum(pos, 0)]
+        found = (pos >= 0) & (hit >= col0)
+    return np.asarray(np.where(found, hit - col0, none), np.intp)
+
+
 def nearest_rows_at_or_below(
     mask: BoolArray, qv: NDArray[np.intp], qu: NDArray[np.intp], keys: NDArray[np.intp] | None = None
 ) -> NDArray[np.intp]:
@@ -301,16 +342,7 @@ def nearest_rows_at_or_below(
     -------
     ndarray of intp, shape (M,)
     """
-    n = mask.shape[0]
-    key = column_major_keys(mask) if keys is None else keys
-    col0 = np.asarray(qu, np.intp) * n
-    q = col0 + np.asarray(qv, np.intp)
-    if key.size == 0:
-        return np.full(q.shape, n, np.intp)
-    pos = np.searchsorted(key, q, side="left")
-    hit = key[np.minimum(pos, key.size - 1)]
-    found = (pos < key.size) & (hit < col0 + n)
-    return np.asarray(np.where(found, hit - col0, n), np.intp)
+    return _nearest_rows_in_column(mask, qv, qu, keys, below=True)
 
 
 def nearest_rows_at_or_above(
@@ -332,16 +364,7 @@ def nearest_rows_at_or_above(
     -------
     ndarray of intp, shape (M,)
     """
-    n = mask.shape[0]
-    key = column_major_keys(mask) if keys is None else keys
-    col0 = np.asarray(qu, np.intp) * n
-    q = col0 + np.asarray(qv, np.intp)
-    if key.size == 0:
-        return np.full(q.shape, -1, np.intp)
-    pos = np.searchsorted(key, q, side="right") - 1
-    hit = key[np.maximum(pos, 0)]
-    found = (pos >= 0) & (hit >= col0)
-    return np.asarray(np.where(found, hit - col0, -1), np.intp)
+    return _nearest_rows_in_column(mask, qv, qu, keys, below=False)
 
 
 def overhang_readings(
