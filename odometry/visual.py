@@ -533,18 +533,22 @@ class VisualOdometry:
         # bootstrapping: the tracks were not warped by a prediction, so floor patches stretched by a wide baseline are
         # tracked with a bias that grows with the motion; the inlier distance follows the observed motion
         params = self.floor_params if self._measured >= cfg.gate_after else self.bootstrap_floor_params
-        fit = fit_floor_motion(
-            self.camera,
-            self.base_T_cam,
-            prev_uv,
-            curr_uv,
-            params,
-            self._rng,
-            prediction if warm else None,
-            weights,
-            pitch_prev=self._pitch,
-            lift_prev=self._lift,
-        )
+        def fit_with(p: FloorParams, gate: tuple[FloatArray, FloatArray] | None) -> FloorFit:
+            """The floor fit of this frame's tracks with RANSAC parameters ``p``, gated by ``gate`` (None: ungated)."""
+            return fit_floor_motion(
+                self.camera,
+                self.base_T_cam,
+                prev_uv,
+                curr_uv,
+                p,
+                self._rng,
+                gate,
+                weights,
+                pitch_prev=self._pitch,
+                lift_prev=self._lift,
+            )
+
+        fit = fit_with(params, prediction if warm else None)
         # image noise (sensor noise, JPEG, a dark or faint floor) spreads the tracks of a correct motion beyond the
         # inlier distance: wider ones are tried in turn, each with a proportionally larger pixel sigma (covariance)
         for thr in cfg.noise_thresholds:
@@ -561,36 +565,14 @@ class VisualOdometry:
                     "min_inlier_ratio": max(params.min_inlier_ratio, cfg.noise_inlier_ratio),
                 }
             )
-            retry = fit_floor_motion(
-                self.camera,
-                self.base_T_cam,
-                prev_uv,
-                curr_uv,
-                wide,
-                self._rng,
-                prediction if warm else None,
-                weights,
-                pitch_prev=self._pitch,
-                lift_prev=self._lift,
-            )
+            retry = fit_with(wide, prediction if warm else None)
             if retry.motion is not None or retry.gated_out:
                 fit = retry
                 self._inlier_px = thr
         reseed = False
         self._gated_run = self._gated_run + 1 if fit.gated_out else 0
         if fit.gated_out and self._gated_run >= cfg.gate_release:
-            free = fit_floor_motion(
-                self.camera,
-                self.base_T_cam,
-                prev_uv,
-                curr_uv,
-                params,
-                self._rng,
-                None,
-                weights,
-                pitch_prev=self._pitch,
-                lift_prev=self._lift,
-            )
+            free = fit_with(params, None)
             if free.motion is not None:
                 self._gated_run = 0
                 return free, self.back.has_increments
