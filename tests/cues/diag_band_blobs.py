@@ -23,18 +23,16 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 import monohazard.cues.multibaseline_sweep as mbs
-from monohazard.bench.run import default_cache
 from monohazard.config import load_config
 from monohazard.cues.sweep_surfaces import blob_widths
 from monohazard.fusion.runner import run_sequence
 from monohazard.io.sequence import Sequence
-from tests.cues.diag_sweep_readings import true_work_points
+from tests.cues.diag_sweep_readings import MASK_CLASSES as CLASSES
+from tests.cues.diag_sweep_readings import capture_sweep_camera, scene_by_prefix, true_work_points, work_mask_classes
 
-CLASSES = ("floor", "lower floor", "overhang", "obstacle", "other")
 WIDTHS = (0.3, 0.4, 0.5, 0.55, 0.6, 0.7)
 
 
@@ -53,13 +51,8 @@ def main() -> None:
     ap.add_argument("--cell", type=float, default=0.0, help="footprint-grid blobs of this cell (m; 0: image blobs)")
     ap.add_argument("--out", type=Path, default=Path("/tmp/diag_band_blobs"))
     a = ap.parse_args()
-    orig_sweep, orig_wide, orig_over = mbs.multibaseline_sweep, mbs.wide_band_readings, mbs.overhang_readings
+    orig_wide, orig_over = mbs.wide_band_readings, mbs.overhang_readings
     captured: dict[str, Any] = {}
-
-    def sweep(*args: Any, **kw: Any) -> mbs.SweepVolume:
-        vol = orig_sweep(*args, **kw)
-        captured["camera"], captured["row0"] = args[3], vol.row0
-        return vol
 
     def over(accepted: Any, z: Any, *args: Any, **kw: Any) -> Any:
         captured["z"] = z
@@ -96,14 +89,11 @@ def main() -> None:
         )
         return orig_wide(accepted, is_band, z, r_fp, rays_base, **kw)
 
-    mbs.multibaseline_sweep = sweep  # type: ignore[assignment]
+    capture_sweep_camera(captured)
     mbs.wide_band_readings = wide  # type: ignore[assignment]
     mbs.overhang_readings = over  # type: ignore[assignment]
     for prefix in a.scenes:
-        found = sorted(default_cache().glob(f"{prefix}_*"))
-        if not found:
-            raise SystemExit(f"diag_band_blobs: no rendered scene {prefix}_* in {default_cache()}")
-        scene = found[0]
+        scene = scene_by_prefix(prefix, "diag_band_blobs")
         # per class: [blobs, readings, readings in blobs >= W for each W]
         stats = np.zeros((len(CLASSES), 2 + len(WIDTHS)), np.int64)
         widths: dict[int, list[float]] = {c: [] for c in range(len(CLASSES))}
@@ -140,12 +130,9 @@ def main() -> None:
                 return
             band_img, width, r_img, z_img, accepted = captured.pop("blobs")
             wc, row0 = captured["camera"], captured["row0"]
-            p = scene / "masks" / f"{res.stamp:.6f}.png"
-            if not p.exists():
+            code = work_mask_classes(scene, res.stamp, wc, row0)
+            if code is None:
                 return
-            mask = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
-            mask = cv2.resize(mask, (wc.width, wc.height), interpolation=cv2.INTER_NEAREST)
-            code = np.clip(mask[row0:].astype(np.intp), 0, len(CLASSES) - 1)
             # overhang pixels of the region: how many the sweep read at all, how many in the band
             top = code == CLASSES.index("overhang")
             if np.any(top):

@@ -19,17 +19,16 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 import monohazard.cues.multibaseline_sweep as mbs
-from monohazard.bench.run import default_cache
 from monohazard.config import load_config
 from monohazard.cues.sweep_faces import occluded_floor
 from monohazard.cues.sweep_surfaces import nearest_at_or_below
 from monohazard.fusion.runner import run_sequence
+from tests.cues.diag_sweep_readings import MASK_CLASSES as CLASSES
+from tests.cues.diag_sweep_readings import capture_sweep_camera, scene_by_prefix, work_mask_classes
 
-CLASSES = ("floor", "lower floor", "overhang", "obstacle", "other")
 GAPS = (0.4, 0.5, 0.6, 0.7, 0.8)
 
 
@@ -39,13 +38,8 @@ def main() -> None:
     ap.add_argument("--config", type=Path, required=True)
     ap.add_argument("--out", type=Path, default=Path("/tmp/diag_floor_beneath"))
     a = ap.parse_args()
-    orig_sweep, orig_wide, orig_over = mbs.multibaseline_sweep, mbs.wide_band_readings, mbs.overhang_readings
+    orig_wide, orig_over = mbs.wide_band_readings, mbs.overhang_readings
     cap: dict[str, Any] = {}
-
-    def sweep(*args: Any, **kw: Any) -> mbs.SweepVolume:
-        vol = orig_sweep(*args, **kw)
-        cap["camera"], cap["row0"] = args[3], vol.row0
-        return vol
 
     def over(accepted: Any, z: Any, r_fp: Any, sig_r: Any, **kw: Any) -> Any:
         cap["sig"] = sig_r
@@ -62,14 +56,11 @@ def main() -> None:
         cap["img"] = (img, kw["floor_tolerance"])
         return keep
 
-    mbs.multibaseline_sweep = sweep  # type: ignore[assignment]
+    capture_sweep_camera(cap)
     mbs.wide_band_readings = wide  # type: ignore[assignment]
     mbs.overhang_readings = over  # type: ignore[assignment]
     for prefix in a.scenes:
-        found = sorted(default_cache().glob(f"{prefix}_*"))
-        if not found:
-            raise SystemExit(f"diag_floor_beneath: no rendered scene {prefix}_* in {default_cache()}")
-        scene = found[0]
+        scene = scene_by_prefix(prefix, "diag_floor_beneath")
         # per band reading: band class, floor class (-1: none), r_band, r_floor, kept, occluded at 0 / 0.1 m
         rows: list[tuple[int, int, float, float, bool, bool, bool]] = []
 
@@ -78,13 +69,9 @@ def main() -> None:
                 return
             img, tau = cap.pop("img")
             wc, row0 = cap["camera"], cap["row0"]
-            p = scene / "masks" / f"{res.stamp:.6f}.png"
-            if not p.exists() or not np.any(img["band"]):
+            code = work_mask_classes(scene, res.stamp, wc, row0)
+            if code is None or not np.any(img["band"]):
                 return
-            mask = cv2.resize(
-                cv2.imread(str(p), cv2.IMREAD_UNCHANGED), (wc.width, wc.height), interpolation=cv2.INTER_NEAREST
-            )
-            code = np.clip(mask[row0:].astype(np.intp), 0, len(CLASSES) - 1)
             h, r = img["h"], img["r"]
             with np.errstate(invalid="ignore"):
                 floor = np.abs(h) <= tau

@@ -40,6 +40,42 @@ BANDS = (
 )
 
 
+MASK_CLASSES = ("floor", "lower floor", "overhang", "obstacle", "other")
+"""The rendered mask's classes, by code (codes past the last read as "other")."""
+
+
+def scene_by_prefix(prefix: str, tool: str) -> Path:
+    """The first cached scene folder ``<prefix>_*`` in the default cache (SystemExit naming ``tool`` when none)."""
+    found = sorted(default_cache().glob(f"{prefix}_*"))
+    if not found:
+        raise SystemExit(f"{tool}: no rendered scene {prefix}_* in {default_cache()}")
+    return found[0]
+
+
+def capture_sweep_camera(store: dict[str, Any]) -> None:
+    """Patch :func:`monohazard.cues.multibaseline_sweep.multibaseline_sweep` so that every sweep stores its
+    work camera in ``store["camera"]`` and its first work row in ``store["row0"]``."""
+    orig = mbs.multibaseline_sweep
+
+    def sweep(*args: Any, **kw: Any) -> mbs.SweepVolume:
+        vol = orig(*args, **kw)
+        store["camera"], store["row0"] = args[3], vol.row0
+        return vol
+
+    mbs.multibaseline_sweep = sweep  # type: ignore[assignment]
+
+
+def work_mask_classes(scene: Path, stamp: float, wc: Any, row0: int) -> NDArray[np.intp] | None:
+    """Rendered mask class (index into :data:`MASK_CLASSES`) of the sweep's work region ``rows >= row0`` at
+    frame ``stamp``, shape (rows - row0, w) at the work camera ``wc``'s size; None without a mask image."""
+    p = scene / "masks" / f"{stamp:.6f}.png"
+    if not p.exists():
+        return None
+    mask = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    mask = cv2.resize(mask, (wc.width, wc.height), interpolation=cv2.INTER_NEAREST)
+    return np.clip(mask[row0:].astype(np.intp), 0, len(MASK_CLASSES) - 1)
+
+
 def true_work_points(
     scene: Path, seq: Any, stamp: float, wc: Any, row0: int
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
