@@ -22,23 +22,7 @@ from monohazard.odometry.direct import DirectParams, align_floor, floor_warp, im
 from monohazard.odometry.floor_motion import fit_floor_motion, floor_band, pitched_base_T_cam, wheelchair_floor
 from monohazard.odometry.visual import VisualOdometry, VisualOdometryConfig
 from monohazard.sim.floor_plane import unicycle_trajectory
-
-
-def _floor_matches(rig, D, prev, curr, n, rng, noise_px=0.05):
-    """Pixels (n, 2) of random floor points seen by the previous and the current camera, each pitched and lifted
-    (``prev``, ``curr`` = (pitch rad, lift m)); ``D`` (3, 3) = prev_T_curr of the bases."""
-    camera, mounting = rig
-    bTc_prev = pitched_base_T_cam(mounting.base_T_cam, *prev)
-    bTc_curr = pitched_base_T_cam(mounting.base_T_cam, *curr)
-    uv_c = np.column_stack([rng.uniform(20, camera.width - 20, 4 * n), rng.uniform(330, camera.height - 10, 4 * n)])
-    a, ok = ground_points(camera, bTc_curr, uv_c)
-    a = a[ok][:n, :2]
-    uv_c = uv_c[ok][:n]
-    b = a @ D[:2, :2].T + D[:2, 2]  # previous base
-    cam_T_base = np.linalg.inv(bTc_prev)
-    X = np.column_stack([b, np.zeros(len(b)), np.ones(len(b))]) @ cam_T_base.T
-    uv_p = np.column_stack([camera.fx * X[:, 0] / X[:, 2] + camera.cx, camera.fy * X[:, 1] / X[:, 2] + camera.cy])
-    return uv_p + rng.normal(0, noise_px, uv_p.shape), uv_c + rng.normal(0, noise_px, uv_c.shape)
+from tests.odometry.floor_matches import floor_matches
 
 
 def test_pitched_base_T_cam_lifts_the_camera(rig) -> None:
@@ -61,7 +45,7 @@ def test_floor_fit_recovers_a_lift_step(rig, seed: int) -> None:
     prev = (np.radians(rng.uniform(-0.5, 0.5)), rng.uniform(-0.01, 0.01))
     lift_step = rng.choice([-1, 1]) * rng.uniform(0.01, 0.02)
     curr = (prev[0] + np.radians(rng.uniform(-0.2, 0.2)), prev[1] + lift_step)
-    prev_uv, curr_uv = _floor_matches(rig, D, prev, curr, 150, rng)
+    prev_uv, curr_uv = floor_matches(rig, D, prev, curr, 150, rng)
     # the VO's prediction of the current lift (the chain's), 3 mm off; the lift-step prior is centred on it
     predicted_lift = curr[1] + rng.choice([-1, 1]) * 0.003
     base = wheelchair_floor().model_copy(update={"flow_relative_threshold": 0.0, "estimate_pitch": True})

@@ -15,28 +15,12 @@ import numpy as np
 import pytest
 
 from monohazard.frame import Frame
-from monohazard.geometry.camera import ground_points
 from monohazard.geometry.transforms import se2, se2_params
 from monohazard.odometry.floor_motion import fit_floor_motion, pitched_base_T_cam, wheelchair_floor
 from monohazard.odometry.visual import VisualOdometry, VisualOdometryConfig
 from monohazard.sim.floor_plane import unicycle_trajectory
+from tests.odometry.floor_matches import floor_matches
 from tests.odometry.vo_bench import EFFECTS
-
-
-def _floor_matches(rig, D, pitch_prev, pitch_curr, n, rng, noise_px=0.05):
-    """Pixels (n, 2) of random floor points seen by the previous and the current (pitched) camera."""
-    camera, mounting = rig
-    bTc_prev = pitched_base_T_cam(mounting.base_T_cam, pitch_prev)
-    bTc_curr = pitched_base_T_cam(mounting.base_T_cam, pitch_curr)
-    uv_c = np.column_stack([rng.uniform(20, camera.width - 20, 4 * n), rng.uniform(330, camera.height - 10, 4 * n)])
-    a, ok = ground_points(camera, bTc_curr, uv_c)
-    a = a[ok][:n, :2]
-    uv_c = uv_c[ok][:n]
-    b = a @ D[:2, :2].T + D[:2, 2]  # previous base
-    cam_T_base = np.linalg.inv(bTc_prev)
-    X = np.column_stack([b, np.zeros(len(b)), np.ones(len(b))]) @ cam_T_base.T
-    uv_p = np.column_stack([camera.fx * X[:, 0] / X[:, 2] + camera.cx, camera.fy * X[:, 1] / X[:, 2] + camera.cy])
-    return uv_p + rng.normal(0, noise_px, uv_p.shape), uv_c + rng.normal(0, noise_px, uv_c.shape)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -46,7 +30,7 @@ def test_floor_fit_recovers_a_pitch_step(rig, seed: int) -> None:
     D = se2(rng.uniform(0.03, 0.07), rng.uniform(-0.003, 0.003), np.radians(rng.uniform(-1.0, 1.0)))
     p0 = np.radians(rng.uniform(-0.6, 0.6))
     p1 = p0 + np.radians(rng.choice([-1, 1]) * rng.uniform(0.1, 0.2))
-    prev_uv, curr_uv = _floor_matches(rig, D, p0, p1, 120, rng)
+    prev_uv, curr_uv = floor_matches(rig, D, (p0, 0.0), (p1, 0.0), 120, rng)
     planar_params = wheelchair_floor().model_copy(update={"flow_relative_threshold": 0.0})
     params = planar_params.model_copy(update={"estimate_pitch": True})
     fit = fit_floor_motion(
