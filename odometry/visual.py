@@ -533,6 +533,7 @@ class VisualOdometry:
         # bootstrapping: the tracks were not warped by a prediction, so floor patches stretched by a wide baseline are
         # tracked with a bias that grows with the motion; the inlier distance follows the observed motion
         params = self.floor_params if self._measured >= cfg.gate_after else self.bootstrap_floor_params
+
         def fit_with(p: FloorParams, gate: tuple[FloatArray, FloatArray] | None) -> FloorFit:
             """The floor fit of this frame's tracks with RANSAC parameters ``p``, gated by ``gate`` (None: ungated)."""
             return fit_floor_motion(
