@@ -5,11 +5,14 @@
 # 0.51 % against 0.13 %, and 317 lethal drop-off cells on the real RealSense lab floor (fused_vo: 0): not the default.
 # Figures and commands: BENCHMARKS.md "Visual odometry, session 5". The backward check with its calibrated pitch sigma
 # (direct.forward_backward) and a pitch-sigma floor (direct.min_sigma_pitch) did not make it safe (train F1 0.480 /
-# 0.517, false alarms 2.63 / 1.52 %): "Visual odometry round 2, session 5".
+# 0.517, false alarms 2.63 / 1.52 %): "Visual odometry round 2, session 5". Those figures were measured with session 5's
+# cue list; since session 6 the cues block is fused_vo.yaml's (tests/bench/test_bench_configs.py keeps them equal).
 version: 1
 odometry: {sources: [{kind: vo, direct: {enabled: true, bootstrap: true, anchor: true}}]}
 cues:
-  - {cue: multibaseline_sweep, weight: {dropoff: 1.0, overhang: 0.0}}
+  - cue: multibaseline_sweep
+    weight: {dropoff: 1.0, overhang: 1.0}
+    params: {min_epipolar_gradient: 0.25, evidence: {hazard_mode_share: 0.5, band_footprint_sigma: 0.2, surfaces: {band_blob_cell: 0.1, min_band_width: 0.6, floor_below_share: 0.3, floor_below_gap: 0.6, floor_below_occluded: true}}}
   - {cue: plane_sweep, enabled: false, weight: {dropoff: 1.0, overhang: 0.0}}
   - {cue: epipolar_depth, enabled: false, weight: {dropoff: 0.0, overhang: 0.0}}
   - {cue: expected_flow, enabled: false, weight: {dropoff: 0.3, overhang: 0.0}}

@@ -21,3 +21,14 @@ def test_fused_vo_runs_the_default_cues_with_visual_odometry() -> None:
     assert vo == default, "configs/bench/fused_vo.yaml: copy the cues block of configs/default.yaml"
     kinds = [s.kind for s in load_config(ROOT / "configs" / "bench" / "fused_vo.yaml").config.odometry.sources]
     assert kinds == ["vo"]
+
+
+def test_fused_vo_direct_differs_from_fused_vo_by_the_direct_alignment_only() -> None:
+    bench = ROOT / "configs" / "bench"
+    direct = bench / "fused_vo_direct.yaml"
+    assert _enabled_cues(direct) == _enabled_cues(bench / "fused_vo.yaml"), (
+        "configs/bench/fused_vo_direct.yaml: copy the cues block of configs/bench/fused_vo.yaml"
+    )
+    sources = load_config(direct).config.odometry.sources
+    assert [s.kind for s in sources] == ["vo"]
+    assert sources[0].model_dump()["direct"]["enabled"] is True
