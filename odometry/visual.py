@@ -68,6 +68,7 @@ from __future__ import annotations
 
 import bisect
 import logging
+from dataclasses import replace
 from typing import Literal
 
 import cv2
@@ -80,6 +81,7 @@ from monohazard.geometry.camera import Mounting, PinholeCamera, Undistorter, flo
 from monohazard.geometry.transforms import make_transform, rot_y, se2, se2_from_se3, se2_params, se3_from_se2
 from monohazard.odometry.anchor import Anchor, AnchorFit, AnchorParams, fit_to_anchor, make_anchor
 from monohazard.odometry.base import INFO_ANCHORED, MotionEstimate
+from monohazard.odometry.deblock import deblock, jpeg_blockiness
 from monohazard.odometry.direct import (
     DirectFit,
     DirectParams,
@@ -143,6 +145,16 @@ class VisualOdometryConfig(FeatureParams):
         description="warp only when the predicted motion deforms an LK window by at least this much (px, corner "
         "displacement relative to the centre): small deformations track well unwarped, and the warp's resampling "
         "and replicated border cost accuracy",
+    )
+    deblock_min_blockiness: float | None = Field(
+        default=None,
+        ge=0,
+        description="remove JPEG block artefacts (odometry.deblock) from the VO's images while the running mean of "
+        "the floor band's blockiness (step across the 8 px block boundaries over the step elsewhere; 1.00 for "
+        "never-compressed images, 2-3.5 on train's JPEG quality 51-79 renders) is at least this; 0 = always, "
+        "None (default) = never. Off: on train (session 7) 1.2 took the 14-scene VO set's false alarms 0.10 -> "
+        "0.00 % at the same recall (0.460 -> 0.463) but raised the tiles room 1052's 2.30 -> 3.22 %, and the "
+        "strong-noise rooms 1015 / 1024 stay refused (BENCHMARKS.md 'Visual odometry, session 7')",
     )
     klt_border: float = Field(
         default=0.0,
@@ -360,6 +372,8 @@ class VisualOdometry:
         self._undistorter = Undistorter(camera)
         self._wheel_t: list[float] = []
         self._wheel_T: list[FloatArray] = []
+        # running mean of the floor band's JPEG blockiness (deblock): a property of the camera, kept over restarts
+        self._blockiness: float | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -426,6 +440,23 @@ class VisualOdometry:
         return np.linalg.inv(W0) @ W1, np.diag([c.wheel_sigma_xy**2, c.wheel_sigma_xy**2, c.wheel_sigma_yaw**2])
 
     # -- per frame ---------------------------------------------------------------------------
+
+    def _deblocked(self, frame: Frame) -> Frame:
+        """The frame with its image's JPEG block artefacts removed when the band's running blockiness says so.
+
+        ``b_k = B_k`` on the first frame, ``b_k = b_{k-1} + (B_k - b_{k-1}) / 5`` after it (a running mean over ~5
+        frames, so that the decision does not flicker between consecutive frames); deblocked while
+        ``b_k >= deblock_min_blockiness``.
+        """
+        thr = self.config.deblock_min_blockiness
+        if thr is None:
+            return frame
+        if thr > 0.0:
+            b = jpeg_blockiness(frame.gray, self.mask[:, 0] > 0 if self.mask.size else None)
+            self._blockiness = b if self._blockiness is None else self._blockiness + (b - self._blockiness) / 5.0
+            if self._blockiness < thr:
+                return frame
+        return replace(frame, gray=deblock(frame.gray))
 
     def _update_track_scores(
         self, ids: NDArray[np.int64], score: FloatArray, inliers: NDArray[np.bool_] | None
@@ -868,6 +899,7 @@ class VisualOdometry:
             GTSAM fails (the source then restarts on the next frame).
         """
         cfg = self.config
+        frame = self._deblocked(frame)
         if self._prev_index is None or not (0 < frame.stamp - self._prev_stamp <= cfg.max_frame_gap):
             return self._restart(frame)
         dt = frame.stamp - self._prev_stamp
