@@ -9,7 +9,9 @@ increments against the ground-truth base increments (``groundtruth.txt`` through
 nodding camera's ground truth includes its nod), the same for the refused ones (the motion prior's
 predictions), the VO's CPU time per frame (``time.thread_time`` around ``update``) and the most common
 refusal reasons (numbers replaced by ``#``). This is the table behind BENCHMARKS.md "Visual odometry,
-session 3".
+session 3". Since session 7 also the vouched frames' absolute pitch bias (mean of the VO's camera pitch on the
+base minus the true one, ``p = atan2(-R_20, R_22)`` of ``world_T_base``, mrad: the floor's scale follows it,
+7 mrad ~ 3 %) and their forward scale (sum of the VO's forward increments over the true ones).
 
 With ``--keyframes`` it also scores what the multi-baseline sweep would see: keyframes every
 ``spacing`` m of vouched travel (:class:`~monohazard.cues.keyframes.KeyframeBuffer`, fed only vouched
@@ -42,6 +44,13 @@ from monohazard.odometry.base import INFO_ANCHORED
 from monohazard.odometry.visual import VisualOdometry, VisualOdometryConfig
 
 FloatArray = NDArray[np.float64]
+
+
+def _base_pitch(world_T_base: FloatArray) -> float:
+    """Pitch (rad) of a base pose (4, 4) about its y axis in a z-up world: ``R = R_z(yaw) R_y(p)`` gives
+    ``p = atan2(-R_20, R_22)`` (positive: x tilted down)."""
+    R = np.asarray(world_T_base, np.float64)[:3, :3]
+    return float(np.arctan2(-R[2, 0], R[2, 2]))
 
 
 def _rms(a: FloatArray) -> float:
@@ -132,6 +141,8 @@ def diagnose(seq_dir: Path, config: VisualOdometryConfig, keyframes: KeyframeCon
     vouched: list[bool] = []
     covs: list[FloatArray] = []
     anchored: list[bool] = []
+    pitch_err: list[float] = []  # vouched frames: VO camera pitch - true, rad
+    fwd: list[tuple[float, float]] = []  # valid increments: (VO forward, true forward), m
     for f in seq.frames():
         t0 = time.thread_time()
         est = vo.update(f)
@@ -145,9 +156,13 @@ def diagnose(seq_dir: Path, config: VisualOdometryConfig, keyframes: KeyframeCon
                 [E[0, 3] - gt[0, 3], np.arctan2(E[1, 0], E[0, 0]) - np.arctan2(gt[1, 0], gt[0, 0])], np.float64
             )
             (err_valid if est.valid else err_refused).append(d)
+            if est.valid:
+                fwd.append((float(E[0, 3]), float(gt[0, 3])))
         if not est.valid and est.reason:
             reasons[re.sub(r"[-+0-9.]+", "#", est.reason)[:100]] += 1
         prev_world_T_cam = f.world_T_cam
+        if f.world_T_cam is not None and est.valid and "pitch_deg" in est.info:
+            pitch_err.append(np.radians(est.info["pitch_deg"]) - _base_pitch(f.world_T_cam @ mounting.cam_T_base))
         if f.world_T_cam is not None:
             poses.append(est.odom_T_base)
             truth.append(f.world_T_cam @ mounting.cam_T_base)
@@ -165,6 +180,8 @@ def diagnose(seq_dir: Path, config: VisualOdometryConfig, keyframes: KeyframeCon
             kf[f"kf_{key}_pitch_rms_mrad"] = 1000.0 * _rms(e[:, 1])
             kf[f"kf_{key}_dz3_rms_cm"] = 100.0 * _rms(e[:, 2])
             kf[f"kf_{key}_dz3_over5cm"] = int((np.abs(e[:, 2]) > 0.05).sum())
+            kf[f"kf_{key}_dz3_drops"] = int((e[:, 2] < -0.05).sum())
+            kf[f"kf_{key}_dz3_steps"] = int((e[:, 2] > 0.05).sum())
             kf[f"kf_{key}_std_mm"] = 1000.0 * float(np.median(e[:, 3])) if len(e) else float("nan")
     return {
         **kf,
@@ -174,6 +191,11 @@ def diagnose(seq_dir: Path, config: VisualOdometryConfig, keyframes: KeyframeCon
         "valid_x_rms_mm": 1000.0 * _rms(ev[:, 0]),
         "valid_yaw_rms_deg": float(np.degrees(_rms(ev[:, 1]))),
         "refused_x_rms_mm": 1000.0 * _rms(er[:, 0]),
+        "valid_pitch_bias_mrad": 1000.0 * float(np.mean(pitch_err)) if pitch_err else float("nan"),
+        # forward scale = sum of the VO's forward increments / sum of the true ones (valid increments)
+        "valid_fwd_scale": float(sum(a for a, _ in fwd) / sum(b for _, b in fwd))
+        if fwd and sum(b for _, b in fwd)
+        else float("nan"),
         "cpu_ms_per_frame": 1000.0 * float(np.mean(cpu[1:])) if len(cpu) > 1 else float("nan"),
         "reasons": reasons.most_common(3),
     }
@@ -193,10 +215,10 @@ def main(argv: list[str] | None = None) -> int:
     cv2.setNumThreads(a.threads)
     config = VisualOdometryConfig.model_validate(json.loads(a.set))
     print(
-        "| sequence | frames | valid | valid x RMS mm | valid yaw RMS deg | refused x RMS mm | CPU ms/frame "
-        "| top reasons |"
+        "| sequence | frames | valid | valid x RMS mm | valid yaw RMS deg | valid pitch bias mrad "
+        "| valid forward scale | refused x RMS mm | CPU ms/frame | top reasons |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for s in a.sequences:
         try:
             r = diagnose(s, config, KeyframeConfig() if a.keyframes else None)
@@ -206,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
         top = "; ".join(f"{c}x {t}" for t, c in r["reasons"])  # type: ignore[attr-defined]
         print(
             f"| {r['sequence']} | {r['frames']} | {r['valid']} | {r['valid_x_rms_mm']:.1f} "
-            f"| {r['valid_yaw_rms_deg']:.3f} "
+            f"| {r['valid_yaw_rms_deg']:.3f} | {r['valid_pitch_bias_mrad']:+.1f} | {r['valid_fwd_scale']:.3f} "
             f"| {r['refused_x_rms_mm']:.1f} | {r['cpu_ms_per_frame']:.1f} | {top} |",
             flush=True,
         )
