@@ -909,6 +909,88 @@ def planar_covariance_ros(cov_xyyaw: FloatArray, sigma_z: float = 1e-3, sigma_rp
     return C
 
 
+def refine_previous_pitch(
+    camera: PinholeCamera,
+    base_T_cam: FloatArray,
+    prev_uv: FloatArray,
+    curr_uv: FloatArray,
+    prev_T_curr: FloatArray,
+    pitch_prev: float,
+    pitch_curr: float,
+    pixel_sigma: float,
+    prior_sigma: float,
+    lift_prev: float = 0.0,
+    lift_curr: float = 0.0,
+    iterations: int = 4,
+) -> tuple[float, float] | None:
+    """The previous camera's pitch (rad) and its sigma, refined with the motion and the current pitch.
+
+    :func:`fit_floor_motion` holds the previous camera's pitch fixed: over one frame its absolute value is only
+    weakly observable. Over a wide baseline (an anchor 0.3-0.5 m back) the floor's parallax fixes it to a few mrad
+    (BENCHMARKS.md, "Visual odometry, session 7"). Whitened Gauss-Newton on theta = (x, y, yaw, p_curr, p_prev)
+    from the given fit: residuals of :class:`_PitchedFloorModel` with the previous pitch ``p_prev`` / pixel_sigma,
+    and the prior row (p_prev - pitch_prev) / prior_sigma; Jacobian by forward differences.
+
+    Parameters
+    ----------
+    camera, base_T_cam :
+        As for :func:`fit_floor_motion`.
+    prev_uv, curr_uv : ndarray, shape (N, 2)
+        The fit's inlier matches (undistorted pixels).
+    prev_T_curr : ndarray, shape (3, 3)
+        The fit's planar motion (SE(2), m, rad).
+    pitch_prev, pitch_curr : float
+        The previous camera's assumed pitch and the fit's current pitch (rad, relative to the mounting).
+    pixel_sigma : float
+        Pixel sigma of the matches (px).
+    prior_sigma : float
+        Prior sigma of the previous pitch around ``pitch_prev`` (rad).
+    lift_prev, lift_curr : float
+        The cameras' lifts (m), held fixed.
+
+    Returns
+    -------
+    (float, float) or None
+        ``(p_prev, sigma_p_prev)`` in rad, or None with fewer than 4 usable matches or a singular system.
+    """
+    x, y, yaw = se2_params(prev_T_curr)
+    theta = np.array([x, y, yaw, pitch_curr, pitch_prev], dtype=np.float64)
+
+    def residuals(t: FloatArray) -> FloatArray:
+        model = _PitchedFloorModel(camera, base_T_cam, float(t[4]), prev_uv, curr_uv, lift_prev, lift_curr)
+        return np.asarray(model.residuals(t[:4]).reshape(-1), np.float64)
+
+    r = residuals(theta)
+    ok = np.isfinite(r)
+    if ok.sum() < 8:
+        return None
+    info = np.eye(5)
+    for _ in range(iterations):
+        r = residuals(theta)[ok] / pixel_sigma
+        J = np.empty((r.size, 5))
+        for j in range(5):
+            t = theta.copy()
+            t[j] += 1e-6
+            J[:, j] = (residuals(t)[ok] / pixel_sigma - r) / 1e-6
+        # normal equations with the prior row: (J^T J + e5 e5^T / s^2) delta = -(J^T r + e5 (p_prev - p_0) / s^2)
+        info = J.T @ J
+        info[4, 4] += 1.0 / prior_sigma**2
+        g = J.T @ r
+        g[4] += (theta[4] - pitch_prev) / prior_sigma**2
+        try:
+            delta = -np.linalg.solve(info, g)
+        except np.linalg.LinAlgError:
+            return None
+        theta = theta + delta
+        if not np.all(np.isfinite(theta)):
+            return None
+    try:
+        cov = np.linalg.inv(info)
+    except np.linalg.LinAlgError:
+        return None
+    return float(theta[4]), float(np.sqrt(max(cov[4, 4], 0.0)))
+
+
 __all__ = [
     "FloorBand",
     "FloorFit",
@@ -922,5 +1004,6 @@ __all__ = [
     "pitched_base_T_cam",
     "planar_covariance_ros",
     "planar_motion_from_floor",
+    "refine_previous_pitch",
     "wheelchair_floor",
 ]

@@ -101,6 +101,7 @@ from monohazard.odometry.floor_motion import (
     floor_reprojection_errors,
     pitched_base_T_cam,
     planar_covariance_ros,
+    refine_previous_pitch,
     wheelchair_floor,
 )
 from monohazard.odometry.smoother import MotionPriorParams, PlanarSmoother
@@ -229,6 +230,22 @@ class VisualOdometryConfig(FeatureParams):
         gt=0,
         description="time constant, s, with which the pitch estimate returns to the mounting's (its frame-to-frame "
         "steps are well measured, its absolute value only weakly: the decay bounds its drift)",
+    )
+    anchor_pitch_measured: bool = Field(
+        default=False,
+        description="measure the anchor's absolute pitch from each anchored fit (floor_motion.refine_previous_pitch: "
+        "the anchor's pitch free) and, at the next anchor, correct the pitch by the information-weighted mean "
+        "offset (shrunk by the prior anchor_pitch_sigma) instead of leaving out the running mean of the anchored "
+        "pitch. Off, and harmful as it stands: it removes the tiles room 1052's absolute pitch error (-13.7 -> -2.2 "
+        "mrad, its false alarms 2.30 -> 0.00 %) but each renewal's correction jumps by the measurement's noise "
+        "(~2-5 mrad per fit), which the sweep's references across it read as relative pitch: train VO set false "
+        "alarms 0.10 -> 4.4 % (BENCHMARKS.md 'Visual odometry, session 7'); a smooth correction is the next step",
+    )
+    anchor_pitch_sigma: float = Field(
+        default=0.015,
+        gt=0,
+        description="prior sigma (rad) of the anchor's pitch offset for anchor_pitch_measured: the seat's nod "
+        "(train cameras nod up to ~16 mrad)",
     )
     anchor: AnchorParams = Field(
         default_factory=AnchorParams,
@@ -395,6 +412,9 @@ class VisualOdometry:
         self._pitch_mean = 0.0  # rad, running mean (anchor.pitch_memory) of the anchored pitch since the last anchor
         self._lift = 0.0  # m, the last frame's camera height above the mounting's (estimate_lift)
         self._lift_mean = 0.0  # m, running mean of the anchored lift since the last anchor
+        # anchor_pitch_measured: sum of w_i (p_anchor,i - anchor pitch) and of w_i = 1 / sigma_i^2 over the span
+        self._anchor_offset_sum = 0.0
+        self._anchor_offset_info = 0.0
         self._prev_gray: NDArray[np.uint8] | None = None  # the previous frame's image (direct alignment)
         self._pitch_calibration = PitchCalibration(self.config.direct)  # the direct fits' calibrated pitch sigma
         self._anchor_pyramid: tuple[int, list[NDArray[np.float32]]] | None = None  # (anchor index, its pyramid)
@@ -785,6 +805,37 @@ class VisualOdometry:
         near = float(np.hypot(d[0], d[1])) <= ap.rescue_gate and abs(float(d[2])) <= ap.rescue_gate
         return moved >= ap.rescue_min_parallax_px and near
 
+    def _measure_anchor_pitch(self, a: Anchor, af: AnchorFit, m: PlanarMotion) -> None:
+        """Add this anchored fit's estimate of the anchor's pitch offset to the span's information-weighted sum.
+
+        ``d_i = p_anchor,i - p_anchor`` with ``p_anchor,i`` from :func:`refine_previous_pitch` (the anchor's pitch
+        free under a weak prior of 10 anchor_pitch_sigma, the fit's inliers, its pixel sigma), weight
+        ``w_i = 1 / sigma_i^2``.
+        """
+        if af.anchor_uv is None or af.curr_uv is None or not m.inliers.any():
+            return
+        fp = self.floor_params
+        sigma_px = fp.pixel_sigma * af.threshold / fp.ransac_threshold
+        est = refine_previous_pitch(
+            self.camera,
+            self.base_T_cam,
+            af.anchor_uv[m.inliers],
+            af.curr_uv[m.inliers],
+            m.prev_T_curr,
+            a.pitch,
+            m.pitch,
+            sigma_px,
+            10.0 * self.config.anchor_pitch_sigma,  # weak: conditioning only (the prior enters once, at renewal)
+            a.lift,
+            m.lift,
+        )
+        if est is None or not est[1] > 0.0:
+            return
+        w = 1.0 / est[1] ** 2
+        # sum w_i d_i and sum w_i (the prior is added once, at the next anchor)
+        self._anchor_offset_sum += w * (est[0] - a.pitch)
+        self._anchor_offset_info += w
+
     def _anchored(
         self, frame: Frame, planar: FloatArray, reason: str, flow_px: float
     ) -> tuple[FloatArray, str, dict[str, float]]:
@@ -848,6 +899,8 @@ class VisualOdometry:
                     return planar, reason or why + f"{np.degrees(d[2]):+.2f} deg", info
                 planar = a.odom_T_planar @ se3_from_se2(m.prev_T_curr)
                 self._pitch = m.pitch
+                if self.config.anchor_pitch_measured and not refused:
+                    self._measure_anchor_pitch(a, af, m)
                 self._lift = m.lift
                 # mean <- mean + (dt / tau) (p - mean): the seat's nod (and bob) is zero-mean on the mounting
                 k = min(1.0, (frame.stamp - self._prev_anchored_stamp) / ap.pitch_memory)
@@ -862,7 +915,15 @@ class VisualOdometry:
                 by_direct = bool(info.get("anchor_direct", 0.0))
                 renew = moved >= ap.max_travel or (not by_direct and int(m.inliers.sum()) < ap.min_tracked)
         if renew and not reason:
-            if had_anchor:
+            if had_anchor and self.config.anchor_pitch_measured:
+                # offset posterior mean with the prior N(0, sigma_a^2): d = sum w_i d_i / (sum w_i + 1 / sigma_a^2)
+                d = self._anchor_offset_sum / (self._anchor_offset_info + self.config.anchor_pitch_sigma**-2)
+                info["pitch_correction_mrad"] = 1e3 * d
+                self._pitch += d
+                self._pitch_mean = 0.0
+                self._lift -= self._lift_mean
+                self._lift_mean = 0.0
+            elif had_anchor:
                 # the new anchor's pitch leaves out the old anchor span's mean: within an anchor the relative pitch
                 # is measured, its absolute value (which sets the floor's scale) only through this prior
                 info["pitch_correction_mrad"] = -1e3 * self._pitch_mean
@@ -870,6 +931,8 @@ class VisualOdometry:
                 self._pitch_mean = 0.0
                 self._lift -= self._lift_mean
                 self._lift_mean = 0.0
+            self._anchor_offset_sum = 0.0
+            self._anchor_offset_info = 0.0
             self._anchor = make_anchor(
                 frame.index,
                 frame.gray,
