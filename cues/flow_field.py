@@ -51,6 +51,7 @@ class FlowGeometry:
         self.uv = uv
         floor, valid = ground_points(camera, base_T_cam, uv)
         self.floor_base = floor  # (h*w, 3) floor points in base, NaN above the horizon
+        self.floor_xy = np.ascontiguousarray(floor[:, :2])  # (h*w, 2) their x, y (m), contiguous for row gathers
         self.floor_valid = valid
         rays_cam = camera.rays(uv)
         self.rays_base = rays_cam @ base_T_cam[:3, :3].T  # (h*w, 3), cam z = 1

@@ -38,7 +38,8 @@ def dropoff_readings(ev: FlowEvidence, geom: FlowGeometry, c: FlowDiscontinuityC
     values = np.concatenate([np.repeat(llr_d[vv, uu].astype(np.float64), len(rows_off)), llr_d[qv, qu]])
     hazard = np.concatenate([np.ones(vb.size, bool), np.zeros(len(qv), bool)])
     ok = geom.floor_valid[idx]
-    return Readings.of(geom.floor_base[idx[ok], :2], values[ok], hazard[ok])
+    # row gathers by np.take along axis 0 (the same rows as fancy indexing, several times faster)
+    return Readings.of(np.take(geom.floor_xy, idx[ok], axis=0), values[ok], hazard[ok])
 
 
 def _measured_overhang(
@@ -62,15 +63,15 @@ def _measured_overhang(
     above, below = np.maximum(ov - k, 0), np.minimum(ov + k, h - 1)
     side_v = np.where(ev.field[above, ou] > ev.field[below, ou], above, below)
     sp = side_v * w + ou
-    fl = geom.floor_base[sp]
+    fl = np.take(geom.floor_base, sp, axis=0)
     fl_cam_z = np.where(geom.floor_valid[sp], ((fl - o) @ geom.base_T_cam[:3, :3])[:, 2], np.inf)
     rho = ev.field[side_v, ou].astype(np.float64) + np.where(np.isfinite(fl_cam_z), 1.0 / fl_cam_z, 0.0)
     good = rho > 1.0 / max(4.0 * setup.max_range, 1e-3)
     Z = np.where(good, 1.0 / np.maximum(rho, 1e-9), np.nan)
     # P = o + Z r (rays have camera z = 1)
-    P = o + Z[:, None] * geom.rays_base[sp]
+    P = o + Z[:, None] * np.take(geom.rays_base, sp, axis=0)
     inband = good & (P[:, 2] >= setup.band_min) & (P[:, 2] <= setup.band_max)
-    return Readings.of(P[inband, :2], vals[inband], True), good
+    return Readings.of(np.compress(inband, P[:, :2], axis=0), vals[inband], True), good
 
 
 def overhang_readings(
@@ -94,7 +95,7 @@ def overhang_readings(
             parts.append(measured)
         rest = ~placed
         if np.any(rest):
-            rays = geom.rays_base[ov[rest] * w + ou[rest]]
+            rays = np.take(geom.rays_base, ov[rest] * w + ou[rest], axis=0)
             xy, v = _band_footprint(
                 o, rays, vals[rest], setup.band_min, setup.band_max, setup.max_range, setup.resolution
             )
@@ -104,7 +105,7 @@ def overhang_readings(
     if len(qv):
         pix = qv * w + qu
         okq = geom.floor_valid[pix]
-        parts.append(Readings.of(geom.floor_base[pix[okq], :2], llr_o[qv, qu][okq], False))
+        parts.append(Readings.of(np.take(geom.floor_xy, pix[okq], axis=0), llr_o[qv, qu][okq], False))
     return Readings.concat(parts)
 
 

@@ -907,7 +907,8 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         at = np.flatnonzero(acc)
         z = vol.height.reshape(-1)[at]
         sig = vol.sigma_h.reshape(-1)[at]
-        Da = D.reshape(-1, 3)[at]
+        # np.take along axis 0: the same rows as D.reshape(-1, 3)[at], ~4x faster for (N, 3) gathers
+        Da = np.take(D.reshape(-1, 3), at, axis=0)
         # footprint on the ray at the matched base height z_b: s = (z_b - o_z) / D_z
         z_b = raw.reshape(-1)[at]
         s_fp = (z_b - o[2]) / Da[:, 2]
@@ -966,16 +967,17 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         )
         # below-floor rays: the floor is missing from the floor crossing s0 toward the footprint
         below = is_low & (z < -ev.floor_tolerance)
-        low_xy = [xy_fp[is_low]]
-        low_z = [z[is_low]]
-        low_r = [rvar[is_low]]
+        il = np.flatnonzero(is_low)
+        low_xy = [np.take(xy_fp, il, axis=0)]
+        low_z = [z[il]]
+        low_r = [rvar[il]]
         # provenance (grids/height_filter.py): the edge fill's readings are inferred, the others measured
         low_inferred = [np.zeros(len(low_z[0]), bool)]
         if ev.ray_stride > 1:
             # the rays of neighbouring pixels cross the same cells: sample every ray_stride-th below point
             below &= (np.cumsum(below) % ev.ray_stride) == 0
         if np.any(below) and ev.max_drop_segment > 0:
-            Db = Da[below]
+            Db = np.compress(below, Da, axis=0)
             s0 = s_floor[below]
             seg = np.minimum((s_fp[below] - s0) * Dh[below], ev.max_drop_segment)
             seg = np.minimum(seg, np.maximum(rng - s0 * Dh[below], 0.0))
@@ -985,13 +987,13 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             k = np.arange(idx.size) - np.repeat(np.cumsum(n) - n, n)
             # sample s = s0 + (k / (n - 1)) seg / |D_xy|
             s = s0[idx] + (k / np.maximum(n[idx] - 1, 1)) * seg[idx] / np.maximum(Dh[below][idx], 1e-9)
-            low_xy.append(_odom_xy(o, Db[idx], s, odom_T_base))
+            low_xy.append(_odom_xy(o, np.take(Db, idx, axis=0), s, odom_T_base))
             low_z.append(z[below][idx])
             low_r.append(rvar[below][idx])
             low_inferred.append(np.zeros(idx.size, bool))
         if fill is not None:
             f_mask, f_z, f_r = fill
-            Df = D[f_mask]
+            Df = np.take(D.reshape(-1, 3), np.flatnonzero(f_mask), axis=0)  # = D[f_mask]
             with np.errstate(divide="ignore", invalid="ignore"):
                 s0f = (d_floor - m_floor @ o) / (Df @ m_floor)
             ok = s0f * np.hypot(Df[:, 0], Df[:, 1]) <= rng
@@ -1004,7 +1006,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         updated: list[NDArray[np.intp]] = []
         for filt, xy, zz, rr in (
             (self.low, np.concatenate(low_xy), np.concatenate(low_z), np.concatenate(low_r)),
-            (self.band, xy_fp[is_band], z[is_band], rvar[is_band]),
+            (self.band, np.compress(is_band, xy_fp, axis=0), z[is_band], rvar[is_band]),
         ):
             rows, cols, inside = window.cell_of(xy)
             flat_in = (rows * window.cols + cols)[inside]
@@ -1027,7 +1029,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             max_range=rng,
             config=ev.surfaces,
         )
-        return self._llr(window, np.union1d(np.union1d(updated[0], updated[1]), carved))
+        return self._llr(window, union_cells(window.rows * window.cols, updated[0], updated[1], carved))
 
     def _rays_h(self, row0: int) -> FloatArray:
         """``|D_xy|`` (rows, w) of the rays of the work rows ``>= row0`` (cached for the cue's region)."""
@@ -1268,7 +1270,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         if ev.confirm_neighbours > 0:
             lifted = self._neighbour_confirmed(ev.floor_tolerance, ev.confirm_count, ev.confirm_neighbours)
             # the cells a newly confirmed neighbour lifts change their LLR without readings of their own
-            cells = np.union1d(cells, np.flatnonzero(lifted))
+            cells = union_cells(lifted.size, cells, np.flatnonzero(lifted))
         n_low = self.low.n.reshape(-1)[cells]
         n_band = self.band.n.reshape(-1)[cells]
         # drop-off: p = P(support < -tau); llr = clip(logit p) * min(1, n / confirm_count)
@@ -1352,6 +1354,27 @@ class SpareMemory:
         """Which flat cells (shape (N,)) are spared at the current sweep."""
         self.align(window)
         return np.asarray(self.until.reshape(-1)[flat] >= self.count, bool)
+
+
+def union_cells(n_cells: int, *cells: NDArray[np.integer]) -> NDArray[np.intp]:
+    """The sorted union of flat cell indices in ``[0, n_cells)`` (= chained ``np.union1d``, without its sorts).
+
+    Parameters
+    ----------
+    n_cells : int
+        Cells of the window (rows * cols).
+    *cells : ndarray of int, shape (N_i,)
+        Flat indices (repeats allowed).
+
+    Returns
+    -------
+    ndarray of intp, shape (M,)
+        Every index that occurs in any input, once, ascending.
+    """
+    mask = np.zeros(n_cells, bool)
+    for c in cells:
+        mask[c] = True
+    return np.flatnonzero(mask)
 
 
 def _odom_xy(o: FloatArray, D: FloatArray, s: FloatArray, odom_T_base: FloatArray) -> FloatArray:

@@ -864,7 +864,8 @@ def seen_through(
     r_pix, s_pix = r_img[vi, ui], sig_r_img[vi, ui]
     with np.errstate(invalid="ignore"):
         through = r_pix > r_cell + margin + 2.0 * s_pix
-    return np.unique(cells[through])
+    # cells came from flatnonzero and were only masked since: already ascending and unique
+    return np.asarray(cells[through], dtype=np.intp)
 
 
 def forget(band: HeightFilter, cells: NDArray[np.intp]) -> None:

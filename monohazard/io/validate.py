@@ -330,6 +330,13 @@ class ImageQualityGate:
         self._last_mean: float | None = None
         self.exposure_jumps: list[int] = []  # the first and last MAX_LISTED_EACH_END
         self.exposure_jump_count = 0
+        self._work: tuple[NDArray[np.float32], NDArray[np.float32]] | None = None
+
+    def _buffers(self, shape: tuple[int, ...]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """Two float32 work images of ``shape`` (H, W), reused while the frame size stays the same."""
+        if self._work is None or self._work[0].shape != shape:
+            self._work = (np.empty(shape, np.float32), np.empty(shape, np.float32))
+        return self._work
 
     def check(
         self, index: int, gray: NDArray[np.uint8], source: str | Path, depth: NDArray[np.float32] | None = None
@@ -371,7 +378,12 @@ class ImageQualityGate:
                 )
         # mean, not median: in a dim or flat-shaded frame most pixels differ from their blur by
         # under a grey level and the median of the quantized residual jumps between 0 and 1
-        residual = np.abs(f - cv2.GaussianBlur(f, (0, 0), 1.0))
+        # |I - G_1 * I| into buffers kept between frames: the same values as np.abs(f - blur), but a
+        # fresh 640x480 float32 result costs ~1 ms more than the arithmetic (allocation, page faults)
+        blurred, residual = self._buffers(f.shape)
+        cv2.GaussianBlur(f, (0, 0), 1.0, dst=blurred)
+        np.subtract(f, blurred, out=residual)
+        np.abs(residual, out=residual)
         detail = float(np.median(residual)) if self.detail_statistic == "median" else float(np.mean(residual))
         ratio = detail / max(mean, 1.0)
         if len(self._ratios) >= self.warmup:
