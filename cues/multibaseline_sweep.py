@@ -977,19 +977,21 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             # the rays of neighbouring pixels cross the same cells: sample every ray_stride-th below point
             below &= (np.cumsum(below) % ev.ray_stride) == 0
         if np.any(below) and ev.max_drop_segment > 0:
-            Db = np.compress(below, Da, axis=0)
-            s0 = s_floor[below]
-            seg = np.minimum((s_fp[below] - s0) * Dh[below], ev.max_drop_segment)
-            seg = np.minimum(seg, np.maximum(rng - s0 * Dh[below], 0.0))
+            ib = np.flatnonzero(below)  # gathers by index: the same elements as [below], faster
+            Db = np.take(Da, ib, axis=0)
+            s0 = s_floor[ib]
+            Dh_b = Dh[ib]
+            seg = np.minimum((s_fp[ib] - s0) * Dh_b, ev.max_drop_segment)
+            seg = np.minimum(seg, np.maximum(rng - s0 * Dh_b, 0.0))
             step = window.resolution
             n = np.where(seg > 0, np.ceil(seg / step).astype(np.intp) + 1, 0)
             idx = np.repeat(np.arange(len(Db)), n)
             k = np.arange(idx.size) - np.repeat(np.cumsum(n) - n, n)
             # sample s = s0 + (k / (n - 1)) seg / |D_xy|
-            s = s0[idx] + (k / np.maximum(n[idx] - 1, 1)) * seg[idx] / np.maximum(Dh[below][idx], 1e-9)
+            s = s0[idx] + (k / np.maximum(n[idx] - 1, 1)) * seg[idx] / np.maximum(Dh_b[idx], 1e-9)
             low_xy.append(_odom_xy(o, np.take(Db, idx, axis=0), s, odom_T_base))
-            low_z.append(z[below][idx])
-            low_r.append(rvar[below][idx])
+            low_z.append(z[ib][idx])
+            low_r.append(rvar[ib][idx])
             low_inferred.append(np.zeros(idx.size, bool))
         if fill is not None:
             f_mask, f_z, f_r = fill
@@ -1009,12 +1011,13 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             (self.band, np.compress(is_band, xy_fp, axis=0), z[is_band], rvar[is_band]),
         ):
             rows, cols, inside = window.cell_of(xy)
-            flat_in = (rows * window.cols + cols)[inside]
+            ii = np.flatnonzero(inside)  # gathers by index: the same elements as [inside], faster
+            flat_in = (rows * window.cols + cols)[ii]
             if filt is self.low:
-                inferred = np.concatenate(low_inferred)[inside] if ev.fill_provenance else None
-                updated.append(self.update_low(window, flat_in, zz[inside], rr[inside], inferred))
+                inferred = np.concatenate(low_inferred)[ii] if ev.fill_provenance else None
+                updated.append(self.update_low(window, flat_in, zz[ii], rr[ii], inferred))
             else:
-                updated.append(filt.update(flat_in, zz[inside], rr[inside]))
+                updated.append(filt.update(flat_in, zz[ii], rr[ii]))
         # band cells this frame sees through lose their estimate (cues/sweep_surfaces.py)
         carved = carve_band(
             self.band,

@@ -416,12 +416,14 @@ def overhang_readings(
         return np.asarray(cand, bool)
     floor_img = np.zeros(accepted.shape, bool)
     r_img = np.full(accepted.shape, np.nan)
+    # scatters by flat index (the same pixels, row-major, as boolean-mask assignment; several times faster)
+    at = np.flatnonzero(accepted)
     with np.errstate(invalid="ignore"):
-        floor_img[accepted] = np.abs(z) <= floor_tolerance
-    r_img[accepted] = r_fp
+        floor_img.reshape(-1)[at] = np.abs(z) <= floor_tolerance
+    r_img.reshape(-1)[at] = r_fp
     # the next floor range (next_floor_range) at the candidates only: elsewhere the result is False anyway
     ci = np.flatnonzero(cand)
-    cv, cu = np.divmod(np.flatnonzero(accepted)[ci], accepted.shape[1])
+    cv, cu = np.divmod(at[ci], accepted.shape[1])
     row = nearest_rows_at_or_below(floor_img, cv, cu)
     r_next = np.where(row < accepted.shape[0], r_img[np.minimum(row, accepted.shape[0] - 1), cu], np.nan)
     with np.errstate(invalid="ignore"):
@@ -676,17 +678,19 @@ def wide_band_readings(
         is_band
     ):
         return is_band
+    # scatters / gathers by flat index (the same pixels, row-major, as boolean-mask indexing; several times faster)
+    at = np.flatnonzero(accepted)
     band_img = np.zeros(accepted.shape, bool)
-    band_img[accepted] = is_band
+    band_img.reshape(-1)[at] = is_band
     r_img = np.zeros(accepted.shape)
-    r_img[accepted] = np.nan_to_num(r_fp, nan=0.0)
+    r_img.reshape(-1)[at] = np.nan_to_num(r_fp, nan=0.0)
     floor_img = np.zeros(accepted.shape, bool)
     with np.errstate(invalid="ignore"):
-        floor_img[accepted] = np.abs(z) <= floor_tolerance
+        floor_img.reshape(-1)[at] = np.abs(z) <= floor_tolerance
     if config.floor_below_occluded:
         # a wall's foot read as floor beyond it is not the floor seen beneath a top
         z_occ = np.full(accepted.shape, np.nan)
-        z_occ[accepted] = z
+        z_occ.reshape(-1)[at] = z
         floor_img &= ~occluded_floor(
             z_occ,
             np.where(accepted, r_img, np.nan),
@@ -701,7 +705,7 @@ def wide_band_readings(
         beneath = np.isfinite(r_below)
         # the strict readings: each needs its own floor beneath, r_below >= r_fp + floor_below_gap (the floor
         # seen under a surface, not a face's foot read as floor just beyond it)
-        strict[accepted] = True if gap_applies is None else gap_applies
+        strict.reshape(-1)[at] = True if gap_applies is None else gap_applies
         with np.errstate(invalid="ignore"):
             far = r_below >= r_img + config.floor_below_gap
         # a strict reading without it counts against its blob's share (a face's readings dilute the blob of a top
@@ -722,9 +726,9 @@ def wide_band_readings(
     if config.max_blob_slope > 0:
         # a vertical face's blob: its heights spread more than its ranges
         z_img = np.zeros(accepted.shape)
-        z_img[accepted] = np.nan_to_num(z)
+        z_img.reshape(-1)[at] = np.nan_to_num(z)
         keep &= blob_slopes(band_img, r_img, z_img, azimuth, config.band_blob_cell) <= config.max_blob_slope
-    return np.asarray(is_band & keep[accepted], bool)
+    return np.asarray(is_band & np.take(keep, at), bool)
 
 
 class SlopeTest:
@@ -791,14 +795,17 @@ class SlopeTest:
             # the readings that can be ramp (off the floor, within max_ramp_height): the memory's only users
             cand = np.isfinite(rng) & (dh > floor_tolerance) & (dh <= cfg.max_ramp_height)
         # footprint of each candidate in base: o_xy + s D_xy with s = r / |D_xy|
-        s = rng[cand] / np.maximum(Dh[cand], 1e-9)
-        xy = np.column_stack([o[0] + s * rays_base[..., 0][cand], o[1] + s * rays_base[..., 1][cand]])
+        # gathers / scatters by flat index: the same elements, row-major, as [cand] (several times faster)
+        ci = np.flatnonzero(cand)
+        D_c = np.take(rays_base.reshape(-1, 3), ci, axis=0)
+        s = np.take(rng, ci) / np.maximum(np.take(Dh, ci), 1e-9)
+        xy = np.column_stack([o[0] + s * D_c[:, 0], o[1] + s * D_c[:, 1]])
         flat, h_mem = self.memory.lookup(window, odom_T_base, xy)
         remembered = np.full(height.shape, np.nan)
-        remembered[cand] = h_mem
+        remembered.reshape(-1)[ci] = h_mem
         support = slope_support(height, rng, floor_tolerance=floor_tolerance, config=cfg, remembered=remembered)
-        keep = support[cand]
-        self.memory.store(flat[keep], height[cand][keep])
+        keep = np.take(support, ci)
+        self.memory.store(flat[keep], np.take(height, ci)[keep])
         return ramp_readings(height, support, floor_tolerance, cfg.ramp_as_floor)
 
 
@@ -898,8 +905,9 @@ def carve_band(
         return np.zeros(0, np.intp)
     r_img = np.full(accepted.shape, np.nan)
     s_img = np.full(accepted.shape, np.nan)
-    r_img[accepted] = r_fp
-    s_img[accepted] = sig_r
+    at = np.flatnonzero(accepted)  # flat-index scatters: the same pixels as r_img[accepted] = r_fp, faster
+    r_img.reshape(-1)[at] = r_fp
+    s_img.reshape(-1)[at] = sig_r
     cells = seen_through(
         band,
         window,
