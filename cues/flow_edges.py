@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from monohazard.cues.flow_field import FlowGeometry, flow_terms, spread_nearest, spread_normalized
+from monohazard.cues.flow_field import FlowGeometry, flow_terms, spread_nearest, spread_normalized_fields
 
 if TYPE_CHECKING:
     from monohazard.cues.flow_discontinuity import FlowDiscontinuityConfig
@@ -273,8 +273,8 @@ def evidence_from_flow(
         grid_uns, _ = spread_nearest(gf.unsigned, gf.conf)
         interp = cv2.INTER_NEAREST
     else:
-        grid_val, grid_den = spread_normalized(gf.values, gf.conf, c.nc_sigma)
-        grid_uns, _ = spread_normalized(gf.unsigned, gf.conf, c.nc_sigma)
+        # spread_normalized of both fields, the confidence's blurs made once
+        (grid_val, grid_uns), grid_den = spread_normalized_fields([gf.values, gf.unsigned], gf.conf, c.nc_sigma)
         interp = cv2.INTER_LINEAR
     h, w = geom.camera.height, geom.camera.width
     field = _upsample(grid_val, (h, w), c.grid_step, interp)
@@ -314,8 +314,12 @@ def evidence_from_flow(
     if residual:
         floorlike = np.abs(smooth) < geom.rho_floor_ref32 * np.float32(c.floor_tau)
         quiet &= floorlike
-        llr_over[quiet] = np.float32(c.clear_llr) * density[quiet]
-    llr_drop[quiet] = np.float32(c.floor_llr) * density[quiet]
+    # flat-index scatters (the same pixels as llr[quiet] = ..., faster)
+    qi = np.flatnonzero(quiet)
+    d_q = np.take(density, qi)
+    if residual:
+        llr_over.reshape(-1)[qi] = np.float32(c.clear_llr) * d_q
+    llr_drop.reshape(-1)[qi] = np.float32(c.floor_llr) * d_q
     p_drop_img = np.zeros((h, w), np.float32)
     p_over_img = np.zeros((h, w), np.float32)
     p_drop_img[ev_, eu_] = p_drop

@@ -274,14 +274,39 @@ def spread_normalized(values: FloatArray, conf: FloatArray, sigma: float) -> tup
     -------
     filled, density : ndarray, shape (gh, gw)
     """
-    v = values.astype(np.float32)
+    (filled,), density = spread_normalized_fields([values], conf, sigma)
+    return filled, density
+
+
+def spread_normalized_fields(
+    fields: list[FloatArray], conf: FloatArray, sigma: float
+) -> tuple[list[FloatArray], FloatArray]:
+    """:func:`spread_normalized` of several fields with one confidence: ``G * c`` and ``G * 1`` made once.
+
+    Parameters
+    ----------
+    fields : list of ndarray, shape (gh, gw)
+    conf : ndarray, shape (gh, gw)
+    sigma : float
+        Gaussian sigma in cells.
+
+    Returns
+    -------
+    filled : list of ndarray, shape (gh, gw)
+        Each field's ``x_hat`` (the values :func:`spread_normalized` returns for it).
+    density : ndarray, shape (gh, gw)
+    """
     c = conf.astype(np.float32)
-    num = cv2.GaussianBlur(v * c, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
     den = cv2.GaussianBlur(c, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
     one = cv2.GaussianBlur(np.ones_like(c), (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
+    out: list[FloatArray] = []
     with np.errstate(divide="ignore", invalid="ignore"):
-        # x_hat = (G*(c x)) / (G*c) where unmeasured; measured cells keep their value
-        filled = np.where(den > 1e-6, num / np.maximum(den, 1e-6), 0.0)
-        filled = np.where(c > 0.5, v, filled)
+        for values in fields:
+            v = values.astype(np.float32)
+            num = cv2.GaussianBlur(v * c, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
+            # x_hat = (G*(c x)) / (G*c) where unmeasured; measured cells keep their value
+            filled = np.where(den > 1e-6, num / np.maximum(den, 1e-6), 0.0)
+            filled = np.where(c > 0.5, v, filled)
+            out.append(filled.astype(np.float64))
         density = np.clip(den / np.maximum(one, 1e-6), 0.0, 1.0)
-    return filled.astype(np.float64), density.astype(np.float64)
+    return out, density.astype(np.float64)
