@@ -496,3 +496,59 @@ def test_edge_fill_by_binary_search_equals_the_running_extrema() -> None:
     np.testing.assert_array_equal(got[0], m)
     np.testing.assert_array_equal(got[1], height[fa[keep], gu[keep]])
     np.testing.assert_array_equal(got[2], 0.02**2 + ev.height_noise**2)
+
+
+# session 7 ("Speed, session 7" in BENCHMARKS.md)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_union_cells_equals_chained_union1d(seed: int) -> None:
+    from monohazard.cues.multibaseline_sweep import union_cells
+
+    rng = np.random.default_rng(seed)
+    n_cells = 400
+    for _ in range(50):
+        parts = [
+            rng.integers(0, n_cells, size=int(rng.integers(0, 60))).astype(np.intp)
+            for _ in range(int(rng.integers(1, 4)))
+        ]
+        ref = parts[0]
+        for p in parts[1:]:
+            ref = np.union1d(ref, p)
+        ref = np.unique(ref)  # a single part: union1d was never called on it, but the result is its unique values
+        out = union_cells(n_cells, *parts)
+        assert out.dtype == np.intp
+        np.testing.assert_array_equal(out, ref)
+    assert union_cells(n_cells, np.zeros(0, np.intp), np.zeros(0, np.intp)).size == 0
+
+
+def test_spread_normalized_fields_equal_the_single_field_formula() -> None:
+    import cv2
+
+    from monohazard.cues.flow_field import spread_normalized, spread_normalized_fields
+
+    def reference(values: np.ndarray, conf: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+        """spread_normalized as it was before session 7 (every blur made per field)."""
+        v = values.astype(np.float32)
+        c = conf.astype(np.float32)
+        num = cv2.GaussianBlur(v * c, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
+        den = cv2.GaussianBlur(c, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
+        one = cv2.GaussianBlur(np.ones_like(c), (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            filled = np.where(den > 1e-6, num / np.maximum(den, 1e-6), 0.0)
+            filled = np.where(c > 0.5, v, filled)
+            density = np.clip(den / np.maximum(one, 1e-6), 0.0, 1.0)
+        return filled.astype(np.float64), density.astype(np.float64)
+
+    rng = np.random.default_rng(7)
+    for sigma in (0.8, 1.5, 3.0):
+        conf = (rng.random((24, 32)) < rng.uniform(0.02, 0.9)).astype(np.float64)
+        a, b = rng.normal(0.0, 2.0, (24, 32)), np.abs(rng.normal(0.0, 1.0, (24, 32)))
+        (fa, fb), dens = spread_normalized_fields([a, b], conf, sigma)
+        for f, v in ((fa, a), (fb, b)):
+            ref_f, ref_d = reference(v, conf, sigma)
+            np.testing.assert_array_equal(f, ref_f)
+            np.testing.assert_array_equal(dens, ref_d)
+            single_f, single_d = spread_normalized(v, conf, sigma)
+            np.testing.assert_array_equal(single_f, ref_f)
+            np.testing.assert_array_equal(single_d, ref_d)

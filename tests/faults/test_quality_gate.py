@@ -122,3 +122,18 @@ def test_session3_parameters_reproduce_the_old_refusals() -> None:
     old.check(0, _low_contrast(base, 0.1, 26.0), "a.png")
     with pytest.raises(FrameRejectedError, match=r"image repeats frame 0"):
         old.check(1, _low_contrast(np.roll(base, 1, axis=1), 0.1, 26.0), "b.png")
+
+
+def test_detail_ratio_in_reused_buffers_equals_the_allocating_formula() -> None:
+    """The gate's detail ratio r = mean |I - G_1 * I| / mean (computed in buffers kept between frames,
+    "Speed, session 7") is the value of the plain expression, bit for bit, also after a size change."""
+    gate = ImageQualityGate()
+    expected: list[float] = []
+    for i, shape in enumerate([(240, 320)] * 3 + [(120, 160)] * 2 + [(240, 320)]):
+        gray = _dim(_scene(40 + i, shape), 1.0)
+        gate.check(i, gray, "test")
+        f = gray.astype(np.float32)
+        # the expression the buffers replaced
+        detail = float(np.mean(np.abs(f - cv2.GaussianBlur(f, (0, 0), 1.0))))
+        expected.append(detail / max(float(f.mean()), 1.0))
+        assert gate._ratios == expected
