@@ -9,6 +9,7 @@ window around the robot.
 
 from __future__ import annotations
 
+import functools
 import logging
 from dataclasses import dataclass
 
@@ -120,11 +121,19 @@ def gaussian_kernel(sigma: float, truncate: float = 2.5) -> NDArray[np.float64]:
     return np.asarray(phi / phi.sum(), np.float64)
 
 
+@functools.lru_cache(maxsize=16)
+def _cached_kernel(sigma: float, truncate: float) -> NDArray[np.float64]:
+    """:func:`gaussian_kernel` made once per (sigma, truncate) (read-only; 2-4 smoothings a frame use it)."""
+    k = gaussian_kernel(sigma, truncate)
+    k.setflags(write=False)
+    return k
+
+
 def gaussian_smooth(a: NDArray[np.float32], sigma: float, truncate: float = 2.5) -> NDArray[np.float32]:
     """Gaussian filter of a float32 array, zero outside: ``scipy.ndimage.gaussian_filter(a, sigma,
     mode="constant", truncate=truncate)``, computed the same way (one axis after the other, each pass in
     float64, rounded to float32 in between) with OpenCV's separable filter, about twice as fast."""
-    k = gaussian_kernel(sigma, truncate)
+    k = _cached_kernel(float(sigma), float(truncate))
     one = np.ones(1)
     # rows (axis 0) first, then columns (axis 1), as scipy's axis order
     t = cv2.sepFilter2D(a.astype(np.float64), cv2.CV_64F, one, k, borderType=cv2.BORDER_CONSTANT).astype(np.float32)
@@ -313,7 +322,8 @@ class HazardGrid:
         if p.decay > 0:
             no_support = obs & (ev <= 0)
             # l <- l0 + (1 - decay)(l - l0)
-            l[no_support] = p.prior + (1.0 - p.decay) * (l[no_support] - p.prior)
+            # (the same float32 operations as l[no_support] = ..., without the boolean gather and scatter)
+            np.copyto(l, p.prior + (1.0 - p.decay) * (l - p.prior), where=no_support)
         np.clip(l, p.clamp_min, p.clamp_max, out=l)
         # a lethal cell leaves lethal only through free evidence (ev < 0) of a healthy frame
         keep = (l_prev >= np.float32(p.lethal_logodds)) & ~((ev < 0) & healthy)

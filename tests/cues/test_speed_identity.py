@@ -552,3 +552,19 @@ def test_spread_normalized_fields_equal_the_single_field_formula() -> None:
             single_f, single_d = spread_normalized(v, conf, sigma)
             np.testing.assert_array_equal(single_f, ref_f)
             np.testing.assert_array_equal(single_d, ref_d)
+
+
+@pytest.mark.parametrize("n", [1, 7, 300, 4000, 20000])
+def test_unique_inverse_equals_np_unique(n: int) -> None:
+    from monohazard.grids.evidence import unique_inverse
+
+    rng = np.random.default_rng(n)
+    n_cells = 240 * 240
+    flat = rng.integers(0, n_cells, size=n).astype(np.intp)
+    flat[: n // 3] = flat[n // 3 : 2 * (n // 3)]  # repeats
+    flat[-1] = n_cells - 1  # the last cell
+    cells, idx = unique_inverse(flat, n_cells)
+    ref_cells, ref_idx = np.unique(flat, return_inverse=True)
+    assert cells.dtype == ref_cells.dtype and idx.dtype == ref_idx.dtype
+    np.testing.assert_array_equal(cells, ref_cells)
+    np.testing.assert_array_equal(idx, ref_idx)
