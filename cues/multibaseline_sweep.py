@@ -602,7 +602,7 @@ def multibaseline_sweep(
     thr = float(config.max_cost)
     if config.rel_cost > 0 and np.any(tex):
         # the frame's median best cost follows its noise level
-        thr = min(thr, config.rel_cost * scaled_median(c1_raw[tex], unit))
+        thr = min(thr, config.rel_cost * scaled_median(np.take(c1_raw, np.flatnonzero(tex)), unit))
     # cheap tests first; the sub-plane refinement only where they pass
     passed = tex & (c1 <= thr) & ((c2 - c1) >= config.min_margin) & (c1 <= config.uniqueness * c2)
     cand = np.flatnonzero(passed & (kb > 0) & (kb < n_k - 1))
@@ -612,8 +612,9 @@ def multibaseline_sweep(
     q = 1.0 / (c - np.asarray(heights, np.float64))
     kc = kb[cand]
     cb = c1[cand]
-    cm = flat_vol[kc - 1, cand].astype(np.float64) * unit
-    cp = flat_vol[kc + 1, cand].astype(np.float64) * unit
+    # flat gathers (the same elements as flat_vol[kc -+ 1, cand], faster)
+    cm = np.take(flat_vol, (kc - 1) * n_px + cand).astype(np.float64) * unit
+    cp = np.take(flat_vol, (kc + 1) * n_px + cand).astype(np.float64) * unit
     q_star, sig_q = refine_subplane(cm, cb, cp, q[kc - 1], q[kc], q[kc + 1], config.subplane, config.cost_noise)
     with np.errstate(divide="ignore", invalid="ignore"):
         # h = c - 1/q  =>  sigma_h = sigma_q / q^2

@@ -167,8 +167,10 @@ class HeightFilter:
         if flat.size and (flat.min() < 0 or flat.max() >= n_cells):
             raise ValueError(f"HeightFilter.update: cell index outside the window of {n_cells} cells")
         ok = np.isfinite(z) & np.isfinite(r) & (r > 0)
-        inf = None if inferred is None else np.asarray(inferred, bool)[ok]
-        flat, z, r = flat[ok], z[ok], r[ok]
+        inf = None if inferred is None else np.asarray(inferred, bool)
+        if not ok.all():  # usually every reading is finite: no gathers then
+            inf = None if inf is None else inf[ok]
+            flat, z, r = flat[ok], z[ok], r[ok]
         if flat.size == 0:
             return np.zeros(0, np.intp)
         w = 1.0 / r

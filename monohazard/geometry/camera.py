@@ -10,6 +10,7 @@ Frames
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -262,7 +263,12 @@ class Mounting:
 
     @property
     def base_T_cam(self) -> FloatArray:
-        """(4, 4) transform from the optical frame to the base frame."""
+        """(4, 4) transform from the optical frame to the base frame (a fresh copy: callers may modify it)."""
+        return self._base_T_cam.copy()
+
+    @functools.cached_property
+    def _base_T_cam(self) -> FloatArray:
+        """``base_T_cam``, made once (the mounting is frozen; the cues ask for it several times a frame)."""
         # base_R_cam = Rz(yaw) Ry(pitch) Rx(roll) base_R_optical; Ry(+pitch) turns base x toward -z.
         R = rot_z(self.yaw) @ rot_y(self.pitch) @ rot_x(self.roll) @ BASE_R_OPTICAL
         return make_transform(R, [self.x, self.y, self.height])
