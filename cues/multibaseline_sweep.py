@@ -13,6 +13,7 @@ The method, its equations and its measured behaviour: docs/CUES.md (``multibasel
 from __future__ import annotations
 
 import itertools
+import math
 import time
 from dataclasses import dataclass, replace
 from typing import Literal
@@ -230,6 +231,22 @@ class MultiBaselineSweepConfig(CueConfig):
     cost_noise: float = Field(default=0.01, gt=0, le=1, description="cost std for the height uncertainty")
     max_sigma_height: float = Field(default=0.15, gt=0, le=2, description="less certain readings are dropped (m)")
     camera_clearance: float = Field(default=0.1, gt=0, le=1, description="planes this near the camera are skipped")
+    band_q_step: float = Field(
+        default=0.0,
+        ge=0,
+        le=50,
+        description="most inverse-distance gap (1/m) between band planes from band_fill_from up to a plane at"
+        " camera height - camera_clearance (0: the heights as given)",
+    )
+    band_fill_from: float = Field(
+        default=0.3, ge=0, le=3, description="lowest height (m) whose plane gaps band_q_step fills"
+    )
+    band_fill_to: float = Field(
+        default=1.1,
+        ge=0,
+        le=3,
+        description="the filled band's top plane: min(this, camera height - camera_clearance) (m)",
+    )
     evidence: MultiBaselineEvidenceConfig = Field(
         default_factory=MultiBaselineEvidenceConfig, description="height filters -> LLRs"
     )
@@ -403,6 +420,63 @@ def epipolar_gradient(gray: F32, camera: PinholeCamera, refcam_T_cam: FloatArray
     norm = np.sqrt(dx * dx + dy * dy) + 1e-6
     g = np.abs(gx * dx + gy * dy) / norm
     return np.asarray(cv2.boxFilter(g.astype(np.float32), -1, window), np.float32)
+
+
+def camera_planes(
+    heights: tuple[float, ...],
+    camera_height: float,
+    clearance: float,
+    fill_from: float,
+    fill_to: float,
+    q_step: float,
+) -> tuple[float, ...]:
+    """The sweep's plane heights for a camera at ``camera_height`` (m, above the base's floor).
+
+    The given ``heights`` below ``c - clearance`` (``c`` the camera height). With ``q_step > 0``
+    the band is filled up to the camera: a plane at ``h_top = min(fill_to, c - clearance)`` is added, and every
+    gap between consecutive planes at or above ``fill_from`` (with the highest plane below it as
+    the gap's lower node) wider than ``q_step`` in the sweep parameter ``q = 1 / (c - h)`` (1/m) is
+    split evenly in ``q``:
+
+        q_j = q_a + j (q_b - q_a) / n,  n = ceil((q_b - q_a) / q_step),  h_j = c - 1 / q_j
+
+    Image parallax is close to linear in ``q``, so an even ``q`` step is an even pixel step along
+    every ray; fixed heights sample a top 0.1-0.3 m under the camera (a 0.66 m table under a
+    0.81 m camera) by one plane or none, and a reading whose best plane is the highest is dropped.
+
+    Parameters
+    ----------
+    heights : tuple of float
+        Configured plane heights (m), strictly increasing.
+    camera_height, clearance, fill_from, fill_to : float
+        Camera height above the floor, the least plane-to-camera distance, the lowest height
+        whose gaps are filled, the highest filled plane (m).
+    q_step : float
+        Largest gap in ``q`` (1/m); 0 keeps ``heights`` below ``c - clearance`` as they are.
+
+    Returns
+    -------
+    tuple of float
+        Strictly increasing plane heights (m), all below ``c - clearance`` (the added top
+        plane at most at it).
+    """
+    c = camera_height
+    kept = [h for h in heights if h < c - clearance]
+    h_top = min(fill_to, c - clearance)
+    if q_step <= 0 or h_top <= fill_from:
+        return tuple(kept)
+    below = [h for h in kept if h < fill_from]
+    nodes = ([below[-1]] if below else []) + [h for h in kept if fill_from <= h <= h_top]
+    if not nodes or h_top - nodes[-1] > 1e-3:
+        nodes.append(h_top)
+    out = set(kept) | set(nodes)
+    for a, b in itertools.pairwise(nodes):
+        qa, qb = 1.0 / (c - a), 1.0 / (c - b)
+        n = math.ceil((qb - qa) / q_step - 1e-9)
+        for j in range(1, n):
+            # q_j = q_a + j (q_b - q_a) / n;  h_j = c - 1 / q_j
+            out.add(c - 1.0 / (qa + j * (qb - qa) / n))
+    return tuple(sorted(out))
 
 
 def refine_subplane(
@@ -708,7 +782,9 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         self.size = (self.work.width, self.work.height)
         btc = setup.base_T_cam
         c = float(btc[2, 3])
-        self.planes = tuple(h for h in config.heights if h < c - config.camera_clearance)
+        self.planes = camera_planes(
+            config.heights, c, config.camera_clearance, config.band_fill_from, config.band_fill_to, config.band_q_step
+        )
         if len(self.planes) < 4:
             raise ValueError(
                 f"multibaseline_sweep: only {len(self.planes)} planes lie below the camera at {c:.2f} m "

@@ -110,6 +110,13 @@ class SweepSurfacesConfig(BaseModel):
         le=10,
         description="footprint-grid blobs with std(height) / std(range) above this are a vertical face (0: off)",
     )
+    flat_blob_spread: float = Field(
+        default=0.0,
+        ge=0,
+        le=0.5,
+        description="footprint-grid blobs whose heights' std is at most this (m) are a horizontal surface and need"
+        " no floor seen beneath (0: off)",
+    )
 
     floor_below_gap: float = Field(
         default=0.0,
@@ -133,6 +140,8 @@ class SweepSurfacesConfig(BaseModel):
     def _slope_needs_grid(self) -> SweepSurfacesConfig:
         if self.max_blob_slope > 0 and self.band_blob_cell <= 0:
             raise ValueError("max_blob_slope needs band_blob_cell > 0 (footprint-grid blobs)")
+        if self.flat_blob_spread > 0 and self.band_blob_cell <= 0:
+            raise ValueError("flat_blob_spread needs band_blob_cell > 0 (footprint-grid blobs)")
         return self
 
     @field_validator("solid_rows", "band_close_px")
@@ -595,9 +604,39 @@ def blob_slopes(
     ndarray, shape (rows, w)
         The ratio at each band reading (inf for a blob without range spread); 0 elsewhere.
     """
-    out = np.zeros(band_img.shape)
+    sz, sr = blob_spreads(band_img, r_img, z_img, azimuth, cell)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(sr > 0, sz / sr, np.inf)
+    return np.where(band_img, ratio, 0.0)
+
+
+def blob_spreads(
+    band_img: BoolArray, r_img: FloatArray, z_img: FloatArray, azimuth: FloatArray, cell: float
+) -> tuple[FloatArray, FloatArray]:
+    """Per band reading, ``(std(z), std(r))`` over its footprint-grid blob (m; 0 elsewhere).
+
+    A horizontal top reads one height (``std(z)`` of a few mm on train 1031's 0.66 m tables with
+    the band planes filled, ``band_q_step``); a vertical face in the band reads the heights of all
+    its rows at one range.
+
+    Parameters
+    ----------
+    band_img : ndarray of bool, shape (rows, w)
+        Band readings.
+    r_img, z_img : ndarray, shape (rows, w)
+        Footprint range (m) and levelled height (m), read where ``band_img``.
+    azimuth : ndarray, shape (rows, w)
+        Ray azimuths in the base frame (rad).
+    cell : float
+        Footprint grid cell (m), > 0.
+
+    Returns
+    -------
+    std_z, std_r : ndarray, shape (rows, w)
+    """
+    out_z, out_r = np.zeros(band_img.shape), np.zeros(band_img.shape)
     if not np.any(band_img):
-        return out
+        return out_z, out_r
     vi, ui = np.nonzero(band_img)
     rr, zz = r_img[vi, ui], z_img[vi, ui]
     lab, n = _grid_labels(rr, azimuth[vi, ui], cell)
@@ -608,11 +647,9 @@ def blob_slopes(
         m = np.bincount(lab, weights=v, minlength=n) / cnt
         return np.asarray(np.sqrt(np.maximum(np.bincount(lab, weights=v * v, minlength=n) / cnt - m * m, 0.0)))
 
-    sz, sr = std(zz), std(rr)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(sr > 0, sz / sr, np.inf)
-    out[vi, ui] = ratio[lab]
-    return out
+    out_z[vi, ui] = std(zz)[lab]
+    out_r[vi, ui] = std(rr)[lab]
+    return out_z, out_r
 
 
 def wide_band_readings(
@@ -718,7 +755,15 @@ def wide_band_readings(
     width, share = blob_widths(
         band_img, r_img, azimuth, config.band_close_px, config.band_slab, beneath, config.band_blob_cell
     )
-    keep = (width >= config.min_band_width) & (share >= config.floor_below_share) & (~strict | beneath)
+    floor_ok = (share >= config.floor_below_share) & (~strict | beneath)
+    if config.flat_blob_spread > 0:
+        # a horizontal surface (one height over its blob) needs no floor seen beneath: a top a little under the
+        # camera hides the floor out to r c / (c - h), beyond the view (train 1031: 0.66 m tops, 0.81 m camera)
+        z_img = np.zeros(accepted.shape)
+        z_img[accepted] = np.nan_to_num(z)
+        sz, _ = blob_spreads(band_img, r_img, z_img, azimuth, config.band_blob_cell)
+        floor_ok |= band_img & (sz <= config.flat_blob_spread)
+    keep = (width >= config.min_band_width) & floor_ok
     if config.max_blob_slope > 0:
         # a vertical face's blob: its heights spread more than its ranges
         z_img = np.zeros(accepted.shape)

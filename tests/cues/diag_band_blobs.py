@@ -6,8 +6,9 @@ its band readings (``sweep_surfaces.overhang_readings``) with the rendered mask 
 (floor / lower floor / overhang / obstacle: walls, legs, chairs, stools / other) and the width of
 its image blob (``sweep_surfaces.blob_widths``: closing, 8-connected, within range slabs). Prints
 first, over the rendered overhang pixels of the work region, how many the sweep read, how many
-of those were band readings, and how many each per-reading test (range, footprint sigma,
-standing) dropped, with the quartiles of the heights and footprint sigmas read there. Then
+of those it read within ``HEIGHT_OK`` of the rendered height, how many were band readings and how
+many of those the blob tests kept (the stage funnel), and how many each per-reading test (range,
+footprint sigma, standing) dropped, with the quartiles of the heights and footprint sigmas read there. Then
 per class in how many frames it was hit and by how many readings, the share of readings in blobs
 at least W m wide across the view for a few W (the numbers that choose
 ``surfaces.min_band_width``), and the quartiles of the readings' footprint range, rendered height
@@ -34,6 +35,7 @@ from tests.cues.diag_sweep_readings import MASK_CLASSES as CLASSES
 from tests.cues.diag_sweep_readings import capture_sweep_camera, scene_by_prefix, true_work_points, work_mask_classes
 
 WIDTHS = (0.3, 0.4, 0.5, 0.55, 0.6, 0.7)
+HEIGHT_OK = 0.05  # a reading within this of the rendered height (m) reads the top's height
 
 
 def _img(accepted: Any, v: Any) -> Any:
@@ -87,7 +89,9 @@ def main() -> None:
             z_img,
             accepted,
         )
-        return orig_wide(accepted, is_band, z, r_fp, rays_base, **kw)
+        kept = orig_wide(accepted, is_band, z, r_fp, rays_base, **kw)
+        captured["kept"] = _img(accepted, kept)
+        return kept
 
     capture_sweep_camera(captured)
     mbs.wide_band_readings = wide  # type: ignore[assignment]
@@ -102,8 +106,9 @@ def main() -> None:
         true_r: dict[int, list[float]] = {c: [] for c in range(len(CLASSES))}
         bias: dict[int, list[float]] = {c: [] for c in range(len(CLASSES))}
         seq = Sequence(scene)
-        # frames with overhang pixels, overhang px, read, read at >= 0.3 m, band readings
-        cover = np.zeros(5, np.int64)
+        # frames with overhang px, overhang px, read, read at >= 0.3 m, band readings, read within
+        # HEIGHT_OK of the rendered height, band readings kept by the blob tests
+        cover = np.zeros(7, np.int64)
         cover_cols = np.zeros(2, np.int64)  # image columns with overhang px, with band readings on them
         zs: list[float] = []
         fails = np.zeros(3, np.int64)  # read overhang px beyond max_range, sigma_r too wide, standing on the floor
@@ -129,6 +134,7 @@ def main() -> None:
             if "blobs" not in captured:
                 return
             band_img, width, r_img, z_img, accepted = captured.pop("blobs")
+            kept = captured.pop("kept")
             wc, row0 = captured["camera"], captured["row0"]
             code = work_mask_classes(scene, res.stamp, wc, row0)
             if code is None:
@@ -139,7 +145,20 @@ def main() -> None:
                 zt = z_img[top & accepted]
                 with np.errstate(invalid="ignore"):
                     inband = int(np.sum(zt >= 0.3))
-                cover[:] += [1, int(top.sum()), int((top & accepted).sum()), inband, int((top & band_img).sum())]
+                truth_top = true_work_points(scene, seq, res.stamp, wc, row0)
+                ok_h = 0
+                if truth_top is not None:
+                    with np.errstate(invalid="ignore"):
+                        ok_h = int(np.sum(np.abs(z_img - truth_top[0])[top & accepted] <= HEIGHT_OK))
+                cover[:] += [
+                    1,
+                    int(top.sum()),
+                    int((top & accepted).sum()),
+                    inband,
+                    int((top & band_img).sum()),
+                    ok_h,
+                    int((top & kept).sum()),
+                ]
                 cols = np.flatnonzero(np.any(top, axis=0))
                 cover_cols[:] += [cols.size, np.flatnonzero(np.any(top & band_img, axis=0)).size]
                 zs.extend(zt[np.isfinite(zt)].tolist())
@@ -167,7 +186,8 @@ def main() -> None:
         run_sequence(scene, load_config(a.config), a.out / scene.name, on_frame=on_frame)
         print(
             f"{scene.name}: frames with overhang px {cover[0]}, overhang px {cover[1]}, read by the sweep "
-            f"{cover[2]}, read >= 0.3 m {cover[3]}, band readings {cover[4]}; columns with overhang px "
+            f"{cover[2]}, read >= 0.3 m {cover[3]}, read within {HEIGHT_OK:.2f} m of the rendered height "
+            f"{cover[5]}, band readings {cover[4]}, kept by the blob tests {cover[6]}; columns with overhang px "
             f"{cover_cols[0]}, with band readings on them {cover_cols[1]}"
         )
         print(f"  read overhang px failing: range {fails[0]}, footprint sigma {fails[1]}, standing (alone) {fails[2]}")

@@ -15,6 +15,7 @@ from monohazard.cues.multibaseline_sweep import (
     MultiBaselineSweepConfig,
     MultiBaselineSweepCue,
     SweepVolume,
+    camera_planes,
     epipolar_gradient,
     fattened_floor,
     multibaseline_sweep,
@@ -658,3 +659,63 @@ def test_confirm_neighbours_lifts_a_single_sweep_cell_next_to_a_confirmed_edge()
         assert (sent[edge] >= lethal).all()
         assert (sent[single] >= lethal) == expect, (k, sent[single])
         assert sent[lone] < lethal, (k, sent[lone])
+
+
+def test_camera_planes_fill_the_band_evenly_in_inverse_distance() -> None:
+    heights = MultiBaselineSweepConfig().heights
+    # off: the configured heights below the camera's clearance, unchanged
+    assert camera_planes(heights, 0.81, 0.1, 0.3, 1.1, 0.0) == tuple(h for h in heights if h < 0.71)
+    for c, step in ((0.61, 1.0), (0.81, 2.0), (1.0, 1.5), (1.36, 2.0)):
+        planes = camera_planes(heights, c, 0.1, 0.3, 1.1, step)
+        top = min(1.1, c - 0.1)
+        assert bool(np.all(np.diff(planes) > 0))
+        assert abs(planes[-1] - top) < 1e-9
+        assert set(h for h in heights if h < c - 0.1) <= set(planes)
+        # every gap from the highest plane below 0.3 m to the top is at most `step` in q = 1 / (c - h)
+        q = 1.0 / (c - np.asarray([h for h in planes if h >= max(h for h in planes if h < 0.3)]))
+        assert np.diff(q).max() <= step + 1e-9, (c, np.diff(q))
+    # a camera lower than the filled band's start: nothing added
+    assert camera_planes(heights, 0.35, 0.1, 0.3, 1.1, 1.0) == tuple(h for h in heights if h < 0.25)
+
+
+@pytest.mark.parametrize(("camera_height", "top"), [(0.81, 0.66), (0.61, 0.40)])
+def test_a_top_just_below_the_camera_is_read_only_with_the_filled_band(camera_height: float, top: float) -> None:
+    """Train 1031 (0.66 m tables, 0.81 m camera) and 1003 (0.40 m shelf, 0.61 m camera): the fixed heights
+    have no plane above the top, its best plane is the highest one and such a reading is dropped."""
+    mounting = Mounting(height=camera_height)
+    setup = CueSetup(camera=CAMERA, mounting=mounting, resolution=0.05)
+    scene = Scene(hplanes=[HPlane(top, 1.7, 2.7, -0.6, 0.6, texture_seed=3), HPlane(0.0, -1e3, 1e3, texture_seed=1)])
+    x_cur = 0.6
+    imgs: dict[float, NDArray[np.uint8]] = {}
+    depth = np.zeros((1, 1), np.float32)
+    for b in (0.0, 0.15, 0.3, 0.5):
+        x = round(x_cur - b, 3)
+        imgs[x], d = render(scene, CAMERA, mounting, _pose(x), noise_seed=int(100 * b))
+        if b == 0.0:
+            depth = d
+    btc = mounting.base_T_cam
+    read = {}
+    for step in (0.0, 2.0):
+        cfg = MultiBaselineSweepConfig(band_q_step=step)
+        cue = MultiBaselineSweepCue(cfg, setup)
+        wc = cue.work
+        size = (wc.width, wc.height)
+        gray, cur = normalize(imgs[x_cur], size, cfg.norm_window, cfg.texture_floor)
+        pairs = []
+        for b in (0.15, 0.3, 0.5):
+            _, ref = normalize(imgs[round(x_cur - b, 3)], size, cfg.norm_window, cfg.texture_floor)
+            pairs.append((ref, invert(btc) @ invert(_pose(x_cur - b)) @ _pose(x_cur) @ btc))
+        grad_ok = epipolar_gradient(gray, wc, pairs[-1][1], cfg.cost_window) >= cfg.min_epipolar_gradient
+        vol = multibaseline_sweep(cur, grad_ok, pairs, wc, btc, cue.planes, cue.row0, cfg)
+        d = cv2.resize(depth, size, interpolation=cv2.INTER_NEAREST).astype(np.float64)
+        vs, us = np.mgrid[0 : wc.height, 0 : wc.width].astype(np.float64)
+        rays = np.stack([(us - wc.cx) / wc.fx, (vs - wc.cy) / wc.fy, np.ones_like(us)], axis=-1)
+        z_true = np.where(d > 0, (rays * d[..., None] @ btc[:3, :3].T + btc[:3, 3])[..., 2], np.nan)[cue.row0 :]
+        on_top = np.abs(z_true - top) < 0.01
+        assert on_top.sum() > 1000
+        h = vol.height[on_top]
+        read[step] = h[np.isfinite(h)]
+    assert read[0.0].size <= 0.01 * on_top.sum()
+    assert read[2.0].size >= 0.04 * on_top.sum(), read[2.0].size
+    assert abs(float(np.median(read[2.0])) - top) <= 0.01
+    assert np.percentile(np.abs(read[2.0] - top), 90) <= 0.03
