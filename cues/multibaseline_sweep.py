@@ -669,6 +669,26 @@ def multibaseline_sweep(
     n_px = n_rows * w_img
     flat_vol = vol.reshape(n_k, n_px)
     kb, c1_raw, c2_raw = best_and_rival(flat_vol)
+    # the planes each best plane is refined against (its neighbours in the plane list)
+    k_lo, k_hi = kb - 1, kb + 1
+    interior = (kb > 0) & (kb < n_k - 1)
+    c1_med = c1_raw
+    configured = np.isin(np.asarray(heights, np.float64), np.asarray(config.heights, np.float64))
+    if not configured.all() and configured.sum() >= 3:
+        # band planes filled in (band_q_step) only sample the band finer: a pixel whose best configured plane lies
+        # below band_fill_from (floor, below-floor and low readings) is decided by the configured planes alone
+        # (best, rival |k - k*| >= 2, neighbours for the refinement, as without the fill); the others by all planes
+        k_cfg = np.flatnonzero(configured)
+        kb_o, c1o_raw, c2o_raw = best_and_rival(flat_vol[k_cfg])
+        c1_med = c1o_raw
+        low = np.asarray(heights, np.float64)[k_cfg][kb_o] < config.band_fill_from
+        n_o = k_cfg.size
+        kb = np.where(low, k_cfg[kb_o], kb)
+        c1_raw = np.where(low, c1o_raw, c1_raw)
+        c2_raw = np.where(low, c2o_raw, c2_raw)
+        k_lo = np.where(low, k_cfg[np.maximum(kb_o - 1, 0)], k_lo)
+        k_hi = np.where(low, k_cfg[np.minimum(kb_o + 1, n_o - 1)], k_hi)
+        interior = np.where(low, (kb_o > 0) & (kb_o < n_o - 1), interior)
     top = np.iinfo(np.uint16).max
     c1 = c1_raw.astype(np.float64) * unit
     c2 = np.where(c2_raw == top, np.inf, c2_raw.astype(np.float64) * unit)
@@ -676,19 +696,20 @@ def multibaseline_sweep(
     thr = float(config.max_cost)
     if config.rel_cost > 0 and np.any(tex):
         # the frame's median best cost follows its noise level
-        thr = min(thr, config.rel_cost * scaled_median(c1_raw[tex], unit))
+        # (the configured planes' best costs when band planes are filled in: the threshold stays theirs)
+        thr = min(thr, config.rel_cost * scaled_median(c1_med[tex], unit))
     # cheap tests first; the sub-plane refinement only where they pass
     passed = tex & (c1 <= thr) & ((c2 - c1) >= config.min_margin) & (c1 <= config.uniqueness * c2)
-    cand = np.flatnonzero(passed & (kb > 0) & (kb < n_k - 1))
+    cand = np.flatnonzero(passed & interior)
     # best at the lowest plane, rising toward the next: a surface at or below it (a deep stairwell).
     # It is reported at the lowest plane's height with the half gap to the next plane as its std.
     deep = np.flatnonzero(passed & (kb == 0) & (flat_vol[min(1, n_k - 1)] > c1_raw))
     q = 1.0 / (c - np.asarray(heights, np.float64))
-    kc = kb[cand]
+    kc, kl, kh = kb[cand], k_lo[cand], k_hi[cand]
     cb = c1[cand]
-    cm = flat_vol[kc - 1, cand].astype(np.float64) * unit
-    cp = flat_vol[kc + 1, cand].astype(np.float64) * unit
-    q_star, sig_q = refine_subplane(cm, cb, cp, q[kc - 1], q[kc], q[kc + 1], config.subplane, config.cost_noise)
+    cm = flat_vol[kl, cand].astype(np.float64) * unit
+    cp = flat_vol[kh, cand].astype(np.float64) * unit
+    q_star, sig_q = refine_subplane(cm, cb, cp, q[kl], q[kc], q[kh], config.subplane, config.cost_noise)
     with np.errstate(divide="ignore", invalid="ignore"):
         # h = c - 1/q  =>  sigma_h = sigma_q / q^2
         sig_h = sig_q / q_star**2
@@ -814,6 +835,13 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             r_top = np.where(Dz < -1e-9, (c - self.planes[-1]) / -Dz * Dh, np.inf)
         rows = np.flatnonzero((r_top <= setup.max_range).any(axis=1))
         self.row0 = int(rows[0]) if rows.size else wc.height
+        # rows only the filled band planes reach within max_range (band_q_step): the configured planes' region
+        # starts lower; above it only band readings (>= band_fill_from) count, as nothing else was read there
+        cfg_top = max(h for h in config.heights if h < c - config.camera_clearance)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r_cfg = np.where(Dz < -1e-9, (c - cfg_top) / -Dz * Dh, np.inf)
+        rows_cfg = np.flatnonzero((r_cfg <= setup.max_range).any(axis=1))
+        self.row0_configured = int(rows_cfg[0]) if rows_cfg.size else wc.height
         # pose-independent per-pixel terms of the work region's rays (rows >= row0), made once:
         # |D_xy| and the azimuth atan2(D_y, D_x) (the same expressions the evidence stages evaluated per sweep)
         region = self.rays_base[self.row0 :]
@@ -883,6 +911,13 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         grad_ok = grad >= cfg.min_epipolar_gradient
         t2 = time.perf_counter()
         vol = multibaseline_sweep(cur, grad_ok, pairs, self.work, btc, self.planes, self.row0, cfg)
+        n_band_rows = self.row0_configured - self.row0
+        if n_band_rows > 0:
+            top_rows = vol.height[:n_band_rows]
+            with np.errstate(invalid="ignore"):
+                top_rows[~(top_rows >= cfg.band_fill_from)] = np.nan
+            vol.sigma_h[:n_band_rows][np.isnan(top_rows)] = np.nan
+            vol.accepted[:n_band_rows] = np.isfinite(top_rows)
         self.last = vol
         t3 = time.perf_counter()
         obs = self._evidence(vol, ctx.window, pose)
@@ -1039,6 +1074,11 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             config=ev.surfaces,
             azimuth=self._region_azimuth if vol.row0 == self.row0 else None,
             gap_applies=relaxed,
+            flat_measure=(
+                ((z >= ev.surfaces.min_height) & (z <= bmax) & (r_fp <= rng))
+                if ev.surfaces.flat_blob_spread > 0
+                else None
+            ),
         )
         # below-floor rays: the floor is missing from the floor crossing s0 toward the footprint
         below = is_low & (z < -ev.floor_tolerance)

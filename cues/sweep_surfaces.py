@@ -611,44 +611,59 @@ def blob_slopes(
 
 
 def blob_spreads(
-    band_img: BoolArray, r_img: FloatArray, z_img: FloatArray, azimuth: FloatArray, cell: float
+    band_img: BoolArray,
+    r_img: FloatArray,
+    z_img: FloatArray,
+    azimuth: FloatArray,
+    cell: float,
+    measure_img: BoolArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Per band reading, ``(std(z), std(r))`` over its footprint-grid blob (m; 0 elsewhere).
 
-    A horizontal top reads one height (``std(z)`` of a few mm on train 1031's 0.66 m tables with
-    the band planes filled, ``band_q_step``); a vertical face in the band reads the heights of all
-    its rows at one range.
+    The blobs are those of ``band_img | measure_img`` on the footprint grid and the spreads are
+    measured over the ``measure_img`` readings of each (default: the band readings). A horizontal
+    top reads one height (``std(z)`` of a few mm on train 1031's 0.66 m tables with the band planes
+    filled, ``band_q_step``); a vertical face reads the heights of all its rows at one range. Measure
+    a face over all its in-band readings, not only those the footprint-sigma limit keeps: that limit
+    keeps the rows farthest below the camera, a narrow slice of heights (an end wall then looks flat).
 
     Parameters
     ----------
     band_img : ndarray of bool, shape (rows, w)
         Band readings.
     r_img, z_img : ndarray, shape (rows, w)
-        Footprint range (m) and levelled height (m), read where ``band_img``.
+        Footprint range (m) and levelled height (m), read where ``band_img`` or ``measure_img``.
     azimuth : ndarray, shape (rows, w)
         Ray azimuths in the base frame (rad).
     cell : float
         Footprint grid cell (m), > 0.
+    measure_img : ndarray of bool, shape (rows, w), optional
+        The readings the spreads are measured over (default ``band_img``).
 
     Returns
     -------
     std_z, std_r : ndarray, shape (rows, w)
+        At the band readings.
     """
     out_z, out_r = np.zeros(band_img.shape), np.zeros(band_img.shape)
     if not np.any(band_img):
         return out_z, out_r
-    vi, ui = np.nonzero(band_img)
+    meas = band_img if measure_img is None else measure_img
+    both = band_img | meas
+    vi, ui = np.nonzero(both)
     rr, zz = r_img[vi, ui], z_img[vi, ui]
     lab, n = _grid_labels(rr, azimuth[vi, ui], cell)
-    cnt = np.maximum(np.bincount(lab, minlength=n).astype(np.float64), 1.0)
+    w = meas[vi, ui].astype(np.float64)
+    cnt = np.maximum(np.bincount(lab, weights=w, minlength=n), 1.0)
 
     def std(v: FloatArray) -> FloatArray:
-        # std = sqrt(E[v^2] - E[v]^2) per blob
-        m = np.bincount(lab, weights=v, minlength=n) / cnt
-        return np.asarray(np.sqrt(np.maximum(np.bincount(lab, weights=v * v, minlength=n) / cnt - m * m, 0.0)))
+        # std = sqrt(E[v^2] - E[v]^2) per blob, over the measured readings (weight w = 1)
+        m = np.bincount(lab, weights=w * v, minlength=n) / cnt
+        return np.asarray(np.sqrt(np.maximum(np.bincount(lab, weights=w * v * v, minlength=n) / cnt - m * m, 0.0)))
 
-    out_z[vi, ui] = std(zz)[lab]
-    out_r[vi, ui] = std(rr)[lab]
+    on_band = band_img[vi, ui]
+    out_z[vi[on_band], ui[on_band]] = std(zz)[lab[on_band]]
+    out_r[vi[on_band], ui[on_band]] = std(rr)[lab[on_band]]
     return out_z, out_r
 
 
@@ -663,6 +678,7 @@ def wide_band_readings(
     config: SweepSurfacesConfig,
     azimuth: FloatArray | None = None,
     gap_applies: BoolArray | None = None,
+    flat_measure: BoolArray | None = None,
 ) -> BoolArray:
     """The band readings of blobs at least ``min_band_width`` wide with free floor seen beneath them.
 
@@ -704,6 +720,15 @@ def wide_band_readings(
         The band readings ``floor_below_gap`` applies to (default: all). The sweep passes the
         readings whose footprint sigma exceeds ``max_footprint_sigma``, the ones only the relaxed
         ``band_footprint_sigma`` admits.
+    flat_measure : ndarray of bool, shape (N,), optional
+        The readings over which ``flat_blob_spread`` measures a blob's height spread
+        (:func:`blob_spreads`; default: the band readings). The sweep passes every reading in the
+        band within range, whatever its footprint sigma.
+
+    With ``flat_blob_spread`` a blob whose heights spread by at most that (std, m) is a horizontal
+    surface and needs no floor seen beneath: a top a little under the camera hides the floor out
+    to ``r c / (c - h)``, beyond the view (train 1031: 0.66 m tops under a 0.81 m camera, 5.4 times
+    the top's range).
 
     Returns
     -------
@@ -761,7 +786,11 @@ def wide_band_readings(
         # camera hides the floor out to r c / (c - h), beyond the view (train 1031: 0.66 m tops, 0.81 m camera)
         z_img = np.zeros(accepted.shape)
         z_img[accepted] = np.nan_to_num(z)
-        sz, _ = blob_spreads(band_img, r_img, z_img, azimuth, config.band_blob_cell)
+        meas_img = None
+        if flat_measure is not None:
+            meas_img = np.zeros(accepted.shape, bool)
+            meas_img[accepted] = flat_measure
+        sz, _ = blob_spreads(band_img, r_img, z_img, azimuth, config.band_blob_cell, meas_img)
         floor_ok |= band_img & (sz <= config.flat_blob_spread)
     keep = (width >= config.min_band_width) & floor_ok
     if config.max_blob_slope > 0:

@@ -719,3 +719,27 @@ def test_a_top_just_below_the_camera_is_read_only_with_the_filled_band(camera_he
     assert read[2.0].size >= 0.04 * on_top.sum(), read[2.0].size
     assert abs(float(np.median(read[2.0])) - top) <= 0.01
     assert np.percentile(np.abs(read[2.0] - top), 90) <= 0.03
+
+
+def test_filled_band_planes_leave_the_floor_side_readings_as_they_were(
+    drive_images: tuple[dict[float, NDArray[np.uint8]], NDArray[np.float32]],
+) -> None:
+    imgs, depth = drive_images
+    base, _ = _sweep_volume_at(imgs, 0.6, (0.15, 0.3, 0.5), MultiBaselineSweepConfig())
+    cfg = MultiBaselineSweepConfig(band_q_step=1.0)
+    filled, cue = _sweep_volume_at(imgs, 0.6, (0.15, 0.3, 0.5), cfg)
+    assert len(cue.planes) > len(MultiBaselineSweepConfig().heights) - 2  # planes were added (0.95, 1.1 skipped)
+    extra = base.row0 - filled.row0
+    assert extra >= 0
+    h0 = base.height
+    h1 = filled.height[extra:]
+    floor_side = np.isfinite(h0) & (h0 < cfg.band_fill_from)
+    assert floor_side.sum() > 1000
+    # decided by the configured planes alone: the same readings, bit for bit
+    assert np.array_equal(h1[floor_side], h0[floor_side])
+    # the table top (0.75 m) is read at least as often and as well
+    truth = _true_heights(depth, cue.work, base.row0)
+    on_top = np.abs(truth - TABLE[4]) < 0.01
+    r0, r1 = h0[on_top], h1[on_top]
+    assert np.isfinite(r1).sum() >= np.isfinite(r0).sum()
+    assert abs(float(np.nanmedian(r1)) - TABLE[4]) <= 0.02

@@ -12,6 +12,7 @@ from monohazard.cues.multibaseline_sweep import MultiBaselineSweepConfig, MultiB
 from monohazard.cues.sweep_surfaces import (
     SweepSurfacesConfig,
     blob_slopes,
+    blob_spreads,
     blob_widths,
     carve_band,
     footprint_range,
@@ -316,6 +317,42 @@ def test_a_band_blob_needs_free_floor_seen_beneath_it() -> None:
     assert np.array_equal(kept, table)
 
 
+def test_a_flat_blob_needs_no_floor_beneath_and_a_wall_is_measured_over_all_its_band_readings() -> None:
+    # train 1031: a 0.66 m top under a 0.81 m camera hides the floor beyond the view, so its blob has no
+    # floor reading below it; an end wall ahead has none either, and reads the heights of all its rows
+    rng = np.random.default_rng(21)
+    rays = _image_rays()
+    az = np.arctan2(rays[..., 1], rays[..., 0])
+    rows = np.arange(az.shape[0])[:, None] + np.zeros(az.shape)
+    top = (rows >= 20) & (az < -0.1) & (az > -0.6) & (rng.random(az.shape) < 0.4)
+    wall = (rows >= 20) & (az > 0.1) & (az < 0.6) & (rng.random(az.shape) < 0.4)
+    r_img = np.where(top, 1.45 - 0.006 * (rows - 20), np.where(wall, 1.6 + rng.normal(0, 0.03, az.shape), np.nan))
+    z_img = np.where(top, 0.66 + rng.normal(0, 0.005, az.shape), np.where(wall, 0.75 - 0.01 * (rows - 20), np.nan))
+    band = top | wall
+    acc = band
+    z, r_fp = z_img[acc], r_img[acc]
+    base = SweepSurfacesConfig(band_blob_cell=0.1, min_band_width=0.6, floor_below_share=0.3)
+    flat = SweepSurfacesConfig(band_blob_cell=0.1, min_band_width=0.6, floor_below_share=0.3, flat_blob_spread=0.04)
+
+    def kept(cfg: SweepSurfacesConfig, is_band: NDArray[np.bool_], measure: NDArray[np.bool_] | None) -> NDArray:
+        out = np.zeros(band.shape, bool)
+        out[acc] = wide_band_readings(
+            acc, is_band, z, r_fp, rays, floor_tolerance=TAU, config=cfg, flat_measure=measure
+        )
+        return out
+
+    assert top.sum() > 300 and wall.sum() > 300
+    assert not kept(base, band[acc], None).any()  # no floor beneath either
+    assert np.array_equal(kept(flat, band[acc], None), top)
+    # the footprint-sigma limit keeps only the wall's rows farthest below the camera (0.35-0.40 m): a
+    # narrow slice that looks flat; measured over all its in-band readings it is a face
+    slice_ = (top | (wall & (z_img <= 0.40)))[acc]
+    assert np.array_equal(kept(flat, slice_, None), top | (wall & (z_img <= 0.40)))
+    assert np.array_equal(kept(flat, slice_, band[acc]), top)
+    sz, _ = blob_spreads(wall & (z_img <= 0.40), r_img, z_img, az, 0.1, band)
+    assert np.all(sz[wall & (z_img <= 0.40)] > 0.1)
+
+
 def test_a_wall_foot_read_as_floor_is_no_floor_seen_beneath() -> None:
     # the relaxed footprint limit's false alarm (standard open_1, BENCHMARKS.md "Overhang, session 6"): an
     # end wall 1.6 m ahead read in the band, its lower part at 0.15 m, its foot read as floor 0.45 m
@@ -399,6 +436,10 @@ def test_config_errors() -> None:
         MultiBaselineSweepConfig.model_validate({"evidence": {"band_footprint_sigma": -0.1}})
     with pytest.raises(ValidationError, match="floor_below_gap"):
         SweepSurfacesConfig(floor_below_gap=-0.5)
+    with pytest.raises(ValidationError, match="flat_blob_spread needs band_blob_cell > 0"):
+        SweepSurfacesConfig(flat_blob_spread=0.04)
+    with pytest.raises(ValidationError, match="band_q_step"):
+        MultiBaselineSweepConfig(band_q_step=-1.0)
 
 
 # ---------------------------------------------------------------- the cue on rendered drives
