@@ -528,6 +528,69 @@ def refine_subplane(
         return q1 + (-s01 - s12) * np.where(right, gr, gl) / (2.0 * s), sig_q
 
 
+def decide_planes(
+    flat_vol: NDArray[np.uint16],
+    heights: tuple[float, ...],
+    configured_heights: tuple[float, ...],
+    fill_from: float,
+) -> tuple[
+    NDArray[np.intp],
+    NDArray[np.uint16],
+    NDArray[np.uint16],
+    NDArray[np.intp],
+    NDArray[np.intp],
+    NDArray[np.bool_],
+    NDArray[np.uint16],
+]:
+    """Best plane, its cost, the rival cost and the refinement neighbours of every pixel.
+
+    Without filled band planes (every plane in ``heights`` is configured) this is
+    :func:`best_and_rival` with the neighbours ``k* -+ 1``. With them (``band_q_step``), the
+    filled planes only sample the band finer: a pixel whose best *configured* plane lies below
+    ``fill_from`` (floor, below-floor and low readings) is decided by the configured planes alone
+    (best, rival ``|k - k*| >= 2`` configured planes, configured neighbours), the others by all
+    planes; the costs for the frame's ``rel_cost`` median are the configured planes' best costs.
+
+    Parameters
+    ----------
+    flat_vol : ndarray of uint16, shape (k, N)
+        Cost of every plane at every pixel.
+    heights : tuple of float
+        The plane heights of ``flat_vol`` (m), increasing.
+    configured_heights : tuple of float
+        The configured heights (``MultiBaselineSweepConfig.heights``, m).
+    fill_from : float
+        ``band_fill_from`` (m).
+
+    Returns
+    -------
+    kb, c1, c2, k_lo, k_hi, interior, c1_med : ndarray, shape (N,)
+        Best plane index into ``heights``, its cost, the rival cost (65535: none), the indices of
+        the planes below / above it for the refinement, whether both exist, and the best costs the
+        frame's median is taken of.
+    """
+    n_k = flat_vol.shape[0]
+    kb, c1_raw, c2_raw = best_and_rival(flat_vol)
+    k_lo, k_hi = kb - 1, kb + 1
+    interior = (kb > 0) & (kb < n_k - 1)
+    c1_med = c1_raw
+    h = np.asarray(heights, np.float64)
+    configured = np.isin(h, np.asarray(configured_heights, np.float64))
+    if configured.all() or configured.sum() < 3:
+        return kb, c1_raw, c2_raw, k_lo, k_hi, interior, c1_med
+    k_cfg = np.flatnonzero(configured)
+    kb_o, c1o_raw, c2o_raw = best_and_rival(np.ascontiguousarray(flat_vol[k_cfg]))
+    low = h[k_cfg][kb_o] < fill_from
+    n_o = k_cfg.size
+    kb = np.where(low, k_cfg[kb_o], kb)
+    c1_raw = np.where(low, c1o_raw, c1_raw)
+    c2_raw = np.where(low, c2o_raw, c2_raw)
+    k_lo = np.where(low, k_cfg[np.maximum(kb_o - 1, 0)], k_lo)
+    k_hi = np.where(low, k_cfg[np.minimum(kb_o + 1, n_o - 1)], k_hi)
+    interior = np.where(low, (kb_o > 0) & (kb_o < n_o - 1), interior)
+    return kb, c1_raw, c2_raw, k_lo, k_hi, interior, c1o_raw
+
+
 def best_and_rival(
     cost: NDArray[np.uint16],
 ) -> tuple[NDArray[np.intp], NDArray[np.uint16], NDArray[np.uint16]]:
@@ -668,27 +731,9 @@ def multibaseline_sweep(
         cv2.erode(box, shiftable, dst=vol[k])
     n_px = n_rows * w_img
     flat_vol = vol.reshape(n_k, n_px)
-    kb, c1_raw, c2_raw = best_and_rival(flat_vol)
-    # the planes each best plane is refined against (its neighbours in the plane list)
-    k_lo, k_hi = kb - 1, kb + 1
-    interior = (kb > 0) & (kb < n_k - 1)
-    c1_med = c1_raw
-    configured = np.isin(np.asarray(heights, np.float64), np.asarray(config.heights, np.float64))
-    if not configured.all() and configured.sum() >= 3:
-        # band planes filled in (band_q_step) only sample the band finer: a pixel whose best configured plane lies
-        # below band_fill_from (floor, below-floor and low readings) is decided by the configured planes alone
-        # (best, rival |k - k*| >= 2, neighbours for the refinement, as without the fill); the others by all planes
-        k_cfg = np.flatnonzero(configured)
-        kb_o, c1o_raw, c2o_raw = best_and_rival(flat_vol[k_cfg])
-        c1_med = c1o_raw
-        low = np.asarray(heights, np.float64)[k_cfg][kb_o] < config.band_fill_from
-        n_o = k_cfg.size
-        kb = np.where(low, k_cfg[kb_o], kb)
-        c1_raw = np.where(low, c1o_raw, c1_raw)
-        c2_raw = np.where(low, c2o_raw, c2_raw)
-        k_lo = np.where(low, k_cfg[np.maximum(kb_o - 1, 0)], k_lo)
-        k_hi = np.where(low, k_cfg[np.minimum(kb_o + 1, n_o - 1)], k_hi)
-        interior = np.where(low, (kb_o > 0) & (kb_o < n_o - 1), interior)
+    kb, c1_raw, c2_raw, k_lo, k_hi, interior, c1_med = decide_planes(
+        flat_vol, heights, config.heights, config.band_fill_from
+    )
     top = np.iinfo(np.uint16).max
     c1 = c1_raw.astype(np.float64) * unit
     c2 = np.where(c2_raw == top, np.inf, c2_raw.astype(np.float64) * unit)

@@ -16,6 +16,7 @@ from monohazard.cues.multibaseline_sweep import (
     MultiBaselineSweepCue,
     SweepVolume,
     camera_planes,
+    decide_planes,
     epipolar_gradient,
     fattened_floor,
     multibaseline_sweep,
@@ -743,3 +744,35 @@ def test_filled_band_planes_leave_the_floor_side_readings_as_they_were(
     r0, r1 = h0[on_top], h1[on_top]
     assert np.isfinite(r1).sum() >= np.isfinite(r0).sum()
     assert abs(float(np.nanmedian(r1)) - TABLE[4]) <= 0.02
+
+
+def test_filled_planes_are_no_rivals_for_a_floor_pixel() -> None:
+    configured = (-0.3, -0.1, 0.0, 0.15, 0.4, 0.63)
+    heights = (-0.3, -0.1, 0.0, 0.15, 0.4, 0.5, 0.56, 0.63, 0.67)  # 0.5, 0.56, 0.67 filled in
+    # pixel 0: floor, its configured minimum at 0.0 m with a filled plane (0.56 m) matching by chance;
+    # pixel 1: a top at 0.66 m, best among the configured planes at the highest one (0.63 m)
+    cost = np.array(
+        [
+            [90, 80],
+            [60, 70],
+            [20, 60],
+            [60, 50],
+            [70, 40],
+            [70, 30],
+            [15, 20],
+            [80, 10],
+            [90, 5],
+        ],
+        np.uint16,
+    )
+    kb, c1, c2, k_lo, k_hi, interior, c1_med = decide_planes(cost, heights, configured, 0.3)
+    # the floor pixel is decided by the configured planes: best 0.0 m, rival the configured 0.4 m
+    # (70, not the filled 0.56 m at 15), refined between -0.1 and 0.15 m
+    assert heights[kb[0]] == 0.0 and c1[0] == 20 and c2[0] == 70
+    assert (heights[k_lo[0]], heights[k_hi[0]]) == (-0.1, 0.15) and interior[0]
+    # the top by all planes: best the filled 0.67 m (the highest: no refinement, not interior)
+    assert heights[kb[1]] == 0.67 and c1[1] == 5 and not interior[1]
+    assert list(c1_med) == [20, 10]  # the configured planes' best costs
+    # without filled planes: best_and_rival over all of them
+    kb_all, c1_all, *_ = decide_planes(cost, heights, heights, 0.3)
+    assert heights[kb_all[0]] == 0.56 and c1_all[0] == 15
