@@ -13,6 +13,7 @@ The method, its equations and its measured behaviour: docs/CUES.md (``multibasel
 from __future__ import annotations
 
 import itertools
+import math
 import time
 from dataclasses import dataclass, replace
 from typing import Literal
@@ -230,6 +231,22 @@ class MultiBaselineSweepConfig(CueConfig):
     cost_noise: float = Field(default=0.01, gt=0, le=1, description="cost std for the height uncertainty")
     max_sigma_height: float = Field(default=0.15, gt=0, le=2, description="less certain readings are dropped (m)")
     camera_clearance: float = Field(default=0.1, gt=0, le=1, description="planes this near the camera are skipped")
+    band_q_step: float = Field(
+        default=0.0,
+        ge=0,
+        le=50,
+        description="most inverse-distance gap (1/m) between band planes from band_fill_from up to a plane at"
+        " camera height - camera_clearance (0: the heights as given)",
+    )
+    band_fill_from: float = Field(
+        default=0.3, ge=0, le=3, description="lowest height (m) whose plane gaps band_q_step fills"
+    )
+    band_fill_to: float = Field(
+        default=1.1,
+        ge=0,
+        le=3,
+        description="the filled band's top plane: min(this, camera height - camera_clearance) (m)",
+    )
     evidence: MultiBaselineEvidenceConfig = Field(
         default_factory=MultiBaselineEvidenceConfig, description="height filters -> LLRs"
     )
@@ -405,6 +422,63 @@ def epipolar_gradient(gray: F32, camera: PinholeCamera, refcam_T_cam: FloatArray
     return np.asarray(cv2.boxFilter(g.astype(np.float32), -1, window), np.float32)
 
 
+def camera_planes(
+    heights: tuple[float, ...],
+    camera_height: float,
+    clearance: float,
+    fill_from: float,
+    fill_to: float,
+    q_step: float,
+) -> tuple[float, ...]:
+    """The sweep's plane heights for a camera at ``camera_height`` (m, above the base's floor).
+
+    The given ``heights`` below ``c - clearance`` (``c`` the camera height). With ``q_step > 0``
+    the band is filled up to the camera: a plane at ``h_top = min(fill_to, c - clearance)`` is added, and every
+    gap between consecutive planes at or above ``fill_from`` (with the highest plane below it as
+    the gap's lower node) wider than ``q_step`` in the sweep parameter ``q = 1 / (c - h)`` (1/m) is
+    split evenly in ``q``:
+
+        q_j = q_a + j (q_b - q_a) / n,  n = ceil((q_b - q_a) / q_step),  h_j = c - 1 / q_j
+
+    Image parallax is close to linear in ``q``, so an even ``q`` step is an even pixel step along
+    every ray; fixed heights sample a top 0.1-0.3 m under the camera (a 0.66 m table under a
+    0.81 m camera) by one plane or none, and a reading whose best plane is the highest is dropped.
+
+    Parameters
+    ----------
+    heights : tuple of float
+        Configured plane heights (m), strictly increasing.
+    camera_height, clearance, fill_from, fill_to : float
+        Camera height above the floor, the least plane-to-camera distance, the lowest height
+        whose gaps are filled, the highest filled plane (m).
+    q_step : float
+        Largest gap in ``q`` (1/m); 0 keeps ``heights`` below ``c - clearance`` as they are.
+
+    Returns
+    -------
+    tuple of float
+        Strictly increasing plane heights (m), all below ``c - clearance`` (the added top
+        plane at most at it).
+    """
+    c = camera_height
+    kept = [h for h in heights if h < c - clearance]
+    h_top = min(fill_to, c - clearance)
+    if q_step <= 0 or h_top <= fill_from:
+        return tuple(kept)
+    below = [h for h in kept if h < fill_from]
+    nodes = ([below[-1]] if below else []) + [h for h in kept if fill_from <= h <= h_top]
+    if not nodes or h_top - nodes[-1] > 1e-3:
+        nodes.append(h_top)
+    out = set(kept) | set(nodes)
+    for a, b in itertools.pairwise(nodes):
+        qa, qb = 1.0 / (c - a), 1.0 / (c - b)
+        n = math.ceil((qb - qa) / q_step - 1e-9)
+        for j in range(1, n):
+            # q_j = q_a + j (q_b - q_a) / n;  h_j = c - 1 / q_j
+            out.add(c - 1.0 / (qa + j * (qb - qa) / n))
+    return tuple(sorted(out))
+
+
 def refine_subplane(
     cm: FloatArray,
     cb: FloatArray,
@@ -452,6 +526,69 @@ def refine_subplane(
         right = -s01 >= s12
         s = np.where(right, -s01, s12)
         return q1 + (-s01 - s12) * np.where(right, gr, gl) / (2.0 * s), sig_q
+
+
+def decide_planes(
+    flat_vol: NDArray[np.uint16],
+    heights: tuple[float, ...],
+    configured_heights: tuple[float, ...],
+    fill_from: float,
+) -> tuple[
+    NDArray[np.intp],
+    NDArray[np.uint16],
+    NDArray[np.uint16],
+    NDArray[np.intp],
+    NDArray[np.intp],
+    NDArray[np.bool_],
+    NDArray[np.uint16],
+]:
+    """Best plane, its cost, the rival cost and the refinement neighbours of every pixel.
+
+    Without filled band planes (every plane in ``heights`` is configured) this is
+    :func:`best_and_rival` with the neighbours ``k* -+ 1``. With them (``band_q_step``), the
+    filled planes only sample the band finer: a pixel whose best *configured* plane lies below
+    ``fill_from`` (floor, below-floor and low readings) is decided by the configured planes alone
+    (best, rival ``|k - k*| >= 2`` configured planes, configured neighbours), the others by all
+    planes; the costs for the frame's ``rel_cost`` median are the configured planes' best costs.
+
+    Parameters
+    ----------
+    flat_vol : ndarray of uint16, shape (k, N)
+        Cost of every plane at every pixel.
+    heights : tuple of float
+        The plane heights of ``flat_vol`` (m), increasing.
+    configured_heights : tuple of float
+        The configured heights (``MultiBaselineSweepConfig.heights``, m).
+    fill_from : float
+        ``band_fill_from`` (m).
+
+    Returns
+    -------
+    kb, c1, c2, k_lo, k_hi, interior, c1_med : ndarray, shape (N,)
+        Best plane index into ``heights``, its cost, the rival cost (65535: none), the indices of
+        the planes below / above it for the refinement, whether both exist, and the best costs the
+        frame's median is taken of.
+    """
+    n_k = flat_vol.shape[0]
+    kb, c1_raw, c2_raw = best_and_rival(flat_vol)
+    k_lo, k_hi = kb - 1, kb + 1
+    interior = (kb > 0) & (kb < n_k - 1)
+    c1_med = c1_raw
+    h = np.asarray(heights, np.float64)
+    configured = np.isin(h, np.asarray(configured_heights, np.float64))
+    if configured.all() or configured.sum() < 3:
+        return kb, c1_raw, c2_raw, k_lo, k_hi, interior, c1_med
+    k_cfg = np.flatnonzero(configured)
+    kb_o, c1o_raw, c2o_raw = best_and_rival(np.ascontiguousarray(flat_vol[k_cfg]))
+    low = h[k_cfg][kb_o] < fill_from
+    n_o = k_cfg.size
+    kb = np.where(low, k_cfg[kb_o], kb)
+    c1_raw = np.where(low, c1o_raw, c1_raw)
+    c2_raw = np.where(low, c2o_raw, c2_raw)
+    k_lo = np.where(low, k_cfg[np.maximum(kb_o - 1, 0)], k_lo)
+    k_hi = np.where(low, k_cfg[np.minimum(kb_o + 1, n_o - 1)], k_hi)
+    interior = np.where(low, (kb_o > 0) & (kb_o < n_o - 1), interior)
+    return kb, c1_raw, c2_raw, k_lo, k_hi, interior, c1o_raw
 
 
 def best_and_rival(
@@ -594,7 +731,9 @@ def multibaseline_sweep(
         cv2.erode(box, shiftable, dst=vol[k])
     n_px = n_rows * w_img
     flat_vol = vol.reshape(n_k, n_px)
-    kb, c1_raw, c2_raw = best_and_rival(flat_vol)
+    kb, c1_raw, c2_raw, k_lo, k_hi, interior, c1_med = decide_planes(
+        flat_vol, heights, config.heights, config.band_fill_from
+    )
     top = np.iinfo(np.uint16).max
     c1 = c1_raw.astype(np.float64) * unit
     c2 = np.where(c2_raw == top, np.inf, c2_raw.astype(np.float64) * unit)
@@ -602,20 +741,21 @@ def multibaseline_sweep(
     thr = float(config.max_cost)
     if config.rel_cost > 0 and np.any(tex):
         # the frame's median best cost follows its noise level
-        thr = min(thr, config.rel_cost * scaled_median(np.take(c1_raw, np.flatnonzero(tex)), unit))
+        # (the configured planes' best costs when band planes are filled in: the threshold stays theirs)
+        thr = min(thr, config.rel_cost * scaled_median(np.take(c1_med, np.flatnonzero(tex)), unit))
     # cheap tests first; the sub-plane refinement only where they pass
     passed = tex & (c1 <= thr) & ((c2 - c1) >= config.min_margin) & (c1 <= config.uniqueness * c2)
-    cand = np.flatnonzero(passed & (kb > 0) & (kb < n_k - 1))
+    cand = np.flatnonzero(passed & interior)
     # best at the lowest plane, rising toward the next: a surface at or below it (a deep stairwell).
     # It is reported at the lowest plane's height with the half gap to the next plane as its std.
     deep = np.flatnonzero(passed & (kb == 0) & (flat_vol[min(1, n_k - 1)] > c1_raw))
     q = 1.0 / (c - np.asarray(heights, np.float64))
-    kc = kb[cand]
+    kc, kl, kh = kb[cand], k_lo[cand], k_hi[cand]
     cb = c1[cand]
-    # flat gathers (the same elements as flat_vol[kc -+ 1, cand], faster)
-    cm = np.take(flat_vol, (kc - 1) * n_px + cand).astype(np.float64) * unit
-    cp = np.take(flat_vol, (kc + 1) * n_px + cand).astype(np.float64) * unit
-    q_star, sig_q = refine_subplane(cm, cb, cp, q[kc - 1], q[kc], q[kc + 1], config.subplane, config.cost_noise)
+    # flat gathers (the same elements as flat_vol[kl, cand] and flat_vol[kh, cand], faster)
+    cm = np.take(flat_vol, kl * n_px + cand).astype(np.float64) * unit
+    cp = np.take(flat_vol, kh * n_px + cand).astype(np.float64) * unit
+    q_star, sig_q = refine_subplane(cm, cb, cp, q[kl], q[kc], q[kh], config.subplane, config.cost_noise)
     with np.errstate(divide="ignore", invalid="ignore"):
         # h = c - 1/q  =>  sigma_h = sigma_q / q^2
         sig_h = sig_q / q_star**2
@@ -709,7 +849,9 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         self.size = (self.work.width, self.work.height)
         btc = setup.base_T_cam
         c = float(btc[2, 3])
-        self.planes = tuple(h for h in config.heights if h < c - config.camera_clearance)
+        self.planes = camera_planes(
+            config.heights, c, config.camera_clearance, config.band_fill_from, config.band_fill_to, config.band_q_step
+        )
         if len(self.planes) < 4:
             raise ValueError(
                 f"multibaseline_sweep: only {len(self.planes)} planes lie below the camera at {c:.2f} m "
@@ -739,6 +881,13 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             r_top = np.where(Dz < -1e-9, (c - self.planes[-1]) / -Dz * Dh, np.inf)
         rows = np.flatnonzero((r_top <= setup.max_range).any(axis=1))
         self.row0 = int(rows[0]) if rows.size else wc.height
+        # rows only the filled band planes reach within max_range (band_q_step): the configured planes' region
+        # starts lower; above it only band readings (>= band_fill_from) count, as nothing else was read there
+        cfg_top = max(h for h in config.heights if h < c - config.camera_clearance)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r_cfg = np.where(Dz < -1e-9, (c - cfg_top) / -Dz * Dh, np.inf)
+        rows_cfg = np.flatnonzero((r_cfg <= setup.max_range).any(axis=1))
+        self.row0_configured = int(rows_cfg[0]) if rows_cfg.size else wc.height
         # pose-independent per-pixel terms of the work region's rays (rows >= row0), made once:
         # |D_xy| and the azimuth atan2(D_y, D_x) (the same expressions the evidence stages evaluated per sweep)
         region = self.rays_base[self.row0 :]
@@ -808,6 +957,13 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         grad_ok = grad >= cfg.min_epipolar_gradient
         t2 = time.perf_counter()
         vol = multibaseline_sweep(cur, grad_ok, pairs, self.work, btc, self.planes, self.row0, cfg)
+        n_band_rows = self.row0_configured - self.row0
+        if n_band_rows > 0:
+            top_rows = vol.height[:n_band_rows]
+            with np.errstate(invalid="ignore"):
+                top_rows[~(top_rows >= cfg.band_fill_from)] = np.nan
+            vol.sigma_h[:n_band_rows][np.isnan(top_rows)] = np.nan
+            vol.accepted[:n_band_rows] = np.isfinite(top_rows)
         self.last = vol
         t3 = time.perf_counter()
         obs = self._evidence(vol, ctx.window, pose)
@@ -965,6 +1121,11 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             config=ev.surfaces,
             azimuth=self._region_azimuth if vol.row0 == self.row0 else None,
             gap_applies=relaxed,
+            flat_measure=(
+                ((z >= ev.surfaces.min_height) & (z <= bmax) & (r_fp <= rng))
+                if ev.surfaces.flat_blob_spread > 0
+                else None
+            ),
         )
         # below-floor rays: the floor is missing from the floor crossing s0 toward the footprint
         below = is_low & (z < -ev.floor_tolerance)
