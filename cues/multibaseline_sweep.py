@@ -183,8 +183,23 @@ class MultiBaselineEvidenceConfig(BaseModel):
         description="a below-floor cell with at least this many confirmed below-floor 8-neighbours counts as"
         " confirmed (0: off)",
     )
+    drop_max_range: float = Field(
+        default=0.0,
+        ge=0,
+        le=20,
+        description="horizontal range (m) of the floor crossings whose readings feed the drop-off height filter"
+        " (the low filter's floor and below-floor readings, ray stretches and edge fill alike; 0: hazard.max_range)",
+    )
     point_stride: int = Field(default=1, ge=1, le=8, description="readings from every n-th column of accepted pixels")
     ray_stride: int = Field(default=3, ge=1, le=32, description="missing-floor rays of every n-th below-floor point")
+    ray_max_gap: float = Field(
+        default=0.0,
+        ge=0,
+        le=1,
+        description="sampled missing-floor rays lie at most this far apart across the view at their floor crossing"
+        " (m): the stride of a point is min(ray_stride, floor(ray_max_gap fx_work / r0)) work columns (0: off, every"
+        " ray_stride-th below-floor point in row order)",
+    )
     filter: HeightFilterConfig = Field(default_factory=HeightFilterConfig, description="per-cell height filters")
     surfaces: SweepSurfacesConfig = Field(
         default_factory=SweepSurfacesConfig, description="slope (ramp) and overhang tests (cues/sweep_surfaces.py)"
@@ -221,6 +236,17 @@ class MultiBaselineSweepConfig(CueConfig):
     uniqueness: float = Field(default=0.85, gt=0, le=1, description="best cost must be <= this x the rival's")
     min_epipolar_gradient: float = Field(
         default=0.5, ge=0, le=100, description="least mean |gradient . epipolar direction| (grey/px)"
+    )
+    texture_reference_grey: float = Field(
+        default=0.0,
+        ge=0,
+        le=255,
+        description="with > 0, the texture threshold scales with the region's mean grey level g:"
+        " min_epipolar_gradient x clip(g / this, texture_min_scale, 1) (a dim room's texture has a"
+        " proportionally smaller gradient); 0: off",
+    )
+    texture_min_scale: float = Field(
+        default=0.6, gt=0, le=1, description="least factor texture_reference_grey may put on the texture threshold"
     )
     subplane: Literal["parabola", "equiangular", "none"] = Field(
         default="equiangular",
@@ -804,7 +830,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             pairs.append((r.keyframe.data.normalized, cam_T_base @ invert(r.keyframe.odom_T_base) @ pose @ btc))
         longest = pairs[-1][1]
         grad = epipolar_gradient(gray, self.work, longest, cfg.cost_window)
-        grad_ok = grad >= cfg.min_epipolar_gradient
+        grad_ok = grad >= self.texture_threshold(gray)
         t2 = time.perf_counter()
         vol = multibaseline_sweep(cur, grad_ok, pairs, self.work, btc, self.planes, self.row0, cfg)
         self.last = vol
@@ -815,6 +841,23 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             {"epipolar_gradient": 1e3 * (t2 - t1), "sweep": 1e3 * (t3 - t2), "evidence": 1e3 * (t4 - t3)}
         )
         return obs
+
+    def texture_threshold(self, gray: F32) -> float:
+        """Least epipolar gradient (grey levels / work px) of a matched pixel in this frame.
+
+        ``min_epipolar_gradient``, or with ``texture_reference_grey`` G > 0 and the mean grey level
+        g of the work region (rows >= row0; ``gray`` (h, w) is the resized work image):
+        ``min_epipolar_gradient * clip(g / G, texture_min_scale, 1)``: a surface's gradient is its
+        albedo contrast times the light on it, so a dim room's texture has a proportionally smaller
+        gradient; the lower bound keeps the threshold above the quantisation and noise floor.
+        """
+        cfg = self.cfg
+        if cfg.texture_reference_grey <= 0:
+            return float(cfg.min_epipolar_gradient)
+        g = float(cv2.mean(gray[self.row0 :])[0])
+        # scale = clip(g / G, s_min, 1)
+        scale = min(1.0, max(cfg.texture_min_scale, g / cfg.texture_reference_grey))
+        return float(cfg.min_epipolar_gradient * scale)
 
     def references(self, pose: FloatArray) -> list[Reference[_KeyImage]]:
         """The keyframes the current pose would be matched against (diagnostics)."""
@@ -921,7 +964,9 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             s_floor = (d_floor - m_floor @ o) / (Da @ m_floor)
         # a below-floor point's evidence starts where its ray crosses the floor: r0 = s0 |D_xy|
         r_cross = np.where(z < 0, s_floor * Dh, r_fp)
-        is_low = (z < bmin) & (r_cross <= rng) & (r_fp <= 1.5 * rng)
+        # the drop-off filter's range (evidence.drop_max_range; the hazard section's max_range by default)
+        rng_low = ev.drop_max_range if ev.drop_max_range > 0 else rng
+        is_low = (z < bmin) & (r_cross <= rng_low) & (r_fp <= 1.5 * rng_low)
         with np.errstate(divide="ignore", invalid="ignore"):
             # footprint range r = (c - z) / tan(depression)  =>  sigma_r = r sigma_h / |c - z|
             sig_r = r_fp * np.sqrt(rvar) / np.abs(o[2] - z_b)
@@ -971,14 +1016,18 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         low_r = [rvar[is_low]]
         # provenance (grids/height_filter.py): the edge fill's readings are inferred, the others measured
         low_inferred = [np.zeros(len(low_z[0]), bool)]
-        if ev.ray_stride > 1:
+        if ev.ray_stride > 1 and ev.ray_max_gap > 0:
+            # neighbouring columns' rays lie r0 / fx_work apart at the floor crossing r0: a stride of k columns
+            # leaves gaps of k r0 / fx_work, so k = min(ray_stride, floor(ray_max_gap fx_work / r0)), at least 1
+            below &= self._ray_columns(at, r_cross, ev.ray_stride, ev.ray_max_gap)
+        elif ev.ray_stride > 1:
             # the rays of neighbouring pixels cross the same cells: sample every ray_stride-th below point
             below &= (np.cumsum(below) % ev.ray_stride) == 0
         if np.any(below) and ev.max_drop_segment > 0:
             Db = Da[below]
             s0 = s_floor[below]
             seg = np.minimum((s_fp[below] - s0) * Dh[below], ev.max_drop_segment)
-            seg = np.minimum(seg, np.maximum(rng - s0 * Dh[below], 0.0))
+            seg = np.minimum(seg, np.maximum(rng_low - s0 * Dh[below], 0.0))
             step = window.resolution
             n = np.where(seg > 0, np.ceil(seg / step).astype(np.intp) + 1, 0)
             idx = np.repeat(np.arange(len(Db)), n)
@@ -994,7 +1043,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             Df = D[f_mask]
             with np.errstate(divide="ignore", invalid="ignore"):
                 s0f = (d_floor - m_floor @ o) / (Df @ m_floor)
-            ok = s0f * np.hypot(Df[:, 0], Df[:, 1]) <= rng
+            ok = s0f * np.hypot(Df[:, 0], Df[:, 1]) <= rng_low
             low_xy.append(_odom_xy(o, Df[ok], s0f[ok], odom_T_base))
             low_z.append(f_z[ok])
             low_r.append(f_r[ok])
@@ -1028,6 +1077,33 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             config=ev.surfaces,
         )
         return self._llr(window, np.union1d(np.union1d(updated[0], updated[1]), carved))
+
+    def _ray_columns(self, at: NDArray[np.intp], r_cross: FloatArray, stride: int, max_gap: float) -> NDArray[np.bool_]:
+        """Which accepted points cast missing-floor rays when rays may lie at most ``max_gap`` apart.
+
+        Parameters
+        ----------
+        at : ndarray of intp, shape (n,)
+            Flat indices of the accepted points into the work region (rows, w).
+        r_cross : ndarray, shape (n,)
+            Horizontal range (m) of each point's floor crossing from the camera.
+        stride : int
+            Largest column stride (``ray_stride``).
+        max_gap : float
+            Largest lateral gap (m) between sampled rays at their floor crossing.
+
+        Returns
+        -------
+        ndarray of bool, shape (n,)
+            True where the point's work column is a multiple of its stride
+            ``k = clip(floor(max_gap fx_work / r0), 1, stride)``.
+        """
+        col = at % self.work.width
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # k r0 / fx_work <= max_gap  =>  k = floor(max_gap fx_work / r0)
+            k = np.floor(max_gap * self.work.fx / np.maximum(np.nan_to_num(r_cross, nan=np.inf), 1e-6))
+        k = np.clip(np.nan_to_num(k, nan=1.0), 1, stride).astype(np.intp)
+        return np.asarray(col % k == 0, bool)
 
     def _rays_h(self, row0: int) -> FloatArray:
         """``|D_xy|`` (rows, w) of the rays of the work rows ``>= row0`` (cached for the cue's region)."""

@@ -72,10 +72,10 @@ def _run(scene: Path, config: str, out: Path) -> dict[str, Any]:
         state["frame"] += 1
         return _ORIG_EVIDENCE(self, vol, window, odom_T_base)
 
-    def update(self: hf.HeightFilter, flat: Any, z: Any, r: Any) -> Any:
+    def update(self: hf.HeightFilter, flat: Any, z: Any, r: Any, *args: Any, **kw: Any) -> Any:
         cue = state["cue"]
         if cue is None or self is not cue.low or self.window is None:
-            return _ORIG_UPDATE(self, flat, z, r)
+            return _ORIG_UPDATE(self, flat, z, r, *args, **kw)
         w = self.window
         flat = np.asarray(flat, np.intp)
         z = np.asarray(z, np.float64)
@@ -83,7 +83,7 @@ def _run(scene: Path, config: str, out: Path) -> dict[str, Any]:
         before_mu = self.mu.reshape(-1).copy()
         before_var = self.var.reshape(-1).copy()
         before_n = self.n.reshape(-1).copy()
-        cells = _ORIG_UPDATE(self, flat, z, r)
+        cells = _ORIG_UPDATE(self, flat, z, r, *args, **kw)
         n_cells = w.rows * w.cols
         nb = np.bincount(flat[ok & (z < -tau)], minlength=n_cells)
         nf = np.bincount(flat[ok & (np.abs(z) <= tau)], minlength=n_cells)

@@ -658,3 +658,46 @@ def test_confirm_neighbours_lifts_a_single_sweep_cell_next_to_a_confirmed_edge()
         assert (sent[edge] >= lethal).all()
         assert (sent[single] >= lethal) == expect, (k, sent[single])
         assert sent[lone] < lethal, (k, sent[lone])
+
+
+def test_ray_max_gap_keeps_far_missing_floor_rays_within_the_gap() -> None:
+    """The ray stride follows the range: rays at most ray_max_gap apart across the view at the floor crossing."""
+    wide = PinholeCamera.from_fov(1280, 720, 85.0)
+    cfg = MultiBaselineSweepConfig.model_validate({"evidence": {"ray_stride": 3, "ray_max_gap": 0.05}})
+    cue = MultiBaselineSweepCue(cfg, CueSetup(camera=wide, mounting=MOUNTING, resolution=0.05))
+    w = cue.work.width
+    fx = cue.work.fx  # work px per unit tan angle: neighbouring columns' rays lie r0 / fx apart at range r0
+    at = np.arange(3 * w, dtype=np.intp)  # three work rows of accepted points, all columns
+    for r0, stride in ((0.8, 3), (1.6, 3), (2.5, 2), (4.0, 1)):
+        kept = cue._ray_columns(at, np.full(at.size, r0), 3, 0.05)
+        cols = np.flatnonzero(kept[:w])
+        gap = int(np.diff(cols).max())
+        assert gap == stride, (r0, gap)
+        assert gap * r0 / fx <= 0.05 or gap == 1
+        # every row keeps the same columns (the stride is by column, not by the order of the points)
+        assert np.array_equal(kept[:w], kept[w : 2 * w])
+    # a point without a floor crossing (NaN range) keeps its ray
+    assert cue._ray_columns(np.array([1], np.intp), np.array([np.nan]), 3, 0.05).all()
+    with pytest.raises(ValidationError, match="less than or equal to 1"):
+        MultiBaselineEvidenceConfig(ray_max_gap=2.0)
+    with pytest.raises(ValidationError, match="greater than or equal to 0"):
+        MultiBaselineEvidenceConfig(drop_max_range=-1.0)
+
+
+def test_texture_threshold_follows_the_light_with_texture_reference_grey() -> None:
+    """The texture threshold scales with the work region's mean grey level, bounded below; off by default."""
+    off = MultiBaselineSweepCue(MultiBaselineSweepConfig(min_epipolar_gradient=0.25), SETUP)
+    cfg = MultiBaselineSweepConfig(min_epipolar_gradient=0.25, texture_reference_grey=64.0, texture_min_scale=0.6)
+    cue = MultiBaselineSweepCue(cfg, SETUP)
+    h, w = cue.size[1], cue.size[0]
+    rng = np.random.default_rng(7)
+    for mean, expected in ((128.0, 0.25), (64.0, 0.25), (48.0, 0.25 * 48 / 64), (20.0, 0.25 * 0.6)):
+        gray = (mean + rng.normal(0.0, 2.0, (h, w))).astype(np.float32)
+        assert cue.texture_threshold(gray) == pytest.approx(expected, rel=0.01), mean
+        assert off.texture_threshold(gray) == 0.25
+    # only the region of interest counts: a bright sky above row0 does not raise a dim floor's threshold
+    gray = np.full((h, w), 20.0, np.float32)
+    gray[: cue.row0] = 250.0
+    assert cue.texture_threshold(gray) == pytest.approx(0.25 * 0.6)
+    with pytest.raises(ValidationError, match="greater than 0"):
+        MultiBaselineSweepConfig(texture_min_scale=0.0)
