@@ -87,6 +87,14 @@ class MultiBaselineEvidenceConfig(BaseModel):
         description="a floor cell a band candidate fell in within this many sweeps gets no over_free_llr (0: off)",
     )
     confirm_count: int = Field(default=3, ge=1, le=100, description="updates before a cell's LLR is at full size")
+    drop_test: Literal["tail", "glr"] = Field(
+        default="tail",
+        description="a cell's drop-off LLR: logit P(support < -floor_tolerance) ('tail') or the likelihood ratio"
+        " drop (at least drop_depth deep) : floor of its estimate ('glr', HeightFilter.drop_llr_at)",
+    )
+    drop_depth: float = Field(
+        default=0.0, ge=0, le=0.5, description="shallowest drop the 'glr' test looks for (m; 0: floor_tolerance)"
+    )
     max_drop_segment: float = Field(default=0.6, ge=0, le=5, description="ray stretch past z=0 marked missing (m)")
     max_footprint_sigma: float = Field(
         default=0.1, gt=0, le=5, description="band readings with a less certain footprint range are dropped (m)"
@@ -1271,18 +1279,28 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             cells = np.union1d(cells, np.flatnonzero(lifted))
         n_low = self.low.n.reshape(-1)[cells]
         n_band = self.band.n.reshape(-1)[cells]
-        # drop-off: p = P(support < -tau); llr = clip(logit p) * min(1, n / confirm_count)
-        p = np.clip(np.nan_to_num(self.low.probability_below_at(cells, -ev.floor_tolerance), nan=0.5), eps, 1 - eps)
+        # drop-off: llr = clip(logit P(support < -tau)) * min(1, n / confirm_count)  ('tail'), or the
+        # estimate's likelihood ratio drop (h <= -drop_depth) : floor (h = 0) in place of the logit  ('glr')
+        depth = ev.drop_depth if ev.drop_depth > 0 else ev.floor_tolerance
+
+        def drop_llr(filt: HeightFilter) -> FloatArray:
+            """'tail': logit P(support < -floor_tolerance); 'glr': HeightFilter.drop_llr_at (0 where empty)."""
+            if ev.drop_test == "glr":
+                return np.asarray(np.nan_to_num(filt.drop_llr_at(cells, depth), nan=0.0), np.float64)
+            p = np.clip(np.nan_to_num(filt.probability_below_at(cells, -ev.floor_tolerance), nan=0.5), eps, 1 - eps)
+            return np.asarray(np.log(p) - np.log1p(-p), np.float64)
+
         if lifted is not None:
             # n_eff = confirm_count where at least confirm_neighbours neighbours are confirmed below
             n_low = np.where(lifted.reshape(-1)[cells], np.maximum(n_low, ev.confirm_count), n_low)
         conf_low = np.minimum(1.0, n_low / ev.confirm_count)
-        drop = np.clip(np.log(p) - np.log1p(-p), ev.drop_llr_min, ev.drop_llr_max) * conf_low
+        drop = np.clip(drop_llr(self.low), ev.drop_llr_min, ev.drop_llr_max) * conf_low
         if ev.hazard_mode_share > 0 and self.deep.window is not None:
             # a cell that sees floor and below-floor readings keeps the hazard as a competing mode
             w_mode = competing_mode_weight(
                 self.deep.n.reshape(-1)[cells], self.low.seen.reshape(-1)[cells], ev.confirm_count, ev.hazard_mode_share
             )
+            # the mode's filter holds below-floor readings only (a truncated sample): always the tail test
             pm = self.deep.probability_below_at(cells, -ev.floor_tolerance)
             pm = np.clip(np.nan_to_num(pm, nan=0.5), eps, 1 - eps)
             mode = np.clip(np.log(pm) - np.log1p(-pm), 0.0, ev.drop_llr_max) * w_mode

@@ -255,6 +255,32 @@ class HeightFilter:
         with np.errstate(invalid="ignore"):
             return np.asarray(ndtr((height - mu) / s), np.float64)
 
+    def drop_llr_at(self, flat: NDArray[np.intp], depth: float) -> FloatArray:
+        """Generalised log-likelihood ratio "support at least ``depth`` below the floor" : "floor" (N,).
+
+        The cell's estimate ``mu`` with std ``s`` (:meth:`std`: its variance plus ``systematic_std``)
+        is tested between the floor, ``h = 0``, and a drop ``h <= -depth`` at its most likely
+        height ``h* = min(mu, -depth)``::
+
+            llr = log N(mu; h*, s^2) - log N(mu; 0, s^2) = (mu^2 - (mu - h*)^2) / (2 s^2)
+
+        so ``llr = mu^2 / (2 s^2)`` at or below ``-depth`` and ``-depth (2 mu + depth) / (2 s^2)``
+        above it: zero at ``mu = -depth / 2``, and the estimate's own spread decides how far past
+        that a cell must read to count (a tight estimate of a 5 cm step does, a wide one does not).
+        NaN where the cell is empty.
+
+        Parameters
+        ----------
+        flat : ndarray of int, shape (N,)
+            Row-major cell indices.
+        depth : float
+            Shallowest drop that is a hazard (m), > 0.
+        """
+        mu = self.mu.reshape(-1)[flat].astype(np.float64)
+        s2 = self.var.reshape(-1)[flat].astype(np.float64) + self.config.systematic_std**2
+        h_star = np.minimum(mu, -depth)
+        return np.asarray((mu**2 - (mu - h_star) ** 2) / (2.0 * s2), np.float64)
+
     def probability_between_at(self, flat: NDArray[np.intp], lo: float, hi: float) -> FloatArray:
         """:meth:`probability_between` of the cells ``flat`` only (N,)."""
         mu = self.mu.reshape(-1)[flat].astype(np.float64)

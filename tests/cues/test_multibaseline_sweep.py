@@ -658,3 +658,32 @@ def test_confirm_neighbours_lifts_a_single_sweep_cell_next_to_a_confirmed_edge()
         assert (sent[edge] >= lethal).all()
         assert (sent[single] >= lethal) == expect, (k, sent[single])
         assert sent[lone] < lethal, (k, sent[lone])
+
+
+def test_glr_drop_test_makes_a_tight_shallow_step_lethal_and_keeps_floor_and_wide_cells() -> None:
+    """``drop_test: glr``: a cell read 6 cm low frame after frame (a 6 cm step, reading spread 1 cm) is lethal;
+
+    the tail test needs P(support < -6 cm) >= 0.8, about -8.5 cm with the 3 cm systematic std, and
+    does not mark it. A floor cell (spread 2 cm) stays negative under both, and a cell with one
+    wide reading at the same height is not lethal under either.
+    """
+    rng = np.random.default_rng(7)
+    lethal = float(np.log(0.8 / 0.2))
+    sent = {}
+    for test in ("tail", "glr"):
+        cue = MultiBaselineSweepCue(MultiBaselineSweepConfig(evidence={"drop_test": test}), SETUP)
+        step, floor, wide = 1234, 1500, 1700
+        for i in range(6):
+            z = np.concatenate([rng.normal(-0.062, 0.01, 4), rng.normal(0.0, 0.02, 4)])
+            flat = np.repeat(np.array([step, floor]), [4, 4])
+            r = np.full(8, 0.02**2)
+            if i == 0:
+                flat, z, r = np.append(flat, wide), np.append(z, -0.062), np.append(r, 0.1**2)
+            cue.update_low(WINDOW, flat, z, r)
+        cue.band.align(WINDOW)
+        cue._llr(WINDOW, np.array([step, floor, wide]))
+        led = cue.ledger[HazardClass.DROPOFF].sent.reshape(-1)
+        sent[test] = (float(led[step]), float(led[floor]), float(led[wide]))
+    assert sent["tail"][0] < lethal <= sent["glr"][0], sent
+    assert sent["tail"][1] < 0 and sent["glr"][1] < 0, sent
+    assert sent["tail"][2] < lethal and sent["glr"][2] < lethal, sent

@@ -178,3 +178,24 @@ def test_a_frame_with_measured_and_inferred_readings_of_a_cell_is_measured() -> 
     assert bool(f.inferred_only.reshape(-1)[11]) and int(np.count_nonzero(f.inferred_only)) == 1
     with pytest.raises(ValueError, match="inferred has shape"):
         f.update(flat, z, r, inferred=np.array([True]))
+
+
+def test_drop_llr_is_the_likelihood_ratio_of_a_drop_at_least_depth_deep_against_the_floor() -> None:
+    """``drop_llr_at``: (mu^2 - (mu - min(mu, -depth))^2) / (2 s^2), s^2 = var + systematic_std^2."""
+    f = _filter(min_std=0.001, systematic_std=0.03)
+    cells = np.array([1, 2, 3, 4])
+    # one reading each, variance 0.01^2: s^2 = 0.01^2 + 0.03^2
+    f.update(cells, np.array([0.0, -0.03, -0.045, -0.2]), np.full(4, 0.01**2))
+    s2 = 0.01**2 + 0.03**2
+    llr = f.drop_llr_at(cells, 0.06)
+    # the floor: -depth^2 / (2 s^2); half the depth: 0; between: -depth (2 mu + depth) / (2 s^2); deep: mu^2 / (2 s^2)
+    assert llr[0] == pytest.approx(-(0.06**2) / (2 * s2), rel=1e-4)
+    assert llr[1] == pytest.approx(0.0, abs=1e-4)
+    assert llr[2] == pytest.approx(-0.06 * (2 * -0.045 + 0.06) / (2 * s2), rel=1e-4)
+    assert llr[3] == pytest.approx(0.2**2 / (2 * s2), rel=1e-4)
+    # an empty cell has no ratio
+    assert np.isnan(f.drop_llr_at(np.array([9]), 0.06)[0])
+    # a wider estimate of the same height is weaker evidence
+    g = _filter(min_std=0.001, systematic_std=0.03)
+    g.update(np.array([3]), np.array([-0.045]), np.array([0.1**2]))
+    assert 0 < g.drop_llr_at(np.array([3]), 0.06)[0] < llr[2]
