@@ -66,11 +66,16 @@ cues:                        # every monocular cue but box_model on (docs/CUES.m
   # 0.653 / 0.989 -> 0.699 / 0.974, drop-off false alarms 0.08 -> 0.15 % (<= 0.2 %); train_fps R 0.55-0.58 ->
   # 0.62-0.64 (spread 0.03 -> 0.02); standard 0.93 / 0.98 -> 0.95 / 0.97, false alarms 0.06 % both. Precision
   # falls by the upper-floor cells 0-0.1 m before a lip (the fattened-floor fill), not in hazard-free rooms.
+  # Lip guard 7 work rows (evidence.lip_guard_rows, code default 5), since session 7 (BENCHMARKS.md "Curb recall,
+  # session 7"; chosen on train 39, standard as the second check): the floor fattens 6-8 rows past a curb's lip in a
+  # third of the columns, and a 5-row guard kept the bottom rows' floor readings in the cells right past the edge.
+  # Train 39 drop R / P 0.699 / 0.974 -> 0.715 / 0.972, drop-off false alarms 0.15 % both (curbs 0.414 -> 0.441);
+  # standard R 0.95 both, false alarms 0.06 -> 0.09 % (cafe_1 0.008 -> 0.068 %), ledges P 0.96 -> 0.95.
   - cue: multibaseline_sweep  # keyframes by baseline, multi-baseline plane sweep, per-cell height filters: carries
     weight: {dropoff: 1.0, overhang: 1.0}  # the drop-off layer (chosen on train + standard, BENCHMARKS.md; planes to
     # -1.3 m and dim-texture thresholds are the cue's code defaults since session 3 round 2, chosen on train;
     # session 4: the fattened-floor fill over featureless lower levels and edge_fill 1.2 m, chosen on train)
-    params: {min_epipolar_gradient: 0.25, evidence: {hazard_mode_share: 0.5, band_footprint_sigma: 0.2, surfaces: {band_blob_cell: 0.1, min_band_width: 0.6, floor_below_share: 0.3, floor_below_gap: 0.6, floor_below_occluded: true}}}  # drop-off texture, overhang tests (above)
+    params: {min_epipolar_gradient: 0.25, evidence: {hazard_mode_share: 0.5, lip_guard_rows: 7, band_footprint_sigma: 0.2, surfaces: {band_blob_cell: 0.1, min_band_width: 0.6, floor_below_share: 0.3, floor_below_gap: 0.6, floor_below_occluded: true}}}  # drop-off texture, overhang tests (above)
   - cue: plane_sweep        # the single-pair dense sweep it replaced (train: worse on every drop-off figure)
     enabled: false
     weight: {dropoff: 1.0, overhang: 0.0}

@@ -14,11 +14,12 @@
 # neighbours as confirmed (evidence.confirm_neighbours 3): drop R 0.644 -> 0.653, P 0.987 -> 0.989, drop-off
 # false alarms 0.19 -> 0.08 %; the other 24 train scenes R 0.672 -> 0.686, false alarms 0.22 -> 0.13 %.
 # Session 6: min_epipolar_gradient 0.25 + hazard_mode_share 0.5, as configs/default.yaml (chosen on train 39).
+# Session 7: lip_guard_rows 7, as configs/default.yaml (chosen on train 39; BENCHMARKS.md "Curb recall, session 7").
 version: 1
 odometry: {sources: [{kind: external}]}
 cues:
   - cue: multibaseline_sweep
     weight: {dropoff: 1.0, overhang: 1.0}
-    params: {min_epipolar_gradient: 0.25, evidence: {hazard_mode_share: 0.5, band_footprint_sigma: 0.2, surfaces: {band_blob_cell: 0.1, min_band_width: 0.6, floor_below_share: 0.3, floor_below_gap: 0.6, floor_below_occluded: true}}}
+    params: {min_epipolar_gradient: 0.25, evidence: {hazard_mode_share: 0.5, lip_guard_rows: 7, band_footprint_sigma: 0.2, surfaces: {band_blob_cell: 0.1, min_band_width: 0.6, floor_below_share: 0.3, floor_below_gap: 0.6, floor_below_occluded: true}}}
   - {cue: expected_flow, enabled: false, weight: {dropoff: 0.3, overhang: 0.0}}
   - {cue: flow_discontinuity, weight: {dropoff: 0.5, overhang: 1.0}}

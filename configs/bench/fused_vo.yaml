@@ -3,12 +3,13 @@
 # The difference to the default's row isolates the odometry's effect. tests/bench/test_bench_configs.py keeps the
 # cue list equal to the default's. (The odometry block belongs to the VO work, the cue list mirrors the default.)
 # Session 6: min_epipolar_gradient 0.25 + hazard_mode_share 0.5, as configs/default.yaml (chosen on train 39).
+# Session 7: lip_guard_rows 7, as configs/default.yaml (chosen on train 39; BENCHMARKS.md "Curb recall, session 7").
 version: 1
 odometry: {sources: [{kind: vo}]}
 cues:
   - cue: multibaseline_sweep
     weight: {dropoff: 1.0, overhang: 1.0}
-    params: {min_epipolar_gradient: 0.25, evidence: {hazard_mode_share: 0.5, band_footprint_sigma: 0.2, surfaces: {band_blob_cell: 0.1, min_band_width: 0.6, floor_below_share: 0.3, floor_below_gap: 0.6, floor_below_occluded: true}}}
+    params: {min_epipolar_gradient: 0.25, evidence: {hazard_mode_share: 0.5, lip_guard_rows: 7, band_footprint_sigma: 0.2, surfaces: {band_blob_cell: 0.1, min_band_width: 0.6, floor_below_share: 0.3, floor_below_gap: 0.6, floor_below_occluded: true}}}
   - {cue: plane_sweep, enabled: false, weight: {dropoff: 1.0, overhang: 0.0}}
   - {cue: epipolar_depth, enabled: false, weight: {dropoff: 0.0, overhang: 0.0}}
   - {cue: expected_flow, enabled: false, weight: {dropoff: 0.3, overhang: 0.0}}
