@@ -207,3 +207,12 @@ class Cue(ABC, Generic[ConfigT]):
 
     def reset(self) -> None:
         """Forget per-sequence state (tracks, filters)."""
+
+    def repose(self, base_T_reposed: NDArray[np.float64]) -> None:
+        """Re-pose the poses of earlier frames this cue holds (``odom_T_k <- odom_T_k @ base_T_reposed``, (4, 4)).
+
+        Called by the pipeline, before :meth:`observe`, on a frame whose motion source re-estimated its absolute
+        attitude (``MotionEstimate.base_T_reposed``; the current frame's pose is already corrected). A cue that
+        keeps no poses (the default) ignores it.
+        """
+        del base_T_reposed

@@ -52,6 +52,8 @@ class FloorPlane:
         self.n: FloatArray | None = None
         self.d = 0.0
         self.stamp: float | None = None
+        self._last_T: FloatArray | None = None  # the last tracked base pose (repose)
+        self._p_mean: FloatArray = np.zeros(3)  # the base positions' average, same alpha (repose)
 
     def track(self, odom_T_base: FloatArray, stamp: float) -> None:
         """Fold one frame's base pose (4, 4) at ``stamp`` (s) into the average."""
@@ -62,13 +64,38 @@ class FloorPlane:
         if self.n is None or gap is None or not 0.0 <= gap <= self.config.max_gap:
             self.n = z_base / np.linalg.norm(z_base)
             self.d = float(self.n @ p)
+            self._p_mean = p.copy()
         else:
             # alpha = 1 - exp(-dt / tau); n <- normalise((1 - alpha) n + alpha z_base); d <- (1 - alpha) d + alpha n . p
             alpha = 1.0 - float(np.exp(-gap / self.config.tau))
             n = (1.0 - alpha) * self.n + alpha * z_base
             self.n = n / np.linalg.norm(n)
             self.d = (1.0 - alpha) * self.d + alpha * float(self.n @ p)
+            # the averaged base position (repose's pivot): p_mean <- (1 - alpha) p_mean + alpha p
+            self._p_mean = (1.0 - alpha) * self._p_mean + alpha * p
         self.stamp = stamp
+        self._last_T = P.copy()
+
+    def repose(self, base_T_reposed: FloatArray) -> None:
+        """Move the plane with a history correction of the poses it averaged (``MotionEstimate.base_T_reposed``).
+
+        The correction ``C = [C_R | c]`` acts in each earlier base frame: their up axes turn by ``C_R`` and their
+        origins move by ``R_k c``. The plane takes the rotation as seen from the last tracked pose ``P = [R | t]``,
+        ``n' = R C_R R^T n``, and keeps passing through the averaged base position moved by ``R c``:
+        ``d' = n' . (p_mean + R c) + (d - n . p_mean)``. Exact for poses that share P's heading (a straight
+        drive); a turn of ``a`` rad inside the average's time constant leaves the normal off by ~``|C_R angle| a``.
+        """
+        if self.n is None or self._last_T is None:
+            return
+        C = np.asarray(base_T_reposed, np.float64)
+        R = self._last_T[:3, :3]
+        rest = self.d - float(self.n @ self._p_mean)
+        # n' = R C_R R^T n ;  p_mean' = p_mean + R c ;  d' = n' . p_mean' + (d - n . p_mean)
+        n = R @ C[:3, :3] @ R.T @ self.n
+        self.n = n / np.linalg.norm(n)
+        self._p_mean = self._p_mean + R @ C[:3, 3]
+        self.d = float(self.n @ self._p_mean) + rest
+        self._last_T = self._last_T @ C
 
     def in_base(self, odom_T_base: FloatArray) -> tuple[FloatArray, float]:
         """The floor in the base frame: unit normal ``m`` (3,) and offset ``d_b``, ``m . X_base = d_b``.

@@ -35,7 +35,7 @@ from __future__ import annotations
 import itertools
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Generic, TypeVar
 
 import numpy as np
@@ -150,6 +150,7 @@ class KeyframeBuffer(Generic[T]):
         self.var_pitch_acc = 0.0
         self.last_step = 0.0
         self._last_p: FloatArray | None = None
+        self._last_T: FloatArray | None = None  # the last advanced base pose (repose)
 
     def reset(self) -> None:
         """Forget every keyframe and the path (new sequence, or odometry restarted)."""
@@ -159,6 +160,7 @@ class KeyframeBuffer(Generic[T]):
         self.var_pitch_acc = 0.0
         self.last_step = 0.0
         self._last_p = None
+        self._last_T = None
 
     def camera_position(self, odom_T_base: FloatArray) -> FloatArray:
         """Camera centre in odom (3,) for a base pose: ``odom_R_base base_p_cam + odom_t_base``."""
@@ -179,12 +181,30 @@ class KeyframeBuffer(Generic[T]):
             self.last_step = float(np.linalg.norm(p - self._last_p))
             self.path += self.last_step
         self._last_p = p
+        self._last_T = np.asarray(odom_T_base, np.float64).copy()
         if step_covariance is not None:
             cov = np.asarray(step_covariance, np.float64)
             # var_step = cov_xx + cov_yy + cov_zz (position part of the increment's covariance)
             self.var_acc += float(max(np.trace(cov[:3, :3]), 0.0))
             # var_pitch += cov_ry (ROS order x, y, z, rx, ry, rz)
             self.var_pitch_acc += float(max(cov[4, 4], 0.0))
+
+    def repose(self, base_T_reposed: FloatArray) -> None:
+        """Re-pose every stored keyframe (and the last frame's camera centre) by a history correction.
+
+        ``odom_T_k <- odom_T_k @ base_T_reposed`` (4, 4) (``MotionEstimate.base_T_reposed``), the camera centre
+        recomputed from it; path, variances and payloads are kept. Relative poses between re-posed keyframes and
+        a current pose that already carries the correction then do not jump.
+        """
+        C = np.asarray(base_T_reposed, np.float64)
+        kept = list(self.frames)
+        self.frames.clear()
+        for kf in kept:
+            P = kf.odom_T_base @ C
+            self.frames.append(replace(kf, odom_T_base=P, odom_p_cam=self.camera_position(P)))
+        if self._last_T is not None:
+            self._last_T = self._last_T @ C
+            self._last_p = self.camera_position(self._last_T)
 
     def due(self, odom_T_base: FloatArray) -> bool:
         """Whether this frame is the one nearest to ``spacing`` of travel from the newest keyframe.

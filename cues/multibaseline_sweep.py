@@ -773,6 +773,12 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         self.slope.reset()
         self.last = None
 
+    def repose(self, base_T_reposed: FloatArray) -> None:
+        """Re-pose the held keyframes and the floor plane (``MotionEstimate.base_T_reposed``, (4, 4)); the height
+        filters and ledgers hold grid cells, which a pitch correction does not move."""
+        self.keyframes.repose(base_T_reposed)
+        self.floor.repose(base_T_reposed)
+
     def observe(self, ctx: FrameContext) -> CueObservation | None:
         cfg = self.cfg
         self.last = None

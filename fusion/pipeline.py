@@ -22,6 +22,10 @@ cue that skipped the refused frames (the multi-baseline sweep's keyframe buffer)
 older references are connected to the current frame only through predictions (not when the source
 measured the pose against a vouched frame from before the refused ones: ``odometry.base.INFO_ANCHORED``).
 
+History re-posing: an estimate with ``MotionEstimate.base_T_reposed`` (the visual odometry re-estimated its
+absolute pitch) is passed to every cue's ``repose`` before the cues run, so the poses they hold of earlier
+frames (the sweep's keyframes and floor plane) take the same correction as the current pose.
+
 In ``grid.mode: image`` the cues' image-space evidence feeds the paper's image-space grid,
 warped by the motion's image similarity transform, and its floor projection is written
 into the odom grid on frames with a vouched pose.
@@ -47,7 +51,7 @@ from monohazard.fusion.timing import StageTimer
 from monohazard.geometry.camera import Mounting, PinholeCamera
 from monohazard.grids.image_grid import ImageHypothesisGrid
 from monohazard.grids.rolling import GridParams, HazardGrid
-from monohazard.odometry.base import INFO_ANCHORED, MotionEstimate
+from monohazard.odometry.base import INFO_ANCHORED, MotionEstimate, repose
 from monohazard.odometry.chain import OdometryChain, build_odometry
 
 if TYPE_CHECKING:  # the validated configuration is handed in; fusion sits below monohazard.config
@@ -349,6 +353,8 @@ class HazardPipeline:
             motion = self.odometry.update(frame)
         if motion is not None:
             self.odom_T_base = motion.odom_T_base
+            if motion.base_T_reposed is not None:
+                self._repose(motion.base_T_reposed)
         else:
             self.frames_without_motion += 1
         pose_gate, no_motion_yet = self._pose_gate(motion, frame)
@@ -434,6 +440,15 @@ class HazardPipeline:
         t.frames += 1
         self.health.add(res)
         return res
+
+    def _repose(self, base_T_reposed: NDArray[np.float64]) -> None:
+        """Pass a history re-posing (``MotionEstimate.base_T_reposed``) to every pose-holding stage: each cue's
+        :meth:`~monohazard.cues.base.Cue.repose` and the last evidence pose. The grids are not moved: they follow
+        the base's x, y, which a pitch correction leaves in place (its lift part moves z by millimetres)."""
+        for inst in self.instances:
+            inst.cue.repose(base_T_reposed)
+        if self._evidence_pose is not None:
+            self._evidence_pose = repose(self._evidence_pose, base_T_reposed)
 
     def _observe(
         self, inst: CueInstance, ctx: FrameContext, res: FrameResult, product_error: str | None

@@ -61,6 +61,15 @@ class MotionEstimate:
     reason : str
         Why the estimate is not valid, or not metric (empty otherwise), e.g. ``"no floor in
         view: ..."`` or ``"3 floor inliers within 0.5 px, need 8"``; for logs and run reports.
+    base_T_reposed : ndarray, shape (4, 4), optional
+        A re-posing of the history: the source re-estimated its absolute attitude on this frame
+        (the visual odometry's measured anchor pitch) and says that every pose it reported for
+        an *earlier* frame now reads ``odom_T_base @ base_T_reposed`` (one constant correction,
+        applied on the right: in each earlier base frame). ``odom_T_base`` of this estimate is
+        already corrected, and ``prev_T_curr`` is relative to the previous frame's re-posed pose.
+        Every stage that holds poses of earlier frames (the odometry chain's history, the
+        sweep's keyframes and floor plane, the pipeline's last evidence pose) applies it, so
+        relative poses across the correction do not jump (:func:`repose`). None: no correction.
     """
 
     odom_T_base: FloatArray
@@ -73,6 +82,20 @@ class MotionEstimate:
     info: dict[str, float] = field(default_factory=dict)
     prev_index: int = -1
     reason: str = ""
+    base_T_reposed: FloatArray | None = None
+
+
+def repose(odom_T_base: FloatArray, base_T_reposed: FloatArray | None) -> FloatArray:
+    """An earlier frame's pose (4, 4) after a history re-posing (:attr:`MotionEstimate.base_T_reposed`).
+
+    ``odom_T_reposed = odom_T_base @ base_T_reposed``; a copy of ``odom_T_base`` when there is no correction.
+    Relative poses between two re-posed frames are the old ones conjugated by the correction,
+    ``(P_a C)^-1 (P_b C) = C^-1 (P_a^-1 P_b) C``: their relative rotation angle is unchanged.
+    """
+    P = np.asarray(odom_T_base, np.float64)
+    if base_T_reposed is None:
+        return P.copy()
+    return np.asarray(P @ np.asarray(base_T_reposed, np.float64), np.float64)
 
 
 @runtime_checkable

@@ -14,7 +14,7 @@ from monohazard.errors import ConfigError
 from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera
 from monohazard.geometry.transforms import invert
-from monohazard.odometry.base import MotionEstimate, OdometrySource
+from monohazard.odometry.base import MotionEstimate, OdometrySource, repose
 from monohazard.odometry.config import OdometryConfig
 from monohazard.odometry.errors import OdometryError
 from monohazard.odometry.external import ExternalPoses, ExternalPosesConfig
@@ -129,6 +129,10 @@ class OdometryChain:
     that frame. When every source fails, :meth:`update` returns None and the pose is held
     (the grids do not move, motion cues give no evidence).
 
+    An estimate that re-poses its source's history (``MotionEstimate.base_T_reposed``, the visual
+    odometry's ``anchor_pitch_repose``) re-poses every kept pose first, ``odom_T_k <- odom_T_k C``,
+    and is passed on with the correction for the pipeline's pose-holding stages.
+
     Plausibility (docs/SAFETY.md): a metric step that is non-finite or larger than
     ``limits`` allow for the elapsed time (a relocalisation jump, a corrupt pose) is
     rejected like a failure; the source's next estimate is relative to the rejected frame,
@@ -192,6 +196,12 @@ class OdometryChain:
         ref = est.prev_index if est.prev_index >= 0 else self._last_ok.get(id(src))
         self._last_ok[id(src)] = index
         return ref
+
+    def _repose(self, base_T_reposed: NDArray[np.float64]) -> None:
+        """Re-pose the kept poses by a source's history correction (``MotionEstimate.base_T_reposed``):
+        ``odom_T_k <- odom_T_k @ base_T_reposed``."""
+        self._history = {k: (repose(P, base_T_reposed), t) for k, (P, t) in self._history.items()}
+        self.odom_T_base = repose(self.odom_T_base, base_T_reposed)
 
     def _fail(self, status: OdometryStatus, name: str, index: int, reason: str) -> None:
         n = self.failures.get(name, 0) + 1
@@ -259,6 +269,10 @@ class OdometryChain:
             ref = self._reference(src, est, frame.index)
             if result is not None:
                 continue  # kept warm only
+            if est.base_T_reposed is not None and self._started:
+                # the source re-posed its history: odom_T_k <- odom_T_k C for every kept frame k (and the last
+                # pose), so this estimate's prev_T_curr (relative to the re-posed previous frame) places exactly
+                self._repose(est.base_T_reposed)
             placed = self._place(src, est, frame, ref)
             if isinstance(placed, str) and placed.startswith("implausible"):
                 rejected_jump = True
@@ -280,6 +294,7 @@ class OdometryChain:
                 info=est.info,
                 prev_index=self._last_frame,
                 reason=est.reason,
+                base_T_reposed=est.base_T_reposed,
             )
             if not est.valid:
                 why = est.reason or "prediction only, tracking lost"

@@ -241,6 +241,14 @@ class VisualOdometryConfig(FeatureParams):
         "(~2-5 mrad per fit), which the sweep's references across it read as relative pitch: train VO set false "
         "alarms 0.10 -> 4.4 % (BENCHMARKS.md 'Visual odometry, session 7'); a smooth correction is the next step",
     )
+    anchor_pitch_repose: bool = Field(
+        default=False,
+        description="announce each anchor renewal's pitch (and lift) correction as MotionEstimate.base_T_reposed, "
+        "so the stages holding earlier poses (the chain's history, the sweep's keyframes and floor plane) re-pose "
+        "them by the same correction and relative poses across a renewal do not jump; prev_T_curr is then relative "
+        "to the previous frame's re-posed pose. Meant for anchor_pitch_measured (whose corrections are large), "
+        "applies to the default running-mean correction as well",
+    )
     anchor_pitch_sigma: float = Field(
         default=0.015,
         gt=0,
@@ -415,6 +423,8 @@ class VisualOdometry:
         # anchor_pitch_measured: sum of w_i (p_anchor,i - anchor pitch) and of w_i = 1 / sigma_i^2 over the span
         self._anchor_offset_sum = 0.0
         self._anchor_offset_info = 0.0
+        # anchor_pitch_repose: base_T_reposed of the renewal on the frame being processed (None: no correction)
+        self._repose: FloatArray | None = None
         self._prev_gray: NDArray[np.uint8] | None = None  # the previous frame's image (direct alignment)
         self._pitch_calibration = PitchCalibration(self.config.direct)  # the direct fits' calibrated pitch sigma
         self._anchor_pyramid: tuple[int, list[NDArray[np.float32]]] | None = None  # (anchor index, its pyramid)
@@ -915,6 +925,7 @@ class VisualOdometry:
                 by_direct = bool(info.get("anchor_direct", 0.0))
                 renew = moved >= ap.max_travel or (not by_direct and int(m.inliers.sum()) < ap.min_tracked)
         if renew and not reason:
+            pitch_0, lift_0 = self._pitch, self._lift  # this frame's pitch and lift before the renewal's correction
             if had_anchor and self.config.anchor_pitch_measured:
                 # offset posterior mean with the prior N(0, sigma_a^2): d = sum w_i d_i / (sum w_i + 1 / sigma_a^2)
                 d = self._anchor_offset_sum / (self._anchor_offset_info + self.config.anchor_pitch_sigma**-2)
@@ -933,6 +944,10 @@ class VisualOdometry:
                 self._lift_mean = 0.0
             self._anchor_offset_sum = 0.0
             self._anchor_offset_info = 0.0
+            if self.config.anchor_pitch_repose and (self._pitch != pitch_0 or self._lift != lift_0):
+                # base_T_reposed = N(p_0, l_0)^-1 N(p_1, l_1): this frame's base before -> after the correction,
+                # the same constant correction for every earlier frame's pose (their offset is the anchor's)
+                self._repose = _inverse_pitch_transform(pitch_0, lift_0) @ _pitch_transform(self._pitch, self._lift)
             self._anchor = make_anchor(
                 frame.index,
                 frame.gray,
@@ -1009,6 +1024,7 @@ class VisualOdometry:
         prev_planar = self._odom_T_planar
         planar = prev_planar @ se3_from_se2(D)
         reason = self._invalid_reason(fit, prev_uv, curr_uv, flow_px, disagreement)
+        self._repose = None
         planar, reason, anchor_info = self._anchored(frame, planar, reason, flow_px)
         self._odom_T_planar = planar
         prev_T_curr = (
@@ -1017,6 +1033,9 @@ class VisualOdometry:
             @ planar
             @ _pitch_transform(self._pitch, self._lift)
         )
+        if self._repose is not None:
+            # relative to the previous frame's re-posed pose: (odom_T_prev C)^-1 odom_T_curr = C^-1 prev_T_curr
+            prev_T_curr = np.linalg.inv(self._repose) @ prev_T_curr
         self._odom_T_base = self._odom_T_planar @ _pitch_transform(self._pitch, self._lift)
         info = {
             "floor_matches": float(len(prev_uv)),
@@ -1053,6 +1072,7 @@ class VisualOdometry:
             info=info,
             prev_index=prev_index,
             reason=reason,
+            base_T_reposed=None if self._repose is None else self._repose.copy(),
         )
 
 
