@@ -5,12 +5,21 @@ floor plane) apply it, so relative poses across the correction do not jump."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
 import numpy as np
 
+from monohazard.config import parse_config
+from monohazard.cues.base import Cue, CueConfig, CueObservation, FrameContext
 from monohazard.cues.floor_plane import FloorPlane
 from monohazard.cues.keyframes import KeyframeBuffer, KeyframeConfig
+from monohazard.cues.registry import CueRegistry
 from monohazard.frame import Frame
+from monohazard.fusion.pipeline import HazardPipeline
 from monohazard.geometry.transforms import invert, make_transform, rot_y, rot_z
+from monohazard.io.sequence import Sequence
 from monohazard.odometry.base import MotionEstimate, repose
 from monohazard.odometry.chain import OdometryChain
 from monohazard.odometry.visual import VisualOdometryConfig
@@ -178,3 +187,69 @@ def test_a_silent_correction_jumps_the_relative_pitch() -> None:
 
 def test_the_option_is_off_by_default() -> None:
     assert VisualOdometryConfig().anchor_pitch_repose is False
+
+
+class _RecordReposeConfig(CueConfig):
+    pass
+
+
+class _RecordRepose(Cue[_RecordReposeConfig]):
+    """Records, in order, the frames it observes and the corrections it is asked to re-pose by."""
+
+    name = "record_repose_test"
+
+    def __init__(self, config: _RecordReposeConfig, setup: Any) -> None:
+        super().__init__(config, setup)
+        self.events: list[tuple[str, Any]] = []
+
+    def observe(self, ctx: FrameContext) -> CueObservation | None:
+        self.events.append(("observe", ctx.frame.index))
+        return None
+
+    def repose(self, base_T_reposed: np.ndarray) -> None:
+        self.events.append(("repose", np.asarray(base_T_reposed).copy()))
+
+
+class _ScriptedRepose:
+    """The real chain, with a history correction announced on frame ``at``."""
+
+    name = "scripted"
+
+    def __init__(self, chain: Any, at: int, C: np.ndarray) -> None:
+        self.chain, self.at, self.C = chain, at, C
+        self.failures = chain.failures
+
+    def reset(self) -> None:
+        self.chain.reset()
+
+    def update(self, frame: Frame) -> MotionEstimate | None:
+        est = self.chain.update(frame)
+        if est is None or frame.index != self.at:
+            return est
+        return replace(est, base_T_reposed=self.C)
+
+
+def test_pipeline_passes_the_correction_to_the_cues_before_they_observe(synthetic_sequence: Path) -> None:
+    s = Sequence(synthetic_sequence)
+    cam, mnt = s.camera(), s.mounting()
+    assert cam is not None and mnt is not None
+    reg = CueRegistry()
+    reg.register(_RecordRepose)
+    pipe = HazardPipeline(
+        parse_config({"version": 1, "cues": [{"cue": "record_repose_test"}]}, "t.yaml", registry=reg),
+        cam,
+        mnt,
+        registry=reg,
+    )
+    C = make_transform(rot_y(BIAS), np.zeros(3))
+    pipe.odometry = _ScriptedRepose(pipe.odometry, 6, C)  # type: ignore[assignment]
+    for f in s.frames(stop=10):
+        pipe.process(f)
+    cue = pipe.instances[0].cue
+    assert isinstance(cue, _RecordRepose)
+    kinds = [e[0] for e in cue.events]
+    assert kinds.count("repose") == 1
+    i = kinds.index("repose")
+    assert np.array_equal(cue.events[i][1], C)
+    # re-posed once, on frame 6, before frame 6's observation
+    assert cue.events[i - 1] == ("observe", 5) and cue.events[i + 1] == ("observe", 6)
