@@ -239,7 +239,9 @@ class VisualOdometryConfig(FeatureParams):
         "pitch. Off, and harmful as it stands: it removes the tiles room 1052's absolute pitch error (-13.7 -> -2.2 "
         "mrad, its false alarms 2.30 -> 0.00 %) but each renewal's correction jumps by the measurement's noise "
         "(~2-5 mrad per fit), which the sweep's references across it read as relative pitch: train VO set false "
-        "alarms 0.10 -> 4.4 % (BENCHMARKS.md 'Visual odometry, session 7'); a smooth correction is the next step",
+        "alarms 0.10 -> 4.4 % (BENCHMARKS.md 'Visual odometry, session 7'); with anchor_pitch_repose the jumps go "
+        "(4.4 -> 0.5 %), the per-renewal noise of the absolute pitch stays (BENCHMARKS.md 'Visual odometry round 2, "
+        "session 7')",
     )
     anchor_pitch_repose: bool = Field(
         default=False,
@@ -247,7 +249,9 @@ class VisualOdometryConfig(FeatureParams):
         "so the stages holding earlier poses (the chain's history, the sweep's keyframes and floor plane) re-pose "
         "them by the same correction and relative poses across a renewal do not jump; prev_T_curr is then relative "
         "to the previous frame's re-posed pose. Meant for anchor_pitch_measured (whose corrections are large), "
-        "applies to the default running-mean correction as well",
+        "applies to the default running-mean correction as well. Off: with anchor_pitch_measured it brings train's "
+        "false alarms from 4.4 to 0.5 % (1052 stays 0.00 %) but the VO set's F1 0.586 and false alarms 0.51 % stay "
+        "short of fused_vo's 0.621 and 0.10 % (BENCHMARKS.md 'Visual odometry round 2, session 7')",
     )
     anchor_pitch_sigma: float = Field(
         default=0.015,
