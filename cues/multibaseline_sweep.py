@@ -247,6 +247,23 @@ class MultiBaselineSweepConfig(CueConfig):
         le=3,
         description="the filled band's top plane: min(this, camera height - camera_clearance) (m)",
     )
+    above_top: float = Field(
+        default=0.0,
+        ge=0,
+        le=3,
+        description="highest plane above the camera (m, at most hazard.band_max): planes from camera height +"
+        " camera_clearance up to it swept on the rows above the horizon, read as undersides (0: none)",
+    )
+    above_q_step: float = Field(
+        default=1.0, gt=0, le=50, description="most inverse-distance gap (1/m) between the planes above the camera"
+    )
+    above_footprint_sigma: float = Field(
+        default=0.0,
+        ge=0,
+        le=5,
+        description="most footprint std (m) of an underside reading above the camera (0: the band's limit);"
+        " a top 0.15 m above the camera seen 2 m away has sigma_r >= 2 x 0.02 / 0.15 = 0.27 m from height_noise alone",
+    )
     evidence: MultiBaselineEvidenceConfig = Field(
         default_factory=MultiBaselineEvidenceConfig, description="height filters -> LLRs"
     )
@@ -479,6 +496,39 @@ def camera_planes(
     return tuple(sorted(out))
 
 
+def above_planes(camera_height: float, clearance: float, top: float, q_step: float) -> tuple[float, ...]:
+    """Plane heights above the camera (m, above the base's floor), evenly spaced in ``q = 1 / (c - h)``.
+
+    From ``h_0 = c + clearance`` up to ``top`` (``c`` the camera height); ``q`` is negative above
+    the camera and rises toward 0 (the horizon) with the height:
+
+        q_j = q_0 + j (q_n - q_0) / n,  n = ceil((q_n - q_0) / q_step),  h_j = c - 1 / q_j
+
+    A plane above the camera is seen from below on the rows above the horizon: a table top's or
+    shelf board's underside (train 1026, 1056: tops above a 0.75-0.94 m camera).
+
+    Parameters
+    ----------
+    camera_height, clearance, top : float
+        Camera height, the least plane-to-camera distance, the highest plane (m).
+    q_step : float
+        Largest gap in ``q`` (1/m), > 0.
+
+    Returns
+    -------
+    tuple of float
+        Strictly increasing heights (m); empty when ``top <= c + clearance``.
+    """
+    c = camera_height
+    h0 = c + clearance
+    if top <= h0:
+        return ()
+    q0, qn = 1.0 / (c - h0), 1.0 / (c - top)
+    n = max(1, math.ceil((qn - q0) / q_step - 1e-9))
+    # q_j = q_0 + j (q_n - q_0) / n;  h_j = c - 1 / q_j
+    return tuple(c - 1.0 / (q0 + j * (qn - q0) / n) for j in range(n + 1))
+
+
 def refine_subplane(
     cm: FloatArray,
     cb: FloatArray,
@@ -659,8 +709,10 @@ def multibaseline_sweep(
     heights: tuple[float, ...],
     row0: int,
     config: MultiBaselineSweepConfig,
+    row1: int | None = None,
+    configured: tuple[float, ...] | None = None,
 ) -> SweepVolume:
-    """Best plane per pixel of the work region ``rows >= row0`` from several keyframes.
+    """Best plane per pixel of the work region ``row0 <= rows < row1`` from several keyframes.
 
     Parameters
     ----------
@@ -674,22 +726,28 @@ def multibaseline_sweep(
         Work intrinsics.
     base_T_cam : ndarray, shape (4, 4)
     heights : tuple of float
-        Plane heights (m), increasing, all below the camera.
+        Plane heights (m), increasing, all below the camera, or all above it (:func:`above_planes`,
+        seen on rows above the horizon; then no reading is put at the lowest plane as a deep one).
     row0 : int
         First work row of the region of interest.
     config : MultiBaselineSweepConfig
+    row1 : int, optional
+        The region's end row (exclusive; default the image's last row + 1).
+    configured : tuple of float, optional
+        The heights :func:`decide_planes` treats as configured (default ``config.heights``).
 
     Pixels a plane's warp takes outside a keyframe get the truncated (largest) cost for that
     keyframe: with forward motion current pixels map inward in earlier keyframes, so this
     happens only when turning, at the image sides.
     """
     h_img, w_img = cur.shape
-    n_rows = h_img - row0
+    end = h_img if row1 is None else row1
+    n_rows = end - row0
     K = camera.K
     c = float(base_T_cam[2, 3])
     n_cam = base_T_cam[2, :3].copy()
     shift = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, float(row0)], [0.0, 0.0, 1.0]])
-    cur_roi = np.ascontiguousarray(cur[row0:])
+    cur_roi = np.ascontiguousarray(cur[row0:end])
     n_k = len(heights)
     n_refs = len(refs)
     trunc = min(255 // n_refs, round(config.truncation * QUANT))
@@ -732,12 +790,12 @@ def multibaseline_sweep(
     n_px = n_rows * w_img
     flat_vol = vol.reshape(n_k, n_px)
     kb, c1_raw, c2_raw, k_lo, k_hi, interior, c1_med = decide_planes(
-        flat_vol, heights, config.heights, config.band_fill_from
+        flat_vol, heights, config.heights if configured is None else configured, config.band_fill_from
     )
     top = np.iinfo(np.uint16).max
     c1 = c1_raw.astype(np.float64) * unit
     c2 = np.where(c2_raw == top, np.inf, c2_raw.astype(np.float64) * unit)
-    tex = grad_ok[row0:].reshape(-1)
+    tex = grad_ok[row0:end].reshape(-1)
     thr = float(config.max_cost)
     if config.rel_cost > 0 and np.any(tex):
         # the frame's median best cost follows its noise level
@@ -749,6 +807,9 @@ def multibaseline_sweep(
     # best at the lowest plane, rising toward the next: a surface at or below it (a deep stairwell).
     # It is reported at the lowest plane's height with the half gap to the next plane as its std.
     deep = np.flatnonzero(passed & (kb == 0) & (flat_vol[min(1, n_k - 1)] > c1_raw))
+    if heights[0] > c:
+        # planes above the camera: the lowest is the nearest to it, no deep surface lies beyond it
+        deep = deep[:0]
     q = 1.0 / (c - np.asarray(heights, np.float64))
     kc, kl, kh = kb[cand], k_lo[cand], k_hi[cand]
     cb = c1[cand]
@@ -887,6 +948,18 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             r_cfg = np.where(Dz < -1e-9, (c - cfg_top) / -Dz * Dh, np.inf)
         rows_cfg = np.flatnonzero((r_cfg <= setup.max_range).any(axis=1))
         self.row0_configured = int(rows_cfg[0]) if rows_cfg.size else wc.height
+        # planes above the camera (above_top): swept on the rows above the horizon whose rays meet the lowest
+        # of them within max_range, r = (h_0 - c) / D_z |D_xy|; fewer than 4 planes or no such row: none
+        top_above = min(config.above_top, setup.band_max)
+        self.planes_above = above_planes(c, config.camera_clearance, top_above, config.above_q_step)
+        self.rows_above = 0
+        if len(self.planes_above) >= 4:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r_lo = np.where(Dz > 1e-9, (self.planes_above[0] - c) / Dz * Dh, np.inf)
+            rows_a = np.flatnonzero((r_lo <= setup.max_range).any(axis=1))
+            # rows above the horizon are contiguous from the image's top (D_z falls row by row)
+            self.rows_above = int(rows_a[-1]) + 1 if rows_a.size else 0
+        self.last_above: SweepVolume | None = None
         # pose-independent per-pixel terms of the work region's rays (rows >= row0), made once:
         # |D_xy| and the azimuth atan2(D_y, D_x) (the same expressions the evidence stages evaluated per sweep)
         region = self.rays_base[self.row0 :]
@@ -921,6 +994,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         self.floor.reset()
         self.slope.reset()
         self.last = None
+        self.last_above = None
 
     def observe(self, ctx: FrameContext) -> CueObservation | None:
         cfg = self.cfg
@@ -964,8 +1038,15 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             vol.sigma_h[:n_band_rows][np.isnan(top_rows)] = np.nan
             vol.accepted[:n_band_rows] = np.isfinite(top_rows)
         self.last = vol
+        vol_above = None
+        if self.rows_above > 0:
+            # undersides seen from below: the planes above the camera on the rows above the horizon
+            vol_above = multibaseline_sweep(
+                cur, grad_ok, pairs, self.work, btc, self.planes_above, 0, cfg, self.rows_above, self.planes_above
+            )
+        self.last_above = vol_above
         t3 = time.perf_counter()
-        obs = self._evidence(vol, ctx.window, pose)
+        obs = self._evidence(vol, ctx.window, pose, vol_above)
         t4 = time.perf_counter()
         self.stage_ms.update(
             {"epipolar_gradient": 1e3 * (t2 - t1), "sweep": 1e3 * (t3 - t2), "evidence": 1e3 * (t4 - t3)}
@@ -1026,7 +1107,75 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             height = (float(m @ o) - d) + (vol.height - o[2]) / self._rays_z[vol.row0 :] * (D @ m)
         return replace(vol, height=height), m, d
 
-    def _evidence(self, vol: SweepVolume, window: GridWindow, odom_T_base: FloatArray) -> CueObservation:
+    def underside_readings(
+        self,
+        vol: SweepVolume,
+        m_floor: FloatArray,
+        d_floor: float,
+        floor_cols: NDArray[np.intp],
+        floor_r: FloatArray,
+        max_footprint_sigma: float,
+    ) -> tuple[NDArray[np.intp], FloatArray, FloatArray, FloatArray]:
+        """Overhang readings of the sweep above the camera (rows ``0 .. rows_above``): undersides.
+
+        A reading at base height ``z_b > c`` has its footprint on its ray at ``s = (z_b - o_z) / D_z``,
+        ``r_fp = s |D_xy|``, ``sigma_r = r_fp sigma / |c - z_b|`` (as below the camera); its levelled height
+        is ``m . (o + s D) - d``. It counts when ``min_height <= z <= min(max_height, band_max)``, within
+        ``max_range`` with ``sigma_r <= max_footprint_sigma``, and the floor is seen *beyond* its
+        footprint in its image column: the farthest floor reading of the column (``floor_cols``,
+        ``floor_r``: the region's floor readings below the horizon) lies at least
+        ``standing_margin + 2 sigma_r`` beyond ``r_fp``. The floor under a top above the camera is in
+        view out to the room's far side; a wall above the camera has its foot, the column's farthest
+        floor, at the wall (the matching rule of :func:`~monohazard.cues.sweep_surfaces.overhang_readings`'
+        standing test, which looks for the floor below a top in the image, i.e. beyond it). The blob
+        width test (``min_band_width``) applies on the readings' own image; the floor-beneath share does
+        not (it is this rule).
+
+        Returns
+        -------
+        at, z, r_fp, sigma_h : ndarray, shape (N,)
+            Flat pixel indices into the above region (rows_above, w), levelled heights (m), footprint
+            ranges (m) and height stds (m) of the kept readings.
+        """
+        ev = self.cfg.evidence
+        sc = ev.surfaces
+        acc = vol.accepted
+        if ev.point_stride > 1:
+            acc = acc & self._column_mask[None, :]
+        at = np.flatnonzero(acc)
+        D = self.rays_base[: acc.shape[0]]
+        Da = D.reshape(-1, 3)[at]
+        o = self.setup.base_T_cam[:3, 3]
+        z_b = vol.height.reshape(-1)[at]
+        sig = vol.sigma_h.reshape(-1)[at]
+        # footprint on the ray at the matched base height: s = (z_b - o_z) / D_z, r_fp = s |D_xy|
+        s_fp = (z_b - o[2]) / Da[:, 2]
+        r_fp = s_fp * np.hypot(Da[:, 0], Da[:, 1])
+        # levelled: z = m . (o + s D) - d
+        z = (float(m_floor @ o) - d_floor) + s_fp * (Da @ m_floor)
+        # sigma_r = r sigma / |c - z_b|
+        sig_r = r_fp * np.sqrt(sig**2 + ev.height_noise**2) / np.abs(o[2] - z_b)
+        far = np.full(acc.shape[1], -np.inf)
+        np.maximum.at(far, floor_cols, floor_r)
+        cols = at % acc.shape[1]
+        with np.errstate(invalid="ignore"):
+            keep = (
+                (z >= sc.min_height)
+                & (z <= min(sc.max_height, self.setup.band_max))
+                & (r_fp <= self.setup.max_range)
+                & (sig_r <= max_footprint_sigma)
+                & (far[cols] >= r_fp + ev.standing_margin + 2.0 * sig_r)
+            )
+        if sc.min_band_width > 0 and np.any(keep):
+            width_only = sc.model_copy(
+                update={"floor_below_share": 0.0, "floor_below_gap": 0.0, "flat_blob_spread": 0.0}
+            )
+            keep = wide_band_readings(acc, keep, z, r_fp, D, floor_tolerance=ev.floor_tolerance, config=width_only)
+        return at[keep], z[keep], r_fp[keep], sig[keep]
+
+    def _evidence(
+        self, vol: SweepVolume, window: GridWindow, odom_T_base: FloatArray, vol_above: SweepVolume | None = None
+    ) -> CueObservation:
         ev = self.cfg.evidence
         raw = vol.height
         D = self.rays_base[vol.row0 :]
@@ -1160,12 +1309,30 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             low_z.append(f_z[ok])
             low_r.append(f_r[ok])
             low_inferred.append(np.ones(int(np.count_nonzero(ok)), bool))
+        band_xy, band_z, band_r = xy_fp[is_band], z[is_band], rvar[is_band]
+        if vol_above is not None:
+            # undersides above the camera; the floor side is untouched
+            floor_at = np.abs(z) <= ev.floor_tolerance
+            at_a, z_a, r_a, sig_a = self.underside_readings(
+                vol_above,
+                m_floor,
+                d_floor,
+                at[floor_at] % acc.shape[1],
+                r_fp[floor_at],
+                self.cfg.above_footprint_sigma if self.cfg.above_footprint_sigma > 0 else band_sigma,
+            )
+            if at_a.size:
+                Dab = self.rays_base[: vol_above.height.shape[0]].reshape(-1, 3)[at_a]
+                s_a = r_a / np.maximum(np.hypot(Dab[:, 0], Dab[:, 1]), 1e-12)
+                band_xy = np.concatenate([band_xy, _odom_xy(o, Dab, s_a, odom_T_base)])
+                band_z = np.concatenate([band_z, z_a])
+                band_r = np.concatenate([band_r, sig_a**2 + ev.height_noise**2])
         self.low.align(window)
         self.band.align(window)
         updated: list[NDArray[np.intp]] = []
         for filt, xy, zz, rr in (
             (self.low, np.concatenate(low_xy), np.concatenate(low_z), np.concatenate(low_r)),
-            (self.band, xy_fp[is_band], z[is_band], rvar[is_band]),
+            (self.band, band_xy, band_z, band_r),
         ):
             rows, cols, inside = window.cell_of(xy)
             flat_in = (rows * window.cols + cols)[inside]

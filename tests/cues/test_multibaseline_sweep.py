@@ -15,6 +15,7 @@ from monohazard.cues.multibaseline_sweep import (
     MultiBaselineSweepConfig,
     MultiBaselineSweepCue,
     SweepVolume,
+    above_planes,
     camera_planes,
     decide_planes,
     epipolar_gradient,
@@ -776,3 +777,92 @@ def test_filled_planes_are_no_rivals_for_a_floor_pixel() -> None:
     # without filled planes: best_and_rival over all of them
     kb_all, c1_all, *_ = decide_planes(cost, heights, heights, 0.3)
     assert heights[kb_all[0]] == 0.56 and c1_all[0] == 15
+
+
+def test_above_planes_are_even_in_inverse_distance_from_the_camera_clearance_up() -> None:
+    c = 0.6
+    h = np.asarray(above_planes(c, 0.1, 1.2, 1.0))
+    assert h[0] == pytest.approx(0.7) and h[-1] == pytest.approx(1.2)
+    assert np.all(np.diff(h) > 0)
+    q = 1.0 / (c - h)
+    gaps = np.diff(q)
+    # q = 1 / (c - h) from -10 to -1.667 /m: 9 even steps of at most 1 /m
+    assert gaps.size == 9 and np.allclose(gaps, gaps[0]) and gaps[0] <= 1.0
+    assert above_planes(c, 0.1, 0.7, 1.0) == ()
+    assert above_planes(c, 0.1, 0.65, 1.0) == ()
+
+
+def test_above_top_must_be_within_range() -> None:
+    with pytest.raises(ValidationError, match="above_top"):
+        MultiBaselineSweepConfig(above_top=-0.1)
+    with pytest.raises(ValidationError, match="above_q_step"):
+        MultiBaselineSweepConfig(above_q_step=0.0)
+
+
+def test_an_underside_above_the_camera_is_read_only_with_planes_above_it() -> None:
+    """Train 1026 / 1056: tops above a 0.75-0.94 m camera; the sweep's planes all lie below the camera,
+    so their undersides, seen on the rows above the horizon, give no reading without ``above_top``."""
+    c, top = 0.6, 0.8
+    mounting = Mounting(height=c)
+    setup = CueSetup(camera=CAMERA, mounting=mounting, resolution=0.05)
+    scene = Scene(hplanes=[HPlane(top, 1.7, 2.7, -0.6, 0.6, texture_seed=3), HPlane(0.0, -1e3, 1e3, texture_seed=1)])
+    x_cur = 0.6
+    imgs: dict[float, NDArray[np.uint8]] = {}
+    depth = np.zeros((1, 1), np.float32)
+    for b in (0.0, 0.15, 0.3, 0.5):
+        x = round(x_cur - b, 3)
+        imgs[x], d = render(scene, CAMERA, mounting, _pose(x), noise_seed=int(100 * b))
+        if b == 0.0:
+            depth = d
+    btc = mounting.base_T_cam
+    off = MultiBaselineSweepCue(MultiBaselineSweepConfig(), setup)
+    assert off.rows_above == 0 and off.planes_above == ()
+    assert all(h < c for h in off.planes)
+    cfg = MultiBaselineSweepConfig(above_top=1.2)
+    cue = MultiBaselineSweepCue(cfg, setup)
+    assert cue.rows_above > 0 and cue.planes_above[0] > c
+    wc = cue.work
+    size = (wc.width, wc.height)
+    gray, cur = normalize(imgs[x_cur], size, cfg.norm_window, cfg.texture_floor)
+    pairs = []
+    for b in (0.15, 0.3, 0.5):
+        _, ref = normalize(imgs[round(x_cur - b, 3)], size, cfg.norm_window, cfg.texture_floor)
+        pairs.append((ref, invert(btc) @ invert(_pose(x_cur - b)) @ _pose(x_cur) @ btc))
+    grad_ok = epipolar_gradient(gray, wc, pairs[-1][1], cfg.cost_window) >= cfg.min_epipolar_gradient
+    d = cv2.resize(depth, size, interpolation=cv2.INTER_NEAREST).astype(np.float64)
+    vs, us = np.mgrid[0 : wc.height, 0 : wc.width].astype(np.float64)
+    rays = np.stack([(us - wc.cx) / wc.fx, (vs - wc.cy) / wc.fy, np.ones_like(us)], axis=-1)
+    z_true = np.where(d > 0, (rays * d[..., None] @ btc[:3, :3].T + btc[:3, 3])[..., 2], np.nan)
+    on_top = np.abs(z_true - top) < 0.01
+    assert on_top.sum() > 1000
+    # every underside pixel lies above the horizon, in the rows the planes above are swept on
+    assert not on_top[cue.rows_above :].any()
+    below = multibaseline_sweep(cur, grad_ok, pairs, wc, btc, off.planes, off.row0, cfg)
+    assert not np.isfinite(below.height[on_top[off.row0 :]]).any()
+    vol = multibaseline_sweep(cur, grad_ok, pairs, wc, btc, cue.planes_above, 0, cfg, cue.rows_above, cue.planes_above)
+    assert vol.height.shape == (cue.rows_above, wc.width)
+    h = vol.height[on_top[: cue.rows_above]]
+    h = h[np.isfinite(h)]
+    assert h.size >= 0.3 * on_top.sum(), h.size
+    assert abs(float(np.median(h)) - top) <= 0.01
+    assert np.percentile(np.abs(h - top), 90) <= 0.03
+
+
+@pytest.mark.slow
+def test_drive_marks_an_underside_above_the_camera_and_leaves_the_drop_off_as_it_was() -> None:
+    """The table top of the drive scene (0.75 m) above a 0.6 m camera: overhang cells on it only with
+    the planes above the camera; the drop-off evidence the same bit for bit."""
+    mounting = Mounting(height=0.6)
+    setup = CueSetup(camera=CAMERA, mounting=mounting, resolution=0.05)
+    xs, ys = WINDOW.centers()
+    x0, x1, y0, y1, _ = TABLE
+    in_table = (xs >= x0 - 0.05) & (xs <= x1 + 0.05) & (ys >= y0 - 0.05) & (ys <= y1 + 0.05)
+    totals = {}
+    for top in (0.0, 1.2):
+        cue = MultiBaselineSweepCue(MultiBaselineSweepConfig(above_top=top, above_footprint_sigma=0.4), setup)
+        totals[top] = drive_straight(cue, _scene(), CAMERA, mounting, WINDOW, 10.0, 1.2, 0.7, np.float32)
+    off, on = (totals[t][HazardClass.OVERHANG] > np.log(4.0) for t in (0.0, 1.2))
+    assert off.sum() == 0
+    assert on[in_table].sum() >= 0.25 * in_table.sum(), on[in_table].sum()
+    assert on[~in_table].sum() <= 0.1 * on[in_table].sum()
+    assert np.array_equal(totals[0.0][HazardClass.DROPOFF], totals[1.2][HazardClass.DROPOFF])
