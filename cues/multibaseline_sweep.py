@@ -507,6 +507,12 @@ def above_planes(camera_height: float, clearance: float, top: float, q_step: flo
     A plane above the camera is seen from below on the rows above the horizon: a table top's or
     shelf board's underside (train 1026, 1056: tops above a 0.75-0.94 m camera).
 
+    Guard planes continue the sequence beyond ``top`` toward the horizon (``q_j`` for ``j > n`` while
+    ``q_j <= -0.25`` /m, i.e. up to 4 m above the camera, then one at ``q = -0.1`` /m, 10 m): the
+    ceiling and far walls (``q`` near 0) find their minimum there, beyond the band (dropped by the
+    height filter, or as a last plane), instead of being refined onto the band's highest planes
+    (cafe_1: walls and ceiling 2-3 m high, 3.5-8 m away read 1.1-1.4 m high 0.3-1.7 m away without them).
+
     Parameters
     ----------
     camera_height, clearance, top : float
@@ -517,7 +523,8 @@ def above_planes(camera_height: float, clearance: float, top: float, q_step: flo
     Returns
     -------
     tuple of float
-        Strictly increasing heights (m); empty when ``top <= c + clearance``.
+        Strictly increasing heights (m), the band's planes then the guard planes; empty when
+        ``top <= c + clearance``.
     """
     c = camera_height
     h0 = c + clearance
@@ -525,8 +532,14 @@ def above_planes(camera_height: float, clearance: float, top: float, q_step: flo
         return ()
     q0, qn = 1.0 / (c - h0), 1.0 / (c - top)
     n = max(1, math.ceil((qn - q0) / q_step - 1e-9))
+    dq = (qn - q0) / n
     # q_j = q_0 + j (q_n - q_0) / n;  h_j = c - 1 / q_j
-    return tuple(c - 1.0 / (q0 + j * (qn - q0) / n) for j in range(n + 1))
+    qs = [q0 + j * dq for j in range(n + 1)]
+    while qs[-1] + dq <= -0.25:
+        qs.append(qs[-1] + dq)
+    if qs[-1] < -0.1 - 0.25 * dq:
+        qs.append(-0.1)
+    return tuple(c - 1.0 / q for q in qs)
 
 
 def refine_subplane(
@@ -1124,7 +1137,9 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         ``max_range`` with ``sigma_r <= max_footprint_sigma``, and the floor is seen *beyond* its
         footprint in its image column: the farthest floor reading of the column (``floor_cols``,
         ``floor_r``: the region's floor readings below the horizon) lies at least
-        ``standing_margin + 2 sigma_r`` beyond ``r_fp``. The floor under a top above the camera is in
+        ``standing_margin + 2 sigma_r`` beyond ``r_fp``, and the nearest at most ``2 sigma_r`` beyond
+        it (the floor under the footprint is in view; cafe_1's ceiling was read just above the camera
+        0.3-0.9 m ahead, nearer than any floor in view). The floor under a top above the camera is in
         view out to the room's far side; a wall above the camera has its foot, the column's farthest
         floor, at the wall (the matching rule of :func:`~monohazard.cues.sweep_surfaces.overhang_readings`'
         standing test, which looks for the floor below a top in the image, i.e. beyond it). The blob
@@ -1157,6 +1172,8 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         sig_r = r_fp * np.sqrt(sig**2 + ev.height_noise**2) / np.abs(o[2] - z_b)
         far = np.full(acc.shape[1], -np.inf)
         np.maximum.at(far, floor_cols, floor_r)
+        near = np.full(acc.shape[1], np.inf)
+        np.minimum.at(near, floor_cols, floor_r)
         cols = at % acc.shape[1]
         with np.errstate(invalid="ignore"):
             keep = (
@@ -1165,6 +1182,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
                 & (r_fp <= self.setup.max_range)
                 & (sig_r <= max_footprint_sigma)
                 & (far[cols] >= r_fp + ev.standing_margin + 2.0 * sig_r)
+                & (near[cols] <= r_fp + 2.0 * sig_r)
             )
         if sc.min_band_width > 0 and np.any(keep):
             width_only = sc.model_copy(

@@ -781,13 +781,17 @@ def test_filled_planes_are_no_rivals_for_a_floor_pixel() -> None:
 
 def test_above_planes_are_even_in_inverse_distance_from_the_camera_clearance_up() -> None:
     c = 0.6
-    h = np.asarray(above_planes(c, 0.1, 1.2, 1.0))
+    h_all = np.asarray(above_planes(c, 0.1, 1.2, 1.0))
+    assert np.all(np.diff(h_all) > 0)
+    h = h_all[h_all <= 1.2 + 1e-9]
     assert h[0] == pytest.approx(0.7) and h[-1] == pytest.approx(1.2)
-    assert np.all(np.diff(h) > 0)
     q = 1.0 / (c - h)
     gaps = np.diff(q)
     # q = 1 / (c - h) from -10 to -1.667 /m: 9 even steps of at most 1 /m
     assert gaps.size == 9 and np.allclose(gaps, gaps[0]) and gaps[0] <= 1.0
+    # guard planes toward the horizon: the same step while q <= -0.25 /m, then q = -0.1 /m (10 m above)
+    q_guard = 1.0 / (c - h_all[h.size :])
+    assert np.allclose(q_guard, [-1.667 + 0.926, -0.1], atol=1e-3)
     assert above_planes(c, 0.1, 0.7, 1.0) == ()
     assert above_planes(c, 0.1, 0.65, 1.0) == ()
 
