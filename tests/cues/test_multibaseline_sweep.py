@@ -59,6 +59,20 @@ def _pose(x: float, axis: int = 0) -> NDArray[np.float64]:
     return make_transform(np.eye(3), t)
 
 
+def _keyframe_images(
+    scene: Scene, mounting: Mounting, x_cur: float
+) -> tuple[dict[float, NDArray[np.uint8]], NDArray[np.float32]]:
+    """Images at x_cur and 0.15 / 0.3 / 0.5 m back along x (keyed by x, m) and the depth (m) at x_cur."""
+    imgs: dict[float, NDArray[np.uint8]] = {}
+    depth = np.zeros((1, 1), np.float32)
+    for b in (0.0, 0.15, 0.3, 0.5):
+        x = round(x_cur - b, 3)
+        imgs[x], d = render(scene, CAMERA, mounting, _pose(x), noise_seed=int(100 * b))
+        if b == 0.0:
+            depth = d
+    return imgs, depth
+
+
 def _true_heights(depth: NDArray[np.float32], wc: PinholeCamera, row0: int) -> NDArray[np.float64]:
     d = cv2.resize(depth, (wc.width, wc.height), interpolation=cv2.INTER_NEAREST).astype(np.float64)
     vs, us = np.mgrid[0 : wc.height, 0 : wc.width].astype(np.float64)
@@ -688,13 +702,7 @@ def test_a_top_just_below_the_camera_is_read_only_with_the_filled_band(camera_he
     setup = CueSetup(camera=CAMERA, mounting=mounting, resolution=0.05)
     scene = Scene(hplanes=[HPlane(top, 1.7, 2.7, -0.6, 0.6, texture_seed=3), HPlane(0.0, -1e3, 1e3, texture_seed=1)])
     x_cur = 0.6
-    imgs: dict[float, NDArray[np.uint8]] = {}
-    depth = np.zeros((1, 1), np.float32)
-    for b in (0.0, 0.15, 0.3, 0.5):
-        x = round(x_cur - b, 3)
-        imgs[x], d = render(scene, CAMERA, mounting, _pose(x), noise_seed=int(100 * b))
-        if b == 0.0:
-            depth = d
+    imgs, depth = _keyframe_images(scene, mounting, x_cur)
     btc = mounting.base_T_cam
     read = {}
     for step in (0.0, 2.0):
@@ -881,13 +889,7 @@ def test_an_underside_above_the_camera_is_read_only_with_planes_above_it() -> No
     setup = CueSetup(camera=CAMERA, mounting=mounting, resolution=0.05)
     scene = Scene(hplanes=[HPlane(top, 1.7, 2.7, -0.6, 0.6, texture_seed=3), HPlane(0.0, -1e3, 1e3, texture_seed=1)])
     x_cur = 0.6
-    imgs: dict[float, NDArray[np.uint8]] = {}
-    depth = np.zeros((1, 1), np.float32)
-    for b in (0.0, 0.15, 0.3, 0.5):
-        x = round(x_cur - b, 3)
-        imgs[x], d = render(scene, CAMERA, mounting, _pose(x), noise_seed=int(100 * b))
-        if b == 0.0:
-            depth = d
+    imgs, depth = _keyframe_images(scene, mounting, x_cur)
     btc = mounting.base_T_cam
     off = MultiBaselineSweepCue(MultiBaselineSweepConfig(), setup)
     assert off.rows_above == 0 and off.planes_above == ()
