@@ -53,7 +53,7 @@ def main() -> None:
     ap.add_argument("--cell", type=float, default=0.0, help="footprint-grid blobs of this cell (m; 0: image blobs)")
     ap.add_argument("--out", type=Path, default=Path("/tmp/diag_band_blobs"))
     a = ap.parse_args()
-    orig_wide, orig_over = mbs.wide_band_readings, mbs.overhang_readings
+    orig_wide, orig_over = mbs.wide_band_readings, mbs.overhang_readings  # type: ignore[attr-defined]
     captured: dict[str, Any] = {}
 
     def over(accepted: Any, z: Any, *args: Any, **kw: Any) -> Any:
@@ -94,8 +94,8 @@ def main() -> None:
         return kept
 
     capture_sweep_camera(captured)
-    mbs.wide_band_readings = wide  # type: ignore[assignment]
-    mbs.overhang_readings = over  # type: ignore[assignment]
+    mbs.wide_band_readings = wide  # type: ignore[attr-defined]
+    mbs.overhang_readings = over  # type: ignore[attr-defined]
     for prefix in a.scenes:
         scene = scene_by_prefix(prefix, "diag_band_blobs")
         # per class: [blobs, readings, readings in blobs >= W for each W]

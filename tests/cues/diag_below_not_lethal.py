@@ -43,6 +43,7 @@ import monohazard.grids.height_filter as hf
 from monohazard.bench.run import _config_path, default_cache, score_run
 from monohazard.bench.score import GroundTruth
 from monohazard.config import load_config
+from monohazard.cues.base import HazardClass
 from monohazard.io.sequence import Sequence
 from monohazard.sim.suites import SUITE_RENDER, cached_scene_dir
 from tests.cues.diag_sweep_readings import processed_views
@@ -111,7 +112,7 @@ def _run(scene: Path, config: str, out: Path) -> dict[str, Any]:
 
     def llr(self: mbs.MultiBaselineSweepCue, window: Any, cells: Any) -> Any:
         obs = _ORIG_LLR(self, window, cells)
-        sent = self.ledger[mbs.HazardClass.DROPOFF].sent.reshape(-1)
+        sent = self.ledger[HazardClass.DROPOFF].sent.reshape(-1)
         for c in cells:
             key = (int(window.origin_i + c % window.cols), int(window.origin_j + c // window.cols))
             tr = trace.get(key)
@@ -119,9 +120,9 @@ def _run(scene: Path, config: str, out: Path) -> dict[str, Any]:
                 tr[-1]["sent"] = float(sent[c])
         return obs
 
-    hf.HeightFilter.update = update  # type: ignore[method-assign]
+    hf.HeightFilter.update = update  # type: ignore[method-assign,assignment]
     mbs.MultiBaselineSweepCue._llr = llr  # type: ignore[method-assign]
-    mbs.MultiBaselineSweepCue._evidence = evidence  # type: ignore[method-assign]
+    mbs.MultiBaselineSweepCue._evidence = evidence  # type: ignore[method-assign,assignment]
     views, on_frame = processed_views(gt, seq, loaded, state)
 
     run_dir = out / scene.name

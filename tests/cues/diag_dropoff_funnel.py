@@ -92,8 +92,11 @@ class _Probe:
         shape = (wc.height - row0, wc.width)
         if not p.exists():
             return np.full((*shape, 3), np.nan), world_T_cam[:3, 3], np.zeros((*shape, 3))
-        d = cv2.imread(str(p), cv2.IMREAD_UNCHANGED).astype(np.float64) / self.seq.depth_scale
-        d = cv2.resize(d, (wc.width, wc.height), interpolation=cv2.INTER_NEAREST)[row0:]
+        raw = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+        if raw is None:
+            raise SystemExit(f"{p}: not a readable depth image")
+        d = raw.astype(np.float64) / self.seq.depth_scale
+        d = np.asarray(cv2.resize(d, (wc.width, wc.height), interpolation=cv2.INTER_NEAREST)[row0:], np.float64)
         vs, us = np.mgrid[row0 : wc.height, 0 : wc.width].astype(np.float64)
         rays = np.stack([(us - wc.cx) / wc.fx, (vs - wc.cy) / wc.fy, np.ones_like(us)], -1) @ world_T_cam[:3, :3].T
         X = world_T_cam[:3, 3] + rays * np.where(d > 0, d, np.nan)[..., None]
@@ -172,7 +175,7 @@ def _run(scene: Path, config: str, mode: str, out: Path) -> dict[str, Any]:
 
     mbs.multibaseline_sweep = sweep  # type: ignore[assignment]
     mbs.MultiBaselineSweepCue.observe = observe  # type: ignore[method-assign]
-    mbs.MultiBaselineSweepCue._evidence = evidence  # type: ignore[method-assign]
+    mbs.MultiBaselineSweepCue._evidence = evidence  # type: ignore[method-assign,assignment]
     state: dict[str, Any] = {}
     seq = probe.seq
     loaded = load_config(_config_path(config))

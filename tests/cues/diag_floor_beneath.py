@@ -38,7 +38,7 @@ def main() -> None:
     ap.add_argument("--config", type=Path, required=True)
     ap.add_argument("--out", type=Path, default=Path("/tmp/diag_floor_beneath"))
     a = ap.parse_args()
-    orig_wide, orig_over = mbs.wide_band_readings, mbs.overhang_readings
+    orig_wide, orig_over = mbs.wide_band_readings, mbs.overhang_readings  # type: ignore[attr-defined]
     cap: dict[str, Any] = {}
 
     def over(accepted: Any, z: Any, r_fp: Any, sig_r: Any, **kw: Any) -> Any:
@@ -57,8 +57,8 @@ def main() -> None:
         return keep
 
     capture_sweep_camera(cap)
-    mbs.wide_band_readings = wide  # type: ignore[assignment]
-    mbs.overhang_readings = over  # type: ignore[assignment]
+    mbs.wide_band_readings = wide  # type: ignore[attr-defined]
+    mbs.overhang_readings = over  # type: ignore[attr-defined]
     for prefix in a.scenes:
         scene = scene_by_prefix(prefix, "diag_floor_beneath")
         # per band reading: band class, floor class (-1: none), r_band, r_floor, kept, occluded at 0 / 0.1 m

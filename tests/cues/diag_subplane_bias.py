@@ -111,7 +111,7 @@ def main() -> None:
         for m, r in run_scene(seed, a.config, a.out, level=not a.base_z).items():
             pooled[m].extend(r)
     tabs = {m: np.concatenate(v) if v else np.zeros((0, 4)) for m, v in pooled.items()}
-    np.savez(a.out / "errors.npz", **tabs)
+    np.savez(a.out / "errors.npz", **tabs)  # type: ignore[arg-type]
     print(f"{'band':20s} {'range':6s} {'n':>7s} " + " ".join(f"{m[:5]:>5s} med/mean/spr/|e|/s" for m in METHODS))
     for hn, lo, hi in HBANDS:
         for rn, rlo, rhi in (("all", 0.0, 99.0), *RBANDS):

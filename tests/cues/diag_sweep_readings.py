@@ -71,8 +71,10 @@ def work_mask_classes(scene: Path, stamp: float, wc: Any, row0: int) -> NDArray[
     p = scene / "masks" / f"{stamp:.6f}.png"
     if not p.exists():
         return None
-    mask = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
-    mask = cv2.resize(mask, (wc.width, wc.height), interpolation=cv2.INTER_NEAREST)
+    raw = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    if raw is None:
+        raise SystemExit(f"{p}: not a readable mask image")
+    mask = cv2.resize(raw, (wc.width, wc.height), interpolation=cv2.INTER_NEAREST)
     return np.clip(mask[row0:].astype(np.intp), 0, len(MASK_CLASSES) - 1)
 
 
@@ -88,7 +90,10 @@ def true_work_points(
     if not p.exists():
         return None
     world_T_cam, _ok = seq.groundtruth.at([stamp])
-    d = cv2.imread(str(p), cv2.IMREAD_UNCHANGED).astype(np.float32) / seq.depth_scale
+    raw = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    if raw is None:
+        raise SystemExit(f"{p}: not a readable depth image")
+    d = raw.astype(np.float32) / seq.depth_scale
     d = cv2.resize(d, (wc.width, wc.height), interpolation=cv2.INTER_NEAREST)[row0:]
     vs, us = np.mgrid[row0 : wc.height, 0 : wc.width].astype(np.float64)
     rays = np.stack([(us - wc.cx) / wc.fx, (vs - wc.cy) / wc.fy, np.ones_like(us)], -1)
