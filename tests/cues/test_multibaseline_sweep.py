@@ -116,16 +116,7 @@ def _sweep_volume_at(
 
 @pytest.fixture(scope="module")
 def drive_images() -> tuple[dict[float, NDArray[np.uint8]], NDArray[np.float32]]:
-    scene = _scene()
-    x_cur = 0.6
-    imgs: dict[float, NDArray[np.uint8]] = {}
-    depth = np.zeros((1, 1), np.float32)
-    for b in (0.0, 0.15, 0.3, 0.5):
-        x = round(x_cur - b, 3)
-        imgs[x], d = render(scene, CAMERA, MOUNTING, _pose(x), noise_seed=int(100 * b))
-        if b == 0.0:
-            depth = d
-    return imgs, depth
+    return _keyframe_images(_scene(), MOUNTING, 0.6)
 
 
 def test_recovers_plane_heights(drive_images: tuple[dict[float, NDArray[np.uint8]], NDArray[np.float32]]) -> None:
