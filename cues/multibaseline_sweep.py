@@ -1352,6 +1352,10 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
                 if ev.surfaces.flat_blob_spread > 0
                 else None
             ),
+            # the footprint within near_camera_clearance of the camera's height (off at 0)
+            near_camera=(
+                (o[2] - z_b <= ev.surfaces.near_camera_clearance) if ev.surfaces.near_camera_clearance > 0 else None
+            ),
         )
         # below-floor rays: the floor is missing from the floor crossing s0 toward the footprint
         below = is_low & (z < -ev.floor_tolerance)

@@ -117,6 +117,19 @@ class SweepSurfacesConfig(BaseModel):
         description="footprint-grid blobs whose heights' std is at most this (m) are a horizontal surface and need"
         " no floor seen beneath (0: off)",
     )
+    near_camera_clearance: float = Field(
+        default=0.0,
+        ge=0,
+        le=1,
+        description="band readings whose footprint lies within this of the camera's height (m) count as floor seen"
+        " beneath when a low reading in their column below them lies under_gap beyond their footprint (0: off)",
+    )
+    under_gap: float = Field(
+        default=0.6,
+        ge=0,
+        le=5,
+        description="how far beyond a near-camera band reading's footprint the low reading seen under it must lie (m)",
+    )
 
     floor_below_gap: float = Field(
         default=0.0,
@@ -681,6 +694,7 @@ def wide_band_readings(
     azimuth: FloatArray | None = None,
     gap_applies: BoolArray | None = None,
     flat_measure: BoolArray | None = None,
+    near_camera: BoolArray | None = None,
 ) -> BoolArray:
     """The band readings of blobs at least ``min_band_width`` wide with free floor seen beneath them.
 
@@ -726,6 +740,18 @@ def wide_band_readings(
         The readings over which ``flat_blob_spread`` measures a blob's height spread
         (:func:`blob_spreads`; default: the band readings). The sweep passes every reading in the
         band within range, whatever its footprint sigma.
+
+    near_camera : ndarray of bool, shape (N,), optional
+        The band readings whose footprint lies within ``near_camera_clearance`` of the camera's
+        height (the sweep passes them when the option is on; default: none).
+
+    With ``near_camera_clearance`` a near-camera band reading also counts as floor seen beneath
+    (for its blob's share and for ``floor_below_gap``) when a low reading (levelled height in
+    ``[-floor_tolerance, min_height)``) at or below it in its image column has a footprint at
+    least ``under_gap`` beyond its own: the view under a top's front edge. A top ``c - h`` under
+    the camera hides the floor out to ``r c / (c - h)`` (beyond the view for a top 0.15 m under a
+    0.81 m camera), but the rows under its front edge see past it (the floor or the walls behind
+    the table, low); nothing in the image below a wall is farther than the wall.
 
     With ``flat_blob_spread`` a blob whose heights spread by at most that (std, m) is a horizontal
     surface and needs no floor seen beneath: a top a little under the camera hides the floor out
@@ -781,6 +807,18 @@ def wide_band_readings(
         beneath = rows_idx <= last_floor[None, :]
     if azimuth is None:
         azimuth = np.arctan2(rays_base[..., 1], rays_base[..., 0])
+    if near_camera is not None and config.near_camera_clearance > 0:
+        # the view under a top's front edge: a low reading below the reading in its column, under_gap beyond it,
+        # r_under(v, u) = max{r_fp(v', u) : v' >= v, -floor_tolerance <= z(v', u) < min_height}
+        z_all = np.full(accepted.shape, np.nan)
+        z_all.reshape(-1)[at] = z
+        with np.errstate(invalid="ignore"):
+            low = accepted & (z_all >= -floor_tolerance) & (z_all < config.min_height) & (r_img > 0)
+        r_low = np.where(low, r_img, -np.inf)
+        r_under = np.maximum.accumulate(r_low[::-1], axis=0)[::-1]
+        near_img = np.zeros(accepted.shape, bool)
+        near_img.reshape(-1)[at] = near_camera
+        beneath = beneath | (near_img & band_img & (r_under >= r_img + config.under_gap))
     width, share = blob_widths(
         band_img, r_img, azimuth, config.band_close_px, config.band_slab, beneath, config.band_blob_cell
     )

@@ -596,3 +596,51 @@ def test_the_band_footprint_limit_moves_the_overhang_layer_only_and_the_wall_sta
     # the session-6 default's overhang tests keep the wall out
     new = _drive(MultiBaselineSweepCue(MultiBaselineSweepConfig.model_validate(NEW_DEFAULT), SETUP), wall, 1.8)
     assert _lethal(new, HazardClass.OVERHANG)[xs < 3.1].sum() == 0
+
+
+def test_a_top_near_camera_height_is_seen_under_and_a_wall_is_not() -> None:
+    # train 1031: a 0.66 m top under a 0.81 m camera hides the floor out to 5.4 times its range, so no floor
+    # reading lies beyond it in its columns; the rows under its front edge see past it (the low part of the
+    # room's far wall, 3.5 m, read at 0.15 m). Below an end wall in the image nothing is farther than the
+    # wall: its low part at its own range (1.62 m), the floor in front of it (1.0-1.5 m)
+    rng = np.random.default_rng(31)
+    rays = _image_rays()
+    az = np.arctan2(rays[..., 1], rays[..., 0])
+    r_img = np.full(rays.shape[:2], np.nan)
+    _blob(r_img, az, 1.0, -0.35, 1.4, slice(20, 30), rng)  # the top, right
+    _blob(r_img, az, 1.0, 0.35, 1.6, slice(20, 30), rng)  # the wall's band readings, left
+    band = np.isfinite(r_img)
+    wall_side = az > 0
+    low = np.zeros(band.shape, bool)
+    low[30:40] = (np.abs(az[30:40]) <= 0.7) & (rng.random((10, az.shape[1])) < 0.5)
+    floor = np.zeros(band.shape, bool)
+    floor[45:60] = (np.abs(az[45:60]) <= 0.7) & (rng.random((15, az.shape[1])) < 0.5)
+    acc = band | low | floor
+    z_img = np.where(band, 0.66 + rng.normal(0, 0.01, band.shape), np.where(low, 0.15, 0.0))
+    r_low = np.where(wall_side, 1.62, 3.5 + rng.normal(0, 0.1, band.shape))
+    r_all = np.where(band, np.nan_to_num(r_img), np.where(low, r_low, 1.0 + 0.02 * (60 - np.arange(60)[:, None])))
+    z, r_fp = z_img[acc], r_all[acc]
+    table = band & ~wall_side
+    wall = band & wall_side
+    assert table.sum() > 100 and wall.sum() > 100
+    surf = {"band_blob_cell": 0.1, "min_band_width": 0.6, "floor_below_share": 0.3, "floor_below_gap": 0.6}
+
+    def kept(near: NDArray[np.bool_] | None, clearance: float) -> NDArray[np.bool_]:
+        cfg = SweepSurfacesConfig(**surf, near_camera_clearance=clearance)
+        out = np.zeros(band.shape, bool)
+        out[acc] = wide_band_readings(acc, band[acc], z, r_fp, rays, floor_tolerance=TAU, config=cfg, near_camera=near)
+        return out
+
+    near_all = band[acc]
+    # no floor 0.6 m beyond either in their columns: both dropped without the option
+    assert not kept(None, 0.0).any()
+    assert not kept(near_all, 0.0).any()
+    # with it the top is seen under, the wall is not
+    assert np.array_equal(kept(near_all, 0.25), table)
+    # only the readings near the camera's height take the test
+    assert not kept(np.zeros(acc.sum(), bool), 0.25).any()
+    # the low reading seen under must lie under_gap beyond: 3.5 m is not 2.5 m beyond the top at 1.4 m
+    cfg = SweepSurfacesConfig(**surf, near_camera_clearance=0.25, under_gap=2.5)
+    assert not wide_band_readings(
+        acc, band[acc], z, r_fp, rays, floor_tolerance=TAU, config=cfg, near_camera=near_all
+    ).any()
