@@ -101,17 +101,30 @@ def _sweep_volume_at(
 ) -> tuple[SweepVolume, MultiBaselineSweepCue]:
     """The raw sweep volume of the current image against the keyframes ``baselines`` back, and its cue."""
     cue = MultiBaselineSweepCue(cfg, SETUP)
-    wc = cue.work
+    btc = MOUNTING.base_T_cam
+    cur, grad_ok, pairs = _sweep_inputs(images, x_cur, baselines, cfg, cue.work, btc, axis)
+    vol = multibaseline_sweep(cur, grad_ok, pairs, cue.work, btc, cue.planes, cue.row0, cfg)
+    return vol, cue
+
+
+def _sweep_inputs(
+    images: dict[float, NDArray[np.uint8]],
+    x_cur: float,
+    baselines: tuple[float, ...],
+    cfg: MultiBaselineSweepConfig,
+    wc: PinholeCamera,
+    btc: NDArray[np.float64],
+    axis: int = 0,
+) -> tuple[NDArray[np.uint8], NDArray[np.bool_], list[tuple[NDArray[np.uint8], NDArray[np.float64]]]]:
+    """Quantised normalised current work image, its texture mask and (keyframe image, key_T_cur camera motion) pairs."""
     size = (wc.width, wc.height)
     gray, cur = normalize(images[x_cur], size, cfg.norm_window, cfg.texture_floor)
-    btc = MOUNTING.base_T_cam
     pairs = []
     for b in baselines:
         _, ref = normalize(images[round(x_cur - b, 3)], size, cfg.norm_window, cfg.texture_floor)
         pairs.append((ref, invert(btc) @ invert(_pose(x_cur - b, axis)) @ _pose(x_cur, axis) @ btc))
     grad_ok = epipolar_gradient(gray, wc, pairs[-1][1], cfg.cost_window) >= cfg.min_epipolar_gradient
-    vol = multibaseline_sweep(cur, grad_ok, pairs, wc, btc, cue.planes, cue.row0, cfg)
-    return vol, cue
+    return cur, grad_ok, pairs
 
 
 @pytest.fixture(scope="module")
@@ -701,12 +714,7 @@ def test_a_top_just_below_the_camera_is_read_only_with_the_filled_band(camera_he
         cue = MultiBaselineSweepCue(cfg, setup)
         wc = cue.work
         size = (wc.width, wc.height)
-        gray, cur = normalize(imgs[x_cur], size, cfg.norm_window, cfg.texture_floor)
-        pairs = []
-        for b in (0.15, 0.3, 0.5):
-            _, ref = normalize(imgs[round(x_cur - b, 3)], size, cfg.norm_window, cfg.texture_floor)
-            pairs.append((ref, invert(btc) @ invert(_pose(x_cur - b)) @ _pose(x_cur) @ btc))
-        grad_ok = epipolar_gradient(gray, wc, pairs[-1][1], cfg.cost_window) >= cfg.min_epipolar_gradient
+        cur, grad_ok, pairs = _sweep_inputs(imgs, x_cur, (0.15, 0.3, 0.5), cfg, wc, btc)
         vol = multibaseline_sweep(cur, grad_ok, pairs, wc, btc, cue.planes, cue.row0, cfg)
         d = cv2.resize(depth, size, interpolation=cv2.INTER_NEAREST).astype(np.float64)
         vs, us = np.mgrid[0 : wc.height, 0 : wc.width].astype(np.float64)
@@ -890,12 +898,7 @@ def test_an_underside_above_the_camera_is_read_only_with_planes_above_it() -> No
     assert cue.rows_above > 0 and cue.planes_above[0] > c
     wc = cue.work
     size = (wc.width, wc.height)
-    gray, cur = normalize(imgs[x_cur], size, cfg.norm_window, cfg.texture_floor)
-    pairs = []
-    for b in (0.15, 0.3, 0.5):
-        _, ref = normalize(imgs[round(x_cur - b, 3)], size, cfg.norm_window, cfg.texture_floor)
-        pairs.append((ref, invert(btc) @ invert(_pose(x_cur - b)) @ _pose(x_cur) @ btc))
-    grad_ok = epipolar_gradient(gray, wc, pairs[-1][1], cfg.cost_window) >= cfg.min_epipolar_gradient
+    cur, grad_ok, pairs = _sweep_inputs(imgs, x_cur, (0.15, 0.3, 0.5), cfg, wc, btc)
     d = cv2.resize(depth, size, interpolation=cv2.INTER_NEAREST).astype(np.float64)
     vs, us = np.mgrid[0 : wc.height, 0 : wc.width].astype(np.float64)
     rays = np.stack([(us - wc.cx) / wc.fx, (vs - wc.cy) / wc.fy, np.ones_like(us)], axis=-1)
