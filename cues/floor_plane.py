@@ -27,6 +27,8 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
+from monohazard.odometry.base import repose
+
 FloatArray = NDArray[np.float64]
 
 
@@ -95,7 +97,7 @@ class FloorPlane:
         self.n = n / np.linalg.norm(n)
         self._p_mean = self._p_mean + R @ C[:3, 3]
         self.d = float(self.n @ self._p_mean) + rest
-        self._last_T = self._last_T @ C
+        self._last_T = repose(self._last_T, C)
 
     def in_base(self, odom_T_base: FloatArray) -> tuple[FloatArray, float]:
         """The floor in the base frame: unit normal ``m`` (3,) and offset ``d_b``, ``m . X_base = d_b``.

@@ -42,6 +42,8 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from monohazard.odometry.base import repose
+
 FloatArray = NDArray[np.float64]
 T = TypeVar("T")
 
@@ -196,14 +198,13 @@ class KeyframeBuffer(Generic[T]):
         recomputed from it; path, variances and payloads are kept. Relative poses between re-posed keyframes and
         a current pose that already carries the correction then do not jump.
         """
-        C = np.asarray(base_T_reposed, np.float64)
         kept = list(self.frames)
         self.frames.clear()
         for kf in kept:
-            P = kf.odom_T_base @ C
+            P = repose(kf.odom_T_base, base_T_reposed)
             self.frames.append(replace(kf, odom_T_base=P, odom_p_cam=self.camera_position(P)))
         if self._last_T is not None:
-            self._last_T = self._last_T @ C
+            self._last_T = repose(self._last_T, base_T_reposed)
             self._last_p = self.camera_position(self._last_T)
 
     def due(self, odom_T_base: FloatArray) -> bool:
