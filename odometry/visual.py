@@ -74,7 +74,7 @@ from typing import Literal
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera, Undistorter, floor_homography
@@ -104,6 +104,7 @@ from monohazard.odometry.floor_motion import (
     refine_previous_pitch,
     wheelchair_floor,
 )
+from monohazard.odometry.pitch_filter import AbsolutePitchFilter
 from monohazard.odometry.smoother import MotionPriorParams, PlanarSmoother
 
 log = logging.getLogger(__name__)
@@ -259,6 +260,57 @@ class VisualOdometryConfig(FeatureParams):
         description="prior sigma (rad) of the anchor's pitch offset for anchor_pitch_measured: the seat's nod "
         "(train cameras nod up to ~16 mrad)",
     )
+    anchor_pitch_filter: bool = Field(
+        default=False,
+        description="with anchor_pitch_measured: keep a running estimate of the absolute pitch over the anchor "
+        "spans (odometry.pitch_filter.AbsolutePitchFilter, a scalar error-state Kalman filter started at "
+        "anchor_pitch_sigma) so that each renewal corrects by K z with K = P / (P + R) (the span's measured offset "
+        "z, its variance R = the best single fit's, at least anchor_pitch_span_sigma^2) instead of restarting "
+        "from the prior; spans whose fits disagree (anchor_pitch_spread_max) or that disagree with the estimate "
+        "(anchor_pitch_gate) correct nothing",
+    )
+    anchor_pitch_span_sigma: float = Field(
+        default=0.002,
+        gt=0,
+        description="smallest sigma (rad) one span's measured anchor-pitch offset may claim (anchor_pitch_filter): "
+        "the span's fits share the anchor's corners, so their information does not add up",
+    )
+    anchor_pitch_span_sigma_max: float = Field(
+        default=0.008,
+        gt=0,
+        description="a span whose measured offset has a larger sigma (rad) corrects nothing (anchor_pitch_filter): on "
+        "train the spans of the tiles room 1052 measure to 2-5 mrad, those of the platform room 1013, wrong by "
+        "20-100 mrad, claim 24-60 mrad",
+    )
+    anchor_pitch_nod_sigma: float | None = Field(
+        default=None,
+        gt=0,
+        description="with anchor_pitch_filter: also take the seat's nod as zero-mean on the mounting, each renewal "
+        "measuring the absolute pitch error as minus the running mean (anchor_pitch_nod_memory) of the VO's "
+        "anchored pitch, kept across renewals (shifted by each correction), with this sigma (rad; inflated by "
+        "memory / elapsed while less than a memory has elapsed since the start); None: not used",
+    )
+    anchor_pitch_nod_memory: float = Field(
+        default=2.0, gt=0, description="time constant (s) of the running mean pitch for anchor_pitch_nod_sigma"
+    )
+    anchor_pitch_step_sigma: float = Field(
+        default=0.001,
+        ge=0,
+        description="sigma (rad) the absolute pitch error gains at each renewal (anchor_pitch_filter): the renewal "
+        "frame's pitch relative to the old anchor",
+    )
+    anchor_pitch_gate: float = Field(
+        default=3.0,
+        gt=0,
+        description="a span whose offset exceeds this many sigmas of sqrt(P + R) corrects nothing "
+        "(anchor_pitch_filter)",
+    )
+    anchor_pitch_spread_max: float = Field(
+        default=3.0,
+        gt=0,
+        description="a span whose fits scatter around their mean by more than this (weighted RMS, in the fits' own "
+        "sigmas) corrects nothing (anchor_pitch_filter): another plane in the floor band pulls them apart",
+    )
     anchor: AnchorParams = Field(
         default_factory=AnchorParams,
         description="measure each frame directly against an anchor frame (odometry.anchor): relative poses over "
@@ -319,6 +371,12 @@ class VisualOdometryConfig(FeatureParams):
     on_failure: Literal["predict", "raise"] = Field(default="predict", description="when floor tracking fails")
     max_frame_gap: float = Field(default=0.5, gt=0, description="a longer gap between frames restarts the source, s")
     rebase_every: int = Field(default=5000, ge=10, description="frames after which the smoother is re-seeded")
+
+    @model_validator(mode="after")
+    def _pitch_filter_needs_measurement(self) -> VisualOdometryConfig:
+        if self.anchor_pitch_filter and not self.anchor_pitch_measured:
+            raise ValueError("anchor_pitch_filter needs anchor_pitch_measured: true (it filters the measured offsets)")
+        return self
 
 
 class VisualOdometry:
@@ -427,6 +485,24 @@ class VisualOdometry:
         # anchor_pitch_measured: sum of w_i (p_anchor,i - anchor pitch) and of w_i = 1 / sigma_i^2 over the span
         self._anchor_offset_sum = 0.0
         self._anchor_offset_info = 0.0
+        # anchor_pitch_filter: the running absolute-pitch estimate, and the VO pitch's drift (its decay to the
+        # mounting's) since the last anchored frame, rad
+        self._pitch_filter: AbsolutePitchFilter | None = None
+        if self.config.anchor_pitch_filter:
+            c = self.config
+            self._pitch_filter = AbsolutePitchFilter(
+                c.anchor_pitch_sigma,
+                c.anchor_pitch_span_sigma,
+                c.anchor_pitch_step_sigma,
+                c.anchor_pitch_gate,
+                c.anchor_pitch_spread_max,
+                c.anchor_pitch_span_sigma_max,
+            )
+        self._pitch_drift = 0.0
+        # anchor_pitch_nod_sigma: running mean of the anchored pitch (shifted by the corrections) and its time, s
+        self._nod_mean = 0.0
+        self._nod_elapsed = 0.0
+        self._nod_stamp: float | None = None
         # anchor_pitch_repose: base_T_reposed of the renewal on the frame being processed (None: no correction)
         self._repose: FloatArray | None = None
         self._prev_gray: NDArray[np.uint8] | None = None  # the previous frame's image (direct alignment)
@@ -845,6 +921,8 @@ class VisualOdometry:
         )
         if est is None or not est[1] > 0.0:
             return
+        if self._pitch_filter is not None:
+            self._pitch_filter.add(est[0] - a.pitch, est[1])
         w = 1.0 / est[1] ** 2
         # sum w_i d_i and sum w_i (the prior is added once, at the next anchor)
         self._anchor_offset_sum += w * (est[0] - a.pitch)
@@ -913,6 +991,18 @@ class VisualOdometry:
                     return planar, reason or why + f"{np.degrees(d[2]):+.2f} deg", info
                 planar = a.odom_T_planar @ se3_from_se2(m.prev_T_curr)
                 self._pitch = m.pitch
+                self._pitch_drift = 0.0  # measured against the anchor: its error is the anchor's
+                if self._pitch_filter is not None:
+                    # running mean over the elapsed time, then over nod_memory: k = dt / min(elapsed, T)
+                    if self._nod_stamp is None:
+                        self._nod_mean = m.pitch
+                    else:
+                        dt_a = max(frame.stamp - self._nod_stamp, 0.0)
+                        self._nod_elapsed += dt_a
+                        if self._nod_elapsed > 0.0:
+                            k_n = min(1.0, dt_a / min(self._nod_elapsed, self.config.anchor_pitch_nod_memory))
+                            self._nod_mean += k_n * (m.pitch - self._nod_mean)
+                    self._nod_stamp = frame.stamp
                 if self.config.anchor_pitch_measured and not refused:
                     self._measure_anchor_pitch(a, af, m)
                 self._lift = m.lift
@@ -930,7 +1020,33 @@ class VisualOdometry:
                 renew = moved >= ap.max_travel or (not by_direct and int(m.inliers.sum()) < ap.min_tracked)
         if renew and not reason:
             pitch_0, lift_0 = self._pitch, self._lift  # this frame's pitch and lift before the renewal's correction
-            if had_anchor and self.config.anchor_pitch_measured:
+            pf = self._pitch_filter
+            if pf is not None:
+                if had_anchor:
+                    nod_sigma = self.config.anchor_pitch_nod_sigma
+                    T = self.config.anchor_pitch_nod_memory
+                    if nod_sigma is not None and self._nod_elapsed > 0.0:
+                        # z_0 = -mean(p) ; R_0 = nod_sigma^2 max(1, T / elapsed)
+                        up = pf.renew(-self._nod_mean, nod_sigma**2 * max(1.0, T / self._nod_elapsed))
+                    else:
+                        up = pf.renew()
+                    info["pitch_correction_mrad"] = 1e3 * up.correction
+                    info["pitch_span_offset_mrad"] = 1e3 * up.offset
+                    info["pitch_span_sigma_mrad"] = 1e3 * up.offset_sigma
+                    info["pitch_span_accepted"] = float(up.accepted)
+                    info["pitch_span_fits"] = float(up.fits)
+                    info["pitch_span_independent_sigma_mrad"] = 1e3 * up.independent_sigma
+                    self._pitch += up.correction
+                    self._nod_mean += up.correction  # the past pitches read the correction higher too
+                else:
+                    pf.discard_span()  # (its anchor was dropped)
+                # the frames since the last anchored one moved the pitch without a measurement (the decay)
+                pf.inflate(self._pitch_drift)
+                self._pitch_drift = 0.0
+                self._pitch_mean = 0.0
+                self._lift -= self._lift_mean
+                self._lift_mean = 0.0
+            elif had_anchor and self.config.anchor_pitch_measured:
                 # offset posterior mean with the prior N(0, sigma_a^2): d = sum w_i d_i / (sum w_i + 1 / sigma_a^2)
                 d = self._anchor_offset_sum / (self._anchor_offset_info + self.config.anchor_pitch_sigma**-2)
                 info["pitch_correction_mrad"] = 1e3 * d
@@ -1019,7 +1135,10 @@ class VisualOdometry:
         disagreement = 0.0 if meas is None or by_direct else self._disagreement_px(D, fit, prev_uv, curr_uv)
         # the pitch estimate decays to the mounting's: p <- p_meas exp(-dt / tau) (or the old p without a fit)
         pitch_prev, lift_prev = self._pitch, self._lift
-        self._pitch = (self._pitch if meas is None else meas.pitch) * float(np.exp(-dt / cfg.pitch_memory))
+        pitch_undecayed = self._pitch if meas is None else meas.pitch
+        self._pitch = pitch_undecayed * float(np.exp(-dt / cfg.pitch_memory))
+        # the decay moves the pitch without a measurement (anchor_pitch_filter's drift, cleared when anchored)
+        self._pitch_drift += pitch_undecayed - self._pitch
         # the lift likewise: l <- l_meas exp(-dt / tau) (0 without estimate_lift)
         self._lift = (self._lift if meas is None else meas.lift) * float(np.exp(-dt / cfg.pitch_memory))
         # the base pose carries the camera's pitch, as a 6-DOF ground truth does (odom_T_cam = odom_T_base base_T_cam):
@@ -1056,6 +1175,9 @@ class VisualOdometry:
             "direct": float(by_direct),
             **anchor_info,
         }
+        if self._pitch_filter is not None:
+            # the absolute pitch's sigma: the filter's, and the unmeasured drift since the last anchored frame
+            info["pitch_abs_sigma_mrad"] = 1e3 * float(np.hypot(self._pitch_filter.sigma, self._pitch_drift))
         # a direct fit's pitch sigma is its own, at least direct.min_sigma_pitch (the feature fit's is taken as
         # 1 mrad); a frame anchored by a direct anchor fit carries direct.min_sigma_pitch too
         sigma_pitch = 1e-3

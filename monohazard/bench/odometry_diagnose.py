@@ -20,7 +20,8 @@ against the ground truth: forward translation error (mm), pitch error (mrad) and
 a floor point 3 m ahead would get from them (``dz = h e_x / d + d e_pitch``, m, the drop-off a
 wrong pose fakes), split by whether a refused frame lies between reference and current frame (session 4).
 The buffer gets the refused frames' covariance on the next vouched frame unless that frame is anchored, as
-in the pipeline, so the references are the ones the sweep would use.
+in the pipeline, and is re-posed by each frame's ``base_T_reposed`` (``anchor_pitch_repose``) before the frame, as
+the pipeline re-poses the sweep's keyframes, so the references are the ones the sweep would use.
 """
 
 from __future__ import annotations
@@ -86,8 +87,13 @@ def _keyframe_errors(
     base_T_cam: FloatArray,
     kf_config: KeyframeConfig,
     anchored: list[bool] | None = None,
+    reposed: list[FloatArray | None] | None = None,
 ) -> dict[str, FloatArray]:
     """Relative-pose errors of the sweep's references (see the module docstring).
+
+    ``reposed[k]`` (4, 4) or None: frame ``k``'s ``MotionEstimate.base_T_reposed``; the buffer's keyframes are
+    re-posed by it before frame ``k`` is used, as the pipeline re-poses the sweep's (``Cue.repose``), so the
+    references' errors are the ones the sweep sees with ``anchor_pitch_repose``.
 
     Returns arrays (M, 4) per key ``"clean"`` / ``"gap"``: forward error (m), pitch error (rad),
     the faked height 3 m ahead (m) and the buffer's relative std (m).
@@ -97,6 +103,9 @@ def _keyframe_errors(
     last_refused = -1
     pending: FloatArray | None = None
     for k, (P, G, ok, C) in enumerate(zip(poses, truth, vouched, covs, strict=True)):
+        if reposed is not None and reposed[k] is not None:
+            # odom_T_j <- odom_T_j base_T_reposed for every held keyframe (the pipeline's order: before the cues)
+            buf.repose(reposed[k])  # type: ignore[arg-type]
         if not ok:
             # as the pipeline does: refused frames' covariance reaches the next vouched, unanchored frame
             last_refused = k
@@ -141,6 +150,7 @@ def diagnose(seq_dir: Path, config: VisualOdometryConfig, keyframes: KeyframeCon
     vouched: list[bool] = []
     covs: list[FloatArray] = []
     anchored: list[bool] = []
+    reposed: list[FloatArray | None] = []
     pitch_err: list[float] = []  # vouched frames: VO camera pitch - true, rad
     fwd: list[tuple[float, float]] = []  # valid increments: (VO forward, true forward), m
     for f in seq.frames():
@@ -169,11 +179,12 @@ def diagnose(seq_dir: Path, config: VisualOdometryConfig, keyframes: KeyframeCon
             vouched.append(bool(est.valid))
             covs.append(est.covariance)
             anchored.append(bool(est.info.get(INFO_ANCHORED, 0.0)))
+            reposed.append(est.base_T_reposed)
     ev = np.array(err_valid).reshape(-1, 2)
     er = np.array(err_refused).reshape(-1, 2)
     kf: dict[str, object] = {}
     if keyframes is not None and len(poses) == n:
-        errs = _keyframe_errors(poses, truth, vouched, covs, mounting.base_T_cam, keyframes, anchored)
+        errs = _keyframe_errors(poses, truth, vouched, covs, mounting.base_T_cam, keyframes, anchored, reposed)
         for key, e in errs.items():
             kf[f"kf_{key}_n"] = len(e)
             kf[f"kf_{key}_fwd_rms_mm"] = 1000.0 * _rms(e[:, 0])
