@@ -264,10 +264,14 @@ class VisualOdometryConfig(FeatureParams):
         default=False,
         description="with anchor_pitch_measured: keep a running estimate of the absolute pitch over the anchor "
         "spans (odometry.pitch_filter.AbsolutePitchFilter, a scalar error-state Kalman filter started at "
-        "anchor_pitch_sigma) so that each renewal corrects by K z with K = P / (P + R) (the span's measured offset "
-        "z, its variance R = the best single fit's, at least anchor_pitch_span_sigma^2) instead of restarting "
-        "from the prior; spans whose fits disagree (anchor_pitch_spread_max) or that disagree with the estimate "
-        "(anchor_pitch_gate) correct nothing",
+        "anchor_pitch_sigma) so that each renewal corrects by K z with K = P / (P + R) (z the span's measured "
+        "offset, R its variance, at least anchor_pitch_span_sigma^2) instead of restarting from the prior; weak "
+        "spans (anchor_pitch_span_sigma_max), spans whose fits disagree (anchor_pitch_spread_max) or that disagree "
+        "with the estimate (anchor_pitch_gate) correct nothing. Off: with anchor_pitch_repose and these defaults "
+        "train's VO set F1 0.622 -> 0.670 and false alarms 0.13 -> 0.11 % (1052 2.42 -> 0.00 %), but 1007 0.13 -> "
+        "1.18 %, and the neighbouring settings (step sigma 5 mrad, nod sigma 3 or 6 mrad, no nod measurement) give "
+        "F1 0.595-0.628 with false alarms 0.26-1.99 % (the bobbing room 1006 0.55-10.5 %): a knife-edge, not a "
+        "default (BENCHMARKS.md 'Visual odometry, session 8')",
     )
     anchor_pitch_span_sigma: float = Field(
         default=0.002,
@@ -276,17 +280,18 @@ class VisualOdometryConfig(FeatureParams):
         "the span's fits share the anchor's corners, so their information does not add up",
     )
     anchor_pitch_span_sigma_max: float = Field(
-        default=0.008,
+        default=0.015,
         gt=0,
         description="a span whose measured offset has a larger sigma (rad) corrects nothing (anchor_pitch_filter): on "
         "train the spans of the tiles room 1052 measure to 2-5 mrad, those of the platform room 1013, wrong by "
         "20-100 mrad, claim 24-60 mrad",
     )
     anchor_pitch_nod_sigma: float | None = Field(
-        default=None,
+        default=0.004,
         gt=0,
-        description="with anchor_pitch_filter: also take the seat's nod as zero-mean on the mounting, each renewal "
-        "measuring the absolute pitch error as minus the running mean (anchor_pitch_nod_memory) of the VO's "
+        description="with anchor_pitch_filter: also take the seat's nod as zero-mean on the mounting (train: the true "
+        "nod's mean over a drive is within 1.2 mrad of the mounting's, while it starts at +1 to +15 mrad), each "
+        "renewal measuring the absolute pitch error as minus the running mean (anchor_pitch_nod_memory) of the VO's "
         "anchored pitch, kept across renewals (shifted by each correction), with this sigma (rad; inflated by "
         "memory / elapsed while less than a memory has elapsed since the start); None: not used",
     )
@@ -294,10 +299,11 @@ class VisualOdometryConfig(FeatureParams):
         default=2.0, gt=0, description="time constant (s) of the running mean pitch for anchor_pitch_nod_sigma"
     )
     anchor_pitch_step_sigma: float = Field(
-        default=0.001,
+        default=0.003,
         ge=0,
         description="sigma (rad) the absolute pitch error gains at each renewal (anchor_pitch_filter): the renewal "
-        "frame's pitch relative to the old anchor",
+        "frame's pitch relative to the old anchor, and the chain's drift between spans (on train the true error "
+        "moves by 2-5 mrad between renewals in 1052; with 1 mrad and an 8 mrad span limit the VO set's F1 was 0.586)",
     )
     anchor_pitch_gate: float = Field(
         default=3.0,

@@ -158,5 +158,5 @@ def test_bad_parameters_and_the_option() -> None:
     with pytest.raises(ValidationError, match="anchor_pitch_filter needs anchor_pitch_measured"):
         VisualOdometryConfig(anchor_pitch_filter=True)
     c = VisualOdometryConfig()
-    assert not c.anchor_pitch_filter and c.anchor_pitch_nod_sigma is None
+    assert not c.anchor_pitch_filter
     assert VisualOdometryConfig(anchor_pitch_measured=True, anchor_pitch_filter=True).anchor_pitch_filter
