@@ -4,12 +4,19 @@ absolute pitch instead of restarting it, and a span that disagrees corrects noth
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+from typing import cast
+
 import numpy as np
 import pytest
 from pydantic import ValidationError
 
+from monohazard.frame import Frame
+from monohazard.geometry.camera import Mounting, PinholeCamera
+from monohazard.odometry.floor_motion import pitched_base_T_cam
 from monohazard.odometry.pitch_filter import AbsolutePitchFilter
-from monohazard.odometry.visual import VisualOdometryConfig
+from monohazard.odometry.visual import VisualOdometry, VisualOdometryConfig
+from monohazard.sim.floor_plane import FloorScene, unicycle_trajectory
 
 PRIOR = 0.015  # rad: the seat's nod (anchor_pitch_sigma)
 SPAN_NOISE = 0.003  # rad: one span's measurement error (2-5 mrad on train), shared by its fits
@@ -160,3 +167,39 @@ def test_bad_parameters_and_the_option() -> None:
     c = VisualOdometryConfig()
     assert not c.anchor_pitch_filter
     assert VisualOdometryConfig(anchor_pitch_measured=True, anchor_pitch_filter=True).anchor_pitch_filter
+
+
+@pytest.mark.slow
+def test_the_vo_with_the_filter_converges_on_a_nod_that_starts_at_its_peak(
+    rig: tuple[PinholeCamera, Mounting], floor_scene: FloorScene
+) -> None:
+    """A camera nodding 12 mrad at 1.1 Hz that starts at its peak (as train's do: the first frame +1 to +15 mrad):
+    the default VO starts at the mounting's pitch and its anchors carry the start error; with anchor_pitch_filter the
+    absolute pitch error of the last second is smaller, the filter's sigma falls from its prior, and the renewals
+    report their span's measurement."""
+    camera, mounting = rig
+    stamps, poses = unicycle_trajectory(90, 30.0, seed=5, speed=0.7, turn=0.2)
+    nod = 0.012 * np.cos(2 * np.pi * 1.1 * stamps)
+    frames = []
+    for k, (t, W, p) in enumerate(zip(stamps, poses, nod, strict=True)):
+        pitched = SimpleNamespace(base_T_cam=pitched_base_T_cam(mounting.base_T_cam, float(p)))
+        g = floor_scene.render(camera, cast(Mounting, pitched), W)  # (render reads only base_T_cam)
+        frames.append(Frame(index=k, stamp=float(t), image=np.dstack([g] * 3), gray=g))
+
+    def late_error(config: VisualOdometryConfig) -> tuple[float, list[dict[str, float]]]:
+        vo = VisualOdometry(config, camera, mounting)
+        ests = [vo.update(f) for f in frames]
+        # VO pitch - true pitch (rad) over the vouched frames of the last second
+        e = [np.radians(x.info["pitch_deg"]) - nod[k] for k, x in enumerate(ests) if k >= 60 and x.valid]
+        assert len(e) > 15
+        return float(np.sqrt(np.mean(np.square(e)))), [x.info for x in ests]
+
+    default_rms, _ = late_error(VisualOdometryConfig())
+    filt_rms, infos = late_error(
+        VisualOdometryConfig(anchor_pitch_measured=True, anchor_pitch_repose=True, anchor_pitch_filter=True)
+    )
+    # (measured: 10.6 against 1.6 mrad)
+    assert filt_rms < 0.7 * default_rms
+    sig = [i["pitch_abs_sigma_mrad"] for i in infos if "pitch_abs_sigma_mrad" in i]
+    assert sig[0] == pytest.approx(15.0, abs=0.5) and sig[-1] < 8.0
+    assert any("pitch_span_offset_mrad" in i for i in infos)
