@@ -35,6 +35,7 @@ from monohazard.cues.sweep_surfaces import (
     carve_band,
     column_major_keys,
     footprint_range,
+    local_floor_reference,
     nearest_rows_at_or_above,
     nearest_rows_at_or_below,
     overhang_readings,
@@ -166,6 +167,19 @@ class MultiBaselineEvidenceConfig(BaseModel):
     # (BENCHMARKS.md "Drop-off recall, session 6"): drop R 0.644 -> 0.653, P 0.987 -> 0.989, drop-off false
     # alarms in hazard-free rooms 0.19 -> 0.08 % (1017 0.23 -> 0.00 %, 1006 0.38 -> 0.09 %, 1001 1.20 -> 0.68 %,
     # 1019 1.10 -> 0.56 %)
+    local_floor_below: float = Field(
+        default=0.0,
+        ge=0,
+        le=0.5,
+        description="readings lower than -this are re-referenced to the floor read next to them in their column"
+        " (cues/sweep_surfaces.local_floor_reference; m; 0: off)",
+    )
+    local_floor_gap: float = Field(
+        default=1.0,
+        gt=0,
+        le=5,
+        description="farthest range past its column's floor anchor a reading is re-referenced (m)",
+    )
     floor_beyond_share: float = Field(
         default=0.5,
         ge=0,
@@ -1271,6 +1285,15 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             rays_h=rays_h,
             footprints=fp_range,
         )
+        if ev.local_floor_below > 0:
+            # a low reading's height against the floor read next to it in its column (off at 0)
+            h_sup = local_floor_reference(
+                h_sup,
+                fp_range,
+                below=ev.local_floor_below,
+                max_gap=ev.local_floor_gap,
+                config=ev.surfaces,
+            )
         if ev.face_min_height > 0:
             # below-floor readings whose ray meets a solid face first (cues/sweep_faces.py)
             h_sup = self.without_faces(h_sup, raw, vol.sigma_h, vol.row0, footprints=fp_range)

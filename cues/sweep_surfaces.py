@@ -65,6 +65,16 @@ class SweepSurfacesConfig(BaseModel):
     solid_fraction: float = Field(
         default=0.6, ge=0, le=1, description="least share of floor among the readings of an anchor's window"
     )
+    step_readings: int = Field(
+        default=0,
+        ge=0,
+        le=40,
+        description="readings between a below-floor ramp candidate and its anchor that test it for a flat lower"
+        " level (a step; even, 0: off)",
+    )
+    step_noise: float = Field(
+        default=0.01, ge=0, le=0.2, description="descent short of a ramp's over those readings that makes a step (m)"
+    )
     ramp_as_floor: bool = Field(
         default=True, description="support readings off the floor tolerance read as floor (else they are dropped)"
     )
@@ -155,6 +165,8 @@ class SweepSurfacesConfig(BaseModel):
             raise ValueError("max_blob_slope needs band_blob_cell > 0 (footprint-grid blobs)")
         if self.flat_blob_spread > 0 and self.band_blob_cell <= 0:
             raise ValueError("flat_blob_spread needs band_blob_cell > 0 (footprint-grid blobs)")
+        if self.step_readings % 2:
+            raise ValueError(f"step_readings must be even (a near and a far half), got {self.step_readings}")
         return self
 
     @field_validator("solid_rows", "band_close_px")
@@ -214,6 +226,14 @@ def slope_support(
     remembered for its cell (``remembered``, from earlier frames: :class:`SlopeTest`) anchors
     the cone too, at that height.
 
+    With ``step_readings`` > 0 a below-floor candidate inside the cone is still no support when
+    the readings between it and its anchor are flat where a ramp would descend
+    (:func:`_steps_from_anchor`): a ramp descends continuously, a step's lower level is flat
+    past its lip. The remembered support then anchors only candidates with no solid floor
+    reading below them in their column: once remembered, a step's lower level would otherwise
+    anchor itself in every later frame (on train 1002 the memory kept 14405 of 17010 below-floor
+    lower-level readings on the ramp, 13865 without it).
+
     Parameters
     ----------
     height, rng : ndarray, shape (rows, w)
@@ -240,6 +260,7 @@ def slope_support(
     sum_h = cv2.boxFilter(h0, -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
     anchor = floor & (n_floor >= config.solid_fraction * np.maximum(n_valid, 1.0))
     seen: BoolArray | None = None
+    floor_anchor = anchor.copy() if config.step_readings > 0 else None
     if remembered is not None:
         with np.errstate(invalid="ignore"):
             seen = cand & (np.abs(height - remembered) <= config.anchor_noise + 0.01)
@@ -248,6 +269,11 @@ def slope_support(
     # (nearest_at_or_below at the candidates only)
     vi, ui = np.nonzero(cand)
     av = nearest_rows_at_or_below(anchor, vi, ui)
+    if floor_anchor is not None:
+        # with the step test the remembered support anchors only columns without floor below the candidate
+        # (a ramp's lower part seen without its start): a step remembered once would anchor itself
+        av_floor = nearest_rows_at_or_below(floor_anchor, vi, ui)
+        av = np.where(av_floor < height.shape[0], av_floor, av)
     ok = av < height.shape[0]
     vi, ui, av = vi[ok], ui[ok], av[ok]
     r_a = rng[av, ui]
@@ -259,9 +285,143 @@ def slope_support(
     tan_max = float(np.tan(np.radians(config.max_slope_deg)))
     # |h - h_a| <= max(r - r_a, 0) tan(max_slope) + anchor_noise
     cone = np.abs(hc - h_a) <= np.maximum(rc - r_a, 0.0) * tan_max + config.anchor_noise
+    if config.step_readings > 0:
+        cone &= ~_steps_from_anchor(height, rng, vi, ui, av, h_a, r_a, config)
     support = floor.copy()
     support[vi[cone], ui[cone]] = True
     return support
+
+
+def local_floor_reference(
+    height: FloatArray,
+    rng: FloatArray,
+    *,
+    below: float,
+    max_gap: float,
+    config: SweepSurfacesConfig,
+) -> FloatArray:
+    """Heights below ``-below`` re-referenced to the floor read next to them in their image column.
+
+    The levelled heights carry the floor plane's residual tilt, which grows with range (on the
+    6 cm curb of train 1002 the floor at 2.7-3.3 m reads 1.2-1.8 cm high in the same frames as
+    the lower level beyond it, BENCHMARKS.md "Curb recall, session 8"). A step's depth is the
+    difference between its two sides, which the same frame sees at nearly the same range: with
+    ``h_a`` the mean height of the floor readings (``|h| <= below``) in the window of the nearest
+    solid one at or below the reading in its column (solid as in :func:`slope_support`) at
+    footprint range ``r_a``,
+
+        h' = h - h_a   where h < -below and 0 <= r - r_a <= max_gap,   else h' = h
+
+    Readings without such an anchor keep their height.
+
+    Parameters
+    ----------
+    height, rng : ndarray, shape (rows, w)
+        Levelled heights (m) and footprint ranges (m); NaN where there is no reading.
+    below : float
+        Readings lower than ``-below`` are re-referenced, readings within ``below`` of 0 anchor them (m).
+    max_gap : float
+        Farthest footprint range past its anchor a reading is re-referenced at (m).
+
+    Returns
+    -------
+    ndarray, shape (rows, w)
+    """
+    valid = np.isfinite(height) & np.isfinite(rng)
+    with np.errstate(invalid="ignore"):
+        floor = valid & (np.abs(height) <= below)
+        cand = valid & (height < -below)
+    if not np.any(cand) or not np.any(floor):
+        return height
+    k = (1, config.solid_rows)
+    n_floor = cv2.boxFilter(floor.astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
+    n_valid = cv2.boxFilter(valid.astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
+    sum_h = cv2.boxFilter(
+        np.where(floor, height, 0.0).astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT
+    )
+    anchor = floor & (n_floor >= config.solid_fraction * np.maximum(n_valid, 1.0))
+    vi, ui = np.nonzero(cand)
+    av = nearest_rows_at_or_below(anchor, vi, ui)
+    ok = av < height.shape[0]
+    vi, ui, av = vi[ok], ui[ok], av[ok]
+    gap = rng[vi, ui] - rng[av, ui]
+    near = (gap >= 0) & (gap <= max_gap)
+    vi, ui, av = vi[near], ui[near], av[near]
+    h_a = sum_h[av, ui].astype(np.float64) / np.maximum(n_floor[av, ui].astype(np.float64), 1.0)
+    out = height.copy()
+    # h' = h - h_a
+    out[vi, ui] = height[vi, ui] - h_a
+    return out
+
+
+def _steps_from_anchor(
+    height: FloatArray,
+    rng: FloatArray,
+    vi: NDArray[np.intp],
+    ui: NDArray[np.intp],
+    av: NDArray[np.intp],
+    h_a: FloatArray,
+    r_a: FloatArray,
+    config: SweepSurfacesConfig,
+) -> BoolArray:
+    """Which below-floor candidates inside the ramp cone lie on a flat lower level (a step), not on a ramp.
+
+    A ramp from the anchor ``(r_a, h_a)`` to the candidate ``(r, h)`` descends at the mean rate
+    ``s = (h_a - h) / (r - r_a)`` all along; a step's lower level is flat past its lip. The
+    ``m = step_readings`` readings nearer than the candidate and farther than its anchor in its
+    column (rows ``vi + 1 .. av - 1``, the nearest first) split into a near half and a far half
+    with median heights ``h_n, h_f`` and median ranges ``r_n, r_f``; the stretch between them
+    descends ``dh = h_n - h_f`` where a ramp descends ``s (r_f - r_n)``. A step is
+
+        s (r_f - r_n) - dh > step_noise   and   h < 0
+
+    (medians of ``m / 2`` readings keep single readings' 2-4 cm noise from breaking a ramp).
+    Candidates with fewer than ``m`` such readings are not tested (they stay support).
+
+    Parameters
+    ----------
+    height, rng : ndarray, shape (rows, w)
+        Levelled heights and footprint ranges (m); NaN where there is no reading.
+    vi, ui, av : ndarray of intp, shape (M,)
+        Candidate rows and columns, and the rows of their anchors (``av >= vi``).
+    h_a, r_a : ndarray, shape (M,)
+        The anchors' heights and ranges (m).
+
+    Returns
+    -------
+    ndarray of bool, shape (M,)
+    """
+    n = height.shape[0]
+    m = config.step_readings
+    valid = np.isfinite(height) & np.isfinite(rng)
+    keys = column_major_keys(valid)
+    out = np.zeros(vi.shape, bool)
+    if keys.size == 0 or vi.size == 0:
+        return out
+    # the readings nearer than the candidate in its column: the keys u n + v just after the candidate's
+    pos = np.searchsorted(keys, ui * n + vi, side="right")
+    idx = pos[:, None] + np.arange(m)[None, :]
+    kk = keys[np.minimum(idx, keys.size - 1)]
+    inside = (idx < keys.size) & (kk // n == ui[:, None]) & (kk % n < av[:, None])
+    full = inside.all(axis=1)
+    if not np.any(full):
+        return out
+    sel = np.flatnonzero(full)
+    vv = kk[sel] % n
+    uu = np.broadcast_to(ui[sel, None], vv.shape)
+    hh, rr = height[vv, uu], rng[vv, uu]
+    half = m // 2
+    # near half: the readings nearest the camera (the last ones, largest rows); far half: next to the candidate
+    h_f, r_f = np.median(hh[:, :half], axis=1), np.median(rr[:, :half], axis=1)
+    h_n, r_n = np.median(hh[:, m - half :], axis=1), np.median(rr[:, m - half :], axis=1)
+    hc, rc = height[vi[sel], ui[sel]], rng[vi[sel], ui[sel]]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        # mean descent rate of a ramp from the anchor: s = (h_a - h) / (r - r_a)
+        rate = (h_a[sel] - hc) / np.maximum(rc - r_a[sel], 1e-3)
+        # s (r_f - r_n) - (h_n - h_f) > step_noise
+        step = (rate * np.maximum(r_f - r_n, 0.0) - (h_n - h_f) > config.step_noise) & (hc < 0)
+    out[sel] = step
+    return out
 
 
 def nearest_at_or_below(mask: BoolArray) -> NDArray[np.intp]:

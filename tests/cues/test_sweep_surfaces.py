@@ -16,6 +16,7 @@ from monohazard.cues.sweep_surfaces import (
     blob_widths,
     carve_band,
     footprint_range,
+    local_floor_reference,
     overhang_readings,
     slope_support,
     wide_band_readings,
@@ -95,6 +96,53 @@ def test_slope_test_off_and_empty_inputs() -> None:
     assert np.array_equal(slope_support(h, r, floor_tolerance=TAU, config=off), np.abs(h) <= TAU)
     nan = np.full((5, 3), np.nan)
     assert not slope_support(nan, nan, floor_tolerance=TAU, config=CFG).any()
+
+
+def test_the_step_test_keeps_a_shallow_drops_flat_lower_level_out_of_the_ramp_cone() -> None:
+    # a 7 cm drop: past (d - anchor_noise) / tan(8 deg) = 0.4 m behind the lip the lower level lies inside the
+    # cone from the floor before the lip (the default calls most of it ramp: the test can fail)
+    h, _s, r = _column("drop_0.07")
+    r_vis = 3.0 * (CAM_H + 0.07) / CAM_H
+    far = (r >= r_vis + 0.2) & (r < r_vis + 1.0) & (h < -TAU)
+    assert far.sum() > 800
+    assert slope_support(h, r, floor_tolerance=TAU, config=CFG)[far].mean() >= 0.7
+    # the readings between it and the floor are flat where a ramp would descend: a step, not support
+    step = SweepSurfacesConfig(step_readings=16)
+    sup = slope_support(h, r, floor_tolerance=TAU, config=step)
+    assert sup[far].mean() <= 0.5, sup[far].mean()
+    # the floor stays support, and a 5 deg ramp down mostly stays a ramp (2 cm noise per reading)
+    assert sup[np.abs(h) <= TAU].all()
+    hr, _s, rr = _column("ramp_down")
+    off_floor = (np.abs(hr) > TAU) & (np.abs(hr) <= CFG.max_ramp_height)
+    assert slope_support(hr, rr, floor_tolerance=TAU, config=step)[off_floor].mean() >= 0.6
+    # an up-ramp's readings are above the floor: never a step down
+    hu, _s, ru = _column("ramp_up")
+    up = (np.abs(hu) > TAU) & (np.abs(hu) <= CFG.max_ramp_height)
+    assert np.array_equal(
+        slope_support(hu, ru, floor_tolerance=TAU, config=step)[up],
+        slope_support(hu, ru, floor_tolerance=TAU, config=CFG)[up],
+    )
+
+
+def test_local_floor_reference_measures_a_low_reading_from_the_floor_next_to_it() -> None:
+    # one column: floor read 1.5 cm high (the floor plane's tilt at range) on rows 20-39, a lower level read at
+    # -5 cm on rows 0-14 (0.3-0.8 m farther), a second column with no floor at all
+    n = 40
+    h = np.full((n, 2), np.nan)
+    r = np.repeat(np.linspace(3.0, 1.5, n)[:, None], 2, axis=1)
+    h[20:, 0] = 0.015
+    h[:15, 0] = -0.05
+    h[:15, 1] = -0.05
+    out = local_floor_reference(h, r, below=0.03, max_gap=0.5, config=CFG)
+    gap = r[:15, 0] - r[20, 0]
+    near = gap <= 0.5
+    assert near.sum() >= 5 and (~near).sum() >= 1
+    # h' = h - h_a within max_gap of the anchor; unchanged beyond it, on the floor and without an anchor
+    np.testing.assert_allclose(out[:15, 0][near], -0.065, atol=1e-6)
+    np.testing.assert_array_equal(out[:15, 0][~near], -0.05)
+    np.testing.assert_array_equal(out[20:, 0], 0.015)
+    np.testing.assert_array_equal(out[:, 1], h[:, 1])
+    assert np.isnan(out[15:20]).all()
 
 
 def test_footprint_range_of_a_ray() -> None:
@@ -440,6 +488,10 @@ def test_config_errors() -> None:
         SweepSurfacesConfig(flat_blob_spread=0.04)
     with pytest.raises(ValidationError, match="band_q_step"):
         MultiBaselineSweepConfig(band_q_step=-1.0)
+    with pytest.raises(ValidationError, match="step_readings must be even"):
+        SweepSurfacesConfig(step_readings=5)
+    with pytest.raises(ValidationError, match="local_floor_below"):
+        MultiBaselineSweepConfig.model_validate({"evidence": {"local_floor_below": -0.01}})
 
 
 # ---------------------------------------------------------------- the cue on rendered drives
