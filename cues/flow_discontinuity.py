@@ -15,7 +15,17 @@ from numpy.typing import NDArray
 from pydantic import Field, model_validator
 
 from monohazard.cues.base import Cue, CueConfig, CueObservation, CueSetup, FrameContext
-from monohazard.cues.flow_edges import FlowEvidence, evidence_from_flow, filter_chain, log_edges, median_filter
+from monohazard.cues.flow_edges import (
+    FlowEvidence,
+    below_min_density,
+    dense_evidence,
+    evidence_from_flow,
+    filter_chain,
+    grid_field,
+    log_edges,
+    median_filter,
+    spread_field,
+)
 from monohazard.cues.flow_field import (
     DisFlow,
     FlowGeometry,
@@ -25,7 +35,7 @@ from monohazard.cues.flow_field import (
     spread_nearest,
     spread_normalized,
 )
-from monohazard.cues.flow_grid_evidence import flow_observation
+from monohazard.cues.flow_grid_evidence import flow_observation, silent_observation
 from monohazard.cues.products import GrayImageRequest, ProductRequest
 from monohazard.grids.window import GridWindow
 
@@ -102,6 +112,13 @@ class FlowDiscontinuityConfig(CueConfig):
     clear_llr: float = Field(default=-0.1, le=0, description="overhang LLR of a floor-consistent ray (motion only)")
     hazard_fraction: float = Field(default=0.15, gt=0, le=1, description="share of hazard readings that wins a cell")
     pixel_stride: int = Field(default=4, ge=1, le=16, description="stride of non-edge pixels mapped to the grid")
+    every_n_frames: int = Field(
+        default=1,
+        ge=1,
+        le=30,
+        description="flow and evidence on every n-th frame pair only (consecutive frames; the frames between only"
+        " keep their work image for the next pair and say nothing); 1: every frame",
+    )
 
     @model_validator(mode="after")
     def _check(self) -> FlowDiscontinuityConfig:
@@ -129,6 +146,7 @@ class FlowDiscontinuityCue(Cue[FlowDiscontinuityConfig]):
         self._prev_key: tuple[int, float] | None = None
         self._prev_small: NDArray[np.uint8] | None = None
         self._dis: DisFlow | None = None
+        self._pairs = 0  # frame pairs seen since the last reset (every_n_frames)
 
     def requests(self) -> tuple[ProductRequest, ...]:
         return (GrayImageRequest(self.work_camera.width, self.work_camera.height),)
@@ -136,6 +154,7 @@ class FlowDiscontinuityCue(Cue[FlowDiscontinuityConfig]):
     def reset(self) -> None:
         self._prev_key = None
         self._prev_small = None
+        self._pairs = 0
 
     def _small(self, gray: NDArray[np.uint8]) -> NDArray[np.uint8]:
         return small_image(gray, self.work_camera, self.cfg.presmooth_sigma)
@@ -173,6 +192,9 @@ class FlowDiscontinuityCue(Cue[FlowDiscontinuityConfig]):
         )
         self._prev_key = (ctx.frame.index, ctx.frame.stamp)
         self._prev_small = curr
+        self._pairs += 1
+        if self._pairs % self.cfg.every_n_frames != 0:
+            return None
         flow, conf = self.grid_flow(curr, prev)
         prev_T_curr: FloatArray | None = None
         m = ctx.motion
@@ -184,7 +206,12 @@ class FlowDiscontinuityCue(Cue[FlowDiscontinuityConfig]):
             and float(np.linalg.norm(m.prev_T_curr[:3, 3])) >= self.cfg.min_translation
         ):
             prev_T_curr = np.asarray(m.prev_T_curr, dtype=np.float64)
-        ev = self.evidence_from_flow(flow, conf, prev_T_curr)
-        if ev is None:
+        # evidence_from_flow in its parts: a frame whose support is below min_density everywhere skips the dense
+        # chain (the same observation: no reading, all-zero LLRs; BENCHMARKS.md "Speed, session 8")
+        gf = grid_field(flow, conf, prev_T_curr, self.geom, self.cfg.min_flow)
+        if gf is None:
             return None
-        return self.to_grid(ev, ctx.window, ctx.odom_T_base, prev_T_curr)
+        sf = spread_field(gf, self.cfg)
+        if below_min_density(sf, self.cfg):
+            return silent_observation(ctx.window, ctx.odom_T_base, self.geom, self.cfg, self.setup)
+        return self.to_grid(dense_evidence(sf, self.geom, self.cfg), ctx.window, ctx.odom_T_base, prev_T_curr)

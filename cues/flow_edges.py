@@ -267,15 +267,60 @@ def evidence_from_flow(
     gf = grid_field(flow, conf, prev_T_curr, geom, c.min_flow)
     if gf is None:
         return None
-    residual = gf.residual
+    return dense_evidence(spread_field(gf, c), geom, c)
+
+
+@dataclass(frozen=True)
+class SpreadField:
+    """The grid field after spreading (shape (gh, gw)): what the dense chain of :func:`dense_evidence` starts from.
+
+    Attributes
+    ----------
+    values, unsigned : ndarray, float64
+        Spread field and its unsigned scale (:class:`GridField`).
+    density : ndarray, float64
+        Support density in [0, 1] per grid cell.
+    interp : int
+        OpenCV interpolation that takes ``values`` and ``unsigned`` to the work image.
+    residual : bool
+    """
+
+    values: FloatArray
+    unsigned: FloatArray
+    density: FloatArray
+    interp: int
+    residual: bool
+
+
+def spread_field(gf: GridField, c: FlowDiscontinuityConfig) -> SpreadField:
+    """Spreading of the grid field into feature-poor cells (``c.spreading``: nearest or normalized convolution)."""
     if c.spreading == "nearest":
         grid_val, grid_den = spread_nearest(gf.values, gf.conf)
         grid_uns, _ = spread_nearest(gf.unsigned, gf.conf)
-        interp = cv2.INTER_NEAREST
-    else:
-        # spread_normalized of both fields, the confidence's blurs made once
-        (grid_val, grid_uns), grid_den = spread_normalized_fields([gf.values, gf.unsigned], gf.conf, c.nc_sigma)
-        interp = cv2.INTER_LINEAR
+        return SpreadField(grid_val, grid_uns, grid_den, cv2.INTER_NEAREST, gf.residual)
+    # spread_normalized of both fields, the confidence's blurs made once
+    (grid_val, grid_uns), grid_den = spread_normalized_fields([gf.values, gf.unsigned], gf.conf, c.nc_sigma)
+    return SpreadField(grid_val, grid_uns, grid_den, cv2.INTER_LINEAR, gf.residual)
+
+
+def below_min_density(sf: SpreadField, c: FlowDiscontinuityConfig) -> bool:
+    """True when :func:`dense_evidence` can only return all-zero LLRs and no edge: every grid cell's density is
+    below ``min_density`` and the confidence mask is on.
+
+    The work-image density is the grid density interpolated linearly (weights >= 0 summing to 1), so no pixel
+    exceeds the largest cell (up to float32 rounding: the test keeps a relative margin of 1e-4); the mask's
+    support, an erosion of it, is no larger. So no edge passes the mask and no quiet pixel reaches
+    ``min_density``: every LLR is 0 (the flow cue's textureless-floor frames, train 1027).
+    """
+    if not c.confidence_mask or c.min_density <= 0:
+        return False
+    return float(np.max(sf.density)) * (1.0 + 1e-4) < c.min_density
+
+
+def dense_evidence(sf: SpreadField, geom: FlowGeometry, c: FlowDiscontinuityConfig) -> FlowEvidence:
+    """The dense part of :func:`evidence_from_flow`: upsampling, filter chain, edges, labels, LLRs (work image)."""
+    residual = sf.residual
+    grid_val, grid_uns, grid_den, interp = sf.values, sf.unsigned, sf.density, sf.interp
     h, w = geom.camera.height, geom.camera.width
     field = _upsample(grid_val, (h, w), c.grid_step, interp)
     density = _upsample(grid_den, (h, w), c.grid_step, cv2.INTER_LINEAR)

@@ -136,6 +136,32 @@ def flow_observation(
     )
 
 
+def silent_observation(
+    window: GridWindow, odom_T_base: FloatArray, geom: FlowGeometry, c: FlowDiscontinuityConfig, setup: CueSetup
+) -> CueObservation:
+    """:func:`flow_observation` of a frame whose image-space LLRs are all 0 (no edge, no quiet pixel): no reading
+    of either class (every cell unobserved, LLR 0) and all-zero image LLRs (work image (h, w)), computed without
+    the dense chain (:func:`monohazard.cues.flow_edges.below_min_density` says when this holds)."""
+    o = geom.base_T_cam[:3, 3]
+    h, w = geom.camera.height, geom.camera.width
+    cells = {
+        hz: cell_evidence(
+            window,
+            odom_T_base,
+            Readings.empty(),
+            origin_xy=o[:2],
+            max_range=setup.max_range,
+            hazard_fraction=c.hazard_fraction,
+        )
+        for hz in (HazardClass.DROPOFF, HazardClass.OVERHANG)
+    }
+    return CueObservation(
+        llr={hz: e.llr for hz, e in cells.items()},
+        observed={hz: e.observed for hz, e in cells.items()},
+        image_llr={hz: np.zeros((h, w), np.float32) for hz in (HazardClass.DROPOFF, HazardClass.OVERHANG)},
+    )
+
+
 def _band_footprint(
     origin: FloatArray,
     rays: FloatArray,

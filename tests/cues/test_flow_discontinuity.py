@@ -185,3 +185,28 @@ def test_dropoff_evidence_behind_the_lip_or_before_it() -> None:
     assert xs["far"] > 2.45
     assert xs["near"] < 2.5
     assert xs["far"] > xs["near"] + 0.1
+
+
+def test_every_n_frames_keeps_every_nth_pair_and_says_nothing_between() -> None:
+    """every_n_frames 2: pairs 2 and 4 give exactly the every-frame cue's observation, pairs 1 and 3 None."""
+    ctx, setup = frame_pair_context(DROP)
+    every = FlowDiscontinuityCue(FlowDiscontinuityConfig(), setup)
+    second = FlowDiscontinuityCue(FlowDiscontinuityConfig(every_n_frames=2), setup)
+    kept = 0
+    for pair in range(1, 5):
+        a, b = every.observe(ctx), second.observe(ctx)
+        assert a is not None
+        if pair % 2:
+            assert b is None
+            continue
+        assert b is not None
+        for hz in (HazardClass.DROPOFF, HazardClass.OVERHANG):
+            np.testing.assert_array_equal(a.llr[hz], b.llr[hz])
+            np.testing.assert_array_equal(a.observed[hz], b.observed[hz])
+        kept += int(np.any(b.observed[HazardClass.DROPOFF]))
+    assert kept == 2
+    # a reset starts the count again: the first pair after it says nothing
+    second.reset()
+    assert second.observe(ctx) is None
+    with pytest.raises(ValidationError, match="every_n_frames"):
+        FlowDiscontinuityConfig(every_n_frames=0)

@@ -9,7 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from monohazard.cues.flow_discontinuity import FlowDiscontinuityConfig, FlowDiscontinuityCue
 from monohazard.cues.multibaseline_sweep import best_and_rival
+from monohazard.grids.hazard import HazardClass
 
 
 def _reference(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -568,3 +570,60 @@ def test_unique_inverse_equals_np_unique(n: int) -> None:
     assert cells.dtype == ref_cells.dtype and idx.dtype == ref_idx.dtype
     np.testing.assert_array_equal(cells, ref_cells)
     np.testing.assert_array_equal(idx, ref_idx)
+
+
+# ---------------------------------------------------------------------------------------------- session 8
+
+
+@pytest.mark.parametrize("with_motion", [False, True])
+def test_flow_cue_silent_frames_equal_the_dense_chain(with_motion: bool) -> None:
+    """Frames the flow cue skips the dense chain for (below_min_density) give what the dense chain gives.
+
+    Grid confidences from a few isolated supported cells (density < min_density everywhere) to clusters
+    (density above it): every frame the predicate passes must yield all-zero LLRs and no edge through
+    the full chain, with the observation equal to :func:`silent_observation`'s array for array; frames
+    just past the threshold must not pass it, and both kinds must occur.
+    """
+    from monohazard.cues.flow_edges import below_min_density, evidence_from_flow, grid_field, spread_field
+    from monohazard.cues.flow_grid_evidence import flow_observation, silent_observation
+    from tests.cues.synth import HPlane, Scene, VPlane, frame_pair_context
+
+    ctx, setup = frame_pair_context(Scene(hplanes=[HPlane(0.0)], vplanes=[VPlane(6.0)]), with_motion=with_motion)
+    cfg = FlowDiscontinuityConfig()
+    cue = FlowDiscontinuityCue(cfg, setup)
+    geom = cue.geom
+    gh, gw = geom.grid_shape
+    prev_T_curr = None if ctx.motion is None else np.asarray(ctx.motion.prev_T_curr, np.float64)
+    rng = np.random.default_rng(31 + with_motion)
+    silent = loud = 0
+    for trial in range(60):
+        conf = np.zeros((gh, gw))
+        n_blobs = 1 + trial % 6
+        side = 1 + trial // 12  # blob side in cells: 1 (isolated cells) .. 5
+        for _ in range(n_blobs):
+            i, j = int(rng.integers(gh // 2, gh - side + 1)), int(rng.integers(0, gw - side + 1))
+            conf[i : i + side, j : j + side] = 1.0
+        # floor-like flow (the residual's quiet pixels need it) with noise
+        flow = rng.normal(0.0, 0.05, (gh, gw, 2)) + np.array([0.0, 1.0])
+        gf = grid_field(flow, conf, prev_T_curr, geom, cfg.min_flow)
+        assert gf is not None
+        ev = evidence_from_flow(flow, conf, prev_T_curr, geom, cfg)
+        assert ev is not None
+        if not below_min_density(spread_field(gf, cfg), cfg):
+            loud += int(np.any(ev.llr_drop != 0))
+            continue
+        silent += 1
+        assert not np.any(ev.strength) and not np.any(ev.llr_drop) and not np.any(ev.llr_over)
+        full = flow_observation(ev, ctx.window, ctx.odom_T_base, prev_T_curr is not None, geom, cfg, setup)
+        fast = silent_observation(ctx.window, ctx.odom_T_base, geom, cfg, setup)
+        for hz in (HazardClass.DROPOFF, HazardClass.OVERHANG):
+            for a, b in ((full.llr[hz], fast.llr[hz]), (full.observed[hz], fast.observed[hz])):
+                assert a.dtype == b.dtype
+                np.testing.assert_array_equal(a, b)
+            assert full.image_llr[hz].dtype == fast.image_llr[hz].dtype
+            np.testing.assert_array_equal(full.image_llr[hz], fast.image_llr[hz])
+    # both kinds of frame occur, and frames past the threshold carry readings
+    assert silent >= 10 and loud >= 10
+    # the confidence mask off: edges need no support, the predicate never passes
+    unmasked = cfg.model_copy(update={"confidence_mask": False})
+    assert not below_min_density(spread_field(gf, unmasked), unmasked)
