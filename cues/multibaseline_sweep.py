@@ -192,6 +192,41 @@ class MultiBaselineEvidenceConfig(BaseModel):
         description="a below-floor cell with at least this many confirmed below-floor 8-neighbours counts as"
         " confirmed (0: off)",
     )
+    confirm_pool_sweeps: int = Field(
+        default=0,
+        ge=0,
+        le=32,
+        description="a below-floor cell whose neighbourhood's below-floor cells got below-floor readings from at least"
+        " this many distinct sweeps counts as confirmed (edge evidence pooled across cells; 0: off)",
+    )
+    confirm_pool_radius: int = Field(
+        default=1, ge=1, le=3, description="half-width (cells) of the confirm_pool_sweeps neighbourhood"
+    )
+    confirm_pool_min_range: float = Field(
+        default=0.0,
+        ge=0,
+        le=20,
+        description="confirm_pool_sweeps lifts only cells whose below-floor readings all came from at least this"
+        " horizontal range (m) from the camera (0: any range)",
+    )
+    confirm_pool_height_tol: float = Field(
+        default=0.0,
+        ge=0,
+        le=2,
+        description="confirm_pool_sweeps pools only neighbours whose low filter mean lies within this of the cell's"
+        " (m; one lower level, not scattered misreads; 0: any below-floor neighbour)",
+    )
+    confirm_pool_n: int = Field(
+        default=0,
+        ge=0,
+        le=100,
+        description="updates a cell confirm_pool_sweeps lifts counts as (0: confirm_count, full size); below it, only"
+        " a confident reading reaches the lethal LLR",
+    )
+    confirm_pool_uncontradicted: bool = Field(
+        default=False,
+        description="confirm_pool_sweeps lifts only cells whose every frame's measurement was fused (none gated out)",
+    )
     drop_max_range: float = Field(
         default=0.0,
         ge=0,
@@ -1023,6 +1058,8 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         self.deep = HeightFilter(config.evidence.filter)
         self.ledger = {HazardClass.DROPOFF: EvidenceLedger(), HazardClass.OVERHANG: EvidenceLedger()}
         self.spare = SpareMemory()
+        # which sweeps gave each cell below-floor readings (confirm_pool_sweeps)
+        self.below_sweeps = SweepMask()
         self.floor = FloorPlane(config.floor_plane)
         self.slope = SlopeTest(config.evidence.surfaces)
         self.last: SweepVolume | None = None
@@ -1039,6 +1076,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         for led in self.ledger.values():
             led.reset()
         self.spare.reset()
+        self.below_sweeps.reset()
         self.floor.reset()
         self.slope.reset()
         self.last = None
@@ -1430,7 +1468,9 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             flat_in = (rows * window.cols + cols)[ii]
             if filt is self.low:
                 inferred = np.concatenate(low_inferred)[ii] if ev.fill_provenance else None
-                updated.append(self.update_low(window, flat_in, zz[ii], rr[ii], inferred))
+                # the camera's odom position: odom_T_base base_p_cam
+                cam_xy = (odom_T_base[:3, :3] @ o + odom_T_base[:3, 3])[:2]
+                updated.append(self.update_low(window, flat_in, zz[ii], rr[ii], inferred, cam_xy))
             else:
                 updated.append(filt.update(flat_in, zz[ii], rr[ii]))
         # band cells this frame sees through lose their estimate (cues/sweep_surfaces.py)
@@ -1574,6 +1614,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         z: FloatArray,
         r: FloatArray,
         inferred: NDArray[np.bool_] | None = None,
+        odom_xy_cam: FloatArray | None = None,
     ) -> NDArray[np.intp]:
         """One frame's readings into the low (drop-off) filters; returns the cells updated.
 
@@ -1582,16 +1623,21 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         being gated out by it (``fill_provenance``; :mod:`monohazard.grids.height_filter`,
         "Provenance"). With ``hazard_mode_share`` > 0 the below-floor readings also feed the
         competing hazard mode's filter (:func:`~monohazard.grids.height_filter.competing_mode_weight`).
+        With ``confirm_pool_sweeps`` > 0 they mark the sweep in :class:`SweepMask`, with the range from the
+        camera's odom position ``odom_xy_cam`` (2,) (m; None: not recorded).
         """
         ev = self.cfg.evidence
         self.low.align(window)
         band = ev.floor_tolerance if inferred is not None else 0.0
         cells = self.low.update(flat, z, r, inferred, refute_band=band)
-        if ev.hazard_mode_share > 0:
-            self.deep.align(window)
+        if ev.hazard_mode_share > 0 or ev.confirm_pool_sweeps > 0:
             with np.errstate(invalid="ignore"):
                 deep = np.asarray(z) < -ev.floor_tolerance
-            self.deep.update(flat[deep], z[deep], r[deep])
+            if ev.hazard_mode_share > 0:
+                self.deep.align(window)
+                self.deep.update(flat[deep], z[deep], r[deep])
+            if ev.confirm_pool_sweeps > 0:
+                self.below_sweeps.mark(window, flat[deep], odom_xy_cam)
         return cells
 
     def fill_and_guard(
@@ -1704,6 +1750,45 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         nb = cv2.boxFilter(conf, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT) - conf
         return np.asarray(below & (n > 0) & (n < confirm) & (nb >= k), bool)
 
+    def _pool_confirmed(
+        self,
+        tau: float,
+        confirm: int,
+        sweeps: int,
+        radius: int,
+        min_range: float = 0.0,
+        height_tol: float = 0.0,
+        uncontradicted: bool = False,
+    ) -> NDArray[np.bool_]:
+        """Cells (window shape) below the floor, not yet confirmed, whose neighbourhood pools >= ``sweeps`` sweeps.
+
+        The neighbourhood is the (2 ``radius`` + 1)^2 cells around the cell whose low filter mean lies
+        below ``-tau`` (m); the count is of the distinct sweeps that gave any of them a below-floor
+        reading (:meth:`SweepMask.pooled`). At range an edge's cells are read by a few pixels each sweep,
+        a different few each time: each cell may be reached by one sweep only while its stretch of the
+        edge was confirmed by several. A wrong pixel that repeats sweep after sweep in the same cell is
+        counted by the cell's own ``n`` as before (``confirm_count``); one sweep's misread, however many
+        cells it spans, counts once. With ``min_range`` > 0 only cells whose below-floor readings all came
+        from at least that far from the camera (:attr:`SweepMask.near`) are lifted: near the camera the
+        sweep reads a surface densely, and a cell reached by one sweep there is not a sparsely read edge.
+        With ``height_tol`` > 0 only neighbours whose mean lies within it of the cell's count (one lower
+        level); with ``uncontradicted`` only cells none of whose frames' measurements was gated out
+        (``seen == n``) are lifted.
+        """
+        mu = self.low.mu
+        n = self.low.n
+        with np.errstate(invalid="ignore"):
+            below = np.nan_to_num(mu, nan=0.0) < -tau
+        if self.below_sweeps.window is None or self.below_sweeps.bits.shape != below.shape:
+            return np.zeros(below.shape, bool)
+        count = self.below_sweeps.pooled(below, radius, mu, height_tol)
+        lift = below & (n > 0) & (n < confirm) & (count >= sweeps)
+        if uncontradicted:
+            lift &= self.low.seen == n
+        if min_range > 0:
+            lift &= self.below_sweeps.near >= min_range
+        return np.asarray(lift, bool)
+
     def _llr(self, window: GridWindow, cells: NDArray[np.intp]) -> CueObservation:
         """Posterior LLR of the cells whose filters changed, sent as changes (module docstring).
 
@@ -1714,8 +1799,27 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         lifted = None
         if ev.confirm_neighbours > 0:
             lifted = self._neighbour_confirmed(ev.floor_tolerance, ev.confirm_count, ev.confirm_neighbours)
+        pooled = None
+        if ev.confirm_pool_sweeps > 0:
+            pooled = self._pool_confirmed(
+                ev.floor_tolerance,
+                ev.confirm_count,
+                ev.confirm_pool_sweeps,
+                ev.confirm_pool_radius,
+                ev.confirm_pool_min_range,
+                ev.confirm_pool_height_tol,
+                ev.confirm_pool_uncontradicted,
+            )
+            if ev.confirm_pool_n <= 0 or ev.confirm_pool_n >= ev.confirm_count:
+                lifted = pooled if lifted is None else lifted | pooled
+                pooled = None
+            elif lifted is not None:
+                # lifted by confirmed neighbours: confirm_count; by the pool alone: confirm_pool_n
+                pooled &= ~lifted
+        if lifted is not None or pooled is not None:
             # the cells a newly confirmed neighbour lifts change their LLR without readings of their own
-            cells = union_cells(lifted.size, cells, np.flatnonzero(lifted))
+            extra = [np.flatnonzero(m) for m in (lifted, pooled) if m is not None]
+            cells = union_cells(self.low.mu.size, cells, *extra)
         n_low = self.low.n.reshape(-1)[cells]
         n_band = self.band.n.reshape(-1)[cells]
         # drop-off: llr = clip(logit P(support < -tau)) * min(1, n / confirm_count)  ('tail'), or the
@@ -1730,8 +1834,12 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             return np.asarray(np.log(p) - np.log1p(-p), np.float64)
 
         if lifted is not None:
-            # n_eff = confirm_count where at least confirm_neighbours neighbours are confirmed below
+            # n_eff = confirm_count where at least confirm_neighbours neighbours are confirmed below, or the
+            # neighbourhood pools confirm_pool_sweeps sweeps
             n_low = np.where(lifted.reshape(-1)[cells], np.maximum(n_low, ev.confirm_count), n_low)
+        if pooled is not None:
+            # n_eff = confirm_pool_n where only the pool lifts (a confident reading still reaches drop_llr_max x that)
+            n_low = np.where(pooled.reshape(-1)[cells], np.maximum(n_low, ev.confirm_pool_n), n_low)
         conf_low = np.minimum(1.0, n_low / ev.confirm_count)
         drop = np.clip(drop_llr(self.low), ev.drop_llr_min, ev.drop_llr_max) * conf_low
         if ev.hazard_mode_share > 0 and self.deep.window is not None:
@@ -1770,6 +1878,89 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             llr={HazardClass.DROPOFF: d_delta, HazardClass.OVERHANG: o_delta},
             observed={HazardClass.DROPOFF: d_obs, HazardClass.OVERHANG: o_obs},
         )
+
+
+class SweepMask:
+    """Per cell of the rolling window: which of the last 32 sweeps gave it a below-floor reading (bit k % 32),
+    and the least horizontal range (m) from the camera at which one did (``near``, inf: none or not recorded).
+
+    ``confirm_pool_sweeps`` counts the distinct sweeps whose below-floor readings fell in a cell's
+    neighbourhood: one sweep's error marks every cell it reaches with the same bit, so a one-off
+    misread counts once however many cells it spans, while an edge that is read sparsely at range
+    (a different few cells each sweep) gathers a bit per sweep. Sweeps 32 apart share a bit (they
+    then count once: the count can only be low). Moves with the window by whole cells.
+    """
+
+    def __init__(self) -> None:
+        self.window: GridWindow | None = None
+        self.bits: NDArray[np.uint32] = np.zeros((0, 0), np.uint32)
+        self.near: F32 = np.zeros((0, 0), np.float32)
+        self.count = 0
+
+    def reset(self) -> None:
+        self.window = None
+        self.bits = np.zeros((0, 0), np.uint32)
+        self.near = np.zeros((0, 0), np.float32)
+        self.count = 0
+
+    def align(self, window: GridWindow) -> None:
+        w = self.window
+        if w is None or w.shape != window.shape or w.resolution != window.resolution:
+            self.bits = np.zeros(window.shape, np.uint32)
+            self.near = np.full(window.shape, np.inf, np.float32)
+        elif (w.origin_i, w.origin_j) != (window.origin_i, window.origin_j):
+            di, dj = window.origin_i - w.origin_i, window.origin_j - w.origin_j
+            self.bits = np.asarray(shift_window_array(self.bits, di, dj, np.uint32(0)), np.uint32)
+            self.near = np.asarray(shift_window_array(self.near, di, dj, np.float32(np.inf)), np.float32)
+        self.window = window
+
+    def mark(self, window: GridWindow, flat: NDArray[np.intp], odom_xy_cam: FloatArray | None = None) -> None:
+        """Count one sweep and set its bit (sweep index mod 32) on the flat cells ``flat`` (shape (N,)).
+
+        With the camera's odom position ``odom_xy_cam`` (2,) (m), ``near`` keeps per cell the least
+        horizontal distance from it to the cell's centre ``((origin_i + col + 1/2) res, (origin_j + row + 1/2) res)``.
+        """
+        self.align(window)
+        bit = np.uint32(1 << (self.count % 32))
+        self.bits.reshape(-1)[flat] |= bit
+        self.count += 1
+        if odom_xy_cam is None or flat.size == 0:
+            return
+        cells = np.unique(flat)
+        # cell centre in odom: x = (origin_i + col + 0.5) res, y = (origin_j + row + 0.5) res
+        x = (window.origin_i + cells % window.cols + 0.5) * window.resolution
+        y = (window.origin_j + cells // window.cols + 0.5) * window.resolution
+        d = np.hypot(x - float(odom_xy_cam[0]), y - float(odom_xy_cam[1])).astype(np.float32)
+        near = self.near.reshape(-1)
+        near[cells] = np.minimum(near[cells], d)
+
+    def pooled(
+        self, members: NDArray[np.bool_], radius: int, mu: F32 | None = None, tol: float = 0.0
+    ) -> NDArray[np.int64]:
+        """Distinct sweeps (window shape) in the (2 radius + 1)^2 neighbourhood's ``members`` cells, self included.
+
+        ``count[r, c] = popcount(OR of bits[r', c'] over |r' - r|, |c' - c| <= radius with members[r', c'])``;
+        with ``mu`` (window shape, m) and ``tol`` > 0 only neighbours with ``|mu[r', c'] - mu[r, c]| <= tol``.
+        """
+        b = np.where(members, self.bits, np.uint32(0))
+        rows, cols = b.shape
+        pad = np.zeros((rows + 2 * radius, cols + 2 * radius), np.uint32)
+        pad[radius : radius + rows, radius : radius + cols] = b
+        by_height = mu is not None and tol > 0
+        if by_height:
+            m = np.nan_to_num(np.asarray(mu, np.float32), nan=np.inf)
+            pad_mu = np.full(pad.shape, np.inf, np.float32)
+            pad_mu[radius : radius + rows, radius : radius + cols] = m
+        acc = np.zeros_like(b)
+        for dr in range(2 * radius + 1):
+            for dc in range(2 * radius + 1):
+                nb = pad[dr : dr + rows, dc : dc + cols]
+                if by_height:
+                    with np.errstate(invalid="ignore"):
+                        near = np.abs(pad_mu[dr : dr + rows, dc : dc + cols] - m) <= tol
+                    nb = np.where(near, nb, np.uint32(0))
+                acc |= nb
+        return np.asarray(np.bitwise_count(acc), np.int64)
 
 
 class SpareMemory:

@@ -681,6 +681,47 @@ def test_confirm_neighbours_lifts_a_single_sweep_cell_next_to_a_confirmed_edge()
         assert sent[lone] < lethal, (k, sent[lone])
 
 
+def test_confirm_pool_sweeps_lifts_an_edge_read_sparsely_but_not_one_sweeps_blob() -> None:
+    """``confirm_pool_sweeps``: an edge whose cells are each reached by one sweep, a different one for each
+    neighbour, is lethal once its neighbourhood pools three sweeps; one sweep's misread over a whole blob of
+    cells, and a lone cell, stay below lethal; off, nothing is lifted; ``confirm_pool_min_range`` lifts
+    only cells read from at least that far."""
+    lethal = float(np.log(0.8 / 0.2))
+    rng = np.random.default_rng(11)
+    cols = WINDOW.cols
+    edge = np.array([2000, 2001, 2002, 2003, 2004])  # one cell per sweep, side by side
+    blob = np.array([5000 + dr * cols + dc for dr in range(3) for dc in range(3)])  # all in one sweep
+    lone = 8000
+    # the edge's cells lie 4.5-4.6 m from a camera at the odom origin (cell 2000: x 3.025, y -3.375 m)
+    cam = np.zeros(2)
+    cases = ((0, 1, 0.0, False), (3, 1, 0.0, True), (6, 1, 0.0, False), (5, 2, 0.0, True), (3, 1, 4.0, True))
+    for sweeps, radius, min_range, expect in (*cases, (3, 1, 5.0, False)):
+        ev = MultiBaselineEvidenceConfig(
+            confirm_pool_sweeps=sweeps, confirm_pool_radius=radius, confirm_pool_min_range=min_range
+        )
+        cue = MultiBaselineSweepCue(MultiBaselineSweepConfig(evidence=ev), SETUP)
+        for i, cell in enumerate(edge):
+            flat = np.concatenate([[cell], blob, [lone]]) if i == 0 else np.array([cell])
+            # a floor reading elsewhere each sweep: the sweep count moves on regardless
+            flat = np.concatenate([flat, [9000]])
+            z = np.concatenate([rng.normal(-0.25, 0.01, flat.size - 1), [0.0]])
+            cue.update_low(WINDOW, flat, z, np.full(flat.size, 0.02**2), odom_xy_cam=cam)
+        near = cue.below_sweeps.near.reshape(-1)
+        if sweeps > 0:
+            assert near[edge].min() > 4.4 and near[edge].max() < 4.7 and np.isinf(near[9000]), near[edge]
+        cue.band.align(WINDOW)
+        cue._llr(WINDOW, np.concatenate([edge, blob, [lone, 9000]]))
+        sent = cue.ledger[HazardClass.DROPOFF].sent.reshape(-1)
+        assert (cue.low.n.reshape(-1)[edge] == 1).all()
+        # radius 1: the middle three pool three sweeps each (the ends two); radius 2: the middle one pools five
+        mid = edge[1:4] if radius == 1 else edge[2:3]
+        assert (sent[mid] >= lethal).all() == expect, (sweeps, radius, sent[edge])
+        assert (sent[blob] < lethal).all() and sent[lone] < lethal, (sweeps, sent[blob], sent[lone])
+        assert sent[9000] <= 0.0
+    with pytest.raises(ValueError, match="confirm_pool_radius"):
+        MultiBaselineEvidenceConfig(confirm_pool_radius=0)
+
+
 def test_camera_planes_fill_the_band_evenly_in_inverse_distance() -> None:
     heights = MultiBaselineSweepConfig().heights
     # off: the configured heights below the camera's clearance, unchanged
