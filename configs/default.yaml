@@ -77,11 +77,17 @@ cues:                        # every monocular cue but box_model on (docs/CUES.m
   # third of the columns, and a 5-row guard kept the bottom rows' floor readings in the cells right past the edge.
   # Train 39 drop R / P 0.699 / 0.974 -> 0.715 / 0.972, drop-off false alarms 0.15 % both (curbs 0.414 -> 0.441);
   # standard R 0.95 both, false alarms 0.06 -> 0.09 % (cafe_1 0.008 -> 0.068 %), ledges P 0.96 -> 0.95.
+  # Edge evidence pooled across cells, since session 8 (evidence.confirm_pool_*, code default off; BENCHMARKS.md
+  # "Drop-off recall at range, session 8"; chosen on train 39, train_fps and standard as the second checks): a
+  # single-sweep below-floor cell read only from >= 3 m, never contradicted, whose 3 x 3 neighbours of the same
+  # height (0.05 m) got below-floor readings from >= 4 distinct sweeps counts as 2 updates of 3 (a confident reading
+  # only reaches lethal). Train 39 drop R / P 0.7192 / 0.96975 -> 0.7219 / 0.96972, false alarms 0.146 % both (same
+  # cells); train_fps unchanged (0.64 / 0.65 / 0.65); standard R 0.9475 -> 0.9477, false alarms 0.09 % both.
   - cue: multibaseline_sweep  # keyframes by baseline, multi-baseline plane sweep, per-cell height filters: carries
     weight: {dropoff: 1.0, overhang: 1.0}  # the drop-off layer (chosen on train + standard, BENCHMARKS.md; planes to
     # -1.3 m and dim-texture thresholds are the cue's code defaults since session 3 round 2, chosen on train;
     # session 4: the fattened-floor fill over featureless lower levels and edge_fill 1.2 m, chosen on train)
-    params: {min_epipolar_gradient: 0.25, texture_reference_grey: 64.0, evidence: {hazard_mode_share: 0.5, lip_guard_rows: 7, band_footprint_sigma: 0.2, surfaces: {band_blob_cell: 0.1, min_band_width: 0.6, floor_below_share: 0.3, floor_below_gap: 0.6, floor_below_occluded: true}}}  # drop-off texture, overhang tests (above)
+    params: {min_epipolar_gradient: 0.25, texture_reference_grey: 64.0, evidence: {confirm_pool_sweeps: 4, confirm_pool_min_range: 3.0, confirm_pool_height_tol: 0.05, confirm_pool_uncontradicted: true, confirm_pool_n: 2, hazard_mode_share: 0.5, lip_guard_rows: 7, band_footprint_sigma: 0.2, surfaces: {band_blob_cell: 0.1, min_band_width: 0.6, floor_below_share: 0.3, floor_below_gap: 0.6, floor_below_occluded: true}}}  # drop-off texture, overhang tests (above)
   - cue: plane_sweep        # the single-pair dense sweep it replaced (train: worse on every drop-off figure)
     enabled: false
     weight: {dropoff: 1.0, overhang: 0.0}

@@ -1779,15 +1779,19 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         n = self.low.n
         with np.errstate(invalid="ignore"):
             below = np.nan_to_num(mu, nan=0.0) < -tau
+        lift = np.zeros(below.shape, bool)
         if self.below_sweeps.window is None or self.below_sweeps.bits.shape != below.shape:
-            return np.zeros(below.shape, bool)
-        count = self.below_sweeps.pooled(below, radius, mu, height_tol)
-        lift = below & (n > 0) & (n < confirm) & (count >= sweeps)
+            return lift
+        cand = below & (n > 0) & (n < confirm)
         if uncontradicted:
-            lift &= self.low.seen == n
+            cand &= self.low.seen == n
         if min_range > 0:
-            lift &= self.below_sweeps.near >= min_range
-        return np.asarray(lift, bool)
+            cand &= self.below_sweeps.near >= min_range
+        at = np.flatnonzero(cand)
+        if at.size:
+            count = self.below_sweeps.pooled_at(at, below, radius, mu, height_tol)
+            lift.reshape(-1)[at[count >= sweeps]] = True
+        return lift
 
     def _llr(self, window: GridWindow, cells: NDArray[np.intp]) -> CueObservation:
         """Posterior LLR of the cells whose filters changed, sent as changes (module docstring).
@@ -1922,11 +1926,16 @@ class SweepMask:
         """
         self.align(window)
         bit = np.uint32(1 << (self.count % 32))
-        self.bits.reshape(-1)[flat] |= bit
         self.count += 1
-        if odom_xy_cam is None or flat.size == 0:
+        if flat.size == 0:
             return
-        cells = np.unique(flat)
+        # the distinct cells (a mask over the window: cheaper than sorting the many readings of a sweep)
+        hit = np.zeros(self.bits.size, bool)
+        hit[flat] = True
+        cells = np.flatnonzero(hit)
+        self.bits.reshape(-1)[cells] |= bit
+        if odom_xy_cam is None:
+            return
         # cell centre in odom: x = (origin_i + col + 0.5) res, y = (origin_j + row + 0.5) res
         x = (window.origin_i + cells % window.cols + 0.5) * window.resolution
         y = (window.origin_j + cells // window.cols + 0.5) * window.resolution
@@ -1934,32 +1943,39 @@ class SweepMask:
         near = self.near.reshape(-1)
         near[cells] = np.minimum(near[cells], d)
 
-    def pooled(
-        self, members: NDArray[np.bool_], radius: int, mu: F32 | None = None, tol: float = 0.0
+    def pooled_at(
+        self,
+        flat: NDArray[np.intp],
+        members: NDArray[np.bool_],
+        radius: int,
+        mu: F32 | None = None,
+        tol: float = 0.0,
     ) -> NDArray[np.int64]:
-        """Distinct sweeps (window shape) in the (2 radius + 1)^2 neighbourhood's ``members`` cells, self included.
+        """Distinct sweeps in the (2 radius + 1)^2 neighbourhoods of the flat cells ``flat`` (N,), self included.
 
-        ``count[r, c] = popcount(OR of bits[r', c'] over |r' - r|, |c' - c| <= radius with members[r', c'])``;
-        with ``mu`` (window shape, m) and ``tol`` > 0 only neighbours with ``|mu[r', c'] - mu[r, c]| <= tol``.
+        ``count = popcount(OR of bits[r', c'] over |r' - r|, |c' - c| <= radius inside the window with
+        members[r', c'])`` for each cell (r, c) of ``flat``; with ``mu`` (window shape, m) and ``tol`` > 0
+        only neighbours with ``|mu[r', c'] - mu[r, c]| <= tol``. Evaluated at the given cells only.
         """
-        b = np.where(members, self.bits, np.uint32(0))
-        rows, cols = b.shape
-        pad = np.zeros((rows + 2 * radius, cols + 2 * radius), np.uint32)
-        pad[radius : radius + rows, radius : radius + cols] = b
+        rows, cols = self.bits.shape
+        r = flat // cols
+        c = flat % cols
+        bits = self.bits.reshape(-1)
+        mem = members.reshape(-1)
         by_height = mu is not None and tol > 0
-        if by_height:
-            m = np.nan_to_num(np.asarray(mu, np.float32), nan=np.inf)
-            pad_mu = np.full(pad.shape, np.inf, np.float32)
-            pad_mu[radius : radius + rows, radius : radius + cols] = m
-        acc = np.zeros_like(b)
-        for dr in range(2 * radius + 1):
-            for dc in range(2 * radius + 1):
-                nb = pad[dr : dr + rows, dc : dc + cols]
-                if by_height:
+        m = np.asarray(mu, np.float32).reshape(-1) if mu is not None else None
+        m0 = m[flat] if (by_height and m is not None) else None
+        acc = np.zeros(flat.shape, np.uint32)
+        for dr in range(-radius, radius + 1):
+            for dc in range(-radius, radius + 1):
+                rr, cc = r + dr, c + dc
+                inside = (rr >= 0) & (rr < rows) & (cc >= 0) & (cc < cols)
+                nb = np.where(inside, rr * cols + cc, 0)
+                ok = inside & mem[nb]
+                if m is not None and m0 is not None:
                     with np.errstate(invalid="ignore"):
-                        near = np.abs(pad_mu[dr : dr + rows, dc : dc + cols] - m) <= tol
-                    nb = np.where(near, nb, np.uint32(0))
-                acc |= nb
+                        ok &= np.abs(m[nb] - m0) <= tol
+                acc |= np.where(ok, bits[nb], np.uint32(0))
         return np.asarray(np.bitwise_count(acc), np.int64)
 
 

@@ -6,12 +6,14 @@
 # Session 7: texture_reference_grey 64 (the texture threshold scales with the light), as configs/default.yaml
 # (chosen on train; BENCHMARKS.md "Recall at range, 1280x720 and dim, session 7").
 # Session 7: lip_guard_rows 7, as configs/default.yaml (chosen on train 39; BENCHMARKS.md "Curb recall, session 7").
+# Session 8: evidence.confirm_pool_* (edge evidence pooled across cells at range), as configs/default.yaml (chosen on
+# train 39 with ground-truth poses; BENCHMARKS.md "Drop-off recall at range, session 8").
 version: 1
 odometry: {sources: [{kind: vo}]}
 cues:
   - cue: multibaseline_sweep
     weight: {dropoff: 1.0, overhang: 1.0}
-    params: {min_epipolar_gradient: 0.25, texture_reference_grey: 64.0, evidence: {hazard_mode_share: 0.5, lip_guard_rows: 7, band_footprint_sigma: 0.2, surfaces: {band_blob_cell: 0.1, min_band_width: 0.6, floor_below_share: 0.3, floor_below_gap: 0.6, floor_below_occluded: true}}}
+    params: {min_epipolar_gradient: 0.25, texture_reference_grey: 64.0, evidence: {confirm_pool_sweeps: 4, confirm_pool_min_range: 3.0, confirm_pool_height_tol: 0.05, confirm_pool_uncontradicted: true, confirm_pool_n: 2, hazard_mode_share: 0.5, lip_guard_rows: 7, band_footprint_sigma: 0.2, surfaces: {band_blob_cell: 0.1, min_band_width: 0.6, floor_below_share: 0.3, floor_below_gap: 0.6, floor_below_occluded: true}}}
   - {cue: plane_sweep, enabled: false, weight: {dropoff: 1.0, overhang: 0.0}}
   - {cue: epipolar_depth, enabled: false, weight: {dropoff: 0.0, overhang: 0.0}}
   - {cue: expected_flow, enabled: false, weight: {dropoff: 0.3, overhang: 0.0}}

@@ -14,6 +14,7 @@ from monohazard.cues.multibaseline_sweep import (
     MultiBaselineEvidenceConfig,
     MultiBaselineSweepConfig,
     MultiBaselineSweepCue,
+    SweepMask,
     SweepVolume,
     above_planes,
     camera_planes,
@@ -720,6 +721,33 @@ def test_confirm_pool_sweeps_lifts_an_edge_read_sparsely_but_not_one_sweeps_blob
         assert sent[9000] <= 0.0
     with pytest.raises(ValueError, match="confirm_pool_radius"):
         MultiBaselineEvidenceConfig(confirm_pool_radius=0)
+
+
+def test_sweep_mask_pools_distinct_sweeps_of_member_neighbours_like_a_brute_force_count() -> None:
+    """``SweepMask.pooled_at`` against a per-cell loop: members only, the window's border, the height tolerance."""
+    rng = np.random.default_rng(3)
+    win = GridWindow(resolution=0.05, rows=30, cols=40, origin_i=-20, origin_j=-15)
+    mask = SweepMask()
+    for _ in range(40):  # more sweeps than bits: sweeps 32 apart share one
+        mask.mark(win, rng.integers(0, win.rows * win.cols, 60), np.zeros(2))
+    mu = rng.normal(-0.2, 0.05, win.shape).astype(np.float32)
+    mu[rng.random(win.shape) < 0.2] = np.nan
+    members = rng.random(win.shape) < 0.6
+    flat = np.arange(win.rows * win.cols)
+    for radius, tol in ((1, 0.0), (2, 0.0), (1, 0.04)):
+        got = mask.pooled_at(flat, members, radius, mu, tol)
+        for f in rng.choice(flat, 150, replace=False):
+            r, c = divmod(int(f), win.cols)
+            acc = 0
+            for rr in range(max(r - radius, 0), min(r + radius + 1, win.rows)):
+                for cc in range(max(c - radius, 0), min(c + radius + 1, win.cols)):
+                    if members[rr, cc] and (tol <= 0 or abs(float(mu[rr, cc]) - float(mu[r, c])) <= tol):
+                        acc |= int(mask.bits[rr, cc])
+            assert got[f] == bin(acc).count("1"), (radius, tol, r, c)
+    # a cell's least reading range: the camera at the origin, cell (0, 0) centred at (-0.975, -0.725) m
+    mask.mark(win, np.array([0, 0]), np.zeros(2))
+    assert abs(float(mask.near[0, 0]) - np.hypot(0.975, 0.725)) < 1e-5
+    assert mask.count == 41 and int(mask.bits[0, 0]) & (1 << (40 % 32))
 
 
 def test_camera_planes_fill_the_band_evenly_in_inverse_distance() -> None:
