@@ -1764,7 +1764,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
 
         The neighbourhood is the (2 ``radius`` + 1)^2 cells around the cell whose low filter mean lies
         below ``-tau`` (m); the count is of the distinct sweeps that gave any of them a below-floor
-        reading (:meth:`SweepMask.pooled`). At range an edge's cells are read by a few pixels each sweep,
+        reading (:meth:`SweepMask.pooled_at`). At range an edge's cells are read by a few pixels each sweep,
         a different few each time: each cell may be reached by one sweep only while its stretch of the
         edge was confirmed by several. A wrong pixel that repeats sweep after sweep in the same cell is
         counted by the cell's own ``n`` as before (``confirm_count``); one sweep's misread, however many
