@@ -630,6 +630,8 @@ def decide_planes(
     heights: tuple[float, ...],
     configured_heights: tuple[float, ...],
     fill_from: float,
+    need: NDArray[np.bool_] | None = None,
+    decided: tuple[NDArray[np.intp], NDArray[np.uint16], NDArray[np.uint16]] | None = None,
 ) -> tuple[
     NDArray[np.intp],
     NDArray[np.uint16],
@@ -658,6 +660,14 @@ def decide_planes(
         The configured heights (``MultiBaselineSweepConfig.heights``, m).
     fill_from : float
         ``band_fill_from`` (m).
+    need : ndarray of bool, shape (N,), optional
+        The pixels whose decision can matter (the sweep passes the textured ones: no other pixel is
+        accepted). Only those not decided by the configured planes are decided by all planes; the
+        rest keep the configured planes' decision, so the filled planes' costs need to be valid only
+        there (:func:`multibaseline_sweep` evaluates them on the rows that hold such pixels). None:
+        every pixel.
+    decided : (kb, c1, c2) of :func:`best_and_rival` over the configured planes, optional
+        Given when the caller has it already (the same values are computed otherwise).
 
     Returns
     -------
@@ -667,25 +677,68 @@ def decide_planes(
         frame's median is taken of.
     """
     n_k = flat_vol.shape[0]
-    kb, c1_raw, c2_raw = best_and_rival(flat_vol)
-    k_lo, k_hi = kb - 1, kb + 1
-    interior = (kb > 0) & (kb < n_k - 1)
-    c1_med = c1_raw
     h = np.asarray(heights, np.float64)
-    configured = np.isin(h, np.asarray(configured_heights, np.float64))
-    if configured.all() or configured.sum() < 3:
-        return kb, c1_raw, c2_raw, k_lo, k_hi, interior, c1_med
-    k_cfg = np.flatnonzero(configured)
-    kb_o, c1o_raw, c2o_raw = best_and_rival(np.ascontiguousarray(flat_vol[k_cfg]))
-    low = h[k_cfg][kb_o] < fill_from
+    k_cfg = configured_planes(heights, configured_heights)
+    if k_cfg is None:
+        kb, c1_raw, c2_raw = best_and_rival(flat_vol)
+        return kb, c1_raw, c2_raw, kb - 1, kb + 1, (kb > 0) & (kb < n_k - 1), c1_raw
+    kb_o, c1o_raw, c2o_raw = best_and_rival(np.ascontiguousarray(flat_vol[k_cfg])) if decided is None else decided
     n_o = k_cfg.size
-    kb = np.where(low, k_cfg[kb_o], kb)
-    c1_raw = np.where(low, c1o_raw, c1_raw)
-    c2_raw = np.where(low, c2o_raw, c2_raw)
-    k_lo = np.where(low, k_cfg[np.maximum(kb_o - 1, 0)], k_lo)
-    k_hi = np.where(low, k_cfg[np.minimum(kb_o + 1, n_o - 1)], k_hi)
-    interior = np.where(low, (kb_o > 0) & (kb_o < n_o - 1), interior)
+    # the configured planes' decision everywhere (per configured best: lookup tables of its plane, neighbours,
+    # interior and band flag), then all planes' where the best configured plane is in the band
+    j = np.arange(n_o)
+    kb = np.take(k_cfg, kb_o)
+    c1_raw, c2_raw = c1o_raw.copy(), c2o_raw.copy()
+    k_lo = np.take(k_cfg[np.maximum(j - 1, 0)], kb_o)
+    k_hi = np.take(k_cfg[np.minimum(j + 1, n_o - 1)], kb_o)
+    interior = np.take((j > 0) & (j < n_o - 1), kb_o)
+    high = np.take(h[k_cfg] >= fill_from, kb_o)
+    px = np.flatnonzero(high if need is None else high & need)
+    if px.size:
+        kb_a, c1_a, c2_a = best_and_rival(np.take(flat_vol, px, axis=1))
+        kb[px], c1_raw[px], c2_raw[px] = kb_a, c1_a, c2_a
+        k_lo[px], k_hi[px] = kb_a - 1, kb_a + 1
+        interior[px] = (kb_a > 0) & (kb_a < n_k - 1)
     return kb, c1_raw, c2_raw, k_lo, k_hi, interior, c1o_raw
+
+
+def configured_planes(heights: tuple[float, ...], configured_heights: tuple[float, ...]) -> NDArray[np.intp] | None:
+    """Indices into ``heights`` of the configured planes when band planes were filled in among them.
+
+    None when every plane is configured, or fewer than 3 are (then all planes are treated alike:
+    :func:`decide_planes` needs a configured best, rival and neighbours).
+    """
+    configured = np.isin(np.asarray(heights, np.float64), np.asarray(configured_heights, np.float64))
+    if configured.all() or configured.sum() < 3:
+        return None
+    return np.flatnonzero(configured)
+
+
+def row_runs(rows: NDArray[np.bool_], reach: int) -> list[tuple[int, int]]:
+    """Runs ``[a, b)`` from a marked row to a marked row, every marked row in one.
+
+    Consecutive marked rows at most ``2 reach + 1`` apart share a run: the sweep computes each
+    run with ``reach`` rows more on both sides, and two such extended runs would overlap.
+
+    Parameters
+    ----------
+    rows : ndarray of bool, shape (n,)
+    reach : int
+        Rows (>= 0).
+
+    Returns
+    -------
+    list of (int, int)
+        Increasing, disjoint runs within ``[0, n)``; empty when no row is marked.
+    """
+    marked = np.flatnonzero(rows)
+    if marked.size == 0:
+        return []
+    # a new run starts where more than 2 reach unmarked rows lie between two marked ones (the extensions do not touch)
+    starts = np.flatnonzero(np.diff(marked) > 2 * reach + 1) + 1
+    first = np.concatenate([[0], starts])
+    last = np.concatenate([starts - 1, [marked.size - 1]])
+    return [(int(marked[i]), int(marked[j]) + 1) for i, j in zip(first, last, strict=True)]
 
 
 def best_and_rival(
@@ -810,39 +863,75 @@ def multibaseline_sweep(
     box = np.empty((n_rows, w_img), np.uint16)
     # every plane's homography of every keyframe at once (work-region rows: @ shift)
     offsets = np.asarray(heights, np.float64) - c
-    homs = [plane_homographies(K, refcam_T_cam, n_cam, offsets) @ shift for _, refcam_T_cam in refs]
-    for k in range(n_k):
-        acc[:] = 0
-        for (img, _), H_ref in zip(refs, homs, strict=True):
+    homs_raw = [plane_homographies(K, refcam_T_cam, n_cam, offsets) for _, refcam_T_cam in refs]
+    homs = [H @ shift for H in homs_raw]
+
+    def plane_cost(k: int, a: int, b: int) -> None:
+        """``vol[k, a:b]``: plane k's box-summed truncated cost on the region's rows ``a <= v < b``
+        (the warps and filters on those rows alone; exact when no row within the filters' reach
+        of ``a`` or ``b`` is needed, or ``a`` / ``b`` is the region's edge)."""
+        m = b - a
+        hs = homs if a == 0 else [H @ np.array([[1.0, 0, 0], [0, 1.0, row0 + a], [0, 0, 1.0]]) for H in homs_raw]
+        acc_ab, d_ab, warped_ab, box_ab = acc[:m], d[:m], warped[:m], box[:m]
+        acc_ab[:] = 0
+        for (img, _), H_ref in zip(refs, hs, strict=True):
             cv2.warpPerspective(
                 img,
                 H_ref[k],
-                (w_img, n_rows),
-                dst=warped,
+                (w_img, m),
+                dst=warped_ab,
                 flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                 borderMode=cv2.BORDER_CONSTANT,
                 borderValue=0,
             )
             # truncated absolute difference, summed over keyframes (Okutomi & Kanade)
-            cv2.absdiff(cur_roi, warped, dst=d)
-            cv2.min(d, trunc, dst=d)
-            cv2.add(acc, d, dst=acc)
+            cv2.absdiff(cur_roi[a:b], warped_ab, dst=d_ab)
+            cv2.min(d_ab, trunc, dst=d_ab)
+            cv2.add(acc_ab, d_ab, dst=acc_ab)
         if shiftable is None:
-            cv2.boxFilter(acc, cv2.CV_16U, (cw, ch), dst=vol[k], normalize=False, borderType=cv2.BORDER_REFLECT)
-            continue
-        cv2.boxFilter(acc, cv2.CV_16U, (cw, ch), dst=box, normalize=False, borderType=cv2.BORDER_REFLECT)
+            cv2.boxFilter(acc_ab, cv2.CV_16U, (cw, ch), dst=vol[k, a:b], normalize=False, borderType=cv2.BORDER_REFLECT)
+            return
+        cv2.boxFilter(acc_ab, cv2.CV_16U, (cw, ch), dst=box_ab, normalize=False, borderType=cv2.BORDER_REFLECT)
         # shiftable windows: the best of the windows that contain the pixel (keeps a window from
         # straddling a depth edge, so foreground heights do not spread onto the background)
-        cv2.erode(box, shiftable, dst=vol[k])
+        cv2.erode(box_ab, shiftable, dst=vol[k, a:b])
+
     n_px = n_rows * w_img
     flat_vol = vol.reshape(n_k, n_px)
+    tex = grad_ok[row0:end].reshape(-1)
+    configured_h = config.heights if configured is None else configured
+    k_cfg = configured_planes(heights, configured_h)
+    decided = None
+    if k_cfg is None:
+        for k in range(n_k):
+            plane_cost(k, 0, n_rows)
+    else:
+        # filled band planes: the configured planes first; the filled ones only on the rows (with the
+        # filters' reach) holding a textured pixel whose best configured plane is in the band: no
+        # other pixel is decided by them (decide_planes)
+        for k in k_cfg:
+            plane_cost(int(k), 0, n_rows)
+        decided = best_and_rival(np.ascontiguousarray(flat_vol[k_cfg]))
+        h_cfg = np.asarray(heights, np.float64)[k_cfg]
+        band_px = (h_cfg[decided[0]] >= config.band_fill_from) & tex
+        k_fill = np.setdiff1d(np.arange(n_k), k_cfg)
+        vol[k_fill] = np.iinfo(np.uint16).max
+        reach = ch // 2 + (sh // 2 if shiftable is not None else 0)
+        band_rows: NDArray[np.bool_] = np.asarray(band_px.reshape(n_rows, w_img).any(axis=1), bool)
+        for a, b in row_runs(band_rows, reach):
+            # the rows a..b plus the reach on both sides, of which a..b are exact
+            a_ext, b_ext = max(0, a - reach), min(n_rows, b + reach)
+            for k in k_fill:
+                plane_cost(int(k), a_ext, b_ext)
+                # the reach rows outside a..b were filtered without their outer neighbours: not valid
+                vol[k, a_ext:a] = np.iinfo(np.uint16).max
+                vol[k, b:b_ext] = np.iinfo(np.uint16).max
     kb, c1_raw, c2_raw, k_lo, k_hi, interior, c1_med = decide_planes(
-        flat_vol, heights, config.heights if configured is None else configured, config.band_fill_from
+        flat_vol, heights, configured_h, config.band_fill_from, need=tex, decided=decided
     )
     top = np.iinfo(np.uint16).max
     c1 = c1_raw.astype(np.float64) * unit
     c2 = np.where(c2_raw == top, np.inf, c2_raw.astype(np.float64) * unit)
-    tex = grad_ok[row0:end].reshape(-1)
     thr = float(config.max_cost)
     if config.rel_cost > 0 and np.any(tex):
         # the frame's median best cost follows its noise level

@@ -8,6 +8,7 @@ import pytest
 from numpy.typing import NDArray
 from pydantic import ValidationError
 
+import monohazard.cues.multibaseline_sweep as mbs
 from monohazard.cues.base import CueSetup, FrameContext, HazardClass
 from monohazard.cues.multibaseline_sweep import (
     QUANT,
@@ -22,6 +23,7 @@ from monohazard.cues.multibaseline_sweep import (
     fattened_floor,
     multibaseline_sweep,
     normalize,
+    row_runs,
     work_camera,
     work_scale,
 )
@@ -752,6 +754,56 @@ def test_filled_band_planes_leave_the_floor_side_readings_as_they_were(
     r0, r1 = h0[on_top], h1[on_top]
     assert np.isfinite(r1).sum() >= np.isfinite(r0).sum()
     assert abs(float(np.nanmedian(r1)) - TABLE[4]) <= 0.02
+
+
+def test_filled_planes_evaluated_on_the_band_rows_alone_give_the_dense_sweep_bit_for_bit(
+    drive_images: tuple[dict[float, NDArray[np.uint8]], NDArray[np.float32]],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The filled planes' costs only on the rows holding a textured band pixel (with the filters' reach) change
+    no reading, best plane of a textured pixel or cost a band pixel's decision reads."""
+    imgs, _ = drive_images
+    cfg = MultiBaselineSweepConfig(band_q_step=1.0)
+    runs_seen: list[list[tuple[int, int]]] = []
+    real_runs = mbs.row_runs
+
+    def spy(rows: NDArray[np.bool_], reach: int) -> list[tuple[int, int]]:
+        out = real_runs(rows, reach)
+        runs_seen.append(out)
+        return out
+
+    monkeypatch.setattr(mbs, "row_runs", spy)
+    sparse, cue = _sweep_volume_at(imgs, 0.6, (0.15, 0.3, 0.5), cfg)
+    n_rows = sparse.height.shape[0]
+    covered = sum(b - a for a, b in runs_seen[0])
+    assert 0 < covered < n_rows  # the scene has rows without a band pixel (the floor near the camera)
+    # the dense reference: every row one run
+    monkeypatch.setattr(mbs, "row_runs", lambda rows, reach: [(0, rows.size)])
+    dense, _ = _sweep_volume_at(imgs, 0.6, (0.15, 0.3, 0.5), cfg)
+    assert np.array_equal(sparse.height, dense.height, equal_nan=True)
+    assert np.array_equal(sparse.sigma_h, dense.sigma_h, equal_nan=True)
+    tex = dense.textured
+    assert tex is not None
+    assert np.array_equal(sparse.best[tex], dense.best[tex])
+    for a, b in runs_seen[0]:
+        assert np.array_equal(sparse.cost[:, a:b], dense.cost[:, a:b])
+    # outside the runs the filled planes hold no cost (the largest value), the configured planes theirs
+    k_fill = [k for k, h in enumerate(cue.planes) if h not in cfg.heights]
+    outside = np.ones(n_rows, bool)
+    for a, b in runs_seen[0]:
+        outside[a:b] = False
+    assert k_fill and (sparse.cost[k_fill][:, outside] == np.iinfo(np.uint16).max).all()
+    k_cfg = [k for k, h in enumerate(cue.planes) if h in cfg.heights]
+    assert np.array_equal(sparse.cost[k_cfg], dense.cost[k_cfg])
+
+
+def test_row_runs_join_marked_rows_whose_filter_reaches_overlap() -> None:
+    rows = np.zeros(40, bool)
+    rows[[3, 4, 14, 15, 30]] = True
+    # reach 5: rows 4 and 14 have 9 unmarked rows between them (<= 2 x 5): one run; 15 and 30 have 14: two
+    assert row_runs(rows, 5) == [(3, 16), (30, 31)]
+    assert row_runs(rows, 0) == [(3, 5), (14, 16), (30, 31)]
+    assert row_runs(np.zeros(5, bool), 3) == []
 
 
 def test_filled_planes_are_no_rivals_for_a_floor_pixel() -> None:
