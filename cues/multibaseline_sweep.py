@@ -159,6 +159,14 @@ class MultiBaselineEvidenceConfig(BaseModel):
         description="below-floor readings whose ray meets a reading this high first are dropped"
         " (cues/sweep_faces.py; 0: off)",
     )
+    band_face_clearance: float = Field(
+        default=0.15,
+        ge=0,
+        le=1,
+        description="readings on a filled band plane (band_q_step) within this of the camera's height (m) are"
+        " no solid faces for the face test (0: off, every reading may be one): spurious matches just under a low"
+        " camera (read at 0.8-0.9 m within 0.5 m under a 0.95 m camera) hid below-floor readings in train 1053",
+    )
     face_columns: int = Field(
         default=5, ge=0, le=20, description="half-width (work columns) of the bearing a solid reading covers"
     )
@@ -1055,6 +1063,11 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
                 f"(camera_clearance {config.camera_clearance}); need at least 4"
             )
         self._plane_heights = np.asarray(self.planes, np.float64)
+        # per plane: filled in by band_q_step within band_face_clearance of the camera, whose readings are no
+        # solid faces for the face test (None: no such plane)
+        filled = ~np.isin(self._plane_heights, np.asarray(config.heights, np.float64))
+        filled &= c - self._plane_heights < config.evidence.band_face_clearance
+        self._filled_plane: NDArray[np.bool_] | None = filled if filled.any() else None
         # lens distortion: the work image is undistorted onto the work pinhole (same K, no dist);
         # distortion acts on normalised coordinates, so the work-size K with the same coefficients
         # describes the downsized distorted image
@@ -1362,7 +1375,9 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         )
         if ev.face_min_height > 0:
             # below-floor readings whose ray meets a solid face first (cues/sweep_faces.py)
-            h_sup = self.without_faces(h_sup, raw, vol.sigma_h, vol.row0, footprints=fp_range)
+            # readings on the filled band planes nearest the camera (band_q_step, band_face_clearance) are no faces
+            solid_ok = None if self._filled_plane is None else ~self._filled_plane[vol.best]
+            h_sup = self.without_faces(h_sup, raw, vol.sigma_h, vol.row0, footprints=fp_range, solid_ok=solid_ok)
         if ev.floor_beyond_share > 0:
             # below-floor readings with the floor read along their underground stretch (cues/sweep_faces.py)
             h_sup = self.without_floor_beyond(h_sup, raw, vol.row0, footprints=fp_range)
@@ -1579,6 +1594,7 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         sigma_h: FloatArray,
         row0: int,
         footprints: FloatArray | None = None,
+        solid_ok: NDArray[np.bool_] | None = None,
     ) -> FloatArray:
         """Levelled heights (rows, w) without the below-floor readings behind a solid face (NaN there).
 
@@ -1594,6 +1610,9 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             The work region's first row of the work image.
         footprints : ndarray, shape (rows, w), optional
             ``footprint_range`` of ``height_base`` (m) when already computed.
+        solid_ok : ndarray of bool, shape (rows, w), optional
+            The readings that may be a solid face (default: all; the sweep passes those not read on a filled
+            band plane).
         """
         ev = self.cfg.evidence
         c = float(self.setup.base_T_cam[2, 3])
@@ -1606,6 +1625,8 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             # footprint range r = (c - z) / tan(depression)  =>  sigma_r = r sigma_h / |c - z|
             sig_r = rng * np.sqrt(sigma_h**2 + ev.height_noise**2) / np.abs(c - height_base)
             certain = sig_r <= ev.max_footprint_sigma
+        if solid_ok is not None:
+            certain &= solid_ok
         hidden = behind_faces(
             height,
             rng,
@@ -1635,6 +1656,9 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             The work region's first row of the work image.
         footprints : ndarray, shape (rows, w), optional
             ``footprint_range`` of ``height_base`` (m) when already computed.
+        solid_ok : ndarray of bool, shape (rows, w), optional
+            The readings that may be a solid face (default: all; the sweep passes those not read on a filled
+            band plane).
         """
         ev = self.cfg.evidence
         c = float(self.setup.base_T_cam[2, 3])

@@ -605,6 +605,29 @@ def test_face_veto_drops_the_below_floor_readings_behind_a_solid_reading() -> No
     # a face reading with an uncertain footprint (sigma_h 0.2 m) vetoes nothing
     sig[s, u] = 0.2
     assert np.isfinite(cue.without_faces(hb.copy(), hb, sig, cue.row0)[:, u]).all()
+    # nor one the sweep marks as no face (a reading on a filled band plane near the camera, band_face_clearance)
+    sig[s, u] = 0.01
+    solid_ok = np.ones(hb.shape, bool)
+    solid_ok[s, u] = False
+    assert np.isfinite(cue.without_faces(hb.copy(), hb, sig, cue.row0, solid_ok=solid_ok)[:, u]).all()
+
+
+def test_only_the_filled_band_planes_near_the_camera_are_no_faces() -> None:
+    """``band_face_clearance``: the filled planes within it of the camera's height, never a configured plane."""
+    cfg = MultiBaselineSweepConfig(band_q_step=1.0)
+    cue = MultiBaselineSweepCue(cfg, SETUP)
+    c = MOUNTING.height
+    marked = cue._filled_plane
+    assert marked is not None
+    planes = np.asarray(cue.planes)
+    configured = np.isin(planes, np.asarray(cfg.heights))
+    assert not marked[configured].any()
+    assert np.array_equal(marked[~configured], c - planes[~configured] < cfg.evidence.band_face_clearance)
+    assert marked.any() and not marked[~configured].all()  # some filled planes lie nearer, some farther
+    # without filled planes, or with the clearance 0, no plane is marked
+    assert MultiBaselineSweepCue(MultiBaselineSweepConfig(), SETUP)._filled_plane is None
+    off = MultiBaselineSweepConfig.model_validate({"band_q_step": 1.0, "evidence": {"band_face_clearance": 0.0}})
+    assert MultiBaselineSweepCue(off, SETUP)._filled_plane is None
 
 
 def test_face_veto_keeps_a_curb_before_a_wall() -> None:
