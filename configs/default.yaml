@@ -81,7 +81,10 @@ cues:                        # every monocular cue but box_model on (docs/CUES.m
     weight: {dropoff: 1.0, overhang: 1.0}  # the drop-off layer (chosen on train + standard, BENCHMARKS.md; planes to
     # -1.3 m and dim-texture thresholds are the cue's code defaults since session 3 round 2, chosen on train;
     # session 4: the fattened-floor fill over featureless lower levels and edge_fill 1.2 m, chosen on train)
-    params: {min_epipolar_gradient: 0.25, texture_reference_grey: 64.0, evidence: {hazard_mode_share: 0.5, lip_guard_rows: 7, band_footprint_sigma: 0.2, surfaces: {band_blob_cell: 0.1, min_band_width: 0.6, floor_below_share: 0.3, floor_below_gap: 0.6, floor_below_occluded: true}}}  # drop-off texture, overhang tests (above)
+    # session 8: band_q_step 1.0 + surfaces.near_camera_clearance 0.25 (band planes filled up to the camera; chosen on
+    # train, BENCHMARKS.md "Overhang band planes, session 8"): train overhang R / P 0.051 / 0.709 -> 0.077 / 0.770,
+    # train 39 drop R / P / FA 0.719 / 0.970 / 0.146 % -> 0.719 / 0.972 / 0.143 %; ~+0.8-1.1 ms/frame CPU on standard
+    params: {band_q_step: 1.0, min_epipolar_gradient: 0.25, texture_reference_grey: 64.0, evidence: {hazard_mode_share: 0.5, lip_guard_rows: 7, band_footprint_sigma: 0.2, surfaces: {band_blob_cell: 0.1, min_band_width: 0.6, floor_below_share: 0.3, floor_below_gap: 0.6, floor_below_occluded: true, near_camera_clearance: 0.25}}}  # drop-off texture, overhang tests (above)
   - cue: plane_sweep        # the single-pair dense sweep it replaced (train: worse on every drop-off figure)
     enabled: false
     weight: {dropoff: 1.0, overhang: 0.0}

@@ -6,12 +6,16 @@
 # Session 7: texture_reference_grey 64 (the texture threshold scales with the light), as configs/default.yaml
 # (chosen on train; BENCHMARKS.md "Recall at range, 1280x720 and dim, session 7").
 # Session 7: lip_guard_rows 7, as configs/default.yaml (chosen on train 39; BENCHMARKS.md "Curb recall, session 7").
+# Session 8: band_q_step 1.0 (band planes filled up to the camera, evaluated only on the rows holding a band pixel)
+# with surfaces.near_camera_clearance 0.25, as configs/default.yaml (chosen on train; BENCHMARKS.md
+# "Overhang band planes, session 8"): train overhang R / P 0.051 / 0.709 -> 0.077 / 0.770 (8 overhang scenes),
+# train 39 drop R / P / FA 0.719 / 0.970 / 0.146 % -> 0.719 / 0.972 / 0.143 %.
 version: 1
 odometry: {sources: [{kind: vo}]}
 cues:
   - cue: multibaseline_sweep
     weight: {dropoff: 1.0, overhang: 1.0}
-    params: {min_epipolar_gradient: 0.25, texture_reference_grey: 64.0, evidence: {hazard_mode_share: 0.5, lip_guard_rows: 7, band_footprint_sigma: 0.2, surfaces: {band_blob_cell: 0.1, min_band_width: 0.6, floor_below_share: 0.3, floor_below_gap: 0.6, floor_below_occluded: true}}}
+    params: {band_q_step: 1.0, min_epipolar_gradient: 0.25, texture_reference_grey: 64.0, evidence: {hazard_mode_share: 0.5, lip_guard_rows: 7, band_footprint_sigma: 0.2, surfaces: {band_blob_cell: 0.1, min_band_width: 0.6, floor_below_share: 0.3, floor_below_gap: 0.6, floor_below_occluded: true, near_camera_clearance: 0.25}}}
   - {cue: plane_sweep, enabled: false, weight: {dropoff: 1.0, overhang: 0.0}}
   - {cue: epipolar_depth, enabled: false, weight: {dropoff: 0.0, overhang: 0.0}}
   - {cue: expected_flow, enabled: false, weight: {dropoff: 0.3, overhang: 0.0}}
