@@ -6,7 +6,11 @@ tests, before the edge fill) is classed by the rendered depth at its pixel: true
 ramp or skirting (1-10 cm), face (0.1-0.8 m: box fronts, walls, furniture), high (>= 0.8 m) or
 truly below the floor. Its missing-floor ray (floor crossing to footprint, at most 0.6 m, as the
 cue samples it) is put into world cells of 5 cm; at the end every lethal drop-off cell inside the
-room is given the class that sent it most ray samples. Run (from the repository root)::
+room is given the class that sent it most ray samples. It also prints, for the below-floor readings,
+how far (work rows up the column, work columns along the row) the nearest face or high pixel lies
+(a reading next to one is a matching window straddling an occlusion edge; one far from any is the
+floor itself read low), their read heights, floor-crossing ranges and work rows. Run (from the
+repository root)::
 
     PYTHONPATH=. python3 tests/cues/diag_face_readings.py --seed 1019
 """
@@ -72,6 +76,9 @@ def main() -> None:
     mbs.multibaseline_sweep = sweep  # type: ignore[assignment]
     mbs.MultiBaselineSweepCue.fill_and_guard = fill_and_guard  # type: ignore[method-assign]
     readings: dict[str, int] = defaultdict(int)
+    # per below-floor reading: rows up to the nearest face / high pixel in its column, columns to one in its
+    # row (999: none), read height (m), floor-crossing range (m), work row
+    context: list[tuple[float, float, float, float, float]] = []
     cells: dict[tuple[int, int], dict[str, int]] = defaultdict(lambda: defaultdict(int))
     state: dict[str, Any] = {}
 
@@ -100,8 +107,14 @@ def main() -> None:
             s_fp = (raw - t[2]) / D[..., 2]
             below = np.isfinite(h) & (h < -cue.cfg.evidence.floor_tolerance)
         Dh = np.hypot(D[..., 0], D[..., 1])
+        solid = (labels == "face") | (labels == "high")
         for v, u in zip(*np.nonzero(below), strict=True):
             readings[str(labels[v, u])] += 1
+            up = np.flatnonzero(solid[: v + 1, u])
+            left, right = np.flatnonzero(solid[v, : u + 1]), np.flatnonzero(solid[v, u:])
+            gap_u = min(u - int(left[-1]) if left.size else 999, int(right[0]) if right.size else 999)
+            gap_v = v - int(up[-1]) if up.size else 999
+            context.append((gap_v, gap_u, float(h[v, u]), float(s0[v, u] * Dh[v, u]), float(v + row0)))
             seg = min((s_fp[v, u] - s0[v, u]) * Dh[v, u], 0.6)
             if not np.isfinite(seg) or seg < 0 or s0[v, u] <= 0:
                 continue
@@ -123,6 +136,16 @@ def main() -> None:
         c = cells.get((int(np.floor(x / 0.05)), int(np.floor(y / 0.05))))
         dominant[max(c, key=lambda k: c[k]) if c else "no ray"] += 1
     print(f"{scene.name}: below-floor readings by what they look at: {dict(readings)}")
+    if context:
+        E = np.asarray(context)
+        edges = [0, 3, 6, 10, 20, 40, 1000]
+        print(f"  rows up to the nearest face/high pixel (bins {edges}):", np.histogram(E[:, 0], edges)[0].tolist())
+        print("  columns to the nearest face/high pixel (same bins):", np.histogram(E[:, 1], edges)[0].tolist())
+        q = [10, 50, 90]
+        print(
+            f"  read height q10/50/90 {np.percentile(E[:, 2], q).round(3).tolist()} m, floor-crossing range"
+            f" {np.percentile(E[:, 3], q).round(2).tolist()} m, work row {np.percentile(E[:, 4], q).tolist()}"
+        )
     print(f"  {int(lethal.sum())} lethal drop-off cells, {int(inside.sum())} inside the room")
     print(f"  main source of each cell inside the room: {dict(dominant)}")
 
