@@ -31,6 +31,7 @@ def test_swap_names() -> None:
     assert parse_swap("none") == frozenset()
     assert parse_swap("none@vouch") == frozenset()
     assert parse_swap("all@trust") == set(COMPONENTS)
+    assert parse_swap("none@trust3") == frozenset()
     assert parse_swap("pitch+z") == {"pitch", "z"}
     assert parse_swap("all") == set(COMPONENTS)
     assert parse_swap("all-x-y@vouch") == {"z", "yaw", "pitch", "roll"}

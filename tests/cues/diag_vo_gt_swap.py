@@ -13,7 +13,8 @@ the default VO), ``yaw``, ``pitch``, ``roll`` (``odom_T_base = T(x, y, z) R_z(ya
 (``all@vouch``, ``none@vouch``) also marks every estimate the VO refused (``valid=False``: the motion prior's
 prediction) as vouched, so the sweep uses those frames too (with the VO's covariance of the refused frame, whose pitch
 sigma is ``pitch_max``); ``@trust`` does the same and gives those frames the ground-truth source's covariance
-(``ExternalPosesConfig``'s 2 mm / 0.5 mrad), so ``all@trust`` is the ground-truth run in the VO's odom frame.
+(``ExternalPosesConfig``'s 2 mm / 0.5 mrad), so ``all@trust`` is the ground-truth run in the VO's odom frame;
+``@trust<N>`` (``none@trust3``) trusts only the first N refused frames of each run of refusals.
 
 The VO's odom frame is the floor-aligned frame under the base at its first estimate (``odom_T_base = planar
 [R_y(p) | (0, 0, l)]``, the pitch absolute on the floor); the ground truth is put in the same convention:
@@ -50,7 +51,7 @@ COMPONENTS = ("x", "y", "z", "yaw", "pitch", "roll")
 
 def parse_swap(swap: str) -> frozenset[str]:
     """The components a swap name takes from the ground truth (see the module docstring; ``@vouch`` aside)."""
-    swap = swap.removesuffix("@vouch").removesuffix("@trust")
+    swap = swap.partition("@")[0]
     if swap == "none":
         return frozenset()
     if swap.startswith("all"):
@@ -102,6 +103,7 @@ def install(swap: frozenset[str], vouch: str = "") -> None:
         self._swap_world_T_odom = None
         self._swap_poses = {}
         self._swap_last = None
+        self._swap_refused_run = 0
 
     def update(self: Any, frame: Any) -> Any:
         est = orig(self, frame)
@@ -127,8 +129,10 @@ def install(swap: frozenset[str], vouch: str = "") -> None:
         if len(self._swap_poses) > 400:
             for k in sorted(self._swap_poses)[:100]:
                 del self._swap_poses[k]
-        if vouch and not est.valid:
-            cov = np.diag([0.002**2] * 3 + [0.0005**2] * 3) if vouch == "trust" else est.covariance
+        self._swap_refused_run = 0 if est.valid else getattr(self, "_swap_refused_run", 0) + 1
+        limit = int(vouch[5:]) if vouch.startswith("trust") and vouch[5:] else None
+        if vouch and not est.valid and (limit is None or self._swap_refused_run <= limit):
+            cov = np.diag([0.002**2] * 3 + [0.0005**2] * 3) if vouch.startswith("trust") else est.covariance
             return replace(est, odom_T_base=odom_T_base, prev_T_curr=prev_T_curr, valid=True, reason="", covariance=cov)
         return replace(est, odom_T_base=odom_T_base, prev_T_curr=prev_T_curr)
 
