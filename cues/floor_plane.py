@@ -16,7 +16,21 @@ constant ``tau``), in odom::
     d <- (1 - alpha) d + alpha n . p_base                 p_base = odom_t_base
 
 and the floor is ``{X_odom : n . X_odom = d}``. A per-frame height is the signed distance of a
-point to it. Vision plays no part: the plane cannot follow a sweep's own errors (a fit to the
+point to it.
+
+Started on the first pose alone, that pose keeps the weight ``exp(-t / tau)`` of the whole
+past it stands for: its own pitch (the wobble's std is 0.2-0.7 deg on train) tilts the plane
+for seconds, 1.4 cm/m at the start of train 1012, 0.5 cm/m 1.3 s later, which is where a drop
+is first seen at 2.5-3.5 m. With ``equal_start`` every pose weighs its own
+``w_i = exp(-(t - t_i) / tau)`` and the average is normalised by the weights' sum, which the
+recursion keeps (``W`` starts at 1)::
+
+    W <- exp(-dt / tau) W + 1,   alpha = 1 / W
+
+(the mean of the poses so far while ``t << tau``, the plain average's ``alpha`` once
+``W -> 1 / (1 - exp(-dt / tau))``; BENCHMARKS.md "Floor bias at range, session 8").
+
+Vision plays no part: the plane cannot follow a sweep's own errors (a fit to the
 sweep's floor readings was tried first and learnt their range-dependent bias, train split,
 BENCHMARKS.md).
 """
@@ -40,6 +54,10 @@ class FloorPlaneConfig(BaseModel):
     enabled: bool = Field(default=True, description="level heights by the averaged floor (False: base z is height)")
     tau: float = Field(default=1.5, gt=0, le=60, description="time constant of the attitude average (s)")
     max_gap: float = Field(default=1.0, gt=0, le=60, description="a longer pause between frames restarts it (s)")
+    equal_start: bool = Field(
+        default=False,
+        description="weigh the first pose as one sample (alpha = 1 / sum of weights), not as the whole past",
+    )
 
 
 class FloorPlane:
@@ -56,6 +74,7 @@ class FloorPlane:
         self.stamp: float | None = None
         self._last_T: FloatArray | None = None  # the last tracked base pose (repose)
         self._p_mean: FloatArray = np.zeros(3)  # the base positions' average, same alpha (repose)
+        self._w = 1.0  # sum of the poses' weights exp(-(t - t_i) / tau) (equal_start)
 
     def track(self, odom_T_base: FloatArray, stamp: float) -> None:
         """Fold one frame's base pose (4, 4) at ``stamp`` (s) into the average."""
@@ -67,9 +86,15 @@ class FloorPlane:
             self.n = z_base / np.linalg.norm(z_base)
             self.d = float(self.n @ p)
             self._p_mean = p.copy()
+            self._w = 1.0
         else:
             # alpha = 1 - exp(-dt / tau); n <- normalise((1 - alpha) n + alpha z_base); d <- (1 - alpha) d + alpha n . p
-            alpha = 1.0 - float(np.exp(-gap / self.config.tau))
+            decay = float(np.exp(-gap / self.config.tau))
+            alpha = 1.0 - decay
+            if self.config.equal_start:
+                # W <- exp(-dt / tau) W + 1;  alpha = 1 / W
+                self._w = decay * self._w + 1.0
+                alpha = 1.0 / self._w
             n = (1.0 - alpha) * self.n + alpha * z_base
             self.n = n / np.linalg.norm(n)
             self.d = (1.0 - alpha) * self.d + alpha * float(self.n @ p)

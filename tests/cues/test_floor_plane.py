@@ -63,6 +63,34 @@ def test_averaged_attitude_gives_heights_above_the_level_floor(fps: float) -> No
     assert worst_level < 0.02, worst_level
 
 
+def _slope_error(fp: FloorPlane, P: NDArray[np.float64], world_T_odom: NDArray[np.float64]) -> float:
+    """|height error| per metre ahead (m/m) of the plane's floor in the base frame against the world's level floor."""
+    m, _d = fp.in_base(P)
+    world_T_base = world_T_odom @ P
+    m_true = world_T_base[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+    return abs(float(m[0] - m_true[0]))
+
+
+def test_equal_start_takes_the_first_poses_pitch_out_of_the_plane_sooner() -> None:
+    """The plain average keeps the first pose's pitch at weight exp(-t / tau); equal_start weighs it as one pose.
+
+    Over 20 wobble phases (the first pose's pitch is +-1 deg), 1-3 s after the start (exp(-t / tau) 0.5-0.14).
+    """
+    err_plain, err_equal = [], []
+    for seed in range(20):
+        poses, stamps, world_T_odom = _wobbly_drive(15.0, 3.0, seed=seed)
+        plain, equal = FloorPlane(FloorPlaneConfig()), FloorPlane(FloorPlaneConfig(equal_start=True))
+        for P, t in zip(poses, stamps, strict=True):
+            plain.track(P, t)
+            equal.track(P, t)
+            if t >= 1.0:
+                err_plain.append(_slope_error(plain, P, world_T_odom))
+                err_equal.append(_slope_error(equal, P, world_T_odom))
+    assert np.mean(err_plain) > 0.0025  # the plain average: 0.3 cm per metre ahead on average, 1 cm at 3 m
+    assert np.mean(err_equal) < 0.5 * np.mean(err_plain), (np.mean(err_equal), np.mean(err_plain))
+    assert max(err_equal) < 0.6 * max(err_plain), (max(err_equal), max(err_plain))
+
+
 def test_reset_gap_and_disabled() -> None:
     fp = FloorPlane(FloorPlaneConfig(tau=1.0, max_gap=0.5))
     assert np.array_equal(fp.in_base(np.eye(4))[0], [0.0, 0.0, 1.0])
