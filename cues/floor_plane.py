@@ -25,7 +25,7 @@ is first seen at 2.5-3.5 m. With ``equal_start`` every pose weighs its own
 ``w_i = exp(-(t - t_i) / tau)`` and the average is normalised by the weights' sum, which the
 recursion keeps (``W`` starts at 1)::
 
-    W <- exp(-dt / tau) W + 1,   alpha = 1 / W
+    W <- exp(-dt / tau) W + 1,   alpha = 1 / W,   d = n . p_mean
 
 (the mean of the poses so far while ``t << tau``, the plain average's ``alpha`` once
 ``W -> 1 / (1 - exp(-dt / tau))``; BENCHMARKS.md "Floor bias at range, session 8").
@@ -100,6 +100,10 @@ class FloorPlane:
             self.d = (1.0 - alpha) * self.d + alpha * float(self.n @ p)
             # the averaged base position (repose's pivot): p_mean <- (1 - alpha) p_mean + alpha p
             self._p_mean = (1.0 - alpha) * self._p_mean + alpha * p
+            if self.config.equal_start:
+                # the plane through the averaged base position with the averaged normal: d = n . p_mean
+                # (the recursion above mixes the offsets of the early, fast-turning normals)
+                self.d = float(self.n @ self._p_mean)
         self.stamp = stamp
         self._last_T = P.copy()
 

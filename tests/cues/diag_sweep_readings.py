@@ -93,9 +93,17 @@ def true_work_points(
     raw = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
     if raw is None:
         raise SystemExit(f"{p}: not a readable depth image")
-    d = raw.astype(np.float32) / seq.depth_scale
-    d = cv2.resize(d, (wc.width, wc.height), interpolation=cv2.INTER_NEAREST)[row0:]
-    vs, us = np.mgrid[row0 : wc.height, 0 : wc.width].astype(np.float64)
+    d_src = raw.astype(np.float32) / seq.depth_scale
+    # each work pixel takes the source pixel its centre falls in, u_s = floor((u + 0.5) sx), and the ray of that
+    # source pixel's centre in work coordinates, u = (u_s + 0.5) / sx - 0.5 (the work camera is the scaled source
+    # camera, PinholeCamera.scaled). cv2.resize's INTER_NEAREST takes floor(u sx) and leaves the work pixel's own ray:
+    # half a source pixel off, which put the rendered floor 0.1-0.5 cm below z = 0 at 1-4 m (BENCHMARKS.md
+    # "Floor bias at range, session 8").
+    sy, sx = d_src.shape[0] / wc.height, d_src.shape[1] / wc.width
+    v_src = np.minimum(np.floor((np.arange(row0, wc.height) + 0.5) * sy).astype(np.intp), d_src.shape[0] - 1)
+    u_src = np.minimum(np.floor((np.arange(wc.width) + 0.5) * sx).astype(np.intp), d_src.shape[1] - 1)
+    d = d_src[np.ix_(v_src, u_src)]
+    vs, us = np.meshgrid((v_src + 0.5) / sy - 0.5, (u_src + 0.5) / sx - 0.5, indexing="ij")
     rays = np.stack([(us - wc.cx) / wc.fx, (vs - wc.cy) / wc.fy, np.ones_like(us)], -1)
     pts = rays * d[..., None]
     zt = np.where(d > 0, (pts @ world_T_cam[0][:3, :3].T)[..., 2] + world_T_cam[0][2, 3], np.nan)
