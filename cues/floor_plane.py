@@ -20,7 +20,7 @@ point to it.
 
 Started on the first pose alone, that pose keeps the weight ``exp(-t / tau)`` of the whole
 past it stands for: its own pitch (the wobble's std is 0.2-0.7 deg on train) tilts the plane
-for seconds, 1.4 cm/m at the start of train 1012, 0.5 cm/m 1.3 s later, which is where a drop
+for seconds, 1.4 cm/m at the start of train 1012, 0.8 cm/m 1.3 s later, which is where a drop
 is first seen at 2.5-3.5 m. With ``equal_start`` every pose weighs its own
 ``w_i = exp(-(t - t_i) / tau)`` and the average is normalised by the weights' sum, which the
 recursion keeps (``W`` starts at 1)::
