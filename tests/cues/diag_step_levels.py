@@ -26,26 +26,16 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-import monohazard.cues.multibaseline_sweep as mbs
 from monohazard.config import load_config
 from monohazard.fusion.runner import run_sequence
 from monohazard.io.sequence import Sequence
-from tests.cues.diag_sweep_readings import train_scene, true_work_points, work_mask_classes
+from tests.cues.diag_sweep_readings import captured_sweeps, train_scene, true_work_points, work_mask_classes
 
 
 def sweep_rows(seed: int, config: Path, out: Path, min_distance: float) -> list[NDArray[np.float64]]:
     """Per sweep, rows ``(base error, levelled error, range, is_lower)`` of the readings compared (m)."""
     scene = train_scene(seed)
     seq = Sequence(scene)
-    orig = mbs.multibaseline_sweep
-    captured: dict[str, Any] = {}
-
-    def wrapped(*args: Any, **kw: Any) -> mbs.SweepVolume:
-        vol = orig(*args, **kw)
-        captured["vol"], captured["camera"] = vol, args[3]
-        return vol
-
-    mbs.multibaseline_sweep = wrapped  # type: ignore[assignment]
     sweeps: list[NDArray[np.float64]] = []
 
     def on_frame(pipe: Any, res: Any) -> None:
@@ -69,10 +59,8 @@ def sweep_rows(seed: int, config: Path, out: Path, min_distance: float) -> list[
             np.column_stack([vol.height[sel] - zt[sel], lev[sel] - zt[sel], rng[sel], lower[sel].astype(np.float64)])
         )
 
-    try:
+    with captured_sweeps() as captured:
         run_sequence(scene, load_config(config), out / f"{seed}", on_frame=on_frame)
-    finally:
-        mbs.multibaseline_sweep = orig
     return sweeps
 
 

@@ -29,7 +29,7 @@ from monohazard.config import load_config
 from monohazard.fusion.runner import run_sequence
 from monohazard.io.sequence import Sequence
 from monohazard.sim.suites import SUITE_RENDER, cached_scene_dir
-from tests.cues.diag_sweep_readings import true_work_points
+from tests.cues.diag_sweep_readings import captured_sweeps, true_work_points
 
 METHODS = ("parabola", "equiangular", "none")
 HBANDS = (
@@ -65,16 +65,6 @@ def _refine(vol: mbs.SweepVolume, heights: tuple[float, ...], c: float, cost_noi
 def run_scene(seed: int, config: Path, out: Path, level: bool = True) -> dict[str, list[np.ndarray]]:
     scene = cached_scene_dir("random", seed, default_cache(), **SUITE_RENDER.get("train", {}))
     seq = Sequence(scene)
-    orig = mbs.multibaseline_sweep
-    captured: dict[str, Any] = {}
-
-    def wrapped(*args: Any, **kw: Any) -> mbs.SweepVolume:
-        vol = orig(*args, **kw)
-        captured["vol"], captured["camera"], captured["btc"], captured["heights"] = vol, args[3], args[4], args[5]
-        captured["cfg"] = args[7]
-        return vol
-
-    mbs.multibaseline_sweep = wrapped  # type: ignore[assignment]
     rows: dict[str, list[np.ndarray]] = {m: [] for m in METHODS}
 
     def on_frame(pipe: Any, res: Any) -> None:
@@ -86,16 +76,16 @@ def run_scene(seed: int, config: Path, out: Path, level: bool = True) -> dict[st
         if truth is None:
             return
         zt, rng = truth
-        c = float(captured["btc"][2, 3])
-        for m, (v, s) in _refine(vol, captured["heights"], c, captured["cfg"].cost_noise).items():
+        args = captured.pop("args")
+        btc, heights, cfg = args[4], args[5], args[7]
+        c = float(btc[2, 3])
+        for m, (v, s) in _refine(vol, heights, c, cfg.cost_noise).items():
             lev = cue.level(v, res.odom_T_base)[0] if level else v
             ok = np.isfinite(lev.height) & np.isfinite(zt)
             rows[m].append(np.stack([lev.height[ok] - zt[ok], zt[ok], rng[ok], s[ok]], 1))
 
-    try:
+    with captured_sweeps() as captured:
         run_sequence(scene, load_config(config), out / f"{seed}", on_frame=on_frame)
-    finally:
-        mbs.multibaseline_sweep = orig
     return rows
 
 

@@ -16,7 +16,8 @@ lip (the guard drops it; tests/cues/test_multibaseline_sweep.py).
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -63,6 +64,26 @@ def capture_sweep_camera(store: dict[str, Any]) -> None:
         return vol
 
     mbs.multibaseline_sweep = sweep  # type: ignore[assignment]
+
+
+@contextmanager
+def captured_sweeps() -> Iterator[dict[str, Any]]:
+    """Patch :func:`monohazard.cues.multibaseline_sweep.multibaseline_sweep` for the ``with`` block: every sweep
+    stores its volume in ``store["vol"]``, its work camera in ``store["camera"]`` and all its positional
+    arguments in ``store["args"]``; the original function is restored on exit."""
+    orig = mbs.multibaseline_sweep
+    store: dict[str, Any] = {}
+
+    def wrapped(*args: Any, **kw: Any) -> mbs.SweepVolume:
+        vol = orig(*args, **kw)
+        store["vol"], store["camera"], store["args"] = vol, args[3], args
+        return vol
+
+    mbs.multibaseline_sweep = wrapped  # type: ignore[assignment]
+    try:
+        yield store
+    finally:
+        mbs.multibaseline_sweep = orig
 
 
 def work_mask_classes(scene: Path, stamp: float, wc: Any, row0: int) -> NDArray[np.intp] | None:
@@ -151,15 +172,6 @@ def main() -> None:
     a = ap.parse_args()
     scene = train_scene(a.seed)
     seq = Sequence(scene)
-    orig = mbs.multibaseline_sweep
-    captured: dict[str, Any] = {}
-
-    def wrapped(*args: Any, **kw: Any) -> mbs.SweepVolume:
-        vol = orig(*args, **kw)
-        captured["vol"], captured["camera"] = vol, args[3]
-        return vol
-
-    mbs.multibaseline_sweep = wrapped  # type: ignore[assignment]
     stats = {stage: np.zeros((len(BANDS), 3), np.int64) for stage in ("raw", "filters")}
 
     def on_frame(pipe: Any, res: Any) -> None:
@@ -180,7 +192,8 @@ def main() -> None:
                     m = (zt >= lo) & (zt < hi) & np.isfinite(h)
                     stats[stage][b] += [m.sum(), (m & (np.abs(h) <= tau)).sum(), (m & (h < -tau)).sum()]
 
-    run_sequence(scene, load_config(a.config), a.out, on_frame=on_frame)
+    with captured_sweeps() as captured:
+        run_sequence(scene, load_config(a.config), a.out, on_frame=on_frame)
     print(scene.name)
     for stage, t in stats.items():
         for (n, _lo, _hi), (tot, fl, below) in zip(BANDS, t, strict=True):
