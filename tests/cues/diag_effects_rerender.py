@@ -82,7 +82,7 @@ def changed_scene(seed: int, variant: str) -> Scene:
                 scene, lights=tuple(dataclasses.replace(li, castshadow=False) for li in scene.lights)
             )
         elif m == "jpegshift":
-            sim_effects.cv2 = _ShiftedJpeg(cv2, 7)  # type: ignore[assignment]
+            sim_effects.cv2 = _ShiftedJpeg(cv2, 7)  # type: ignore[attr-defined,assignment]
     return dataclasses.replace(scene, effects=eff)
 
 
