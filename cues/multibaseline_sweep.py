@@ -314,6 +314,15 @@ class MultiBaselineSweepConfig(CueConfig):
     texture_min_scale: float = Field(
         default=0.6, gt=0, le=1, description="least factor texture_reference_grey may put on the texture threshold"
     )
+    min_local_std: float = Field(
+        default=0.0,
+        ge=0,
+        le=50,
+        description="with > 0, a pixel is matched only where the grey levels' std over the norm_window box is at"
+        " least this (grey levels): a texture of one or two 8-bit steps (a dark carpet) is the quantisation's"
+        " staircase, which the normalisation stretches to full contrast and which matches at wrong planes"
+        " (BENCHMARKS.md 'Carpet misreads in 1003, session 8'); 0: off",
+    )
     subplane: Literal["parabola", "equiangular", "none"] = Field(
         default="equiangular",
         description="sub-plane refinement in inverse distance: equiangular (V fit, for L1 costs), parabola or none"
@@ -477,6 +486,17 @@ def normalize(
     std = np.sqrt(np.maximum(sq - mu * mu, 0.0))
     gn = (g - mu) / (std + floor)
     return g, np.clip(128.0 + QUANT * gn + 0.5, 0, 255).astype(np.uint8)
+
+
+def local_std(gray: F32, window: tuple[int, int]) -> F32:
+    """Std of the grey levels over a ``window`` (w, h) box around each pixel, shape of ``gray`` (h, w), grey levels.
+
+    The same box statistics as :func:`normalize`'s denominator (without its floor).
+    """
+    mu = cv2.boxFilter(gray, -1, window, borderType=cv2.BORDER_REFLECT)
+    sq = cv2.boxFilter(gray * gray, -1, window, borderType=cv2.BORDER_REFLECT)
+    # std = sqrt(E[g^2] - E[g]^2)
+    return np.asarray(np.sqrt(np.maximum(sq - mu * mu, 0.0)), np.float32)
 
 
 def plane_homography(K: FloatArray, refcam_T_cam: FloatArray, n_cam: FloatArray, d: float) -> FloatArray:
@@ -1236,6 +1256,8 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         longest = pairs[-1][1]
         grad = epipolar_gradient(gray, self.work, longest, cfg.cost_window)
         grad_ok = grad >= self.texture_threshold(gray)
+        if cfg.min_local_std > 0:
+            grad_ok &= local_std(gray, cfg.norm_window) >= cfg.min_local_std
         t2 = time.perf_counter()
         vol = multibaseline_sweep(cur, grad_ok, pairs, self.work, btc, self.planes, self.row0, cfg)
         n_band_rows = self.row0_configured - self.row0

@@ -96,8 +96,16 @@ class _Probe:
         if raw is None:
             raise SystemExit(f"{p}: not a readable depth image")
         d = raw.astype(np.float64) / self.seq.depth_scale
-        d = np.asarray(cv2.resize(d, (wc.width, wc.height), interpolation=cv2.INTER_NEAREST)[row0:], np.float64)
-        vs, us = np.mgrid[row0 : wc.height, 0 : wc.width].astype(np.float64)
+        # each work pixel takes the source pixel its centre falls in, u_s = floor((u + 0.5) sx), and that source
+        # pixel's centre's ray in work coordinates, u = (u_s + 0.5) / sx - 0.5, as
+        # tests/cues/diag_sweep_readings.true_work_points (cv2.resize's INTER_NEAREST takes floor(u sx) with the work
+        # pixel's own ray: half a source pixel off, the floor 0.1-0.5 cm low at 1-4 m; BENCHMARKS.md "Floor bias at
+        # range, session 8")
+        sy, sx = d.shape[0] / wc.height, d.shape[1] / wc.width
+        v_src = np.minimum(np.floor((np.arange(row0, wc.height) + 0.5) * sy).astype(np.intp), d.shape[0] - 1)
+        u_src = np.minimum(np.floor((np.arange(wc.width) + 0.5) * sx).astype(np.intp), d.shape[1] - 1)
+        d = d[np.ix_(v_src, u_src)]
+        vs, us = np.meshgrid((v_src + 0.5) / sy - 0.5, (u_src + 0.5) / sx - 0.5, indexing="ij")
         rays = np.stack([(us - wc.cx) / wc.fx, (vs - wc.cy) / wc.fy, np.ones_like(us)], -1) @ world_T_cam[:3, :3].T
         X = world_T_cam[:3, 3] + rays * np.where(d > 0, d, np.nan)[..., None]
         return X, world_T_cam[:3, 3], rays

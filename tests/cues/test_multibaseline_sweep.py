@@ -22,6 +22,7 @@ from monohazard.cues.multibaseline_sweep import (
     decide_planes,
     epipolar_gradient,
     fattened_floor,
+    local_std,
     multibaseline_sweep,
     normalize,
     row_runs,
@@ -971,6 +972,39 @@ def test_texture_threshold_follows_the_light_with_texture_reference_grey() -> No
     assert cue.texture_threshold(gray) == pytest.approx(0.25 * 0.6)
     with pytest.raises(ValidationError, match="greater than 0"):
         MultiBaselineSweepConfig(texture_min_scale=0.0)
+
+def test_local_std_is_the_box_std_and_separates_a_one_level_staircase_from_a_texture() -> None:
+    """``local_std`` is the grey levels' std over the box; a floor whose texture is one 8-bit step (1003's dark
+    carpet) stays under 1 grey level, a texture of a few levels does not; the option is validated."""
+    rng = np.random.default_rng(11)
+    g = rng.integers(0, 40, (30, 24)).astype(np.float32)
+    win = (5, 9)
+    s = local_std(g, win)
+    for v, u in ((10, 7), (15, 12), (20, 16)):
+        box = g[v - 4 : v + 5, u - 2 : u + 3]
+        assert s[v, u] == pytest.approx(float(box.std()), abs=1e-3)
+    # a smooth light ramp quantised to whole grey levels: 13, 13, 13, 14, 14, 14, ... (1-level steps)
+    u = np.arange(60, dtype=np.float32)
+    stair = np.floor(13.0 + u / 7.0)[None, :].repeat(40, 0).astype(np.float32)
+    textured = stair + rng.integers(-3, 4, stair.shape).astype(np.float32)
+    assert float(local_std(stair, win)[5:-5, 5:-5].max()) < 1.0
+    assert float(np.median(local_std(textured, win))) > 1.0
+    assert MultiBaselineSweepConfig().min_local_std == 0.0
+    with pytest.raises(ValidationError, match="greater than or equal to 0"):
+        MultiBaselineSweepConfig(min_local_std=-1.0)
+
+
+def test_min_local_std_keeps_a_textured_drop() -> None:
+    """The synthetic scene's textures are several grey levels deep: ``min_local_std`` 1 keeps the drop's recall."""
+    base = _drop_recall(_drive(MultiBaselineSweepCue(MultiBaselineSweepConfig(), SETUP), 10.0, 1.2))
+    cue = MultiBaselineSweepCue(MultiBaselineSweepConfig(min_local_std=1.0), SETUP)
+    with_std = _drop_recall(_drive(cue, 10.0, 1.2))
+    assert with_std[0] >= base[0] - 0.05, (base, with_std)
+    assert with_std[1] <= base[1]
+    # a threshold above every texture's std leaves nothing
+    none = _drive(MultiBaselineSweepCue(MultiBaselineSweepConfig(min_local_std=50.0), SETUP), 10.0, 1.2)
+    assert not (none[HazardClass.DROPOFF] > np.log(4.0)).any()
+
 
 def test_glr_drop_test_makes_a_tight_shallow_step_lethal_and_keeps_floor_and_wide_cells() -> None:
     """``drop_test: glr``: a cell read 6 cm low frame after frame (a 6 cm step, reading spread 1 cm) is lethal;
