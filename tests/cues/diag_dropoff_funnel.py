@@ -161,7 +161,9 @@ def _run(scene: Path, config: str, mode: str, out: Path) -> dict[str, Any]:
         probe.stamp = ctx.frame.stamp
         return orig_observe(self, ctx)
 
-    def evidence(self: mbs.MultiBaselineSweepCue, vol: mbs.SweepVolume, window: Any, odom_T_base: Any) -> Any:
+    def evidence(
+        self: mbs.MultiBaselineSweepCue, vol: mbs.SweepVolume, window: Any, odom_T_base: Any, vol_above: Any = None
+    ) -> Any:
         X, C, rays = probe.true_points(self.work, vol.row0)
         gtp = probe.seq.groundtruth
         assert gtp is not None
@@ -179,7 +181,7 @@ def _run(scene: Path, config: str, mode: str, out: Path) -> dict[str, Any]:
             planes = self._plane_heights
             best = np.where(sel, np.abs(np.nan_to_num(z_true)[..., None] - planes).argmin(-1), vol.best)
             vol = mbs.SweepVolume(vol.row0, h, sig, best, vol.cost, vol.unit, sel)
-        return orig_evidence(self, vol, window, odom_T_base)
+        return orig_evidence(self, vol, window, odom_T_base, vol_above)
 
     mbs.multibaseline_sweep = sweep  # type: ignore[assignment]
     mbs.MultiBaselineSweepCue.observe = observe  # type: ignore[method-assign]
