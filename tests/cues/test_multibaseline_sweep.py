@@ -973,6 +973,7 @@ def test_texture_threshold_follows_the_light_with_texture_reference_grey() -> No
     with pytest.raises(ValidationError, match="greater than 0"):
         MultiBaselineSweepConfig(texture_min_scale=0.0)
 
+
 def test_local_std_is_the_box_std_and_separates_a_one_level_staircase_from_a_texture() -> None:
     """``local_std`` is the grey levels' std over the box; a floor whose texture is one 8-bit step (1003's dark
     carpet) stays under 1 grey level, a texture of a few levels does not; the option is validated."""
@@ -1033,6 +1034,7 @@ def test_glr_drop_test_makes_a_tight_shallow_step_lethal_and_keeps_floor_and_wid
     assert sent["tail"][0] < lethal <= sent["glr"][0], sent
     assert sent["tail"][1] < 0 and sent["glr"][1] < 0, sent
     assert sent["tail"][2] < lethal and sent["glr"][2] < lethal, sent
+
 
 def test_above_planes_are_even_in_inverse_distance_from_the_camera_clearance_up() -> None:
     c = 0.6
