@@ -116,6 +116,13 @@ class FloorParams(BaseModel):
         "image rows; 1: all): a lower level or another plane fills the floor band from its top. wheelchair_floor() "
         "uses 0.5 (train, session 6 round 2: drop-off F1 with VO 0.513 -> 0.554)",
     )
+    inlier_gated_out_free: bool = Field(
+        default=False,
+        description="the too-few-inliers test of a gated fit asks whether the best hypothesis WITHOUT the gate has "
+        "min_inliers (as its docstring says); off (the historical behaviour): it re-reads the best hypothesis inside "
+        "the gate, so a fit held by a lagging prediction there is never reported as gated out. Off: session 8 "
+        "(BENCHMARKS.md 'VO refusals in noisy rooms, session 8') traced curb 1000's refused frames 52-55 to it",
+    )
     ratio_gated_out: bool = Field(
         default=False,
         description="a fit inside the prediction gate that fails min_inlier_ratio while the best hypothesis outside "
@@ -655,9 +662,11 @@ def fit_floor_motion(
     thr2 = params.ransac_threshold**2
     in_gate = _gate_cost(hyp.params(), prediction) <= params.gate_sigmas**2
 
+    free_best = int(np.argmin(score))  # the best hypothesis without the gate (score is gated below)
+
     def ungated_support() -> bool:
         # would the best hypothesis without the gate have had enough inliers?
-        T_free = hyp.transform(int(np.argmin(score)))
+        T_free = hyp.transform(free_best if params.inlier_gated_out_free else int(np.argmin(score)))
         return bool((_residuals2(H, T_free, a, uv_prev) < thr2).sum() >= need)
 
     if not in_gate.any():
