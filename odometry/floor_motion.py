@@ -120,8 +120,9 @@ class FloorParams(BaseModel):
         default=False,
         description="the too-few-inliers test of a gated fit asks whether the best hypothesis WITHOUT the gate has "
         "min_inliers (as its docstring says); off (the historical behaviour): it re-reads the best hypothesis inside "
-        "the gate, so a fit held by a lagging prediction there is never reported as gated out. Off: session 8 "
-        "(BENCHMARKS.md 'VO refusals in noisy rooms, session 8') traced curb 1000's refused frames 52-55 to it",
+        "the gate, so a fit held by a lagging prediction there is never reported as gated out. Off: on train (session "
+        "8, BENCHMARKS.md 'VO refusals in noisy rooms, session 8') fused_vo's curb 1000 R 0.00 -> 0.25 but the "
+        "platform 1013 0.53 -> 0.32, no false alarm rises (1052 2.41 -> 2.14 %)",
     )
     ratio_gated_out: bool = Field(
         default=False,
