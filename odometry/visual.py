@@ -68,13 +68,14 @@ from __future__ import annotations
 
 import bisect
 import logging
+from collections.abc import Mapping
 from dataclasses import replace
 from typing import Literal
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from monohazard.frame import Frame
 from monohazard.geometry.camera import Mounting, PinholeCamera, Undistorter, floor_homography
@@ -377,6 +378,16 @@ class VisualOdometryConfig(FeatureParams):
     on_failure: Literal["predict", "raise"] = Field(default="predict", description="when floor tracking fails")
     max_frame_gap: float = Field(default=0.5, gt=0, description="a longer gap between frames restarts the source, s")
     rebase_every: int = Field(default=5000, ge=10, description="frames after which the smoother is re-seeded")
+
+    @field_validator("floor", mode="before")
+    @classmethod
+    def _floor_overrides_wheelchair_floor(cls, value: object) -> object:
+        """A partial ``floor:`` mapping overrides :func:`wheelchair_floor`'s settings, the ones this source uses
+        when ``floor`` is absent, not the bare :class:`FloorParams` defaults (which would silently switch the
+        agreement check off and widen the inlier distance and the floor range)."""
+        if isinstance(value, Mapping):
+            return {**wheelchair_floor().model_dump(), **value}
+        return value
 
     @model_validator(mode="after")
     def _pitch_filter_needs_measurement(self) -> VisualOdometryConfig:

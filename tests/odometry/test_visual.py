@@ -147,3 +147,24 @@ def test_long_gap_restarts(rig, floor_sequence) -> None:
     est = vo.update(frames[20])
     assert est.prev_index == 20
     np.testing.assert_allclose(est.prev_T_curr, np.eye(4))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_partial_floor_override_keeps_the_wheelchair_floor_settings(seed: int) -> None:
+    """A ``floor:`` mapping that names one field changes that field only; the others stay those of
+    ``wheelchair_floor()`` (the agreement check, the inlier distance, the floor range), not FloorParams'."""
+    from monohazard.odometry.floor_motion import FloorParams, wheelchair_floor
+
+    base = wheelchair_floor()
+    assert base != FloorParams()  # the two default sets differ, so the test can tell them apart
+    rng = np.random.default_rng(seed)
+    fraction = float(rng.uniform(0.2, 0.6))
+    cfg = VisualOdometryConfig.model_validate({"floor": {"min_band_fraction": fraction}})
+    assert cfg.floor.min_band_fraction == fraction
+    assert cfg.floor.model_dump(exclude={"min_band_fraction"}) == base.model_dump(exclude={"min_band_fraction"})
+    # a full FloorParams object is taken as given
+    given = FloorParams(ransac_threshold=1.5)
+    assert VisualOdometryConfig(floor=given).floor == given
+    # a bad field is still named
+    with pytest.raises(ValueError, match=r"floor\.ransac_threshold"):
+        VisualOdometryConfig.model_validate({"floor": {"ransac_threshold": -1.0}})
