@@ -46,10 +46,15 @@ def _mixed(rig, share_true: float, seed: int):
     return np.vstack([p1, p2]), np.vstack([c1, c2])
 
 
-def _fit(rig, prev_uv, curr_uv, ratio_gated_out: bool):
+def _fit(rig, prev_uv, curr_uv, ratio_gated_out: bool = False, inlier_gated_out_free: bool = False):
     camera, mounting = rig
     params = wheelchair_floor().model_copy(
-        update={"flow_relative_threshold": 0.0, "ratio_gated_out": ratio_gated_out, "ratio_near_share": 1.0}
+        update={
+            "flow_relative_threshold": 0.0,
+            "ratio_gated_out": ratio_gated_out,
+            "inlier_gated_out_free": inlier_gated_out_free,
+            "ratio_near_share": 1.0,
+        }
     )
     # the lagging prediction: 35 mm with 3 mm sigma (the prior's acceleration sigma at 15 fps)
     prediction = (se2(0.035, 0.0, 0.0), np.diag([0.003**2, 0.003**2, 0.002**2]))
@@ -133,25 +138,16 @@ def test_a_split_near_floor_is_refused_although_most_matches_agree(rig, seed: in
     assert "of the nearest 50%" in near.reason
 
 
-def _fit_free(rig, prev_uv, curr_uv, inlier_gated_out_free: bool):
-    camera, mounting = rig
-    params = wheelchair_floor().model_copy(
-        update={"flow_relative_threshold": 0.0, "inlier_gated_out_free": inlier_gated_out_free, "ratio_near_share": 1.0}
-    )
-    prediction = (se2(0.035, 0.0, 0.0), np.diag([0.003**2, 0.003**2, 0.002**2]))
-    return fit_floor_motion(camera, mounting.base_T_cam, prev_uv, curr_uv, params, np.random.default_rng(0), prediction)
-
-
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_too_few_inliers_in_the_gate_with_a_majority_outside_is_gated_out_with_the_option(rig, seed: int) -> None:
     # session 8: 114 matches follow the true 70 mm step, 6 the lagging prediction's 35 mm (fewer than min_inliers 8):
     # the gated best fails the inlier count; the ungated best has 114, so the fit is gated out -- but the historical
     # test re-read the gated best and never said so
     prev_uv, curr_uv = _mixed(rig, 0.95, seed)
-    plain = _fit_free(rig, prev_uv, curr_uv, inlier_gated_out_free=False)
+    plain = _fit(rig, prev_uv, curr_uv, inlier_gated_out_free=False)
     assert plain.motion is None and not plain.gated_out
     assert "floor inliers within" in plain.reason and "gate" not in plain.reason
-    fixed = _fit_free(rig, prev_uv, curr_uv, inlier_gated_out_free=True)
+    fixed = _fit(rig, prev_uv, curr_uv, inlier_gated_out_free=True)
     assert fixed.motion is None and fixed.gated_out and not fixed.by_ratio
     assert "inside the motion prior's gate (more outside it)" in fixed.reason
 
