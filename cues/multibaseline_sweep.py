@@ -323,6 +323,19 @@ class MultiBaselineSweepConfig(CueConfig):
         " staircase, which the normalisation stretches to full contrast and which matches at wrong planes"
         " (BENCHMARKS.md 'Carpet misreads in 1003, session 8'); 0: off",
     )
+    texture_block: int = Field(
+        default=0,
+        ge=0,
+        le=64,
+        description="with > 0, the input's compression block size (px, 8 for JPEG): a pixel is also matched only"
+        " where its epipolar gradient without the grey differences that straddle a block boundary (box mean of"
+        " the off-grid ones) reaches texture_block_scale x the texture threshold: a texture that is only the"
+        " JPEG block grid is fixed to the image and matches at wrong planes (BENCHMARKS.md 'JPEG block gate,"
+        " session 8'); 0: off",
+    )
+    texture_block_scale: float = Field(
+        default=1.0, gt=0, le=10, description="factor on the texture threshold for texture_block's off-grid gradient"
+    )
     subplane: Literal["parabola", "equiangular", "none"] = Field(
         default="equiangular",
         description="sub-plane refinement in inverse distance: equiangular (V fit, for L1 costs), parabola or none"
@@ -530,13 +543,98 @@ def epipolar_gradient(gray: F32, camera: PinholeCamera, refcam_T_cam: FloatArray
     ``C = -R^T t`` for ``(R, t) = refcam_T_cam``, ``e = K C``; at infinity (sideways motion)
     the direction is the same everywhere.
     """
-    gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
-    gy = cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    gx = np.asarray(cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3, scale=0.125), np.float32)
+    gy = np.asarray(cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3, scale=0.125), np.float32)
+    return _epipolar_box_mean(gx, gy, camera, refcam_T_cam, window)
+
+
+def block_grid_weights(source_x: F32, source_y: F32, block: int, source_scale: tuple[float, float]) -> tuple[F32, F32]:
+    """Weights of the work image's forward grey differences: 0 where one straddles a source block boundary, else 1.
+
+    Parameters
+    ----------
+    source_x, source_y : ndarray of float32, shape (h, w)
+        Each work pixel's centre in the (distorted) input image, px (pixel-centre convention).
+    block : int
+        The input's compression block size (px); boundaries lie at ``u = block k - 0.5``.
+    source_scale : tuple of float
+        (sx, sy): work px per input px; a work pixel covers ``1 / s`` input px.
+
+    Returns
+    -------
+    wx : ndarray of float32, shape (h, w - 1)
+        Weight of ``g[:, u + 1] - g[:, u]``.
+    wy : ndarray of float32, shape (h - 1, w)
+        Weight of ``g[v + 1] - g[v]``.
+
+    Notes
+    -----
+    The difference of two work pixels at input coordinates ``a < b`` reads the input over
+    ``(a - r, b + r)``, ``r = 1 / (2 s)`` (half a work pixel in input px); it straddles a boundary
+    if one lies strictly inside (0.05 px of slack for the float coordinates):
+    ``floor((b + r - 0.05 + 0.5) / B) > floor((a - r + 0.05 + 0.5) / B)``.
+    """
+
+    def off_grid(a: F32, b: F32, s: float) -> F32:
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        r = 0.5 / s
+        # a boundary u = B k - 0.5 inside (lo - r, hi + r)
+        k_hi = np.floor((hi + r - 0.05 + 0.5) / block)
+        k_lo = np.floor((lo - r + 0.05 + 0.5) / block)
+        return np.asarray(k_hi <= k_lo, np.float32)
+
+    sx, sy = source_scale
+    wx = off_grid(source_x[:, :-1], source_x[:, 1:], sx)
+    wy = off_grid(source_y[:-1], source_y[1:], sy)
+    return wx, wy
+
+
+def off_grid_epipolar_gradient(
+    gray: F32,
+    weights: tuple[F32, F32],
+    camera: PinholeCamera,
+    refcam_T_cam: FloatArray,
+    window: tuple[int, int],
+) -> F32:
+    """:func:`epipolar_gradient` from the grey differences that do not straddle a block boundary.
+
+    Per pixel, ``g_x`` is the weighted mean of its two forward differences (left, right) with
+    :func:`block_grid_weights`' ``wx`` (0 if both straddle one), likewise ``g_y``:
+
+        g_x(u) = (w(u-1) d(u-1) + w(u) d(u)) / max(w(u-1) + w(u), 1),  d(u) = g(u+1) - g(u)
+
+    then ``|g . e|`` (grey levels per px) is box-averaged over ``window`` as there.
+    """
+    wx, wy = weights
+    h, w = gray.shape
+    dx = (gray[:, 1:] - gray[:, :-1]) * wx
+    dy = (gray[1:] - gray[:-1]) * wy
+    sx = np.zeros((h, w), np.float32)
+    nx = np.zeros((h, w), np.float32)
+    sx[:, 1:] += dx
+    sx[:, :-1] += dx
+    nx[:, 1:] += wx
+    nx[:, :-1] += wx
+    sy = np.zeros((h, w), np.float32)
+    ny = np.zeros((h, w), np.float32)
+    sy[1:] += dy
+    sy[:-1] += dy
+    ny[1:] += wy
+    ny[:-1] += wy
+    gx = np.asarray(sx / np.maximum(nx, 1.0), np.float32)
+    gy = np.asarray(sy / np.maximum(ny, 1.0), np.float32)
+    return _epipolar_box_mean(gx, gy, camera, refcam_T_cam, window)
+
+
+def _epipolar_box_mean(
+    gx: F32, gy: F32, camera: PinholeCamera, refcam_T_cam: FloatArray, window: tuple[int, int]
+) -> F32:
+    """Box mean over ``window`` of ``|(gx, gy) . e|``, e the unit direction from the epipole (see epipolar_gradient)."""
+    h, w = gx.shape
     R = refcam_T_cam[:3, :3]
     t = refcam_T_cam[:3, 3]
     C = -R.T @ t
     e = camera.K @ C
-    h, w = gray.shape
     if abs(e[2]) > 1e-9 * max(1.0, float(np.linalg.norm(e))):
         ex, ey = float(e[0] / e[2]), float(e[1] / e[2])
         # pixel coordinates as a row (1, w) and a column (h, 1): the products below broadcast to (h, w)
@@ -1147,6 +1245,22 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
                 Kw, np.asarray(cam.dist, np.float64), None, Kw, self.size, cv2.CV_16SC2
             )
             self._undistort = (np.asarray(m1, np.int16), np.asarray(m2, np.uint16))
+        self._block_weights: tuple[F32, F32] | None = None
+        if config.texture_block > 0:
+            # each work pixel's centre in the distorted work image, then in input px: u_in = (u_w + 0.5) / s - 0.5
+            h, w = self.work.height, self.work.width
+            if cam.has_distortion:
+                fx, fy = cv2.initUndistortRectifyMap(
+                    self.work.K, np.asarray(cam.dist, np.float64), None, self.work.K, self.size, cv2.CV_32FC1
+                )
+                ux, uy = np.asarray(fx, np.float32), np.asarray(fy, np.float32)
+            else:
+                ux = np.repeat(np.arange(w, dtype=np.float32)[None, :], h, 0)
+                uy = np.repeat(np.arange(h, dtype=np.float32)[:, None], w, 1)
+            s_x, s_y = w / cam.width, h / cam.height
+            src_x = np.asarray((ux + 0.5) / s_x - 0.5, np.float32)
+            src_y = np.asarray((uy + 0.5) / s_y - 0.5, np.float32)
+            self._block_weights = block_grid_weights(src_x, src_y, config.texture_block, (s_x, s_y))
         self.keyframes: KeyframeBuffer[_KeyImage] = KeyframeBuffer(config.keyframes, btc)
         wc = self.work
         vs, us = np.mgrid[0 : wc.height, 0 : wc.width].astype(np.float64)
@@ -1258,6 +1372,9 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
         grad_ok = grad >= self.texture_threshold(gray)
         if cfg.min_local_std > 0:
             grad_ok &= local_std(gray, cfg.norm_window) >= cfg.min_local_std
+        if self._block_weights is not None:
+            off_grid = off_grid_epipolar_gradient(gray, self._block_weights, self.work, longest, cfg.cost_window)
+            grad_ok &= off_grid >= cfg.texture_block_scale * self.texture_threshold(gray)
         t2 = time.perf_counter()
         vol = multibaseline_sweep(cur, grad_ok, pairs, self.work, btc, self.planes, self.row0, cfg)
         n_band_rows = self.row0_configured - self.row0

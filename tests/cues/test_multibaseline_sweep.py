@@ -18,6 +18,7 @@ from monohazard.cues.multibaseline_sweep import (
     SweepMask,
     SweepVolume,
     above_planes,
+    block_grid_weights,
     camera_planes,
     decide_planes,
     epipolar_gradient,
@@ -25,6 +26,7 @@ from monohazard.cues.multibaseline_sweep import (
     local_std,
     multibaseline_sweep,
     normalize,
+    off_grid_epipolar_gradient,
     row_runs,
     work_camera,
     work_scale,
@@ -1005,6 +1007,46 @@ def test_min_local_std_keeps_a_textured_drop() -> None:
     # a threshold above every texture's std leaves nothing
     none = _drive(MultiBaselineSweepCue(MultiBaselineSweepConfig(min_local_std=50.0), SETUP), 10.0, 1.2)
     assert not (none[HazardClass.DROPOFF] > np.log(4.0)).any()
+
+
+def test_block_gate_drops_a_jpeg_block_grid_texture_and_keeps_a_real_one() -> None:
+    """``texture_block`` 8: a texture that is only 8 x 8 blocks of one or two grey levels (a JPEG-flattened dark
+    carpet, 1003) passes the epipolar-gradient threshold but has no off-grid gradient; a real texture of the same
+    depth keeps most of its gradient; the weights remove the work rows / columns that straddle a block boundary."""
+    rng = np.random.default_rng(5)
+    cue = MultiBaselineSweepCue(MultiBaselineSweepConfig(texture_block=8), SETUP)
+    assert cue._block_weights is not None
+    assert MultiBaselineSweepCue(MultiBaselineSweepConfig(), SETUP)._block_weights is None
+    wx, wy = cue._block_weights
+    # 480 -> 240 rows: a block is 4 work rows, the difference of rows 4k+3 / 4k+4 straddles the boundary
+    assert [float(v) for v in wy[:8, 0]] == [1, 1, 1, 0, 1, 1, 1, 0]
+    # 640 -> 200 columns: a block is 2.5 work columns, 3 of every 5 differences straddle one
+    assert float(wx[0].mean()) == pytest.approx(0.4, abs=0.02)
+    size = cue.size
+    blocks = 13.0 + rng.integers(0, 2, (60, 80)).astype(np.float32)
+    grid_src = np.kron(blocks, np.ones((8, 8), np.float32)).astype(np.uint8)
+    smooth = cv2.GaussianBlur(rng.normal(0, 1, (480, 640)), (0, 0), 2.0)
+    real_src = np.clip(13.0 + 3.0 * smooth, 0, 255).astype(np.uint8)
+    refcam_T_cam = make_transform(np.eye(3), np.array([0.0, 0.2, -0.4]))
+    thr = 0.15  # the default's texture threshold in a dark room (0.25 x texture_min_scale 0.6)
+    for src, blocky in ((grid_src, True), (real_src, False)):
+        gray = np.asarray(cv2.resize(src, size, interpolation=cv2.INTER_AREA), np.float32)
+        full = epipolar_gradient(gray, cue.work, refcam_T_cam, (5, 7))[10:-10, 10:-10]
+        off = off_grid_epipolar_gradient(gray, (wx, wy), cue.work, refcam_T_cam, (5, 7))[10:-10, 10:-10]
+        assert float(np.mean(full >= thr)) > 0.3, float(np.mean(full >= thr))
+        if blocky:
+            assert float(np.mean(off >= thr)) < 0.02, float(np.mean(off >= thr))
+        else:
+            kept, passed = float(np.mean(off >= thr)), float(np.mean(full >= thr))
+            assert kept > 0.8 * passed, (kept, passed)
+    # the same block texture with all weights 1 is not gated (the weights are what gates it)
+    gray = np.asarray(cv2.resize(grid_src, size, interpolation=cv2.INTER_AREA), np.float32)
+    ones = (np.ones_like(wx), np.ones_like(wy))
+    assert float(np.mean(off_grid_epipolar_gradient(gray, ones, cue.work, refcam_T_cam, (5, 7)) >= thr)) > 0.5
+    w2 = block_grid_weights(np.zeros((2, 2), np.float32), np.zeros((2, 2), np.float32), 8, (1.0, 1.0))
+    assert w2[0].shape == (2, 1) and w2[1].shape == (1, 2)
+    with pytest.raises(ValidationError, match="greater than or equal to 0"):
+        MultiBaselineSweepConfig(texture_block=-1)
 
 
 def test_glr_drop_test_makes_a_tight_shallow_step_lethal_and_keeps_floor_and_wide_cells() -> None:
