@@ -572,7 +572,8 @@ def block_grid_weights(source_x: F32, source_y: F32, block: int, source_scale: t
     The difference of two work pixels at input coordinates ``a < b`` reads the input over
     ``(a - r, b + r)``, ``r = 1 / (2 s)`` (half a work pixel in input px); it straddles a boundary
     if one lies strictly inside (0.05 px of slack for the float coordinates):
-    ``floor((b + r - 0.05 + 0.5) / B) > floor((a - r + 0.05 + 0.5) / B)``.
+    ``floor((b + r - 0.05 + 0.5) / B) > floor((a - r + 0.05 + 0.5) / B)``. Along an axis whose block
+    is under 2 work px (``B s < 2``) every difference straddles one: that axis keeps weight 1.
     """
 
     def off_grid(a: F32, b: F32, s: float) -> F32:
@@ -586,6 +587,11 @@ def block_grid_weights(source_x: F32, source_y: F32, block: int, source_scale: t
     sx, sy = source_scale
     wx = off_grid(source_x[:, :-1], source_x[:, 1:], sx)
     wy = off_grid(source_y[:-1], source_y[1:], sy)
+    # a block under 2 work px (block x s < 2: 1280 -> 200 columns) has no difference inside it: that axis is not gated
+    if block * sx < 2.0:
+        wx = np.ones_like(wx)
+    if block * sy < 2.0:
+        wy = np.ones_like(wy)
     return wx, wy
 
 

@@ -1045,6 +1045,14 @@ def test_block_gate_drops_a_jpeg_block_grid_texture_and_keeps_a_real_one() -> No
     assert float(np.mean(off_grid_epipolar_gradient(gray, ones, cue.work, refcam_T_cam, (5, 7)) >= thr)) > 0.5
     w2 = block_grid_weights(np.zeros((2, 2), np.float32), np.zeros((2, 2), np.float32), 8, (1.0, 1.0))
     assert w2[0].shape == (2, 1) and w2[1].shape == (1, 2)
+    # 1280x720 -> 200x240: a block is 1.25 work columns (every column difference would straddle one: not gated)
+    # and 2.67 work rows (62 % of the row differences straddle one)
+    u = np.repeat(np.arange(200, dtype=np.float32)[None, :], 240, 0)
+    v = np.repeat(np.arange(240, dtype=np.float32)[:, None], 200, 1)
+    s_x, s_y = 200 / 1280, 240 / 720
+    hd = block_grid_weights((u + 0.5) / s_x - 0.5, (v + 0.5) / s_y - 0.5, 8, (s_x, s_y))
+    assert float(hd[0].min()) == 1.0
+    assert float(hd[1].mean()) == pytest.approx(0.38, abs=0.02)
     with pytest.raises(ValidationError, match="greater than or equal to 0"):
         MultiBaselineSweepConfig(texture_block=-1)
 
