@@ -1375,12 +1375,13 @@ class MultiBaselineSweepCue(Cue[MultiBaselineSweepConfig]):
             pairs.append((r.keyframe.data.normalized, cam_T_base @ invert(r.keyframe.odom_T_base) @ pose @ btc))
         longest = pairs[-1][1]
         grad = epipolar_gradient(gray, self.work, longest, cfg.cost_window)
-        grad_ok = grad >= self.texture_threshold(gray)
+        threshold = self.texture_threshold(gray)
+        grad_ok = grad >= threshold
         if cfg.min_local_std > 0:
             grad_ok &= local_std(gray, cfg.norm_window) >= cfg.min_local_std
         if self._block_weights is not None:
             off_grid = off_grid_epipolar_gradient(gray, self._block_weights, self.work, longest, cfg.cost_window)
-            grad_ok &= off_grid >= cfg.texture_block_scale * self.texture_threshold(gray)
+            grad_ok &= off_grid >= cfg.texture_block_scale * threshold
         t2 = time.perf_counter()
         vol = multibaseline_sweep(cur, grad_ok, pairs, self.work, btc, self.planes, self.row0, cfg)
         n_band_rows = self.row0_configured - self.row0
